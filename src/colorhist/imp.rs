@@ -1,0 +1,375 @@
+use std::sync::{LazyLock, Mutex};
+
+use gst::glib;
+use gst::prelude::*;
+use gst::subclass::prelude::*;
+use gst_base::subclass::prelude::*;
+use gst_video::prelude::*;
+use gst_video::{VideoColorMatrix, VideoColorRange, VideoFormat};
+
+use crate::histogram::{
+    self, Frame, Histogrammer, HistogramParams, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
+};
+use crate::meta::HistogramMeta;
+
+static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
+    gst::DebugCategory::new(
+        "colorhist",
+        gst::DebugColorFlags::empty(),
+        Some("Colour histogram of video frames"),
+    )
+});
+
+const DEFAULT_BINS: u32 = 10;
+const DEFAULT_BLUR: u32 = 1;
+const DEFAULT_SUBSAMPLE: u32 = 1;
+const DEFAULT_COLUMNS: u32 = 1;
+
+/// The formats `colorhist` reads, and the core layout of each.
+pub(crate) const FORMATS: [(VideoFormat, PixelFormat); 13] = [
+    (VideoFormat::Rgb, PixelFormat::Rgb),
+    (VideoFormat::Bgr, PixelFormat::Bgr),
+    (VideoFormat::Rgbx, PixelFormat::Rgbx),
+    (VideoFormat::Bgrx, PixelFormat::Bgrx),
+    (VideoFormat::Xrgb, PixelFormat::Xrgb),
+    (VideoFormat::Xbgr, PixelFormat::Xbgr),
+    (VideoFormat::Rgba, PixelFormat::Rgba),
+    (VideoFormat::Bgra, PixelFormat::Bgra),
+    (VideoFormat::Argb, PixelFormat::Argb),
+    (VideoFormat::Abgr, PixelFormat::Abgr),
+    (VideoFormat::I420, PixelFormat::I420),
+    (VideoFormat::Nv12, PixelFormat::Nv12),
+    (VideoFormat::Yuy2, PixelFormat::Yuy2),
+];
+
+#[derive(Debug, Clone, Copy)]
+struct Settings {
+    params: HistogramParams,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            params: HistogramParams {
+                bins: DEFAULT_BINS,
+                blur: DEFAULT_BLUR,
+                subsample: DEFAULT_SUBSAMPLE,
+                columns: DEFAULT_COLUMNS,
+            },
+        }
+    }
+}
+
+struct State {
+    info: gst_video::VideoInfo,
+    format: PixelFormat,
+    yuv: YuvToRgb,
+    histogrammer: Histogrammer,
+}
+
+#[derive(Default)]
+pub struct ColorHist {
+    settings: Mutex<Settings>,
+    state: Mutex<Option<State>>,
+}
+
+/// The YUV → RGB conversion the caps' colorimetry asks for.
+pub(crate) fn yuv_conversion(info: &gst_video::VideoInfo) -> YuvToRgb {
+    let colorimetry = info.colorimetry();
+    let matrix = match colorimetry.matrix() {
+        VideoColorMatrix::Bt709 | VideoColorMatrix::Smpte240m => YuvMatrix::Bt709,
+        VideoColorMatrix::Bt2020 => YuvMatrix::Bt2020,
+        VideoColorMatrix::Bt601 | VideoColorMatrix::Fcc => YuvMatrix::Bt601,
+        // What GStreamer assumes for unlabelled video: BT.709 from HD up, BT.601 below.
+        _ if info.height() >= 720 => YuvMatrix::Bt709,
+        _ => YuvMatrix::Bt601,
+    };
+    let range = match colorimetry.range() {
+        VideoColorRange::Range0_255 => YuvRange::Full,
+        _ => YuvRange::Limited,
+    };
+    YuvToRgb::new(matrix, range)
+}
+
+pub(crate) fn pixel_format(format: VideoFormat) -> Option<PixelFormat> {
+    FORMATS
+        .iter()
+        .find(|(f, _)| *f == format)
+        .map(|&(_, layout)| layout)
+}
+
+/// A core view of a mapped video frame.
+pub(crate) fn core_frame<'a, T>(
+    frame: &'a gst_video::VideoFrameRef<T>,
+    format: PixelFormat,
+    yuv: YuvToRgb,
+) -> Result<Frame<'a>, histogram::HistogramError> {
+    let n = frame.n_planes() as usize;
+    let mut planes: [&[u8]; 3] = [&[]; 3];
+    let mut strides = [0usize; 3];
+    for p in 0..n.min(3) {
+        planes[p] = frame.plane_data(p as u32).unwrap_or(&[]);
+        strides[p] = usize::try_from(frame.plane_stride()[p]).unwrap_or(0);
+    }
+    Frame::new(
+        format,
+        frame.width() as usize,
+        frame.height() as usize,
+        &planes[..n.min(3)],
+        &strides[..n.min(3)],
+        yuv,
+    )
+}
+
+#[glib::object_subclass]
+impl ObjectSubclass for ColorHist {
+    const NAME: &'static str = "GstColorHist";
+    type Type = super::ColorHist;
+    type ParentType = gst_base::BaseTransform;
+}
+
+impl ObjectImpl for ColorHist {
+    fn properties() -> &'static [glib::ParamSpec] {
+        static PROPERTIES: LazyLock<Vec<glib::ParamSpec>> = LazyLock::new(|| {
+            vec![
+                glib::ParamSpecUInt::builder("bins")
+                    .nick("Bins")
+                    .blurb("Bins per colour channel; the histogram has bins³ bins per strip")
+                    .minimum(histogram::MIN_BINS)
+                    .maximum(histogram::MAX_BINS)
+                    .default_value(DEFAULT_BINS)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt::builder("blur")
+                    .nick("Blur")
+                    .blurb("Radius of the box blur before binning (1 = the paper's 3×3, 0 = none)")
+                    .minimum(0)
+                    .maximum(histogram::MAX_BLUR)
+                    .default_value(DEFAULT_BLUR)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt::builder("subsample")
+                    .nick("Subsample")
+                    .blurb("Count every Nth pixel in each direction (the blur still sees all)")
+                    .minimum(histogram::MIN_SUBSAMPLE)
+                    .maximum(histogram::MAX_SUBSAMPLE)
+                    .default_value(DEFAULT_SUBSAMPLE)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt::builder("columns")
+                    .nick("Columns")
+                    .blurb("Vertical strips, one histogram each (1 = the paper's whole frame)")
+                    .minimum(histogram::MIN_COLUMNS)
+                    .maximum(histogram::MAX_COLUMNS)
+                    .default_value(DEFAULT_COLUMNS)
+                    .mutable_playing()
+                    .build(),
+            ]
+        });
+        PROPERTIES.as_ref()
+    }
+
+    fn set_property(&self, _id: usize, value: &glib::Value, pspec: &glib::ParamSpec) {
+        let mut settings = self.settings.lock().unwrap();
+        let v = value.get::<u32>().expect("type checked upstream");
+        let old = settings.params;
+        match pspec.name() {
+            "bins" => settings.params.bins = v,
+            "blur" => settings.params.blur = v,
+            "subsample" => settings.params.subsample = v,
+            "columns" => settings.params.columns = v,
+            _ => unimplemented!(),
+        }
+        gst::info!(
+            CAT,
+            imp = self,
+            "Changing {} from {:?} to {:?}",
+            pspec.name(),
+            old,
+            settings.params
+        );
+    }
+
+    fn property(&self, _id: usize, pspec: &glib::ParamSpec) -> glib::Value {
+        let settings = self.settings.lock().unwrap();
+        match pspec.name() {
+            "bins" => settings.params.bins.to_value(),
+            "blur" => settings.params.blur.to_value(),
+            "subsample" => settings.params.subsample.to_value(),
+            "columns" => settings.params.columns.to_value(),
+            _ => unimplemented!(),
+        }
+    }
+}
+
+impl GstObjectImpl for ColorHist {}
+
+impl ElementImpl for ColorHist {
+    fn metadata() -> Option<&'static gst::subclass::ElementMetadata> {
+        static ELEMENT_METADATA: LazyLock<gst::subclass::ElementMetadata> = LazyLock::new(|| {
+            gst::subclass::ElementMetadata::new(
+                "Colour histogram",
+                "Filter/Analyzer/Video",
+                "Attaches the blurred RGB colour histogram of each frame as a \
+                 GstNoveltyHistogramMeta, leaving the pixels untouched",
+                "gst-plugin-novelty developers",
+            )
+        });
+        Some(&*ELEMENT_METADATA)
+    }
+
+    fn pad_templates() -> &'static [gst::PadTemplate] {
+        static PAD_TEMPLATES: LazyLock<Vec<gst::PadTemplate>> = LazyLock::new(|| {
+            let caps = gst_video::VideoCapsBuilder::new()
+                .format_list(FORMATS.iter().map(|(f, _)| *f))
+                .build();
+            vec![
+                gst::PadTemplate::new(
+                    "src",
+                    gst::PadDirection::Src,
+                    gst::PadPresence::Always,
+                    &caps,
+                )
+                .unwrap(),
+                gst::PadTemplate::new(
+                    "sink",
+                    gst::PadDirection::Sink,
+                    gst::PadPresence::Always,
+                    &caps,
+                )
+                .unwrap(),
+            ]
+        });
+        PAD_TEMPLATES.as_ref()
+    }
+}
+
+impl BaseTransformImpl for ColorHist {
+    const MODE: gst_base::subclass::BaseTransformMode =
+        gst_base::subclass::BaseTransformMode::AlwaysInPlace;
+    const PASSTHROUGH_ON_SAME_CAPS: bool = false;
+    const TRANSFORM_IP_ON_PASSTHROUGH: bool = false;
+
+    fn stop(&self) -> Result<(), gst::ErrorMessage> {
+        *self.state.lock().unwrap() = None;
+        gst::debug!(CAT, imp = self, "Stopped");
+        Ok(())
+    }
+
+    fn set_caps(&self, incaps: &gst::Caps, outcaps: &gst::Caps) -> Result<(), gst::LoggableError> {
+        let info = gst_video::VideoInfo::from_caps(incaps)
+            .map_err(|_| gst::loggable_error!(CAT, "Invalid video caps {incaps}"))?;
+        let format = pixel_format(info.format())
+            .ok_or_else(|| gst::loggable_error!(CAT, "Unsupported format {:?}", info.format()))?;
+        let params = self.settings.lock().unwrap().params;
+        let histogrammer = Histogrammer::new(params)
+            .map_err(|e| gst::loggable_error!(CAT, "Invalid settings: {e}"))?;
+        let yuv = yuv_conversion(&info);
+        gst::debug!(
+            CAT,
+            imp = self,
+            "Configured for {incaps} -> {outcaps}, colorimetry {}",
+            info.colorimetry()
+        );
+        *self.state.lock().unwrap() = Some(State {
+            info,
+            format,
+            yuv,
+            histogrammer,
+        });
+        Ok(())
+    }
+
+    fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
+        let params = self.settings.lock().unwrap().params;
+        let mut state_guard = self.state.lock().unwrap();
+        let state = state_guard.as_mut().ok_or_else(|| {
+            gst::element_imp_error!(self, gst::CoreError::Negotiation, ("No caps were negotiated before the first buffer"));
+            gst::FlowError::NotNegotiated
+        })?;
+        if *state.histogrammer.params() != params {
+            // Properties are mutable while playing: the next frame uses the new settings.
+            state.histogrammer = Histogrammer::new(params).map_err(|e| {
+                gst::element_imp_error!(self, gst::LibraryError::Settings, ("Invalid settings: {}", e));
+                gst::FlowError::Error
+            })?;
+        }
+
+        let histogram = {
+            let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(&*buf, &state.info)
+                .map_err(|_| {
+                    gst::element_imp_error!(
+                        self,
+                        gst::StreamError::Failed,
+                        ("Failed to map the buffer for reading")
+                    );
+                    gst::FlowError::Error
+                })?;
+            let core = core_frame(&frame, state.format, state.yuv).map_err(|e| {
+                gst::element_imp_error!(
+                    self,
+                    gst::StreamError::Format,
+                    ("The buffer does not hold a whole frame of the negotiated caps"),
+                    ["{e}"]
+                );
+                gst::FlowError::Error
+            })?;
+            state.histogrammer.compute(&core)
+        };
+        drop(state_guard);
+
+        if CAT.threshold() >= gst::DebugLevel::Log {
+            gst::log!(
+                CAT,
+                imp = self,
+                "{} at {}",
+                summary(&histogram),
+                buf.pts().display()
+            );
+        }
+        HistogramMeta::from(histogram).add(buf).map_err(|e| {
+            gst::element_imp_error!(
+                self,
+                gst::CoreError::Failed,
+                ("Failed to attach the histogram meta"),
+                ["{e}"]
+            );
+            gst::FlowError::Error
+        })?;
+        Ok(gst::FlowSuccess::Ok)
+    }
+}
+
+/// One line on a histogram for the debug log: how many bins are used and the largest ones.
+fn summary(h: &histogram::Histogram) -> String {
+    let bins = h.params.bins as usize;
+    let n = h.params.bins_per_strip();
+    let mut totals = vec![0u64; n];
+    for strip in h.counts.chunks_exact(n) {
+        for (t, &c) in totals.iter_mut().zip(strip) {
+            *t += u64::from(c);
+        }
+    }
+    let used = totals.iter().filter(|&&c| c > 0).count();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(totals[i]));
+    let top: Vec<String> = order
+        .iter()
+        .take(3)
+        .filter(|&&i| totals[i] > 0)
+        .map(|&i| {
+            format!(
+                "(r{} g{} b{}) {:.1}%",
+                i / (bins * bins),
+                i / bins % bins,
+                i % bins,
+                100.0 * totals[i] as f64 / h.pixels.max(1) as f64
+            )
+        })
+        .collect();
+    format!(
+        "{} pixels in {used} of {n} bins; largest: {}",
+        h.pixels,
+        top.join(", ")
+    )
+}

@@ -1,0 +1,36 @@
+// gst-plugin-novelty: change detection for moving cameras, after Kit, Sullivan and Ballard,
+// "Novelty Detection Using Growing Neural Gas for Visuo-Spatial Memory" (IROS 2011).
+#![allow(clippy::non_send_fields_in_send_ty, unused_doc_comments)]
+
+/**
+ * plugin-novelty:
+ *
+ * A visual memory for moving cameras: `colorhist` measures the colours of each frame,
+ * `posesidecar` says where the camera was, `gngmemory` learns what belongs where and scores
+ * how surprising each frame is, and `changeoverlay` shows where the change is.
+ *
+ * Since: plugins-rs-0.1.0
+ */
+use gst::glib;
+
+pub mod colorhist;
+pub mod histogram;
+pub mod meta;
+
+fn plugin_init(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {
+    meta::register();
+    colorhist::register(plugin)?;
+    Ok(())
+}
+
+gst::plugin_define!(
+    novelty,
+    env!("CARGO_PKG_DESCRIPTION"),
+    plugin_init,
+    concat!(env!("CARGO_PKG_VERSION"), "-", env!("COMMIT_ID")),
+    "MPL",
+    env!("CARGO_PKG_NAME"),
+    env!("CARGO_PKG_NAME"),
+    env!("CARGO_PKG_REPOSITORY"),
+    env!("BUILD_REL_DATE")
+);

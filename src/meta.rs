@@ -1,0 +1,328 @@
+// The metas our elements exchange: GStreamer custom metas (a GstStructure on the buffer), so
+// that C, Python and Rust applications read and write them alike. Each has a typed Rust API
+// here, used by the elements, the tests and the examples.
+//
+// Large arrays travel as one little-endian GBytes field, never as a GValue per bin.
+
+use std::fmt;
+use std::sync::Once;
+
+use gst::meta::CustomMeta;
+
+use crate::histogram::{self, HistogramParams};
+
+pub const POSE_META_NAME: &str = "GstNoveltyPoseMeta";
+pub const HISTOGRAM_META_NAME: &str = "GstNoveltyHistogramMeta";
+pub const SCORE_META_NAME: &str = "GstNoveltyScoreMeta";
+
+/// Registers the three custom metas; safe to call any number of times.
+///
+/// The pose meta has no tags, so converters and scalers keep it. The histogram and score metas
+/// describe the pixels' colours, so they are tagged `video`, `colorspace` and `size`, and a
+/// converter or scaler drops them.
+pub fn register() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let pixel_tags = ["video", "colorspace", "size"];
+        CustomMeta::register(POSE_META_NAME, &[]);
+        CustomMeta::register(HISTOGRAM_META_NAME, &pixel_tags);
+        CustomMeta::register(SCORE_META_NAME, &pixel_tags);
+    });
+}
+
+/// Why a meta on a buffer could not be read.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MetaError {
+    pub meta: &'static str,
+    pub reason: String,
+}
+
+impl fmt::Display for MetaError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "malformed {}: {}", self.meta, self.reason)
+    }
+}
+
+impl std::error::Error for MetaError {}
+
+fn meta_error(meta: &'static str, reason: impl Into<String>) -> MetaError {
+    MetaError {
+        meta,
+        reason: reason.into(),
+    }
+}
+
+/// Removes every custom meta called `name` from `buffer`.
+fn remove_all(buffer: &mut gst::BufferRef, name: &str) {
+    while let Ok(meta) = CustomMeta::from_mut_buffer(buffer, name) {
+        if meta.remove().is_err() {
+            break;
+        }
+    }
+}
+
+fn add_structure(
+    buffer: &mut gst::BufferRef,
+    name: &str,
+    fill: impl FnOnce(&mut gst::StructureRef),
+) -> Result<(), glib::BoolError> {
+    register();
+    remove_all(buffer, name);
+    let mut meta = CustomMeta::add(buffer, name)?;
+    fill(meta.mut_structure());
+    Ok(())
+}
+
+// Readers accept what C and Python applications naturally write: a uint or a non-negative int,
+// a double or an int where a double is expected.
+fn get_u64(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<u64, MetaError> {
+    if let Ok(v) = s.get::<u64>(field) {
+        return Ok(v);
+    }
+    if let Ok(v) = s.get::<u32>(field) {
+        return Ok(v.into());
+    }
+    if let Ok(v) = s.get::<i64>(field) {
+        return u64::try_from(v).map_err(|_| meta_error(meta, format!("`{field}` is negative")));
+    }
+    if let Ok(v) = s.get::<i32>(field) {
+        return u64::try_from(v).map_err(|_| meta_error(meta, format!("`{field}` is negative")));
+    }
+    Err(meta_error(
+        meta,
+        format!("field `{field}` is missing or not an unsigned integer"),
+    ))
+}
+
+fn get_u32(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<u32, MetaError> {
+    let v = get_u64(meta, s, field)?;
+    u32::try_from(v).map_err(|_| meta_error(meta, format!("`{field}` = {v} is too large")))
+}
+
+fn get_f64(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<f64, MetaError> {
+    if let Ok(v) = s.get::<f64>(field) {
+        return Ok(v);
+    }
+    if let Ok(v) = s.get::<i32>(field) {
+        return Ok(v.into());
+    }
+    Err(meta_error(
+        meta,
+        format!("field `{field}` is missing or not a double"),
+    ))
+}
+
+fn get_bool(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<bool, MetaError> {
+    s.get::<bool>(field)
+        .map_err(|_| meta_error(meta, format!("field `{field}` is missing or not a boolean")))
+}
+
+fn get_bytes(
+    meta: &'static str,
+    s: &gst::StructureRef,
+    field: &str,
+) -> Result<glib::Bytes, MetaError> {
+    s.get::<glib::Bytes>(field)
+        .map_err(|_| meta_error(meta, format!("field `{field}` is missing or not a GBytes")))
+}
+
+fn u32_bytes(values: &[u32]) -> glib::Bytes {
+    glib::Bytes::from_owned(values.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>())
+}
+
+fn f32_bytes(values: &[f32]) -> glib::Bytes {
+    glib::Bytes::from_owned(values.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>())
+}
+
+/// The camera's pose at a frame: position in metres and orientation as a unit quaternion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseMeta {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub qx: f64,
+    pub qy: f64,
+    pub qz: f64,
+    pub qw: f64,
+    /// True when the pose was interpolated between two samples rather than read as is.
+    pub interpolated: bool,
+}
+
+impl PoseMeta {
+    /// Attaches the pose to `buffer`, replacing any pose meta it had.
+    pub fn add(&self, buffer: &mut gst::BufferRef) -> Result<(), glib::BoolError> {
+        add_structure(buffer, POSE_META_NAME, |s| {
+            s.set("x", self.x);
+            s.set("y", self.y);
+            s.set("z", self.z);
+            s.set("qx", self.qx);
+            s.set("qy", self.qy);
+            s.set("qz", self.qz);
+            s.set("qw", self.qw);
+            s.set("interpolated", self.interpolated);
+        })
+    }
+
+    /// The pose on `buffer`: `Ok(None)` when it has none.
+    pub fn read(buffer: &gst::BufferRef) -> Result<Option<PoseMeta>, MetaError> {
+        let Ok(meta) = CustomMeta::from_buffer(buffer, POSE_META_NAME) else {
+            return Ok(None);
+        };
+        let s = meta.structure();
+        let m = POSE_META_NAME;
+        let pose = PoseMeta {
+            x: get_f64(m, s, "x")?,
+            y: get_f64(m, s, "y")?,
+            z: get_f64(m, s, "z")?,
+            qx: get_f64(m, s, "qx")?,
+            qy: get_f64(m, s, "qy")?,
+            qz: get_f64(m, s, "qz")?,
+            qw: get_f64(m, s, "qw")?,
+            interpolated: s.get::<bool>("interpolated").unwrap_or(false),
+        };
+        let values = [pose.x, pose.y, pose.z, pose.qx, pose.qy, pose.qz, pose.qw];
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(meta_error(m, "a field is NaN or infinite"));
+        }
+        Ok(Some(pose))
+    }
+}
+
+/// The colour histogram of a frame, as `colorhist` measured it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct HistogramMeta {
+    pub params: HistogramParams,
+    /// Pixels counted, over all strips.
+    pub pixels: u64,
+    /// `columns` strips of bins³ counts, bin `(r·bins + g)·bins + b` within a strip.
+    pub counts: Vec<u32>,
+}
+
+impl From<histogram::Histogram> for HistogramMeta {
+    fn from(h: histogram::Histogram) -> Self {
+        HistogramMeta {
+            params: h.params,
+            pixels: h.pixels,
+            counts: h.counts,
+        }
+    }
+}
+
+impl HistogramMeta {
+    /// Attaches the histogram to `buffer`, replacing any histogram meta it had.
+    pub fn add(&self, buffer: &mut gst::BufferRef) -> Result<(), glib::BoolError> {
+        add_structure(buffer, HISTOGRAM_META_NAME, |s| {
+            s.set("bins", self.params.bins);
+            s.set("blur", self.params.blur);
+            s.set("subsample", self.params.subsample);
+            s.set("columns", self.params.columns);
+            s.set("pixels", self.pixels);
+            s.set("counts", u32_bytes(&self.counts));
+        })
+    }
+
+    /// The histogram on `buffer`: `Ok(None)` when it has none, an error when the meta is there
+    /// but inconsistent (so that a bad meta from another application never panics us).
+    pub fn read(buffer: &gst::BufferRef) -> Result<Option<HistogramMeta>, MetaError> {
+        let Ok(meta) = CustomMeta::from_buffer(buffer, HISTOGRAM_META_NAME) else {
+            return Ok(None);
+        };
+        let s = meta.structure();
+        let m = HISTOGRAM_META_NAME;
+        let params = HistogramParams {
+            bins: get_u32(m, s, "bins")?,
+            blur: get_u32(m, s, "blur")?,
+            subsample: get_u32(m, s, "subsample")?,
+            // Written by every version of colorhist; absent means the paper's one histogram.
+            columns: if s.has_field("columns") {
+                get_u32(m, s, "columns")?
+            } else {
+                1
+            },
+        };
+        params
+            .validate()
+            .map_err(|e| meta_error(m, e.to_string()))?;
+        let pixels = get_u64(m, s, "pixels")?;
+        let bytes = get_bytes(m, s, "counts")?;
+        let expected = params.len() * 4;
+        if bytes.len() != expected {
+            return Err(meta_error(
+                m,
+                format!(
+                    "`counts` holds {} bytes, {} strips of {}³ u32 bins need {expected}",
+                    bytes.len(),
+                    params.columns,
+                    params.bins
+                ),
+            ));
+        }
+        let counts: Vec<u32> = bytes
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let total: u64 = counts.iter().map(|&c| u64::from(c)).sum();
+        if total != pixels {
+            return Err(meta_error(
+                m,
+                format!("the counts add up to {total}, `pixels` says {pixels}"),
+            ));
+        }
+        Ok(Some(HistogramMeta {
+            params,
+            pixels,
+            counts,
+        }))
+    }
+}
+
+/// How surprising a frame was for the memory, and what the memory expected.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScoreMeta {
+    pub score: f64,
+    pub threshold: f64,
+    pub changed: bool,
+    /// The best-matching unit of the memory.
+    pub unit: u32,
+    /// The expected counts, scaled to the frame's `pixels`, laid out as the histogram's.
+    pub expected: Vec<f32>,
+}
+
+impl ScoreMeta {
+    /// Attaches the score to `buffer`, replacing any score meta it had.
+    pub fn add(&self, buffer: &mut gst::BufferRef) -> Result<(), glib::BoolError> {
+        add_structure(buffer, SCORE_META_NAME, |s| {
+            s.set("score", self.score);
+            s.set("threshold", self.threshold);
+            s.set("changed", self.changed);
+            s.set("unit", self.unit);
+            s.set("expected", f32_bytes(&self.expected));
+        })
+    }
+
+    /// The score on `buffer`: `Ok(None)` when it has none.
+    pub fn read(buffer: &gst::BufferRef) -> Result<Option<ScoreMeta>, MetaError> {
+        let Ok(meta) = CustomMeta::from_buffer(buffer, SCORE_META_NAME) else {
+            return Ok(None);
+        };
+        let s = meta.structure();
+        let m = SCORE_META_NAME;
+        let bytes = get_bytes(m, s, "expected")?;
+        if bytes.len() % 4 != 0 {
+            return Err(meta_error(
+                m,
+                format!("`expected` holds {} bytes, not whole f32s", bytes.len()),
+            ));
+        }
+        Ok(Some(ScoreMeta {
+            score: get_f64(m, s, "score")?,
+            threshold: get_f64(m, s, "threshold")?,
+            changed: get_bool(m, s, "changed")?,
+            unit: get_u32(m, s, "unit")?,
+            expected: bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect(),
+        }))
+    }
+}
