@@ -178,7 +178,11 @@ impl YuvToRgb {
     pub fn convert(&self, y: u8, u: u8, v: u8) -> [u8; 3] {
         let l = self.luma_term(y);
         let (cr, cg, cb) = self.chroma_terms(u, v);
-        [Self::finish(l + cr), Self::finish(l + cg), Self::finish(l + cb)]
+        [
+            Self::finish(l + cr),
+            Self::finish(l + cg),
+            Self::finish(l + cb),
+        ]
     }
 }
 
@@ -454,10 +458,20 @@ impl Histogram {
 // Sums of up to 7 rows of bytes fit in u16 (7·255), and of 7×7 windows too (49·255).
 type Sum = u16;
 
-/// RGB rows of a YUV frame, converted once each although the blur reads them several times.
+// Copies of the histogram that consecutive pixels count into in turn: flat regions put runs of
+// pixels in one bin, and a single copy would make each count wait for the previous one.
+const LANES: usize = 4;
+// Above this many counters (all copies), one copy is used so the scratch stays small.
+const MAX_LANE_COUNTERS: usize = 1 << 18;
+
+/// Planar R, G, B rows of the frame (deinterleaved or converted from YUV), each made once
+/// although the blur reads it 2·blur+1 times. Slot = y mod window rows, so the rows of one
+/// window never share a slot.
 struct RowCache {
     slots: Vec<Vec<u8>>,
     rows: Vec<usize>,
+    // Y, U and V per pixel of the row being converted.
+    samples: [Vec<u8>; 3],
 }
 
 impl RowCache {
@@ -465,6 +479,7 @@ impl RowCache {
         RowCache {
             slots: vec![Vec::new(); window_rows],
             rows: vec![usize::MAX; window_rows],
+            samples: Default::default(),
         }
     }
 
@@ -472,57 +487,150 @@ impl RowCache {
         self.rows.fill(usize::MAX);
     }
 
-    /// Row `y` as packed bytes: the frame's own row for RGB layouts, a converted RGB row
-    /// for YUV ones. Rows of one window never share a slot (slot = y mod window rows).
-    fn row<'f>(&'f mut self, frame: &Frame<'f>, y: usize) -> &'f [u8] {
-        if frame.format.packed_rgb().is_some() {
-            return frame.row(0, y);
-        }
+    /// Row `y` as planar R, G, B: `width` bytes each.
+    #[inline(always)]
+    fn row(&mut self, frame: &Frame, y: usize) -> &[u8] {
         let slot = y % self.slots.len();
-        let buf = &mut self.slots[slot];
         if self.rows[slot] != y {
+            let mut buf = std::mem::take(&mut self.slots[slot]);
             buf.resize(frame.width * 3, 0);
-            convert_row(frame, y, buf);
+            self.fill(frame, y, &mut buf);
+            self.slots[slot] = buf;
             self.rows[slot] = y;
         }
-        buf
+        &self.slots[slot]
+    }
+
+    #[inline(always)]
+    fn fill(&mut self, frame: &Frame, y: usize, out: &mut [u8]) {
+        let w = frame.width;
+        let (r, rest) = out.split_at_mut(w);
+        let (g, b) = rest.split_at_mut(w);
+        let row = frame.row(0, y);
+        use PixelFormat::*;
+        match frame.format {
+            Rgb => deinterleave::<3, 0, 1, 2>(row, r, g, b),
+            Bgr => deinterleave::<3, 2, 1, 0>(row, r, g, b),
+            Rgbx | Rgba => deinterleave::<4, 0, 1, 2>(row, r, g, b),
+            Bgrx | Bgra => deinterleave::<4, 2, 1, 0>(row, r, g, b),
+            Xrgb | Argb => deinterleave::<4, 1, 2, 3>(row, r, g, b),
+            Xbgr | Abgr => deinterleave::<4, 3, 2, 1>(row, r, g, b),
+            I420 | Nv12 | Yuy2 => self.convert(frame, y, [r, g, b]),
+        }
+    }
+
+    /// Converts row `y` of a YUV frame into planar R, G, B: the samples are first spread to
+    /// one Y, U, V per pixel, then converted in one elementwise (vectorisable) pass.
+    #[inline(always)]
+    fn convert(&mut self, frame: &Frame, y: usize, [r, g, b]: [&mut [u8]; 3]) {
+        let k = frame.yuv;
+        let w = frame.width;
+        let row = frame.row(0, y);
+        let [luma, u_px, v_px] = &mut self.samples;
+        for buf in [&mut *luma, &mut *u_px, &mut *v_px] {
+            buf.resize(w.next_multiple_of(2), 0);
+        }
+        let mut spread = |pair: usize, u: u8, v: u8| {
+            u_px[2 * pair] = u;
+            u_px[2 * pair + 1] = u;
+            v_px[2 * pair] = v;
+            v_px[2 * pair + 1] = v;
+        };
+        let luma: &[u8] = match frame.format {
+            PixelFormat::I420 => {
+                let (u_row, v_row) = (frame.row(1, y / 2), frame.row(2, y / 2));
+                for (pair, (&u, &v)) in u_row.iter().zip(v_row).enumerate() {
+                    spread(pair, u, v);
+                }
+                row
+            }
+            PixelFormat::Nv12 => {
+                for (pair, uv) in frame.row(1, y / 2).chunks_exact(2).enumerate() {
+                    spread(pair, uv[0], uv[1]);
+                }
+                row
+            }
+            _ => {
+                for (pair, mp) in row.chunks_exact(4).enumerate() {
+                    spread(pair, mp[1], mp[3]);
+                    luma[2 * pair] = mp[0];
+                    luma[2 * pair + 1] = mp[2];
+                }
+                luma
+            }
+        };
+        let px = luma.iter().zip(u_px.iter()).zip(v_px.iter());
+        for ((((&yv, &u), &v), r), (g, b)) in px.zip(r.iter_mut()).zip(g.iter_mut().zip(b)) {
+            [*r, *g, *b] = k.convert(yv, u, v);
+        }
+    }
+}
+
+#[inline(always)]
+fn deinterleave<const BPP: usize, const R: usize, const G: usize, const B: usize>(
+    row: &[u8],
+    r: &mut [u8],
+    g: &mut [u8],
+    b: &mut [u8],
+) {
+    for (((px, r), g), b) in row.chunks_exact(BPP).zip(r).zip(g).zip(b) {
+        *r = px[R];
+        *g = px[G];
+        *b = px[B];
+    }
+}
+
+/// Blurred channel sum → bin, as `(sum · mul) >> shift` when such a pair reproduces
+/// `channel_bin` exactly for every possible sum in 32-bit arithmetic (so it vectorises), else
+/// through a table.
+#[derive(Clone)]
+enum Binner {
+    Multiply { mul: u32, shift: u32 },
+    Table(Vec<u16>),
+}
+
+impl Binner {
+    fn new(window: u32, bins: u32) -> Self {
+        let max_sum = 255 * window;
+        for shift in 0..32u32 {
+            let mul = (u64::from(bins) << shift).div_ceil(u64::from(256 * window));
+            if mul * u64::from(max_sum) >= 1 << 32 {
+                break;
+            }
+            let mul = mul as u32;
+            if (0..=max_sum).all(|s| (s * mul) >> shift == channel_bin(s, window, bins)) {
+                return Binner::Multiply { mul, shift };
+            }
+        }
+        Binner::Table(
+            (0..=max_sum)
+                .map(|s| channel_bin(s, window, bins) as u16)
+                .collect(),
+        )
     }
 }
 
 /// Computes histograms, reusing its buffers from frame to frame.
 pub struct Histogrammer {
     params: HistogramParams,
-    // Per channel, blurred sum → that channel's share of the bin index.
-    luts: [Box<[u16; 65536]>; 3],
+    binner: Binner,
     vsum: Vec<Sum>,
     hsum: Vec<Sum>,
     indices: Vec<u16>,
+    lanes: Vec<u32>,
     cache: RowCache,
 }
 
 impl Histogrammer {
     pub fn new(params: HistogramParams) -> Result<Self, HistogramError> {
         params.validate()?;
-        let window = params.window();
-        let bins = params.bins;
-        let max_sum = 255 * window;
-        let mut luts = [
-            Box::new([0u16; 65536]),
-            Box::new([0u16; 65536]),
-            Box::new([0u16; 65536]),
-        ];
-        for sum in 0..=max_sum {
-            let bin = channel_bin(sum, window, bins);
-            luts[0][sum as usize] = (bin * bins * bins) as u16;
-            luts[1][sum as usize] = (bin * bins) as u16;
-            luts[2][sum as usize] = bin as u16;
-        }
         Ok(Histogrammer {
             params,
-            luts,
+            binner: Binner::new(params.window(), params.bins),
             vsum: Vec::new(),
             hsum: Vec::new(),
             indices: Vec::new(),
+            lanes: Vec::new(),
             cache: RowCache::new(2 * params.blur as usize + 1),
         })
     }
@@ -546,6 +654,22 @@ impl Histogrammer {
     /// many were counted.
     pub fn accumulate(&mut self, frame: &Frame, counts: &mut [u32]) -> u64 {
         assert_eq!(counts.len(), self.params.len(), "histogram length");
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.accumulate_avx2(frame, counts) };
+        }
+        self.accumulate_generic(frame, counts)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn accumulate_avx2(&mut self, frame: &Frame, counts: &mut [u32]) -> u64 {
+        self.accumulate_generic(frame, counts)
+    }
+
+    #[inline(always)]
+    fn accumulate_generic(&mut self, frame: &Frame, counts: &mut [u32]) -> u64 {
         self.cache.invalidate();
         let width = frame.width;
         let step = self.params.subsample as usize;
@@ -556,115 +680,125 @@ impl Histogrammer {
         for (k, bound) in bounds.iter_mut().enumerate().take(columns + 1) {
             *bound = (k * width).div_ceil(columns).div_ceil(step);
         }
+        // Each strip's counters span a power of two, so that masking the index proves it in
+        // bounds and the counting loop needs no checks.
+        let span = n.next_power_of_two();
+        let lanes = if columns * span * LANES <= MAX_LANE_COUNTERS {
+            LANES
+        } else {
+            1
+        };
+        let mask = span * lanes - 1;
+        self.lanes.clear();
+        self.lanes.resize(columns * span * lanes, 0);
         let mut y = 0;
         while y < frame.height {
             self.bin_row(frame, y);
             for k in 0..columns {
-                let strip = &mut counts[k * n..(k + 1) * n];
-                for &idx in &self.indices[bounds[k]..bounds[k + 1]] {
-                    strip[idx as usize] += 1;
+                let strip = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
+                let indices = &self.indices[bounds[k]..bounds[k + 1]];
+                if lanes == LANES {
+                    let mut quads = indices.chunks_exact(LANES);
+                    for q in &mut quads {
+                        strip[(q[0] as usize * LANES) & mask] += 1;
+                        strip[(q[1] as usize * LANES + 1) & mask] += 1;
+                        strip[(q[2] as usize * LANES + 2) & mask] += 1;
+                        strip[(q[3] as usize * LANES + 3) & mask] += 1;
+                    }
+                    for &idx in quads.remainder() {
+                        strip[(idx as usize * LANES) & mask] += 1;
+                    }
+                } else {
+                    for &idx in indices {
+                        strip[idx as usize & mask] += 1;
+                    }
                 }
             }
             y += step;
+        }
+        for (k, strip) in counts.chunks_exact_mut(n).enumerate() {
+            let lanes_of = &self.lanes[k * (mask + 1)..];
+            for (c, l) in strip.iter_mut().zip(lanes_of.chunks_exact(lanes)) {
+                *c += l.iter().sum::<u32>();
+            }
         }
         self.params.pixels_counted(width, frame.height)
     }
 
     /// The bin index (within a strip) of every sampled pixel of row `y`, into `self.indices`.
+    #[inline(always)]
     fn bin_row(&mut self, frame: &Frame, y: usize) {
         let r = self.params.blur as usize;
         let step = self.params.subsample as usize;
         let width = frame.width;
-        let (bpp, [or, og, ob]) = frame.format.packed_rgb().unwrap_or((3, [0, 1, 2]));
-        let row_len = width * bpp;
 
         let vsum = &mut self.vsum;
-        vsum.clear();
-        vsum.resize(row_len, 0);
         let last = frame.height - 1;
         for dy in 0..=2 * r {
             let row = self.cache.row(frame, (y + dy).saturating_sub(r).min(last));
-            for (acc, &v) in vsum.iter_mut().zip(row) {
-                *acc += Sum::from(v);
+            if dy == 0 {
+                vsum.clear();
+                vsum.extend(row.iter().map(|&v| Sum::from(v)));
+            } else {
+                for (acc, &v) in vsum.iter_mut().zip(row) {
+                    *acc += Sum::from(v);
+                }
             }
         }
+        let hsum = &mut self.hsum;
+        hsum.resize(3 * width, 0);
+        for c in 0..3 {
+            let seg = c * width..(c + 1) * width;
+            box_sum_row(&vsum[seg.clone()], &mut hsum[seg], width, r);
+        }
+        let (h_r, rest) = hsum.split_at(width);
+        let (h_g, h_b) = rest.split_at(width);
 
         let indices = &mut self.indices;
-        indices.clear();
         indices.resize(width.div_ceil(step), 0);
-        let [lr, lg, lb] = &self.luts;
-        if step == 1 && width > 2 * r {
-            // Horizontal sums of the interior in contiguous passes, the edges by clamping.
-            let hsum = &mut self.hsum;
-            hsum.clear();
-            hsum.resize(row_len, 0);
-            let (lo, hi) = (r * bpp, (width - r) * bpp);
-            for d in 0..=2 * r {
-                let src = &vsum[d * bpp..d * bpp + (hi - lo)];
-                for (h, &s) in hsum[lo..hi].iter_mut().zip(src) {
-                    *h += s;
+        let indices: &mut [u16] = indices;
+        let bins = self.params.bins;
+        match (&self.binner, step) {
+            (&Binner::Multiply { mul, shift }, 1) => {
+                let (gr, gg) = (bins * bins, bins);
+                for (((idx, &sr), &sg), &sb) in indices.iter_mut().zip(h_r).zip(h_g).zip(h_b) {
+                    let br = (u32::from(sr) * mul) >> shift;
+                    let bg = (u32::from(sg) * mul) >> shift;
+                    let bb = (u32::from(sb) * mul) >> shift;
+                    *idx = (br * gr + bg * gg + bb) as u16;
                 }
             }
-            for x in (0..r).chain(width - r..width) {
-                for c in 0..bpp {
-                    hsum[x * bpp + c] = (0..=2 * r)
-                        .map(|dx| vsum[(x + dx).saturating_sub(r).min(width - 1) * bpp + c])
-                        .sum();
+            (binner, _) => {
+                let bin = |s: Sum| match binner {
+                    Binner::Multiply { mul, shift } => (u32::from(s) * mul) >> shift,
+                    Binner::Table(t) => u32::from(t[s as usize]),
+                };
+                for (j, idx) in indices.iter_mut().enumerate() {
+                    let x = j * step;
+                    *idx = ((bin(h_r[x]) * bins + bin(h_g[x])) * bins + bin(h_b[x])) as u16;
                 }
-            }
-            for (idx, px) in indices.iter_mut().zip(hsum.chunks_exact(bpp)) {
-                *idx = lr[px[or] as usize] + lg[px[og] as usize] + lb[px[ob] as usize];
-            }
-        } else {
-            for (j, idx) in indices.iter_mut().enumerate() {
-                let x = j * step;
-                let mut s = [0 as Sum; 3];
-                for dx in 0..=2 * r {
-                    let px = (x + dx).saturating_sub(r).min(width - 1) * bpp;
-                    s[0] += vsum[px + or];
-                    s[1] += vsum[px + og];
-                    s[2] += vsum[px + ob];
-                }
-                *idx = lr[s[0] as usize] + lg[s[1] as usize] + lb[s[2] as usize];
             }
         }
     }
 }
 
+/// Horizontal box sums of one channel's row of `width` pixels: the interior in contiguous
+/// passes, the `r` pixels at each edge with clamping.
 #[inline(always)]
-fn put_rgb(out: &mut [u8], k: &YuvToRgb, luma: u8, (cr, cg, cb): (i32, i32, i32)) {
-    let l = k.luma_term(luma);
-    out[0] = YuvToRgb::finish(l + cr);
-    out[1] = YuvToRgb::finish(l + cg);
-    out[2] = YuvToRgb::finish(l + cb);
-}
-
-/// Converts row `y` of a YUV frame into packed RGB (`out` holds width · 3 bytes).
-fn convert_row(frame: &Frame, y: usize, out: &mut [u8]) {
-    let k = &frame.yuv;
-    let luma = frame.row(0, y);
-    match frame.format {
-        PixelFormat::I420 | PixelFormat::Nv12 => {
-            let (u_row, v_row, c_step) = if frame.format == PixelFormat::I420 {
-                (frame.row(1, y / 2), frame.row(2, y / 2), 1)
-            } else {
-                let uv = frame.row(1, y / 2);
-                (uv, &uv[1..], 2)
-            };
-            for (pair, (out2, y2)) in out.chunks_mut(6).zip(luma.chunks(2)).enumerate() {
-                let c = k.chroma_terms(u_row[pair * c_step], v_row[pair * c_step]);
-                for (o, &yv) in out2.chunks_exact_mut(3).zip(y2) {
-                    put_rgb(o, k, yv, c);
-                }
+fn box_sum_row(v: &[Sum], h: &mut [Sum], width: usize, r: usize) {
+    if width > 2 * r {
+        let (lo, hi) = (r, width - r);
+        h[lo..hi].copy_from_slice(&v[..hi - lo]);
+        for d in 1..=2 * r {
+            for (acc, &s) in h[lo..hi].iter_mut().zip(&v[d..d + (hi - lo)]) {
+                *acc += s;
             }
         }
-        _ => {
-            for (out2, mp) in out.chunks_mut(6).zip(luma.chunks_exact(4)) {
-                let c = k.chroma_terms(mp[1], mp[3]);
-                for (o, yv) in out2.chunks_exact_mut(3).zip([mp[0], mp[2]]) {
-                    put_rgb(o, k, yv, c);
-                }
-            }
-        }
+    }
+    let edges = (0..r.min(width)).chain(width.saturating_sub(r).max(r.min(width))..width);
+    for x in edges {
+        h[x] = (0..=2 * r)
+            .map(|dx| v[(x + dx).saturating_sub(r).min(width - 1)])
+            .sum();
     }
 }

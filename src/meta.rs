@@ -127,11 +127,21 @@ fn get_bytes(
 }
 
 fn u32_bytes(values: &[u32]) -> glib::Bytes {
-    glib::Bytes::from_owned(values.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>())
+    glib::Bytes::from_owned(
+        values
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect::<Vec<u8>>(),
+    )
 }
 
 fn f32_bytes(values: &[f32]) -> glib::Bytes {
-    glib::Bytes::from_owned(values.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>())
+    glib::Bytes::from_owned(
+        values
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect::<Vec<u8>>(),
+    )
 }
 
 /// The camera's pose at a frame: position in metres and orientation as a unit quaternion.

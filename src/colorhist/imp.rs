@@ -8,7 +8,7 @@ use gst_video::prelude::*;
 use gst_video::{VideoColorMatrix, VideoColorRange, VideoFormat};
 
 use crate::histogram::{
-    self, Frame, Histogrammer, HistogramParams, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
+    self, Frame, HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
 };
 use crate::meta::HistogramMeta;
 
@@ -284,13 +284,21 @@ impl BaseTransformImpl for ColorHist {
         let params = self.settings.lock().unwrap().params;
         let mut state_guard = self.state.lock().unwrap();
         let state = state_guard.as_mut().ok_or_else(|| {
-            gst::element_imp_error!(self, gst::CoreError::Negotiation, ("No caps were negotiated before the first buffer"));
+            gst::element_imp_error!(
+                self,
+                gst::CoreError::Negotiation,
+                ("No caps were negotiated before the first buffer")
+            );
             gst::FlowError::NotNegotiated
         })?;
         if *state.histogrammer.params() != params {
             // Properties are mutable while playing: the next frame uses the new settings.
             state.histogrammer = Histogrammer::new(params).map_err(|e| {
-                gst::element_imp_error!(self, gst::LibraryError::Settings, ("Invalid settings: {}", e));
+                gst::element_imp_error!(
+                    self,
+                    gst::LibraryError::Settings,
+                    ("Invalid settings: {}", e)
+                );
                 gst::FlowError::Error
             })?;
         }

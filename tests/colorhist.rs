@@ -1,0 +1,448 @@
+// colorhist: the fast histogram against the plain reference, and the element through
+// gst_check::Harness and real pipelines.
+
+mod common;
+
+use common::reference::{Rng, reference_histogram, scene_frame};
+use gst::prelude::*;
+use gst_video::prelude::*;
+use gstnovelty::histogram::{
+    Frame, HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
+};
+use gstnovelty::meta::HistogramMeta;
+
+fn all_params() -> Vec<HistogramParams> {
+    let mut out = Vec::new();
+    for bins in [2, 10, 32] {
+        for blur in 0..=3 {
+            for subsample in [1, 2, 3, 8] {
+                for columns in [1, 3, 32] {
+                    if subsample == 8 && columns == 3 {
+                        continue;
+                    }
+                    out.push(HistogramParams {
+                        bins,
+                        blur,
+                        subsample,
+                        columns,
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn fast_histogram_matches_reference_for_every_format_and_setting() {
+    let yuv = YuvToRgb::new(YuvMatrix::Bt709, YuvRange::Limited);
+    let sizes = [(1, 1), (2, 3), (5, 2), (7, 9), (33, 17), (64, 5)];
+    let mut checked = 0;
+    for format in PixelFormat::ALL {
+        for (i, &(w, h)) in sizes.iter().enumerate() {
+            // Padding at the end of rows must never be counted.
+            let owned = scene_frame(format, w, h, [0, 1, 3, 16][i % 4], 11 + i as u64);
+            let frame = owned.frame(yuv);
+            for params in all_params() {
+                if (w, h) == (1, 1) && params.columns > 1 {
+                    continue;
+                }
+                let fast = Histogrammer::new(params).unwrap().compute(&frame);
+                let slow = reference_histogram(&frame, params);
+                assert_eq!(
+                    fast, slow,
+                    "{format:?} {w}x{h} {params:?}: fast and reference histograms differ"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 8_000, "only {checked} cases checked");
+}
+
+#[test]
+fn histogrammer_is_reusable_across_sizes_and_formats() {
+    // One Histogrammer, frames of changing size and layout: no state may leak between them.
+    let params = HistogramParams::default();
+    let mut h = Histogrammer::new(params).unwrap();
+    let yuv = YuvToRgb::default();
+    for (i, (format, w, hgt)) in [
+        (PixelFormat::I420, 40, 30),
+        (PixelFormat::Rgb, 17, 9),
+        (PixelFormat::I420, 16, 12),
+        (PixelFormat::Yuy2, 41, 3),
+        (PixelFormat::Nv12, 40, 30),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let owned = scene_frame(format, w, hgt, 2, i as u64);
+        let frame = owned.frame(yuv);
+        assert_eq!(h.compute(&frame), reference_histogram(&frame, params));
+    }
+}
+
+#[test]
+fn frame_refuses_short_planes_and_strides() {
+    let data = vec![0u8; 10 * 3 * 4];
+    let yuv = YuvToRgb::default();
+    assert!(Frame::new(PixelFormat::Rgb, 10, 4, &[&data], &[30], yuv).is_ok());
+    let err = Frame::new(PixelFormat::Rgb, 10, 5, &[&data], &[30], yuv).unwrap_err();
+    assert!(err.to_string().contains("plane 0 holds 120 bytes"), "{err}");
+    let err = Frame::new(PixelFormat::Rgb, 10, 4, &[&data], &[29], yuv).unwrap_err();
+    assert!(err.to_string().contains("stride 29"), "{err}");
+    let err = Frame::new(PixelFormat::I420, 10, 4, &[&data], &[10], yuv).unwrap_err();
+    assert!(err.to_string().contains("plane 1"), "{err}");
+    assert!(Frame::new(PixelFormat::Rgb, 0, 4, &[&data], &[30], yuv).is_err());
+}
+
+#[test]
+fn yuv_conversion_is_within_one_level_of_the_exact_formula() {
+    for matrix in [YuvMatrix::Bt601, YuvMatrix::Bt709, YuvMatrix::Bt2020] {
+        for range in [YuvRange::Limited, YuvRange::Full] {
+            let (kr, kb) = match matrix {
+                YuvMatrix::Bt601 => (0.299, 0.114),
+                YuvMatrix::Bt709 => (0.2126, 0.0722),
+                YuvMatrix::Bt2020 => (0.2627, 0.0593),
+            };
+            let kg = 1.0 - kr - kb;
+            let k = YuvToRgb::new(matrix, range);
+            for y in (0..=255u8).step_by(3) {
+                for u in (0..=255u8).step_by(5) {
+                    for v in (0..=255u8).step_by(5) {
+                        let (yy, uu, vv) = match range {
+                            YuvRange::Limited => (
+                                (f64::from(y) - 16.0) * 255.0 / 219.0,
+                                (f64::from(u) - 128.0) * 255.0 / 224.0,
+                                (f64::from(v) - 128.0) * 255.0 / 224.0,
+                            ),
+                            YuvRange::Full => {
+                                (f64::from(y), f64::from(u) - 128.0, f64::from(v) - 128.0)
+                            }
+                        };
+                        let r = yy + 2.0 * (1.0 - kr) * vv;
+                        let b = yy + 2.0 * (1.0 - kb) * uu;
+                        let g = (yy - kr * r - kb * b) / kg;
+                        let got = k.convert(y, u, v);
+                        for (c, exact) in [r, g, b].into_iter().enumerate() {
+                            let exact = exact.round().clamp(0.0, 255.0);
+                            assert!(
+                                (f64::from(got[c]) - exact).abs() <= 1.0,
+                                "{matrix:?} {range:?} yuv ({y},{u},{v}) channel {c}: {} vs {exact}",
+                                got[c]
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // Limited-range black and white are exact.
+    let k = YuvToRgb::new(YuvMatrix::Bt709, YuvRange::Limited);
+    assert_eq!(k.convert(16, 128, 128), [0, 0, 0]);
+    assert_eq!(k.convert(235, 128, 128), [255, 255, 255]);
+}
+
+// --- The element -------------------------------------------------------------------------
+
+fn caps_for(format: &str, width: u32, height: u32, colorimetry: Option<&str>) -> gst::Caps {
+    common::init();
+    let mut s = format!("video/x-raw,format={format},width={width},height={height},framerate=30/1");
+    if let Some(c) = colorimetry {
+        s.push_str(&format!(",colorimetry=(string){c}"));
+    }
+    s.parse().unwrap()
+}
+
+/// A buffer of the caps' size, filled with a spatially correlated pattern (padding included).
+fn pattern_buffer(info: &gst_video::VideoInfo, seed: u64) -> gst::Buffer {
+    let mut rng = Rng::new(seed);
+    let mut data = vec![0u8; info.size()];
+    let mut value = rng.below(256) as u8;
+    for (i, b) in data.iter_mut().enumerate() {
+        if i % 7 == 0 {
+            value = value.wrapping_add(rng.below(90) as u8);
+        }
+        *b = value ^ (rng.below(4) as u8);
+    }
+    gst::Buffer::from_mut_slice(data)
+}
+
+fn layout(format: gst_video::VideoFormat) -> PixelFormat {
+    use gst_video::VideoFormat as F;
+    match format {
+        F::Rgb => PixelFormat::Rgb,
+        F::Bgr => PixelFormat::Bgr,
+        F::Rgbx => PixelFormat::Rgbx,
+        F::Bgrx => PixelFormat::Bgrx,
+        F::Xrgb => PixelFormat::Xrgb,
+        F::Xbgr => PixelFormat::Xbgr,
+        F::Rgba => PixelFormat::Rgba,
+        F::Bgra => PixelFormat::Bgra,
+        F::Argb => PixelFormat::Argb,
+        F::Abgr => PixelFormat::Abgr,
+        F::I420 => PixelFormat::I420,
+        F::Nv12 => PixelFormat::Nv12,
+        F::Yuy2 => PixelFormat::Yuy2,
+        other => panic!("no layout for {other:?}"),
+    }
+}
+
+/// What the histogram of `buffer` must be, by the reference code.
+fn expected_histogram(
+    buffer: &gst::Buffer,
+    info: &gst_video::VideoInfo,
+    params: HistogramParams,
+    yuv: YuvToRgb,
+) -> HistogramMeta {
+    let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer.as_ref(), info).unwrap();
+    let n = frame.n_planes() as usize;
+    let planes: Vec<&[u8]> = (0..n)
+        .map(|p| frame.plane_data(p as u32).unwrap())
+        .collect();
+    let strides: Vec<usize> = frame.plane_stride()[..n]
+        .iter()
+        .map(|&s| s as usize)
+        .collect();
+    let core = Frame::new(
+        layout(info.format()),
+        info.width() as usize,
+        info.height() as usize,
+        &planes,
+        &strides,
+        yuv,
+    )
+    .unwrap();
+    reference_histogram(&core, params).into()
+}
+
+fn harness_with(props: &[(&str, u32)]) -> gst_check::Harness {
+    common::init();
+    let h = gst_check::Harness::new("colorhist");
+    {
+        let element = h.element().unwrap();
+        for (name, value) in props {
+            element.set_property(name, value);
+        }
+    }
+    h
+}
+
+#[test]
+fn element_attaches_the_reference_histogram_and_leaves_pixels_alone() {
+    let cases: &[(&str, Option<&str>, YuvToRgb)] = &[
+        ("RGB", None, YuvToRgb::default()),
+        ("BGRx", None, YuvToRgb::default()),
+        ("ARGB", None, YuvToRgb::default()),
+        (
+            "I420",
+            Some("bt601"),
+            YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Limited),
+        ),
+        (
+            "I420",
+            Some("bt709"),
+            YuvToRgb::new(YuvMatrix::Bt709, YuvRange::Limited),
+        ),
+        (
+            "NV12",
+            Some("1:4:0:0"),
+            YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Full),
+        ),
+        (
+            "YUY2",
+            Some("bt709"),
+            YuvToRgb::new(YuvMatrix::Bt709, YuvRange::Limited),
+        ),
+    ];
+    for &(format, colorimetry, yuv) in cases {
+        // Odd sizes give padded strides in GStreamer's default layout.
+        let caps = caps_for(format, 37, 21, colorimetry);
+        let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
+        let mut h = harness_with(&[("bins", 8), ("blur", 1), ("columns", 3)]);
+        h.set_src_caps(caps.clone());
+        let params = HistogramParams {
+            bins: 8,
+            blur: 1,
+            subsample: 1,
+            columns: 3,
+        };
+        for seed in 0..3 {
+            let input = pattern_buffer(&info, seed);
+            let before = input.map_readable().unwrap().to_vec();
+            let expected = expected_histogram(&input, &info, params, yuv);
+            let out = h.push_and_pull(input).unwrap();
+            assert_eq!(
+                out.map_readable().unwrap().as_slice(),
+                before.as_slice(),
+                "{format}: pixels changed"
+            );
+            let meta = HistogramMeta::read(&out)
+                .unwrap()
+                .expect("a histogram meta on every buffer");
+            assert_eq!(meta, expected, "{format} {colorimetry:?} seed {seed}");
+            assert_eq!(meta.pixels, 37 * 21);
+        }
+    }
+}
+
+#[test]
+fn colorimetry_changes_the_histogram_of_yuv() {
+    // The same bytes read as BT.601 and as BT.709 must give different colours.
+    let mut metas = Vec::new();
+    for colorimetry in ["bt601", "bt709"] {
+        let caps = caps_for("I420", 64, 48, Some(colorimetry));
+        let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
+        let mut h = harness_with(&[("blur", 0), ("bins", 32)]);
+        h.set_src_caps(caps);
+        let out = h.push_and_pull(pattern_buffer(&info, 5)).unwrap();
+        metas.push(HistogramMeta::read(&out).unwrap().unwrap());
+    }
+    assert_ne!(metas[0].counts, metas[1].counts);
+}
+
+#[test]
+fn settings_and_resolution_can_change_mid_stream() {
+    let mut h = harness_with(&[]);
+    let caps = caps_for("RGB", 32, 24, None);
+    let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
+    h.set_src_caps(caps);
+    let out = h.push_and_pull(pattern_buffer(&info, 1)).unwrap();
+    let meta = HistogramMeta::read(&out).unwrap().unwrap();
+    assert_eq!(meta.params, HistogramParams::default());
+    assert_eq!(meta.counts.len(), 1000);
+    assert_eq!(meta.pixels, 32 * 24);
+
+    // Properties are mutable while playing.
+    let element = h.element().unwrap();
+    element.set_property("bins", 4u32);
+    element.set_property("subsample", 2u32);
+    element.set_property("columns", 2u32);
+    let input = pattern_buffer(&info, 2);
+    let params = HistogramParams {
+        bins: 4,
+        blur: 1,
+        subsample: 2,
+        columns: 2,
+    };
+    let expected = expected_histogram(&input, &info, params, YuvToRgb::default());
+    let out = h.push_and_pull(input).unwrap();
+    let meta = HistogramMeta::read(&out).unwrap().unwrap();
+    assert_eq!(meta, expected);
+    assert_eq!(meta.pixels, 16 * 12);
+
+    // A new resolution and format mid-stream.
+    let caps = caps_for("NV12", 50, 10, Some("bt709"));
+    let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
+    h.set_src_caps(caps);
+    let input = pattern_buffer(&info, 3);
+    let expected = expected_histogram(
+        &input,
+        &info,
+        params,
+        YuvToRgb::new(YuvMatrix::Bt709, YuvRange::Limited),
+    );
+    let out = h.push_and_pull(input).unwrap();
+    assert_eq!(HistogramMeta::read(&out).unwrap().unwrap(), expected);
+}
+
+#[test]
+fn a_second_colorhist_replaces_the_meta_instead_of_adding_one() {
+    common::init();
+    let mut h = gst_check::Harness::new_parse("colorhist bins=4 ! colorhist bins=6");
+    let caps = caps_for("RGB", 16, 16, None);
+    let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
+    h.set_src_caps(caps);
+    let out = h.push_and_pull(pattern_buffer(&info, 9)).unwrap();
+    let n = out
+        .iter_meta::<gst::Meta>()
+        .filter(|m| {
+            m.try_as_custom_meta()
+                .is_some_and(|c| c.has_name("GstNoveltyHistogramMeta"))
+        })
+        .count();
+    assert_eq!(n, 1);
+    assert_eq!(HistogramMeta::read(&out).unwrap().unwrap().params.bins, 6);
+}
+
+#[test]
+fn unsupported_caps_are_refused_at_negotiation() {
+    common::init();
+    let colorhist = gst::ElementFactory::make("colorhist").build().unwrap();
+    let sink = colorhist.static_pad("sink").unwrap();
+    for bad in [
+        "video/x-raw,format=GRAY8,width=16,height=16,framerate=30/1",
+        "video/x-raw,format=NV21,width=16,height=16,framerate=30/1",
+        "audio/x-raw,format=S16LE,rate=48000,channels=2,layout=interleaved",
+    ] {
+        let caps: gst::Caps = bad.parse().unwrap();
+        assert!(!sink.query_accept_caps(&caps), "{bad} was accepted");
+    }
+    let good: gst::Caps = "video/x-raw,format=I420,width=16,height=16,framerate=30/1"
+        .parse()
+        .unwrap();
+    assert!(sink.query_accept_caps(&good));
+}
+
+#[test]
+fn properties_have_documented_ranges_and_defaults() {
+    common::init();
+    let colorhist = gst::ElementFactory::make("colorhist").build().unwrap();
+    for (name, min, max, default) in [
+        ("bins", 2, 32, 10),
+        ("blur", 0, 3, 1),
+        ("subsample", 1, 8, 1),
+        ("columns", 1, 32, 1),
+    ] {
+        let pspec = colorhist.find_property(name).unwrap();
+        let pspec = pspec.downcast_ref::<glib::ParamSpecUInt>().unwrap();
+        assert_eq!(
+            (pspec.minimum(), pspec.maximum(), pspec.default_value()),
+            (min, max, default),
+            "{name}"
+        );
+        assert!(
+            pspec.flags().contains(gst::PARAM_FLAG_MUTABLE_PLAYING),
+            "{name} should be changeable while playing"
+        );
+        assert_eq!(colorhist.property::<u32>(name), default);
+    }
+}
+
+#[test]
+fn videotestsrc_pipeline_runs_to_eos_with_a_meta_on_every_frame() {
+    common::init();
+    let pipeline = gst::parse::launch(
+        "videotestsrc num-buffers=12 pattern=smpte ! video/x-raw,format=NV12,width=320,height=240 \
+         ! colorhist subsample=2 ! appsink name=sink sync=false",
+    )
+    .unwrap()
+    .downcast::<gst::Pipeline>()
+    .unwrap();
+    let sink = pipeline
+        .by_name("sink")
+        .unwrap()
+        .downcast::<gst_app::AppSink>()
+        .unwrap();
+    pipeline.set_state(gst::State::Playing).unwrap();
+    let mut frames = 0;
+    while let Ok(sample) = sink.pull_sample() {
+        let buffer = sample.buffer().unwrap();
+        let meta = HistogramMeta::read(buffer).unwrap().unwrap();
+        assert_eq!(meta.pixels, 160 * 120);
+        // SMPTE bars: white, yellow, cyan, green, magenta, red, blue and black all appear.
+        let used = meta.counts.iter().filter(|&&c| c > 0).count();
+        assert!(used >= 8, "only {used} bins used");
+        frames += 1;
+    }
+    assert_eq!(frames, 12);
+    let bus = pipeline.bus().unwrap();
+    let msg = bus
+        .timed_pop_filtered(
+            gst::ClockTime::from_seconds(5),
+            &[gst::MessageType::Eos, gst::MessageType::Error],
+        )
+        .unwrap();
+    assert_eq!(msg.type_(), gst::MessageType::Eos);
+    pipeline.set_state(gst::State::Null).unwrap();
+}

@@ -1,0 +1,142 @@
+// The obvious histogram code, kept deliberately simple: for every counted pixel, blur it by
+// summing its clamped window, bin each channel, count. The fast code must match it exactly.
+// Shared by the tests and the benchmark (which times it as the plain reference).
+
+use gstnovelty::histogram::{
+    Frame, Histogram, HistogramParams, PixelFormat, YuvToRgb, bin_index, channel_bin, strip_of,
+};
+
+pub fn reference_histogram(frame: &Frame, params: HistogramParams) -> Histogram {
+    let (w, h) = (frame.width(), frame.height());
+    let r = params.blur as i64;
+    let window = params.window();
+    let n = params.bins_per_strip();
+    let mut counts = vec![0u32; params.len()];
+    let mut pixels = 0;
+    for y in (0..h).step_by(params.subsample as usize) {
+        for x in (0..w).step_by(params.subsample as usize) {
+            let mut sum = [0u32; 3];
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    let xx = (x as i64 + dx).clamp(0, w as i64 - 1) as usize;
+                    let yy = (y as i64 + dy).clamp(0, h as i64 - 1) as usize;
+                    let rgb = frame.rgb_at(xx, yy);
+                    for c in 0..3 {
+                        sum[c] += u32::from(rgb[c]);
+                    }
+                }
+            }
+            let [br, bg, bb] = sum.map(|s| channel_bin(s, window, params.bins));
+            let strip = strip_of(x, w, params.columns);
+            counts[strip * n + bin_index(br, bg, bb, params.bins)] += 1;
+            pixels += 1;
+        }
+    }
+    Histogram {
+        params,
+        pixels,
+        counts,
+    }
+}
+
+/// A frame that owns its planes, for tests and benchmarks.
+pub struct OwnedFrame {
+    pub format: PixelFormat,
+    pub width: usize,
+    pub height: usize,
+    pub planes: Vec<Vec<u8>>,
+    pub strides: Vec<usize>,
+}
+
+impl OwnedFrame {
+    pub fn frame(&self, yuv: YuvToRgb) -> Frame<'_> {
+        let planes: Vec<&[u8]> = self.planes.iter().map(|p| p.as_slice()).collect();
+        Frame::new(
+            self.format,
+            self.width,
+            self.height,
+            &planes,
+            &self.strides,
+            yuv,
+        )
+        .expect("a well-formed test frame")
+    }
+}
+
+/// A small deterministic generator (xorshift64*).
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+
+    pub fn below(&mut self, n: u64) -> u64 {
+        self.next_u64() % n
+    }
+}
+
+/// A frame in `format` whose planes have `padding` spare bytes at the end of each row: a
+/// scene of flat rectangles (walls, furniture) over gradients, with noise, so that both the
+/// crowded bins of real footage and the boundaries between bins are exercised.
+pub fn scene_frame(
+    format: PixelFormat,
+    width: usize,
+    height: usize,
+    padding: usize,
+    seed: u64,
+) -> OwnedFrame {
+    let mut rng = Rng::new(seed);
+    let rects: Vec<([usize; 4], [u8; 3])> = (0..12)
+        .map(|_| {
+            let x0 = rng.below(width as u64) as usize;
+            let y0 = rng.below(height as u64) as usize;
+            let x1 = x0 + 1 + rng.below(width as u64 / 2 + 1) as usize;
+            let y1 = y0 + 1 + rng.below(height as u64 / 2 + 1) as usize;
+            let c = [
+                rng.below(256) as u8,
+                rng.below(256) as u8,
+                rng.below(256) as u8,
+            ];
+            ([x0, y0, x1, y1], c)
+        })
+        .collect();
+    let value = |x: usize, y: usize, c: usize, rng: &mut Rng| -> u8 {
+        let mut v = ((x * 255 / width.max(1)) * (c + 1) / 3 + y * 255 / height.max(1) / 2) as i64;
+        for ([x0, y0, x1, y1], col) in &rects {
+            if x >= *x0 && x < *x1 && y >= *y0 && y < *y1 {
+                v = i64::from(col[c]);
+            }
+        }
+        (v + rng.below(9) as i64 - 4).clamp(0, 255) as u8
+    };
+    let mut planes = Vec::new();
+    let mut strides = Vec::new();
+    for plane in 0..format.n_planes() {
+        let (rows, row_bytes) = format.plane_extent(plane, width, height);
+        let stride = row_bytes + padding;
+        let mut data = vec![0xAAu8; rows * stride];
+        for y in 0..rows {
+            for i in 0..row_bytes {
+                // Each byte gets a plausible value for its component; padding keeps 0xAA.
+                data[y * stride + i] = value(i % width.max(1), y, i % 3, &mut rng);
+            }
+        }
+        planes.push(data);
+        strides.push(stride);
+    }
+    OwnedFrame {
+        format,
+        width,
+        height,
+        planes,
+        strides,
+    }
+}
