@@ -172,7 +172,6 @@ impl ObjectImpl for ColorHist {
     fn set_property(&self, _id: usize, value: &glib::Value, pspec: &glib::ParamSpec) {
         let mut settings = self.settings.lock().unwrap();
         let v = value.get::<u32>().expect("type checked upstream");
-        let old = settings.params;
         match pspec.name() {
             "bins" => settings.params.bins = v,
             "blur" => settings.params.blur = v,
@@ -180,14 +179,7 @@ impl ObjectImpl for ColorHist {
             "columns" => settings.params.columns = v,
             _ => unimplemented!(),
         }
-        gst::info!(
-            CAT,
-            imp = self,
-            "Changing {} from {:?} to {:?}",
-            pspec.name(),
-            old,
-            settings.params
-        );
+        gst::info!(CAT, imp = self, "Set {} to {v}", pspec.name());
     }
 
     fn property(&self, _id: usize, pspec: &glib::ParamSpec) -> glib::Value {

@@ -1,0 +1,272 @@
+// The custom metas, read and written both through the typed API and as the plain
+// GstStructure a C or Python application sees (`gst_buffer_get_custom_meta`).
+
+mod common;
+
+use gst::meta::CustomMeta;
+use gst::prelude::*;
+use gstnovelty::histogram::HistogramParams;
+use gstnovelty::meta::{
+    HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, SCORE_META_NAME, ScoreMeta,
+};
+
+fn le_u32(values: &[u32]) -> glib::Bytes {
+    glib::Bytes::from_owned(values.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<_>>())
+}
+
+fn sample_histogram() -> HistogramMeta {
+    let params = HistogramParams {
+        bins: 2,
+        blur: 1,
+        subsample: 1,
+        columns: 2,
+    };
+    let counts: Vec<u32> = (0..16).collect();
+    HistogramMeta {
+        params,
+        pixels: counts.iter().map(|&c| u64::from(c)).sum(),
+        counts,
+    }
+}
+
+#[test]
+fn histogram_meta_as_a_plain_structure() {
+    common::init();
+    let mut buffer = gst::Buffer::with_size(16).unwrap();
+    let h = sample_histogram();
+    h.add(buffer.get_mut().unwrap()).unwrap();
+
+    // What a C or Python reader sees.
+    let meta = CustomMeta::from_buffer(&buffer, HISTOGRAM_META_NAME).unwrap();
+    let s = meta.structure();
+    assert_eq!(s.get::<u32>("bins").unwrap(), 2);
+    assert_eq!(s.get::<u32>("blur").unwrap(), 1);
+    assert_eq!(s.get::<u32>("subsample").unwrap(), 1);
+    assert_eq!(s.get::<u32>("columns").unwrap(), 2);
+    assert_eq!(s.get::<u64>("pixels").unwrap(), 120);
+    let bytes = s.get::<glib::Bytes>("counts").unwrap();
+    assert_eq!(bytes.len(), 16 * 4);
+    assert_eq!(&bytes[4..8], &1u32.to_le_bytes());
+    assert_eq!(&bytes[60..64], &15u32.to_le_bytes());
+
+    assert_eq!(HistogramMeta::read(&buffer).unwrap().unwrap(), h);
+}
+
+#[test]
+fn histogram_meta_written_by_another_application_is_read() {
+    common::init();
+    let mut buffer = gst::Buffer::with_size(16).unwrap();
+    {
+        // As a Python script would write it: plain ints, no `columns` field.
+        let mut meta = CustomMeta::add(buffer.get_mut().unwrap(), HISTOGRAM_META_NAME).unwrap();
+        let s = meta.mut_structure();
+        s.set("bins", 2i32);
+        s.set("blur", 0i32);
+        s.set("subsample", 1i32);
+        s.set("pixels", 3u64);
+        s.set("counts", le_u32(&[0, 1, 0, 0, 2, 0, 0, 0]));
+    }
+    let h = HistogramMeta::read(&buffer).unwrap().unwrap();
+    assert_eq!(h.params.columns, 1);
+    assert_eq!(h.counts, vec![0, 1, 0, 0, 2, 0, 0, 0]);
+}
+
+#[test]
+fn malformed_histogram_metas_are_errors_not_panics() {
+    common::init();
+    type Fill = fn(&mut gst::StructureRef);
+    let cases: &[(Fill, &str)] = &[
+        (
+            |s| {
+                s.set("bins", 2u32);
+                s.set("blur", 0u32);
+                s.set("subsample", 1u32);
+                s.set("pixels", 0u64);
+                s.set("counts", le_u32(&[0; 7]));
+            },
+            "holds 28 bytes",
+        ),
+        (
+            |s| {
+                s.set("bins", 99u32);
+                s.set("blur", 0u32);
+                s.set("subsample", 1u32);
+                s.set("pixels", 0u64);
+                s.set("counts", le_u32(&[]));
+            },
+            "bins = 99",
+        ),
+        (
+            |s| {
+                s.set("bins", 2u32);
+                s.set("blur", 0u32);
+                s.set("subsample", 1u32);
+                s.set("pixels", 5u64);
+                s.set("counts", le_u32(&[1; 8]));
+            },
+            "add up to 8",
+        ),
+        (
+            |s| {
+                s.set("bins", 2u32);
+                s.set("blur", 0u32);
+                s.set("pixels", 0u64);
+                s.set("counts", le_u32(&[0; 8]));
+            },
+            "`subsample` is missing",
+        ),
+        (
+            |s| {
+                s.set("bins", -2i32);
+                s.set("blur", 0u32);
+                s.set("subsample", 1u32);
+                s.set("pixels", 0u64);
+                s.set("counts", "not bytes");
+            },
+            "`bins` is negative",
+        ),
+    ];
+    for (fill, expected) in cases {
+        let mut buffer = gst::Buffer::with_size(1).unwrap();
+        {
+            let mut meta =
+                CustomMeta::add(buffer.get_mut().unwrap(), HISTOGRAM_META_NAME).unwrap();
+            fill(meta.mut_structure());
+        }
+        let err = HistogramMeta::read(&buffer).unwrap_err();
+        assert!(
+            err.to_string().contains(expected),
+            "expected “{expected}” in “{err}”"
+        );
+    }
+    // No meta at all is not an error.
+    assert_eq!(
+        HistogramMeta::read(&gst::Buffer::with_size(1).unwrap()).unwrap(),
+        None
+    );
+}
+
+#[test]
+fn pose_meta_as_a_plain_structure() {
+    common::init();
+    let mut buffer = gst::Buffer::with_size(1).unwrap();
+    let pose = PoseMeta {
+        x: 1.5,
+        y: -2.0,
+        z: 0.25,
+        qx: 0.0,
+        qy: 0.0,
+        qz: 0.70710678,
+        qw: 0.70710678,
+        interpolated: true,
+    };
+    pose.add(buffer.get_mut().unwrap()).unwrap();
+    let meta = CustomMeta::from_buffer(&buffer, POSE_META_NAME).unwrap();
+    let s = meta.structure();
+    assert_eq!(s.get::<f64>("x").unwrap(), 1.5);
+    assert_eq!(s.get::<f64>("y").unwrap(), -2.0);
+    assert_eq!(s.get::<f64>("qz").unwrap(), 0.70710678);
+    assert!(s.get::<bool>("interpolated").unwrap());
+    assert_eq!(PoseMeta::read(&buffer).unwrap().unwrap(), pose);
+
+    // Written by hand, with a NaN: refused.
+    let mut buffer = gst::Buffer::with_size(1).unwrap();
+    {
+        let mut meta = CustomMeta::add(buffer.get_mut().unwrap(), POSE_META_NAME).unwrap();
+        let s = meta.mut_structure();
+        for f in ["x", "y", "z", "qx", "qy", "qz"] {
+            s.set(f, 0.0f64);
+        }
+        s.set("qw", f64::NAN);
+    }
+    assert!(PoseMeta::read(&buffer).is_err());
+}
+
+#[test]
+fn score_meta_as_a_plain_structure() {
+    common::init();
+    let mut buffer = gst::Buffer::with_size(1).unwrap();
+    let score = ScoreMeta {
+        score: 0.75,
+        threshold: 0.5,
+        changed: true,
+        unit: 42,
+        expected: vec![1.0, 2.5, 0.0, 8.0],
+    };
+    score.add(buffer.get_mut().unwrap()).unwrap();
+    let meta = CustomMeta::from_buffer(&buffer, SCORE_META_NAME).unwrap();
+    let s = meta.structure();
+    assert_eq!(s.get::<f64>("score").unwrap(), 0.75);
+    assert_eq!(s.get::<f64>("threshold").unwrap(), 0.5);
+    assert!(s.get::<bool>("changed").unwrap());
+    assert_eq!(s.get::<u32>("unit").unwrap(), 42);
+    let bytes = s.get::<glib::Bytes>("expected").unwrap();
+    assert_eq!(&bytes[4..8], &2.5f32.to_le_bytes());
+    assert_eq!(ScoreMeta::read(&buffer).unwrap().unwrap(), score);
+}
+
+#[test]
+fn converters_keep_the_pose_and_drop_the_pixel_metas() {
+    // The pose describes the camera, so it survives conversion and scaling; histogram and
+    // score describe the pixels (tags video, colorspace, size), so a converter drops them.
+    common::init();
+    let pipeline = gst::parse::launch(
+        "appsrc name=src format=time caps=video/x-raw,format=RGB,width=32,height=24,framerate=30/1 \
+         ! videoconvert ! video/x-raw,format=I420 ! videoscale ! video/x-raw,width=16,height=12 \
+         ! appsink name=sink sync=false",
+    )
+    .unwrap()
+    .downcast::<gst::Pipeline>()
+    .unwrap();
+    let src = pipeline
+        .by_name("src")
+        .unwrap()
+        .downcast::<gst_app::AppSrc>()
+        .unwrap();
+    let sink = pipeline
+        .by_name("sink")
+        .unwrap()
+        .downcast::<gst_app::AppSink>()
+        .unwrap();
+    pipeline.set_state(gst::State::Playing).unwrap();
+
+    let mut buffer = gst::Buffer::with_size(32 * 24 * 3).unwrap();
+    {
+        let b = buffer.get_mut().unwrap();
+        b.set_pts(gst::ClockTime::ZERO);
+        PoseMeta {
+            x: 3.0,
+            y: 4.0,
+            z: 5.0,
+            qx: 0.0,
+            qy: 0.0,
+            qz: 0.0,
+            qw: 1.0,
+            interpolated: false,
+        }
+        .add(b)
+        .unwrap();
+        let mut h = sample_histogram();
+        h.params.columns = 1;
+        h.counts.truncate(8);
+        h.pixels = h.counts.iter().map(|&c| u64::from(c)).sum();
+        h.add(b).unwrap();
+        ScoreMeta {
+            score: 1.0,
+            threshold: 1.0,
+            changed: false,
+            unit: 0,
+            expected: vec![0.0; 8],
+        }
+        .add(b)
+        .unwrap();
+    }
+    src.push_buffer(buffer).unwrap();
+    src.end_of_stream().unwrap();
+    let sample = sink.pull_sample().unwrap();
+    let out = sample.buffer().unwrap();
+    assert_eq!(PoseMeta::read(out).unwrap().unwrap().x, 3.0);
+    assert_eq!(HistogramMeta::read(out).unwrap(), None);
+    assert_eq!(ScoreMeta::read(out).unwrap(), None);
+    pipeline.set_state(gst::State::Null).unwrap();
+}
