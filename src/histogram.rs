@@ -8,8 +8,9 @@
 // - the box is clamped at the frame's edges (edge pixels are repeated);
 // - a blurred channel is the window's sum `s` over `n = (2·blur+1)²` pixels, and its bin is
 //   `s · bins / (256 · n)` in integers, i.e. `floor(mean · bins / 256)`;
-// - with `subsample = k`, the pixels at x, y multiples of k are counted (the blur still reads
-//   their full-resolution neighbours);
+// - with `subsample = k`, the frame is first decimated to its pixels at x, y multiples of k,
+//   and the blur and the count work on that smaller frame (so the cost falls as k², and
+//   subsample 2 of a 1080p frame is the 540p frame of the same view);
 // - the pixel at column x belongs to strip `x · columns / width`;
 // - chroma is taken from the sample that covers the pixel (x/2 for 4:2:2 and 4:2:0, y/2 for
 //   4:2:0), and YUV → RGB uses `YuvToRgb::convert`.
@@ -304,7 +305,7 @@ impl HistogramParams {
         (2 * self.blur + 1).pow(2)
     }
 
-    /// Pixels counted in a `width`×`height` frame.
+    /// Pixels counted in a `width`×`height` frame: those of the decimated frame.
     pub fn pixels_counted(&self, width: usize, height: usize) -> u64 {
         let s = self.subsample as usize;
         (width.div_ceil(s) * height.div_ceil(s)) as u64
@@ -460,9 +461,9 @@ type Sum = u16;
 
 // Copies of the histogram that consecutive pixels count into in turn: flat regions put runs of
 // pixels in one bin, and a single copy would make each count wait for the previous one.
-const LANES: usize = 4;
+const LANES: usize = 8;
 // Above this many counters (all copies), one copy is used so the scratch stays small.
-const MAX_LANE_COUNTERS: usize = 1 << 18;
+const MAX_LANE_COUNTERS: usize = 1 << 19;
 
 /// Planar R, G, B rows of the frame (deinterleaved or converted from YUV), each made once
 /// although the blur reads it 2·blur+1 times. Slot = y mod window rows, so the rows of one
@@ -487,18 +488,28 @@ impl RowCache {
         self.rows.fill(usize::MAX);
     }
 
-    /// Row `y` as planar R, G, B: `width` bytes each.
+    /// Makes row `y` of the frame decimated by `step` (planar R, G, B of `width.div_ceil(step)`
+    /// bytes each, from source row `y · step`) ready for `get`.
     #[inline(always)]
-    fn row(&mut self, frame: &Frame, y: usize) -> &[u8] {
+    fn load(&mut self, frame: &Frame, y: usize, step: usize) {
         let slot = y % self.slots.len();
         if self.rows[slot] != y {
             let mut buf = std::mem::take(&mut self.slots[slot]);
-            buf.resize(frame.width * 3, 0);
-            self.fill(frame, y, &mut buf);
+            buf.resize(frame.width.div_ceil(step) * 3, 0);
+            if step == 1 {
+                self.fill(frame, y, &mut buf);
+            } else {
+                fill_decimated(frame, y * step, step, &mut buf);
+            }
             self.slots[slot] = buf;
             self.rows[slot] = y;
         }
-        &self.slots[slot]
+    }
+
+    /// Row `y`, which `load` made ready.
+    #[inline(always)]
+    fn get(&self, y: usize) -> &[u8] {
+        &self.slots[y % self.slots.len()]
     }
 
     #[inline(always)]
@@ -530,31 +541,34 @@ impl RowCache {
         for buf in [&mut *luma, &mut *u_px, &mut *v_px] {
             buf.resize(w.next_multiple_of(2), 0);
         }
-        let mut spread = |pair: usize, u: u8, v: u8| {
-            u_px[2 * pair] = u;
-            u_px[2 * pair + 1] = u;
-            v_px[2 * pair] = v;
-            v_px[2 * pair + 1] = v;
-        };
+        let spread = u_px.chunks_exact_mut(2).zip(v_px.chunks_exact_mut(2));
+        // A byte twice, as the two bytes of a u16: a form the vectoriser handles.
+        let twice = |d: &mut [u8], s: u8| d.copy_from_slice(&(u16::from(s) * 0x0101).to_le_bytes());
         let luma: &[u8] = match frame.format {
             PixelFormat::I420 => {
                 let (u_row, v_row) = (frame.row(1, y / 2), frame.row(2, y / 2));
-                for (pair, (&u, &v)) in u_row.iter().zip(v_row).enumerate() {
-                    spread(pair, u, v);
+                for (d, &s) in u_px.chunks_exact_mut(2).zip(u_row) {
+                    twice(d, s);
+                }
+                for (d, &s) in v_px.chunks_exact_mut(2).zip(v_row) {
+                    twice(d, s);
                 }
                 row
             }
             PixelFormat::Nv12 => {
-                for (pair, uv) in frame.row(1, y / 2).chunks_exact(2).enumerate() {
-                    spread(pair, uv[0], uv[1]);
+                for ((u2, v2), uv) in spread.zip(frame.row(1, y / 2).chunks_exact(2)) {
+                    twice(u2, uv[0]);
+                    twice(v2, uv[1]);
                 }
                 row
             }
             _ => {
-                for (pair, mp) in row.chunks_exact(4).enumerate() {
-                    spread(pair, mp[1], mp[3]);
-                    luma[2 * pair] = mp[0];
-                    luma[2 * pair + 1] = mp[2];
+                let src = luma.chunks_exact_mut(2).zip(row.chunks_exact(4));
+                for ((u2, v2), (y2, mp)) in spread.zip(src) {
+                    u2.fill(mp[1]);
+                    v2.fill(mp[3]);
+                    y2[0] = mp[0];
+                    y2[1] = mp[2];
                 }
                 luma
             }
@@ -566,6 +580,65 @@ impl RowCache {
     }
 }
 
+/// Every `step`-th pixel of source row `y` as planar R, G, B: a quarter of the pixels or fewer,
+/// so plain per-pixel code.
+fn fill_decimated(frame: &Frame, y: usize, step: usize, out: &mut [u8]) {
+    let w = frame.width.div_ceil(step);
+    let (r, rest) = out.split_at_mut(w);
+    let (g, b) = rest.split_at_mut(w);
+    let planes = r.iter_mut().zip(g.iter_mut().zip(b.iter_mut()));
+    let row = frame.row(0, y);
+    let k = frame.yuv;
+    use PixelFormat::*;
+    match frame.format {
+        Rgb => return decimate::<3, 0, 1, 2>(row, step, planes),
+        Bgr => return decimate::<3, 2, 1, 0>(row, step, planes),
+        Rgbx | Rgba => return decimate::<4, 0, 1, 2>(row, step, planes),
+        Bgrx | Bgra => return decimate::<4, 2, 1, 0>(row, step, planes),
+        Xrgb | Argb => return decimate::<4, 1, 2, 3>(row, step, planes),
+        Xbgr | Abgr => return decimate::<4, 3, 2, 1>(row, step, planes),
+        I420 | Nv12 | Yuy2 => {}
+    }
+    let put = |(r, (g, b)): (&mut u8, (&mut u8, &mut u8)), rgb: [u8; 3]| {
+        (*r, *g, *b) = (rgb[0], rgb[1], rgb[2]);
+    };
+    match frame.format {
+        PixelFormat::I420 => {
+            let (u_row, v_row) = (frame.row(1, y / 2), frame.row(2, y / 2));
+            for (i, o) in planes.enumerate() {
+                let x = i * step;
+                put(o, k.convert(row[x], u_row[x / 2], v_row[x / 2]));
+            }
+        }
+        PixelFormat::Nv12 => {
+            let uv = frame.row(1, y / 2);
+            for (i, o) in planes.enumerate() {
+                let x = i * step;
+                put(o, k.convert(row[x], uv[x / 2 * 2], uv[x / 2 * 2 + 1]));
+            }
+        }
+        _ => {
+            for (i, o) in planes.enumerate() {
+                let x = i * step;
+                let mp = &row[x / 2 * 4..x / 2 * 4 + 4];
+                put(o, k.convert(row[2 * x], mp[1], mp[3]));
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn decimate<'a, const BPP: usize, const R: usize, const G: usize, const B: usize>(
+    row: &[u8],
+    step: usize,
+    planes: impl Iterator<Item = (&'a mut u8, (&'a mut u8, &'a mut u8))>,
+) {
+    // Chunk i starts at pixel i · step, and holds at least that pixel.
+    for (px, (r, (g, b))) in row.chunks(step * BPP).zip(planes) {
+        (*r, *g, *b) = (px[R], px[G], px[B]);
+    }
+}
+
 #[inline(always)]
 fn deinterleave<const BPP: usize, const R: usize, const G: usize, const B: usize>(
     row: &[u8],
@@ -573,10 +646,74 @@ fn deinterleave<const BPP: usize, const R: usize, const G: usize, const B: usize
     g: &mut [u8],
     b: &mut [u8],
 ) {
-    for (((px, r), g), b) in row.chunks_exact(BPP).zip(r).zip(g).zip(b) {
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if BPP == 3 && std::arch::is_x86_feature_detected!("ssse3") {
+        // Three-byte pixels defeat the compiler's vectoriser; byte shuffles do it 16 at a time.
+        // SAFETY: the CPU has SSSE3, checked just above.
+        done = unsafe { ssse3::deinterleave3(row, [R, G, B], [&mut *r, &mut *g, &mut *b]) };
+    }
+    let tail = row[done * BPP..].chunks_exact(BPP);
+    for (((px, r), g), b) in tail
+        .zip(&mut r[done..])
+        .zip(&mut g[done..])
+        .zip(&mut b[done..])
+    {
         *r = px[R];
         *g = px[G];
         *b = px[B];
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod ssse3 {
+    use std::arch::x86_64::*;
+
+    // For byte k of a 3-byte pixel: which of three 16-byte loads holds it for output lane i,
+    // as three pshufb masks (-128 clears the lane).
+    const fn masks(k: usize) -> [[i8; 16]; 3] {
+        let mut m = [[-128i8; 16]; 3];
+        let mut i = 0;
+        while i < 16 {
+            let src = 3 * i + k;
+            m[src / 16][i] = (src % 16) as i8;
+            i += 1;
+        }
+        m
+    }
+
+    const MASKS: [[[i8; 16]; 3]; 3] = [masks(0), masks(1), masks(2)];
+
+    /// Splits 3-byte pixels into three planes, 16 pixels at a time; `offsets` gives the byte
+    /// of each output plane within a pixel. Returns how many pixels it wrote.
+    #[target_feature(enable = "ssse3")]
+    pub fn deinterleave3(row: &[u8], offsets: [usize; 3], mut out: [&mut [u8]; 3]) -> usize {
+        let blocks = (row.len() / 48).min(out.iter().map(|o| o.len() / 16).min().unwrap_or(0));
+        let masks = offsets.map(|k| {
+            // SAFETY: each mask is 16 bytes, read unaligned.
+            MASKS[k].map(|m| unsafe { _mm_loadu_si128(m.as_ptr().cast()) })
+        });
+        for blk in 0..blocks {
+            let src = &row[blk * 48..blk * 48 + 48];
+            // SAFETY: `src` holds 48 bytes, read as three unaligned 16-byte loads.
+            let v = unsafe {
+                [
+                    _mm_loadu_si128(src.as_ptr().cast()),
+                    _mm_loadu_si128(src[16..].as_ptr().cast()),
+                    _mm_loadu_si128(src[32..].as_ptr().cast()),
+                ]
+            };
+            for (plane, m) in out.iter_mut().zip(&masks) {
+                let x = _mm_or_si128(
+                    _mm_or_si128(_mm_shuffle_epi8(v[0], m[0]), _mm_shuffle_epi8(v[1], m[1])),
+                    _mm_shuffle_epi8(v[2], m[2]),
+                );
+                let dst = &mut plane[blk * 16..blk * 16 + 16];
+                // SAFETY: `dst` holds 16 bytes, written unaligned.
+                unsafe { _mm_storeu_si128(dst.as_mut_ptr().cast(), x) };
+            }
+        }
+        blocks * 16
     }
 }
 
@@ -671,14 +808,15 @@ impl Histogrammer {
     #[inline(always)]
     fn accumulate_generic(&mut self, frame: &Frame, counts: &mut [u32]) -> u64 {
         self.cache.invalidate();
-        let width = frame.width;
         let step = self.params.subsample as usize;
         let n = self.params.bins_per_strip();
         let columns = self.params.columns as usize;
-        // Index (among the sampled pixels of a row) where each strip starts, and the end.
+        // The decimated frame: every `step`-th pixel of every `step`-th row.
+        let (width, height) = (frame.width.div_ceil(step), frame.height.div_ceil(step));
+        // Decimated column i is source column i · step; where each strip starts, and the end.
         let mut bounds = [0usize; MAX_COLUMNS as usize + 1];
         for (k, bound) in bounds.iter_mut().enumerate().take(columns + 1) {
-            *bound = (k * width).div_ceil(columns).div_ceil(step);
+            *bound = (k * frame.width).div_ceil(columns).div_ceil(step);
         }
         // Each strip's counters span a power of two, so that masking the index proves it in
         // bounds and the counting loop needs no checks.
@@ -691,21 +829,19 @@ impl Histogrammer {
         let mask = span * lanes - 1;
         self.lanes.clear();
         self.lanes.resize(columns * span * lanes, 0);
-        let mut y = 0;
-        while y < frame.height {
-            self.bin_row(frame, y);
+        for y in 0..height {
+            self.bin_row(frame, y, width, height);
             for k in 0..columns {
                 let strip = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
                 let indices = &self.indices[bounds[k]..bounds[k + 1]];
                 if lanes == LANES {
-                    let mut quads = indices.chunks_exact(LANES);
-                    for q in &mut quads {
-                        strip[(q[0] as usize * LANES) & mask] += 1;
-                        strip[(q[1] as usize * LANES + 1) & mask] += 1;
-                        strip[(q[2] as usize * LANES + 2) & mask] += 1;
-                        strip[(q[3] as usize * LANES + 3) & mask] += 1;
+                    let mut groups = indices.chunks_exact(LANES);
+                    for g in &mut groups {
+                        for (lane, &idx) in g.iter().enumerate() {
+                            strip[(idx as usize * LANES + lane) & mask] += 1;
+                        }
                     }
-                    for &idx in quads.remainder() {
+                    for &idx in groups.remainder() {
                         strip[(idx as usize * LANES) & mask] += 1;
                     }
                 } else {
@@ -714,7 +850,6 @@ impl Histogrammer {
                     }
                 }
             }
-            y += step;
         }
         for (k, strip) in counts.chunks_exact_mut(n).enumerate() {
             let lanes_of = &self.lanes[k * (mask + 1)..];
@@ -722,28 +857,28 @@ impl Histogrammer {
                 *c += l.iter().sum::<u32>();
             }
         }
-        self.params.pixels_counted(width, frame.height)
+        (width * height) as u64
     }
 
-    /// The bin index (within a strip) of every sampled pixel of row `y`, into `self.indices`.
+    /// The bin index (within a strip) of every pixel of row `y` of the decimated frame
+    /// (`width`×`height`), into `self.indices`.
     #[inline(always)]
-    fn bin_row(&mut self, frame: &Frame, y: usize) {
+    fn bin_row(&mut self, frame: &Frame, y: usize, width: usize, height: usize) {
         let r = self.params.blur as usize;
         let step = self.params.subsample as usize;
-        let width = frame.width;
-
-        let vsum = &mut self.vsum;
-        let last = frame.height - 1;
+        let last = height - 1;
+        let window_row = |dy: usize| (y + dy).saturating_sub(r).min(last);
         for dy in 0..=2 * r {
-            let row = self.cache.row(frame, (y + dy).saturating_sub(r).min(last));
-            if dy == 0 {
-                vsum.clear();
-                vsum.extend(row.iter().map(|&v| Sum::from(v)));
-            } else {
-                for (acc, &v) in vsum.iter_mut().zip(row) {
-                    *acc += Sum::from(v);
-                }
-            }
+            self.cache.load(frame, window_row(dy), step);
+        }
+        let cache = &self.cache;
+        let vsum = &mut self.vsum;
+        vsum.resize(3 * width, 0);
+        match r {
+            0 => vertical_sum::<1>(std::array::from_fn(|d| cache.get(window_row(d))), vsum),
+            1 => vertical_sum::<3>(std::array::from_fn(|d| cache.get(window_row(d))), vsum),
+            2 => vertical_sum::<5>(std::array::from_fn(|d| cache.get(window_row(d))), vsum),
+            _ => vertical_sum::<7>(std::array::from_fn(|d| cache.get(window_row(d))), vsum),
         }
         let hsum = &mut self.hsum;
         hsum.resize(3 * width, 0);
@@ -755,30 +890,46 @@ impl Histogrammer {
         let (h_g, h_b) = rest.split_at(width);
 
         let indices = &mut self.indices;
-        indices.resize(width.div_ceil(step), 0);
+        indices.resize(width, 0);
         let indices: &mut [u16] = indices;
         let bins = self.params.bins;
-        match (&self.binner, step) {
-            (&Binner::Multiply { mul, shift }, 1) => {
-                let (gr, gg) = (bins * bins, bins);
-                for (((idx, &sr), &sg), &sb) in indices.iter_mut().zip(h_r).zip(h_g).zip(h_b) {
+        let (gr, gg) = (bins * bins, bins);
+        let px = indices.iter_mut().zip(h_r).zip(h_g).zip(h_b);
+        match &self.binner {
+            &Binner::Multiply { mul, shift } => {
+                for (((idx, &sr), &sg), &sb) in px {
                     let br = (u32::from(sr) * mul) >> shift;
                     let bg = (u32::from(sg) * mul) >> shift;
                     let bb = (u32::from(sb) * mul) >> shift;
                     *idx = (br * gr + bg * gg + bb) as u16;
                 }
             }
-            (binner, _) => {
-                let bin = |s: Sum| match binner {
-                    Binner::Multiply { mul, shift } => (u32::from(s) * mul) >> shift,
-                    Binner::Table(t) => u32::from(t[s as usize]),
-                };
-                for (j, idx) in indices.iter_mut().enumerate() {
-                    let x = j * step;
-                    *idx = ((bin(h_r[x]) * bins + bin(h_g[x])) * bins + bin(h_b[x])) as u16;
+            Binner::Table(t) => {
+                let bin = |s: Sum| u32::from(t[s as usize]);
+                for (((idx, &sr), &sg), &sb) in px {
+                    *idx = (bin(sr) * gr + bin(sg) * gg + bin(sb)) as u16;
                 }
             }
         }
+    }
+}
+
+/// Elementwise sums of `N` rows, in one pass.
+#[inline(always)]
+fn vertical_sum<const N: usize>(rows: [&[u8]; N], out: &mut [Sum]) {
+    let len = out.len();
+    let rows: [&[u8]; N] = rows.map(|row| &row[..len]);
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = rows.iter().map(|row| Sum::from(row[i])).sum();
+    }
+}
+
+/// Sums of every `N` consecutive values, in one pass.
+#[inline(always)]
+fn box_sum_interior<const N: usize>(v: &[Sum], out: &mut [Sum]) {
+    for (o, w) in out.iter_mut().zip(v.windows(N)) {
+        let w: &[Sum; N] = w.try_into().unwrap();
+        *o = w.iter().sum();
     }
 }
 
@@ -787,12 +938,12 @@ impl Histogrammer {
 #[inline(always)]
 fn box_sum_row(v: &[Sum], h: &mut [Sum], width: usize, r: usize) {
     if width > 2 * r {
-        let (lo, hi) = (r, width - r);
-        h[lo..hi].copy_from_slice(&v[..hi - lo]);
-        for d in 1..=2 * r {
-            for (acc, &s) in h[lo..hi].iter_mut().zip(&v[d..d + (hi - lo)]) {
-                *acc += s;
-            }
+        let interior = &mut h[r..width - r];
+        match r {
+            0 => interior.copy_from_slice(v),
+            1 => box_sum_interior::<3>(v, interior),
+            2 => box_sum_interior::<5>(v, interior),
+            _ => box_sum_interior::<7>(v, interior),
         }
     }
     let edges = (0..r.min(width)).chain(width.saturating_sub(r).max(r.min(width))..width);

@@ -11,7 +11,12 @@ use gstnovelty::meta::{
 };
 
 fn le_u32(values: &[u32]) -> glib::Bytes {
-    glib::Bytes::from_owned(values.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<_>>())
+    glib::Bytes::from_owned(
+        values
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect::<Vec<_>>(),
+    )
 }
 
 fn sample_histogram() -> HistogramMeta {
@@ -129,8 +134,7 @@ fn malformed_histogram_metas_are_errors_not_panics() {
     for (fill, expected) in cases {
         let mut buffer = gst::Buffer::with_size(1).unwrap();
         {
-            let mut meta =
-                CustomMeta::add(buffer.get_mut().unwrap(), HISTOGRAM_META_NAME).unwrap();
+            let mut meta = CustomMeta::add(buffer.get_mut().unwrap(), HISTOGRAM_META_NAME).unwrap();
             fill(meta.mut_structure());
         }
         let err = HistogramMeta::read(&buffer).unwrap_err();
@@ -156,8 +160,8 @@ fn pose_meta_as_a_plain_structure() {
         z: 0.25,
         qx: 0.0,
         qy: 0.0,
-        qz: 0.70710678,
-        qw: 0.70710678,
+        qz: std::f64::consts::FRAC_1_SQRT_2,
+        qw: std::f64::consts::FRAC_1_SQRT_2,
         interpolated: true,
     };
     pose.add(buffer.get_mut().unwrap()).unwrap();
@@ -165,7 +169,7 @@ fn pose_meta_as_a_plain_structure() {
     let s = meta.structure();
     assert_eq!(s.get::<f64>("x").unwrap(), 1.5);
     assert_eq!(s.get::<f64>("y").unwrap(), -2.0);
-    assert_eq!(s.get::<f64>("qz").unwrap(), 0.70710678);
+    assert_eq!(s.get::<f64>("qz").unwrap(), std::f64::consts::FRAC_1_SQRT_2);
     assert!(s.get::<bool>("interpolated").unwrap());
     assert_eq!(PoseMeta::read(&buffer).unwrap().unwrap(), pose);
 

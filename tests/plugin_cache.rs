@@ -56,10 +56,7 @@ fn property_json(pspec: &glib::ParamSpec, enums: &mut Map<String, Value>) -> Val
     p.insert("blurb".into(), json!(pspec.blurb()));
     p.insert("construct-only".into(), json!(construct_only));
     p.insert("controllable".into(), json!(controllable));
-    p.insert(
-        "default".into(),
-        json!(value_string(pspec.default_value())),
-    );
+    p.insert("default".into(), json!(value_string(pspec.default_value())));
     macro_rules! range {
         ($t:ty) => {
             if let Some(r) = pspec.downcast_ref::<$t>() {

@@ -150,7 +150,7 @@ impl ObjectImpl for ColorHist {
                     .build(),
                 glib::ParamSpecUInt::builder("subsample")
                     .nick("Subsample")
-                    .blurb("Count every Nth pixel in each direction (the blur still sees all)")
+                    .blurb("Count every Nth pixel in each direction: the frame is decimated before the blur")
                     .minimum(histogram::MIN_SUBSAMPLE)
                     .maximum(histogram::MAX_SUBSAMPLE)
                     .default_value(DEFAULT_SUBSAMPLE)

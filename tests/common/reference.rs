@@ -1,5 +1,5 @@
-// The obvious histogram code, kept deliberately simple: for every counted pixel, blur it by
-// summing its clamped window, bin each channel, count. The fast code must match it exactly.
+// The obvious histogram code, kept deliberately simple: take every `subsample`-th pixel, then
+// for every pixel blur it by summing its clamped window, bin each channel, count. The fast code must match it exactly.
 // Shared by the tests and the benchmark (which times it as the plain reference).
 
 use gstnovelty::histogram::{
@@ -7,27 +7,29 @@ use gstnovelty::histogram::{
 };
 
 pub fn reference_histogram(frame: &Frame, params: HistogramParams) -> Histogram {
-    let (w, h) = (frame.width(), frame.height());
+    let step = params.subsample as usize;
+    // The decimated frame: every `step`-th pixel of every `step`-th row.
+    let (w, h) = (frame.width().div_ceil(step), frame.height().div_ceil(step));
     let r = params.blur as i64;
     let window = params.window();
     let n = params.bins_per_strip();
     let mut counts = vec![0u32; params.len()];
     let mut pixels = 0;
-    for y in (0..h).step_by(params.subsample as usize) {
-        for x in (0..w).step_by(params.subsample as usize) {
+    for y in 0..h {
+        for x in 0..w {
             let mut sum = [0u32; 3];
             for dy in -r..=r {
                 for dx in -r..=r {
                     let xx = (x as i64 + dx).clamp(0, w as i64 - 1) as usize;
                     let yy = (y as i64 + dy).clamp(0, h as i64 - 1) as usize;
-                    let rgb = frame.rgb_at(xx, yy);
+                    let rgb = frame.rgb_at(xx * step, yy * step);
                     for c in 0..3 {
                         sum[c] += u32::from(rgb[c]);
                     }
                 }
             }
             let [br, bg, bb] = sum.map(|s| channel_bin(s, window, params.bins));
-            let strip = strip_of(x, w, params.columns);
+            let strip = strip_of(x * step, frame.width(), params.columns);
             counts[strip * n + bin_index(br, bg, bb, params.bins)] += 1;
             pixels += 1;
         }
