@@ -176,11 +176,19 @@ fn plugin_cache_matches_the_code() {
         return;
     }
     let committed = std::fs::read_to_string(repo_path(CACHE)).unwrap_or_default();
-    assert!(
-        committed == generated,
-        "{CACHE} is out of date with the code: run scripts/update-plugin-cache and commit it.\n\
-         generated:\n{generated}"
-    );
+    if committed != generated {
+        let first_difference = committed
+            .lines()
+            .zip(generated.lines())
+            .enumerate()
+            .find(|(_, (a, b))| a != b)
+            .map(|(i, (a, b))| format!("line {}:\n  committed: {a}\n  code:      {b}", i + 1))
+            .unwrap_or_else(|| "the files differ in length".into());
+        panic!(
+            "{CACHE} is out of date with the code: run scripts/update-plugin-cache and commit \
+             it.\nFirst difference, {first_difference}"
+        );
+    }
 }
 
 #[test]

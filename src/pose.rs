@@ -1,0 +1,543 @@
+// Camera poses from a sidecar file, in plain Rust: parsing (TUM RGB-D trajectories and CSV),
+// and the pose at any time, interpolated linearly in position and by slerp in orientation.
+
+use std::fmt;
+
+/// A camera pose: position in metres, orientation as a unit quaternion (x, y, z, w).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    pub position: [f64; 3],
+    pub orientation: [f64; 4],
+}
+
+/// The layouts a pose file can have.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PoseFormat {
+    /// Decide from the content: a first line with letters and commas is a CSV header.
+    Auto,
+    /// `timestamp tx ty tz qx qy qz qw`, whitespace separated, `#` comments.
+    Tum,
+    /// A header naming the columns: `time,x,y,z,qx,qy,qz,qw` or `time,x,y,yaw`.
+    Csv,
+}
+
+/// Why a pose file was refused: its line (1-based) when one is to blame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PoseError {
+    pub line: Option<usize>,
+    pub message: String,
+}
+
+impl fmt::Display for PoseError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some(line) => write!(f, "line {line}: {}", self.message),
+            None => f.write_str(&self.message),
+        }
+    }
+}
+
+impl std::error::Error for PoseError {}
+
+fn error_at(line: usize, message: impl Into<String>) -> PoseError {
+    PoseError {
+        line: Some(line),
+        message: message.into(),
+    }
+}
+
+/// Something in the file worth telling the user that did not stop it loading.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PoseWarning {
+    pub line: usize,
+    pub message: String,
+}
+
+// Quaternions whose length is further than this from 1 are worth a warning when normalised.
+const UNIT_TOLERANCE: f64 = 1e-3;
+const ZERO_QUATERNION: f64 = 1e-9;
+
+/// A trajectory: poses at increasing times. Stored column-wise, 48 bytes a pose (the
+/// orientation as f32, ample for a unit quaternion).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PoseTrack {
+    times: Vec<f64>,
+    positions: Vec<[f64; 3]>,
+    orientations: Vec<[f32; 4]>,
+}
+
+/// What the track says about a moment.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PoseAt {
+    /// A pose; `interpolated` when it lies strictly between two samples.
+    Pose { pose: Pose, interpolated: bool },
+    /// Between samples `before` and `before + 1`, further apart than the allowed gap.
+    Gap { before: usize },
+    /// Before the first sample or after the last.
+    OutsideSpan,
+}
+
+impl PoseTrack {
+    /// Parses a pose file's text. Returns the track and the warnings worth logging.
+    pub fn parse(text: &str, format: PoseFormat) -> Result<(PoseTrack, Vec<PoseWarning>), PoseError> {
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.trim()))
+            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+        let Some((first_no, first)) = lines.next() else {
+            return Err(PoseError {
+                line: None,
+                message: "the file holds no poses".into(),
+            });
+        };
+        let format = match format {
+            PoseFormat::Auto => detect(first_no, first)?,
+            f => f,
+        };
+        let mut builder = Builder::default();
+        match format {
+            PoseFormat::Csv => {
+                let columns = CsvColumns::from_header(first_no, first)?;
+                for (no, line) in lines {
+                    builder.push_csv(no, line, &columns)?;
+                }
+            }
+            _ => {
+                builder.push_tum(first_no, first)?;
+                for (no, line) in lines {
+                    builder.push_tum(no, line)?;
+                }
+            }
+        }
+        if builder.track.is_empty() {
+            return Err(PoseError {
+                line: None,
+                message: "the file has a header but no poses".into(),
+            });
+        }
+        Ok((builder.track, builder.warnings))
+    }
+
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+
+    /// Time of sample `i`, in the file's seconds.
+    pub fn time(&self, i: usize) -> f64 {
+        self.times[i]
+    }
+
+    /// Bytes the track holds on the heap.
+    pub fn heap_bytes(&self) -> usize {
+        self.times.capacity() * size_of::<f64>()
+            + self.positions.capacity() * size_of::<[f64; 3]>()
+            + self.orientations.capacity() * size_of::<[f32; 4]>()
+    }
+
+    /// Shifts every time so that the first sample is at 0.
+    pub fn rebase_to_first_sample(&mut self) {
+        if let Some(&t0) = self.times.first() {
+            for t in &mut self.times {
+                *t -= t0;
+            }
+        }
+    }
+
+    pub fn sample(&self, i: usize) -> Pose {
+        Pose {
+            position: self.positions[i],
+            orientation: self.orientations[i].map(f64::from),
+        }
+    }
+
+    /// The pose at time `t` (seconds), interpolated between the samples around it when they
+    /// are at most `max_gap` seconds apart. O(log n).
+    pub fn at(&self, t: f64, max_gap: f64) -> PoseAt {
+        let n = self.times.len();
+        if n == 0 || !t.is_finite() || t < self.times[0] || t > self.times[n - 1] {
+            return PoseAt::OutsideSpan;
+        }
+        // First sample at or after t.
+        let after = self.times.partition_point(|&s| s < t);
+        if self.times[after] == t {
+            return PoseAt::Pose {
+                pose: self.sample(after),
+                interpolated: false,
+            };
+        }
+        let before = after - 1;
+        let (t0, t1) = (self.times[before], self.times[after]);
+        if t1 - t0 > max_gap {
+            return PoseAt::Gap { before };
+        }
+        let f = (t - t0) / (t1 - t0);
+        let (a, b) = (self.sample(before), self.sample(after));
+        let position = std::array::from_fn(|k| a.position[k] + f * (b.position[k] - a.position[k]));
+        PoseAt::Pose {
+            pose: Pose {
+                position,
+                orientation: slerp(a.orientation, b.orientation, f),
+            },
+            interpolated: true,
+        }
+    }
+}
+
+/// Spherical linear interpolation between unit quaternions, along the shorter arc.
+pub fn slerp(a: [f64; 4], b: [f64; 4], f: f64) -> [f64; 4] {
+    let mut dot: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+    let mut b = b;
+    if dot < 0.0 {
+        b = b.map(|v| -v);
+        dot = -dot;
+    }
+    let (wa, wb) = if dot > 0.9995 {
+        // Nearly the same rotation: linear blend, normalised below.
+        (1.0 - f, f)
+    } else {
+        let theta = dot.clamp(-1.0, 1.0).acos();
+        let s = theta.sin();
+        (((1.0 - f) * theta).sin() / s, (f * theta).sin() / s)
+    };
+    let q: [f64; 4] = std::array::from_fn(|k| wa * a[k] + wb * b[k]);
+    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    q.map(|v| v / norm)
+}
+
+fn detect(line_no: usize, first: &str) -> Result<PoseFormat, PoseError> {
+    let has_letters = first
+        .split(|c: char| c == ',' || c.is_whitespace())
+        .filter(|t| !t.is_empty())
+        .any(|t| t.parse::<f64>().is_err());
+    if first.contains(',') && has_letters {
+        return Ok(PoseFormat::Csv);
+    }
+    if !first.contains(',') && !has_letters {
+        return Ok(PoseFormat::Tum);
+    }
+    Err(error_at(
+        line_no,
+        format!(
+            "unknown format: expected a TUM line `timestamp tx ty tz qx qy qz qw` or a CSV \
+             header such as `time,x,y,z,qx,qy,qz,qw` or `time,x,y,yaw`, found `{}`",
+            truncate(first)
+        ),
+    ))
+}
+
+fn truncate(s: &str) -> &str {
+    match s.char_indices().nth(60) {
+        Some((i, _)) => &s[..i],
+        None => s,
+    }
+}
+
+enum Orientation {
+    Quaternion([usize; 4]),
+    Yaw(usize),
+}
+
+struct CsvColumns {
+    time: usize,
+    position: [Option<usize>; 3],
+    orientation: Orientation,
+    count: usize,
+}
+
+impl CsvColumns {
+    fn from_header(line_no: usize, header: &str) -> Result<Self, PoseError> {
+        let names: Vec<String> = header
+            .split(',')
+            .map(|n| n.trim().trim_matches('"').to_ascii_lowercase())
+            .collect();
+        let find = |wanted: &[&str]| names.iter().position(|n| wanted.contains(&n.as_str()));
+        let missing = |what: &str| {
+            error_at(
+                line_no,
+                format!(
+                    "the CSV header has no `{what}` column (found: {}); it needs \
+                     time,x,y,z,qx,qy,qz,qw or time,x,y,yaw",
+                    names.join(", ")
+                ),
+            )
+        };
+        let time = find(&["time", "timestamp", "t"]).ok_or_else(|| missing("time"))?;
+        let x = find(&["x", "tx"]).ok_or_else(|| missing("x"))?;
+        let y = find(&["y", "ty"]).ok_or_else(|| missing("y"))?;
+        let z = find(&["z", "tz"]);
+        let quaternion = [
+            find(&["qx"]),
+            find(&["qy"]),
+            find(&["qz"]),
+            find(&["qw"]),
+        ];
+        let orientation = match (quaternion, find(&["yaw"])) {
+            ([Some(a), Some(b), Some(c), Some(d)], _) => {
+                if z.is_none() {
+                    return Err(missing("z"));
+                }
+                Orientation::Quaternion([a, b, c, d])
+            }
+            (_, Some(yaw)) => Orientation::Yaw(yaw),
+            _ => return Err(missing("qx, qy, qz, qw (or yaw)")),
+        };
+        Ok(CsvColumns {
+            time,
+            position: [Some(x), Some(y), z],
+            orientation,
+            count: names.len(),
+        })
+    }
+}
+
+#[derive(Default)]
+struct Builder {
+    track: PoseTrack,
+    warnings: Vec<PoseWarning>,
+    last_line: usize,
+}
+
+fn number(line_no: usize, field: &str, what: &str) -> Result<f64, PoseError> {
+    let v: f64 = field.trim().parse().map_err(|_| {
+        error_at(
+            line_no,
+            format!("{what} `{}` is not a number", truncate(field.trim())),
+        )
+    })?;
+    if !v.is_finite() {
+        return Err(error_at(line_no, format!("{what} is {v}, not a finite number")));
+    }
+    Ok(v)
+}
+
+impl Builder {
+    fn push_tum(&mut self, line_no: usize, line: &str) -> Result<(), PoseError> {
+        const NAMES: [&str; 8] = ["timestamp", "tx", "ty", "tz", "qx", "qy", "qz", "qw"];
+        let mut v = [0.0; 8];
+        let mut fields = line.split_ascii_whitespace();
+        for (i, slot) in v.iter_mut().enumerate() {
+            let field = fields.next().ok_or_else(|| {
+                error_at(
+                    line_no,
+                    format!(
+                        "{i} columns, a TUM line has 8: timestamp tx ty tz qx qy qz qw"
+                    ),
+                )
+            })?;
+            *slot = number(line_no, field, NAMES[i])?;
+        }
+        let extra = fields.count();
+        if extra > 0 {
+            return Err(error_at(
+                line_no,
+                format!(
+                    "{} columns, a TUM line has 8: timestamp tx ty tz qx qy qz qw",
+                    8 + extra
+                ),
+            ));
+        }
+        self.push(line_no, v[0], [v[1], v[2], v[3]], [v[4], v[5], v[6], v[7]])
+    }
+
+    fn push_csv(&mut self, line_no: usize, line: &str, c: &CsvColumns) -> Result<(), PoseError> {
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.len() != c.count {
+            return Err(error_at(
+                line_no,
+                format!("{} columns, the header has {}", fields.len(), c.count),
+            ));
+        }
+        let get = |i: usize, what: &str| number(line_no, fields[i], what);
+        let t = get(c.time, "time")?;
+        let mut position = [0.0; 3];
+        for (k, (col, name)) in c.position.iter().zip(["x", "y", "z"]).enumerate() {
+            if let Some(col) = col {
+                position[k] = get(*col, name)?;
+            }
+        }
+        let orientation = match c.orientation {
+            Orientation::Quaternion(cols) => {
+                let mut q = [0.0; 4];
+                for (k, name) in ["qx", "qy", "qz", "qw"].iter().enumerate() {
+                    q[k] = get(cols[k], name)?;
+                }
+                q
+            }
+            // A ground robot turning about the vertical (z) axis.
+            Orientation::Yaw(col) => {
+                let yaw = get(col, "yaw")?;
+                [0.0, 0.0, (yaw / 2.0).sin(), (yaw / 2.0).cos()]
+            }
+        };
+        self.push(line_no, t, position, orientation)
+    }
+
+    fn push(
+        &mut self,
+        line_no: usize,
+        t: f64,
+        position: [f64; 3],
+        q: [f64; 4],
+    ) -> Result<(), PoseError> {
+        if let Some(&prev) = self.track.times.last()
+            && t < prev
+        {
+            return Err(error_at(
+                line_no,
+                format!(
+                    "timestamp {t} goes backwards (line {} has {prev})",
+                    self.last_line
+                ),
+            ));
+        }
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if norm < ZERO_QUATERNION {
+            return Err(error_at(
+                line_no,
+                "the orientation quaternion is zero, which is no rotation",
+            ));
+        }
+        if (norm - 1.0).abs() > UNIT_TOLERANCE {
+            self.warnings.push(PoseWarning {
+                line: line_no,
+                message: format!("quaternion of length {norm:.4} normalised to unit length"),
+            });
+        }
+        self.track.times.push(t);
+        self.track.positions.push(position);
+        self.track
+            .orientations
+            .push(q.map(|v| (v / norm) as f32));
+        self.last_line = line_no;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn track(text: &str) -> PoseTrack {
+        PoseTrack::parse(text, PoseFormat::Auto).unwrap().0
+    }
+
+    #[test]
+    fn tum_lines_comments_and_blank_lines() {
+        let t = track("# a comment\n\n1.0 1 2 3 0 0 0 1\n2.0 2 4 6 0 0 0 1\n");
+        assert_eq!(t.len(), 2);
+        assert_eq!(t.sample(1).position, [2.0, 4.0, 6.0]);
+    }
+
+    #[test]
+    fn csv_by_column_name_with_extra_columns() {
+        let t = track("frame,qw,time,x,y,z,qx,qy,qz,note\n7,1,0.5,1,2,3,0,0,0,a\n");
+        assert_eq!(t.time(0), 0.5);
+        assert_eq!(t.sample(0).position, [1.0, 2.0, 3.0]);
+        assert_eq!(t.sample(0).orientation, [0.0, 0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn csv_yaw_is_a_rotation_about_z() {
+        let t = track("time,x,y,yaw\n0,1,2,3.141592653589793\n");
+        let q = t.sample(0).orientation;
+        assert!(q[0].abs() < 1e-7 && q[1].abs() < 1e-7);
+        assert!((q[2] - 1.0).abs() < 1e-6 && q[3].abs() < 1e-6, "{q:?}");
+        assert_eq!(t.sample(0).position, [1.0, 2.0, 0.0]);
+    }
+
+    #[test]
+    fn interpolation_is_linear_in_position_and_slerp_in_orientation() {
+        // A quarter turn about z over one second.
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let t = track(&format!("0 0 0 0 0 0 0 1\n1 2 4 0 0 0 {h} {h}\n"));
+        let PoseAt::Pose { pose, interpolated } = t.at(0.5, 10.0) else {
+            panic!("no pose")
+        };
+        assert!(interpolated);
+        assert_eq!(pose.position, [1.0, 2.0, 0.0]);
+        // Halfway: an eighth turn, (0, 0, sin(π/8), cos(π/8)).
+        let e = std::f64::consts::FRAC_PI_8;
+        assert!((pose.orientation[2] - e.sin()).abs() < 1e-6, "{pose:?}");
+        assert!((pose.orientation[3] - e.cos()).abs() < 1e-6, "{pose:?}");
+        assert_eq!(
+            t.at(1.0, 10.0),
+            PoseAt::Pose {
+                pose: t.sample(1),
+                interpolated: false
+            }
+        );
+    }
+
+    #[test]
+    fn slerp_takes_the_short_way_round() {
+        // q and -q are the same rotation: halfway between them is that rotation.
+        let q = slerp([0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, -1.0], 0.5);
+        assert!((q[3].abs() - 1.0).abs() < 1e-12, "{q:?}");
+    }
+
+    #[test]
+    fn gaps_and_span() {
+        let t = track("0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n5 0 0 0 0 0 0 1\n");
+        assert!(matches!(t.at(0.5, 1.0), PoseAt::Pose { .. }));
+        assert_eq!(t.at(3.0, 1.0), PoseAt::Gap { before: 1 });
+        assert!(matches!(t.at(3.0, 4.0), PoseAt::Pose { .. }));
+        assert_eq!(t.at(-0.1, 1.0), PoseAt::OutsideSpan);
+        assert_eq!(t.at(5.1, 1.0), PoseAt::OutsideSpan);
+    }
+
+    #[test]
+    fn errors_name_the_line_and_the_fault() {
+        let cases = [
+            ("", None, "no poses"),
+            ("# only\n# comments\n", None, "no poses"),
+            ("0 0 0 0 0 0 1\n", Some(1), "7 columns"),
+            ("0 0 0 0 0 0 0 1 9\n", Some(1), "9 columns"),
+            ("0 0 0 0 0 0 0 1\n1 0 zero 0 0 0 0 1\n", Some(2), "ty `zero` is not a number"),
+            ("0 0 0 NaN 0 0 0 1\n", Some(1), "tz is NaN"),
+            ("0 0 0 inf 0 0 0 1\n", Some(1), "tz is inf"),
+            ("2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", Some(2), "goes backwards (line 1 has 2)"),
+            ("0 0 0 0 0 0 0 0\n", Some(1), "quaternion is zero"),
+            ("time;x;y\n", Some(1), "unknown format"),
+            ("time,x,y,z\n0,1,2,3\n", Some(1), "no `qx, qy, qz, qw (or yaw)` column"),
+            ("time,x,y\n", Some(1), "no `qx"),
+            ("x,y,yaw\n", Some(1), "no `time` column"),
+            ("time,x,y,yaw\n0,1,2\n", Some(2), "3 columns, the header has 4"),
+            ("time,x,y,yaw\n", None, "header but no poses"),
+        ];
+        for (text, line, needle) in cases {
+            let err = PoseTrack::parse(text, PoseFormat::Auto).unwrap_err();
+            assert_eq!(err.line, line, "{text:?}: {err}");
+            assert!(err.to_string().contains(needle), "{text:?}: “{err}” lacks “{needle}”");
+        }
+    }
+
+    #[test]
+    fn long_quaternions_are_normalised_with_a_warning() {
+        let (t, warnings) = PoseTrack::parse("0 0 0 0 0 0 0 2\n1 0 0 0 0 0 0 1.00001\n", PoseFormat::Tum).unwrap();
+        assert_eq!(t.sample(0).orientation, [0.0, 0.0, 0.0, 1.0]);
+        assert_eq!(warnings.len(), 1);
+        assert_eq!(warnings[0].line, 1);
+        assert!(warnings[0].message.contains("length 2.0000"));
+    }
+
+    #[test]
+    fn forced_format_is_honoured() {
+        let err = PoseTrack::parse("time,x,y,yaw\n0,0,0,0\n", PoseFormat::Tum).unwrap_err();
+        assert_eq!(err.line, Some(1));
+        let t = PoseTrack::parse("t,x,y,yaw\n0,0,0,0\n", PoseFormat::Csv).unwrap().0;
+        assert_eq!(t.len(), 1);
+    }
+
+    #[test]
+    fn rebase_to_first_sample() {
+        let mut t = track("1700000000.5 0 0 0 0 0 0 1\n1700000001.5 1 0 0 0 0 0 1\n");
+        t.rebase_to_first_sample();
+        assert_eq!(t.time(0), 0.0);
+        assert_eq!(t.time(1), 1.0);
+    }
+}
