@@ -16,10 +16,13 @@ use gst::glib;
 pub mod colorhist;
 pub mod histogram;
 pub mod meta;
+pub mod pose;
+pub mod posesidecar;
 
 fn plugin_init(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {
     meta::register();
     colorhist::register(plugin)?;
+    posesidecar::register(plugin)?;
     Ok(())
 }
 

@@ -57,11 +57,12 @@ pub struct PoseWarning {
 const UNIT_TOLERANCE: f64 = 1e-3;
 const ZERO_QUATERNION: f64 = 1e-9;
 
-/// A trajectory: poses at increasing times. Stored column-wise, 48 bytes a pose (the
+/// A trajectory: poses at increasing times. Stored column-wise, about 48 bytes a pose (the
 /// orientation as f32, ample for a unit quaternion).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PoseTrack {
     times: Vec<f64>,
+    coarse: Vec<f64>,
     positions: Vec<[f64; 3]>,
     orientations: Vec<[f32; 4]>,
 }
@@ -79,7 +80,10 @@ pub enum PoseAt {
 
 impl PoseTrack {
     /// Parses a pose file's text. Returns the track and the warnings worth logging.
-    pub fn parse(text: &str, format: PoseFormat) -> Result<(PoseTrack, Vec<PoseWarning>), PoseError> {
+    pub fn parse(
+        text: &str,
+        format: PoseFormat,
+    ) -> Result<(PoseTrack, Vec<PoseWarning>), PoseError> {
         let mut lines = text
             .lines()
             .enumerate()
@@ -116,6 +120,7 @@ impl PoseTrack {
                 message: "the file has a header but no poses".into(),
             });
         }
+        builder.track.finish();
         Ok((builder.track, builder.warnings))
     }
 
@@ -134,7 +139,7 @@ impl PoseTrack {
 
     /// Bytes the track holds on the heap.
     pub fn heap_bytes(&self) -> usize {
-        self.times.capacity() * size_of::<f64>()
+        (self.times.capacity() + self.coarse.capacity()) * size_of::<f64>()
             + self.positions.capacity() * size_of::<[f64; 3]>()
             + self.orientations.capacity() * size_of::<[f32; 4]>()
     }
@@ -145,6 +150,7 @@ impl PoseTrack {
             for t in &mut self.times {
                 *t -= t0;
             }
+            self.finish();
         }
     }
 
@@ -158,12 +164,19 @@ impl PoseTrack {
     /// The pose at time `t` (seconds), interpolated between the samples around it when they
     /// are at most `max_gap` seconds apart. O(log n).
     pub fn at(&self, t: f64, max_gap: f64) -> PoseAt {
+        self.at_near(t, max_gap, &mut 0)
+    }
+
+    /// As `at`, starting the search from `hint` (a sample index, updated to where `t` was
+    /// found): frames in order find their samples in O(1), a seek in O(log n).
+    pub fn at_near(&self, t: f64, max_gap: f64, hint: &mut usize) -> PoseAt {
         let n = self.times.len();
         if n == 0 || !t.is_finite() || t < self.times[0] || t > self.times[n - 1] {
             return PoseAt::OutsideSpan;
         }
         // First sample at or after t.
-        let after = self.times.partition_point(|&s| s < t);
+        let after = self.first_at_or_after(t, (*hint).min(n - 1));
+        *hint = after;
         if self.times[after] == t {
             return PoseAt::Pose {
                 pose: self.sample(after),
@@ -185,6 +198,37 @@ impl PoseTrack {
             },
             interpolated: true,
         }
+    }
+}
+
+// Every COARSE-th time, kept apart: a small index (1/64 of the times) that stays in cache, so
+// a search anywhere in a long file touches few cache lines.
+const COARSE: usize = 64;
+// How far past the previous answer the next frame is looked for before a full search.
+const NEAR: usize = 8;
+
+impl PoseTrack {
+    /// The first index whose time is ≥ `t` (which lies within the span): first beside `hint`,
+    /// where the next frame of a playing stream lands, then through the coarse index.
+    fn first_at_or_after(&self, t: f64, hint: usize) -> usize {
+        let times = &self.times;
+        let n = times.len();
+        let lo = hint.saturating_sub(1);
+        let hi = (hint + NEAR).min(n - 1);
+        if times[lo] < t && t <= times[hi] {
+            return lo + 1 + times[lo + 1..=hi].partition_point(|&s| s < t);
+        }
+        let k = self.coarse.partition_point(|&s| s < t);
+        let start = k.saturating_sub(1) * COARSE;
+        let end = (k * COARSE).min(n - 1);
+        start + times[start..=end].partition_point(|&s| s < t)
+    }
+
+    fn finish(&mut self) {
+        self.times.shrink_to_fit();
+        self.positions.shrink_to_fit();
+        self.orientations.shrink_to_fit();
+        self.coarse = self.times.iter().step_by(COARSE).copied().collect();
     }
 }
 
@@ -270,12 +314,7 @@ impl CsvColumns {
         let x = find(&["x", "tx"]).ok_or_else(|| missing("x"))?;
         let y = find(&["y", "ty"]).ok_or_else(|| missing("y"))?;
         let z = find(&["z", "tz"]);
-        let quaternion = [
-            find(&["qx"]),
-            find(&["qy"]),
-            find(&["qz"]),
-            find(&["qw"]),
-        ];
+        let quaternion = [find(&["qx"]), find(&["qy"]), find(&["qz"]), find(&["qw"])];
         let orientation = match (quaternion, find(&["yaw"])) {
             ([Some(a), Some(b), Some(c), Some(d)], _) => {
                 if z.is_none() {
@@ -310,7 +349,10 @@ fn number(line_no: usize, field: &str, what: &str) -> Result<f64, PoseError> {
         )
     })?;
     if !v.is_finite() {
-        return Err(error_at(line_no, format!("{what} is {v}, not a finite number")));
+        return Err(error_at(
+            line_no,
+            format!("{what} is {v}, not a finite number"),
+        ));
     }
     Ok(v)
 }
@@ -324,9 +366,7 @@ impl Builder {
             let field = fields.next().ok_or_else(|| {
                 error_at(
                     line_no,
-                    format!(
-                        "{i} columns, a TUM line has 8: timestamp tx ty tz qx qy qz qw"
-                    ),
+                    format!("{i} columns, a TUM line has 8: timestamp tx ty tz qx qy qz qw"),
                 )
             })?;
             *slot = number(line_no, field, NAMES[i])?;
@@ -410,9 +450,7 @@ impl Builder {
         }
         self.track.times.push(t);
         self.track.positions.push(position);
-        self.track
-            .orientations
-            .push(q.map(|v| (v / norm) as f32));
+        self.track.orientations.push(q.map(|v| (v / norm) as f32));
         self.last_line = line_no;
         Ok(())
     }
@@ -497,28 +535,48 @@ mod tests {
             ("# only\n# comments\n", None, "no poses"),
             ("0 0 0 0 0 0 1\n", Some(1), "7 columns"),
             ("0 0 0 0 0 0 0 1 9\n", Some(1), "9 columns"),
-            ("0 0 0 0 0 0 0 1\n1 0 zero 0 0 0 0 1\n", Some(2), "ty `zero` is not a number"),
+            (
+                "0 0 0 0 0 0 0 1\n1 0 zero 0 0 0 0 1\n",
+                Some(2),
+                "ty `zero` is not a number",
+            ),
             ("0 0 0 NaN 0 0 0 1\n", Some(1), "tz is NaN"),
             ("0 0 0 inf 0 0 0 1\n", Some(1), "tz is inf"),
-            ("2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", Some(2), "goes backwards (line 1 has 2)"),
+            (
+                "2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n",
+                Some(2),
+                "goes backwards (line 1 has 2)",
+            ),
             ("0 0 0 0 0 0 0 0\n", Some(1), "quaternion is zero"),
             ("time;x;y\n", Some(1), "unknown format"),
-            ("time,x,y,z\n0,1,2,3\n", Some(1), "no `qx, qy, qz, qw (or yaw)` column"),
+            (
+                "time,x,y,z\n0,1,2,3\n",
+                Some(1),
+                "no `qx, qy, qz, qw (or yaw)` column",
+            ),
             ("time,x,y\n", Some(1), "no `qx"),
             ("x,y,yaw\n", Some(1), "no `time` column"),
-            ("time,x,y,yaw\n0,1,2\n", Some(2), "3 columns, the header has 4"),
+            (
+                "time,x,y,yaw\n0,1,2\n",
+                Some(2),
+                "3 columns, the header has 4",
+            ),
             ("time,x,y,yaw\n", None, "header but no poses"),
         ];
         for (text, line, needle) in cases {
             let err = PoseTrack::parse(text, PoseFormat::Auto).unwrap_err();
             assert_eq!(err.line, line, "{text:?}: {err}");
-            assert!(err.to_string().contains(needle), "{text:?}: “{err}” lacks “{needle}”");
+            assert!(
+                err.to_string().contains(needle),
+                "{text:?}: “{err}” lacks “{needle}”"
+            );
         }
     }
 
     #[test]
     fn long_quaternions_are_normalised_with_a_warning() {
-        let (t, warnings) = PoseTrack::parse("0 0 0 0 0 0 0 2\n1 0 0 0 0 0 0 1.00001\n", PoseFormat::Tum).unwrap();
+        let (t, warnings) =
+            PoseTrack::parse("0 0 0 0 0 0 0 2\n1 0 0 0 0 0 0 1.00001\n", PoseFormat::Tum).unwrap();
         assert_eq!(t.sample(0).orientation, [0.0, 0.0, 0.0, 1.0]);
         assert_eq!(warnings.len(), 1);
         assert_eq!(warnings[0].line, 1);
@@ -529,8 +587,33 @@ mod tests {
     fn forced_format_is_honoured() {
         let err = PoseTrack::parse("time,x,y,yaw\n0,0,0,0\n", PoseFormat::Tum).unwrap_err();
         assert_eq!(err.line, Some(1));
-        let t = PoseTrack::parse("t,x,y,yaw\n0,0,0,0\n", PoseFormat::Csv).unwrap().0;
+        let t = PoseTrack::parse("t,x,y,yaw\n0,0,0,0\n", PoseFormat::Csv)
+            .unwrap()
+            .0;
         assert_eq!(t.len(), 1);
+    }
+
+    #[test]
+    fn searching_from_any_hint_finds_the_same_sample() {
+        let text: String = (0..1000)
+            .map(|i| format!("{} {i} 0 0 0 0 0 1\n", (i * i) as f64 / 10.0))
+            .collect();
+        let t = track(&text);
+        let span = t.time(t.len() - 1);
+        for k in 0..=2000 {
+            let time = span * k as f64 / 2000.0;
+            let expected = t.at(time, 1e9);
+            for hint in [0, 1, 7, 100, 198, 199, 640, 998, 999, 5000] {
+                let mut h = hint;
+                assert_eq!(
+                    t.at_near(time, 1e9, &mut h),
+                    expected,
+                    "t {time} hint {hint}"
+                );
+                let exact = t.times.partition_point(|&s| s < time);
+                assert_eq!(h, exact, "t {time} hint {hint}");
+            }
+        }
     }
 
     #[test]

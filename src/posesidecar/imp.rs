@@ -1,0 +1,350 @@
+use std::sync::{LazyLock, Mutex};
+
+use gst::glib;
+use gst::prelude::*;
+use gst::subclass::prelude::*;
+use gst_base::prelude::*;
+use gst_base::subclass::prelude::*;
+
+use super::{PoseSidecarFormat, PoseSidecarTimeBase};
+use crate::meta::PoseMeta;
+use crate::pose::{PoseAt, PoseFormat, PoseTrack};
+
+static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
+    gst::DebugCategory::new(
+        "posesidecar",
+        gst::DebugColorFlags::empty(),
+        Some("Camera pose from a sidecar file"),
+    )
+});
+
+const DEFAULT_FORMAT: PoseSidecarFormat = PoseSidecarFormat::Auto;
+const DEFAULT_TIME_OFFSET: i64 = 0;
+const DEFAULT_TIME_BASE: PoseSidecarTimeBase = PoseSidecarTimeBase::Stream;
+const DEFAULT_MAX_GAP: u64 = gst::ClockTime::SECOND.nseconds();
+// Parse warnings logged one by one before the rest are only counted.
+const MAX_LOGGED_WARNINGS: usize = 10;
+
+#[derive(Debug, Clone)]
+struct Settings {
+    location: Option<String>,
+    format: PoseSidecarFormat,
+    time_offset: i64,
+    time_base: PoseSidecarTimeBase,
+    max_gap: u64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            location: None,
+            format: DEFAULT_FORMAT,
+            time_offset: DEFAULT_TIME_OFFSET,
+            time_base: DEFAULT_TIME_BASE,
+            max_gap: DEFAULT_MAX_GAP,
+        }
+    }
+}
+
+struct State {
+    track: PoseTrack,
+    // The last place without a pose that was warned about, so each gap is warned once.
+    warned: Option<PoseAt>,
+    // Where the previous buffer's pose was found: the next one is usually beside it.
+    hint: usize,
+}
+
+#[derive(Default)]
+pub struct PoseSidecar {
+    settings: Mutex<Settings>,
+    state: Mutex<Option<State>>,
+}
+
+impl PoseSidecar {
+    fn load(&self, settings: &Settings) -> Result<PoseTrack, gst::ErrorMessage> {
+        let Some(location) = settings.location.as_deref() else {
+            return Err(gst::error_msg!(
+                gst::ResourceError::NotFound,
+                ("No pose file: set the `location` property to a TUM or CSV trajectory")
+            ));
+        };
+        let text = std::fs::read_to_string(location).map_err(|err| match err.kind() {
+            std::io::ErrorKind::NotFound => gst::error_msg!(
+                gst::ResourceError::NotFound,
+                ("Pose file \"{}\" does not exist", location),
+                ["{err}"]
+            ),
+            std::io::ErrorKind::InvalidData => gst::error_msg!(
+                gst::StreamError::Format,
+                (
+                    "Pose file \"{}\" is not a text file (it is not valid UTF-8)",
+                    location
+                ),
+                ["{err}"]
+            ),
+            _ => gst::error_msg!(
+                gst::ResourceError::OpenRead,
+                ("Could not read pose file \"{}\": {}", location, err),
+                ["{err:?}"]
+            ),
+        })?;
+        let format = match settings.format {
+            PoseSidecarFormat::Auto => PoseFormat::Auto,
+            PoseSidecarFormat::Tum => PoseFormat::Tum,
+            PoseSidecarFormat::Csv => PoseFormat::Csv,
+        };
+        let (mut track, warnings) = PoseTrack::parse(&text, format).map_err(|err| {
+            let place = match err.line {
+                Some(line) => format!("{location}:{line}"),
+                None => location.to_string(),
+            };
+            gst::error_msg!(
+                gst::StreamError::Format,
+                ("Malformed pose file {}: {}", place, err.message),
+                ["format {:?}", settings.format]
+            )
+        })?;
+        for w in warnings.iter().take(MAX_LOGGED_WARNINGS) {
+            gst::warning!(CAT, imp = self, "{location}:{}: {}", w.line, w.message);
+        }
+        if warnings.len() > MAX_LOGGED_WARNINGS {
+            gst::warning!(
+                CAT,
+                imp = self,
+                "{location}: {} more quaternions normalised",
+                warnings.len() - MAX_LOGGED_WARNINGS
+            );
+        }
+        if settings.time_base == PoseSidecarTimeBase::FirstSample {
+            track.rebase_to_first_sample();
+        }
+        gst::info!(
+            CAT,
+            imp = self,
+            "Loaded {} poses from {location}, {:.3} s to {:.3} s",
+            track.len(),
+            track.time(0),
+            track.time(track.len() - 1)
+        );
+        Ok(track)
+    }
+}
+
+#[glib::object_subclass]
+impl ObjectSubclass for PoseSidecar {
+    const NAME: &'static str = "GstPoseSidecar";
+    type Type = super::PoseSidecar;
+    type ParentType = gst_base::BaseTransform;
+}
+
+impl ObjectImpl for PoseSidecar {
+    fn properties() -> &'static [glib::ParamSpec] {
+        static PROPERTIES: LazyLock<Vec<glib::ParamSpec>> = LazyLock::new(|| {
+            vec![
+                glib::ParamSpecString::builder("location")
+                    .nick("Location")
+                    .blurb("The pose file: a TUM RGB-D trajectory or a CSV with a header")
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecEnum::builder_with_default("format", DEFAULT_FORMAT)
+                    .nick("Format")
+                    .blurb("The pose file's layout")
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecInt64::builder("time-offset")
+                    .nick("Time offset")
+                    .blurb("Added to each buffer's stream time (ns) before looking up its pose")
+                    .default_value(DEFAULT_TIME_OFFSET)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecEnum::builder_with_default("time-base", DEFAULT_TIME_BASE)
+                    .nick("Time base")
+                    .blurb("How the file's timestamps (seconds) map to stream time")
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecUInt64::builder("max-gap")
+                    .nick("Maximum gap")
+                    .blurb(
+                        "No pose where the samples around a buffer are further apart than \
+                         this (ns)",
+                    )
+                    .default_value(DEFAULT_MAX_GAP)
+                    .mutable_playing()
+                    .build(),
+            ]
+        });
+        PROPERTIES.as_ref()
+    }
+
+    fn set_property(&self, _id: usize, value: &glib::Value, pspec: &glib::ParamSpec) {
+        let mut settings = self.settings.lock().unwrap();
+        match pspec.name() {
+            "location" => settings.location = value.get().expect("type checked upstream"),
+            "format" => settings.format = value.get().expect("type checked upstream"),
+            "time-offset" => settings.time_offset = value.get().expect("type checked upstream"),
+            "time-base" => settings.time_base = value.get().expect("type checked upstream"),
+            "max-gap" => settings.max_gap = value.get().expect("type checked upstream"),
+            _ => unimplemented!(),
+        }
+        gst::info!(CAT, imp = self, "Set {} to {:?}", pspec.name(), value);
+    }
+
+    fn property(&self, _id: usize, pspec: &glib::ParamSpec) -> glib::Value {
+        let settings = self.settings.lock().unwrap();
+        match pspec.name() {
+            "location" => settings.location.to_value(),
+            "format" => settings.format.to_value(),
+            "time-offset" => settings.time_offset.to_value(),
+            "time-base" => settings.time_base.to_value(),
+            "max-gap" => settings.max_gap.to_value(),
+            _ => unimplemented!(),
+        }
+    }
+}
+
+impl GstObjectImpl for PoseSidecar {}
+
+impl ElementImpl for PoseSidecar {
+    fn metadata() -> Option<&'static gst::subclass::ElementMetadata> {
+        static ELEMENT_METADATA: LazyLock<gst::subclass::ElementMetadata> = LazyLock::new(|| {
+            gst::subclass::ElementMetadata::new(
+                "Pose sidecar",
+                "Filter/Metadata",
+                "Attaches the camera pose read from a trajectory file (TUM or CSV) to each \
+                 buffer as a GstNoveltyPoseMeta",
+                "gst-plugin-novelty developers",
+            )
+        });
+        Some(&*ELEMENT_METADATA)
+    }
+
+    fn pad_templates() -> &'static [gst::PadTemplate] {
+        static PAD_TEMPLATES: LazyLock<Vec<gst::PadTemplate>> = LazyLock::new(|| {
+            let caps = gst::Caps::new_any();
+            vec![
+                gst::PadTemplate::new(
+                    "src",
+                    gst::PadDirection::Src,
+                    gst::PadPresence::Always,
+                    &caps,
+                )
+                .unwrap(),
+                gst::PadTemplate::new(
+                    "sink",
+                    gst::PadDirection::Sink,
+                    gst::PadPresence::Always,
+                    &caps,
+                )
+                .unwrap(),
+            ]
+        });
+        PAD_TEMPLATES.as_ref()
+    }
+}
+
+impl BaseTransformImpl for PoseSidecar {
+    const MODE: gst_base::subclass::BaseTransformMode =
+        gst_base::subclass::BaseTransformMode::AlwaysInPlace;
+    const PASSTHROUGH_ON_SAME_CAPS: bool = false;
+    const TRANSFORM_IP_ON_PASSTHROUGH: bool = false;
+
+    fn start(&self) -> Result<(), gst::ErrorMessage> {
+        let settings = self.settings.lock().unwrap().clone();
+        let track = self.load(&settings)?;
+        *self.state.lock().unwrap() = Some(State {
+            track,
+            warned: None,
+            hint: 0,
+        });
+        Ok(())
+    }
+
+    fn stop(&self) -> Result<(), gst::ErrorMessage> {
+        *self.state.lock().unwrap() = None;
+        Ok(())
+    }
+
+    fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
+        let (time_offset, max_gap) = {
+            let s = self.settings.lock().unwrap();
+            (s.time_offset, s.max_gap)
+        };
+        let Some(pts) = buf.pts() else {
+            gst::debug!(CAT, imp = self, "Buffer without timestamp: no pose");
+            return Ok(gst::FlowSuccess::Ok);
+        };
+        let segment = self.obj().segment();
+        let stream_time = segment
+            .downcast_ref::<gst::ClockTime>()
+            .and_then(|s| s.to_stream_time(pts));
+        let Some(stream_time) = stream_time else {
+            gst::debug!(
+                CAT,
+                imp = self,
+                "Buffer at {pts} has no stream time: no pose"
+            );
+            return Ok(gst::FlowSuccess::Ok);
+        };
+        let t_ns = i128::from(stream_time.nseconds()) + i128::from(time_offset);
+        let t = t_ns as f64 / 1e9;
+
+        let mut state_guard = self.state.lock().unwrap();
+        let state = state_guard.as_mut().ok_or(gst::FlowError::Flushing)?;
+        let at = state
+            .track
+            .at_near(t, max_gap as f64 / 1e9, &mut state.hint);
+        match at {
+            PoseAt::Pose { pose, interpolated } => {
+                state.warned = None;
+                drop(state_guard);
+                gst::trace!(CAT, imp = self, "Pose at {t:.6} s: {pose:?}");
+                let meta = PoseMeta {
+                    x: pose.position[0],
+                    y: pose.position[1],
+                    z: pose.position[2],
+                    qx: pose.orientation[0],
+                    qy: pose.orientation[1],
+                    qz: pose.orientation[2],
+                    qw: pose.orientation[3],
+                    interpolated,
+                };
+                meta.add(buf).map_err(|e| {
+                    gst::element_imp_error!(
+                        self,
+                        gst::CoreError::Failed,
+                        ("Failed to attach the pose meta"),
+                        ["{e}"]
+                    );
+                    gst::FlowError::Error
+                })?;
+            }
+            PoseAt::Gap { before } => {
+                if state.warned != Some(at) {
+                    let (t0, t1) = (state.track.time(before), state.track.time(before + 1));
+                    gst::warning!(
+                        CAT,
+                        imp = self,
+                        "No pose from {t:.3} s: the samples at {t0:.3} s and {t1:.3} s are \
+                         {:.3} s apart, more than max-gap",
+                        t1 - t0
+                    );
+                    state.warned = Some(at);
+                }
+            }
+            PoseAt::OutsideSpan => {
+                if state.warned != Some(at) {
+                    let n = state.track.len();
+                    gst::warning!(
+                        CAT,
+                        imp = self,
+                        "No pose from {t:.3} s: outside the file's span, {:.3} s to {:.3} s",
+                        state.track.time(0),
+                        state.track.time(n - 1)
+                    );
+                    state.warned = Some(at);
+                }
+            }
+        }
+        Ok(gst::FlowSuccess::Ok)
+    }
+}

@@ -1,0 +1,512 @@
+// posesidecar: poses from TUM and CSV files on the buffers, interpolation, time mapping,
+// gaps, seeking, every bad input's error, and reading the pose from Python.
+
+mod common;
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use gst::prelude::*;
+use gstnovelty::meta::PoseMeta;
+
+/// Writes `text` to a fresh file in the temporary directory and returns its path.
+fn pose_file(name: &str, text: &str) -> PathBuf {
+    static N: AtomicUsize = AtomicUsize::new(0);
+    let dir = std::env::temp_dir().join(format!(
+        "novelty-posesidecar-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::SeqCst)
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+const SQRT_HALF: f64 = std::f64::consts::FRAC_1_SQRT_2;
+
+/// A camera at 1 m/s along x, turning a quarter turn about z between t = 1 s and t = 2 s.
+fn walk_tum() -> String {
+    format!(
+        "# timestamp tx ty tz qx qy qz qw\n\
+         0.0 0.0 0.0 1.5 0 0 0 1\n\
+         1.0 1.0 0.0 1.5 0 0 0 1\n\
+         2.0 2.0 0.0 1.5 0 0 {SQRT_HALF} {SQRT_HALF}\n\
+         5.0 5.0 0.0 1.5 0 0 {SQRT_HALF} {SQRT_HALF}\n"
+    )
+}
+
+/// Sets properties; a string for a non-string property is parsed as gst-launch-1.0 would.
+fn configure(element: &gst::Element, props: &[(&str, glib::Value)]) {
+    for (name, value) in props {
+        let pspec = element.find_property(name).unwrap();
+        match value.get::<&str>() {
+            Ok(text) if pspec.value_type() != glib::Type::STRING => {
+                element.set_property_from_str(name, text)
+            }
+            _ => element.set_property_from_value(name, value),
+        }
+    }
+}
+
+fn harness(props: &[(&str, glib::Value)]) -> gst_check::Harness {
+    common::init();
+    // Configured before the harness starts it: start() loads the file.
+    let element = gst::ElementFactory::make("posesidecar").build().unwrap();
+    configure(&element, props);
+    let mut h = gst_check::Harness::with_element(&element, Some("sink"), Some("src"));
+    h.set_src_caps_str("video/x-raw,format=RGB,width=4,height=4,framerate=10/1");
+    h
+}
+
+fn push_at(h: &mut gst_check::Harness, seconds: f64) -> gst::Buffer {
+    let mut buffer = gst::Buffer::with_size(48).unwrap();
+    buffer
+        .get_mut()
+        .unwrap()
+        .set_pts(gst::ClockTime::from_nseconds((seconds * 1e9).round() as u64));
+    h.push_and_pull(buffer).unwrap()
+}
+
+fn pose_at(h: &mut gst_check::Harness, seconds: f64) -> Option<PoseMeta> {
+    PoseMeta::read(&push_at(h, seconds)).unwrap()
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-6
+}
+
+#[test]
+fn tum_poses_are_attached_and_interpolated() {
+    let path = pose_file("walk.tum", &walk_tum());
+    let mut h = harness(&[("location", path.to_str().unwrap().to_value())]);
+
+    let p = pose_at(&mut h, 0.0).expect("a pose at the first sample");
+    assert_eq!((p.x, p.y, p.z, p.qw), (0.0, 0.0, 1.5, 1.0));
+    assert!(!p.interpolated);
+
+    let p = pose_at(&mut h, 0.25).unwrap();
+    assert!(close(p.x, 0.25) && close(p.z, 1.5), "{p:?}");
+    assert!(p.interpolated);
+
+    // Halfway through the quarter turn: an eighth turn about z.
+    let p = pose_at(&mut h, 1.5).unwrap();
+    let e = std::f64::consts::FRAC_PI_8;
+    assert!(close(p.x, 1.5), "{p:?}");
+    assert!(close(p.qz, e.sin()) && close(p.qw, e.cos()), "{p:?}");
+    assert!(close(p.qx, 0.0) && close(p.qy, 0.0));
+
+    // 2 s to 5 s is a 3 s gap, more than the default max-gap of 1 s.
+    assert_eq!(pose_at(&mut h, 3.0), None);
+    // Past the end of the file.
+    assert_eq!(pose_at(&mut h, 6.0), None);
+    // Back inside: poses again.
+    assert!(pose_at(&mut h, 1.0).is_some());
+}
+
+#[test]
+fn max_gap_decides_where_poses_stop() {
+    let path = pose_file("walk.tum", &walk_tum());
+    let mut h = harness(&[
+        ("location", path.to_str().unwrap().to_value()),
+        ("max-gap", 3_000_000_000u64.to_value()),
+    ]);
+    let p = pose_at(&mut h, 3.5).unwrap();
+    assert!(close(p.x, 3.5));
+    // Mutable while playing.
+    h.element()
+        .unwrap()
+        .set_property("max-gap", 2_999_999_999u64);
+    assert_eq!(pose_at(&mut h, 3.5), None);
+}
+
+#[test]
+fn time_offset_shifts_the_lookup_both_ways() {
+    let path = pose_file("walk.tum", &walk_tum());
+    let mut h = harness(&[
+        ("location", path.to_str().unwrap().to_value()),
+        ("time-offset", 500_000_000i64.to_value()),
+    ]);
+    assert!(close(pose_at(&mut h, 0.0).unwrap().x, 0.5));
+    h.element()
+        .unwrap()
+        .set_property("time-offset", -250_000_000i64);
+    assert_eq!(
+        pose_at(&mut h, 0.0),
+        None,
+        "stream time 0 − 0.25 s is before the file"
+    );
+    assert!(close(pose_at(&mut h, 1.0).unwrap().x, 0.75));
+}
+
+#[test]
+fn csv_with_quaternions_and_extra_columns() {
+    let path = pose_file(
+        "log.csv",
+        "frame,time,x,y,z,qx,qy,qz,qw,quality\n\
+         0,0.0,1,2,3,0,0,0,1,good\n\
+         1,2.0,3,2,3,0,0,0,1,good\n",
+    );
+    let mut h = harness(&[
+        ("location", path.to_str().unwrap().to_value()),
+        ("max-gap", 5_000_000_000u64.to_value()),
+    ]);
+    let p = pose_at(&mut h, 1.0).unwrap();
+    assert!(
+        close(p.x, 2.0) && close(p.y, 2.0) && close(p.z, 3.0),
+        "{p:?}"
+    );
+}
+
+#[test]
+fn csv_with_yaw_for_ground_robots() {
+    let path = pose_file(
+        "odom.csv",
+        "time,x,y,yaw\n0,0,0,0\n1,1,0,3.141592653589793\n",
+    );
+    let mut h = harness(&[("location", path.to_str().unwrap().to_value())]);
+    let p = pose_at(&mut h, 1.0).unwrap();
+    assert!(close(p.qz.abs(), 1.0) && close(p.qw, 0.0), "{p:?}");
+    assert_eq!(p.z, 0.0);
+    // Halfway, a quarter turn.
+    let p = pose_at(&mut h, 0.5).unwrap();
+    assert!(close(p.qz, SQRT_HALF) && close(p.qw, SQRT_HALF), "{p:?}");
+}
+
+#[test]
+fn first_sample_time_base_for_epoch_timestamps() {
+    let path = pose_file(
+        "epoch.tum",
+        "1765700000.000 0 0 0 0 0 0 1\n1765700001.000 2 0 0 0 0 0 1\n",
+    );
+    let mut h = harness(&[
+        ("location", path.to_str().unwrap().to_value()),
+        ("time-base", "first-sample".to_value()),
+    ]);
+    assert!(close(pose_at(&mut h, 0.5).unwrap().x, 1.0));
+}
+
+#[test]
+fn forced_format_refuses_the_other_layout() {
+    let path = pose_file("walk.tum", &walk_tum());
+    let err = start_error(&[
+        ("location", path.to_str().unwrap().to_value()),
+        ("format", "csv".to_value()),
+    ]);
+    assert!(err.1.contains(":2:"), "{err:?}");
+}
+
+#[test]
+fn a_new_segment_maps_buffers_to_their_stream_time() {
+    // After a seek the segment says where the stream is: a buffer at running position 0
+    // of a segment starting at stream time 4 s gets the pose at 4 s.
+    let path = pose_file("walk.tum", &walk_tum());
+    let mut h = harness(&[
+        ("location", path.to_str().unwrap().to_value()),
+        ("max-gap", 10_000_000_000u64.to_value()),
+    ]);
+    assert!(close(pose_at(&mut h, 1.0).unwrap().x, 1.0));
+    let mut segment = gst::FormattedSegment::<gst::ClockTime>::new();
+    segment.set_start(gst::ClockTime::from_seconds(10));
+    segment.set_time(gst::ClockTime::from_seconds(4));
+    assert!(h.push_event(gst::event::Segment::new(&segment)));
+    assert!(close(pose_at(&mut h, 10.0).unwrap().x, 4.0));
+    assert!(close(pose_at(&mut h, 10.5).unwrap().x, 4.5));
+}
+
+#[test]
+fn seeking_backwards_and_forwards_gives_the_right_poses() {
+    common::init();
+    let path = pose_file("walk.tum", &walk_tum());
+    let pipeline = gst::parse::launch(&format!(
+        "videotestsrc ! video/x-raw,format=RGB,width=8,height=8,framerate=10/1 \
+         ! posesidecar location=\"{}\" max-gap=10000000000 ! appsink name=sink sync=false",
+        path.display()
+    ))
+    .unwrap()
+    .downcast::<gst::Pipeline>()
+    .unwrap();
+    let sink = pipeline
+        .by_name("sink")
+        .unwrap()
+        .downcast::<gst_app::AppSink>()
+        .unwrap();
+    pipeline.set_state(gst::State::Paused).unwrap();
+    pipeline.state(gst::ClockTime::from_seconds(5)).0.unwrap();
+    for target in [3.0, 0.5, 4.2, 1.0] {
+        pipeline
+            .seek_simple(
+                gst::SeekFlags::FLUSH | gst::SeekFlags::ACCURATE,
+                gst::ClockTime::from_nseconds((target * 1e9) as u64),
+            )
+            .unwrap();
+        pipeline.state(gst::ClockTime::from_seconds(5)).0.unwrap();
+        let sample = sink.pull_preroll().unwrap();
+        let buffer = sample.buffer().unwrap();
+        let pose = PoseMeta::read(buffer).unwrap().unwrap();
+        assert!(
+            close(pose.x, target),
+            "after a seek to {target} s: {pose:?}"
+        );
+    }
+    pipeline.set_state(gst::State::Null).unwrap();
+}
+
+#[test]
+fn the_pose_survives_videoconvert_and_videoscale() {
+    common::init();
+    let path = pose_file("walk.tum", &walk_tum());
+    let pipeline = gst::parse::launch(&format!(
+        "videotestsrc num-buffers=5 ! video/x-raw,format=RGB,width=32,height=24,framerate=10/1 \
+         ! posesidecar location=\"{}\" ! videoconvert ! video/x-raw,format=I420 ! videoscale \
+         ! video/x-raw,width=16,height=12 ! appsink name=sink sync=false",
+        path.display()
+    ))
+    .unwrap()
+    .downcast::<gst::Pipeline>()
+    .unwrap();
+    let sink = pipeline
+        .by_name("sink")
+        .unwrap()
+        .downcast::<gst_app::AppSink>()
+        .unwrap();
+    pipeline.set_state(gst::State::Playing).unwrap();
+    let mut n = 0;
+    while let Ok(sample) = sink.pull_sample() {
+        let buffer = sample.buffer().unwrap();
+        let t = buffer.pts().unwrap().nseconds() as f64 / 1e9;
+        let pose = PoseMeta::read(buffer)
+            .unwrap()
+            .expect("the pose after conversion");
+        assert!(close(pose.x, t), "{t}: {pose:?}");
+        n += 1;
+    }
+    assert_eq!(n, 5);
+    pipeline.set_state(gst::State::Null).unwrap();
+}
+
+/// Starts a pipeline with a posesidecar set up by `props` and returns the error it posts:
+/// (domain check, message, debug).
+fn start_error(props: &[(&str, glib::Value)]) -> (glib::Error, String, String) {
+    common::init();
+    let pipeline = gst::Pipeline::new();
+    let src = gst::ElementFactory::make("videotestsrc")
+        .property("num-buffers", 1)
+        .build()
+        .unwrap();
+    let sidecar = gst::ElementFactory::make("posesidecar").build().unwrap();
+    configure(&sidecar, props);
+    let sink = gst::ElementFactory::make("fakesink").build().unwrap();
+    pipeline.add_many([&src, &sidecar, &sink]).unwrap();
+    gst::Element::link_many([&src, &sidecar, &sink]).unwrap();
+    // The state change fails; what matters is the error it posts.
+    let _ = pipeline.set_state(gst::State::Playing);
+    let bus = pipeline.bus().unwrap();
+    let msg = bus
+        .timed_pop_filtered(gst::ClockTime::from_seconds(5), &[gst::MessageType::Error])
+        .expect("an error message");
+    pipeline.set_state(gst::State::Null).unwrap();
+    let gst::MessageView::Error(err) = msg.view() else {
+        unreachable!()
+    };
+    (
+        err.error(),
+        err.error().message().to_string(),
+        err.debug().map(|d| d.to_string()).unwrap_or_default(),
+    )
+}
+
+#[test]
+fn missing_location_and_files_are_resource_errors_naming_the_path() {
+    let (err, message, _) = start_error(&[]);
+    assert!(err.matches(gst::ResourceError::NotFound), "{err:?}");
+    assert!(message.contains("`location`"), "{message}");
+
+    let missing = std::env::temp_dir().join("novelty-no-such-dir/none.tum");
+    let (err, message, _) = start_error(&[("location", missing.to_str().unwrap().to_value())]);
+    assert!(err.matches(gst::ResourceError::NotFound), "{err:?}");
+    assert!(message.contains(missing.to_str().unwrap()), "{message}");
+
+    // A directory cannot be read as a file.
+    let dir = pose_file("x.tum", "");
+    let dir = dir.parent().unwrap();
+    let (err, message, _) = start_error(&[("location", dir.to_str().unwrap().to_value())]);
+    assert!(err.matches(gst::ResourceError::OpenRead), "{err:?}");
+    assert!(message.contains(dir.to_str().unwrap()), "{message}");
+}
+
+#[test]
+fn malformed_files_are_format_errors_naming_file_line_and_fault() {
+    let cases: &[(&str, &str, &str)] = &[
+        ("empty.tum", "", "holds no poses"),
+        ("blank.tum", "# header only\n\n", "holds no poses"),
+        ("semi.txt", "time;x;y;yaw\n0;0;0;0\n", ":1: unknown format"),
+        (
+            "short.tum",
+            "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 1\n",
+            ":2: 7 columns",
+        ),
+        (
+            "word.tum",
+            "0 0 0 0 0 0 0 1\n1 a 0 0 0 0 0 1\n",
+            ":2: tx `a` is not a number",
+        ),
+        (
+            "nan.tum",
+            "0 0 0 0 0 0 0 1\n1 0 0 0 NaN 0 0 1\n",
+            ":2: qx is NaN",
+        ),
+        ("inf.tum", "0 0 0 inf 0 0 0 1\n", ":1: tz is inf"),
+        (
+            "back.tum",
+            "0 0 0 0 0 0 0 1\n2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n",
+            ":3: timestamp 1 goes backwards (line 2 has 2)",
+        ),
+        (
+            "zero.tum",
+            "0 0 0 0 0 0 0 0\n",
+            ":1: the orientation quaternion is zero",
+        ),
+        (
+            "cols.csv",
+            "time,x,y,yaw\n0,0,0\n",
+            ":2: 3 columns, the header has 4",
+        ),
+        (
+            "hdr.csv",
+            "time,x,y,z,w\n0,0,0,0,1\n",
+            ":1: the CSV header has no `qx",
+        ),
+    ];
+    for (name, text, needle) in cases {
+        let path = pose_file(name, text);
+        let (err, message, _) = start_error(&[("location", path.to_str().unwrap().to_value())]);
+        assert!(err.matches(gst::StreamError::Format), "{name}: {err:?}");
+        assert!(
+            message.contains(path.to_str().unwrap()),
+            "{name}: {message}"
+        );
+        assert!(
+            message.contains(needle),
+            "{name}: “{message}” lacks “{needle}”"
+        );
+    }
+
+    let path = pose_file("binary.tum", "");
+    std::fs::write(&path, [0xff, 0xfe, 0x00, 0x81]).unwrap();
+    let (err, message, _) = start_error(&[("location", path.to_str().unwrap().to_value())]);
+    assert!(err.matches(gst::StreamError::Format), "{err:?}");
+    assert!(message.contains("not a text file"), "{message}");
+}
+
+#[test]
+fn long_quaternions_are_normalised() {
+    let path = pose_file("long.tum", "0 0 0 0 0 0 0 2\n1 0 0 0 0 0 0 2\n");
+    let mut h = harness(&[("location", path.to_str().unwrap().to_value())]);
+    let p = pose_at(&mut h, 0.5).unwrap();
+    assert!(close(p.qw, 1.0), "{p:?}");
+}
+
+#[test]
+fn python_reads_the_pose_from_the_buffer() {
+    // What users' own scripts do: PyGObject, Debian's python3-gst-1.0.
+    common::init();
+    let path = pose_file("walk.tum", &walk_tum());
+    let exe = std::env::current_exe().unwrap();
+    // target/<profile>/deps/<test> → target/<profile>, where cargo puts libgstnovelty.so.
+    let plugin_dir = exe.parent().unwrap().parent().unwrap();
+    assert!(
+        plugin_dir.join("libgstnovelty.so").exists(),
+        "no libgstnovelty.so in {}",
+        plugin_dir.display()
+    );
+    let script = format!(
+        r#"
+import gi
+gi.require_version("Gst", "1.0")
+from gi.repository import Gst
+Gst.init(None)
+p = Gst.parse_launch(
+    "videotestsrc num-buffers=4 ! video/x-raw,width=16,height=16,framerate=4/1 "
+    "! posesidecar location={path} ! appsink name=sink")
+sink = p.get_by_name("sink")
+p.set_state(Gst.State.PLAYING)
+while True:
+    sample = sink.emit("pull-sample")
+    if sample is None:
+        break
+    buf = sample.get_buffer()
+    meta = buf.get_custom_meta("GstNoveltyPoseMeta")
+    s = meta.get_structure()
+    print("%.6f %.6f %.6f %.6f %s" % (buf.pts / 1e9, s.get_double("x")[1],
+          s.get_double("z")[1], s.get_double("qw")[1], s.get_boolean("interpolated")[1]))
+p.set_state(Gst.State.NULL)
+"#,
+        path = path.display()
+    );
+    let out = std::process::Command::new("/usr/bin/python3")
+        .arg("-c")
+        .arg(&script)
+        .env("GST_PLUGIN_PATH", plugin_dir)
+        .env("GST_REGISTRY", plugin_dir.join("python-test-registry.bin"))
+        .output()
+        .expect("running /usr/bin/python3 (Debian's python3-gst-1.0)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "python failed: {}\n{stdout}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: Vec<Vec<String>> = stdout
+        .lines()
+        .map(|l| l.split_whitespace().map(String::from).collect())
+        .collect();
+    assert_eq!(rows.len(), 4, "{stdout}");
+    for row in rows {
+        let t: f64 = row[0].parse().unwrap();
+        let x: f64 = row[1].parse().unwrap();
+        assert!(close(x, t), "{row:?}");
+        assert_eq!(row[2], "1.500000");
+        assert_eq!(row[4], if t == 0.0 { "False" } else { "True" });
+    }
+}
+
+#[test]
+fn each_gap_is_warned_about_once() {
+    use std::sync::{Arc, Mutex};
+    common::init();
+    let warnings = Arc::new(Mutex::new(Vec::<String>::new()));
+    let sink = warnings.clone();
+    gst::log::set_threshold_for_name("posesidecar", gst::DebugLevel::Warning);
+    gst::log::add_log_function(move |cat, level, _, _, _, object, msg| {
+        let ours = object.is_some_and(|o| o.to_string().contains("gap-warnings"));
+        if cat.name() == "posesidecar" && level == gst::DebugLevel::Warning && ours {
+            sink.lock()
+                .unwrap()
+                .push(msg.get().map(|m| m.to_string()).unwrap_or_default());
+        }
+    });
+    let path = pose_file(
+        "gaps.tum",
+        "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n4 0 0 0 0 0 0 1\n5 0 0 0 0 0 0 1\n9 0 0 0 0 0 0 1\n",
+    );
+    let element = gst::ElementFactory::make("posesidecar")
+        .name("gap-warnings")
+        .property("location", path.to_str().unwrap())
+        .build()
+        .unwrap();
+    let mut h = gst_check::Harness::with_element(&element, Some("sink"), Some("src"));
+    h.set_src_caps_str("video/x-raw,format=RGB,width=4,height=4,framerate=10/1");
+    for t in [0.5, 1.5, 2.0, 3.5, 4.5, 5.5, 6.0, 8.0, 10.0, 11.0] {
+        push_at(&mut h, t);
+    }
+    let w = warnings.lock().unwrap().clone();
+    assert_eq!(w.len(), 3, "{w:#?}");
+    assert!(
+        w[0].contains("1.000 s and 4.000 s are 3.000 s apart"),
+        "{}",
+        w[0]
+    );
+    assert!(w[1].contains("5.000 s and 9.000 s"), "{}", w[1]);
+    assert!(w[2].contains("outside the file's span"), "{}", w[2]);
+}
