@@ -14,8 +14,11 @@
 use gst::glib;
 
 pub mod colorhist;
+pub mod gng;
 pub mod histogram;
+pub mod memory;
 pub mod meta;
+pub mod model;
 pub mod pose;
 pub mod posesidecar;
 

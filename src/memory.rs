@@ -1,0 +1,619 @@
+// The visuo-spatial memory of the paper (sections III-B and IV), in plain Rust: feature
+// vectors made of a frame's histogram and pose, a Growing Neural Gas over them, the expected
+// histogram for a place, the KL-divergence score, and per-unit score statistics for the
+// automatic threshold.
+
+use crate::gng::{Gng, GngParams, StepReport};
+use crate::histogram::HistogramParams;
+use crate::pose::Pose;
+
+/// Pose features: position (3), and the rotated camera x and z axes (3 + 3), which together
+/// fix the orientation continuously (359° and 1° are close) whatever the axis convention.
+pub const POSE_DIMS: usize = 9;
+
+/// Histogram features are ln(1 + p/ε) of the normalised counts p: 0 for an empty bin, and the
+/// log damps the large bins (the wall's colour), as the paper does.
+pub const LOG_EPSILON: f32 = 1e-3;
+
+/// Additive smoothing of both histograms in the KL divergence, in counts per bin.
+pub const KL_SMOOTHING: f64 = 0.5;
+
+/// Units blended into the expected histogram when querying by pose.
+pub const POSE_NEIGHBOURS: usize = 3;
+
+/// Below this many calibration scores, a unit's threshold uses the pooled statistics of all
+/// units instead of its own.
+pub const MIN_UNIT_SAMPLES: u64 = 5;
+
+/// How a frame becomes a feature vector.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FeatureLayout {
+    /// Histogram dimensions: columns · bins³.
+    pub hist_dims: usize,
+    /// Metres → feature units.
+    pub pose_weight: f32,
+    /// Unit axis vectors → feature units.
+    pub orientation_weight: f32,
+}
+
+impl FeatureLayout {
+    pub fn dim(&self) -> usize {
+        self.hist_dims + POSE_DIMS
+    }
+
+    pub fn hist_range(&self) -> std::ops::Range<usize> {
+        0..self.hist_dims
+    }
+
+    pub fn pose_range(&self) -> std::ops::Range<usize> {
+        self.hist_dims..self.hist_dims + POSE_DIMS
+    }
+}
+
+/// ln(1 + p/ε) of each bin's share of `pixels`.
+pub fn histogram_features(counts: &[u32], pixels: u64, out: &mut [f32]) {
+    let scale = 1.0 / (pixels.max(1) as f32 * LOG_EPSILON);
+    for (o, &c) in out.iter_mut().zip(counts) {
+        *o = (c as f32 * scale).ln_1p();
+    }
+}
+
+/// The share of each bin that histogram features stand for, normalised to sum to 1.
+pub fn feature_distribution(features: &[f32], out: &mut [f64]) {
+    let mut total = 0.0;
+    for (o, &f) in out.iter_mut().zip(features) {
+        *o = f64::from(f.max(0.0)).exp_m1() * f64::from(LOG_EPSILON);
+        total += *o;
+    }
+    if total > 0.0 {
+        out.iter_mut().for_each(|o| *o /= total);
+    } else {
+        let n = out.len() as f64;
+        out.iter_mut().for_each(|o| *o = 1.0 / n);
+    }
+}
+
+fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+    let [x, y, z, w] = q;
+    // v + 2w(u×v) + 2u×(u×v), u = (x, y, z)
+    let u = [x, y, z];
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
+    let t = cross(u, v).map(|c| 2.0 * c);
+    let ut = cross(u, t);
+    [
+        v[0] + w * t[0] + ut[0],
+        v[1] + w * t[1] + ut[1],
+        v[2] + w * t[2] + ut[2],
+    ]
+}
+
+/// Position × `pose_weight`, then the rotated x and z axes × `orientation_weight`.
+pub fn pose_features(pose: &Pose, layout: &FeatureLayout, out: &mut [f32]) {
+    let ex = rotate(pose.orientation, [1.0, 0.0, 0.0]);
+    let ez = rotate(pose.orientation, [0.0, 0.0, 1.0]);
+    let pw = f64::from(layout.pose_weight);
+    let ow = f64::from(layout.orientation_weight);
+    for k in 0..3 {
+        out[k] = (pose.position[k] * pw) as f32;
+        out[3 + k] = (ex[k] * ow) as f32;
+        out[6 + k] = (ez[k] * ow) as f32;
+    }
+}
+
+/// D(actual ‖ expected), both smoothed by `KL_SMOOTHING` counts a bin; `expected` is a
+/// distribution (sums to 1), scaled here to the actual total.
+pub fn kl_divergence(actual: &[u32], pixels: u64, expected: &[f64]) -> f64 {
+    let n = actual.len() as f64;
+    let total = pixels as f64 + n * KL_SMOOTHING;
+    let mut kl = 0.0;
+    for (&c, &e) in actual.iter().zip(expected) {
+        let p = (f64::from(c) + KL_SMOOTHING) / total;
+        let q = (e * pixels as f64 + KL_SMOOTHING) / total;
+        kl += p * (p / q).ln();
+    }
+    kl.max(0.0)
+}
+
+/// Running count, mean and variance of a unit's scores on unchanged footage (Welford).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UnitStats {
+    pub count: u64,
+    pub mean: f64,
+    pub m2: f64,
+}
+
+impl UnitStats {
+    pub fn add(&mut self, x: f64) {
+        self.count += 1;
+        let delta = x - self.mean;
+        self.mean += delta / self.count as f64;
+        self.m2 += delta * (x - self.mean);
+    }
+
+    pub fn merge(&mut self, other: &UnitStats) {
+        if other.count == 0 {
+            return;
+        }
+        let n = self.count + other.count;
+        let delta = other.mean - self.mean;
+        self.mean += delta * other.count as f64 / n as f64;
+        self.m2 += other.m2 + delta * delta * self.count as f64 * other.count as f64 / n as f64;
+        self.count = n;
+    }
+
+    pub fn std_dev(&self) -> f64 {
+        if self.count < 2 {
+            0.0
+        } else {
+            (self.m2 / (self.count - 1) as f64).sqrt()
+        }
+    }
+}
+
+/// What the memory expects at a frame, and how surprising the frame is.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Assessment {
+    /// The unit the frame is attributed to (nearest in pose, or best match in histogram).
+    pub unit: usize,
+    /// The expected distribution over the histogram's bins (sums to 1).
+    pub expected: Vec<f64>,
+    /// D(actual ‖ expected).
+    pub score: f64,
+}
+
+/// The memory: a GNG over (histogram, pose) features, with per-unit score statistics.
+#[derive(Clone, Debug)]
+pub struct Memory {
+    pub histogram: HistogramParams,
+    pub layout: FeatureLayout,
+    gng: Gng,
+    stats: Vec<UnitStats>,
+    index: Option<PoseIndex>,
+    // Learning steps since the pose index was built.
+    stale_steps: u32,
+    scratch: Vec<f32>,
+}
+
+// In the modes that keep learning, the pose index is rebuilt after this many steps, or at
+// once when a unit is inserted or removed; units move slowly in between.
+const INDEX_REFRESH_STEPS: u32 = 100;
+
+impl Memory {
+    pub fn new(
+        histogram: HistogramParams,
+        layout: FeatureLayout,
+        params: GngParams,
+        seed: u64,
+    ) -> Self {
+        Memory {
+            histogram,
+            layout,
+            gng: Gng::new(layout.dim(), params, seed),
+            stats: Vec::new(),
+            index: None,
+            stale_steps: 0,
+            scratch: vec![0.0; layout.dim()],
+        }
+    }
+
+    pub fn from_parts(
+        histogram: HistogramParams,
+        layout: FeatureLayout,
+        gng: Gng,
+        stats: Vec<UnitStats>,
+    ) -> Self {
+        Memory {
+            histogram,
+            layout,
+            scratch: vec![0.0; layout.dim()],
+            gng,
+            stats,
+            index: None,
+            stale_steps: 0,
+        }
+    }
+
+    pub fn gng(&self) -> &Gng {
+        &self.gng
+    }
+
+    pub fn set_gng_params(&mut self, params: GngParams) {
+        self.gng.set_params(params);
+    }
+
+    pub fn stats(&self) -> &[UnitStats] {
+        &self.stats
+    }
+
+    pub fn units(&self) -> usize {
+        self.gng.len()
+    }
+
+    /// The feature vector of a frame into the scratch buffer; returns the dimensions it fills.
+    fn features(
+        &mut self,
+        counts: &[u32],
+        pixels: u64,
+        pose: Option<&Pose>,
+    ) -> std::ops::Range<usize> {
+        let layout = self.layout;
+        histogram_features(counts, pixels, &mut self.scratch[layout.hist_range()]);
+        match pose {
+            Some(pose) => {
+                pose_features(pose, &layout, &mut self.scratch[layout.pose_range()]);
+                0..layout.dim()
+            }
+            None => layout.hist_range(),
+        }
+    }
+
+    /// Learns from one frame. Frames without a pose train the histogram part only.
+    pub fn learn(&mut self, counts: &[u32], pixels: u64, pose: Option<&Pose>) -> StepReport {
+        let mask = self.features(counts, pixels, pose);
+        let x = std::mem::take(&mut self.scratch);
+        let report = self.gng.learn(&x, mask);
+        self.scratch = x;
+        // Per-unit statistics follow the units: removals swap the last one in.
+        for &removed in &report.removed {
+            self.stats.swap_remove(removed);
+        }
+        self.stats.resize(self.gng.len(), UnitStats::default());
+        self.stale_steps += 1;
+        if report.inserted || !report.removed.is_empty() || self.stale_steps >= INDEX_REFRESH_STEPS
+        {
+            self.index = None;
+        }
+        report
+    }
+
+    /// Assesses a frame: the expected histogram for where it was taken (the units nearest in
+    /// pose, or the best histogram match without a pose) and the KL score.
+    pub fn assess(
+        &mut self,
+        counts: &[u32],
+        pixels: u64,
+        pose: Option<&Pose>,
+    ) -> Option<Assessment> {
+        if self.gng.is_empty() {
+            return None;
+        }
+        let hist = self.layout.hist_range();
+        let mut expected = vec![0.0f64; hist.len()];
+        let unit;
+        match pose {
+            Some(pose) => {
+                let mut q = [0.0f32; POSE_DIMS];
+                pose_features(pose, &self.layout, &mut q);
+                let nearest = self.nearest_in_pose(&q, POSE_NEIGHBOURS);
+                unit = nearest[0].0;
+                // Inverse-distance blend of the nearest units' distributions.
+                let mut part = vec![0.0f64; hist.len()];
+                let mut total = 0.0;
+                for &(u, d2) in &nearest {
+                    let w = 1.0 / (f64::from(d2).sqrt() + 1e-6);
+                    feature_distribution(&self.gng.weight(u)[hist.clone()], &mut part);
+                    for (e, p) in expected.iter_mut().zip(&part) {
+                        *e += w * p;
+                    }
+                    total += w;
+                }
+                expected.iter_mut().for_each(|e| *e /= total);
+            }
+            None => {
+                let mask = self.features(counts, pixels, None);
+                let [(best, _), _] = self.gng.nearest_two(&self.scratch, mask)?;
+                unit = best;
+                feature_distribution(&self.gng.weight(unit)[hist], &mut expected);
+            }
+        }
+        let score = kl_divergence(counts, pixels, &expected);
+        Some(Assessment {
+            unit,
+            expected,
+            score,
+        })
+    }
+
+    /// The `k` units nearest to pose features `q` in the pose sub-space, nearest first.
+    pub fn nearest_in_pose(&mut self, q: &[f32; POSE_DIMS], k: usize) -> Vec<(usize, f32)> {
+        if self.index.is_none() {
+            self.index = Some(PoseIndex::build(&self.gng, self.layout.pose_range()));
+            self.stale_steps = 0;
+        }
+        self.index.as_ref().expect("built above").nearest(q, k)
+    }
+
+    /// Records a calibration score for `unit`.
+    pub fn record(&mut self, unit: usize, score: f64) {
+        if let Some(s) = self.stats.get_mut(unit) {
+            s.add(score);
+        }
+    }
+
+    /// Forgets the calibration (before a new one).
+    pub fn clear_stats(&mut self) {
+        self.stats
+            .iter_mut()
+            .for_each(|s| *s = UnitStats::default());
+    }
+
+    /// The statistics of all units pooled.
+    pub fn pooled_stats(&self) -> UnitStats {
+        let mut all = UnitStats::default();
+        for s in &self.stats {
+            all.merge(s);
+        }
+        all
+    }
+
+    /// The automatic threshold for `unit`: mean + sensitivity·σ of its calibration scores, or
+    /// of all units' when it has fewer than `MIN_UNIT_SAMPLES`. `None` when uncalibrated.
+    pub fn auto_threshold(&self, unit: usize, sensitivity: f64) -> Option<f64> {
+        let own = self.stats.get(unit).copied().unwrap_or_default();
+        let s = if own.count >= MIN_UNIT_SAMPLES {
+            own
+        } else {
+            self.pooled_stats()
+        };
+        (s.count >= 2).then(|| s.mean + sensitivity * s.std_dev())
+    }
+}
+
+/// A k-d tree over the units' pose features, so that a query by pose costs O(log n) rather
+/// than a scan of every unit.
+#[derive(Clone, Debug)]
+pub struct PoseIndex {
+    points: Vec<[f32; POSE_DIMS]>,
+    // Unit of each point; the tree is implicit: the median of each range splits it.
+    units: Vec<usize>,
+    split_dims: Vec<u8>,
+}
+
+impl PoseIndex {
+    pub fn build(gng: &Gng, range: std::ops::Range<usize>) -> Self {
+        let mut items: Vec<([f32; POSE_DIMS], usize)> = (0..gng.len())
+            .map(|u| {
+                let w = &gng.weight(u)[range.clone()];
+                (std::array::from_fn(|k| w[k]), u)
+            })
+            .collect();
+        let mut split_dims = vec![0u8; items.len()];
+        Self::partition(&mut items, &mut split_dims);
+        PoseIndex {
+            points: items.iter().map(|(p, _)| *p).collect(),
+            units: items.iter().map(|(_, u)| *u).collect(),
+            split_dims,
+        }
+    }
+
+    fn partition(items: &mut [([f32; POSE_DIMS], usize)], dims: &mut [u8]) {
+        if items.len() <= 1 {
+            return;
+        }
+        // Split on the dimension of largest spread.
+        let dim = (0..POSE_DIMS)
+            .max_by(|&a, &b| {
+                let spread = |d: usize| {
+                    let (lo, hi) = items
+                        .iter()
+                        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), (p, _)| {
+                            (lo.min(p[d]), hi.max(p[d]))
+                        });
+                    hi - lo
+                };
+                spread(a).total_cmp(&spread(b))
+            })
+            .unwrap_or(0);
+        let mid = items.len() / 2;
+        items.select_nth_unstable_by(mid, |a, b| a.0[dim].total_cmp(&b.0[dim]));
+        dims[mid] = dim as u8;
+        let (left, right) = items.split_at_mut(mid);
+        let (dl, dr) = dims.split_at_mut(mid);
+        Self::partition(left, dl);
+        Self::partition(&mut right[1..], &mut dr[1..]);
+    }
+
+    /// The `k` nearest units to `q` with squared distances, nearest first.
+    pub fn nearest(&self, q: &[f32; POSE_DIMS], k: usize) -> Vec<(usize, f32)> {
+        let mut best: Vec<(f32, usize)> = Vec::with_capacity(k + 1);
+        self.search(0, self.points.len(), q, k, &mut best);
+        best.into_iter().map(|(d, i)| (self.units[i], d)).collect()
+    }
+
+    fn search(
+        &self,
+        lo: usize,
+        hi: usize,
+        q: &[f32; POSE_DIMS],
+        k: usize,
+        best: &mut Vec<(f32, usize)>,
+    ) {
+        if lo >= hi {
+            return;
+        }
+        let mid = lo + (hi - lo) / 2;
+        let p = &self.points[mid];
+        let d: f32 = p.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum();
+        if best.len() < k || d < best[best.len() - 1].0 {
+            let at = best.partition_point(|&(bd, _)| bd <= d);
+            best.insert(at, (d, mid));
+            best.truncate(k);
+        }
+        let dim = self.split_dims[mid] as usize;
+        let diff = q[dim] - p[dim];
+        let (near, far) = if diff < 0.0 {
+            ((lo, mid), (mid + 1, hi))
+        } else {
+            ((mid + 1, hi), (lo, mid))
+        };
+        self.search(near.0, near.1, q, k, best);
+        if best.len() < k || diff * diff < best[best.len() - 1].0 {
+            self.search(far.0, far.1, q, k, best);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gng::SplitMix;
+
+    fn layout() -> FeatureLayout {
+        FeatureLayout {
+            hist_dims: 8,
+            pose_weight: 1.0,
+            orientation_weight: 1.0,
+        }
+    }
+
+    #[test]
+    fn features_round_trip_to_the_distribution() {
+        let counts = [0u32, 10, 30, 60, 0, 0, 0, 900];
+        let mut f = [0.0f32; 8];
+        histogram_features(&counts, 1000, &mut f);
+        assert_eq!(f[0], 0.0);
+        assert!(f[7] > f[3] && f[3] > f[1]);
+        let mut p = [0.0f64; 8];
+        feature_distribution(&f, &mut p);
+        for (c, p) in counts.iter().zip(p) {
+            assert!((f64::from(*c) / 1000.0 - p).abs() < 1e-4, "{c} {p}");
+        }
+    }
+
+    #[test]
+    fn headings_359_and_1_degrees_are_close() {
+        let yaw = |deg: f64| {
+            let a = deg.to_radians() / 2.0;
+            Pose {
+                position: [0.0; 3],
+                orientation: [0.0, 0.0, a.sin(), a.cos()],
+            }
+        };
+        let f = |deg| {
+            let mut out = [0.0f32; POSE_DIMS];
+            pose_features(&yaw(deg), &layout(), &mut out);
+            out
+        };
+        let d = |a: [f32; 9], b: [f32; 9]| crate::gng::squared_distance(&a, &b).sqrt();
+        assert!(d(f(359.0), f(1.0)) < 0.05);
+        assert!(d(f(90.0), f(270.0)) > 1.9);
+    }
+
+    #[test]
+    fn kl_is_zero_for_the_expected_histogram_and_grows_with_change() {
+        let counts = [100u32, 200, 300, 400];
+        let expected = [0.1, 0.2, 0.3, 0.4];
+        assert!(kl_divergence(&counts, 1000, &expected) < 1e-12);
+        let changed = [100u32, 200, 100, 600];
+        let more = [0u32, 0, 0, 1000];
+        let a = kl_divergence(&changed, 1000, &expected);
+        let b = kl_divergence(&more, 1000, &expected);
+        assert!(a > 0.05 && b > a, "{a} {b}");
+        // An empty expected bin stays finite.
+        assert!(kl_divergence(&[1000, 0, 0, 0], 1000, &[0.0, 0.5, 0.5, 0.0]).is_finite());
+    }
+
+    #[test]
+    fn welford_merges_like_one_pass() {
+        let xs = [1.0, 2.0, 4.0, 8.0, 16.0, 3.0];
+        let mut all = UnitStats::default();
+        xs.iter().for_each(|&x| all.add(x));
+        let (mut a, mut b) = (UnitStats::default(), UnitStats::default());
+        xs[..2].iter().for_each(|&x| a.add(x));
+        xs[2..].iter().for_each(|&x| b.add(x));
+        a.merge(&b);
+        assert!((a.mean - all.mean).abs() < 1e-12 && (a.m2 - all.m2).abs() < 1e-9);
+        let mean = xs.iter().sum::<f64>() / 6.0;
+        let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / 5.0;
+        assert!((all.std_dev() - var.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_pose_index_finds_what_a_scan_finds() {
+        let params = GngParams {
+            max_units: 300,
+            lambda: 20,
+            ..GngParams::default()
+        };
+        let mut g = Gng::new(POSE_DIMS + 2, params, 3);
+        let mut rng = SplitMix(8);
+        for _ in 0..8000 {
+            let x: Vec<f32> = (0..POSE_DIMS + 2)
+                .map(|_| 5.0 * rng.signed_unit())
+                .collect();
+            g.learn(&x, 0..POSE_DIMS + 2);
+        }
+        let index = PoseIndex::build(&g, 2..POSE_DIMS + 2);
+        for _ in 0..200 {
+            let q: [f32; POSE_DIMS] = std::array::from_fn(|_| 6.0 * rng.signed_unit());
+            let mut scan: Vec<(f32, usize)> = (0..g.len())
+                .map(|u| (crate::gng::squared_distance(&g.weight(u)[2..], &q), u))
+                .collect();
+            scan.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let got = index.nearest(&q, 3);
+            assert_eq!(got.len(), 3);
+            for (k, &(u, d)) in got.iter().enumerate() {
+                assert!(
+                    (d - scan[k].0).abs() < 1e-4,
+                    "rank {k}: {u} {d} vs {:?}",
+                    scan[k]
+                );
+            }
+            assert_eq!(got[0].0, scan[0].1);
+        }
+    }
+
+    #[test]
+    fn a_masked_query_returns_the_unit_nearest_in_pose() {
+        // Two places with the same colours: only the pose tells them apart.
+        let hist = HistogramParams {
+            bins: 2,
+            ..HistogramParams::default()
+        };
+        let mut m = Memory::new(
+            hist,
+            layout(),
+            GngParams {
+                lambda: 10,
+                ..GngParams::default()
+            },
+            1,
+        );
+        let place = |x: f64| Pose {
+            position: [x, 0.0, 0.0],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+        };
+        let red = [100u32, 0, 0, 0, 0, 0, 0, 0];
+        let blue = [0u32, 0, 0, 0, 0, 0, 0, 100];
+        for i in 0..3000 {
+            if i % 2 == 0 {
+                m.learn(&red, 100, Some(&place(0.0)));
+            } else {
+                m.learn(&blue, 100, Some(&place(10.0)));
+            }
+        }
+        let at_red = m.assess(&red, 100, Some(&place(0.2))).unwrap();
+        let at_blue = m.assess(&red, 100, Some(&place(9.8))).unwrap();
+        assert!(at_red.expected[0] > 0.9, "{:?}", at_red.expected);
+        assert!(at_blue.expected[7] > 0.9, "{:?}", at_blue.expected);
+        assert!(
+            at_blue.score > 10.0 * at_red.score.max(1e-3),
+            "{} {}",
+            at_blue.score,
+            at_red.score
+        );
+        let w = m.gng().weight(at_blue.unit);
+        assert!(
+            (w[8] - 10.0).abs() < 1.0,
+            "unit {} at x = {}",
+            at_blue.unit,
+            w[8]
+        );
+    }
+}
