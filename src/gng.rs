@@ -313,7 +313,7 @@ impl Gng {
         };
         self.drop_old_edges(&mut report);
 
-        if self.inputs % u64::from(self.params.lambda.max(1)) == 0
+        if self.inputs.is_multiple_of(u64::from(self.params.lambda.max(1)))
             && self.len() < self.params.max_units as usize
         {
             report.inserted = self.insert();
