@@ -313,7 +313,9 @@ impl Gng {
         };
         self.drop_old_edges(&mut report);
 
-        if self.inputs.is_multiple_of(u64::from(self.params.lambda.max(1)))
+        if self
+            .inputs
+            .is_multiple_of(u64::from(self.params.lambda.max(1)))
             && self.len() < self.params.max_units as usize
         {
             report.inserted = self.insert();

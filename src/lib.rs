@@ -15,6 +15,7 @@ use gst::glib;
 
 pub mod colorhist;
 pub mod gng;
+pub mod gngmemory;
 pub mod histogram;
 pub mod memory;
 pub mod meta;
@@ -26,6 +27,7 @@ fn plugin_init(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {
     meta::register();
     colorhist::register(plugin)?;
     posesidecar::register(plugin)?;
+    gngmemory::register(plugin)?;
     Ok(())
 }
 

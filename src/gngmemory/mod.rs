@@ -1,0 +1,80 @@
+/**
+ * SECTION:element-gngmemory
+ *
+ * The visuo-spatial memory of Kit, Sullivan and Ballard (IROS 2011): a Growing Neural Gas
+ * that learns which colour histograms (`GstNoveltyHistogramMeta`, from `colorhist`) belong
+ * where the camera is (`GstNoveltyPoseMeta`, from `posesidecar`, when present), and scores
+ * each new frame by how surprising it is for that place: the KL divergence between the
+ * frame's histogram and the one the memory expects. The score travels on the buffer as a
+ * `GstNoveltyScoreMeta` and on the bus as `novelty` element messages.
+ *
+ * Modes: `learn` trains on every frame; `calibrate` records, per unit, the scores of
+ * unchanged footage for the automatic threshold; `detect` scores and decides each frame;
+ * `adapt` detects, then learns slowly from the frames judged unchanged. The memory lives in
+ * the file named by `model-location`.
+ *
+ * ## Example pipelines
+ * |[
+ * gst-launch-1.0 filesrc location=walk1.mp4 ! decodebin ! posesidecar location=walk1.tum \
+ *     ! colorhist ! gngmemory mode=learn model-location=lab.gng ! fakesink
+ * gst-launch-1.0 filesrc location=walk2.mp4 ! decodebin ! posesidecar location=walk2.tum \
+ *     ! colorhist ! gngmemory mode=calibrate model-location=lab.gng ! fakesink
+ * gst-launch-1.0 -m filesrc location=walk3.mp4 ! decodebin ! posesidecar location=walk3.tum \
+ *     ! colorhist ! gngmemory mode=detect model-location=lab.gng ! fakesink
+ * ]|
+ *
+ * Since: plugins-rs-0.1.0
+ */
+use gst::glib;
+use gst::prelude::*;
+
+mod imp;
+
+glib::wrapper! {
+    pub struct GngMemory(ObjectSubclass<imp::GngMemory>)
+        @extends gst_base::BaseTransform, gst::Element, gst::Object;
+}
+
+#[derive(Debug, Eq, PartialEq, Ord, PartialOrd, Hash, Clone, Copy, glib::Enum)]
+#[repr(u32)]
+#[enum_type(name = "GstGngMemoryMode")]
+pub enum GngMemoryMode {
+    #[enum_value(name = "Learn: train on every frame, score nothing", nick = "learn")]
+    Learn = 0,
+    #[enum_value(
+        name = "Calibrate: frozen model, record per-unit scores of unchanged footage",
+        nick = "calibrate"
+    )]
+    Calibrate = 1,
+    #[enum_value(
+        name = "Detect: frozen model, score and decide each frame",
+        nick = "detect"
+    )]
+    Detect = 2,
+    #[enum_value(
+        name = "Adapt: detect, then learn slowly from frames judged unchanged",
+        nick = "adapt"
+    )]
+    Adapt = 3,
+}
+
+#[derive(Debug, Eq, PartialEq, Ord, PartialOrd, Hash, Clone, Copy, glib::Enum)]
+#[repr(u32)]
+#[enum_type(name = "GstGngMemoryMessage")]
+pub enum GngMemoryMessage {
+    #[enum_value(name = "No messages", nick = "none")]
+    None = 0,
+    #[enum_value(name = "One for each frame judged changed", nick = "changes")]
+    Changes = 1,
+    #[enum_value(name = "One for every frame scored", nick = "all")]
+    All = 2,
+}
+
+pub fn register(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {
+    gst::Element::register(
+        Some(plugin),
+        "gngmemory",
+        gst::Rank::NONE,
+        GngMemory::static_type(),
+    )
+}

@@ -1,0 +1,202 @@
+// A small synthetic world for end-to-end tests of a moving camera: a round room whose wall is
+// papered with coloured pictures, seen by a pinhole camera that walks paths with head turns.
+// The view is ray-cast per column, so moving the camera changes what enters and leaves the
+// frame and how big things look (parallax), as real footage does. A pass can have an object
+// hung on the wall, pose noise in its sidecar and a light level; the renderer reports, per
+// frame, the share of pixels that show the object (the ground truth).
+
+use super::reference::Rng;
+
+pub const ROOM_RADIUS: f64 = 3.0;
+pub const WALL_HEIGHT: f64 = 2.6;
+pub const EYE_HEIGHT: f64 = 1.5;
+const TEXTURE_W: usize = 1536;
+const TEXTURE_H: usize = 160;
+const HFOV: f64 = 1.2; // radians, about 69°
+const VFOV: f64 = 0.9;
+
+/// A rectangle on the wall, in wall coordinates: angle (radians) and height (metres).
+#[derive(Clone, Copy, Debug)]
+pub struct WallObject {
+    pub angle: f64,
+    pub width: f64,
+    pub bottom: f64,
+    pub height: f64,
+    pub rgb: [u8; 3],
+}
+
+pub struct Room {
+    texture: Vec<[u8; 3]>,
+}
+
+impl Room {
+    pub fn new(seed: u64) -> Self {
+        let mut rng = Rng::new(seed);
+        let mut texture = vec![[0u8; 3]; TEXTURE_W * TEXTURE_H];
+        // Wall paint with a slow gradient.
+        for y in 0..TEXTURE_H {
+            for x in 0..TEXTURE_W {
+                let g = (x * 40 / TEXTURE_W) as u8;
+                texture[y * TEXTURE_W + x] = [170 + g / 2, 160 + g / 3, 140];
+            }
+        }
+        // Pictures: rectangles of strong colours, some with an inner frame.
+        for _ in 0..70 {
+            let w = 20 + rng.below(110) as usize;
+            let h = 15 + rng.below(80) as usize;
+            let x0 = rng.below(TEXTURE_W as u64) as usize;
+            let y0 = rng.below((TEXTURE_H - h) as u64) as usize;
+            let c = [
+                rng.below(256) as u8,
+                rng.below(256) as u8,
+                rng.below(256) as u8,
+            ];
+            let inner = [
+                rng.below(256) as u8,
+                rng.below(256) as u8,
+                rng.below(256) as u8,
+            ];
+            for y in y0..y0 + h {
+                for dx in 0..w {
+                    let x = (x0 + dx) % TEXTURE_W;
+                    let border = dx < 3 || dx + 3 >= w || y < y0 + 3 || y + 3 >= y0 + h;
+                    texture[y * TEXTURE_W + x] = if border { c } else { inner };
+                }
+            }
+        }
+        // Fine texture noise.
+        for px in &mut texture {
+            for ch in px.iter_mut() {
+                *ch = (i32::from(*ch) + rng.below(13) as i32 - 6).clamp(0, 255) as u8;
+            }
+        }
+        Room { texture }
+    }
+}
+
+/// Where the camera is: position on the floor plane (metres) and heading (radians).
+#[derive(Clone, Copy, Debug)]
+pub struct CameraPose {
+    pub x: f64,
+    pub y: f64,
+    pub heading: f64,
+}
+
+/// A walk round the room: a loop of `radius` about the centre, starting at `phase`, with the
+/// head swinging ±`swing` radians about the direction of travel's inward normal.
+pub fn loop_path(
+    frames: usize,
+    radius: f64,
+    phase: f64,
+    swing: f64,
+    wobble: f64,
+) -> Vec<CameraPose> {
+    (0..frames)
+        .map(|i| {
+            let s = i as f64 / frames as f64;
+            let a = phase + s * std::f64::consts::TAU;
+            let r = radius * (1.0 + wobble * (5.0 * a).sin());
+            let (x, y) = (r * a.cos(), r * a.sin());
+            // Looking outwards at the wall, head turning slowly.
+            let heading = a + swing * (3.0 * std::f64::consts::TAU * s).sin();
+            CameraPose { x, y, heading }
+        })
+        .collect()
+}
+
+pub struct Frame {
+    pub rgb: Vec<u8>,
+    /// Share of the frame's pixels that show the object.
+    pub object_share: f64,
+}
+
+/// Renders one frame, `width`×`height` RGB, with `light` multiplying every value.
+pub fn render(
+    room: &Room,
+    pose: CameraPose,
+    width: usize,
+    height: usize,
+    object: Option<&WallObject>,
+    light: f64,
+) -> Frame {
+    let mut rgb = vec![0u8; width * height * 3];
+    let mut object_pixels = 0usize;
+    let floor = [90u8, 80, 70];
+    let ceiling = [220u8, 220, 215];
+    for u in 0..width {
+        let phi = pose.heading + (0.5 - (u as f64 + 0.5) / width as f64) * HFOV;
+        let (dx, dy) = (phi.cos(), phi.sin());
+        // Ray from inside a circle: p + t·d with |p + t·d| = R.
+        let b = pose.x * dx + pose.y * dy;
+        let c = pose.x * pose.x + pose.y * pose.y - ROOM_RADIUS * ROOM_RADIUS;
+        let t = -b + (b * b - c).sqrt();
+        let (hx, hy) = (pose.x + t * dx, pose.y + t * dy);
+        let wall_angle = hy.atan2(hx).rem_euclid(std::f64::consts::TAU);
+        let tex_x = ((wall_angle / std::f64::consts::TAU) * TEXTURE_W as f64) as usize % TEXTURE_W;
+        // Perpendicular distance for a flat image plane.
+        let depth = t * (phi - pose.heading).cos();
+        for v in 0..height {
+            let e = (0.5 - (v as f64 + 0.5) / height as f64) * VFOV;
+            let h = EYE_HEIGHT + depth * e.tan();
+            let mut px = if h < 0.0 {
+                floor
+            } else if h >= WALL_HEIGHT {
+                ceiling
+            } else {
+                let tex_y = ((1.0 - h / WALL_HEIGHT) * TEXTURE_H as f64) as usize;
+                room.texture[tex_y.min(TEXTURE_H - 1) * TEXTURE_W + tex_x]
+            };
+            if let Some(o) = object {
+                let mut da = (wall_angle - o.angle).rem_euclid(std::f64::consts::TAU);
+                if da > std::f64::consts::PI {
+                    da -= std::f64::consts::TAU;
+                }
+                if da.abs() <= o.width / 2.0 && h >= o.bottom && h <= o.bottom + o.height {
+                    px = o.rgb;
+                    object_pixels += 1;
+                }
+            }
+            let i = (v * width + u) * 3;
+            for k in 0..3 {
+                rgb[i + k] = (f64::from(px[k]) * light).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+    Frame {
+        rgb,
+        object_share: object_pixels as f64 / (width * height) as f64,
+    }
+}
+
+/// The pass's sidecar in TUM format at `fps`, with Gaussian-ish noise of `pos_noise` metres
+/// and `angle_noise` radians on the recorded poses (the rendering used the true ones).
+pub fn tum_sidecar(
+    path: &[CameraPose],
+    fps: f64,
+    pos_noise: f64,
+    angle_noise: f64,
+    seed: u64,
+) -> String {
+    let mut rng = Rng::new(seed);
+    // Sum of three uniforms: close enough to Gaussian, with the given standard deviation.
+    let mut noise = |sd: f64| {
+        let u: f64 = (0..3)
+            .map(|_| rng.below(1 << 20) as f64 / (1 << 20) as f64 - 0.5)
+            .sum();
+        u * 2.0 * sd
+    };
+    let mut out = String::from("# timestamp tx ty tz qx qy qz qw\n");
+    for (i, p) in path.iter().enumerate() {
+        let t = i as f64 / fps;
+        let heading = p.heading + noise(angle_noise);
+        // Heading about the vertical (z) axis.
+        let (qz, qw) = ((heading / 2.0).sin(), (heading / 2.0).cos());
+        out.push_str(&format!(
+            "{t:.6} {:.5} {:.5} {:.5} 0 0 {qz:.8} {qw:.8}\n",
+            p.x + noise(pos_noise),
+            p.y + noise(pos_noise),
+            EYE_HEIGHT + noise(pos_noise)
+        ));
+    }
+    out
+}
