@@ -35,13 +35,23 @@ struct PassResult {
 /// Runs frames through `posesidecar ! colorhist ! gngmemory PROPS` (posesidecar only when a
 /// sidecar is given), pushing `frames` RGB frames at FPS, and collects what comes out.
 fn run_pass(frames: &[Vec<u8>], sidecar: Option<&Path>, props: &str) -> PassResult {
+    run_pass_with(frames, sidecar, "", props)
+}
+
+/// As `run_pass`, with properties for colorhist too.
+fn run_pass_with(
+    frames: &[Vec<u8>],
+    sidecar: Option<&Path>,
+    colorhist: &str,
+    props: &str,
+) -> PassResult {
     common::init();
     let pose = sidecar
         .map(|p| format!("posesidecar location=\"{}\" ! ", p.display()))
         .unwrap_or_default();
     let pipeline = gst::parse::launch(&format!(
         "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
-         ! {pose}colorhist ! gngmemory name=memory {props} ! appsink name=sink sync=false"
+         ! {pose}colorhist {colorhist} ! gngmemory name=memory {props} ! appsink name=sink sync=false"
     ))
     .unwrap()
     .downcast::<gst::Pipeline>()
@@ -341,4 +351,267 @@ fn learns_a_room_and_detects_what_was_added() {
         "pose {ex_small} vs no pose {ex_small_np}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A few frames of the room, and a model learnt from them.
+fn small_model(dir: &Path) -> (PathBuf, Vec<Vec<u8>>) {
+    let room = Room::new(7);
+    let frames: Vec<Vec<u8>> = world::loop_path(60, 1.0, 0.0, 0.3, 0.0)
+        .iter()
+        .map(|&p| world::render(&room, p, W, H, None, 1.0).rgb)
+        .collect();
+    let model = dir.join("small.gng");
+    let props = format!(
+        "mode=learn model-location=\"{}\" lambda=5 max-units=20",
+        model.display()
+    );
+    let r = run_pass(&frames, None, &props);
+    assert!(r.error.is_none(), "{:?}", r.error);
+    (model, frames)
+}
+
+fn expect_error(r: &PassResult, domain: impl glib::error::ErrorDomain, needles: &[&str]) {
+    let (err, message) = r.error.as_ref().expect("an error");
+    assert!(err.matches(domain), "{err:?}: {message}");
+    for n in needles {
+        assert!(message.contains(n), "“{message}” lacks “{n}”");
+    }
+}
+
+#[test]
+fn detect_and_calibrate_need_a_model_that_exists() {
+    let dir = scratch_dir();
+    let frames = vec![vec![128u8; W * H * 3]; 2];
+    let missing = dir.join("none.gng");
+    for mode in ["detect", "calibrate", "adapt"] {
+        let r = run_pass(
+            &frames,
+            None,
+            &format!(
+                "mode={mode} threshold=1 model-location=\"{}\"",
+                missing.display()
+            ),
+        );
+        expect_error(
+            &r,
+            gst::ResourceError::NotFound,
+            &["none.gng", "does not exist"],
+        );
+    }
+    let r = run_pass(&frames, None, "mode=detect");
+    expect_error(&r, gst::ResourceError::NotFound, &["model-location"]);
+    let r = run_pass(&frames, None, "mode=learn");
+    expect_error(&r, gst::ResourceError::NotFound, &["model-location"]);
+}
+
+#[test]
+fn damaged_foreign_and_newer_models_are_refused_at_start() {
+    let dir = scratch_dir();
+    let (model, frames) = small_model(&dir);
+    let good = std::fs::read(&model).unwrap();
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("truncated", good[..good.len() / 2].to_vec(), "truncated"),
+        ("empty", Vec::new(), "not a gngmemory model"),
+        (
+            "foreign",
+            b"\x89PNG\r\n\x1a\n....................".to_vec(),
+            "not a gngmemory model",
+        ),
+        (
+            "newer",
+            {
+                let mut b = good.clone();
+                b[8..12].copy_from_slice(&9u32.to_le_bytes());
+                b
+            },
+            "newer version",
+        ),
+        (
+            "corrupt",
+            {
+                let mut b = good.clone();
+                let n = b.len();
+                b[n / 2] ^= 0x40;
+                b
+            },
+            "corrupt",
+        ),
+    ];
+    for (name, bytes, needle) in cases {
+        let path = dir.join(format!("{name}.gng"));
+        std::fs::write(&path, bytes).unwrap();
+        for mode in ["detect threshold=1", "calibrate", "learn"] {
+            let r = run_pass(
+                &frames[..2],
+                None,
+                &format!("mode={mode} model-location=\"{}\"", path.display()),
+            );
+            expect_error(
+                &r,
+                gst::StreamError::Format,
+                &[needle, path.to_str().unwrap()],
+            );
+        }
+    }
+    // The good model still works.
+    let r = run_pass(
+        &frames[..2],
+        None,
+        &format!(
+            "mode=detect threshold=1 model-location=\"{}\"",
+            model.display()
+        ),
+    );
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert!(r.scores.iter().all(Option::is_some));
+}
+
+#[test]
+fn a_model_learnt_with_other_bins_is_refused() {
+    let dir = scratch_dir();
+    let (model, frames) = small_model(&dir);
+    let props = format!(
+        "mode=detect threshold=1 model-location=\"{}\"",
+        model.display()
+    );
+    let r = run_pass_with(&frames[..2], None, "bins=8", &props);
+    expect_error(
+        &r,
+        gst::StreamError::Format,
+        &["bins=10", "bins=8", "learn a new model"],
+    );
+}
+
+#[test]
+fn detect_without_calibration_needs_a_threshold() {
+    let dir = scratch_dir();
+    let (model, frames) = small_model(&dir);
+    let r = run_pass(
+        &frames[..2],
+        None,
+        &format!("mode=detect model-location=\"{}\"", model.display()),
+    );
+    expect_error(
+        &r,
+        gst::LibraryError::Settings,
+        &["no calibration", "mode=calibrate"],
+    );
+    // Calibrated, it starts with the automatic threshold.
+    let c = run_pass(
+        &frames,
+        None,
+        &format!("mode=calibrate model-location=\"{}\"", model.display()),
+    );
+    assert!(c.error.is_none(), "{:?}", c.error);
+    let r = run_pass(
+        &frames,
+        None,
+        &format!("mode=detect model-location=\"{}\"", model.display()),
+    );
+    assert!(r.error.is_none(), "{:?}", r.error);
+    let s = r.scores[5].as_ref().unwrap();
+    assert!(s.threshold > 0.0 && s.score.is_finite());
+    assert_eq!(s.expected.len(), 1000);
+    let total: f32 = s.expected.iter().sum();
+    assert!(
+        (total - (W * H) as f32).abs() < 1.0,
+        "expected counts sum to {total}"
+    );
+}
+
+#[test]
+fn learn_refuses_an_unwritable_location_at_start() {
+    let dir = scratch_dir();
+    let frames = vec![vec![128u8; W * H * 3]; 2];
+    let blocker = dir.join("a-file");
+    std::fs::write(&blocker, b"x").unwrap();
+    let path = blocker.join("model.gng");
+    let r = run_pass(
+        &frames,
+        None,
+        &format!("mode=learn model-location=\"{}\"", path.display()),
+    );
+    expect_error(&r, gst::ResourceError::OpenWrite, &["model.gng"]);
+    assert!(r.scores.is_empty(), "refused before the first frame");
+}
+
+#[test]
+fn a_failed_save_keeps_the_previous_model() {
+    let dir = scratch_dir();
+    let (model, frames) = small_model(&dir);
+    let before = std::fs::read(&model).unwrap();
+    // The temporary file the save writes first cannot be created: a directory is in its way.
+    common::init();
+    let pipeline = gst::parse::launch(&format!(
+        "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
+         ! colorhist ! gngmemory mode=learn model-location=\"{}\" ! fakesink",
+        model.display()
+    ))
+    .unwrap()
+    .downcast::<gst::Pipeline>()
+    .unwrap();
+    let src = pipeline
+        .by_name("src")
+        .unwrap()
+        .downcast::<gst_app::AppSrc>()
+        .unwrap();
+    pipeline.set_state(gst::State::Playing).unwrap();
+    let tmp = dir.join(format!(".small.gng.tmp-{}", std::process::id()));
+    std::fs::create_dir_all(tmp.join("blocked")).unwrap();
+    for (i, rgb) in frames.iter().enumerate() {
+        let mut b = gst::Buffer::from_slice(rgb.clone());
+        b.get_mut()
+            .unwrap()
+            .set_pts(gst::ClockTime::from_mseconds(100 * i as u64));
+        src.push_buffer(b).unwrap();
+    }
+    src.end_of_stream().unwrap();
+    let bus = pipeline.bus().unwrap();
+    let msg = bus
+        .timed_pop_filtered(
+            gst::ClockTime::from_seconds(30),
+            &[gst::MessageType::Error, gst::MessageType::Eos],
+        )
+        .unwrap();
+    pipeline.set_state(gst::State::Null).unwrap();
+    let gst::MessageView::Error(err) = msg.view() else {
+        panic!("the save should fail, got {msg:?}")
+    };
+    assert!(err.error().matches(gst::ResourceError::Write), "{err:?}");
+    assert!(
+        err.error().message().contains("previous model"),
+        "{}",
+        err.error().message()
+    );
+    assert_eq!(
+        std::fs::read(&model).unwrap(),
+        before,
+        "the previous model changed"
+    );
+    assert!(gstnovelty::model::load(&model).is_ok());
+}
+
+#[test]
+fn no_histogram_meta_says_to_put_colorhist_upstream() {
+    common::init();
+    let mut h = gst_check::Harness::new_parse(
+        "gngmemory mode=learn model-location=/tmp/novelty-unused.gng",
+    );
+    h.set_src_caps_str("video/x-raw,format=RGB,width=4,height=4,framerate=10/1");
+    let bus = gst::Bus::new();
+    h.element().unwrap().set_bus(Some(&bus));
+    let mut b = gst::Buffer::with_size(48).unwrap();
+    b.get_mut().unwrap().set_pts(gst::ClockTime::ZERO);
+    assert_eq!(h.push(b), Err(gst::FlowError::Error));
+    let msg = bus
+        .pop_filtered(&[gst::MessageType::Error])
+        .expect("an error");
+    let gst::MessageView::Error(err) = msg.view() else {
+        unreachable!()
+    };
+    assert!(
+        err.error().message().contains("put colorhist upstream"),
+        "{}",
+        err.error().message()
+    );
 }
