@@ -115,15 +115,17 @@ pub struct StepReport {
     pub removed: Vec<usize>,
 }
 
-/// Squared Euclidean distance over `range`.
-#[inline]
+/// Squared Euclidean distance.
+#[inline(always)]
 pub fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
-    // Eight independent sums so the loop vectorises.
-    let mut acc = [0.0f32; 8];
-    let mut ca = a.chunks_exact(8);
-    let mut cb = b.chunks_exact(8);
+    // 32 independent sums: four vector registers' worth, so the additions do not wait on
+    // each other and the loop vectorises.
+    const LANES: usize = 32;
+    let mut acc = [0.0f32; LANES];
+    let mut ca = a.chunks_exact(LANES);
+    let mut cb = b.chunks_exact(LANES);
     for (x, y) in (&mut ca).zip(&mut cb) {
-        for k in 0..8 {
+        for k in 0..LANES {
             let d = x[k] - y[k];
             acc[k] += d * d;
         }
@@ -247,9 +249,36 @@ impl Gng {
     /// The nearest and second nearest units to `x` over the dimensions in `mask`, with their
     /// squared distances. `None` for an empty network.
     pub fn nearest_two(&self, x: &[f32], mask: Range<usize>) -> Option<[(usize, f32); 2]> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.nearest_two_avx2(x, mask) };
+        }
+        self.nearest_two_generic(x, mask)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn nearest_two_avx2(&self, x: &[f32], mask: Range<usize>) -> Option<[(usize, f32); 2]> {
+        self.nearest_two_generic(x, mask)
+    }
+
+    #[inline(always)]
+    fn nearest_two_generic(&self, x: &[f32], mask: Range<usize>) -> Option<[(usize, f32); 2]> {
+        // Distances are summed a block at a time, and a unit is dropped as soon as its
+        // partial sum passes the second best: most units are ruled out early.
+        const BLOCK: usize = 256;
+        let x = &x[mask.clone()];
         let mut best = [(usize::MAX, f32::INFINITY); 2];
         for unit in 0..self.len() {
-            let d = squared_distance(&self.weight(unit)[mask.clone()], &x[mask.clone()]);
+            let w = &self.weight(unit)[mask.clone()];
+            let mut d = 0.0;
+            for (wb, xb) in w.chunks(BLOCK).zip(x.chunks(BLOCK)) {
+                d += squared_distance(wb, xb);
+                if d >= best[1].1 {
+                    break;
+                }
+            }
             if d < best[0].1 {
                 best[1] = best[0];
                 best[0] = (unit, d);
