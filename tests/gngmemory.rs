@@ -615,3 +615,82 @@ fn no_histogram_meta_says_to_put_colorhist_upstream() {
         err.error().message()
     );
 }
+
+#[test]
+fn frames_with_and_without_pose_can_be_mixed() {
+    // The sidecar covers the first half of the walk only: the rest has no pose meta.
+    let dir = scratch_dir();
+    let room = Room::new(3);
+    let path = world::loop_path(80, 1.0, 0.0, 0.3, 0.0);
+    let frames: Vec<Vec<u8>> = path
+        .iter()
+        .map(|&p| world::render(&room, p, W, H, None, 1.0).rgb)
+        .collect();
+    let sidecar = dir.join("half.tum");
+    std::fs::write(&sidecar, world::tum_sidecar(&path[..40], FPS, 0.0, 0.0, 1)).unwrap();
+    let model = dir.join("mixed.gng");
+    let at = |mode: &str| {
+        format!(
+            "mode={mode} model-location=\"{}\" lambda=5 message=all",
+            model.display()
+        )
+    };
+    let learnt = run_pass(&frames, Some(&sidecar), &at("learn"));
+    assert!(learnt.error.is_none(), "{:?}", learnt.error);
+    let calibrated = run_pass(&frames, Some(&sidecar), &at("calibrate"));
+    assert!(calibrated.error.is_none(), "{:?}", calibrated.error);
+    let detected = run_pass(&frames, Some(&sidecar), &at("detect"));
+    assert_eq!(scores(&detected).len(), 80);
+    let with_pose = detected
+        .messages
+        .iter()
+        .filter(|m| m.get::<bool>("has-pose").unwrap())
+        .count();
+    assert_eq!(with_pose, 40, "the first half has poses, the second none");
+    assert!(!detected.messages[60].has_field("x"));
+}
+
+#[test]
+fn checkpoints_save_the_model_while_learning() {
+    common::init();
+    let dir = scratch_dir();
+    let model = dir.join("checkpointed.gng");
+    let room = Room::new(5);
+    let pipeline = gst::parse::launch(&format!(
+        "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
+         ! colorhist ! gngmemory name=memory mode=learn lambda=5 checkpoint-interval=1000000000 \
+         model-location=\"{}\" ! appsink name=sink sync=false",
+        model.display()
+    ))
+    .unwrap()
+    .downcast::<gst::Pipeline>()
+    .unwrap();
+    let src = pipeline
+        .by_name("src")
+        .unwrap()
+        .downcast::<gst_app::AppSrc>()
+        .unwrap();
+    let sink = pipeline
+        .by_name("sink")
+        .unwrap()
+        .downcast::<gst_app::AppSink>()
+        .unwrap();
+    pipeline.set_state(gst::State::Playing).unwrap();
+    for (i, &p) in world::loop_path(25, 1.0, 0.0, 0.3, 0.0).iter().enumerate() {
+        let mut b = gst::Buffer::from_slice(world::render(&room, p, W, H, None, 1.0).rgb);
+        b.get_mut()
+            .unwrap()
+            .set_pts(gst::ClockTime::from_mseconds(100 * i as u64));
+        src.push_buffer(b).unwrap();
+        sink.pull_sample().unwrap();
+    }
+    // 2.4 s of stream, no EOS yet: checkpoints at 1 s and 2 s have written the model.
+    let saved = gstnovelty::model::load(&model).expect("a checkpointed model");
+    assert_eq!(saved.gng().inputs(), 21, "saved at the frame of 2.0 s");
+    let memory = pipeline.by_name("memory").unwrap();
+    assert_eq!(memory.property::<u64>("frames-learned"), 25);
+    assert!(memory.property::<u32>("units") >= 2);
+    pipeline.set_state(gst::State::Null).unwrap();
+    // Stopping without EOS saves what was learnt since.
+    assert_eq!(gstnovelty::model::load(&model).unwrap().gng().inputs(), 25);
+}

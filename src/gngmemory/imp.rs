@@ -80,6 +80,34 @@ impl Default for Settings {
     }
 }
 
+/// The settings a frame uses (all but the location), copied without allocating.
+#[derive(Clone, Copy)]
+struct FrameSettings {
+    gng: GngParams,
+    pose_weight: f64,
+    orientation_weight: f64,
+    threshold: f64,
+    sensitivity: f64,
+    message: GngMemoryMessage,
+    checkpoint_interval: u64,
+    seed: u64,
+}
+
+impl From<&Settings> for FrameSettings {
+    fn from(s: &Settings) -> Self {
+        FrameSettings {
+            gng: s.gng,
+            pose_weight: s.pose_weight,
+            orientation_weight: s.orientation_weight,
+            threshold: s.threshold,
+            sensitivity: s.sensitivity,
+            message: s.message,
+            checkpoint_interval: s.checkpoint_interval,
+            seed: s.seed,
+        }
+    }
+}
+
 struct State {
     mode: GngMemoryMode,
     location: PathBuf,
@@ -567,7 +595,7 @@ impl BaseTransformImpl for GngMemory {
 
     fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
         use std::sync::atomic::Ordering::Relaxed;
-        let s = self.settings.lock().unwrap().clone();
+        let s = FrameSettings::from(&*self.settings.lock().unwrap());
         let histogram = match HistogramMeta::read(buf) {
             Ok(Some(h)) => h,
             Ok(None) => {
