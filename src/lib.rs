@@ -20,6 +20,7 @@ pub mod histogram;
 pub mod memory;
 pub mod meta;
 pub mod model;
+mod pads;
 pub mod pose;
 pub mod posesidecar;
 

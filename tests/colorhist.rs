@@ -412,18 +412,11 @@ fn properties_have_documented_ranges_and_defaults() {
 #[test]
 fn videotestsrc_pipeline_runs_to_eos_with_a_meta_on_every_frame() {
     common::init();
-    let pipeline = gst::parse::launch(
+    let pipeline = common::launch(
         "videotestsrc num-buffers=12 pattern=smpte ! video/x-raw,format=NV12,width=320,height=240 \
          ! colorhist subsample=2 ! appsink name=sink sync=false",
-    )
-    .unwrap()
-    .downcast::<gst::Pipeline>()
-    .unwrap();
-    let sink = pipeline
-        .by_name("sink")
-        .unwrap()
-        .downcast::<gst_app::AppSink>()
-        .unwrap();
+    );
+    let sink = common::app_sink(&pipeline, "sink");
     pipeline.set_state(gst::State::Playing).unwrap();
     let mut frames = 0;
     while let Ok(sample) = sink.pull_sample() {

@@ -49,23 +49,12 @@ fn run_pass_with(
     let pose = sidecar
         .map(|p| format!("posesidecar location=\"{}\" ! ", p.display()))
         .unwrap_or_default();
-    let pipeline = gst::parse::launch(&format!(
+    let pipeline = common::launch(&format!(
         "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
          ! {pose}colorhist {colorhist} ! gngmemory name=memory {props} ! appsink name=sink sync=false"
-    ))
-    .unwrap()
-    .downcast::<gst::Pipeline>()
-    .unwrap();
-    let src = pipeline
-        .by_name("src")
-        .unwrap()
-        .downcast::<gst_app::AppSrc>()
-        .unwrap();
-    let sink = pipeline
-        .by_name("sink")
-        .unwrap()
-        .downcast::<gst_app::AppSink>()
-        .unwrap();
+    ));
+    let src = common::app_src(&pipeline, "src");
+    let sink = common::app_sink(&pipeline, "sink");
     let bus = pipeline.bus().unwrap();
     let mut result = PassResult {
         scores: Vec::new(),
@@ -542,19 +531,12 @@ fn a_failed_save_keeps_the_previous_model() {
     let before = std::fs::read(&model).unwrap();
     // The temporary file the save writes first cannot be created: a directory is in its way.
     common::init();
-    let pipeline = gst::parse::launch(&format!(
+    let pipeline = common::launch(&format!(
         "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
          ! colorhist ! gngmemory mode=learn model-location=\"{}\" ! fakesink",
         model.display()
-    ))
-    .unwrap()
-    .downcast::<gst::Pipeline>()
-    .unwrap();
-    let src = pipeline
-        .by_name("src")
-        .unwrap()
-        .downcast::<gst_app::AppSrc>()
-        .unwrap();
+    ));
+    let src = common::app_src(&pipeline, "src");
     pipeline.set_state(gst::State::Playing).unwrap();
     let tmp = dir.join(format!(".small.gng.tmp-{}", std::process::id()));
     std::fs::create_dir_all(tmp.join("blocked")).unwrap();
@@ -656,25 +638,14 @@ fn checkpoints_save_the_model_while_learning() {
     let dir = scratch_dir();
     let model = dir.join("checkpointed.gng");
     let room = Room::new(5);
-    let pipeline = gst::parse::launch(&format!(
+    let pipeline = common::launch(&format!(
         "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
          ! colorhist ! gngmemory name=memory mode=learn lambda=5 checkpoint-interval=1000000000 \
          model-location=\"{}\" ! appsink name=sink sync=false",
         model.display()
-    ))
-    .unwrap()
-    .downcast::<gst::Pipeline>()
-    .unwrap();
-    let src = pipeline
-        .by_name("src")
-        .unwrap()
-        .downcast::<gst_app::AppSrc>()
-        .unwrap();
-    let sink = pipeline
-        .by_name("sink")
-        .unwrap()
-        .downcast::<gst_app::AppSink>()
-        .unwrap();
+    ));
+    let src = common::app_src(&pipeline, "src");
+    let sink = common::app_sink(&pipeline, "sink");
     pipeline.set_state(gst::State::Playing).unwrap();
     for (i, &p) in world::loop_path(25, 1.0, 0.0, 0.3, 0.0).iter().enumerate() {
         let mut b = gst::Buffer::from_slice(world::render(&room, p, W, H, None, 1.0).rgb);

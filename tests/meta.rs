@@ -214,24 +214,13 @@ fn converters_keep_the_pose_and_drop_the_pixel_metas() {
     // The pose describes the camera, so it survives conversion and scaling; histogram and
     // score describe the pixels (tags video, colorspace, size), so a converter drops them.
     common::init();
-    let pipeline = gst::parse::launch(
+    let pipeline = common::launch(
         "appsrc name=src format=time caps=video/x-raw,format=RGB,width=32,height=24,framerate=30/1 \
          ! videoconvert ! video/x-raw,format=I420 ! videoscale ! video/x-raw,width=16,height=12 \
          ! appsink name=sink sync=false",
-    )
-    .unwrap()
-    .downcast::<gst::Pipeline>()
-    .unwrap();
-    let src = pipeline
-        .by_name("src")
-        .unwrap()
-        .downcast::<gst_app::AppSrc>()
-        .unwrap();
-    let sink = pipeline
-        .by_name("sink")
-        .unwrap()
-        .downcast::<gst_app::AppSink>()
-        .unwrap();
+    );
+    let src = common::app_src(&pipeline, "src");
+    let sink = common::app_sink(&pipeline, "sink");
     pipeline.set_state(gst::State::Playing).unwrap();
 
     let mut buffer = gst::Buffer::with_size(32 * 24 * 3).unwrap();

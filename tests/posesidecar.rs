@@ -218,19 +218,12 @@ fn a_new_segment_maps_buffers_to_their_stream_time() {
 fn seeking_backwards_and_forwards_gives_the_right_poses() {
     common::init();
     let path = pose_file("walk.tum", &walk_tum());
-    let pipeline = gst::parse::launch(&format!(
+    let pipeline = common::launch(&format!(
         "videotestsrc ! video/x-raw,format=RGB,width=8,height=8,framerate=10/1 \
          ! posesidecar location=\"{}\" max-gap=10000000000 ! appsink name=sink sync=false",
         path.display()
-    ))
-    .unwrap()
-    .downcast::<gst::Pipeline>()
-    .unwrap();
-    let sink = pipeline
-        .by_name("sink")
-        .unwrap()
-        .downcast::<gst_app::AppSink>()
-        .unwrap();
+    ));
+    let sink = common::app_sink(&pipeline, "sink");
     pipeline.set_state(gst::State::Paused).unwrap();
     pipeline.state(gst::ClockTime::from_seconds(5)).0.unwrap();
     for target in [3.0, 0.5, 4.2, 1.0] {
@@ -256,20 +249,13 @@ fn seeking_backwards_and_forwards_gives_the_right_poses() {
 fn the_pose_survives_videoconvert_and_videoscale() {
     common::init();
     let path = pose_file("walk.tum", &walk_tum());
-    let pipeline = gst::parse::launch(&format!(
+    let pipeline = common::launch(&format!(
         "videotestsrc num-buffers=5 ! video/x-raw,format=RGB,width=32,height=24,framerate=10/1 \
          ! posesidecar location=\"{}\" ! videoconvert ! video/x-raw,format=I420 ! videoscale \
          ! video/x-raw,width=16,height=12 ! appsink name=sink sync=false",
         path.display()
-    ))
-    .unwrap()
-    .downcast::<gst::Pipeline>()
-    .unwrap();
-    let sink = pipeline
-        .by_name("sink")
-        .unwrap()
-        .downcast::<gst_app::AppSink>()
-        .unwrap();
+    ));
+    let sink = common::app_sink(&pipeline, "sink");
     pipeline.set_state(gst::State::Playing).unwrap();
     let mut n = 0;
     while let Ok(sample) = sink.pull_sample() {
