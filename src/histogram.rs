@@ -131,11 +131,7 @@ pub struct YuvToRgb {
 
 impl YuvToRgb {
     pub fn new(matrix: YuvMatrix, range: YuvRange) -> Self {
-        let (kr, kb) = match matrix {
-            YuvMatrix::Bt601 => (0.299, 0.114),
-            YuvMatrix::Bt709 => (0.2126, 0.0722),
-            YuvMatrix::Bt2020 => (0.2627, 0.0593),
-        };
+        let (kr, kb) = matrix_coefficients(matrix);
         let kg = 1.0 - kr - kb;
         let (y_offset, y_scale, c_scale) = match range {
             YuvRange::Limited => (16, 255.0 / 219.0, 255.0 / 224.0),
@@ -184,6 +180,34 @@ impl YuvToRgb {
             Self::finish(l + cg),
             Self::finish(l + cb),
         ]
+    }
+}
+
+/// The YUV sample of an RGB colour: the inverse of `YuvToRgb` (rounded, clamped), for
+/// painting on YUV frames.
+pub fn rgb_to_yuv(matrix: YuvMatrix, range: YuvRange, [r, g, b]: [u8; 3]) -> [u8; 3] {
+    let (kr, kb) = matrix_coefficients(matrix);
+    let (r, g, b) = (f64::from(r), f64::from(g), f64::from(b));
+    let y = kr * r + (1.0 - kr - kb) * g + kb * b;
+    let u = (b - y) / (2.0 * (1.0 - kb));
+    let v = (r - y) / (2.0 * (1.0 - kr));
+    let (y, u, v) = match range {
+        YuvRange::Limited => (
+            16.0 + y * 219.0 / 255.0,
+            u * 224.0 / 255.0,
+            v * 224.0 / 255.0,
+        ),
+        YuvRange::Full => (y, u, v),
+    };
+    let c = |x: f64| x.round().clamp(0.0, 255.0) as u8;
+    [c(y), c(u + 128.0), c(v + 128.0)]
+}
+
+fn matrix_coefficients(matrix: YuvMatrix) -> (f64, f64) {
+    match matrix {
+        YuvMatrix::Bt601 => (0.299, 0.114),
+        YuvMatrix::Bt709 => (0.2126, 0.0722),
+        YuvMatrix::Bt2020 => (0.2627, 0.0593),
     }
 }
 
@@ -858,6 +882,20 @@ impl Histogrammer {
             }
         }
         (width * height) as u64
+    }
+
+    /// The bin index (within its strip) of every pixel of the (decimated) frame, row after row,
+    /// into `out`: the same blur, bins and colorimetry as the histogram, for back-projection.
+    pub fn bin_map(&mut self, frame: &Frame, out: &mut Vec<u16>) {
+        self.cache.invalidate();
+        let step = self.params.subsample as usize;
+        let (width, height) = (frame.width.div_ceil(step), frame.height.div_ceil(step));
+        out.clear();
+        out.reserve(width * height);
+        for y in 0..height {
+            self.bin_row(frame, y, width, height);
+            out.extend_from_slice(&self.indices);
+        }
     }
 
     /// The bin index (within a strip) of every pixel of row `y` of the decimated frame

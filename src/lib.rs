@@ -13,6 +13,8 @@
  */
 use gst::glib;
 
+pub mod backprojection;
+pub mod changeoverlay;
 pub mod colorhist;
 pub mod gng;
 pub mod gngmemory;
@@ -21,14 +23,17 @@ pub mod memory;
 pub mod meta;
 pub mod model;
 mod pads;
+pub mod paint;
 pub mod pose;
 pub mod posesidecar;
+mod video;
 
 fn plugin_init(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {
     meta::register();
     colorhist::register(plugin)?;
     posesidecar::register(plugin)?;
     gngmemory::register(plugin)?;
+    changeoverlay::register(plugin)?;
     Ok(())
 }
 

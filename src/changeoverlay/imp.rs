@@ -1,0 +1,441 @@
+use std::sync::{LazyLock, Mutex};
+
+use gst::glib;
+use gst::prelude::*;
+use gst::subclass::prelude::*;
+use gst_base::prelude::*;
+use gst_base::subclass::prelude::*;
+use gst_video::prelude::*;
+use gst_video::subclass::prelude::*;
+
+use super::ChangeOverlayMode;
+use crate::backprojection::{BackProjector, Region, bin_excess};
+use crate::histogram::{PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
+use crate::meta::{HistogramMeta, ScoreMeta};
+use crate::paint::{FrameMut, box_outline, paint};
+use crate::video::{FORMATS, colorimetry, core_frame, pixel_format};
+
+static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
+    gst::DebugCategory::new(
+        "changeoverlay",
+        gst::DebugColorFlags::empty(),
+        Some("Back-projection of histogram changes onto the pixels"),
+    )
+});
+
+const DEFAULT_RATIO_THRESHOLD: f64 = 0.75;
+const DEFAULT_MIN_AREA: u32 = 20;
+const DEFAULT_MODE: ChangeOverlayMode = ChangeOverlayMode::Overlay;
+const DEFAULT_COLOR: u32 = 0xff00_ff00;
+const DEFAULT_ALPHA: f64 = 1.0;
+const DEFAULT_DRAW_BOXES: bool = false;
+const DEFAULT_ALWAYS: bool = false;
+const DEFAULT_PERSISTENCE: u32 = 1;
+pub(crate) const ROI_TYPE: &str = "novelty-change";
+
+#[derive(Debug, Clone, Copy)]
+struct Settings {
+    ratio_threshold: f64,
+    min_area: u32,
+    mode: ChangeOverlayMode,
+    color: u32,
+    alpha: f64,
+    draw_boxes: bool,
+    always: bool,
+    persistence: u32,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            ratio_threshold: DEFAULT_RATIO_THRESHOLD,
+            min_area: DEFAULT_MIN_AREA,
+            mode: DEFAULT_MODE,
+            color: DEFAULT_COLOR,
+            alpha: DEFAULT_ALPHA,
+            draw_boxes: DEFAULT_DRAW_BOXES,
+            always: DEFAULT_ALWAYS,
+            persistence: DEFAULT_PERSISTENCE,
+        }
+    }
+}
+
+struct State {
+    info: gst_video::VideoInfo,
+    format: PixelFormat,
+    yuv: YuvToRgb,
+    matrix: YuvMatrix,
+    range: YuvRange,
+    projector: Option<BackProjector>,
+    excess: Vec<f32>,
+    warned_no_score: bool,
+    warned_no_histogram: bool,
+}
+
+#[derive(Default)]
+pub struct ChangeOverlay {
+    settings: Mutex<Settings>,
+    state: Mutex<Option<State>>,
+}
+
+#[glib::object_subclass]
+impl ObjectSubclass for ChangeOverlay {
+    const NAME: &'static str = "GstChangeOverlay";
+    type Type = super::ChangeOverlay;
+    type ParentType = gst_video::VideoFilter;
+}
+
+impl ObjectImpl for ChangeOverlay {
+    fn properties() -> &'static [glib::ParamSpec] {
+        static PROPERTIES: LazyLock<Vec<glib::ParamSpec>> = LazyLock::new(|| {
+            vec![
+                glib::ParamSpecDouble::builder("ratio-threshold")
+                    .nick("Ratio threshold")
+                    .blurb("τ: a bin is changed when (actual − expected) / (expected + 1) exceeds this")
+                    .minimum(0.0)
+                    .maximum(1e9)
+                    .default_value(DEFAULT_RATIO_THRESHOLD)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt::builder("min-area")
+                    .nick("Minimum area")
+                    .blurb("λ: regions of fewer 8-connected changed pixels are dropped")
+                    .minimum(1)
+                    .maximum(u32::MAX)
+                    .default_value(DEFAULT_MIN_AREA)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecEnum::builder_with_default("mode", DEFAULT_MODE)
+                    .nick("Mode")
+                    .blurb("What to paint: overlay, heatmap or mask")
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt::builder("color")
+                    .nick("Color")
+                    .blurb("Colour of the regions and boxes, as ARGB (0xAARRGGBB)")
+                    .default_value(DEFAULT_COLOR)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecDouble::builder("alpha")
+                    .nick("Alpha")
+                    .blurb("Opacity of the painted regions (times the colour's own alpha)")
+                    .minimum(0.0)
+                    .maximum(1.0)
+                    .default_value(DEFAULT_ALPHA)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecBoolean::builder("draw-boxes")
+                    .nick("Draw boxes")
+                    .blurb("Draw each kept region's bounding box")
+                    .default_value(DEFAULT_DRAW_BOXES)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecBoolean::builder("always")
+                    .nick("Always")
+                    .blurb("Mark every frame, not only those gngmemory judged changed (for tuning)")
+                    .default_value(DEFAULT_ALWAYS)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt::builder("persistence")
+                    .nick("Persistence")
+                    .blurb("A pixel counts only after this many consecutive changed frames")
+                    .minimum(1)
+                    .maximum(10_000)
+                    .default_value(DEFAULT_PERSISTENCE)
+                    .mutable_playing()
+                    .build(),
+            ]
+        });
+        PROPERTIES.as_ref()
+    }
+
+    fn set_property(&self, _id: usize, value: &glib::Value, pspec: &glib::ParamSpec) {
+        let mut s = self.settings.lock().unwrap();
+        match pspec.name() {
+            "ratio-threshold" => s.ratio_threshold = value.get().expect("type checked upstream"),
+            "min-area" => s.min_area = value.get().expect("type checked upstream"),
+            "mode" => s.mode = value.get().expect("type checked upstream"),
+            "color" => s.color = value.get().expect("type checked upstream"),
+            "alpha" => s.alpha = value.get().expect("type checked upstream"),
+            "draw-boxes" => s.draw_boxes = value.get().expect("type checked upstream"),
+            "always" => s.always = value.get().expect("type checked upstream"),
+            "persistence" => s.persistence = value.get().expect("type checked upstream"),
+            _ => unimplemented!(),
+        }
+        gst::info!(CAT, imp = self, "Set {} to {:?}", pspec.name(), value);
+    }
+
+    fn property(&self, _id: usize, pspec: &glib::ParamSpec) -> glib::Value {
+        let s = self.settings.lock().unwrap();
+        match pspec.name() {
+            "ratio-threshold" => s.ratio_threshold.to_value(),
+            "min-area" => s.min_area.to_value(),
+            "mode" => s.mode.to_value(),
+            "color" => s.color.to_value(),
+            "alpha" => s.alpha.to_value(),
+            "draw-boxes" => s.draw_boxes.to_value(),
+            "always" => s.always.to_value(),
+            "persistence" => s.persistence.to_value(),
+            _ => unimplemented!(),
+        }
+    }
+}
+
+impl GstObjectImpl for ChangeOverlay {}
+
+impl ElementImpl for ChangeOverlay {
+    fn metadata() -> Option<&'static gst::subclass::ElementMetadata> {
+        static ELEMENT_METADATA: LazyLock<gst::subclass::ElementMetadata> = LazyLock::new(|| {
+            gst::subclass::ElementMetadata::new(
+                "Change overlay",
+                "Filter/Effect/Video",
+                "Back-projects the histogram deviation gngmemory found onto the pixels: paints \
+                 the changed regions and reports them as region-of-interest metas and messages",
+                "gst-plugin-novelty developers",
+            )
+        });
+        Some(&*ELEMENT_METADATA)
+    }
+
+    fn pad_templates() -> &'static [gst::PadTemplate] {
+        static PAD_TEMPLATES: LazyLock<Vec<gst::PadTemplate>> = LazyLock::new(|| {
+            let caps = gst_video::VideoCapsBuilder::new()
+                .format_list(FORMATS.iter().map(|(f, _)| *f))
+                .build();
+            crate::pads::same_caps_templates(&caps)
+        });
+        PAD_TEMPLATES.as_ref()
+    }
+}
+
+impl BaseTransformImpl for ChangeOverlay {
+    const MODE: gst_base::subclass::BaseTransformMode =
+        gst_base::subclass::BaseTransformMode::AlwaysInPlace;
+    const PASSTHROUGH_ON_SAME_CAPS: bool = false;
+    const TRANSFORM_IP_ON_PASSTHROUGH: bool = false;
+
+    fn stop(&self) -> Result<(), gst::ErrorMessage> {
+        *self.state.lock().unwrap() = None;
+        Ok(())
+    }
+
+    // The buffer itself is needed (to add ROI metas), so this replaces VideoFilter's
+    // frame-mapping transform_ip; frames are mapped writable only when something is painted.
+    fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
+        let settings = *self.settings.lock().unwrap();
+        let mut guard = self.state.lock().unwrap();
+        let state = guard.as_mut().ok_or(gst::FlowError::NotNegotiated)?;
+
+        let score = match ScoreMeta::read(buf) {
+            Ok(Some(s)) => s,
+            other => {
+                if !state.warned_no_score {
+                    gst::warning!(
+                        CAT,
+                        imp = self,
+                        "No usable score meta ({other:?}): frames pass untouched; put \
+                         gngmemory (mode detect, adapt or calibrate) upstream"
+                    );
+                    state.warned_no_score = true;
+                }
+                return Ok(gst::FlowSuccess::Ok);
+            }
+        };
+        if !score.changed && !settings.always {
+            if let Some(p) = state.projector.as_mut() {
+                p.reset_runs();
+            }
+            return Ok(gst::FlowSuccess::Ok);
+        }
+        let histogram = match HistogramMeta::read(buf) {
+            Ok(Some(h)) if h.counts.len() == score.expected.len() => h,
+            other => {
+                if !state.warned_no_histogram {
+                    gst::warning!(
+                        CAT,
+                        imp = self,
+                        "No histogram meta matching the score ({:?}): frames pass untouched",
+                        other.map(|h| h.map(|h| h.params))
+                    );
+                    state.warned_no_histogram = true;
+                }
+                return Ok(gst::FlowSuccess::Ok);
+            }
+        };
+        if state.projector.as_ref().map(|p| *p.params()) != Some(histogram.params) {
+            state.projector = Some(BackProjector::new(histogram.params).map_err(|e| {
+                gst::element_imp_error!(self, gst::StreamError::Format, ("Bad histogram: {}", e));
+                gst::FlowError::Error
+            })?);
+        }
+        bin_excess(&histogram.counts, &score.expected, &mut state.excess);
+
+        let (w, h) = (state.info.width() as usize, state.info.height() as usize);
+        let changes = {
+            let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(&*buf, &state.info)
+                .map_err(|_| {
+                    gst::element_imp_error!(
+                        self,
+                        gst::StreamError::Failed,
+                        ("Failed to map the buffer")
+                    );
+                    gst::FlowError::Error
+                })?;
+            let core = core_frame(&frame, state.format, state.yuv).map_err(|e| {
+                gst::element_imp_error!(self, gst::StreamError::Format, ("Bad frame: {}", e));
+                gst::FlowError::Error
+            })?;
+            let projector = state.projector.as_mut().expect("set above");
+            projector.find(
+                &core,
+                &state.excess,
+                settings.ratio_threshold as f32,
+                settings.min_area,
+                settings.persistence,
+            )
+        };
+        let projector = state.projector.as_ref().expect("set above");
+
+        let needs_paint =
+            settings.mode != ChangeOverlayMode::Overlay || !changes.regions.is_empty();
+        if needs_paint {
+            let mut frame = gst_video::VideoFrameRef::from_buffer_ref_writable(buf, &state.info)
+                .map_err(|_| {
+                    gst::element_imp_error!(
+                        self,
+                        gst::StreamError::Failed,
+                        ("Failed to map the buffer for writing")
+                    );
+                    gst::FlowError::Error
+                })?;
+            let n = frame.n_planes() as usize;
+            let strides: Vec<usize> = frame.plane_stride()[..n]
+                .iter()
+                .map(|&s| s.max(0) as usize)
+                .collect();
+            let planes: Vec<&mut [u8]> = frame.planes_data_mut().into_iter().take(n).collect();
+            let mut target = FrameMut {
+                format: state.format,
+                width: w,
+                height: h,
+                planes,
+                strides,
+            };
+            let c = settings.color;
+            let rgb = [(c >> 16) as u8, (c >> 8) as u8, c as u8];
+            let alpha = settings.alpha * f64::from(c >> 24) / 255.0;
+            let (m, r) = (state.matrix, state.range);
+            let result = match settings.mode {
+                ChangeOverlayMode::Overlay => paint(&mut target, &[rgb], alpha, m, r, |i| {
+                    projector.is_changed(i).then_some(0)
+                }),
+                ChangeOverlayMode::Mask => {
+                    paint(&mut target, &[[0, 0, 0], [255, 255, 255]], 1.0, m, r, |i| {
+                        Some(usize::from(projector.is_changed(i)))
+                    })
+                }
+                ChangeOverlayMode::Heatmap => {
+                    let greys: Vec<[u8; 3]> = (0..=255u8).map(|g| [g, g, g]).collect();
+                    // Grey level per bin: 255 / (1 + excess), darker = larger.
+                    let level: Vec<u8> = state
+                        .excess
+                        .iter()
+                        .map(|&e| (255.0 / (1.0 + e.max(0.0))).round() as u8)
+                        .collect();
+                    let bins: Vec<usize> = projector.global_bins(w).collect();
+                    paint(&mut target, &greys, 1.0, m, r, |i| {
+                        bins.get(i)
+                            .and_then(|&b| level.get(b))
+                            .map(|&g| usize::from(g))
+                    })
+                }
+            };
+            let result = result.and_then(|_| {
+                if !settings.draw_boxes || changes.regions.is_empty() {
+                    return Ok(());
+                }
+                let mut outline = vec![false; w * h];
+                for reg in &changes.regions {
+                    for i in box_outline(reg.x, reg.y, reg.width, reg.height, w, h) {
+                        outline[i] = true;
+                    }
+                }
+                paint(&mut target, &[rgb], 1.0, m, r, |i| outline[i].then_some(0))
+            });
+            result.map_err(|e| {
+                gst::element_imp_error!(self, gst::StreamError::Format, ("Cannot paint: {}", e));
+                gst::FlowError::Error
+            })?;
+        }
+        drop(guard);
+
+        for reg in &changes.regions {
+            gst_video::VideoRegionOfInterestMeta::add(
+                buf,
+                ROI_TYPE,
+                (reg.x, reg.y, reg.width, reg.height),
+            );
+        }
+        if !changes.regions.is_empty() {
+            self.post_regions(buf, &changes.regions);
+        }
+        gst::log!(CAT, imp = self, "{} regions", changes.regions.len());
+        Ok(gst::FlowSuccess::Ok)
+    }
+}
+
+impl ChangeOverlay {
+    fn post_regions(&self, buf: &gst::BufferRef, regions: &[Region]) {
+        let pts = buf.pts();
+        let segment = self.obj().segment();
+        let running = segment
+            .downcast_ref::<gst::ClockTime>()
+            .and_then(|s| s.to_running_time(pts?));
+        let list = gst::List::new(regions.iter().map(|r| {
+            gst::Structure::builder("region")
+                .field("x", r.x)
+                .field("y", r.y)
+                .field("width", r.width)
+                .field("height", r.height)
+                .field("area", r.area)
+                .build()
+        }));
+        let s = gst::Structure::builder("novelty-regions")
+            .field("timestamp", pts.map_or(u64::MAX, |t| t.nseconds()))
+            .field("running-time", running.map_or(u64::MAX, |t| t.nseconds()))
+            .field("regions", list)
+            .build();
+        let _ = self
+            .obj()
+            .post_message(gst::message::Element::builder(s).src(&*self.obj()).build());
+    }
+}
+
+impl VideoFilterImpl for ChangeOverlay {
+    fn set_info(
+        &self,
+        incaps: &gst::Caps,
+        in_info: &gst_video::VideoInfo,
+        _outcaps: &gst::Caps,
+        _out_info: &gst_video::VideoInfo,
+    ) -> Result<(), gst::LoggableError> {
+        let format = pixel_format(in_info.format())
+            .ok_or_else(|| gst::loggable_error!(CAT, "Unsupported caps {incaps}"))?;
+        let (matrix, range) = colorimetry(in_info);
+        let mut guard = self.state.lock().unwrap();
+        // Keep the temporal filter across a caps event that does not change the size.
+        let projector = guard.take().and_then(|s| s.projector);
+        *guard = Some(State {
+            info: in_info.clone(),
+            format,
+            yuv: YuvToRgb::new(matrix, range),
+            matrix,
+            range,
+            projector,
+            excess: Vec::new(),
+            warned_no_score: false,
+            warned_no_histogram: false,
+        });
+        Ok(())
+    }
+}

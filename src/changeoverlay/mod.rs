@@ -1,0 +1,56 @@
+/**
+ * SECTION:element-changeoverlay
+ *
+ * Shows where in the image the change is: the paper's Algorithm 2. For a frame that
+ * `gngmemory` judged changed, it compares, bin by bin, the frame's histogram
+ * (`GstNoveltyHistogramMeta`) with the one the memory expected (`GstNoveltyScoreMeta`);
+ * the pixels whose colour falls in a bin with a relative excess above `ratio-threshold` form
+ * the change mask, and its 8-connected regions of at least `min-area` pixels are painted,
+ * reported as `GstVideoRegionOfInterestMeta`s (roi type `novelty-change`) and in a
+ * `novelty-regions` element message.
+ *
+ * ## Example pipeline
+ * |[
+ * gst-launch-1.0 filesrc location=walk.mp4 ! decodebin ! posesidecar location=walk.tum \
+ *     ! colorhist ! gngmemory mode=detect model-location=lab.gng ! changeoverlay \
+ *     ! videoconvert ! autovideosink
+ * ]|
+ *
+ * Since: plugins-rs-0.1.0
+ */
+use gst::glib;
+use gst::prelude::*;
+
+mod imp;
+
+glib::wrapper! {
+    pub struct ChangeOverlay(ObjectSubclass<imp::ChangeOverlay>)
+        @extends gst_video::VideoFilter, gst_base::BaseTransform, gst::Element, gst::Object;
+}
+
+#[derive(Debug, Eq, PartialEq, Ord, PartialOrd, Hash, Clone, Copy, glib::Enum)]
+#[repr(u32)]
+#[enum_type(name = "GstChangeOverlayMode")]
+pub enum ChangeOverlayMode {
+    #[enum_value(
+        name = "Paint the kept regions in `color`, blended by `alpha`",
+        nick = "overlay"
+    )]
+    Overlay = 0,
+    #[enum_value(
+        name = "The deviation of each pixel's bin as grey levels, darker = larger",
+        nick = "heatmap"
+    )]
+    Heatmap = 1,
+    #[enum_value(name = "Kept regions white, the rest black", nick = "mask")]
+    Mask = 2,
+}
+
+pub fn register(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {
+    gst::Element::register(
+        Some(plugin),
+        "changeoverlay",
+        gst::Rank::NONE,
+        ChangeOverlay::static_type(),
+    )
+}

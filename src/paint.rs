@@ -1,0 +1,207 @@
+// Painting on video frames in place, in each format's own layout (no conversion): a pixel is
+// given one of a few palette colours, blended by an alpha. For YUV layouts the palette is
+// converted once with the stream's colorimetry, and chroma is painted from the pixel at the
+// top-left of each chroma sample's block.
+
+use crate::histogram::{PixelFormat, YuvMatrix, YuvRange, rgb_to_yuv};
+
+/// A frame's planes, writable.
+pub struct FrameMut<'a> {
+    pub format: PixelFormat,
+    pub width: usize,
+    pub height: usize,
+    pub planes: Vec<&'a mut [u8]>,
+    pub strides: Vec<usize>,
+}
+
+impl FrameMut<'_> {
+    /// Checks that the planes hold the frame (so painting never goes out of bounds).
+    pub fn check(&self) -> Result<(), String> {
+        for p in 0..self.format.n_planes() {
+            let (rows, row_bytes) = self.format.plane_extent(p, self.width, self.height);
+            let (Some(data), Some(&stride)) = (self.planes.get(p), self.strides.get(p)) else {
+                return Err(format!("plane {p} is missing"));
+            };
+            if stride < row_bytes || data.len() < (rows.max(1) - 1) * stride + row_bytes {
+                return Err(format!("plane {p} is too small for the frame"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[inline]
+fn blend(old: u8, new: u8, alpha: u16) -> u8 {
+    ((u16::from(new) * alpha + u16::from(old) * (256 - alpha) + 128) >> 8) as u8
+}
+
+/// Paints pixel i (row-major) with `palette[choose(i)]` where `choose` says so, blended by
+/// `alpha` (0–1). Colours are RGB; the stream's `matrix` and `range` convert them for YUV.
+pub fn paint(
+    frame: &mut FrameMut,
+    palette: &[[u8; 3]],
+    alpha: f64,
+    matrix: YuvMatrix,
+    range: YuvRange,
+    choose: impl Fn(usize) -> Option<usize>,
+) -> Result<(), String> {
+    frame.check()?;
+    let a = (alpha.clamp(0.0, 1.0) * 256.0).round() as u16;
+    let (w, h) = (frame.width, frame.height);
+    if let Some((bpp, [or, og, ob])) = frame.format.packed_rgb() {
+        let stride = frame.strides[0];
+        let data = &mut *frame.planes[0];
+        for y in 0..h {
+            let row = &mut data[y * stride..y * stride + w * bpp];
+            for (x, px) in row.chunks_exact_mut(bpp).enumerate() {
+                if let Some(c) = choose(y * w + x).and_then(|k| palette.get(k)) {
+                    px[or] = blend(px[or], c[0], a);
+                    px[og] = blend(px[og], c[1], a);
+                    px[ob] = blend(px[ob], c[2], a);
+                }
+            }
+        }
+        return Ok(());
+    }
+    let yuv: Vec<[u8; 3]> = palette
+        .iter()
+        .map(|&c| rgb_to_yuv(matrix, range, c))
+        .collect();
+    let pick = |i: usize| choose(i).and_then(|k| yuv.get(k));
+    match frame.format {
+        PixelFormat::I420 | PixelFormat::Nv12 => {
+            let s0 = frame.strides[0];
+            for y in 0..h {
+                let row = &mut frame.planes[0][y * s0..y * s0 + w];
+                for (x, luma) in row.iter_mut().enumerate() {
+                    if let Some(c) = pick(y * w + x) {
+                        *luma = blend(*luma, c[0], a);
+                    }
+                }
+            }
+            let s1 = frame.strides[1];
+            for cy in 0..h.div_ceil(2) {
+                for cx in 0..w.div_ceil(2) {
+                    let Some(c) = pick(2 * cy * w + 2 * cx) else {
+                        continue;
+                    };
+                    if frame.format == PixelFormat::I420 {
+                        let s2 = frame.strides[2];
+                        let u = &mut frame.planes[1][cy * s1 + cx];
+                        *u = blend(*u, c[1], a);
+                        let v = &mut frame.planes[2][cy * s2 + cx];
+                        *v = blend(*v, c[2], a);
+                    } else {
+                        let uv = &mut frame.planes[1][cy * s1 + 2 * cx..cy * s1 + 2 * cx + 2];
+                        uv[0] = blend(uv[0], c[1], a);
+                        uv[1] = blend(uv[1], c[2], a);
+                    }
+                }
+            }
+        }
+        _ => {
+            let s0 = frame.strides[0];
+            for y in 0..h {
+                let row = &mut frame.planes[0][y * s0..y * s0 + 4 * w.div_ceil(2)];
+                for x in 0..w {
+                    if let Some(c) = pick(y * w + x) {
+                        row[2 * x] = blend(row[2 * x], c[0], a);
+                        if x % 2 == 0 {
+                            let m = x / 2 * 4;
+                            row[m + 1] = blend(row[m + 1], c[1], a);
+                            row[m + 3] = blend(row[m + 3], c[2], a);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The outline pixels of a box, row-major indices, clipped to the frame.
+pub fn box_outline(x: u32, y: u32, bw: u32, bh: u32, width: usize, height: usize) -> Vec<usize> {
+    let (x0, y0) = (x as usize, y as usize);
+    let x1 = (x0 + bw as usize).min(width).saturating_sub(1);
+    let y1 = (y0 + bh as usize).min(height).saturating_sub(1);
+    let mut out = Vec::new();
+    for xx in x0..=x1 {
+        out.push(y0 * width + xx);
+        out.push(y1 * width + xx);
+    }
+    for yy in y0..=y1 {
+        out.push(yy * width + x0);
+        out.push(yy * width + x1);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paints_rgb_and_i420_where_chosen() {
+        let mut rgb = vec![10u8; 4 * 2 * 3];
+        let mut f = FrameMut {
+            format: PixelFormat::Rgb,
+            width: 4,
+            height: 2,
+            planes: vec![&mut rgb],
+            strides: vec![12],
+        };
+        paint(
+            &mut f,
+            &[[0, 255, 0]],
+            1.0,
+            YuvMatrix::Bt601,
+            YuvRange::Limited,
+            |i| (i == 5).then_some(0),
+        )
+        .unwrap();
+        assert_eq!(&rgb[15..18], &[0, 255, 0]);
+        assert_eq!(rgb.iter().filter(|&&v| v != 10).count(), 3);
+
+        let (mut y, mut u, mut v) = (vec![16u8; 8], vec![128u8; 2], vec![128u8; 2]);
+        let mut f = FrameMut {
+            format: PixelFormat::I420,
+            width: 4,
+            height: 2,
+            planes: vec![&mut y, &mut u, &mut v],
+            strides: vec![4, 2, 2],
+        };
+        paint(
+            &mut f,
+            &[[255, 255, 255]],
+            1.0,
+            YuvMatrix::Bt601,
+            YuvRange::Limited,
+            |i| (i == 2).then_some(0),
+        )
+        .unwrap();
+        assert_eq!(y, vec![16, 16, 235, 16, 16, 16, 16, 16]);
+        assert_eq!((u[1], v[1]), (128, 128));
+    }
+
+    #[test]
+    fn half_alpha_blends() {
+        let mut rgb = vec![0u8; 3];
+        let mut f = FrameMut {
+            format: PixelFormat::Rgb,
+            width: 1,
+            height: 1,
+            planes: vec![&mut rgb],
+            strides: vec![3],
+        };
+        paint(
+            &mut f,
+            &[[200, 100, 0]],
+            0.5,
+            YuvMatrix::Bt601,
+            YuvRange::Limited,
+            |_| Some(0),
+        )
+        .unwrap();
+        assert_eq!(rgb, vec![100, 50, 0]);
+    }
+}

@@ -1,0 +1,78 @@
+// GStreamer glue the video elements share: the formats they read, and views of mapped
+// frames for the plain-Rust core.
+
+use gst_video::prelude::*;
+use gst_video::{VideoColorMatrix, VideoColorRange, VideoFormat};
+
+use crate::histogram::{self, Frame, PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
+
+/// The formats the video elements read, and the core layout of each.
+pub(crate) const FORMATS: [(VideoFormat, PixelFormat); 13] = [
+    (VideoFormat::Rgb, PixelFormat::Rgb),
+    (VideoFormat::Bgr, PixelFormat::Bgr),
+    (VideoFormat::Rgbx, PixelFormat::Rgbx),
+    (VideoFormat::Bgrx, PixelFormat::Bgrx),
+    (VideoFormat::Xrgb, PixelFormat::Xrgb),
+    (VideoFormat::Xbgr, PixelFormat::Xbgr),
+    (VideoFormat::Rgba, PixelFormat::Rgba),
+    (VideoFormat::Bgra, PixelFormat::Bgra),
+    (VideoFormat::Argb, PixelFormat::Argb),
+    (VideoFormat::Abgr, PixelFormat::Abgr),
+    (VideoFormat::I420, PixelFormat::I420),
+    (VideoFormat::Nv12, PixelFormat::Nv12),
+    (VideoFormat::Yuy2, PixelFormat::Yuy2),
+];
+
+/// The YUV matrix and range the caps' colorimetry asks for.
+pub(crate) fn colorimetry(info: &gst_video::VideoInfo) -> (YuvMatrix, YuvRange) {
+    let colorimetry = info.colorimetry();
+    let matrix = match colorimetry.matrix() {
+        VideoColorMatrix::Bt709 | VideoColorMatrix::Smpte240m => YuvMatrix::Bt709,
+        VideoColorMatrix::Bt2020 => YuvMatrix::Bt2020,
+        VideoColorMatrix::Bt601 | VideoColorMatrix::Fcc => YuvMatrix::Bt601,
+        // What GStreamer assumes for unlabelled video: BT.709 from HD up, BT.601 below.
+        _ if info.height() >= 720 => YuvMatrix::Bt709,
+        _ => YuvMatrix::Bt601,
+    };
+    let range = match colorimetry.range() {
+        VideoColorRange::Range0_255 => YuvRange::Full,
+        _ => YuvRange::Limited,
+    };
+    (matrix, range)
+}
+
+/// The YUV → RGB conversion the caps' colorimetry asks for.
+pub(crate) fn yuv_conversion(info: &gst_video::VideoInfo) -> YuvToRgb {
+    let (matrix, range) = colorimetry(info);
+    YuvToRgb::new(matrix, range)
+}
+
+pub(crate) fn pixel_format(format: VideoFormat) -> Option<PixelFormat> {
+    FORMATS
+        .iter()
+        .find(|(f, _)| *f == format)
+        .map(|&(_, layout)| layout)
+}
+
+/// A core view of a mapped video frame.
+pub(crate) fn core_frame<'a, T>(
+    frame: &'a gst_video::VideoFrameRef<T>,
+    format: PixelFormat,
+    yuv: YuvToRgb,
+) -> Result<Frame<'a>, histogram::HistogramError> {
+    let n = frame.n_planes() as usize;
+    let mut planes: [&[u8]; 3] = [&[]; 3];
+    let mut strides = [0usize; 3];
+    for p in 0..n.min(3) {
+        planes[p] = frame.plane_data(p as u32).unwrap_or(&[]);
+        strides[p] = usize::try_from(frame.plane_stride()[p]).unwrap_or(0);
+    }
+    Frame::new(
+        format,
+        frame.width() as usize,
+        frame.height() as usize,
+        &planes[..n.min(3)],
+        &strides[..n.min(3)],
+        yuv,
+    )
+}

@@ -1,0 +1,377 @@
+// changeoverlay: synthetic frames whose expected histogram is that of the unchanged scene, with
+// a coloured patch added; the element must find exactly the patch, in every mode and layout.
+
+mod common;
+
+use gst::prelude::*;
+use gst_video::prelude::*;
+use gstnovelty::histogram::{
+    Frame, HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
+};
+use gstnovelty::meta::{HistogramMeta, ScoreMeta};
+use gstnovelty::paint::{FrameMut, paint};
+
+const W: u32 = 48;
+const H: u32 = 32;
+const RED: [u8; 3] = [240, 20, 20];
+
+fn params() -> HistogramParams {
+    HistogramParams {
+        bins: 8,
+        blur: 0,
+        subsample: 1,
+        columns: 1,
+    }
+}
+
+fn layout(format: &str) -> PixelFormat {
+    match format {
+        "RGB" => PixelFormat::Rgb,
+        "BGRx" => PixelFormat::Bgrx,
+        "I420" => PixelFormat::I420,
+        other => panic!("{other}"),
+    }
+}
+
+fn info(format: &str) -> gst_video::VideoInfo {
+    common::init();
+    let caps: gst::Caps = format!(
+        "video/x-raw,format={format},width={W},height={H},framerate=10/1,colorimetry=bt601"
+    )
+    .parse()
+    .unwrap();
+    gst_video::VideoInfo::from_caps(&caps).unwrap()
+}
+
+/// The scene: left half light grey, right half dark blue; then `patches` of RED on top.
+fn scene(format: &str, patches: &[[u32; 4]]) -> gst::Buffer {
+    let info = info(format);
+    let mut buffer = gst::Buffer::with_size(info.size()).unwrap();
+    {
+        let b = buffer.get_mut().unwrap();
+        let mut frame = gst_video::VideoFrameRef::from_buffer_ref_writable(b, &info).unwrap();
+        let n = frame.n_planes() as usize;
+        let strides: Vec<usize> = frame.plane_stride()[..n]
+            .iter()
+            .map(|&s| s as usize)
+            .collect();
+        let planes: Vec<&mut [u8]> = frame.planes_data_mut().into_iter().take(n).collect();
+        let mut f = FrameMut {
+            format: layout(format),
+            width: W as usize,
+            height: H as usize,
+            planes,
+            strides,
+        };
+        let inside = |i: usize| {
+            let (x, y) = ((i % W as usize) as u32, (i / W as usize) as u32);
+            patches
+                .iter()
+                .any(|&[x0, y0, x1, y1]| (x0..x1).contains(&x) && (y0..y1).contains(&y))
+        };
+        let palette = [[200, 200, 200], [30, 30, 150], RED];
+        paint(
+            &mut f,
+            &palette,
+            1.0,
+            YuvMatrix::Bt601,
+            YuvRange::Limited,
+            |i| {
+                Some(if inside(i) {
+                    2
+                } else if i % W as usize >= W as usize / 2 {
+                    1
+                } else {
+                    0
+                })
+            },
+        )
+        .unwrap();
+    }
+    buffer
+}
+
+fn histogram_of(buffer: &gst::Buffer, format: &str) -> Vec<u32> {
+    let info = info(format);
+    let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer.as_ref(), &info).unwrap();
+    let n = frame.n_planes() as usize;
+    let planes: Vec<&[u8]> = (0..n)
+        .map(|p| frame.plane_data(p as u32).unwrap())
+        .collect();
+    let strides: Vec<usize> = frame.plane_stride()[..n]
+        .iter()
+        .map(|&s| s as usize)
+        .collect();
+    let core = Frame::new(
+        layout(format),
+        W as usize,
+        H as usize,
+        &planes,
+        &strides,
+        YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Limited),
+    )
+    .unwrap();
+    Histogrammer::new(params()).unwrap().compute(&core).counts
+}
+
+/// A frame of `format` with `patches`, carrying its histogram and a score meta whose expected
+/// histogram is the unchanged scene's.
+fn frame_with_metas(format: &str, patches: &[[u32; 4]], changed: bool, pts_ms: u64) -> gst::Buffer {
+    let mut buffer = scene(format, patches);
+    let actual = histogram_of(&buffer, format);
+    let expected = histogram_of(&scene(format, &[]), format);
+    let b = buffer.get_mut().unwrap();
+    b.set_pts(gst::ClockTime::from_mseconds(pts_ms));
+    HistogramMeta {
+        params: params(),
+        pixels: u64::from(W * H),
+        counts: actual,
+    }
+    .add(b)
+    .unwrap();
+    ScoreMeta {
+        score: 1.0,
+        threshold: 0.5,
+        changed,
+        unit: 0,
+        expected: expected.iter().map(|&c| c as f32).collect(),
+    }
+    .add(b)
+    .unwrap();
+    buffer
+}
+
+fn harness(format: &str, props: &str) -> gst_check::Harness {
+    common::init();
+    let mut h = gst_check::Harness::new_parse(&format!("changeoverlay name=overlay {props}"));
+    h.set_src_caps_str(&format!(
+        "video/x-raw,format={format},width={W},height={H},framerate=10/1,colorimetry=bt601"
+    ));
+    h
+}
+
+/// The RGB value of pixel (x, y) of an output buffer.
+fn rgb_at(buffer: &gst::Buffer, format: &str, x: u32, y: u32) -> [u8; 3] {
+    let info = info(format);
+    let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer.as_ref(), &info).unwrap();
+    let n = frame.n_planes() as usize;
+    let planes: Vec<&[u8]> = (0..n)
+        .map(|p| frame.plane_data(p as u32).unwrap())
+        .collect();
+    let strides: Vec<usize> = frame.plane_stride()[..n]
+        .iter()
+        .map(|&s| s as usize)
+        .collect();
+    Frame::new(
+        layout(format),
+        W as usize,
+        H as usize,
+        &planes,
+        &strides,
+        YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Limited),
+    )
+    .unwrap()
+    .rgb_at(x as usize, y as usize)
+}
+
+fn luma_at(buffer: &gst::Buffer, format: &str, x: u32, y: u32) -> u8 {
+    let info = info(format);
+    let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer.as_ref(), &info).unwrap();
+    frame.plane_data(0).unwrap()[y as usize * frame.plane_stride()[0] as usize + x as usize]
+}
+
+fn in_patch(x: u32, y: u32, p: [u32; 4]) -> bool {
+    (p[0]..p[2]).contains(&x) && (p[1]..p[3]).contains(&y)
+}
+
+const PATCH: [u32; 4] = [6, 4, 18, 14];
+
+#[test]
+fn mask_mode_marks_exactly_the_patch_in_every_layout() {
+    for format in ["RGB", "BGRx", "I420"] {
+        let mut h = harness(format, "mode=mask");
+        let out = h
+            .push_and_pull(frame_with_metas(format, &[PATCH], true, 0))
+            .unwrap();
+        for y in 0..H {
+            for x in 0..W {
+                let px = rgb_at(&out, format, x, y);
+                let white = px.iter().all(|&c| c > 240);
+                let black = px.iter().all(|&c| c < 15);
+                if format == "I420" && (x % 2 == 1 || y % 2 == 1) {
+                    // Chroma is shared by 2×2 pixels and painted from the top-left one: judge
+                    // these by their luma.
+                    let luma = luma_at(&out, format, x, y);
+                    assert_eq!(
+                        luma == 235,
+                        in_patch(x, y, PATCH),
+                        "{format} ({x},{y}) Y {luma}"
+                    );
+                    assert_eq!(
+                        luma == 16,
+                        !in_patch(x, y, PATCH),
+                        "{format} ({x},{y}) Y {luma}"
+                    );
+                    continue;
+                }
+                assert_eq!(white, in_patch(x, y, PATCH), "{format} ({x},{y}) = {px:?}");
+                assert_eq!(black, !in_patch(x, y, PATCH), "{format} ({x},{y}) = {px:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn overlay_mode_paints_the_patch_green_and_leaves_the_rest() {
+    for format in ["RGB", "BGRx", "I420"] {
+        let mut h = harness(format, "mode=overlay");
+        let input = frame_with_metas(format, &[PATCH], true, 0);
+        let before = input.copy_deep().unwrap();
+        let out = h.push_and_pull(input).unwrap();
+        for y in (0..H).step_by(2) {
+            for x in (0..W).step_by(2) {
+                let px = rgb_at(&out, format, x, y);
+                if in_patch(x, y, PATCH) {
+                    assert!(
+                        px[1] > 200 && px[0] < 40 && px[2] < 40,
+                        "{format} ({x},{y}) = {px:?}"
+                    );
+                } else {
+                    assert_eq!(px, rgb_at(&before, format, x, y), "{format} ({x},{y})");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn heatmap_mode_is_dark_where_the_excess_is_large() {
+    for format in ["RGB", "I420"] {
+        let mut h = harness(format, "mode=heatmap");
+        let out = h
+            .push_and_pull(frame_with_metas(format, &[PATCH], true, 0))
+            .unwrap();
+        let patch = rgb_at(&out, format, 8, 6);
+        let outside = rgb_at(&out, format, 40, 28);
+        assert!(patch[0] < 10, "{format}: patch {patch:?}");
+        // Bins that lost pixels to the patch have no excess: white.
+        assert!(outside[0] > 245, "{format}: outside {outside:?}");
+    }
+}
+
+#[test]
+fn regions_come_out_as_roi_metas_and_a_message_and_specks_are_dropped() {
+    let mut h = harness("RGB", "min-area=20");
+    let bus = gst::Bus::new();
+    h.element().unwrap().set_bus(Some(&bus));
+    // The patch (120 pixels) and a 4×4 speck (16 pixels, under min-area).
+    let speck = [40, 24, 44, 28];
+    let out = h
+        .push_and_pull(frame_with_metas("RGB", &[PATCH, speck], true, 300))
+        .unwrap();
+    let rois: Vec<(u32, u32, u32, u32)> = out
+        .iter_meta::<gst_video::VideoRegionOfInterestMeta>()
+        .map(|m| {
+            assert_eq!(m.roi_type(), "novelty-change");
+            m.rect()
+        })
+        .collect();
+    assert_eq!(rois, vec![(6, 4, 12, 10)]);
+    let msg = bus
+        .pop_filtered(&[gst::MessageType::Element])
+        .expect("a message");
+    let s = msg.structure().unwrap();
+    assert_eq!(s.name(), "novelty-regions");
+    assert_eq!(s.get::<u64>("timestamp").unwrap(), 300_000_000);
+    let regions = s.get::<gst::List>("regions").unwrap();
+    assert_eq!(regions.len(), 1);
+    let r = regions
+        .iter()
+        .next()
+        .unwrap()
+        .get::<gst::Structure>()
+        .unwrap();
+    assert_eq!(
+        (
+            r.get::<u32>("x").unwrap(),
+            r.get::<u32>("y").unwrap(),
+            r.get::<u32>("width").unwrap(),
+            r.get::<u32>("height").unwrap(),
+            r.get::<u32>("area").unwrap()
+        ),
+        (6, 4, 12, 10, 120)
+    );
+    assert!(
+        bus.pop_filtered(&[gst::MessageType::Element]).is_none(),
+        "one message a frame"
+    );
+}
+
+#[test]
+fn boxes_are_drawn_around_regions() {
+    let mut h = harness("RGB", "draw-boxes=true color=0xffff00ff alpha=0");
+    let out = h
+        .push_and_pull(frame_with_metas("RGB", &[PATCH], true, 0))
+        .unwrap();
+    // alpha 0 leaves the region itself alone; the box outline is opaque magenta.
+    assert_eq!(rgb_at(&out, "RGB", 6, 4), [255, 0, 255]);
+    assert_eq!(rgb_at(&out, "RGB", 17, 13), [255, 0, 255]);
+    assert_eq!(rgb_at(&out, "RGB", 10, 8), RED);
+}
+
+#[test]
+fn a_one_frame_flicker_is_dropped_with_persistence() {
+    let mut h = harness("RGB", "persistence=2 mode=mask");
+    let count = |b: &gst::Buffer| {
+        b.iter_meta::<gst_video::VideoRegionOfInterestMeta>()
+            .count()
+    };
+    let out = h
+        .push_and_pull(frame_with_metas("RGB", &[PATCH], true, 0))
+        .unwrap();
+    assert_eq!(count(&out), 0, "the first frame of a change is held back");
+    let out = h
+        .push_and_pull(frame_with_metas("RGB", &[], true, 100))
+        .unwrap();
+    assert_eq!(count(&out), 0);
+    let out = h
+        .push_and_pull(frame_with_metas("RGB", &[PATCH], true, 200))
+        .unwrap();
+    assert_eq!(count(&out), 0, "a flicker");
+    let out = h
+        .push_and_pull(frame_with_metas("RGB", &[PATCH], true, 300))
+        .unwrap();
+    assert_eq!(count(&out), 1, "held two frames");
+}
+
+#[test]
+fn unchanged_frames_and_frames_without_a_score_pass_untouched() {
+    let mut h = harness("RGB", "");
+    let input = frame_with_metas("RGB", &[PATCH], false, 0);
+    let before = input.map_readable().unwrap().to_vec();
+    let out = h.push_and_pull(input).unwrap();
+    assert_eq!(out.map_readable().unwrap().as_slice(), before.as_slice());
+    assert_eq!(
+        out.iter_meta::<gst_video::VideoRegionOfInterestMeta>()
+            .count(),
+        0
+    );
+
+    // always=true marks it anyway.
+    h.find_element("changeoverlay")
+        .unwrap()
+        .set_property("always", true);
+    let out = h
+        .push_and_pull(frame_with_metas("RGB", &[PATCH], false, 100))
+        .unwrap();
+    assert_eq!(
+        out.iter_meta::<gst_video::VideoRegionOfInterestMeta>()
+            .count(),
+        1
+    );
+
+    let plain = scene("RGB", &[PATCH]);
+    let before = plain.map_readable().unwrap().to_vec();
+    let out = h.push_and_pull(plain).unwrap();
+    assert_eq!(out.map_readable().unwrap().as_slice(), before.as_slice());
+}
