@@ -37,8 +37,10 @@ pub struct BackProjector {
     // Consecutive frames each pixel has been in the mask.
     runs: Vec<u16>,
     runs_size: (usize, usize),
-    labels: Vec<u32>,
+    labels: Vec<u8>,
     stack: Vec<u32>,
+    // Per global bin: over the ratio threshold.
+    flags: Vec<bool>,
 }
 
 /// What one frame's back-projection found.
@@ -64,6 +66,7 @@ impl BackProjector {
             runs_size: (0, 0),
             labels: Vec::new(),
             stack: Vec::new(),
+            flags: Vec::new(),
         })
     }
 
@@ -105,11 +108,27 @@ impl BackProjector {
         self.mask.clear();
         self.mask.resize(w * h, false);
         let hold = persistence.max(1) as u16;
-        for i in 0..w * h {
-            let flagged = excess.get(self.global_bin(i, w)).is_some_and(|&e| e > tau);
-            let run = &mut self.runs[i];
-            *run = if flagged { run.saturating_add(1) } else { 0 };
-            self.mask[i] = *run >= hold;
+        let n = self.params.bins_per_strip();
+        let columns = self.params.columns as usize;
+        self.flags.clear();
+        self.flags.extend(excess.iter().map(|&e| e > tau));
+        self.flags.resize(columns * n, false);
+        for y in 0..h {
+            for k in 0..columns {
+                // The columns of strip k: x with x · columns / w == k.
+                let (x0, x1) = ((k * w).div_ceil(columns), ((k + 1) * w).div_ceil(columns));
+                let range = y * w + x0..y * w + x1;
+                let flags = &self.flags[k * n..(k + 1) * n];
+                let cells = self.bins[range.clone()]
+                    .iter()
+                    .zip(&mut self.runs[range.clone()])
+                    .zip(&mut self.mask[range]);
+                for ((&bin, run), m) in cells {
+                    let flagged = flags.get(bin as usize).copied().unwrap_or(false);
+                    *run = if flagged { run.saturating_add(1) } else { 0 };
+                    *m = *run >= hold;
+                }
+            }
         }
         let regions = self.label_regions(w, h, min_area);
         Changes { regions }
@@ -186,9 +205,9 @@ impl BackProjector {
     }
 }
 
-const VISITING: u32 = 1;
-const KEPT: u32 = 2;
-const DROPPED: u32 = 3;
+const VISITING: u8 = 1;
+const KEPT: u8 = 2;
+const DROPPED: u8 = 3;
 
 #[cfg(test)]
 mod tests {

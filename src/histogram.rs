@@ -887,6 +887,22 @@ impl Histogrammer {
     /// The bin index (within its strip) of every pixel of the (decimated) frame, row after row,
     /// into `out`: the same blur, bins and colorimetry as the histogram, for back-projection.
     pub fn bin_map(&mut self, frame: &Frame, out: &mut Vec<u16>) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.bin_map_avx2(frame, out) };
+        }
+        self.bin_map_generic(frame, out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn bin_map_avx2(&mut self, frame: &Frame, out: &mut Vec<u16>) {
+        self.bin_map_generic(frame, out)
+    }
+
+    #[inline(always)]
+    fn bin_map_generic(&mut self, frame: &Frame, out: &mut Vec<u16>) {
         self.cache.invalidate();
         let step = self.params.subsample as usize;
         let (width, height) = (frame.width.div_ceil(step), frame.height.div_ceil(step));

@@ -109,6 +109,7 @@ fn run_pass_with(
 struct Pass {
     frames: Vec<Vec<u8>>,
     shares: Vec<f64>,
+    masks: Vec<Vec<bool>>,
     sidecar: PathBuf,
 }
 
@@ -123,10 +124,12 @@ fn render_pass(
 ) -> Pass {
     let mut frames = Vec::new();
     let mut shares = Vec::new();
+    let mut masks = Vec::new();
     for &pose in path {
         let f = world::render(room, pose, W, H, object, light);
         frames.push(f.rgb);
         shares.push(f.object_share);
+        masks.push(f.object_mask);
     }
     // Pose noise of 2 cm and 1° in every recorded pose.
     let sidecar = dir.join(format!("{name}.tum"));
@@ -138,6 +141,7 @@ fn render_pass(
     Pass {
         frames,
         shares,
+        masks,
         sidecar,
     }
 }
@@ -339,6 +343,42 @@ fn learns_a_room_and_detects_what_was_added() {
         ex_small >= ex_small_np,
         "pose {ex_small} vs no pose {ex_small_np}"
     );
+
+    // changeoverlay after it: where the large object covers 15 % or more, the regions it
+    // reports lie on the object.
+    let overlay = overlay_pass(&with_large, &model, "mode=overlay");
+    let (mut on_object, mut region_pixels, mut frames_with_regions) = (0usize, 0usize, 0usize);
+    for &i in &big {
+        let (_, rois) = &overlay[i];
+        frames_with_regions += usize::from(!rois.is_empty());
+        for &(x, y, w, h) in rois {
+            for yy in y..y + h {
+                for xx in x..x + w {
+                    region_pixels += 1;
+                    on_object += usize::from(with_large.masks[i][(yy * W as u32 + xx) as usize]);
+                }
+            }
+        }
+    }
+    let precision = on_object as f64 / region_pixels.max(1) as f64;
+    println!(
+        "changeoverlay on the large object: regions on {frames_with_regions} of {} frames, \
+         {:.1} % of their box pixels on the object",
+        big.len(),
+        100.0 * precision
+    );
+    assert!(frames_with_regions as f64 >= 0.8 * big.len() as f64);
+    assert!(precision >= 0.5, "{precision}");
+    if let Some(out) = std::env::var_os("NOVELTY_DOC_IMAGES") {
+        // plugin-docs/changeoverlay.png: the frame where the object is largest, as seen, with
+        // the overlay, and as the heat map.
+        let best = (0..frames)
+            .max_by(|&a, &b| with_large.shares[a].total_cmp(&with_large.shares[b]))
+            .unwrap();
+        let heat = overlay_pass(&with_large, &model, "mode=heatmap always=true");
+        let row: Vec<&[u8]> = vec![&with_large.frames[best], &overlay[best].0, &heat[best].0];
+        write_png_row(&row, Path::new(&out));
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -664,4 +704,75 @@ fn checkpoints_save_the_model_while_learning() {
     pipeline.set_state(gst::State::Null).unwrap();
     // Stopping without EOS saves what was learnt since.
     assert_eq!(gstnovelty::model::load(&model).unwrap().gng().inputs(), 25);
+}
+
+/// A pass through `posesidecar ! colorhist ! gngmemory mode=detect ! changeoverlay PROPS`:
+/// each output frame's pixels and ROI boxes.
+fn overlay_pass(
+    pass: &Pass,
+    model: &Path,
+    overlay: &str,
+) -> Vec<(Vec<u8>, Vec<(u32, u32, u32, u32)>)> {
+    let pipeline = common::launch(&format!(
+        "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
+         ! posesidecar location=\"{}\" ! colorhist ! gngmemory mode=detect model-location=\"{}\" \
+         ! changeoverlay {overlay} ! appsink name=sink sync=false",
+        pass.sidecar.display(),
+        model.display()
+    ));
+    let src = common::app_src(&pipeline, "src");
+    let sink = common::app_sink(&pipeline, "sink");
+    pipeline.set_state(gst::State::Playing).unwrap();
+    for (i, rgb) in pass.frames.iter().enumerate() {
+        let mut buffer = gst::Buffer::from_slice(rgb.clone());
+        buffer
+            .get_mut()
+            .unwrap()
+            .set_pts(gst::ClockTime::from_nseconds((i as f64 / FPS * 1e9) as u64));
+        src.push_buffer(buffer).unwrap();
+    }
+    src.end_of_stream().unwrap();
+    let mut out = Vec::new();
+    while let Ok(sample) = sink.pull_sample() {
+        let b = sample.buffer().unwrap();
+        let rois = b
+            .iter_meta::<gst_video::VideoRegionOfInterestMeta>()
+            .map(|m| m.rect())
+            .collect();
+        out.push((b.map_readable().unwrap().to_vec(), rois));
+    }
+    pipeline.set_state(gst::State::Null).unwrap();
+    out
+}
+
+/// Frames side by side, scaled ×4, as one PNG (through pngenc).
+fn write_png_row(frames: &[&[u8]], path: &Path) {
+    let n = frames.len();
+    let mut row = vec![0u8; W * n * H * 3];
+    for (k, f) in frames.iter().enumerate() {
+        for y in 0..H {
+            let dst = (y * W * n + k * W) * 3;
+            row[dst..dst + W * 3].copy_from_slice(&f[y * W * 3..(y + 1) * W * 3]);
+        }
+    }
+    let pipeline = common::launch(&format!(
+        "appsrc name=src format=time caps=video/x-raw,format=RGB,width={},height={H},framerate=1/1 \
+         ! videoscale method=nearest-neighbour ! video/x-raw,width={},height={} ! videoconvert \
+         ! pngenc ! filesink location=\"{}\"",
+        W * n,
+        W * n * 4,
+        H * 4,
+        path.display()
+    ));
+    let src = common::app_src(&pipeline, "src");
+    pipeline.set_state(gst::State::Playing).unwrap();
+    let mut b = gst::Buffer::from_slice(row);
+    b.get_mut().unwrap().set_pts(gst::ClockTime::ZERO);
+    src.push_buffer(b).unwrap();
+    src.end_of_stream().unwrap();
+    let _ = pipeline
+        .bus()
+        .unwrap()
+        .timed_pop_filtered(gst::ClockTime::from_seconds(10), &[gst::MessageType::Eos]);
+    pipeline.set_state(gst::State::Null).unwrap();
 }

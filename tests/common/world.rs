@@ -108,6 +108,8 @@ pub struct Frame {
     pub rgb: Vec<u8>,
     /// Share of the frame's pixels that show the object.
     pub object_share: f64,
+    /// Which pixels show the object (row-major).
+    pub object_mask: Vec<bool>,
 }
 
 /// Renders one frame, `width`×`height` RGB, with `light` multiplying every value.
@@ -121,6 +123,7 @@ pub fn render(
 ) -> Frame {
     let mut rgb = vec![0u8; width * height * 3];
     let mut object_pixels = 0usize;
+    let mut object_mask = vec![false; width * height];
     let floor = [90u8, 80, 70];
     let ceiling = [220u8, 220, 215];
     for u in 0..width {
@@ -154,6 +157,7 @@ pub fn render(
                 if da.abs() <= o.width / 2.0 && h >= o.bottom && h <= o.bottom + o.height {
                     px = o.rgb;
                     object_pixels += 1;
+                    object_mask[v * width + u] = true;
                 }
             }
             let i = (v * width + u) * 3;
@@ -165,6 +169,7 @@ pub fn render(
     Frame {
         rgb,
         object_share: object_pixels as f64 / (width * height) as f64,
+        object_mask,
     }
 }
 

@@ -1,0 +1,116 @@
+// changeoverlay on 1920×1080: a changed frame in overlay mode (bin map, mask, regions, paint;
+// target ≤ 4 ms) and a frame judged unchanged through the element (target ≤ 0.05 ms), with
+// colorhist's histogram of the same frame as the reference cost in the same run.
+//
+//     cargo bench --bench changeoverlay
+
+use std::time::Duration;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use gstnovelty::backprojection::{BackProjector, bin_excess};
+use gstnovelty::histogram::{
+    HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
+};
+use gstnovelty::meta::{HistogramMeta, ScoreMeta};
+use gstnovelty::paint::{FrameMut, paint};
+
+// Shared with the tests; only its scene generator is used here.
+#[allow(dead_code)]
+#[path = "../tests/common/reference.rs"]
+mod reference;
+
+const W: usize = 1920;
+const H: usize = 1080;
+
+fn bench(c: &mut Criterion) {
+    let params = HistogramParams::default();
+    let unchanged = reference::scene_frame(PixelFormat::Rgb, W, H, 0, 7);
+    let mut changed = reference::scene_frame(PixelFormat::Rgb, W, H, 0, 7);
+    // A 300×200 object of a colour the scene lacks.
+    for y in 400..600 {
+        for x in 800..1100 {
+            changed.planes[0][(y * W + x) * 3..(y * W + x) * 3 + 3].copy_from_slice(&[250, 0, 250]);
+        }
+    }
+    let mut hg = Histogrammer::new(params).unwrap();
+    let expected: Vec<f32> = hg
+        .compute(&unchanged.frame(YuvToRgb::default()))
+        .counts
+        .iter()
+        .map(|&c| c as f32)
+        .collect();
+    let actual = hg.compute(&changed.frame(YuvToRgb::default()));
+    let mut excess = Vec::new();
+    bin_excess(&actual.counts, &expected, &mut excess);
+
+    let mut group = c.benchmark_group("changeoverlay-1080p");
+    group
+        .sample_size(30)
+        .measurement_time(Duration::from_secs(5));
+    let mut projector = BackProjector::new(params).unwrap();
+    let mut pixels = changed.planes[0].clone();
+    group.bench_function("changed frame, overlay (find + paint)", |b| {
+        b.iter(|| {
+            let frame = changed.frame(YuvToRgb::default());
+            let found = projector.find(&frame, &excess, 0.75, 20, 1);
+            let mut target = FrameMut {
+                format: PixelFormat::Rgb,
+                width: W,
+                height: H,
+                planes: vec![&mut pixels],
+                strides: vec![W * 3],
+            };
+            paint(
+                &mut target,
+                &[[0, 255, 0]],
+                1.0,
+                YuvMatrix::Bt601,
+                YuvRange::Limited,
+                |i| projector.is_changed(i).then_some(0),
+            )
+            .unwrap();
+            found
+        })
+    });
+    group.bench_function("reference: colorhist histogram of the same frame", |b| {
+        b.iter(|| hg.compute(&changed.frame(YuvToRgb::default())))
+    });
+    group.finish();
+
+    // A frame judged unchanged, through the element: it reads the score meta and returns.
+    gst::init().unwrap();
+    gstnovelty::plugin_register_static().unwrap();
+    let mut h = gst_check::Harness::new("changeoverlay");
+    h.set_src_caps_str(&format!(
+        "video/x-raw,format=RGB,width={W},height={H},framerate=30/1"
+    ));
+    let mut buffer = gst::Buffer::from_slice(unchanged.planes[0].clone());
+    {
+        let b = buffer.get_mut().unwrap();
+        HistogramMeta::from(actual.clone()).add(b).unwrap();
+        ScoreMeta {
+            score: 0.1,
+            threshold: 0.5,
+            changed: false,
+            unit: 0,
+            expected: expected.clone(),
+        }
+        .add(b)
+        .unwrap();
+    }
+    let mut group = c.benchmark_group("changeoverlay-element");
+    group.bench_function("unchanged frame (harness push and pull)", |b| {
+        b.iter(|| h.push_and_pull(buffer.clone()).unwrap())
+    });
+    group.bench_function("reference: the harness alone (identity)", |b| {
+        let mut id = gst_check::Harness::new("identity");
+        id.set_src_caps_str(&format!(
+            "video/x-raw,format=RGB,width={W},height={H},framerate=30/1"
+        ));
+        b.iter(|| id.push_and_pull(buffer.clone()).unwrap())
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
