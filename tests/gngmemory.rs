@@ -706,13 +706,16 @@ fn checkpoints_save_the_model_while_learning() {
     assert_eq!(gstnovelty::model::load(&model).unwrap().gng().inputs(), 25);
 }
 
+/// An output frame's pixels and its region-of-interest boxes (x, y, width, height).
+type OverlaidFrame = (Vec<u8>, Vec<(u32, u32, u32, u32)>);
+
 /// A pass through `posesidecar ! colorhist ! gngmemory mode=detect ! changeoverlay PROPS`:
 /// each output frame's pixels and ROI boxes.
 fn overlay_pass(
     pass: &Pass,
     model: &Path,
     overlay: &str,
-) -> Vec<(Vec<u8>, Vec<(u32, u32, u32, u32)>)> {
+) -> Vec<OverlaidFrame> {
     let pipeline = common::launch(&format!(
         "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
          ! posesidecar location=\"{}\" ! colorhist ! gngmemory mode=detect model-location=\"{}\" \
