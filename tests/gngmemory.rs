@@ -711,11 +711,7 @@ type OverlaidFrame = (Vec<u8>, Vec<(u32, u32, u32, u32)>);
 
 /// A pass through `posesidecar ! colorhist ! gngmemory mode=detect ! changeoverlay PROPS`:
 /// each output frame's pixels and ROI boxes.
-fn overlay_pass(
-    pass: &Pass,
-    model: &Path,
-    overlay: &str,
-) -> Vec<OverlaidFrame> {
+fn overlay_pass(pass: &Pass, model: &Path, overlay: &str) -> Vec<OverlaidFrame> {
     let pipeline = common::launch(&format!(
         "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
          ! posesidecar location=\"{}\" ! colorhist ! gngmemory mode=detect model-location=\"{}\" \
