@@ -12,7 +12,7 @@ use gstnovelty::histogram::{
     HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
 };
 use gstnovelty::meta::{HistogramMeta, ScoreMeta};
-use gstnovelty::paint::{FrameMut, paint};
+use gstnovelty::paint::{Area, FrameMut, paint_area};
 
 // Shared with the tests; only its scene generator is used here.
 #[allow(dead_code)]
@@ -60,15 +60,21 @@ fn bench(c: &mut Criterion) {
                 planes: vec![&mut pixels],
                 strides: vec![W * 3],
             };
-            paint(
-                &mut target,
-                &[[0, 255, 0]],
-                1.0,
-                YuvMatrix::Bt601,
-                YuvRange::Limited,
-                |i| projector.is_changed(i).then_some(0),
-            )
-            .unwrap();
+            // As the element does: only inside the regions' boxes.
+            for reg in &found.regions {
+                let area = Area {
+                    x0: reg.x as usize,
+                    y0: reg.y as usize,
+                    x1: (reg.x + reg.width) as usize,
+                    y1: (reg.y + reg.height) as usize,
+                };
+                let green = [[0, 255, 0]];
+                let (m, r) = (YuvMatrix::Bt601, YuvRange::Limited);
+                paint_area(&mut target, area, &green, 1.0, m, r, |i| {
+                    projector.is_changed(i).then_some(0)
+                })
+                .unwrap();
+            }
             found
         })
     });

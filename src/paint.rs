@@ -45,15 +45,46 @@ pub fn paint(
     range: YuvRange,
     choose: impl Fn(usize) -> Option<usize>,
 ) -> Result<(), String> {
+    let area = Area {
+        x0: 0,
+        y0: 0,
+        x1: frame.width,
+        y1: frame.height,
+    };
+    paint_area(frame, area, palette, alpha, matrix, range, choose)
+}
+
+/// A rectangle of pixels, `x0..x1` × `y0..y1`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Area {
+    pub x0: usize,
+    pub y0: usize,
+    pub x1: usize,
+    pub y1: usize,
+}
+
+/// As `paint`, visiting only the pixels of `area` (clipped to the frame): for painting a few
+/// regions without walking the whole frame.
+pub fn paint_area(
+    frame: &mut FrameMut,
+    area: Area,
+    palette: &[[u8; 3]],
+    alpha: f64,
+    matrix: YuvMatrix,
+    range: YuvRange,
+    choose: impl Fn(usize) -> Option<usize>,
+) -> Result<(), String> {
     frame.check()?;
     let a = (alpha.clamp(0.0, 1.0) * 256.0).round() as u16;
-    let (w, h) = (frame.width, frame.height);
+    let w = frame.width;
+    let (x0, x1) = (area.x0.min(w), area.x1.min(w));
+    let (y0, y1) = (area.y0.min(frame.height), area.y1.min(frame.height));
     if let Some((bpp, [or, og, ob])) = frame.format.packed_rgb() {
         let stride = frame.strides[0];
         let data = &mut *frame.planes[0];
-        for y in 0..h {
-            let row = &mut data[y * stride..y * stride + w * bpp];
-            for (x, px) in row.chunks_exact_mut(bpp).enumerate() {
+        for y in y0..y1 {
+            let row = &mut data[y * stride + x0 * bpp..y * stride + x1 * bpp];
+            for (x, px) in (x0..).zip(row.chunks_exact_mut(bpp)) {
                 if let Some(c) = choose(y * w + x).and_then(|k| palette.get(k)) {
                     px[or] = blend(px[or], c[0], a);
                     px[og] = blend(px[og], c[1], a);
@@ -71,17 +102,17 @@ pub fn paint(
     match frame.format {
         PixelFormat::I420 | PixelFormat::Nv12 => {
             let s0 = frame.strides[0];
-            for y in 0..h {
-                let row = &mut frame.planes[0][y * s0..y * s0 + w];
-                for (x, luma) in row.iter_mut().enumerate() {
+            for y in y0..y1 {
+                let row = &mut frame.planes[0][y * s0 + x0..y * s0 + x1];
+                for (x, luma) in (x0..).zip(row.iter_mut()) {
                     if let Some(c) = pick(y * w + x) {
                         *luma = blend(*luma, c[0], a);
                     }
                 }
             }
             let s1 = frame.strides[1];
-            for cy in 0..h.div_ceil(2) {
-                for cx in 0..w.div_ceil(2) {
+            for cy in y0 / 2..y1.div_ceil(2) {
+                for cx in x0 / 2..x1.div_ceil(2) {
                     let Some(c) = pick(2 * cy * w + 2 * cx) else {
                         continue;
                     };
@@ -101,9 +132,9 @@ pub fn paint(
         }
         _ => {
             let s0 = frame.strides[0];
-            for y in 0..h {
+            for y in y0..y1 {
                 let row = &mut frame.planes[0][y * s0..y * s0 + 4 * w.div_ceil(2)];
-                for x in 0..w {
+                for x in x0..x1 {
                     if let Some(c) = pick(y * w + x) {
                         row[2 * x] = blend(row[2 * x], c[0], a);
                         if x % 2 == 0 {
@@ -117,23 +148,6 @@ pub fn paint(
         }
     }
     Ok(())
-}
-
-/// The outline pixels of a box, row-major indices, clipped to the frame.
-pub fn box_outline(x: u32, y: u32, bw: u32, bh: u32, width: usize, height: usize) -> Vec<usize> {
-    let (x0, y0) = (x as usize, y as usize);
-    let x1 = (x0 + bw as usize).min(width).saturating_sub(1);
-    let y1 = (y0 + bh as usize).min(height).saturating_sub(1);
-    let mut out = Vec::new();
-    for xx in x0..=x1 {
-        out.push(y0 * width + xx);
-        out.push(y1 * width + xx);
-    }
-    for yy in y0..=y1 {
-        out.push(yy * width + x0);
-        out.push(yy * width + x1);
-    }
-    out
 }
 
 #[cfg(test)]

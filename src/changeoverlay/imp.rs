@@ -12,7 +12,7 @@ use super::ChangeOverlayMode;
 use crate::backprojection::{BackProjector, Region, bin_excess};
 use crate::histogram::{PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
 use crate::meta::{HistogramMeta, ScoreMeta};
-use crate::paint::{FrameMut, box_outline, paint};
+use crate::paint::{Area, FrameMut, paint, paint_area};
 use crate::video::{FORMATS, colorimetry, core_frame, pixel_format};
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
@@ -326,8 +326,17 @@ impl BaseTransformImpl for ChangeOverlay {
             let alpha = settings.alpha * f64::from(c >> 24) / 255.0;
             let (m, r) = (state.matrix, state.range);
             let result = match settings.mode {
-                ChangeOverlayMode::Overlay => paint(&mut target, &[rgb], alpha, m, r, |i| {
-                    projector.is_changed(i).then_some(0)
+                // Only the regions' boxes can hold kept pixels.
+                ChangeOverlayMode::Overlay => changes.regions.iter().try_for_each(|reg| {
+                    let area = Area {
+                        x0: reg.x as usize,
+                        y0: reg.y as usize,
+                        x1: (reg.x + reg.width) as usize,
+                        y1: (reg.y + reg.height) as usize,
+                    };
+                    paint_area(&mut target, area, &[rgb], alpha, m, r, |i| {
+                        projector.is_changed(i).then_some(0)
+                    })
                 }),
                 ChangeOverlayMode::Mask => {
                     paint(&mut target, &[[0, 0, 0], [255, 255, 255]], 1.0, m, r, |i| {
@@ -354,13 +363,40 @@ impl BaseTransformImpl for ChangeOverlay {
                 if !settings.draw_boxes || changes.regions.is_empty() {
                     return Ok(());
                 }
-                let mut outline = vec![false; w * h];
-                for reg in &changes.regions {
-                    for i in box_outline(reg.x, reg.y, reg.width, reg.height, w, h) {
-                        outline[i] = true;
-                    }
-                }
-                paint(&mut target, &[rgb], 1.0, m, r, |i| outline[i].then_some(0))
+                // Each box as its four edges, one pixel wide.
+                changes.regions.iter().try_for_each(|reg| {
+                    let (x0, y0) = (reg.x as usize, reg.y as usize);
+                    let (x1, y1) = (x0 + reg.width as usize, y0 + reg.height as usize);
+                    let edges = [
+                        Area {
+                            x0,
+                            y0,
+                            x1,
+                            y1: y0 + 1,
+                        },
+                        Area {
+                            x0,
+                            y0: y1 - 1,
+                            x1,
+                            y1,
+                        },
+                        Area {
+                            x0,
+                            y0,
+                            x1: x0 + 1,
+                            y1,
+                        },
+                        Area {
+                            x0: x1 - 1,
+                            y0,
+                            x1,
+                            y1,
+                        },
+                    ];
+                    edges.into_iter().try_for_each(|e| {
+                        paint_area(&mut target, e, &[rgb], 1.0, m, r, |_| Some(0))
+                    })
+                })
             });
             result.map_err(|e| {
                 gst::element_imp_error!(self, gst::StreamError::Format, ("Cannot paint: {}", e));
