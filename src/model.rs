@@ -277,9 +277,10 @@ pub fn decode(data: &[u8]) -> Result<Memory, ModelError> {
     if !rate(params.eps_b) || !rate(params.eps_n) || !rate(params.alpha) || !rate(params.decay) {
         return Err(invalid("GNG rates outside 0..1"));
     }
-    if params.lambda == 0 || params.max_units < 2 || units > u64::from(params.max_units.max(2)) {
+    // More units than max-units is fine: the limit may have been lowered after they grew.
+    if params.lambda == 0 || params.max_units < 2 {
         return Err(invalid(format!(
-            "{units} units with max-units {}, λ {}",
+            "max-units {}, λ {}",
             params.max_units, params.lambda
         )));
     }
@@ -433,6 +434,19 @@ mod tests {
             m.record(r.winner, f64::from(rng.signed_unit().abs()));
         }
         m
+    }
+
+    #[test]
+    fn a_model_above_a_lowered_max_units_loads() {
+        let mut m = trained();
+        let n = m.units();
+        m.set_gng_params(GngParams {
+            max_units: 2,
+            lambda: 20,
+            ..GngParams::default()
+        });
+        let back = decode(&encode(&m)).expect("a model whose max-units was lowered");
+        assert_eq!(back.units(), n);
     }
 
     #[test]
