@@ -122,7 +122,7 @@ fn transcode(args: &Args) -> Result<(), String> {
             // Progress from the pipeline's position and the file's duration.
             let pos = pipeline.query_position::<gst::ClockTime>();
             let dur = pipeline.query_duration::<gst::ClockTime>();
-            if let (Some(pos), Some(dur)) = (pos, dur).into() {
+            if let (Some(pos), Some(dur)) = (pos, dur) {
                 let percent = (pos.nseconds() * 100 / dur.nseconds().max(1)) as i64;
                 if tty {
                     let bar = "#".repeat((percent / 4) as usize);
