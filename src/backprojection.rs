@@ -80,9 +80,10 @@ impl BackProjector {
         &self.bins
     }
 
-    /// The global bin index (strip · bins³ + bin) of pixel `i` of the last bin map.
+    /// The global bin index (strip · bins³ + bin) of pixel `i` of the last bin map, for a
+    /// frame `width` pixels wide.
     #[inline]
-    fn global_bin(&self, i: usize, width: usize) -> usize {
+    pub fn global_bin(&self, i: usize, width: usize) -> usize {
         let n = self.params.bins_per_strip();
         strip_of(i % width, width, self.params.columns) * n + self.bins[i] as usize
     }
@@ -149,11 +150,6 @@ impl BackProjector {
     /// The last bin map (after `find` or `bin_map`).
     pub fn bins(&self) -> &[u16] {
         &self.bins
-    }
-
-    /// The strip-aware global bin of each pixel of the last bin map, for heat maps.
-    pub fn global_bins(&self, width: usize) -> impl Iterator<Item = usize> + '_ {
-        (0..self.bins.len()).map(move |i| self.global_bin(i, width))
     }
 
     // Flood fill (8-connected) of the mask. Labels: 0 unvisited or not in the mask, KEPT for

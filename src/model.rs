@@ -230,10 +230,15 @@ pub fn decode(data: &[u8]) -> Result<Memory, ModelError> {
     let edges = u64::from(r.u32());
 
     let dim = hist_dims + pose_dims;
-    let needed = HEADER_LEN as u64 + units * (dim * 4 + 8 + 24) + edges * 12 + 4;
-    if needed > MAX_MODEL_BYTES {
+    // In u128: a damaged header's counts must not overflow into a plausible size.
+    let needed = HEADER_LEN as u128
+        + u128::from(units) * (u128::from(dim) * 4 + 8 + 24)
+        + u128::from(edges) * 12
+        + 4;
+    if needed > u128::from(MAX_MODEL_BYTES) {
         return Err(ModelError::Corrupt);
     }
+    let needed = needed as u64;
     if (data.len() as u64) < needed {
         return Err(ModelError::Truncated {
             needed,
@@ -447,6 +452,15 @@ mod tests {
         });
         let back = decode(&encode(&m)).expect("a model whose max-units was lowered");
         assert_eq!(back.units(), n);
+    }
+
+    #[test]
+    fn a_header_claiming_huge_counts_is_refused_without_allocating() {
+        let mut bytes = encode(&trained());
+        // 2³² − 1 units of 2³² − 1 histogram dimensions.
+        bytes[32..36].copy_from_slice(&u32::MAX.to_le_bytes());
+        bytes[96..100].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(matches!(decode(&bytes), Err(ModelError::Corrupt)));
     }
 
     #[test]

@@ -351,10 +351,9 @@ impl BaseTransformImpl for ChangeOverlay {
                         .iter()
                         .map(|&e| (255.0 / (1.0 + e.max(0.0))).round() as u8)
                         .collect();
-                    let bins: Vec<usize> = projector.global_bins(w).collect();
                     paint(&mut target, &greys, 1.0, m, r, |i| {
-                        bins.get(i)
-                            .and_then(|&b| level.get(b))
+                        level
+                            .get(projector.global_bin(i, w))
                             .map(|&g| usize::from(g))
                     })
                 }
