@@ -14,6 +14,8 @@ use gst::prelude::*;
 use gstnovelty::meta::ScoreMeta;
 
 #[allow(dead_code)]
+mod common;
+#[allow(dead_code)]
 #[path = "../tests/common/reference.rs"]
 mod reference;
 #[allow(dead_code)]
@@ -120,7 +122,7 @@ fn run(
         match msg.view() {
             gst::MessageView::Eos(_) => break,
             gst::MessageView::Error(e) => {
-                error = Some(format!("{label}: {} ({:?})", e.error(), e.debug()));
+                error = Some(format!("{label}: {}", common::describe(e)));
                 break;
             }
             _ => {

@@ -17,6 +17,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use gst::prelude::*;
 
+mod common;
+use common::{describe, first_error};
+
 enum Source {
     Device(String),
     File(String),
@@ -236,11 +239,7 @@ fn record(args: &Args) -> Result<(), String> {
         match msg.view() {
             gst::MessageView::Eos(_) => break Ok(()),
             gst::MessageView::Error(e) => {
-                break Err(format!(
-                    "{}{}",
-                    e.error(),
-                    e.debug().map(|d| format!(" ({d})")).unwrap_or_default()
-                ));
+                break Err(describe(e));
             }
             gst::MessageView::Element(_) => {
                 let Some(s) = msg.structure() else { continue };
@@ -280,18 +279,4 @@ fn record(args: &Args) -> Result<(), String> {
     result?;
     println!("{written} alerts written to {}", alerts_path.display());
     Ok(())
-}
-
-fn first_error(pipeline: &gst::Pipeline) -> Option<String> {
-    let msg = pipeline
-        .bus()?
-        .timed_pop_filtered(gst::ClockTime::from_seconds(5), &[gst::MessageType::Error])?;
-    match msg.view() {
-        gst::MessageView::Error(e) => Some(format!(
-            "{}{}",
-            e.error(),
-            e.debug().map(|d| format!(" ({d})")).unwrap_or_default()
-        )),
-        _ => None,
-    }
 }

@@ -11,6 +11,9 @@ use std::io::{IsTerminal, Write};
 
 use gst::prelude::*;
 
+mod common;
+use common::{describe, first_error};
+
 struct Args {
     input: String,
     model: String,
@@ -138,11 +141,7 @@ fn transcode(args: &Args) -> Result<(), String> {
         match msg.view() {
             gst::MessageView::Eos(_) => break Ok(()),
             gst::MessageView::Error(e) => {
-                break Err(format!(
-                    "{}{}",
-                    e.error(),
-                    e.debug().map(|d| format!(" ({d})")).unwrap_or_default()
-                ));
+                break Err(describe(e));
             }
             gst::MessageView::Element(_) => match msg.structure().map(|s| s.name().as_str()) {
                 Some("novelty") => changed += 1,
@@ -159,18 +158,4 @@ fn transcode(args: &Args) -> Result<(), String> {
     result?;
     println!("{changed} frames judged changed, {regions} with regions painted; wrote {output}");
     Ok(())
-}
-
-fn first_error(pipeline: &gst::Pipeline) -> Option<String> {
-    let msg = pipeline
-        .bus()?
-        .timed_pop_filtered(gst::ClockTime::from_seconds(5), &[gst::MessageType::Error])?;
-    match msg.view() {
-        gst::MessageView::Error(e) => Some(format!(
-            "{}{}",
-            e.error(),
-            e.debug().map(|d| format!(" ({d})")).unwrap_or_default()
-        )),
-        _ => None,
-    }
 }

@@ -6,7 +6,7 @@ mod common;
 use gst::prelude::*;
 use gst_video::prelude::*;
 use gstnovelty::histogram::{
-    Frame, HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
+    HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
 };
 use gstnovelty::meta::{HistogramMeta, ScoreMeta};
 use gstnovelty::paint::{FrameMut, paint};
@@ -92,26 +92,13 @@ fn scene(format: &str, patches: &[[u32; 4]]) -> gst::Buffer {
 }
 
 fn histogram_of(buffer: &gst::Buffer, format: &str) -> Vec<u32> {
-    let info = info(format);
-    let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer.as_ref(), &info).unwrap();
-    let n = frame.n_planes() as usize;
-    let planes: Vec<&[u8]> = (0..n)
-        .map(|p| frame.plane_data(p as u32).unwrap())
-        .collect();
-    let strides: Vec<usize> = frame.plane_stride()[..n]
-        .iter()
-        .map(|&s| s as usize)
-        .collect();
-    let core = Frame::new(
-        layout(format),
-        W as usize,
-        H as usize,
-        &planes,
-        &strides,
-        YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Limited),
-    )
-    .unwrap();
-    Histogrammer::new(params()).unwrap().compute(&core).counts
+    common::with_core_frame(buffer, &info(format), layout(format), yuv(), |core| {
+        Histogrammer::new(params()).unwrap().compute(core).counts
+    })
+}
+
+fn yuv() -> YuvToRgb {
+    YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Limited)
 }
 
 /// A frame of `format` with `patches`, carrying its histogram and a score meta whose expected
@@ -152,26 +139,9 @@ fn harness(format: &str, props: &str) -> gst_check::Harness {
 
 /// The RGB value of pixel (x, y) of an output buffer.
 fn rgb_at(buffer: &gst::Buffer, format: &str, x: u32, y: u32) -> [u8; 3] {
-    let info = info(format);
-    let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer.as_ref(), &info).unwrap();
-    let n = frame.n_planes() as usize;
-    let planes: Vec<&[u8]> = (0..n)
-        .map(|p| frame.plane_data(p as u32).unwrap())
-        .collect();
-    let strides: Vec<usize> = frame.plane_stride()[..n]
-        .iter()
-        .map(|&s| s as usize)
-        .collect();
-    Frame::new(
-        layout(format),
-        W as usize,
-        H as usize,
-        &planes,
-        &strides,
-        YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Limited),
-    )
-    .unwrap()
-    .rgb_at(x as usize, y as usize)
+    common::with_core_frame(buffer, &info(format), layout(format), yuv(), |core| {
+        core.rgb_at(x as usize, y as usize)
+    })
 }
 
 fn luma_at(buffer: &gst::Buffer, format: &str, x: u32, y: u32) -> u8 {

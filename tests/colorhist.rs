@@ -5,7 +5,6 @@ mod common;
 
 use common::reference::{Rng, reference_histogram, scene_frame};
 use gst::prelude::*;
-use gst_video::prelude::*;
 use gstnovelty::histogram::{
     Frame, HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
 };
@@ -195,25 +194,9 @@ fn expected_histogram(
     params: HistogramParams,
     yuv: YuvToRgb,
 ) -> HistogramMeta {
-    let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer.as_ref(), info).unwrap();
-    let n = frame.n_planes() as usize;
-    let planes: Vec<&[u8]> = (0..n)
-        .map(|p| frame.plane_data(p as u32).unwrap())
-        .collect();
-    let strides: Vec<usize> = frame.plane_stride()[..n]
-        .iter()
-        .map(|&s| s as usize)
-        .collect();
-    let core = Frame::new(
-        layout(info.format()),
-        info.width() as usize,
-        info.height() as usize,
-        &planes,
-        &strides,
-        yuv,
-    )
-    .unwrap();
-    reference_histogram(&core, params).into()
+    common::with_core_frame(buffer, info, layout(info.format()), yuv, |core| {
+        reference_histogram(core, params).into()
+    })
 }
 
 fn harness_with(props: &[(&str, u32)]) -> gst_check::Harness {

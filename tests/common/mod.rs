@@ -44,3 +44,34 @@ pub fn app_sink(pipeline: &gst::Pipeline, name: &str) -> gst_app::AppSink {
         .downcast()
         .expect("an appsink")
 }
+
+/// Calls `f` with a core view of `buffer`'s frame as `info` lays it out.
+pub fn with_core_frame<R>(
+    buffer: &gst::Buffer,
+    info: &gst_video::VideoInfo,
+    format: gstnovelty::histogram::PixelFormat,
+    yuv: gstnovelty::histogram::YuvToRgb,
+    f: impl FnOnce(&gstnovelty::histogram::Frame) -> R,
+) -> R {
+    use gst_video::prelude::*;
+    let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer.as_ref(), info)
+        .expect("a mappable frame");
+    let n = frame.n_planes() as usize;
+    let planes: Vec<&[u8]> = (0..n)
+        .map(|p| frame.plane_data(p as u32).unwrap())
+        .collect();
+    let strides: Vec<usize> = frame.plane_stride()[..n]
+        .iter()
+        .map(|&s| s as usize)
+        .collect();
+    let core = gstnovelty::histogram::Frame::new(
+        format,
+        info.width() as usize,
+        info.height() as usize,
+        &planes,
+        &strides,
+        yuv,
+    )
+    .expect("a whole frame");
+    f(&core)
+}
