@@ -3,7 +3,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use gst::prelude::*;
@@ -401,6 +401,19 @@ fn python_reads_the_pose_from_the_buffer() {
     let exe = std::env::current_exe().unwrap();
     // target/<profile>/deps/<test> → target/<profile>, where cargo puts libgstnovelty.so.
     let plugin_dir = exe.parent().unwrap().parent().unwrap();
+    if !plugin_dir.join("libgstnovelty.so").exists() {
+        // `cargo test` builds the library for the tests but not always the shared object
+        // that Python loads: build it, into the same target directory.
+        let target_dir = plugin_dir.parent().unwrap();
+        let status = std::process::Command::new(std::env::var("CARGO").unwrap_or("cargo".into()))
+            .args(["build", "--lib", "--manifest-path"])
+            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml"))
+            .arg("--target-dir")
+            .arg(target_dir)
+            .status()
+            .expect("running cargo build --lib");
+        assert!(status.success(), "cargo build --lib failed");
+    }
     assert!(
         plugin_dir.join("libgstnovelty.so").exists(),
         "no libgstnovelty.so in {}",
