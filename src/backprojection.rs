@@ -28,6 +28,12 @@ pub fn bin_excess(actual: &[u32], expected: &[f32], out: &mut Vec<f32>) {
     );
 }
 
+/// The heat map's grey level for a bin of excess `e`: 255 / (1 + e), so no excess is white
+/// and the larger the excess the darker (the paper's Fig. 5c).
+pub fn heat_level(e: f32) -> u8 {
+    (255.0 / (1.0 + e.max(0.0))).round() as u8
+}
+
 /// Back-projects histogram deviations onto frames, keeping its buffers between frames.
 pub struct BackProjector {
     params: HistogramParams,
@@ -270,6 +276,15 @@ mod tests {
         let mut excess = Vec::new();
         bin_excess(&actual, &expected, &mut excess);
         bp.find(&frame, &excess, 0.75, min_area, persistence)
+    }
+
+    #[test]
+    fn heat_levels_darken_with_the_excess() {
+        assert_eq!(heat_level(-3.0), 255);
+        assert_eq!(heat_level(0.0), 255);
+        assert_eq!(heat_level(1.0), 128);
+        assert_eq!(heat_level(100.0), 3);
+        assert_eq!(heat_level(1000.0), 0);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use gst_video::prelude::*;
 use gst_video::subclass::prelude::*;
 
 use super::ChangeOverlayMode;
-use crate::backprojection::{BackProjector, Region, bin_excess};
+use crate::backprojection::{BackProjector, Region, bin_excess, heat_level};
 use crate::histogram::{PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
 use crate::meta::{HistogramMeta, ScoreMeta};
 use crate::paint::{Area, FrameMut, paint, paint_area};
@@ -345,12 +345,7 @@ impl BaseTransformImpl for ChangeOverlay {
                 }
                 ChangeOverlayMode::Heatmap => {
                     let greys: Vec<[u8; 3]> = (0..=255u8).map(|g| [g, g, g]).collect();
-                    // Grey level per bin: 255 / (1 + excess), darker = larger.
-                    let level: Vec<u8> = state
-                        .excess
-                        .iter()
-                        .map(|&e| (255.0 / (1.0 + e.max(0.0))).round() as u8)
-                        .collect();
+                    let level: Vec<u8> = state.excess.iter().map(|&e| heat_level(e)).collect();
                     paint(&mut target, &greys, 1.0, m, r, |i| {
                         level
                             .get(projector.global_bin(i, w))
