@@ -4,12 +4,16 @@
 //     cargo bench --bench colorhist
 //
 // Criterion's figures are means over samples; after them, the best of 100 runs of the fast
-// path and of 3 runs of the plain loop are printed with their ratio.
+// path and of 3 runs of the plain loop are printed with their ratio, and the cost of
+// `normalize=gain` against `none` on the same frames, timed interleaved.
+//
+// Every case alternates between two frames of slightly different brightness, so that with
+// `normalize=gain` each frame has a new gain (as in a video) and its binning is set up anew.
 
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use gstnovelty::histogram::{HistogramParams, Histogrammer, PixelFormat, YuvToRgb};
+use gstnovelty::histogram::{HistogramParams, Histogrammer, Normalize, PixelFormat, YuvToRgb};
 
 #[path = "../tests/common/reference.rs"]
 mod reference;
@@ -17,11 +21,30 @@ mod reference;
 const W: usize = 1920;
 const H: usize = 1080;
 
-fn params(subsample: u32) -> HistogramParams {
+fn params(subsample: u32, normalize: Normalize) -> HistogramParams {
     HistogramParams {
         subsample,
+        normalize,
         ..HistogramParams::default()
     }
+}
+
+/// Two 1080p frames of the scene, the second 2 % darker.
+fn frames(format: PixelFormat) -> [reference::OwnedFrame; 2] {
+    [1.0, 0.98].map(|light| reference::scene_frame(format, W, H, 0, 7).scaled(light))
+}
+
+/// The best of `runs` histograms, alternating between the two frames.
+fn best_of(h: &mut Histogrammer, frames: &[reference::OwnedFrame; 2], runs: usize) -> Duration {
+    let views = frames.each_ref().map(|f| f.frame(YuvToRgb::default()));
+    (0..runs)
+        .map(|i| {
+            let t = Instant::now();
+            std::hint::black_box(h.compute(&views[i % 2]));
+            t.elapsed()
+        })
+        .min()
+        .unwrap()
 }
 
 fn bench(c: &mut Criterion) {
@@ -30,41 +53,54 @@ fn bench(c: &mut Criterion) {
         .sample_size(30)
         .measurement_time(Duration::from_secs(4));
     let cases = [
-        ("RGB", PixelFormat::Rgb, 1),
-        ("BGRx", PixelFormat::Bgrx, 1),
-        ("I420", PixelFormat::I420, 1),
-        ("NV12", PixelFormat::Nv12, 1),
-        ("YUY2", PixelFormat::Yuy2, 1),
-        ("RGB-subsample2", PixelFormat::Rgb, 2),
+        ("RGB", PixelFormat::Rgb, 1, Normalize::None),
+        ("BGRx", PixelFormat::Bgrx, 1, Normalize::None),
+        ("I420", PixelFormat::I420, 1, Normalize::None),
+        ("NV12", PixelFormat::Nv12, 1, Normalize::None),
+        ("YUY2", PixelFormat::Yuy2, 1, Normalize::None),
+        ("RGB-subsample2", PixelFormat::Rgb, 2, Normalize::None),
+        ("RGB-gain", PixelFormat::Rgb, 1, Normalize::Gain),
+        ("I420-gain", PixelFormat::I420, 1, Normalize::Gain),
     ];
     let mut fast_times = Vec::new();
-    for (name, format, subsample) in cases {
-        let owned = reference::scene_frame(format, W, H, 0, 7);
-        let frame = owned.frame(YuvToRgb::default());
-        let mut h = Histogrammer::new(params(subsample)).unwrap();
-        group.bench_function(name, |b| b.iter(|| h.compute(&frame)));
-        // The best of many runs: this shared machine's neighbours inflate the mean.
-        let best = (0..100)
-            .map(|_| {
-                let t = Instant::now();
-                std::hint::black_box(h.compute(&frame));
-                t.elapsed()
+    for (name, format, subsample, normalize) in cases {
+        let frames = frames(format);
+        let views = frames.each_ref().map(|f| f.frame(YuvToRgb::default()));
+        let mut h = Histogrammer::new(params(subsample, normalize)).unwrap();
+        let mut i = 0;
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                i += 1;
+                h.compute(&views[i % 2])
             })
-            .min()
-            .unwrap();
-        fast_times.push((name, format, subsample, best));
+        });
+        // The best of many runs: this shared machine's neighbours inflate the mean.
+        let best = best_of(&mut h, &frames, 100);
+        fast_times.push((name, format, subsample, normalize, best));
+    }
+    // The part of the gain's cost that does not depend on the noise of a whole frame's timing:
+    // the mean brightness over the gain grid.
+    for (name, format) in [
+        ("RGB-frame-gain", PixelFormat::Rgb),
+        ("I420-frame-gain", PixelFormat::I420),
+    ] {
+        let frames = frames(format);
+        let view = frames[0].frame(YuvToRgb::default());
+        let mut h = Histogrammer::new(params(1, Normalize::Gain)).unwrap();
+        group.bench_function(name, |b| b.iter(|| h.frame_gain(&view)));
     }
     group.finish();
 
     // The plain loop is slow: time a few frames of it directly rather than under criterion.
     println!("\nbest of 100 runs of the fast path against the plain per-pixel loop, same frame:");
-    for (name, format, subsample, fast) in fast_times {
+    for (name, format, subsample, normalize, fast) in fast_times {
         let owned = reference::scene_frame(format, W, H, 0, 7);
         let frame = owned.frame(YuvToRgb::default());
+        let p = params(subsample, normalize);
         let plain = (0..3)
             .map(|_| {
                 let t = Instant::now();
-                std::hint::black_box(reference::reference_histogram(&frame, params(subsample)));
+                std::hint::black_box(reference::reference_histogram(&frame, p));
                 t.elapsed()
             })
             .min()
@@ -74,6 +110,25 @@ fn bench(c: &mut Criterion) {
             fast.as_secs_f64() * 1e3,
             plain.as_secs_f64() * 1e3,
             plain.as_secs_f64() / fast.as_secs_f64()
+        );
+    }
+
+    // The cost of the gain: none and gain in turn, 10 rounds of the best of 20 each.
+    println!("\nnormalize=gain against none, interleaved, best of 200 runs each:");
+    for (name, format) in [("RGB", PixelFormat::Rgb), ("I420", PixelFormat::I420)] {
+        let frames = frames(format);
+        let mut none = Histogrammer::new(params(1, Normalize::None)).unwrap();
+        let mut gain = Histogrammer::new(params(1, Normalize::Gain)).unwrap();
+        let (mut t_none, mut t_gain) = (Duration::MAX, Duration::MAX);
+        for _ in 0..20 {
+            t_none = t_none.min(best_of(&mut none, &frames, 10));
+            t_gain = t_gain.min(best_of(&mut gain, &frames, 10));
+        }
+        println!(
+            "  {name:5} none {:7.3} ms   gain {:7.3} ms   cost {:+5.1} %",
+            t_none.as_secs_f64() * 1e3,
+            t_gain.as_secs_f64() * 1e3,
+            100.0 * (t_gain.as_secs_f64() / t_none.as_secs_f64() - 1.0)
         );
     }
 }

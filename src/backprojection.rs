@@ -4,7 +4,9 @@
 // least λ pixels are kept. A per-pixel counter adds the temporal filter the paper asks for:
 // a pixel counts only once it has been in the mask that many consecutive frames.
 
-use crate::histogram::{Frame, HistogramError, HistogramParams, Histogrammer, strip_of};
+use crate::histogram::{
+    Frame, GAIN_ONE, HistogramError, HistogramParams, Histogrammer, MAX_GAIN, MIN_GAIN, strip_of,
+};
 
 /// A kept region: its bounding box and its number of pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -38,6 +40,8 @@ pub fn heat_level(e: f32) -> u8 {
 pub struct BackProjector {
     params: HistogramParams,
     histogrammer: Histogrammer,
+    // The gain of the histogram being back-projected (`colorhist normalize`).
+    gain: u32,
     bins: Vec<u16>,
     mask: Vec<bool>,
     // Consecutive frames each pixel has been in the mask.
@@ -66,6 +70,7 @@ impl BackProjector {
         Ok(BackProjector {
             params,
             histogrammer: Histogrammer::new(full)?,
+            gain: GAIN_ONE,
             bins: Vec::new(),
             mask: Vec::new(),
             runs: Vec::new(),
@@ -80,9 +85,25 @@ impl BackProjector {
         &self.params
     }
 
+    /// Bins the pixels with `gain` (1/65536ths), the gain the histogram meta records, until
+    /// told otherwise.
+    pub fn set_gain(&mut self, gain: u32) -> Result<(), HistogramError> {
+        if !(MIN_GAIN..=MAX_GAIN).contains(&gain) {
+            return Err(HistogramError::Gain(gain));
+        }
+        self.gain = gain;
+        Ok(())
+    }
+
+    fn map_bins(&mut self, frame: &Frame) {
+        self.histogrammer
+            .bin_map(frame, self.gain, &mut self.bins)
+            .expect("a gain checked by set_gain");
+    }
+
     /// Each pixel's bin (within its strip), as `colorhist` bins it.
     pub fn bin_map(&mut self, frame: &Frame) -> &[u16] {
-        self.histogrammer.bin_map(frame, &mut self.bins);
+        self.map_bins(frame);
         &self.bins
     }
 
@@ -106,7 +127,7 @@ impl BackProjector {
         persistence: u32,
     ) -> Changes {
         let (w, h) = (frame.width(), frame.height());
-        self.histogrammer.bin_map(frame, &mut self.bins);
+        self.map_bins(frame);
         if self.runs_size != (w, h) {
             self.runs.clear();
             self.runs.resize(w * h, 0);
@@ -214,7 +235,7 @@ const DROPPED: u8 = 3;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::histogram::{PixelFormat, YuvToRgb};
+    use crate::histogram::{Normalize, PixelFormat, YuvToRgb};
 
     const W: usize = 40;
     const H: usize = 30;
@@ -225,6 +246,7 @@ mod tests {
             blur: 0,
             subsample: 1,
             columns: 1,
+            normalize: Normalize::None,
         }
     }
 

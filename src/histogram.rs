@@ -13,7 +13,14 @@
 //   subsample 2 of a 1080p frame is the 540p frame of the same view);
 // - the pixel at column x belongs to strip `x · columns / width`;
 // - chroma is taken from the sample that covers the pixel (x/2 for 4:2:2 and 4:2:0, y/2 for
-//   4:2:0), and YUV → RGB uses `YuvToRgb::convert`.
+//   4:2:0), and YUV → RGB uses `YuvToRgb::convert`;
+// - with `normalize = gain`, the frame's mean brightness `m` is the mean of R + G + B over the
+//   pixels at x, y multiples of `gain_grid(width, height)` of the source frame (before any
+//   subsampling), the gain is `g = clamp(round(3 · GAIN_TARGET · 65536 · n / ΣRGB), MIN_GAIN,
+//   MAX_GAIN)` in 1/65536ths (`gain_for_sum`), and a blurred channel's bin becomes
+//   `min(bins − 1, s · g · bins / (256 · n · 65536))`: the values are scaled so that the mean
+//   is GAIN_TARGET, clipping at the top bin. With `normalize = none` the gain is exactly 1 and
+//   the bin is the one above.
 
 use std::fmt;
 
@@ -24,6 +31,80 @@ pub const MIN_SUBSAMPLE: u32 = 1;
 pub const MAX_SUBSAMPLE: u32 = 8;
 pub const MIN_COLUMNS: u32 = 1;
 pub const MAX_COLUMNS: u32 = 32;
+
+/// A gain of 1, in the 1/65536ths gains are expressed in.
+pub const GAIN_ONE: u32 = 1 << 16;
+/// The mean brightness (of R, G, B, 0–255) that `normalize = gain` scales every frame to.
+pub const GAIN_TARGET: u32 = 128;
+/// The gain is held within 1/4 … 4: a black frame is not stretched to grey.
+pub const MIN_GAIN: u32 = GAIN_ONE / 4;
+pub const MAX_GAIN: u32 = GAIN_ONE * 4;
+/// The mean brightness is taken over at least this many pixels when the frame has them.
+pub const GAIN_SAMPLES: usize = 8000;
+
+/// How a frame's values are scaled before binning, against changes of light.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Normalize {
+    /// The paper: the values as they are.
+    #[default]
+    None,
+    /// One gain a frame, so that its mean brightness is `GAIN_TARGET`.
+    Gain,
+}
+
+impl Normalize {
+    pub const ALL: [Normalize; 2] = [Normalize::None, Normalize::Gain];
+
+    /// The name used in metas, model files' messages and properties.
+    pub fn nick(self) -> &'static str {
+        match self {
+            Normalize::None => "none",
+            Normalize::Gain => "gain",
+        }
+    }
+
+    pub fn from_nick(nick: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|n| n.nick() == nick)
+    }
+
+    /// The code stored in model files.
+    pub fn code(self) -> u32 {
+        match self {
+            Normalize::None => 0,
+            Normalize::Gain => 1,
+        }
+    }
+
+    pub fn from_code(code: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|n| n.code() == code)
+    }
+}
+
+impl fmt::Display for Normalize {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.nick())
+    }
+}
+
+/// The spacing of the pixels (in both directions, of the source frame) that the mean
+/// brightness is taken over: the coarsest of 16, 8, 4, 2 that still leaves `GAIN_SAMPLES`
+/// pixels (1080p: every 16th, 8160 pixels), else every pixel.
+pub fn gain_grid(width: usize, height: usize) -> usize {
+    [16, 8, 4, 2]
+        .into_iter()
+        .find(|&g| width.div_ceil(g) * height.div_ceil(g) >= GAIN_SAMPLES)
+        .unwrap_or(1)
+}
+
+/// The gain (in 1/65536ths) for `n` sampled pixels whose R + G + B add up to `rgb_sum`.
+pub fn gain_for_sum(rgb_sum: u64, n: u64) -> u32 {
+    if rgb_sum == 0 {
+        return MAX_GAIN;
+    }
+    let num = 3 * u128::from(GAIN_TARGET) * u128::from(GAIN_ONE) * u128::from(n);
+    let gain = (2 * num + u128::from(rgb_sum)) / (2 * u128::from(rgb_sum));
+    gain.clamp(u128::from(MIN_GAIN), u128::from(MAX_GAIN)) as u32
+}
 
 /// The pixel layouts the histogram code reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -228,6 +309,8 @@ pub struct HistogramParams {
     pub subsample: u32,
     /// Vertical strips, one histogram each.
     pub columns: u32,
+    /// How the values are scaled before binning.
+    pub normalize: Normalize,
 }
 
 impl Default for HistogramParams {
@@ -237,6 +320,7 @@ impl Default for HistogramParams {
             blur: 1,
             subsample: 1,
             columns: 1,
+            normalize: Normalize::None,
         }
     }
 }
@@ -250,6 +334,7 @@ pub enum HistogramError {
         max: u32,
     },
     EmptyFrame,
+    Gain(u32),
     Plane {
         plane: usize,
         needed: usize,
@@ -272,6 +357,13 @@ impl fmt::Display for HistogramError {
                 max,
             } => write!(f, "{name} = {value} is outside {min}..={max}"),
             HistogramError::EmptyFrame => write!(f, "the frame has no pixels"),
+            HistogramError::Gain(g) => write!(
+                f,
+                "gain {} is outside {}..={}",
+                f64::from(*g) / f64::from(GAIN_ONE),
+                f64::from(MIN_GAIN) / f64::from(GAIN_ONE),
+                f64::from(MAX_GAIN) / f64::from(GAIN_ONE)
+            ),
             HistogramError::Plane { plane, needed, got } => write!(
                 f,
                 "plane {plane} holds {got} bytes, the frame needs {needed}"
@@ -289,6 +381,17 @@ impl fmt::Display for HistogramError {
 }
 
 impl std::error::Error for HistogramError {}
+
+impl fmt::Display for HistogramParams {
+    /// As `colorhist` properties: `bins=10 blur=1 subsample=1 columns=1 normalize=none`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "bins={} blur={} subsample={} columns={} normalize={}",
+            self.bins, self.blur, self.subsample, self.columns, self.normalize
+        )
+    }
+}
 
 impl HistogramParams {
     pub fn validate(&self) -> Result<(), HistogramError> {
@@ -340,6 +443,15 @@ impl HistogramParams {
 #[inline]
 pub fn channel_bin(sum: u32, window: u32, bins: u32) -> u32 {
     sum * bins / (256 * window)
+}
+
+/// The bin of a blurred channel whose window sums to `sum` over `window` pixels, after the
+/// values were scaled by `gain` (1/65536ths), clipped to the top bin.
+#[inline]
+pub fn channel_bin_gain(sum: u32, window: u32, bins: u32, gain: u32) -> u32 {
+    let scaled = u64::from(sum) * u64::from(gain) * u64::from(bins);
+    let bin = scaled / (256 * u64::from(window) * u64::from(GAIN_ONE));
+    bin.min(u64::from(bins - 1)) as u32
 }
 
 /// The index of an (r, g, b) bin triple in a strip's histogram.
@@ -471,6 +583,9 @@ pub struct Histogram {
     pub pixels: u64,
     /// Strip after strip, bin `(r·bins + g)·bins + b` within a strip.
     pub counts: Vec<u32>,
+    /// The gain the values were scaled by before binning, in 1/65536ths (`GAIN_ONE` unless
+    /// `params.normalize` is `Gain`).
+    pub gain: u32,
 }
 
 impl Histogram {
@@ -741,33 +856,32 @@ mod ssse3 {
     }
 }
 
-/// Blurred channel sum → bin, as `(sum · mul) >> shift` when such a pair reproduces
-/// `channel_bin` exactly for every possible sum in 32-bit arithmetic (so it vectorises), else
-/// through a table.
+/// Blurred channel sum → bin (with a gain), as `min((sum · mul) >> shift, top)` when such a
+/// pair reproduces `channel_bin_gain` exactly for every possible sum in 32-bit arithmetic (so
+/// it vectorises), else through a table.
 #[derive(Clone)]
 enum Binner {
-    Multiply { mul: u32, shift: u32 },
+    Multiply { mul: u32, shift: u32, top: u32 },
     Table(Vec<u16>),
 }
 
 impl Binner {
-    fn new(window: u32, bins: u32) -> Self {
+    fn new(window: u32, bins: u32, gain: u32) -> Self {
         let max_sum = 255 * window;
+        let top = bins - 1;
+        let exact = |s: u32| channel_bin_gain(s, window, bins, gain);
+        let denominator = 256 * u64::from(window) * u64::from(GAIN_ONE);
         for shift in 0..32u32 {
-            let mul = (u64::from(bins) << shift).div_ceil(u64::from(256 * window));
+            let mul = ((u64::from(gain) * u64::from(bins)) << shift).div_ceil(denominator);
             if mul * u64::from(max_sum) >= 1 << 32 {
                 break;
             }
             let mul = mul as u32;
-            if (0..=max_sum).all(|s| (s * mul) >> shift == channel_bin(s, window, bins)) {
-                return Binner::Multiply { mul, shift };
+            if (0..=max_sum).all(|s| ((s * mul) >> shift).min(top) == exact(s)) {
+                return Binner::Multiply { mul, shift, top };
             }
         }
-        Binner::Table(
-            (0..=max_sum)
-                .map(|s| channel_bin(s, window, bins) as u16)
-                .collect(),
-        )
+        Binner::Table((0..=max_sum).map(|s| exact(s) as u16).collect())
     }
 }
 
@@ -775,6 +889,8 @@ impl Binner {
 pub struct Histogrammer {
     params: HistogramParams,
     binner: Binner,
+    // The gain `binner` bins with.
+    binner_gain: u32,
     vsum: Vec<Sum>,
     hsum: Vec<Sum>,
     indices: Vec<u16>,
@@ -787,7 +903,8 @@ impl Histogrammer {
         params.validate()?;
         Ok(Histogrammer {
             params,
-            binner: Binner::new(params.window(), params.bins),
+            binner: Binner::new(params.window(), params.bins, GAIN_ONE),
+            binner_gain: GAIN_ONE,
             vsum: Vec::new(),
             hsum: Vec::new(),
             indices: Vec::new(),
@@ -802,19 +919,68 @@ impl Histogrammer {
 
     /// The histogram of `frame`.
     pub fn compute(&mut self, frame: &Frame) -> Histogram {
+        let gain = self.frame_gain(frame);
         let mut counts = vec![0u32; self.params.len()];
-        let pixels = self.accumulate(frame, &mut counts);
+        let pixels = self.accumulate(frame, gain, &mut counts);
         Histogram {
             params: self.params,
             pixels,
             counts,
+            gain,
         }
     }
 
-    /// Adds the pixels of `frame` to `counts` (of length `params().len()`) and returns how
-    /// many were counted.
-    pub fn accumulate(&mut self, frame: &Frame, counts: &mut [u32]) -> u64 {
+    /// The gain `frame` is binned with: `GAIN_ONE` without normalisation, else the one that
+    /// brings its mean brightness to `GAIN_TARGET`.
+    pub fn frame_gain(&mut self, frame: &Frame) -> u32 {
+        match self.params.normalize {
+            Normalize::None => GAIN_ONE,
+            Normalize::Gain => {
+                let (sum, n) = self.brightness(frame);
+                gain_for_sum(sum, n)
+            }
+        }
+    }
+
+    /// The sum of R + G + B over the pixels of the gain grid, and how many they are.
+    fn brightness(&mut self, frame: &Frame) -> (u64, u64) {
+        let g = gain_grid(frame.width, frame.height);
+        let w = frame.width.div_ceil(g);
+        // Borrow a row buffer of the cache: it is invalidated before every use anyway.
+        let mut buf = std::mem::take(&mut self.cache.samples[0]);
+        buf.resize(3 * w, 0);
+        let mut sum = 0u64;
+        for y in (0..frame.height).step_by(g) {
+            fill_decimated(frame, y, g, &mut buf);
+            // Rows of at most 4096 pixels of three bytes stay within u32.
+            sum += buf
+                .chunks(3 * 4096)
+                .map(|c| u64::from(c.iter().map(|&v| u32::from(v)).sum::<u32>()))
+                .sum::<u64>();
+        }
+        self.cache.samples[0] = buf;
+        (sum, (w * frame.height.div_ceil(g)) as u64)
+    }
+
+    fn use_gain(&mut self, gain: u32) -> Result<(), HistogramError> {
+        if !(MIN_GAIN..=MAX_GAIN).contains(&gain) {
+            return Err(HistogramError::Gain(gain));
+        }
+        if gain != self.binner_gain {
+            self.binner = Binner::new(self.params.window(), self.params.bins, gain);
+            self.binner_gain = gain;
+        }
+        Ok(())
+    }
+
+    /// Adds the pixels of `frame`, binned with `gain` (as `frame_gain` gives it), to `counts`
+    /// (of length `params().len()`) and returns how many were counted.
+    ///
+    /// # Panics
+    /// When `counts` has the wrong length or `gain` is outside `MIN_GAIN..=MAX_GAIN`.
+    pub fn accumulate(&mut self, frame: &Frame, gain: u32, counts: &mut [u32]) -> u64 {
         assert_eq!(counts.len(), self.params.len(), "histogram length");
+        self.use_gain(gain).expect("a gain within range");
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
@@ -885,14 +1051,23 @@ impl Histogrammer {
     }
 
     /// The bin index (within its strip) of every pixel of the (decimated) frame, row after row,
-    /// into `out`: the same blur, bins and colorimetry as the histogram, for back-projection.
-    pub fn bin_map(&mut self, frame: &Frame, out: &mut Vec<u16>) {
+    /// into `out`: the same blur, bins, colorimetry and `gain` (the histogram's) as the
+    /// histogram, for back-projection.
+    pub fn bin_map(
+        &mut self,
+        frame: &Frame,
+        gain: u32,
+        out: &mut Vec<u16>,
+    ) -> Result<(), HistogramError> {
+        self.use_gain(gain)?;
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
-            return unsafe { self.bin_map_avx2(frame, out) };
+            unsafe { self.bin_map_avx2(frame, out) };
+            return Ok(());
         }
-        self.bin_map_generic(frame, out)
+        self.bin_map_generic(frame, out);
+        Ok(())
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -950,11 +1125,11 @@ impl Histogrammer {
         let (gr, gg) = (bins * bins, bins);
         let px = indices.iter_mut().zip(h_r).zip(h_g).zip(h_b);
         match &self.binner {
-            &Binner::Multiply { mul, shift } => {
+            &Binner::Multiply { mul, shift, top } => {
                 for (((idx, &sr), &sg), &sb) in px {
-                    let br = (u32::from(sr) * mul) >> shift;
-                    let bg = (u32::from(sg) * mul) >> shift;
-                    let bb = (u32::from(sb) * mul) >> shift;
+                    let br = ((u32::from(sr) * mul) >> shift).min(top);
+                    let bg = ((u32::from(sg) * mul) >> shift).min(top);
+                    let bb = ((u32::from(sb) * mul) >> shift).min(top);
                     *idx = (br * gr + bg * gg + bb) as u16;
                 }
             }

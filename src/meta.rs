@@ -9,7 +9,9 @@ use std::sync::Once;
 
 use gst::meta::CustomMeta;
 
-use crate::histogram::{self, HistogramParams};
+use crate::histogram::{
+    self, GAIN_ONE, HistogramError, HistogramParams, MAX_GAIN, MIN_GAIN, Normalize,
+};
 
 pub const POSE_META_NAME: &str = "GstNoveltyPoseMeta";
 pub const HISTOGRAM_META_NAME: &str = "GstNoveltyHistogramMeta";
@@ -117,6 +119,12 @@ fn get_bool(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<bo
         .map_err(|_| meta_error(meta, format!("field `{field}` is missing or not a boolean")))
 }
 
+fn get_str(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<String, MetaError> {
+    s.get::<&str>(field)
+        .map(String::from)
+        .map_err(|_| meta_error(meta, format!("field `{field}` is missing or not a string")))
+}
+
 fn get_bytes(
     meta: &'static str,
     s: &gst::StructureRef,
@@ -206,6 +214,9 @@ pub struct HistogramMeta {
     pub pixels: u64,
     /// `columns` strips of bins³ counts, bin `(r·bins + g)·bins + b` within a strip.
     pub counts: Vec<u32>,
+    /// The gain the values were scaled by before binning, in 1/65536ths (`GAIN_ONE` without
+    /// normalisation); in the structure, `gain` as a double.
+    pub gain: u32,
 }
 
 impl From<histogram::Histogram> for HistogramMeta {
@@ -214,6 +225,7 @@ impl From<histogram::Histogram> for HistogramMeta {
             params: h.params,
             pixels: h.pixels,
             counts: h.counts,
+            gain: h.gain,
         }
     }
 }
@@ -226,6 +238,8 @@ impl HistogramMeta {
             s.set("blur", self.params.blur);
             s.set("subsample", self.params.subsample);
             s.set("columns", self.params.columns);
+            s.set("normalize", self.params.normalize.nick());
+            s.set("gain", f64::from(self.gain) / f64::from(GAIN_ONE));
             s.set("pixels", self.pixels);
             s.set("counts", u32_bytes(&self.counts));
         })
@@ -249,10 +263,40 @@ impl HistogramMeta {
             } else {
                 1
             },
+            // Absent means the paper's values as they are.
+            normalize: if s.has_field("normalize") {
+                let nick = get_str(m, s, "normalize")?;
+                Normalize::from_nick(&nick).ok_or_else(|| {
+                    meta_error(
+                        m,
+                        format!("`normalize` is \"{nick}\", expected \"none\" or \"gain\""),
+                    )
+                })?
+            } else {
+                Normalize::None
+            },
         };
         params
             .validate()
             .map_err(|e| meta_error(m, e.to_string()))?;
+        let gain = if s.has_field("gain") {
+            let g = get_f64(m, s, "gain")?;
+            if !g.is_finite() {
+                return Err(meta_error(m, format!("`gain` is {g}")));
+            }
+            let q = (g * f64::from(GAIN_ONE))
+                .round()
+                .clamp(0.0, f64::from(u32::MAX)) as u32;
+            if !(MIN_GAIN..=MAX_GAIN).contains(&q) {
+                return Err(meta_error(m, HistogramError::Gain(q).to_string()));
+            }
+            q
+        } else {
+            GAIN_ONE
+        };
+        if params.normalize == Normalize::None && gain != GAIN_ONE {
+            return Err(meta_error(m, "a gain other than 1 with `normalize` none"));
+        }
         let pixels = get_u64(m, s, "pixels")?;
         let bytes = get_bytes(m, s, "counts")?;
         let expected = params.len() * 4;
@@ -282,6 +326,7 @@ impl HistogramMeta {
             params,
             pixels,
             counts,
+            gain,
         }))
     }
 }

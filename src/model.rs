@@ -3,8 +3,8 @@
 // statistics and a CRC-32. Written atomically; read with every length checked first, so a
 // truncated, corrupt, foreign or newer file is refused whole and never panics.
 //
-// Layout, version 1 (offsets in bytes):
-//   0  magic "NOVGNG\r\n"            8  version u32 = 1          12 flags u32 = 0
+// Layout, version 2 (offsets in bytes):
+//   0  magic "NOVGNG\r\n"            8  version u32 = 2          12 normalize u32 (0 none, 1 gain)
 //  16  bins, blur, subsample, columns: u32 ×4
 //  32  hist_dims u32, pose_dims u32, pose_weight f32, orientation_weight f32, log_epsilon f32
 //  52  eps_b f32, eps_n f32, lambda u32, max_age u32, alpha f32, decay f32, max_units u32
@@ -15,17 +15,18 @@
 //      stats: units × (count u64, mean f64, m2 f64)
 //      edges: edges × (a u32, b u32, age u32), a < b < units
 // end  crc32 (IEEE) u32 of every byte before it
+// Version 1 had the same layout with a flags word of 0 at offset 12: it reads as normalize none.
 
 use std::fmt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use crate::gng::{Edge, Gng, GngParams};
-use crate::histogram::HistogramParams;
+use crate::histogram::{HistogramParams, Normalize};
 use crate::memory::{FeatureLayout, LOG_EPSILON, Memory, POSE_DIMS, UnitStats};
 
 pub const MAGIC: [u8; 8] = *b"NOVGNG\r\n";
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 const HEADER_LEN: usize = 104;
 // Far above any real model (500 units of 32 strips of 10³ bins is 64 MB): a header claiming
 // more is corrupt, and is refused before anything is allocated.
@@ -105,7 +106,14 @@ pub fn encode(memory: &Memory) -> Vec<u8> {
     let edges = g.edges();
     let mut out = Vec::with_capacity(HEADER_LEN + g.weights().len() * 4 + g.len() * 32);
     out.extend_from_slice(&MAGIC);
-    for v in [VERSION, 0, h.bins, h.blur, h.subsample, h.columns] {
+    for v in [
+        VERSION,
+        h.normalize.code(),
+        h.bins,
+        h.blur,
+        h.subsample,
+        h.columns,
+    ] {
         out.extend_from_slice(&v.to_le_bytes());
     }
     out.extend_from_slice(&(l.hist_dims as u32).to_le_bytes());
@@ -203,12 +211,13 @@ pub fn decode(data: &[u8]) -> Result<Memory, ModelError> {
     if version == 0 {
         return Err(invalid("format version 0"));
     }
-    let _flags = r.u32();
+    let normalize_code = r.u32();
     let histogram = HistogramParams {
         bins: r.u32(),
         blur: r.u32(),
         subsample: r.u32(),
         columns: r.u32(),
+        normalize: Normalize::from_code(normalize_code).unwrap_or_default(),
     };
     let hist_dims = r.u32() as u64;
     let pose_dims = r.u32() as u64;
@@ -254,6 +263,9 @@ pub fn decode(data: &[u8]) -> Result<Memory, ModelError> {
     histogram
         .validate()
         .map_err(|e| invalid(format!("histogram settings: {e}")))?;
+    if Normalize::from_code(normalize_code).is_none() {
+        return Err(invalid(format!("normalisation code {normalize_code}")));
+    }
     if hist_dims != histogram.len() as u64 {
         return Err(invalid(format!(
             "{hist_dims} histogram dimensions, {} strips of {}³ bins need {}",
@@ -508,8 +520,8 @@ mod tests {
             Err(ModelError::Truncated { .. })
         ));
         let mut newer = bytes.clone();
-        newer[8..12].copy_from_slice(&2u32.to_le_bytes());
-        assert!(matches!(decode(&newer), Err(ModelError::NewerVersion(2))));
+        newer[8..12].copy_from_slice(&(VERSION + 1).to_le_bytes());
+        assert!(matches!(decode(&newer), Err(ModelError::NewerVersion(v)) if v == VERSION + 1));
         let mut corrupt = bytes.clone();
         corrupt[200] ^= 1;
         assert!(matches!(decode(&corrupt), Err(ModelError::Corrupt)));
@@ -519,6 +531,30 @@ mod tests {
         let n = bad.len();
         // The length no longer matches the header either, so it is refused.
         assert!(decode(&bad[..n]).is_err());
+    }
+
+    /// `bytes` with the u32 at `offset` set to `value` and the checksum made right again.
+    fn patched(bytes: &[u8], offset: usize, value: u32) -> Vec<u8> {
+        let mut b = bytes.to_vec();
+        b[offset..offset + 4].copy_from_slice(&value.to_le_bytes());
+        let n = b.len() - 4;
+        let crc = crc32(&b[..n]);
+        b[n..].copy_from_slice(&crc.to_le_bytes());
+        b
+    }
+
+    #[test]
+    fn the_normalisation_is_recorded_and_version_1_reads_as_none() {
+        let mut m = trained();
+        m.histogram.normalize = Normalize::Gain;
+        let bytes = encode(&m);
+        assert_eq!(decode(&bytes).unwrap().histogram.normalize, Normalize::Gain);
+        // A version 1 file: the same layout with a flags word of 0 where the code now is.
+        let v1 = patched(&patched(&bytes, 8, 1), 12, 0);
+        assert_eq!(decode(&v1).unwrap().histogram.normalize, Normalize::None);
+        // An unknown code, with a valid checksum, is refused by name.
+        let err = decode(&patched(&bytes, 12, 7)).unwrap_err();
+        assert!(err.to_string().contains("normalisation code 7"), "{err}");
     }
 
     #[test]

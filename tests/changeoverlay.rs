@@ -6,7 +6,7 @@ mod common;
 use gst::prelude::*;
 use gst_video::prelude::*;
 use gstnovelty::histogram::{
-    HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
+    Histogram, HistogramParams, Histogrammer, Normalize, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
 };
 use gstnovelty::meta::{HistogramMeta, ScoreMeta};
 use gstnovelty::paint::{FrameMut, paint};
@@ -21,6 +21,7 @@ fn params() -> HistogramParams {
         blur: 0,
         subsample: 1,
         columns: 1,
+        normalize: Normalize::None,
     }
 }
 
@@ -45,6 +46,11 @@ fn info(format: &str) -> gst_video::VideoInfo {
 
 /// The scene: left half light grey, right half dark blue; then `patches` of RED on top.
 fn scene(format: &str, patches: &[[u32; 4]]) -> gst::Buffer {
+    scene_lit(format, patches, RED, 1.0)
+}
+
+/// The scene with patches of `patch` colour, every colour multiplied by `light`.
+fn scene_lit(format: &str, patches: &[[u32; 4]], patch: [u8; 3], light: f64) -> gst::Buffer {
     let info = info(format);
     let mut buffer = gst::Buffer::with_size(info.size()).unwrap();
     {
@@ -69,7 +75,8 @@ fn scene(format: &str, patches: &[[u32; 4]]) -> gst::Buffer {
                 .iter()
                 .any(|&[x0, y0, x1, y1]| (x0..x1).contains(&x) && (y0..y1).contains(&y))
         };
-        let palette = [[200, 200, 200], [30, 30, 150], RED];
+        let palette = [[200, 200, 200], [30, 30, 150], patch]
+            .map(|c: [u8; 3]| c.map(|v| (f64::from(v) * light).round().min(255.0) as u8));
         paint(
             &mut f,
             &palette,
@@ -92,8 +99,12 @@ fn scene(format: &str, patches: &[[u32; 4]]) -> gst::Buffer {
 }
 
 fn histogram_of(buffer: &gst::Buffer, format: &str) -> Vec<u32> {
+    histogram_with(buffer, format, params()).counts
+}
+
+fn histogram_with(buffer: &gst::Buffer, format: &str, params: HistogramParams) -> Histogram {
     common::with_core_frame(buffer, &info(format), layout(format), yuv(), |core| {
-        Histogrammer::new(params()).unwrap().compute(core).counts
+        Histogrammer::new(params).unwrap().compute(core)
     })
 }
 
@@ -113,6 +124,7 @@ fn frame_with_metas(format: &str, patches: &[[u32; 4]], changed: bool, pts_ms: u
         params: params(),
         pixels: u64::from(W * H),
         counts: actual,
+        gain: gstnovelty::histogram::GAIN_ONE,
     }
     .add(b)
     .unwrap();
@@ -155,6 +167,56 @@ fn in_patch(x: u32, y: u32, p: [u32; 4]) -> bool {
 }
 
 const PATCH: [u32; 4] = [6, 4, 18, 14];
+
+/// The pixels `mode=mask` marks when a frame under `light`, with a yellow patch, is compared
+/// with the memory of the scene under the normal light, both binned with `normalize`.
+fn mask_under_light(format: &str, normalize: Normalize, light: f64) -> Vec<bool> {
+    let params = HistogramParams {
+        normalize,
+        ..params()
+    };
+    // Yellow as bright as the grey it covers, so the patch barely moves the frame's mean.
+    let yellow = [250, 250, 100];
+    let expected = histogram_with(&scene(format, &[]), format, params);
+    let mut buffer = scene_lit(format, &[PATCH], yellow, light);
+    let actual = histogram_with(&buffer, format, params);
+    let b = buffer.get_mut().unwrap();
+    HistogramMeta::from(actual).add(b).unwrap();
+    ScoreMeta {
+        score: 1.0,
+        threshold: 0.5,
+        changed: true,
+        unit: 0,
+        expected: expected.counts.iter().map(|&c| c as f32).collect(),
+    }
+    .add(b)
+    .unwrap();
+    let mut h = harness(format, "mode=mask");
+    let out = h.push_and_pull(buffer).unwrap();
+    (0..W * H)
+        .map(|i| rgb_at(&out, format, i % W, i / W).iter().all(|&c| c > 240))
+        .collect()
+}
+
+#[test]
+fn the_mask_follows_the_histograms_gain_under_other_light() {
+    for format in ["RGB", "BGRx"] {
+        // 30 % darker: the grey and the blue fall into other bins as they are, but not after
+        // the gain that brings the frame back to the memory's brightness.
+        let gain = mask_under_light(format, Normalize::Gain, 0.7);
+        for (i, &marked) in gain.iter().enumerate() {
+            let (x, y) = (i as u32 % W, i as u32 / W);
+            assert_eq!(marked, in_patch(x, y, PATCH), "{format} gain ({x},{y})");
+        }
+        // Without normalisation the whole darkened grey half is "changed".
+        let none = mask_under_light(format, Normalize::None, 0.7);
+        let marked = none.iter().filter(|&&m| m).count();
+        assert!(
+            marked >= (W * H / 2) as usize,
+            "{format} none: {marked} pixels"
+        );
+    }
+}
 
 #[test]
 fn mask_mode_marks_exactly_the_patch_in_every_layout() {

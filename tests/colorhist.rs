@@ -6,7 +6,8 @@ mod common;
 use common::reference::{Rng, reference_histogram, scene_frame};
 use gst::prelude::*;
 use gstnovelty::histogram::{
-    Frame, HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
+    Frame, GAIN_ONE, HistogramParams, Histogrammer, MAX_GAIN, Normalize, PixelFormat, YuvMatrix,
+    YuvRange, YuvToRgb,
 };
 use gstnovelty::meta::HistogramMeta;
 
@@ -19,12 +20,15 @@ fn all_params() -> Vec<HistogramParams> {
                     if subsample == 8 && columns == 3 {
                         continue;
                     }
-                    out.push(HistogramParams {
-                        bins,
-                        blur,
-                        subsample,
-                        columns,
-                    });
+                    for normalize in Normalize::ALL {
+                        out.push(HistogramParams {
+                            bins,
+                            blur,
+                            subsample,
+                            columns,
+                            normalize,
+                        });
+                    }
                 }
             }
         }
@@ -37,10 +41,14 @@ fn fast_histogram_matches_reference_for_every_format_and_setting() {
     let yuv = YuvToRgb::new(YuvMatrix::Bt709, YuvRange::Limited);
     let sizes = [(1, 1), (2, 3), (5, 2), (7, 9), (33, 17), (64, 5)];
     let mut checked = 0;
+    let mut gains = std::collections::BTreeSet::new();
     for format in PixelFormat::ALL {
         for (i, &(w, h)) in sizes.iter().enumerate() {
-            // Padding at the end of rows must never be counted.
+            // Padding at the end of rows must never be counted. Dark and bright scenes give
+            // gains far from 1, and clipping at the top bin.
+            let factor = [1.0, 0.3, 1.6][i % 3];
             let owned = scene_frame(format, w, h, [0, 1, 3, 16][i % 4], 11 + i as u64);
+            let owned = owned.scaled(factor);
             let frame = owned.frame(yuv);
             for params in all_params() {
                 if (w, h) == (1, 1) && params.columns > 1 {
@@ -48,6 +56,7 @@ fn fast_histogram_matches_reference_for_every_format_and_setting() {
                 }
                 let fast = Histogrammer::new(params).unwrap().compute(&frame);
                 let slow = reference_histogram(&frame, params);
+                gains.insert(fast.gain);
                 assert_eq!(
                     fast, slow,
                     "{format:?} {w}x{h} {params:?}: fast and reference histograms differ"
@@ -56,7 +65,11 @@ fn fast_histogram_matches_reference_for_every_format_and_setting() {
             }
         }
     }
-    assert!(checked > 8_000, "only {checked} cases checked");
+    assert!(checked > 16_000, "only {checked} cases checked");
+    // The gains met cover darkening and brightening, and both clamps.
+    assert!(gains.contains(&GAIN_ONE) && gains.len() > 20, "{gains:?}");
+    assert!(gains.iter().any(|&g| g < GAIN_ONE * 9 / 10), "{gains:?}");
+    assert!(gains.contains(&MAX_GAIN));
 }
 
 #[test]
@@ -249,6 +262,7 @@ fn element_attaches_the_reference_histogram_and_leaves_pixels_alone() {
             blur: 1,
             subsample: 1,
             columns: 3,
+            normalize: Normalize::None,
         };
         for seed in 0..3 {
             let input = pattern_buffer(&info, seed);
@@ -307,6 +321,7 @@ fn settings_and_resolution_can_change_mid_stream() {
         blur: 1,
         subsample: 2,
         columns: 2,
+        normalize: Normalize::None,
     };
     let expected = expected_histogram(&input, &info, params, YuvToRgb::default());
     let out = h.push_and_pull(input).unwrap();
@@ -390,6 +405,87 @@ fn properties_have_documented_ranges_and_defaults() {
         );
         assert_eq!(colorhist.property::<u32>(name), default);
     }
+    let pspec = colorhist.find_property("normalize").unwrap();
+    assert!(pspec.flags().contains(gst::PARAM_FLAG_MUTABLE_PLAYING));
+    let normalize = colorhist.property_value("normalize");
+    let nick = |v: &glib::Value| v.get::<&glib::EnumValue>().unwrap().nick().to_string();
+    assert_eq!(nick(&normalize), "none", "the paper's values by default");
+    let class = glib::EnumClass::with_type(pspec.value_type()).unwrap();
+    let nicks: Vec<&str> = class.values().iter().map(|v| v.nick()).collect();
+    assert_eq!(nicks, ["none", "gain"]);
+}
+
+#[test]
+fn normalize_gain_brings_a_darker_frame_back_and_records_its_gain() {
+    let caps = caps_for("RGB", 40, 30, None);
+    let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
+    let mut h = harness_with(&[]);
+    h.element()
+        .unwrap()
+        .set_property_from_str("normalize", "gain");
+    h.set_src_caps(caps);
+    let params = HistogramParams {
+        normalize: Normalize::Gain,
+        ..HistogramParams::default()
+    };
+    let bright = pattern_buffer(&info, 3);
+    let mut metas = Vec::new();
+    for light in [1.0, 0.6] {
+        let data: Vec<u8> = bright
+            .map_readable()
+            .unwrap()
+            .iter()
+            .map(|&v| (f64::from(v) * light).round() as u8)
+            .collect();
+        let input = gst::Buffer::from_mut_slice(data);
+        let expected = expected_histogram(&input, &info, params, YuvToRgb::default());
+        let out = h.push_and_pull(input).unwrap();
+        let meta = HistogramMeta::read(&out).unwrap().unwrap();
+        assert_eq!(meta, expected, "light {light}");
+        assert_eq!(meta.params.normalize, Normalize::Gain);
+        metas.push(meta);
+    }
+    // The darker frame gets a gain 1/0.6 times as large (up to rounding of the pixels) ...
+    let ratio = f64::from(metas[1].gain) / f64::from(metas[0].gain);
+    assert!((ratio - 1.0 / 0.6).abs() < 0.02, "gain ratio {ratio}");
+    // ... and a histogram close to the brighter one's: most pixels land in the same bins.
+    let same: u32 = metas[0]
+        .counts
+        .iter()
+        .zip(&metas[1].counts)
+        .map(|(&a, &b)| a.min(b))
+        .sum();
+    assert!(
+        same as f64 >= 0.8 * metas[0].pixels as f64,
+        "{same} of {}",
+        metas[0].pixels
+    );
+    // Without normalisation they share far fewer.
+    h.element()
+        .unwrap()
+        .set_property_from_str("normalize", "none");
+    let mut plain = Vec::new();
+    for light in [1.0, 0.6] {
+        let data: Vec<u8> = bright
+            .map_readable()
+            .unwrap()
+            .iter()
+            .map(|&v| (f64::from(v) * light).round() as u8)
+            .collect();
+        let out = h.push_and_pull(gst::Buffer::from_mut_slice(data)).unwrap();
+        let meta = HistogramMeta::read(&out).unwrap().unwrap();
+        assert_eq!(meta.gain, GAIN_ONE);
+        plain.push(meta.counts);
+    }
+    let plain_same: u32 = plain[0]
+        .iter()
+        .zip(&plain[1])
+        .map(|(&a, &b)| a.min(b))
+        .sum();
+    assert!(
+        plain_same < same / 2,
+        "none shares {plain_same}, gain {same}"
+    );
 }
 
 #[test]

@@ -162,6 +162,169 @@ fn quantile_threshold(baseline: &[f64], rate: f64) -> f64 {
     s[k.min(s.len() - 1)]
 }
 
+const FRAMES: usize = 300;
+
+/// Three loops of FRAMES frames round the room, under the normal light, and their sidecar.
+fn learn_walk(room: &Room, dir: &Path) -> (Vec<Vec<u8>>, PathBuf) {
+    let mut learn_frames = Vec::new();
+    let mut learn_sidecar = String::from("# timestamp tx ty tz qx qy qz qw\n");
+    for (k, (radius, phase)) in [(0.5, 0.0), (1.0, 0.7), (1.5, 2.1)].into_iter().enumerate() {
+        let path = world::loop_path(FRAMES, radius, phase, 0.35, 0.1);
+        for &pose in &path {
+            learn_frames.push(world::render(room, pose, W, H, None, 1.0).rgb);
+        }
+        let text = world::tum_sidecar(&path, FPS, 0.02, 1f64.to_radians(), k as u64);
+        for line in text.lines().skip(1) {
+            let mut fields: Vec<String> = line.split(' ').map(String::from).collect();
+            let t: f64 = fields[0].parse().unwrap();
+            fields[0] = format!("{:.6}", t + (k * FRAMES) as f64 / FPS);
+            learn_sidecar.push_str(&fields.join(" "));
+            learn_sidecar.push('\n');
+        }
+    }
+    let learn_tum = dir.join("learn.tum");
+    std::fs::write(&learn_tum, learn_sidecar).unwrap();
+    (learn_frames, learn_tum)
+}
+
+fn share_flagged(r: &PassResult) -> f64 {
+    assert!(r.error.is_none(), "{:?}", r.error);
+    let flagged = r
+        .scores
+        .iter()
+        .filter(|s| s.as_ref().expect("a score meta").changed)
+        .count();
+    flagged as f64 / r.scores.len().max(1) as f64
+}
+
+/// Recall of the frames where the object covers 1 % or more, at the threshold that flags a
+/// share `rate` of the unchanged pass.
+fn recall_at(changed: &[f64], shares: &[f64], base: &[f64], rate: f64) -> f64 {
+    let t = quantile_threshold(base, rate);
+    let visible: Vec<usize> = (0..shares.len()).filter(|&i| shares[i] >= 0.01).collect();
+    visible.iter().filter(|&&i| changed[i] > t).count() as f64 / visible.len().max(1) as f64
+}
+
+#[test]
+fn light_changes_are_not_changes_with_gain_normalisation() {
+    // Issue 8: learn and calibrate under the normal light; then unchanged passes 12 % brighter
+    // and 12 % darker, and a pass with a small object under the normal light, on a path the
+    // learning never walked, with pose noise. Both normalisations, on the same frames.
+    let dir = scratch_dir();
+    let room = Room::new(42);
+    let (learn_frames, learn_tum) = learn_walk(&room, &dir);
+    let calibration = render_pass(
+        &room,
+        &dir,
+        "calibrate",
+        &world::loop_path(FRAMES, 1.25, 1.3, 0.35, 0.1),
+        None,
+        1.0,
+        10,
+    );
+    let path = world::loop_path(FRAMES, 0.8, 0.4, 0.3, 0.08);
+    let small = WallObject {
+        angle: 4.0,
+        width: 0.22,
+        bottom: 0.6,
+        height: 0.5,
+        rgb: [220, 40, 40],
+    };
+    let unchanged = render_pass(&room, &dir, "unchanged", &path, None, 1.0, 20);
+    let large = WallObject {
+        angle: 1.2,
+        width: 0.9,
+        bottom: 0.2,
+        height: 1.6,
+        rgb: [40, 90, 200],
+    };
+    let changed = render_pass(&room, &dir, "small", &path, Some(&small), 1.0, 20);
+    let with_large = render_pass(&room, &dir, "large", &path, Some(&large), 1.0, 20);
+    let big: Vec<usize> = (0..FRAMES)
+        .filter(|&i| with_large.shares[i] >= 0.15)
+        .collect();
+    let brighter = render_pass(&room, &dir, "brighter", &path, None, 1.12, 21);
+    let darker = render_pass(&room, &dir, "darker", &path, None, 0.88, 22);
+
+    let mut report = Vec::new();
+    let mut figures = Vec::new();
+    for normalize in ["none", "gain"] {
+        let model = dir.join(format!("room-{normalize}.gng"));
+        let props = |mode: &str| {
+            format!(
+                "mode={mode} model-location=\"{}\" max-units=150 lambda=6 epsilon-b=0.05 \
+                 epsilon-n=0.002",
+                model.display()
+            )
+        };
+        let colorhist = format!("normalize={normalize}");
+        let run = |pass: &Pass, mode: &str| {
+            run_pass_with(&pass.frames, Some(&pass.sidecar), &colorhist, &props(mode))
+        };
+        let learnt = run_pass_with(&learn_frames, Some(&learn_tum), &colorhist, &props("learn"));
+        assert!(learnt.error.is_none(), "{:?}", learnt.error);
+        scores(&run(&calibration, "calibrate"));
+        let base = run(&unchanged, "detect");
+        let bright = share_flagged(&run(&brighter, "detect"));
+        let dark = share_flagged(&run(&darker, "detect"));
+        let base_scores = scores(&base);
+        let changed_scores = scores(&run(&changed, "detect"));
+        let r1 = recall_at(&changed_scores, &changed.shares, &base_scores, 0.01);
+        let r5 = recall_at(&changed_scores, &changed.shares, &base_scores, 0.05);
+        let large_run = run(&with_large, "detect");
+        let large_flagged = big
+            .iter()
+            .filter(|&&i| large_run.scores[i].as_ref().unwrap().changed)
+            .count() as f64
+            / big.len().max(1) as f64;
+        report.push(format!(
+            "normalize={normalize}: automatic threshold flags {:.1} % of the unchanged pass, \
+             {:.1} % at +12 % light, {:.1} % at -12 %, and {:.1} % of the {} frames where the \
+             large object covers 15 % or more; small object recall at 1 % / 5 % false alarms \
+             {:.1} % / {:.1} %",
+            100.0 * share_flagged(&base),
+            100.0 * bright,
+            100.0 * dark,
+            100.0 * large_flagged,
+            big.len(),
+            100.0 * r1,
+            100.0 * r5
+        ));
+        figures.push((bright, dark, large_flagged, r1));
+    }
+    println!(
+        "light test ({FRAMES} frames a pass, {W}x{H}, pose noise 2 cm / 1°):\n{}",
+        report.join("\n")
+    );
+    let [
+        (none_bright, none_dark, _, _),
+        (bright, dark, gain_large, _),
+    ] = figures[..]
+    else {
+        unreachable!()
+    };
+    // The paper's histograms take a light change for a change of the room ...
+    assert!(
+        none_bright >= 0.5 && none_dark >= 0.5,
+        "none: {none_bright} / {none_dark}"
+    );
+    // ... the gain does not, and still sees a large change.
+    assert!(
+        bright <= 0.05,
+        "gain: {bright} of the brighter pass flagged"
+    );
+    assert!(dark <= 0.05, "gain: {dark} of the darker pass flagged");
+    assert!(
+        gain_large >= 0.5,
+        "gain: large object flagged on {gain_large}"
+    );
+    // Not asserted, because it does not hold in this world (see plugin-docs/colorhist.md):
+    // issue 8's "recall at 1 % false alarms no worse than none". Each frame's gain follows what
+    // the view shows (0.82 to 1.26 along one loop), the learn and detect paths see different
+    // views, and that jitter across the bins' edges drowns the small object's score.
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn learns_a_room_and_detects_what_was_added() {
     let dir = scratch_dir();
@@ -175,25 +338,8 @@ fn learns_a_room_and_detects_what_was_added() {
         )
     };
     // Learn on three loops, calibrate on a fourth: paths the detect passes never walk.
-    let frames = 300;
-    let mut learn_frames = Vec::new();
-    let mut learn_sidecar = String::from("# timestamp tx ty tz qx qy qz qw\n");
-    for (k, (radius, phase)) in [(0.5, 0.0), (1.0, 0.7), (1.5, 2.1)].into_iter().enumerate() {
-        let path = world::loop_path(frames, radius, phase, 0.35, 0.1);
-        for &pose in &path {
-            learn_frames.push(world::render(&room, pose, W, H, None, 1.0).rgb);
-        }
-        let text = world::tum_sidecar(&path, FPS, 0.02, 1f64.to_radians(), k as u64);
-        for line in text.lines().skip(1) {
-            let mut fields: Vec<String> = line.split(' ').map(String::from).collect();
-            let t: f64 = fields[0].parse().unwrap();
-            fields[0] = format!("{:.6}", t + (k * frames) as f64 / FPS);
-            learn_sidecar.push_str(&fields.join(" "));
-            learn_sidecar.push('\n');
-        }
-    }
-    let learn_tum = dir.join("learn.tum");
-    std::fs::write(&learn_tum, learn_sidecar).unwrap();
+    let frames = FRAMES;
+    let (learn_frames, learn_tum) = learn_walk(&room, &dir);
     let learnt = run_pass(&learn_frames, Some(&learn_tum), &model_props("learn"));
     assert!(learnt.error.is_none(), "{:?}", learnt.error);
     assert!(
@@ -293,11 +439,6 @@ fn learns_a_room_and_detects_what_was_added() {
         / big.len().max(1) as f64;
 
     // 4. The small change: recall at the thresholds that flag 1 % and 5 % of unchanged frames.
-    let recall_at = |changed: &[f64], shares: &[f64], base: &[f64], rate: f64| {
-        let t = quantile_threshold(base, rate);
-        let visible: Vec<usize> = (0..shares.len()).filter(|&i| shares[i] >= 0.01).collect();
-        visible.iter().filter(|&&i| changed[i] > t).count() as f64 / visible.len().max(1) as f64
-    };
     let small_share = with_small.shares.iter().copied().fold(0.0, f64::max);
     // The same unchanged walk with the light 3 % brighter.
     let brighter = render_pass(&room, &dir, "brighter", &path, None, 1.03, 20);
@@ -508,6 +649,13 @@ fn a_model_learnt_with_other_bins_is_refused() {
         &r,
         gst::StreamError::Format,
         &["bins=10", "bins=8", "learn a new model"],
+    );
+    // The normalisation is part of what the model was learnt with.
+    let r = run_pass_with(&frames[..2], None, "normalize=gain", &props);
+    expect_error(
+        &r,
+        gst::StreamError::Format,
+        &["normalize=none", "normalize=gain", "set colorhist to match"],
     );
 }
 

@@ -5,7 +5,7 @@ mod common;
 
 use gst::meta::CustomMeta;
 use gst::prelude::*;
-use gstnovelty::histogram::HistogramParams;
+use gstnovelty::histogram::{GAIN_ONE, HistogramParams, Normalize};
 use gstnovelty::meta::{
     HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, SCORE_META_NAME, ScoreMeta,
 };
@@ -25,12 +25,14 @@ fn sample_histogram() -> HistogramMeta {
         blur: 1,
         subsample: 1,
         columns: 2,
+        normalize: Normalize::Gain,
     };
     let counts: Vec<u32> = (0..16).collect();
     HistogramMeta {
         params,
         pixels: counts.iter().map(|&c| u64::from(c)).sum(),
         counts,
+        gain: GAIN_ONE * 5 / 4,
     }
 }
 
@@ -48,6 +50,8 @@ fn histogram_meta_as_a_plain_structure() {
     assert_eq!(s.get::<u32>("blur").unwrap(), 1);
     assert_eq!(s.get::<u32>("subsample").unwrap(), 1);
     assert_eq!(s.get::<u32>("columns").unwrap(), 2);
+    assert_eq!(s.get::<&str>("normalize").unwrap(), "gain");
+    assert_eq!(s.get::<f64>("gain").unwrap(), 1.25);
     assert_eq!(s.get::<u64>("pixels").unwrap(), 120);
     let bytes = s.get::<glib::Bytes>("counts").unwrap();
     assert_eq!(bytes.len(), 16 * 4);
@@ -73,6 +77,7 @@ fn histogram_meta_written_by_another_application_is_read() {
     }
     let h = HistogramMeta::read(&buffer).unwrap().unwrap();
     assert_eq!(h.params.columns, 1);
+    assert_eq!((h.params.normalize, h.gain), (Normalize::None, GAIN_ONE));
     assert_eq!(h.counts, vec![0, 1, 0, 0, 2, 0, 0, 0]);
 }
 
@@ -129,6 +134,52 @@ fn malformed_histogram_metas_are_errors_not_panics() {
                 s.set("counts", "not bytes");
             },
             "`bins` is negative",
+        ),
+        (
+            |s| {
+                s.set("bins", 2u32);
+                s.set("blur", 0u32);
+                s.set("subsample", 1u32);
+                s.set("normalize", "auto");
+                s.set("pixels", 0u64);
+                s.set("counts", le_u32(&[0; 8]));
+            },
+            "`normalize` is \"auto\"",
+        ),
+        (
+            |s| {
+                s.set("bins", 2u32);
+                s.set("blur", 0u32);
+                s.set("subsample", 1u32);
+                s.set("normalize", "gain");
+                s.set("gain", 9.0);
+                s.set("pixels", 0u64);
+                s.set("counts", le_u32(&[0; 8]));
+            },
+            "gain 9 is outside 0.25..=4",
+        ),
+        (
+            |s| {
+                s.set("bins", 2u32);
+                s.set("blur", 0u32);
+                s.set("subsample", 1u32);
+                s.set("normalize", "gain");
+                s.set("gain", f64::NAN);
+                s.set("pixels", 0u64);
+                s.set("counts", le_u32(&[0; 8]));
+            },
+            "`gain` is NaN",
+        ),
+        (
+            |s| {
+                s.set("bins", 2u32);
+                s.set("blur", 0u32);
+                s.set("subsample", 1u32);
+                s.set("gain", 1.5);
+                s.set("pixels", 0u64);
+                s.set("counts", le_u32(&[0; 8]));
+            },
+            "a gain other than 1 with `normalize` none",
         ),
     ];
     for (fill, expected) in cases {

@@ -268,6 +268,15 @@ impl BaseTransformImpl for ChangeOverlay {
                 gst::FlowError::Error
             })?);
         }
+        if let Err(e) = state
+            .projector
+            .as_mut()
+            .expect("set above")
+            .set_gain(histogram.gain)
+        {
+            gst::element_imp_error!(self, gst::StreamError::Format, ("Bad histogram: {}", e));
+            return Err(gst::FlowError::Error);
+        }
         bin_excess(&histogram.counts, &score.expected, &mut state.excess);
 
         let (w, h) = (state.info.width() as usize, state.info.height() as usize);

@@ -5,6 +5,7 @@ use gst::prelude::*;
 use gst::subclass::prelude::*;
 use gst_base::subclass::prelude::*;
 
+use super::NoveltyNormalize;
 use crate::histogram::{self, HistogramParams, Histogrammer, PixelFormat, YuvToRgb};
 use crate::meta::HistogramMeta;
 use crate::video::{FORMATS, core_frame, pixel_format, yuv_conversion};
@@ -21,6 +22,7 @@ const DEFAULT_BINS: u32 = 10;
 const DEFAULT_BLUR: u32 = 1;
 const DEFAULT_SUBSAMPLE: u32 = 1;
 const DEFAULT_COLUMNS: u32 = 1;
+const DEFAULT_NORMALIZE: NoveltyNormalize = NoveltyNormalize::None;
 
 #[derive(Debug, Clone, Copy)]
 struct Settings {
@@ -35,6 +37,7 @@ impl Default for Settings {
                 blur: DEFAULT_BLUR,
                 subsample: DEFAULT_SUBSAMPLE,
                 columns: DEFAULT_COLUMNS,
+                normalize: DEFAULT_NORMALIZE.into(),
             },
         }
     }
@@ -96,6 +99,14 @@ impl ObjectImpl for ColorHist {
                     .default_value(DEFAULT_COLUMNS)
                     .mutable_playing()
                     .build(),
+                glib::ParamSpecEnum::builder_with_default("normalize", DEFAULT_NORMALIZE)
+                    .nick("Normalize")
+                    .blurb(
+                        "How the values are scaled before binning, against changes of light: \
+                         none (the paper) or gain (each frame to a fixed mean brightness)",
+                    )
+                    .mutable_playing()
+                    .build(),
             ]
         });
         PROPERTIES.as_ref()
@@ -103,6 +114,19 @@ impl ObjectImpl for ColorHist {
 
     fn set_property(&self, _id: usize, value: &glib::Value, pspec: &glib::ParamSpec) {
         let mut settings = self.settings.lock().unwrap();
+        if pspec.name() == "normalize" {
+            let n = value
+                .get::<NoveltyNormalize>()
+                .expect("type checked upstream");
+            settings.params.normalize = n.into();
+            gst::info!(
+                CAT,
+                imp = self,
+                "Set normalize to {}",
+                settings.params.normalize
+            );
+            return;
+        }
         let v = value.get::<u32>().expect("type checked upstream");
         match pspec.name() {
             "bins" => settings.params.bins = v,
@@ -121,6 +145,7 @@ impl ObjectImpl for ColorHist {
             "blur" => settings.params.blur.to_value(),
             "subsample" => settings.params.subsample.to_value(),
             "columns" => settings.params.columns.to_value(),
+            "normalize" => NoveltyNormalize::from(settings.params.normalize).to_value(),
             _ => unimplemented!(),
         }
     }

@@ -9,6 +9,10 @@
  * input (I420, NV12, YUY2) is converted to RGB per pixel with the stream's colorimetry, so no
  * `videoconvert` is needed in front and a model learnt from RGB works on YUV.
  *
+ * With `normalize=gain` every frame's values are first scaled so that its mean brightness is
+ * mid-grey, so that a change of light or exposure does not move the histogram; the gain
+ * travels in the meta, and `changeoverlay` bins the pixels with the same gain.
+ *
  * ## Example pipeline
  * |[
  * gst-launch-1.0 videotestsrc num-buffers=100 ! colorhist bins=10 blur=1 ! fakesink
@@ -24,6 +28,37 @@ mod imp;
 glib::wrapper! {
     pub struct ColorHist(ObjectSubclass<imp::ColorHist>)
         @extends gst_base::BaseTransform, gst::Element, gst::Object;
+}
+
+#[derive(Debug, Eq, PartialEq, Ord, PartialOrd, Hash, Clone, Copy, glib::Enum)]
+#[repr(u32)]
+#[enum_type(name = "GstNoveltyNormalize")]
+pub enum NoveltyNormalize {
+    #[enum_value(name = "None: the values as they are (the paper)", nick = "none")]
+    None = 0,
+    #[enum_value(
+        name = "Gain: scale each frame to a fixed mean brightness before binning",
+        nick = "gain"
+    )]
+    Gain = 1,
+}
+
+impl From<NoveltyNormalize> for crate::histogram::Normalize {
+    fn from(n: NoveltyNormalize) -> Self {
+        match n {
+            NoveltyNormalize::None => crate::histogram::Normalize::None,
+            NoveltyNormalize::Gain => crate::histogram::Normalize::Gain,
+        }
+    }
+}
+
+impl From<crate::histogram::Normalize> for NoveltyNormalize {
+    fn from(n: crate::histogram::Normalize) -> Self {
+        match n {
+            crate::histogram::Normalize::None => NoveltyNormalize::None,
+            crate::histogram::Normalize::Gain => NoveltyNormalize::Gain,
+        }
+    }
 }
 
 pub fn register(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {

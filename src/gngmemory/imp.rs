@@ -634,17 +634,10 @@ impl BaseTransformImpl for GngMemory {
                 self,
                 gst::StreamError::Format,
                 (
-                    "The model was learnt with histograms of bins={} blur={} subsample={} \
-                     columns={}, these have bins={} blur={} subsample={} columns={}: set \
-                     colorhist to match, or learn a new model",
-                    m.bins,
-                    m.blur,
-                    m.subsample,
-                    m.columns,
-                    h.bins,
-                    h.blur,
-                    h.subsample,
-                    h.columns
+                    "The model was learnt with histograms of {}, these have {}: set colorhist \
+                     to match, or learn a new model",
+                    m,
+                    h
                 )
             );
             return Err(gst::FlowError::Error);

@@ -1,10 +1,34 @@
-// The obvious histogram code, kept deliberately simple: take every `subsample`-th pixel, then
-// for every pixel blur it by summing its clamped window, bin each channel, count. The fast code must match it exactly.
+// The obvious histogram code, kept deliberately simple: with `normalize=gain`, the mean
+// brightness over the gain grid gives the gain; take every `subsample`-th pixel, then for every
+// pixel blur it by summing its clamped window, bin each channel with the gain, count. The fast
+// code must match it exactly.
 // Shared by the tests and the benchmark (which times it as the plain reference).
 
 use gstnovelty::histogram::{
-    Frame, Histogram, HistogramParams, PixelFormat, YuvToRgb, bin_index, channel_bin, strip_of,
+    Frame, GAIN_ONE, Histogram, HistogramParams, Normalize, PixelFormat, YuvToRgb, bin_index,
+    channel_bin_gain, gain_for_sum, gain_grid, strip_of,
 };
+
+/// The gain of `frame`: 1, or the one that scales its mean brightness over the gain grid to
+/// the target.
+pub fn reference_gain(frame: &Frame, params: HistogramParams) -> u32 {
+    if params.normalize == Normalize::None {
+        return GAIN_ONE;
+    }
+    let g = gain_grid(frame.width(), frame.height());
+    let (mut sum, mut n) = (0u64, 0u64);
+    for y in (0..frame.height()).step_by(g) {
+        for x in (0..frame.width()).step_by(g) {
+            sum += frame
+                .rgb_at(x, y)
+                .iter()
+                .map(|&v| u64::from(v))
+                .sum::<u64>();
+            n += 1;
+        }
+    }
+    gain_for_sum(sum, n)
+}
 
 pub fn reference_histogram(frame: &Frame, params: HistogramParams) -> Histogram {
     let step = params.subsample as usize;
@@ -13,6 +37,7 @@ pub fn reference_histogram(frame: &Frame, params: HistogramParams) -> Histogram 
     let r = params.blur as i64;
     let window = params.window();
     let n = params.bins_per_strip();
+    let gain = reference_gain(frame, params);
     let mut counts = vec![0u32; params.len()];
     let mut pixels = 0;
     for y in 0..h {
@@ -28,7 +53,7 @@ pub fn reference_histogram(frame: &Frame, params: HistogramParams) -> Histogram 
                     }
                 }
             }
-            let [br, bg, bb] = sum.map(|s| channel_bin(s, window, params.bins));
+            let [br, bg, bb] = sum.map(|s| channel_bin_gain(s, window, params.bins, gain));
             let strip = strip_of(x * step, frame.width(), params.columns);
             counts[strip * n + bin_index(br, bg, bb, params.bins)] += 1;
             pixels += 1;
@@ -38,6 +63,7 @@ pub fn reference_histogram(frame: &Frame, params: HistogramParams) -> Histogram 
         params,
         pixels,
         counts,
+        gain,
     }
 }
 
@@ -62,6 +88,18 @@ impl OwnedFrame {
             yuv,
         )
         .expect("a well-formed test frame")
+    }
+}
+
+impl OwnedFrame {
+    /// Every byte (padding too) multiplied by `factor`, clipped: a darker or brighter scene.
+    pub fn scaled(mut self, factor: f64) -> Self {
+        for plane in &mut self.planes {
+            for v in plane.iter_mut() {
+                *v = (f64::from(*v) * factor).round().min(255.0) as u8;
+            }
+        }
+        self
     }
 }
 
