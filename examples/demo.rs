@@ -5,7 +5,12 @@
 // changed, like the paper's Fig. 4), stills of changed frames, and the detection video
 // (H.264 MP4 when x264enc is installed, else numbered PNG frames).
 //
-//     cargo run --release --example demo [-- --frames N --out DIR]
+// On a user's own footage, `--video FILE [--pose FILE] [--model FILE]`: when the model does not
+// exist yet, the video is learnt and calibrated into it; when it does, the video is detected
+// against it, with the same outputs.
+//
+//     cargo run --release --example demo [-- --frames N --out DIR --save-walks]
+//     cargo run --release --example demo -- --video walk.mp4 [--pose walk.tum] [--model lab.gng]
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -25,16 +30,31 @@ mod world;
 const W: usize = 160;
 const H: usize = 120;
 const FPS: u64 = 10;
+// The memory's growth for the demo's walks and for footage given with --video: a unit every
+// 6 frames up to 200, so that a walk of a few hundred frames is learnt in one pass.
+const GNG: &str = "max-units=200 lambda=6 epsilon-n=0.002";
 
 struct Args {
     frames: usize,
     out: PathBuf,
+    save_walks: bool,
+    video: Option<PathBuf>,
+    pose: Option<PathBuf>,
+    model: Option<PathBuf>,
 }
+
+const USAGE: &str = "usage: demo [--frames N (default 300)] [--out DIR (default demo-output)] \
+                     [--save-walks]\n       demo --video FILE [--pose FILE] [--model FILE \
+                     (default DIR/model.gng)] [--out DIR]";
 
 fn parse_args() -> Result<Args, String> {
     let mut args = Args {
         frames: 300,
         out: PathBuf::from("demo-output"),
+        save_walks: false,
+        video: None,
+        pose: None,
+        model: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -49,13 +69,25 @@ fn parse_args() -> Result<Args, String> {
                 }
             }
             "--out" => args.out = PathBuf::from(value()?),
+            "--save-walks" => args.save_walks = true,
+            "--video" => args.video = Some(PathBuf::from(value()?)),
+            "--pose" => args.pose = Some(PathBuf::from(value()?)),
+            "--model" => args.model = Some(PathBuf::from(value()?)),
             "--help" | "-h" => {
-                println!(
-                    "usage: demo [--frames N (default 300)] [--out DIR (default demo-output)]"
-                );
+                println!("{USAGE}");
                 std::process::exit(0);
             }
             other => return Err(format!("unknown argument {other} (try --help)")),
+        }
+    }
+    if args.video.is_none() && (args.pose.is_some() || args.model.is_some()) {
+        return Err("--pose and --model go with --video FILE".into());
+    }
+    for (flag, file) in [("--video", &args.video), ("--pose", &args.pose)] {
+        if let Some(f) = file
+            && !f.is_file()
+        {
+            return Err(format!("{flag} {}: no such file", f.display()));
         }
     }
     Ok(args)
@@ -211,18 +243,350 @@ fn main() {
             std::process::exit(2);
         }
     };
-    if let Err(e) = demo(&args) {
+    let result = gst::init()
+        .map_err(|e| e.to_string())
+        .and_then(|_| gstnovelty::plugin_register_static().map_err(|e| e.to_string()))
+        .and_then(|_| {
+            std::fs::create_dir_all(args.out.join("frames"))
+                .map_err(|e| format!("cannot create {}: {e}", args.out.display()))
+        })
+        .and_then(|_| match &args.video {
+            Some(video) => footage(&args, video),
+            None => demo(&args),
+        });
+    if let Err(e) = result {
         eprintln!("demo: {e}");
         std::process::exit(1);
     }
 }
 
-fn demo(args: &Args) -> Result<(), String> {
-    gst::init().map_err(|e| e.to_string())?;
-    gstnovelty::plugin_register_static().map_err(|e| e.to_string())?;
+/// What a detect pass gave, frame by frame.
+#[derive(Default)]
+struct Detection {
+    /// (score, threshold, changed) of each frame.
+    scores: Vec<(f64, f64, bool)>,
+    /// Seconds from the start of each frame.
+    times: Vec<f64>,
+    /// The camera's (x, y) on each frame, NaN without a pose.
+    poses: Vec<(f64, f64)>,
+    /// Frames with regions painted.
+    regions: usize,
+    /// A few changed frames as painted, RGB: (frame, pixels).
+    stills: Vec<(usize, Vec<u8>)>,
+    width: usize,
+    height: usize,
+}
+
+impl Detection {
+    /// Takes in one output buffer (RGB, `width`×`height`), keeping it as a still (four at
+    /// most) when it starts a run of changed frames or is the tenth changed frame since the
+    /// last still.
+    fn push(&mut self, buffer: &gst::BufferRef, time: f64) {
+        let s = ScoreMeta::read(buffer)
+            .ok()
+            .flatten()
+            .map_or((0.0, 0.0, false), |s| (s.score, s.threshold, s.changed));
+        let starts_run = s.2 && !self.scores.last().is_some_and(|p| p.2);
+        let since_still = match self.stills.last() {
+            Some(&(k, _)) => self.scores[k..].iter().filter(|p| p.2).count(),
+            None => usize::MAX,
+        };
+        if s.2
+            && (starts_run || since_still >= 10)
+            && self.stills.len() < 4
+            && let Ok(map) = buffer.map_readable()
+        {
+            self.stills
+                .push((self.scores.len(), map.as_slice().to_vec()));
+        }
+        self.scores.push(s);
+        self.times.push(time);
+    }
+
+    /// Takes in the bus messages of the pass: poses from `novelty`, regions from
+    /// `novelty-regions`.
+    fn take_messages(&mut self, messages: &[gst::Structure]) {
+        self.poses = messages
+            .iter()
+            .filter(|m| m.name() == "novelty")
+            .map(|m| {
+                (
+                    m.get::<f64>("x").unwrap_or(f64::NAN),
+                    m.get::<f64>("y").unwrap_or(f64::NAN),
+                )
+            })
+            .collect();
+        self.regions = messages
+            .iter()
+            .filter(|m| m.name() == "novelty-regions")
+            .count();
+    }
+
+    fn pose(&self, i: usize) -> (f64, f64) {
+        self.poses.get(i).copied().unwrap_or((f64::NAN, f64::NAN))
+    }
+}
+
+/// The outputs every detect pass writes: scores.csv (with the ground truth, the share of the
+/// frame the added object covers, when known), score.png and the stills; then the summary.
+fn report(
+    out: &Path,
+    det: &Detection,
+    truth: Option<&[f64]>,
+    video_path: &Path,
+) -> Result<(), String> {
+    let mut csv = String::from("frame,time_s,score,threshold,changed,");
+    csv.push_str(if truth.is_some() {
+        "object_share,x,y\n"
+    } else {
+        "x,y\n"
+    });
+    for (i, &(s, t, c)) in det.scores.iter().enumerate() {
+        let (x, y) = det.pose(i);
+        csv.push_str(&format!(
+            "{i},{:.3},{s:.5},{t:.5},{},",
+            det.times[i],
+            u8::from(c)
+        ));
+        if let Some(truth) = truth {
+            csv.push_str(&format!("{:.4},", truth[i]));
+        }
+        csv.push_str(&format!("{x:.3},{y:.3}\n"));
+    }
+    std::fs::write(out.join("scores.csv"), csv).map_err(|e| e.to_string())?;
+    let visible: Vec<bool> = truth.map_or_else(
+        || vec![false; det.scores.len()],
+        |t| t.iter().map(|&s| s > 0.01).collect(),
+    );
+    let (img, pw, ph) = plot(&det.scores, &visible);
+    write_pngs(&[&img], &out.join("score.png"), pw, ph)?;
+    for (i, still) in &det.stills {
+        write_pngs(
+            &[still],
+            &out.join(format!("still-{i:05}.png")),
+            det.width,
+            det.height,
+        )?;
+    }
+
+    let changed: Vec<usize> = (0..det.scores.len()).filter(|&i| det.scores[i].2).collect();
+    println!("\nsummary");
+    println!("  frames scored: {}", det.scores.len());
+    println!(
+        "  frames judged changed: {} (with regions painted: {})",
+        changed.len(),
+        det.regions
+    );
+    if truth.is_some() {
+        let shown = visible.iter().filter(|&&v| v).count();
+        let caught = changed.iter().filter(|&&i| visible[i]).count();
+        println!(
+            "  the panel was visible (>1 % of the frame) in {shown} frames; {caught} of them judged changed"
+        );
+        println!(
+            "  frames judged changed without the panel in view: {}",
+            changed.len() - caught
+        );
+    }
+    for (a, b) in spans(&changed).iter().take(6) {
+        let (x, y) = det.pose(*a);
+        let place = if x.is_nan() {
+            String::new()
+        } else {
+            format!(", camera near x={x:.2} m, y={y:.2} m")
+        };
+        println!(
+            "  changed: frames {a}–{b} ({:.1}–{:.1} s){place}",
+            det.times[*a], det.times[*b]
+        );
+    }
+    println!("\nwritten to {}/", out.display());
+    println!("  scores.csv, score.png, {} stills", det.stills.len());
+    println!("  detection video: {}", video_path.display());
+    Ok(())
+}
+
+/// H.264 in MP4 when x264enc is installed: the encoder and the file.
+fn h264(out: &Path) -> Option<(String, PathBuf)> {
+    let has = gst::ElementFactory::find("x264enc").is_some()
+        && gst::ElementFactory::find("mp4mux").is_some();
+    has.then(|| {
+        let path = out.join("detection.mp4");
+        (
+            format!(
+                "x264enc ! mp4mux ! filesink location=\"{}\"",
+                path.display()
+            ),
+            path,
+        )
+    })
+}
+
+/// Runs a pipeline on a file to its end, showing progress from the position; collects the
+/// `novelty*` messages, and hands each sample of `appsink name=sink`, if there is one, to
+/// `each` with its time in seconds.
+fn run_file(
+    label: &str,
+    description: &str,
+    mut each: impl FnMut(&gst::Sample, f64),
+) -> Result<Vec<gst::Structure>, String> {
+    let pipeline = launch(description);
+    let sink = pipeline.by_name("sink").and_downcast::<gst_app::AppSink>();
+    let bus = pipeline.bus().unwrap();
+    if pipeline.set_state(gst::State::Playing).is_err() {
+        let e = common::first_error(&pipeline).unwrap_or_else(|| "it did not start".into());
+        pipeline.set_state(gst::State::Null).unwrap();
+        return Err(format!("{label}: {e}"));
+    }
+    let mut messages = Vec::new();
+    let mut error = None;
+    let mut last_report = std::time::Instant::now();
+    let tty = std::io::stdout().is_terminal();
+    let mut take = |sink: &gst_app::AppSink, wait: gst::ClockTime| {
+        while let Some(sample) = sink.try_pull_sample(wait) {
+            let t = sample
+                .buffer()
+                .and_then(|b| b.pts())
+                .map_or(0.0, |t| t.nseconds() as f64 / 1e9);
+            each(&sample, t);
+            if wait > gst::ClockTime::ZERO {
+                break;
+            }
+        }
+    };
+    'run: loop {
+        match &sink {
+            Some(sink) => take(sink, gst::ClockTime::from_mseconds(50)),
+            None => std::thread::sleep(std::time::Duration::from_millis(50)),
+        }
+        while let Some(msg) = bus.pop() {
+            match msg.view() {
+                gst::MessageView::Eos(_) => break 'run,
+                gst::MessageView::Error(e) => {
+                    error = Some(format!("{label}: {}", common::describe(e)));
+                    break 'run;
+                }
+                _ => {
+                    if let Some(s) = msg.structure().filter(|s| s.name().starts_with("novelty")) {
+                        messages.push(s.to_owned());
+                    }
+                }
+            }
+        }
+        if last_report.elapsed().as_secs_f64() >= 1.0 {
+            last_report = std::time::Instant::now();
+            let pos = pipeline.query_position::<gst::ClockTime>();
+            let dur = pipeline.query_duration::<gst::ClockTime>();
+            if let (Some(pos), Some(dur)) = (pos, dur.filter(|d| !d.is_zero())) {
+                let pct = 100.0 * pos.nseconds() as f64 / dur.nseconds() as f64;
+                let line = format!(
+                    "  {label}: {:.0} of {:.0} s ({pct:.0} %)",
+                    pos.seconds_f64(),
+                    dur.seconds_f64()
+                );
+                if tty {
+                    print!("\r{line}");
+                    let _ = std::io::stdout().flush();
+                } else {
+                    println!("{line}");
+                }
+            }
+        }
+    }
+    if let Some(sink) = &sink {
+        take(sink, gst::ClockTime::ZERO);
+    }
+    if tty {
+        println!();
+    }
+    println!("  {label}: done");
+    pipeline.set_state(gst::State::Null).unwrap();
+    match error {
+        Some(e) => Err(e),
+        None => Ok(messages),
+    }
+}
+
+/// The same on a user's own footage: learn and calibrate a model that does not exist yet, or
+/// detect against one that does.
+fn footage(args: &Args, video: &Path) -> Result<(), String> {
     let out = &args.out;
-    std::fs::create_dir_all(out.join("frames"))
-        .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let model = args.model.clone().unwrap_or_else(|| out.join("model.gng"));
+    let pose = args
+        .pose
+        .as_ref()
+        .map(|p| format!("posesidecar location=\"{}\" ! ", p.display()))
+        .unwrap_or_default();
+    let source = format!(
+        "filesrc location=\"{}\" ! decodebin ! videoconvert ! {pose}colorhist",
+        video.display()
+    );
+    println!(
+        "gst-plugin-novelty demo on {}{}",
+        video.display(),
+        args.pose
+            .as_ref()
+            .map(|p| format!(" with the poses of {}", p.display()))
+            .unwrap_or_default()
+    );
+    if !model.exists() {
+        for mode in ["learn", "calibrate"] {
+            run_file(
+                mode,
+                &format!(
+                    "{source} ! gngmemory mode={mode} model-location=\"{}\" {GNG} ! fakesink",
+                    model.display()
+                ),
+                |_, _| {},
+            )?;
+        }
+        println!(
+            "\nlearnt and calibrated {} from {} (calibrated on the footage it learnt, so its \
+             thresholds are strict; calibrate on another unchanged walk with \
+             gngmemory mode=calibrate for fewer false alarms).\nNow detect on another walk \
+             through the same place:\n  cargo run --release --example demo -- --video WALK2 \
+             [--pose WALK2.tum] --model {}",
+            model.display(),
+            video.display(),
+            model.display()
+        );
+        return Ok(());
+    }
+    let (writer, video_path) = h264(out).unwrap_or_else(|| {
+        (
+            format!(
+                "pngenc ! multifilesink location=\"{}\"",
+                out.join("frames/%05d.png").display()
+            ),
+            out.join("frames/"),
+        )
+    });
+    let mut det = Detection::default();
+    let description = format!(
+        "{source} ! gngmemory mode=detect model-location=\"{}\" message=all \
+         ! changeoverlay draw-boxes=true ! videoconvert ! video/x-raw,format=RGB ! tee name=t \
+         t. ! queue ! appsink name=sink sync=false \
+         t. ! queue ! videoconvert ! {writer}",
+        model.display()
+    );
+    let messages = run_file("detect", &description, |sample, t| {
+        if let Some(info) = sample
+            .caps()
+            .and_then(|c| gst_video::VideoInfo::from_caps(c).ok())
+        {
+            det.width = info.width() as usize;
+            det.height = info.height() as usize;
+        }
+        if let Some(buffer) = sample.buffer() {
+            det.push(buffer, t);
+        }
+    })?;
+    det.take_messages(&messages);
+    report(out, &det, None, &video_path)
+}
+
+fn demo(args: &Args) -> Result<(), String> {
+    let out = &args.out;
     let caps = format!("video/x-raw,format=RGB,width={W},height={H},framerate={FPS}/1");
     let frames = args.frames;
     let room = world::Room::new(42);
@@ -251,7 +615,7 @@ fn demo(args: &Args) -> Result<(), String> {
         learn_path.extend(world::loop_path(frames, radius, phase, 0.35, 0.1));
     }
     let (learn, learn_tum) = pass("learn", &learn_path, None, 1)?;
-    let gng = "max-units=200 lambda=6 epsilon-n=0.002";
+    let gng = GNG;
     run(
         "learn",
         &format!(
@@ -303,113 +667,65 @@ fn demo(args: &Args) -> Result<(), String> {
         &detect.iter().map(|f| f.rgb.clone()).collect::<Vec<_>>(),
     )?;
 
-    // Scores, from the metas; regions, from the messages.
-    let scores: Vec<(f64, f64, bool)> = outputs
-        .iter()
-        .map(|b| {
-            ScoreMeta::read(b)
-                .ok()
-                .flatten()
-                .map_or((0.0, 0.0, false), |s| (s.score, s.threshold, s.changed))
-        })
-        .collect();
-    let poses: Vec<(f64, f64)> = messages
-        .iter()
-        .filter(|m| m.name() == "novelty")
-        .map(|m| {
-            (
-                m.get::<f64>("x").unwrap_or(f64::NAN),
-                m.get::<f64>("y").unwrap_or(f64::NAN),
-            )
-        })
-        .collect();
-    let visible: Vec<bool> = detect.iter().map(|f| f.object_share > 0.01).collect();
-    let mut csv = String::from("frame,time_s,score,threshold,changed,object_share,x,y\n");
-    for (i, &(s, t, c)) in scores.iter().enumerate() {
-        let (x, y) = poses.get(i).copied().unwrap_or((f64::NAN, f64::NAN));
-        csv.push_str(&format!(
-            "{i},{:.2},{s:.5},{t:.5},{},{:.4},{x:.3},{y:.3}\n",
-            i as f64 / FPS as f64,
-            u8::from(c),
-            detect[i].object_share
-        ));
+    let mut det = Detection {
+        width: W,
+        height: H,
+        ..Detection::default()
+    };
+    for (i, b) in outputs.iter().enumerate() {
+        det.push(b, i as f64 / FPS as f64);
     }
-    std::fs::write(out.join("scores.csv"), csv).map_err(|e| e.to_string())?;
-    let (img, pw, ph) = plot(&scores, &visible);
-    write_pngs(&[&img], &out.join("score.png"), pw, ph)?;
+    det.take_messages(&messages);
+    let truth: Vec<f64> = detect.iter().map(|f| f.object_share).collect();
 
-    // The detection video, and stills of a few changed frames.
+    // The detection video.
     let video_data: Vec<Vec<u8>> = outputs
         .iter()
         .filter_map(|b| b.map_readable().ok().map(|m| m.as_slice().to_vec()))
         .collect();
-    let video: Vec<&[u8]> = video_data.iter().map(Vec::as_slice).collect();
-    let has_x264 = gst::ElementFactory::find("x264enc").is_some()
-        && gst::ElementFactory::find("mp4mux").is_some();
-    let video_path = if has_x264 {
-        let path = out.join("detection.mp4");
-        run(
-            "video",
-            &format!(
-                "appsrc name=src format=time caps={caps} ! videoconvert ! x264enc ! mp4mux \
-                 ! filesink location=\"{}\"",
-                path.display()
-            ),
-            &video_data,
-        )?;
-        path
-    } else {
-        write_pngs(&video, &out.join("frames/%05d.png"), W, H)?;
-        out.join("frames/")
+    let video_path = match h264(out) {
+        Some((writer, path)) => {
+            run(
+                "video",
+                &format!("appsrc name=src format=time caps={caps} ! videoconvert ! {writer}"),
+                &video_data,
+            )?;
+            path
+        }
+        None => {
+            let video: Vec<&[u8]> = video_data.iter().map(Vec::as_slice).collect();
+            write_pngs(&video, &out.join("frames/%05d.png"), W, H)?;
+            out.join("frames/")
+        }
     };
-    let changed: Vec<usize> = (0..scores.len()).filter(|&i| scores[i].2).collect();
-    let stills: Vec<usize> = changed
-        .iter()
-        .copied()
-        .step_by((changed.len() / 4).max(1))
-        .take(4)
-        .collect();
-    for &i in &stills {
-        write_pngs(&[video[i]], &out.join(format!("still-{i:05}.png")), W, H)?;
-    }
 
-    // Summary.
-    let regions = messages
-        .iter()
-        .filter(|m| m.name() == "novelty-regions")
-        .count();
-    let shown = visible.iter().filter(|&&v| v).count();
-    let caught = (0..scores.len())
-        .filter(|&i| visible[i] && scores[i].2)
-        .count();
-    let false_alarms = (0..scores.len())
-        .filter(|&i| !visible[i] && scores[i].2)
-        .count();
-    println!("\nsummary");
-    println!("  frames scored: {}", scores.len());
-    println!(
-        "  frames judged changed: {} (with regions painted: {regions})",
-        changed.len()
-    );
-    println!(
-        "  the panel was visible (>1 % of the frame) in {shown} frames; {caught} of them judged changed"
-    );
-    println!("  frames judged changed without the panel in view: {false_alarms}");
-    let spans = spans(&changed);
-    for (a, b) in spans.iter().take(6) {
-        let (x, y) = poses.get(*a).copied().unwrap_or((f64::NAN, f64::NAN));
+    // The passes as video files with their sidecars, for trying the pipelines of README.md.
+    if args.save_walks {
+        for (name, frames, tum) in [
+            ("walk1", &learn, &learn_tum),
+            ("walk2", &calib, &calib_tum),
+            ("walk3", &detect, &detect_tum),
+        ] {
+            let path = out.join(format!("{name}.mkv"));
+            run(
+                name,
+                &format!(
+                    "appsrc name=src format=time caps={caps} ! matroskamux \
+                     ! filesink location=\"{}\"",
+                    path.display()
+                ),
+                &frames.iter().map(|f| f.rgb.clone()).collect::<Vec<_>>(),
+            )?;
+            std::fs::copy(tum, out.join(format!("{name}.tum"))).map_err(|e| e.to_string())?;
+        }
         println!(
-            "  changed: frames {a}–{b} ({:.1}–{:.1} s), camera near x={x:.2} m, y={y:.2} m",
-            *a as f64 / FPS as f64,
-            *b as f64 / FPS as f64
+            "\nthe walks, as raw-RGB Matroska with their sidecars: walk1 (learnt), walk2 \
+             (calibrated), walk3 (detected, with the panel) .mkv and .tum in {}/",
+            out.display()
         );
     }
-    println!("\nwritten to {}/", out.display());
-    println!(
-        "  scores.csv, score.png, {} stills, model room.gng",
-        stills.len()
-    );
-    println!("  detection video: {}", video_path.display());
+    report(out, &det, Some(&truth), &video_path)?;
+    println!("  model: {}", model.display());
     Ok(())
 }
 

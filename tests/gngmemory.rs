@@ -325,6 +325,100 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The figures of plugin-docs/parameters.md: one setting changed at a time from the defaults,
+/// learn, calibrate and detect on the world of `learns_a_room_and_detects_what_was_added`.
+///
+///     cargo test --release --test gngmemory parameter_sweep -- --ignored --nocapture
+#[test]
+#[ignore = "a measurement for the documents, about a minute"]
+fn parameter_sweep() {
+    let dir = scratch_dir();
+    let room = Room::new(42);
+    let (learn_frames, learn_tum) = learn_walk(&room, &dir);
+    let calibration = render_pass(
+        &room,
+        &dir,
+        "calibrate",
+        &world::loop_path(FRAMES, 1.25, 1.3, 0.35, 0.1),
+        None,
+        1.0,
+        10,
+    );
+    let path = world::loop_path(FRAMES, 0.8, 0.4, 0.3, 0.08);
+    let small = WallObject {
+        angle: 4.0,
+        width: 0.22,
+        bottom: 0.6,
+        height: 0.5,
+        rgb: [220, 40, 40],
+    };
+    let large = WallObject {
+        angle: 1.2,
+        width: 0.9,
+        bottom: 0.2,
+        height: 1.6,
+        rgb: [40, 90, 200],
+    };
+    let unchanged = render_pass(&room, &dir, "unchanged", &path, None, 1.0, 20);
+    let with_small = render_pass(&room, &dir, "small", &path, Some(&small), 1.0, 20);
+    let with_large = render_pass(&room, &dir, "large", &path, Some(&large), 1.0, 20);
+    let settings: &[(&str, &str, &str)] = &[
+        ("defaults", "", ""),
+        ("bins=6", "bins=6", ""),
+        ("bins=8", "bins=8", ""),
+        ("bins=12", "bins=12", ""),
+        ("blur=0", "blur=0", ""),
+        ("blur=2", "blur=2", ""),
+        ("pose-weight=3", "", "pose-weight=3"),
+        ("pose-weight=30", "", "pose-weight=30"),
+        ("orientation-weight=3", "", "orientation-weight=3"),
+        ("orientation-weight=30", "", "orientation-weight=30"),
+        ("sensitivity=2", "", "sensitivity=2"),
+        ("sensitivity=4", "", "sensitivity=4"),
+    ];
+    println!(
+        "| setting | unchanged flagged | small: flagged / recall at 1 % / 5 % FA | large ≥ 15 %: flagged |\n|---|---|---|---|"
+    );
+    for (name, colorhist, memory) in settings {
+        let model = dir.join("sweep.gng");
+        let _ = std::fs::remove_file(&model);
+        let props = |mode: &str| {
+            format!(
+                "mode={mode} model-location=\"{}\" max-units=150 lambda=6 epsilon-b=0.05 \
+                 epsilon-n=0.002 {memory}",
+                model.display()
+            )
+        };
+        let run = |pass: &Pass, mode: &str| {
+            run_pass_with(&pass.frames, Some(&pass.sidecar), colorhist, &props(mode))
+        };
+        let learnt = run_pass_with(&learn_frames, Some(&learn_tum), colorhist, &props("learn"));
+        assert!(learnt.error.is_none(), "{:?}", learnt.error);
+        scores(&run(&calibration, "calibrate"));
+        let base = run(&unchanged, "detect");
+        let small_run = run(&with_small, "detect");
+        let large_run = run(&with_large, "detect");
+        let (base_scores, small_scores) = (scores(&base), scores(&small_run));
+        let flagged_where = |r: &PassResult, shares: &[f64], min: f64| {
+            let idx: Vec<usize> = (0..FRAMES).filter(|&i| shares[i] >= min).collect();
+            let n = idx
+                .iter()
+                .filter(|&&i| r.scores[i].as_ref().unwrap().changed)
+                .count();
+            n as f64 / idx.len().max(1) as f64
+        };
+        println!(
+            "| `{name}` | {:.1} % | {:.1} % / {:.1} % / {:.1} % | {:.1} % |",
+            100.0 * share_flagged(&base),
+            100.0 * flagged_where(&small_run, &with_small.shares, 0.01),
+            100.0 * recall_at(&small_scores, &with_small.shares, &base_scores, 0.01),
+            100.0 * recall_at(&small_scores, &with_small.shares, &base_scores, 0.05),
+            100.0 * flagged_where(&large_run, &with_large.shares, 0.15),
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn learns_a_room_and_detects_what_was_added() {
     let dir = scratch_dir();
