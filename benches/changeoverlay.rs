@@ -100,6 +100,8 @@ fn bench(c: &mut Criterion) {
             changed: false,
             unit: 0,
             expected: expected.clone(),
+            alarm: false,
+            strips: Vec::new(),
         }
         .add(b)
         .unwrap();

@@ -1,7 +1,9 @@
 // gngmemory's core: the cost of a `detect` frame (query by pose + KL score) and a `learn`
 // frame at 500 units, bins=10 (1000 bins) with pose, and how `detect` grows with the number
 // of units (500, 5,000, 50,000: the pose k-d tree against a scan of every unit, the plain
-// reference, in the same run).
+// reference, in the same run). Then `scoring=strips` at 12 strips, 500 units, 48 neighbours,
+// shift 2, against the obvious code (every bin of every candidate strip, no cache) in the same
+// run, and the size of that model's file.
 //
 //     cargo bench --bench gngmemory
 
@@ -11,7 +13,7 @@ use std::time::Duration;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use gstnovelty::gng::{Gng, GngParams, SplitMix};
 use gstnovelty::histogram::HistogramParams;
-use gstnovelty::memory::{FeatureLayout, Memory, POSE_DIMS, UnitStats};
+use gstnovelty::memory::{FeatureLayout, Memory, POSE_DIMS, Scoring, UnitStats};
 use gstnovelty::pose::Pose;
 
 const BINS: usize = 1000;
@@ -169,5 +171,148 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+const STRIPS: usize = 12;
+
+/// A memory of 500 units of 12 strips of bins=10 with poses, built directly.
+fn strip_memory(rng: &mut SplitMix) -> Memory {
+    let units = 500;
+    let hist_dims = STRIPS * BINS;
+    let layout = FeatureLayout {
+        hist_dims,
+        ..layout()
+    };
+    let dim = hist_dims + POSE_DIMS;
+    let mut weights = Vec::with_capacity(units * dim);
+    let mut scratch = vec![0.0f32; POSE_DIMS];
+    for _ in 0..units {
+        let h: Vec<u32> = (0..STRIPS).flat_map(|_| strip_histogram(rng)).collect();
+        let total: u64 = h.iter().map(|&c| u64::from(c)).sum();
+        let mut f = vec![0.0f32; hist_dims];
+        gstnovelty::memory::histogram_features(&h, total, &mut f);
+        weights.extend_from_slice(&f);
+        gstnovelty::memory::pose_features(&pose(rng, 10.0), &layout, &mut scratch);
+        weights.extend_from_slice(&scratch);
+    }
+    let params = GngParams {
+        max_units: units as u32,
+        ..GngParams::default()
+    };
+    let gng = Gng::from_parts(dim, params, weights, vec![0.0; units], &[], 0, 1);
+    let stats = vec![UnitStats::default(); units];
+    let hist = HistogramParams {
+        columns: STRIPS as u32,
+        ..HistogramParams::default()
+    };
+    Memory::from_parts(hist, layout, gng, stats)
+}
+
+/// One strip of a 1080p frame (160 × 1080 pixels, as every frame of a stream has): a few
+/// dominant colours and a tail.
+fn strip_histogram(rng: &mut SplitMix) -> Vec<u32> {
+    const PIXELS: u32 = 160 * 1080;
+    let mut h = vec![0u32; BINS];
+    let mut left = PIXELS;
+    for _ in 0..30 {
+        let bin = (rng.next_u64() % BINS as u64) as usize;
+        let n = ((rng.next_u64() % 12_000) as u32).min(left);
+        h[bin] += n;
+        left -= n;
+    }
+    h[(rng.next_u64() % BINS as u64) as usize] += left;
+    h
+}
+
+/// The obvious strip scoring: for every strip, every candidate unit and every shift, the KL
+/// divergence over every bin, the expected side taken from the unit's weights each time.
+fn plain_strip_score(m: &Memory, counts: &[u32], candidates: &[usize], shift: usize) -> f64 {
+    let alpha = gstnovelty::memory::strip_smoothing(STRIPS as u32);
+    let pixels: u64 = counts.iter().map(|&c| u64::from(c)).sum();
+    let strip_pixels = pixels as f64 / STRIPS as f64;
+    let mut e = vec![0f64; BINS];
+    let mut worst = 0.0f64;
+    for k in 0..STRIPS {
+        let strip = &counts[k * BINS..(k + 1) * BINS];
+        let total = strip.iter().map(|&c| f64::from(c)).sum::<f64>() + BINS as f64 * alpha;
+        let mut best = f64::INFINITY;
+        for &u in candidates {
+            for j in k.saturating_sub(shift)..=(k + shift).min(STRIPS - 1) {
+                let w = &m.gng().weight(u)[j * BINS..(j + 1) * BINS];
+                gstnovelty::memory::feature_distribution(w, &mut e);
+                let denominator = strip_pixels + BINS as f64 * alpha;
+                let kl: f64 = strip
+                    .iter()
+                    .zip(&e)
+                    .map(|(&c, &q)| {
+                        let p = (f64::from(c) + alpha) / total;
+                        let q = (q * strip_pixels + alpha) / denominator;
+                        p * (p / q).ln()
+                    })
+                    .sum();
+                best = best.min(kl);
+            }
+        }
+        worst = worst.max(best.max(0.0));
+    }
+    worst
+}
+
+fn bench_strips(c: &mut Criterion) {
+    let mut rng = SplitMix(9);
+    let mut m = strip_memory(&mut rng);
+    let frames: Vec<(Vec<u32>, u64, Pose)> = (0..16)
+        .map(|_| {
+            let h: Vec<u32> = (0..STRIPS)
+                .flat_map(|_| strip_histogram(&mut rng))
+                .collect();
+            let total = h.iter().map(|&c| u64::from(c)).sum();
+            (h, total, pose(&mut rng, 10.0))
+        })
+        .collect();
+    let scoring = Scoring::Strips {
+        neighbors: 48,
+        shift: 2,
+    };
+    let mut group = c.benchmark_group("gngmemory-strips-12x1000-500-units");
+    group.measurement_time(Duration::from_secs(4));
+    // Detect freezes the model: the per-unit cache fills on the first frames.
+    for (h, total, p) in &frames {
+        let _ = m.assess_with(h, *total, Some(p), scoring);
+    }
+    let mut i = 0;
+    group.bench_function("detect frame (pose, 48 neighbours, shift 2)", |b| {
+        b.iter(|| {
+            i = (i + 1) % frames.len();
+            let (h, total, p) = &frames[i];
+            m.assess_with(black_box(h), *total, Some(p), scoring)
+        })
+    });
+    let (h, total, p) = &frames[0];
+    let fast = m.assess_with(h, *total, Some(p), scoring).unwrap();
+    let candidates: Vec<usize> = {
+        let mut q = [0.0f32; POSE_DIMS];
+        gstnovelty::memory::pose_features(p, &m.layout, &mut q);
+        m.nearest_in_pose(&q, 48)
+            .into_iter()
+            .map(|(u, _)| u)
+            .collect()
+    };
+    let plain = plain_strip_score(&m, h, &candidates, 2);
+    assert!(
+        (plain - fast.score).abs() < 1e-3 * plain.max(1.0),
+        "plain {plain} fast {}",
+        fast.score
+    );
+    group.sample_size(10);
+    group.bench_function("detect frame, the plain reference", |b| {
+        b.iter(|| plain_strip_score(&m, black_box(h), &candidates, 2))
+    });
+    group.finish();
+    let bytes = gstnovelty::model::encode(&m).len();
+    println!(
+        "model file of 500 units x 12 strips x 1000 bins: {bytes} bytes ({:.1} MiB)",
+        bytes as f64 / (1 << 20) as f64
+    );
+}
+
+criterion_group!(benches, bench, bench_strips);
 criterion_main!(benches);

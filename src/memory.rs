@@ -120,6 +120,13 @@ pub fn kl_divergence(actual: &[u32], pixels: u64, expected: &[f64]) -> f64 {
     kl.max(0.0)
 }
 
+/// The additive smoothing of a strip's histograms, per bin: `KL_SMOOTHING` shared among the
+/// strips, so that a strip's histogram is smoothed as much, relative to its pixels, as a
+/// whole frame's.
+pub fn strip_smoothing(columns: u32) -> f64 {
+    KL_SMOOTHING / f64::from(columns.max(1))
+}
+
 /// Running count, mean and variance of a unit's scores on unchanged footage (Welford).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UnitStats {
@@ -156,16 +163,62 @@ impl UnitStats {
     }
 }
 
+/// How a frame is scored against the memory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scoring {
+    /// The paper: the whole histogram against the blend of the units nearest in pose (or the
+    /// best match in histogram without a pose).
+    Paper,
+    /// Each vertical strip against the strips of the `neighbors` units nearest in pose (or in
+    /// histogram without a pose), shifted by up to `shift` strips either way; a strip keeps its
+    /// best match, and the frame scores as its worst strip.
+    Strips { neighbors: usize, shift: usize },
+}
+
+/// The best match of one strip of a frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StripMatch {
+    /// D(strip ‖ matched strip).
+    pub score: f64,
+    /// The unit matched.
+    pub unit: usize,
+    /// Which of the unit's strips: the frame's strip plus the shift.
+    pub strip: usize,
+}
+
 /// What the memory expects at a frame, and how surprising the frame is.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Assessment {
     /// The unit the frame is attributed to (nearest in pose, or best match in histogram).
     pub unit: usize,
-    /// The expected distribution over the histogram's bins (sums to 1).
+    /// The expected distribution over the histogram's bins (sums to 1): with strips, each
+    /// strip's best match, holding that strip's share of the frame's pixels.
     pub expected: Vec<f64>,
-    /// D(actual ‖ expected).
+    /// D(actual ‖ expected), or with strips the worst strip's.
     pub score: f64,
+    /// With strips: each strip's best match, in order; empty for the paper's scoring.
+    pub strips: Vec<StripMatch>,
 }
+
+impl Assessment {
+    /// The strip that gave the frame's score (with strips).
+    pub fn worst_strip(&self) -> Option<usize> {
+        (0..self.strips.len())
+            .max_by(|&a, &b| self.strips[a].score.total_cmp(&self.strips[b].score))
+    }
+}
+
+/// Per unit, the smoothed log-probabilities of each strip's expected distribution, for the
+/// strip scoring: filled when a unit is first a candidate, cleared when the network learns.
+#[derive(Clone, Debug, Default)]
+struct StripCache {
+    /// The pixels a strip is assumed to hold for the smoothing of the expected side.
+    strip_pixels: f64,
+    units: Vec<Option<UnitLogs>>,
+}
+
+/// One unit's strips for the strip scoring: columns · bins³ values of ln q, and per strip Σ ln q.
+type UnitLogs = (Box<[f32]>, Box<[f64]>);
 
 /// The memory: a GNG over (histogram, pose) features, with per-unit score statistics.
 #[derive(Clone, Debug)]
@@ -178,6 +231,7 @@ pub struct Memory {
     // Learning steps since the pose index was built.
     stale_steps: u32,
     scratch: Vec<f32>,
+    strip_cache: StripCache,
 }
 
 // In the modes that keep learning, the pose index is rebuilt after this many steps, or at
@@ -199,6 +253,7 @@ impl Memory {
             index: None,
             stale_steps: 0,
             scratch: vec![0.0; layout.dim()],
+            strip_cache: StripCache::default(),
         }
     }
 
@@ -216,6 +271,7 @@ impl Memory {
             stats,
             index: None,
             stale_steps: 0,
+            strip_cache: StripCache::default(),
         }
     }
 
@@ -259,6 +315,7 @@ impl Memory {
         let x = std::mem::take(&mut self.scratch);
         let report = self.gng.learn(&x, mask);
         self.scratch = x;
+        self.strip_cache.units.clear();
         // Per-unit statistics follow the units: removals swap the last one in.
         for &removed in &report.removed {
             self.stats.swap_remove(removed);
@@ -317,6 +374,187 @@ impl Memory {
             unit,
             expected,
             score,
+            strips: Vec::new(),
+        })
+    }
+
+    /// Assesses a frame with `scoring`.
+    pub fn assess_with(
+        &mut self,
+        counts: &[u32],
+        pixels: u64,
+        pose: Option<&Pose>,
+        scoring: Scoring,
+    ) -> Option<Assessment> {
+        match scoring {
+            Scoring::Paper => self.assess(counts, pixels, pose),
+            Scoring::Strips { neighbors, shift } => {
+                self.assess_strips(counts, pixels, pose, neighbors.max(1), shift)
+            }
+        }
+    }
+
+    /// The `k` units nearest to the frame's histogram features (scratch), nearest first.
+    fn nearest_in_histogram(&self, k: usize) -> Vec<usize> {
+        let hist = self.layout.hist_range();
+        let x = &self.scratch[hist.clone()];
+        let mut d: Vec<(f32, usize)> = (0..self.gng.len())
+            .map(|u| {
+                let w = &self.gng.weight(u)[hist.clone()];
+                (x.iter().zip(w).map(|(a, b)| (a - b) * (a - b)).sum(), u)
+            })
+            .collect();
+        let k = k.min(d.len());
+        if k < d.len() {
+            d.select_nth_unstable_by(k, |a, b| a.0.total_cmp(&b.0));
+            d.truncate(k);
+        }
+        d.sort_by(|a, b| a.0.total_cmp(&b.0));
+        d.into_iter().map(|(_, u)| u).collect()
+    }
+
+    /// Fills the strip cache for `unit`, for strips assumed to hold `strip_pixels` pixels.
+    fn strip_logs(&mut self, unit: usize, strip_pixels: f64) {
+        let cache = &mut self.strip_cache;
+        if cache.strip_pixels != strip_pixels {
+            cache.units.clear();
+            cache.strip_pixels = strip_pixels;
+        }
+        if cache.units.len() < self.gng.len() {
+            cache.units.resize(self.gng.len(), None);
+        }
+        if cache.units[unit].is_some() {
+            return;
+        }
+        let n = self.histogram.bins_per_strip();
+        let columns = self.histogram.columns as usize;
+        let weights = &self.gng.weight(unit)[self.layout.hist_range()];
+        let mut logq = vec![0f32; columns * n].into_boxed_slice();
+        let mut sums = vec![0f64; columns].into_boxed_slice();
+        let mut e = vec![0f64; n];
+        let alpha = strip_smoothing(self.histogram.columns);
+        let denominator = strip_pixels + n as f64 * alpha;
+        for k in 0..columns {
+            feature_distribution(&weights[k * n..(k + 1) * n], &mut e);
+            let mut sum = 0.0;
+            for (l, &p) in logq[k * n..(k + 1) * n].iter_mut().zip(&e) {
+                let v = ((p * strip_pixels + alpha) / denominator).ln();
+                *l = v as f32;
+                sum += v;
+            }
+            sums[k] = sum;
+        }
+        cache.units[unit] = Some((logq, sums));
+    }
+
+    fn assess_strips(
+        &mut self,
+        counts: &[u32],
+        pixels: u64,
+        pose: Option<&Pose>,
+        neighbors: usize,
+        shift: usize,
+    ) -> Option<Assessment> {
+        if self.gng.is_empty() {
+            return None;
+        }
+        let n = self.histogram.bins_per_strip();
+        let columns = self.histogram.columns as usize;
+        let candidates = match pose {
+            Some(pose) => {
+                let mut q = [0.0f32; POSE_DIMS];
+                pose_features(pose, &self.layout, &mut q);
+                let near: Vec<usize> = self
+                    .nearest_in_pose(&q, neighbors)
+                    .into_iter()
+                    .map(|(u, _)| u)
+                    .collect();
+                near
+            }
+            None => {
+                self.features(counts, pixels, None);
+                self.nearest_in_histogram(neighbors)
+            }
+        };
+        let strip_pixels = pixels as f64 / columns as f64;
+        for &u in &candidates {
+            self.strip_logs(u, strip_pixels);
+        }
+        let alpha = strip_smoothing(self.histogram.columns);
+        let mut strips = Vec::with_capacity(columns);
+        let mut nonzero: Vec<(u32, f32)> = Vec::new();
+        for (k, strip) in counts.chunks_exact(n).enumerate() {
+            nonzero.clear();
+            nonzero.extend(
+                strip
+                    .iter()
+                    .enumerate()
+                    .filter(|&(_, &c)| c > 0)
+                    .map(|(i, &c)| (i as u32, c as f32)),
+            );
+            let total: f64 = strip.iter().map(|&c| f64::from(c)).sum::<f64>() + n as f64 * alpha;
+            // Σ p ln p with p = (c + α) / total, the empty bins at once.
+            let empty = (n - nonzero.len()) as f64;
+            let p0 = alpha / total;
+            let plogp = nonzero
+                .iter()
+                .map(|&(_, c)| {
+                    let p = (f64::from(c) + alpha) / total;
+                    p * p.ln()
+                })
+                .sum::<f64>()
+                + empty * p0 * p0.ln();
+            let mut best = StripMatch {
+                score: f64::INFINITY,
+                unit: candidates[0],
+                strip: k,
+            };
+            let lo = k.saturating_sub(shift);
+            let hi = (k + shift).min(columns - 1);
+            for &u in &candidates {
+                let (logq, sums) = self.strip_cache.units[u].as_ref().expect("filled above");
+                for j in lo..=hi {
+                    let lq = &logq[j * n..(j + 1) * n];
+                    // Σ p ln q = (Σ c ln q + α Σ ln q) / total over the nonzero bins and all.
+                    let cross: f64 = nonzero
+                        .iter()
+                        .map(|&(i, c)| c * lq[i as usize])
+                        .sum::<f32>()
+                        .into();
+                    let kl = plogp - (cross + alpha * sums[j]) / total;
+                    if kl < best.score {
+                        best = StripMatch {
+                            score: kl,
+                            unit: u,
+                            strip: j,
+                        };
+                    }
+                }
+            }
+            best.score = best.score.max(0.0);
+            strips.push(best);
+        }
+        // Each strip's expectation is its best match, with the strip's share of the pixels.
+        let mut expected = vec![0.0f64; self.layout.hist_dims];
+        let mut e = vec![0f64; n];
+        for (k, m) in strips.iter().enumerate() {
+            let share = counts[k * n..(k + 1) * n]
+                .iter()
+                .map(|&c| f64::from(c))
+                .sum::<f64>()
+                / pixels.max(1) as f64;
+            let w = &self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n];
+            feature_distribution(w, &mut e);
+            for (o, &p) in expected[k * n..(k + 1) * n].iter_mut().zip(&e) {
+                *o = p * share;
+            }
+        }
+        let score = strips.iter().map(|m| m.score).fold(0.0, f64::max);
+        Some(Assessment {
+            unit: candidates[0],
+            expected,
+            score,
+            strips,
         })
     }
 
@@ -615,5 +853,82 @@ mod tests {
             at_blue.unit,
             w[8]
         );
+    }
+
+    #[test]
+    fn strips_match_a_shifted_view_and_point_at_the_new_strip() {
+        // Four strips of one colour each, learnt at one place; bins=2, so colours are the 8
+        // corners of the cube.
+        let hist = HistogramParams {
+            bins: 2,
+            columns: 4,
+            ..HistogramParams::default()
+        };
+        let layout = FeatureLayout {
+            hist_dims: 32,
+            ..layout()
+        };
+        let mut m = Memory::new(
+            hist,
+            layout,
+            GngParams {
+                lambda: 10,
+                ..GngParams::default()
+            },
+            1,
+        );
+        let frame = |colours: [usize; 4]| {
+            let mut c = vec![0u32; 32];
+            for (k, &colour) in colours.iter().enumerate() {
+                c[k * 8 + colour] = 100;
+            }
+            c
+        };
+        let here = Pose {
+            position: [0.0; 3],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+        };
+        for _ in 0..500 {
+            m.learn(&frame([0, 1, 2, 3]), 400, Some(&here));
+        }
+        let strips = Scoring::Strips {
+            neighbors: 4,
+            shift: 1,
+        };
+        // The camera turned by one strip: each strip finds its match one to the right.
+        let turned = frame([1, 2, 3, 3]);
+        let a = m.assess_with(&turned, 400, Some(&here), strips).unwrap();
+        let paper = m.assess(&turned, 400, Some(&here)).unwrap();
+        assert!(a.score < 0.05, "strips {}", a.score);
+        assert!(paper.score > 0.3, "paper {}", paper.score);
+        assert_eq!(a.strips[0].strip, 1);
+        assert_eq!(a.strips[2].strip, 3);
+        // Expected counts per strip are the matched strips', with the strip's pixels.
+        assert!(
+            (a.expected[1] * 400.0 - 100.0).abs() < 5.0,
+            "{:?}",
+            &a.expected[..8]
+        );
+        // Without the shift, the turn is a change.
+        let rigid = Scoring::Strips {
+            neighbors: 4,
+            shift: 0,
+        };
+        assert!(
+            m.assess_with(&turned, 400, Some(&here), rigid)
+                .unwrap()
+                .score
+                > 1.0
+        );
+        // A new colour in strip 2 is the frame's worst strip.
+        let changed = m
+            .assess_with(&frame([0, 1, 7, 3]), 400, Some(&here), strips)
+            .unwrap();
+        assert_eq!(changed.worst_strip(), Some(2));
+        assert!(changed.score > 1.0, "{}", changed.score);
+        assert!(changed.strips[0].score < 0.05 && changed.strips[3].score < 0.05);
+        // And without a pose, the histogram finds the units.
+        let no_pose = m.assess_with(&turned, 400, None, strips).unwrap();
+        assert!(no_pose.score < 0.05, "{}", no_pose.score);
     }
 }

@@ -341,6 +341,28 @@ pub struct ScoreMeta {
     pub unit: u32,
     /// The expected counts, scaled to the frame's `pixels`, laid out as the histogram's.
     pub expected: Vec<f32>,
+    /// The temporal rule's alarm: enough of the last frames were judged changed.
+    pub alarm: bool,
+    /// With `scoring=strips`: each strip's score and best match, in order.
+    pub strips: Vec<StripScore>,
+}
+
+/// One strip's score and the strip of the memory it matched best.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StripScore {
+    pub score: f32,
+    /// The unit matched.
+    pub unit: u32,
+    /// Which of the unit's strips (the frame's strip plus the shift).
+    pub strip: u32,
+}
+
+impl ScoreMeta {
+    /// The strip that gave the frame's score, with strips.
+    pub fn worst_strip(&self) -> Option<usize> {
+        (0..self.strips.len())
+            .max_by(|&a, &b| self.strips[a].score.total_cmp(&self.strips[b].score))
+    }
 }
 
 impl ScoreMeta {
@@ -352,6 +374,15 @@ impl ScoreMeta {
             s.set("changed", self.changed);
             s.set("unit", self.unit);
             s.set("expected", f32_bytes(&self.expected));
+            s.set("alarm", self.alarm);
+            if !self.strips.is_empty() {
+                let scores: Vec<f32> = self.strips.iter().map(|m| m.score).collect();
+                let units: Vec<u32> = self.strips.iter().map(|m| m.unit).collect();
+                let matches: Vec<u32> = self.strips.iter().map(|m| m.strip).collect();
+                s.set("strip-scores", f32_bytes(&scores));
+                s.set("strip-units", u32_bytes(&units));
+                s.set("strip-matches", u32_bytes(&matches));
+            }
         })
     }
 
@@ -369,6 +400,47 @@ impl ScoreMeta {
                 format!("`expected` holds {} bytes, not whole f32s", bytes.len()),
             ));
         }
+        let words = |field: &str| -> Result<Vec<[u8; 4]>, MetaError> {
+            if !s.has_field(field) {
+                return Ok(Vec::new());
+            }
+            let b = get_bytes(m, s, field)?;
+            if b.len() % 4 != 0 {
+                return Err(meta_error(
+                    m,
+                    format!("`{field}` holds {} bytes, not whole 4-byte values", b.len()),
+                ));
+            }
+            Ok(b.chunks_exact(4)
+                .map(|c| [c[0], c[1], c[2], c[3]])
+                .collect())
+        };
+        let (scores, units, matches) = (
+            words("strip-scores")?,
+            words("strip-units")?,
+            words("strip-matches")?,
+        );
+        if units.len() != scores.len() || matches.len() != scores.len() {
+            return Err(meta_error(
+                m,
+                format!(
+                    "{} strip scores, {} strip units and {} strip matches: they go together",
+                    scores.len(),
+                    units.len(),
+                    matches.len()
+                ),
+            ));
+        }
+        let strips = scores
+            .iter()
+            .zip(&units)
+            .zip(&matches)
+            .map(|((&sc, &u), &st)| StripScore {
+                score: f32::from_le_bytes(sc),
+                unit: u32::from_le_bytes(u),
+                strip: u32::from_le_bytes(st),
+            })
+            .collect();
         Ok(Some(ScoreMeta {
             score: get_f64(m, s, "score")?,
             threshold: get_f64(m, s, "threshold")?,
@@ -378,6 +450,12 @@ impl ScoreMeta {
                 .chunks_exact(4)
                 .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
                 .collect(),
+            alarm: if s.has_field("alarm") {
+                get_bool(m, s, "alarm")?
+            } else {
+                false
+            },
+            strips,
         }))
     }
 }

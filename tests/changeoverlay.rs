@@ -8,7 +8,7 @@ use gst_video::prelude::*;
 use gstnovelty::histogram::{
     Histogram, HistogramParams, Histogrammer, Normalize, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
 };
-use gstnovelty::meta::{HistogramMeta, ScoreMeta};
+use gstnovelty::meta::{HistogramMeta, ScoreMeta, StripScore};
 use gstnovelty::paint::{FrameMut, paint};
 
 const W: u32 = 48;
@@ -134,6 +134,8 @@ fn frame_with_metas(format: &str, patches: &[[u32; 4]], changed: bool, pts_ms: u
         changed,
         unit: 0,
         expected: expected.iter().map(|&c| c as f32).collect(),
+        alarm: false,
+        strips: Vec::new(),
     }
     .add(b)
     .unwrap();
@@ -188,6 +190,8 @@ fn mask_under_light(format: &str, normalize: Normalize, light: f64) -> Vec<bool>
         changed: true,
         unit: 0,
         expected: expected.counts.iter().map(|&c| c as f32).collect(),
+        alarm: false,
+        strips: Vec::new(),
     }
     .add(b)
     .unwrap();
@@ -406,4 +410,47 @@ fn unchanged_frames_and_frames_without_a_score_pass_untouched() {
     let before = plain.map_readable().unwrap().to_vec();
     let out = h.push_and_pull(plain).unwrap();
     assert_eq!(out.map_readable().unwrap().as_slice(), before.as_slice());
+}
+
+#[test]
+fn scored_by_strips_only_the_changed_strips_are_marked() {
+    let params = HistogramParams {
+        columns: 2,
+        ..params()
+    };
+    let right = [30, 4, 42, 14];
+    let marked = |strip_scores: [f32; 2]| {
+        let mut buffer = scene("RGB", &[PATCH, right]);
+        let actual = histogram_with(&buffer, "RGB", params);
+        let expected = histogram_with(&scene("RGB", &[]), "RGB", params);
+        let b = buffer.get_mut().unwrap();
+        HistogramMeta::from(actual).add(b).unwrap();
+        ScoreMeta {
+            score: 2.0,
+            threshold: 0.5,
+            changed: true,
+            unit: 0,
+            expected: expected.counts.iter().map(|&c| c as f32).collect(),
+            alarm: true,
+            strips: strip_scores
+                .iter()
+                .enumerate()
+                .map(|(k, &score)| StripScore {
+                    score,
+                    unit: 0,
+                    strip: k as u32,
+                })
+                .collect(),
+        }
+        .add(b)
+        .unwrap();
+        let mut h = harness("RGB", "mode=mask");
+        let out = h.push_and_pull(buffer).unwrap();
+        let white = |x, y| rgb_at(&out, "RGB", x, y).iter().all(|&c| c > 240);
+        (white(10, 8), white(35, 8))
+    };
+    // Both patches are new colours; only the strip over the threshold is marked.
+    assert_eq!(marked([2.0, 0.1]), (true, false));
+    assert_eq!(marked([0.1, 2.0]), (false, true));
+    assert_eq!(marked([2.0, 0.9]), (true, true));
 }

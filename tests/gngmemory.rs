@@ -122,11 +122,24 @@ fn render_pass(
     light: f64,
     seed: u64,
 ) -> Pass {
+    render_pass_lit(room, dir, name, path, object, &|_| light, seed)
+}
+
+/// As `render_pass`, with the light of frame i given by `light(i)`.
+fn render_pass_lit(
+    room: &Room,
+    dir: &Path,
+    name: &str,
+    path: &[CameraPose],
+    object: Option<&WallObject>,
+    light: &dyn Fn(usize) -> f64,
+    seed: u64,
+) -> Pass {
     let mut frames = Vec::new();
     let mut shares = Vec::new();
     let mut masks = Vec::new();
-    for &pose in path {
-        let f = world::render(room, pose, W, H, object, light);
+    for (i, &pose) in path.iter().enumerate() {
+        let f = world::render(room, pose, W, H, object, light(i));
         frames.push(f.rgb);
         shares.push(f.object_share);
         masks.push(f.object_mask);
@@ -203,6 +216,181 @@ fn recall_at(changed: &[f64], shares: &[f64], base: &[f64], rate: f64) -> f64 {
     let t = quantile_threshold(base, rate);
     let visible: Vec<usize> = (0..shares.len()).filter(|&i| shares[i] >= 0.01).collect();
     visible.iter().filter(|&&i| changed[i] > t).count() as f64 / visible.len().max(1) as f64
+}
+
+#[test]
+fn strips_beat_the_paper_on_a_moving_camera() {
+    // Issue 7. Learn on three loops and calibrate on a fourth under the normal light; detect on
+    // a fifth path, with 2 cm / 1° pose noise and the light drifting along the walk (a sine of
+    // 1 %, then of 2 %), unchanged and with each of three objects of a few percent of the
+    // frame. The paper's whole-frame score (columns=1 scoring=paper) against strips
+    // (columns=12 scoring=strips), on the same frames and the same memory growth.
+    let dir = scratch_dir();
+    let room = Room::new(42);
+    let (learn_frames, learn_tum) = learn_walk(&room, &dir);
+    let calibration = render_pass(
+        &room,
+        &dir,
+        "calibrate",
+        &world::loop_path(FRAMES, 1.25, 1.3, 0.35, 0.1),
+        None,
+        1.0,
+        10,
+    );
+    let path = world::loop_path(FRAMES, 0.8, 0.4, 0.3, 0.08);
+    let objects = [
+        WallObject {
+            angle: 4.0,
+            width: 0.22,
+            bottom: 0.6,
+            height: 0.5,
+            rgb: [220, 40, 40],
+        },
+        WallObject {
+            angle: 2.4,
+            width: 0.3,
+            bottom: 0.5,
+            height: 0.45,
+            rgb: [60, 160, 70],
+        },
+        WallObject {
+            angle: 5.6,
+            width: 0.25,
+            bottom: 1.2,
+            height: 0.35,
+            rgb: [230, 200, 60],
+        },
+    ];
+    let drifts = [0.01, 0.02];
+    // Per drift: the unchanged pass and one pass per object.
+    let passes: Vec<(Pass, Vec<Pass>)> = drifts
+        .iter()
+        .map(|&d| {
+            let light =
+                move |i: usize| 1.0 + d * (i as f64 / FRAMES as f64 * std::f64::consts::TAU).sin();
+            let unchanged = render_pass_lit(&room, &dir, "unchanged", &path, None, &light, 20);
+            let changed = objects
+                .iter()
+                .enumerate()
+                .map(|(k, o)| {
+                    render_pass_lit(
+                        &room,
+                        &dir,
+                        &format!("object{k}"),
+                        &path,
+                        Some(o),
+                        &light,
+                        20,
+                    )
+                })
+                .collect();
+            (unchanged, changed)
+        })
+        .collect();
+    let largest = passes[0]
+        .1
+        .iter()
+        .flat_map(|p| p.shares.iter().copied())
+        .fold(0.0, f64::max);
+
+    // (scoring, drift) → (recall at 1 %, at 5 %, unchanged frames flagged, unchanged alarm
+    // frames, objects alarmed on)
+    let mut figures = Vec::new();
+    for (scoring, columns) in [("paper", 1), ("strips", 12)] {
+        let model = dir.join(format!("room-{scoring}.gng"));
+        let props = |mode: &str| {
+            format!(
+                "mode={mode} model-location=\"{}\" max-units=600 lambda=2 epsilon-b=0.05 \
+                 epsilon-n=0.002 scoring={scoring} sensitivity=1.75 window=6 min-frames=4",
+                model.display()
+            )
+        };
+        let colorhist = format!("columns={columns}");
+        let run = |pass: &Pass, mode: &str| {
+            run_pass_with(&pass.frames, Some(&pass.sidecar), &colorhist, &props(mode))
+        };
+        let learnt = run_pass_with(&learn_frames, Some(&learn_tum), &colorhist, &props("learn"));
+        assert!(learnt.error.is_none(), "{:?}", learnt.error);
+        scores(&run(&calibration, "calibrate"));
+        for (&drift, (unchanged, changed)) in drifts.iter().zip(&passes) {
+            let base = run(unchanged, "detect");
+            let base_scores = scores(&base);
+            let alarm = |r: &PassResult, i: usize| r.scores[i].as_ref().unwrap().alarm;
+            let base_alarms = (0..FRAMES).filter(|&i| alarm(&base, i)).count();
+            let (mut all_scores, mut all_shares, mut all_base) =
+                (Vec::new(), Vec::new(), Vec::new());
+            let mut events = 0;
+            let mut on_object = (0usize, 0usize);
+            for pass in changed {
+                let r = run(pass, "detect");
+                events += usize::from((0..FRAMES).any(|i| pass.shares[i] >= 0.01 && alarm(&r, i)));
+                if columns > 1 {
+                    // The worst strip reported covers the object, where it is flagged.
+                    for i in (0..FRAMES).filter(|&i| pass.shares[i] >= 0.01) {
+                        let s = r.scores[i].as_ref().unwrap();
+                        if !s.changed {
+                            continue;
+                        }
+                        let k = s.worst_strip().expect("strips reported");
+                        let strip = k * W / columns..(k + 1) * W / columns;
+                        let hit = (0..H).any(|y| strip.clone().any(|x| pass.masks[i][y * W + x]));
+                        on_object.0 += usize::from(hit);
+                        on_object.1 += 1;
+                    }
+                }
+                all_scores.extend(scores(&r));
+                all_shares.extend(pass.shares.iter().copied());
+                all_base.extend(base_scores.iter().copied());
+            }
+            let r1 = recall_at(&all_scores, &all_shares, &all_base, 0.01);
+            let r5 = recall_at(&all_scores, &all_shares, &all_base, 0.05);
+            println!(
+                "scoring={scoring} columns={columns}, light drift {:.0} %: recall at 1 % / 5 % \
+                 false alarms {:.1} % / {:.1} %; unchanged pass {:.1} % of frames flagged, \
+                 {base_alarms} in alarm; alarm raised on {events} of {} objects{}",
+                100.0 * drift,
+                100.0 * r1,
+                100.0 * r5,
+                100.0 * share_flagged(&base),
+                objects.len(),
+                if on_object.1 > 0 {
+                    format!(
+                        "; the worst strip is on the object in {} of {} flagged frames",
+                        on_object.0, on_object.1
+                    )
+                } else {
+                    String::new()
+                }
+            );
+            figures.push((r1, base_alarms, events));
+        }
+    }
+    println!(
+        "(objects cover at most {:.1} % of the frame)",
+        100.0 * largest
+    );
+    let [paper1, paper2, strips1, strips2] = figures[..] else {
+        unreachable!()
+    };
+    // With 1 % of light drift: strips find most changed frames, several times the paper's...
+    assert!(strips1.0 >= 0.6, "strips recall at 1 %: {}", strips1.0);
+    assert!(
+        strips1.0 >= 2.0 * paper1.0,
+        "strips {} paper {}",
+        strips1.0,
+        paper1.0
+    );
+    // ... every object raises an alarm, the unchanged walk none.
+    assert_eq!(strips1.2, objects.len(), "objects alarmed");
+    assert_eq!(strips1.1, 0, "alarm frames on the unchanged walk");
+    // With 2 %, both lose, the paper most.
+    assert!(
+        strips2.0 > 2.0 * paper2.0,
+        "strips {} paper {}",
+        strips2.0,
+        paper2.0
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -8,6 +8,7 @@ use gst::prelude::*;
 use gstnovelty::histogram::{GAIN_ONE, HistogramParams, Normalize};
 use gstnovelty::meta::{
     HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, SCORE_META_NAME, ScoreMeta,
+    StripScore,
 };
 
 fn le_u32(values: &[u32]) -> glib::Bytes {
@@ -247,6 +248,19 @@ fn score_meta_as_a_plain_structure() {
         changed: true,
         unit: 42,
         expected: vec![1.0, 2.5, 0.0, 8.0],
+        alarm: true,
+        strips: vec![
+            StripScore {
+                score: 0.1,
+                unit: 3,
+                strip: 1,
+            },
+            StripScore {
+                score: 0.75,
+                unit: 42,
+                strip: 0,
+            },
+        ],
     };
     score.add(buffer.get_mut().unwrap()).unwrap();
     let meta = CustomMeta::from_buffer(&buffer, SCORE_META_NAME).unwrap();
@@ -257,7 +271,36 @@ fn score_meta_as_a_plain_structure() {
     assert_eq!(s.get::<u32>("unit").unwrap(), 42);
     let bytes = s.get::<glib::Bytes>("expected").unwrap();
     assert_eq!(&bytes[4..8], &2.5f32.to_le_bytes());
-    assert_eq!(ScoreMeta::read(&buffer).unwrap().unwrap(), score);
+    assert!(s.get::<bool>("alarm").unwrap());
+    let units = s.get::<glib::Bytes>("strip-units").unwrap();
+    assert_eq!(&units[4..8], &42u32.to_le_bytes());
+    let matches = s.get::<glib::Bytes>("strip-matches").unwrap();
+    assert_eq!(&matches[..4], &1u32.to_le_bytes());
+    let scores = s.get::<glib::Bytes>("strip-scores").unwrap();
+    assert_eq!(&scores[4..8], &0.75f32.to_le_bytes());
+    let read = ScoreMeta::read(&buffer).unwrap().unwrap();
+    assert_eq!(read, score);
+    assert_eq!(read.worst_strip(), Some(1));
+
+    // Strip fields that do not go together are refused.
+    let mut bad = gst::Buffer::with_size(1).unwrap();
+    {
+        let mut meta = CustomMeta::add(bad.get_mut().unwrap(), SCORE_META_NAME).unwrap();
+        let s = meta.mut_structure();
+        s.set("score", 1.0);
+        s.set("threshold", 0.5);
+        s.set("changed", true);
+        s.set("unit", 0u32);
+        s.set("expected", glib::Bytes::from_owned(vec![0u8; 8]));
+        s.set("strip-scores", glib::Bytes::from_owned(vec![0u8; 8]));
+        s.set("strip-units", glib::Bytes::from_owned(vec![0u8; 12]));
+        s.set("strip-matches", glib::Bytes::from_owned(vec![0u8; 8]));
+    }
+    let err = ScoreMeta::read(&bad).unwrap_err();
+    assert!(
+        err.to_string().contains("2 strip scores, 3 strip units"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -301,6 +344,8 @@ fn converters_keep_the_pose_and_drop_the_pixel_metas() {
             changed: false,
             unit: 0,
             expected: vec![0.0; 8],
+            alarm: false,
+            strips: Vec::new(),
         }
         .add(b)
         .unwrap();

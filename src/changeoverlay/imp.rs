@@ -278,6 +278,19 @@ impl BaseTransformImpl for ChangeOverlay {
             return Err(gst::FlowError::Error);
         }
         bin_excess(&histogram.counts, &score.expected, &mut state.excess);
+        // Scored by strips: of a frame judged changed, only the strips over the threshold
+        // changed (each back-projected against its own best match, which `expected` holds).
+        if score.changed
+            && !settings.always
+            && score.strips.len() == histogram.params.columns as usize
+        {
+            let n = histogram.params.bins_per_strip();
+            for (k, m) in score.strips.iter().enumerate() {
+                if f64::from(m.score) <= score.threshold {
+                    state.excess[k * n..(k + 1) * n].fill(f32::MIN);
+                }
+            }
+        }
 
         let (w, h) = (state.info.width() as usize, state.info.height() as usize);
         let changes = {

@@ -7,10 +7,10 @@ use gst::subclass::prelude::*;
 use gst_base::prelude::*;
 use gst_base::subclass::prelude::*;
 
-use super::{GngMemoryMessage, GngMemoryMode};
+use super::{GngMemoryMessage, GngMemoryMode, GngMemoryScoring};
 use crate::gng::GngParams;
-use crate::memory::{FeatureLayout, Memory};
-use crate::meta::{HistogramMeta, PoseMeta, ScoreMeta};
+use crate::memory::{FeatureLayout, Memory, Scoring};
+use crate::meta::{HistogramMeta, PoseMeta, ScoreMeta, StripScore};
 use crate::model::{self, ModelError};
 use crate::pose::Pose;
 
@@ -37,6 +37,11 @@ const DEFAULT_SENSITIVITY: f64 = 3.0;
 const DEFAULT_MESSAGE: GngMemoryMessage = GngMemoryMessage::Changes;
 const DEFAULT_CHECKPOINT_INTERVAL: u64 = 0;
 const DEFAULT_SEED: u64 = 0;
+const DEFAULT_SCORING: GngMemoryScoring = GngMemoryScoring::Paper;
+const DEFAULT_NEIGHBORS: u32 = 48;
+const DEFAULT_SHIFT: u32 = 2;
+const DEFAULT_WINDOW: u32 = 5;
+const DEFAULT_MIN_FRAMES: u32 = 3;
 // In adapt mode the memory learns from unchanged frames at this fraction of the rates, so
 // that a lasting change is absorbed over many frames, a passing one hardly at all.
 const ADAPT_RATE: f32 = 0.1;
@@ -53,6 +58,11 @@ struct Settings {
     message: GngMemoryMessage,
     checkpoint_interval: u64,
     seed: u64,
+    scoring: GngMemoryScoring,
+    neighbors: u32,
+    shift: u32,
+    window: u32,
+    min_frames: u32,
 }
 
 impl Default for Settings {
@@ -76,6 +86,11 @@ impl Default for Settings {
             message: DEFAULT_MESSAGE,
             checkpoint_interval: DEFAULT_CHECKPOINT_INTERVAL,
             seed: DEFAULT_SEED,
+            scoring: DEFAULT_SCORING,
+            neighbors: DEFAULT_NEIGHBORS,
+            shift: DEFAULT_SHIFT,
+            window: DEFAULT_WINDOW,
+            min_frames: DEFAULT_MIN_FRAMES,
         }
     }
 }
@@ -91,11 +106,23 @@ struct FrameSettings {
     message: GngMemoryMessage,
     checkpoint_interval: u64,
     seed: u64,
+    scoring: Scoring,
+    window: u32,
+    min_frames: u32,
 }
 
 impl From<&Settings> for FrameSettings {
     fn from(s: &Settings) -> Self {
         FrameSettings {
+            scoring: match s.scoring {
+                GngMemoryScoring::Paper => Scoring::Paper,
+                GngMemoryScoring::Strips => Scoring::Strips {
+                    neighbors: s.neighbors as usize,
+                    shift: s.shift as usize,
+                },
+            },
+            window: s.window,
+            min_frames: s.min_frames,
             gng: s.gng,
             pose_weight: s.pose_weight,
             orientation_weight: s.orientation_weight,
@@ -118,6 +145,8 @@ struct State {
     dirty: bool,
     last_checkpoint: Option<gst::ClockTime>,
     warned_uncalibrated: bool,
+    // Whether each of the last frames was judged changed, newest last, for the alarm rule.
+    recent: std::collections::VecDeque<bool>,
 }
 
 #[derive(Default)]
@@ -217,8 +246,17 @@ impl GngMemory {
             .field("threshold", score.threshold)
             .field("changed", score.changed)
             .field("unit", score.unit)
+            .field("alarm", score.alarm)
             .field("has-pose", pose.is_some())
             .build();
+        if let Some(k) = score.worst_strip() {
+            let m = score.strips[k];
+            s.set("strip", k as u32);
+            s.set("strip-score", f64::from(m.score));
+            s.set("match-unit", m.unit);
+            s.set("match-strip", m.strip);
+            s.set("shift", m.strip as i32 - k as i32);
+        }
         if let Some(p) = pose {
             s.set("x", p.x);
             s.set("y", p.y);
@@ -339,6 +377,43 @@ impl ObjectImpl for GngMemory {
                     .default_value(DEFAULT_SENSITIVITY)
                     .mutable_playing()
                     .build(),
+                glib::ParamSpecEnum::builder_with_default("scoring", DEFAULT_SCORING)
+                    .nick("Scoring")
+                    .blurb("paper (the whole histogram, as the paper) or strips (each of colorhist's columns matched under view shifts)")
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt::builder("neighbors")
+                    .nick("Neighbours")
+                    .blurb("With scoring=strips: the units nearest in pose (or in histogram, without a pose) whose strips each strip is matched against")
+                    .minimum(1)
+                    .maximum(1024)
+                    .default_value(DEFAULT_NEIGHBORS)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt::builder("shift")
+                    .nick("Shift")
+                    .blurb("With scoring=strips: how many strips left or right a strip may match (a turn of the head)")
+                    .minimum(0)
+                    .maximum(31)
+                    .default_value(DEFAULT_SHIFT)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt::builder("window")
+                    .nick("Window")
+                    .blurb("The alarm rule looks at the last this many frames")
+                    .minimum(1)
+                    .maximum(1000)
+                    .default_value(DEFAULT_WINDOW)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt::builder("min-frames")
+                    .nick("Minimum frames")
+                    .blurb("An alarm is raised while at least this many of the last `window` frames are judged changed (capped at `window`)")
+                    .minimum(1)
+                    .maximum(1000)
+                    .default_value(DEFAULT_MIN_FRAMES)
+                    .mutable_playing()
+                    .build(),
                 glib::ParamSpecEnum::builder_with_default("message", DEFAULT_MESSAGE)
                     .nick("Message")
                     .blurb("Which frames post a `novelty` element message")
@@ -395,6 +470,11 @@ impl ObjectImpl for GngMemory {
                 s.checkpoint_interval = value.get().expect("type checked upstream")
             }
             "seed" => s.seed = value.get().expect("type checked upstream"),
+            "scoring" => s.scoring = value.get().expect("type checked upstream"),
+            "neighbors" => s.neighbors = value.get().expect("type checked upstream"),
+            "shift" => s.shift = value.get().expect("type checked upstream"),
+            "window" => s.window = value.get().expect("type checked upstream"),
+            "min-frames" => s.min_frames = value.get().expect("type checked upstream"),
             _ => unimplemented!(),
         }
         gst::info!(CAT, imp = self, "Set {} to {:?}", pspec.name(), value);
@@ -420,6 +500,11 @@ impl ObjectImpl for GngMemory {
             "message" => s.message.to_value(),
             "checkpoint-interval" => s.checkpoint_interval.to_value(),
             "seed" => s.seed.to_value(),
+            "scoring" => s.scoring.to_value(),
+            "neighbors" => s.neighbors.to_value(),
+            "shift" => s.shift.to_value(),
+            "window" => s.window.to_value(),
+            "min-frames" => s.min_frames.to_value(),
             "units" => self.units.load(Relaxed).to_value(),
             "frames-learned" => self.frames_learned.load(Relaxed).to_value(),
             _ => unimplemented!(),
@@ -541,6 +626,7 @@ impl BaseTransformImpl for GngMemory {
             dirty: false,
             last_checkpoint: None,
             warned_uncalibrated: false,
+            recent: Default::default(),
         });
         Ok(())
     }
@@ -560,6 +646,12 @@ impl BaseTransformImpl for GngMemory {
     }
 
     fn sink_event(&self, event: gst::Event) -> bool {
+        if let gst::EventView::FlushStop(_) = event.view()
+            && let Some(state) = self.state.lock().unwrap().as_mut()
+        {
+            // After a seek the last frames are not the ones before this one.
+            state.recent.clear();
+        }
         if let gst::EventView::Eos(_) = event.view() {
             let mut guard = self.state.lock().unwrap();
             if let Some(state) = guard.as_mut()
@@ -649,7 +741,12 @@ impl BaseTransformImpl for GngMemory {
             memory.learn(&histogram.counts, histogram.pixels, pose.as_ref());
             state.frames_learned += 1;
             state.dirty = true;
-        } else if let Some(a) = memory.assess(&histogram.counts, histogram.pixels, pose.as_ref()) {
+        } else if let Some(a) = memory.assess_with(
+            &histogram.counts,
+            histogram.pixels,
+            pose.as_ref(),
+            s.scoring,
+        ) {
             let auto = memory.auto_threshold(a.unit, s.sensitivity);
             let threshold = if s.threshold > 0.0 {
                 Some(s.threshold)
@@ -687,6 +784,14 @@ impl BaseTransformImpl for GngMemory {
                 }
                 _ => {}
             }
+            // The alarm rule: enough of the last `window` frames judged changed.
+            let window = s.window.max(1) as usize;
+            state.recent.push_back(changed);
+            while state.recent.len() > window {
+                state.recent.pop_front();
+            }
+            let alarm =
+                state.recent.iter().filter(|&&c| c).count() >= (s.min_frames as usize).min(window);
             let pixels = histogram.pixels as f64;
             score = Some(ScoreMeta {
                 score: a.score,
@@ -694,6 +799,16 @@ impl BaseTransformImpl for GngMemory {
                 changed,
                 unit: a.unit as u32,
                 expected: a.expected.iter().map(|&p| (p * pixels) as f32).collect(),
+                alarm,
+                strips: a
+                    .strips
+                    .iter()
+                    .map(|m| StripScore {
+                        score: m.score as f32,
+                        unit: m.unit as u32,
+                        strip: m.strip as u32,
+                    })
+                    .collect(),
             });
         }
         self.units.store(memory.units() as u32, Relaxed);

@@ -13,6 +13,11 @@
  * `adapt` detects, then learns slowly from the frames judged unchanged. The memory lives in
  * the file named by `model-location`.
  *
+ * `scoring=strips` (with `colorhist columns=12`) scores each vertical strip against the strips
+ * of the `neighbors` units nearest in pose, shifted by up to `shift` strips, and the frame as
+ * its worst strip: tolerant of the view shifts of a moving camera. `alarm` (meta and message)
+ * is raised while `min-frames` of the last `window` frames were judged changed.
+ *
  * ## Example pipelines
  * |[
  * gst-launch-1.0 filesrc location=walk1.mp4 ! decodebin ! posesidecar location=walk1.tum \
@@ -68,6 +73,22 @@ pub enum GngMemoryMessage {
     Changes = 1,
     #[enum_value(name = "One for every frame scored", nick = "all")]
     All = 2,
+}
+
+#[derive(Debug, Eq, PartialEq, Ord, PartialOrd, Hash, Clone, Copy, glib::Enum)]
+#[repr(u32)]
+#[enum_type(name = "GstGngMemoryScoring")]
+pub enum GngMemoryScoring {
+    #[enum_value(
+        name = "Paper: the whole histogram against the blend of the units nearest in pose",
+        nick = "paper"
+    )]
+    Paper = 0,
+    #[enum_value(
+        name = "Strips: each strip against the nearby units' strips under shifts; the worst strip scores",
+        nick = "strips"
+    )]
+    Strips = 1,
 }
 
 pub fn register(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {
