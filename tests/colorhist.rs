@@ -306,8 +306,13 @@ fn settings_and_resolution_can_change_mid_stream() {
     h.set_src_caps(caps);
     let out = h.push_and_pull(pattern_buffer(&info, 1)).unwrap();
     let meta = HistogramMeta::read(&out).unwrap().unwrap();
-    assert_eq!(meta.params, HistogramParams::default());
-    assert_eq!(meta.counts.len(), 1000);
+    // The element's defaults: the paper's bins and blur, in twelve strips.
+    let defaults = HistogramParams {
+        columns: 12,
+        ..HistogramParams::default()
+    };
+    assert_eq!(meta.params, defaults);
+    assert_eq!(meta.counts.len(), 12 * 1000);
     assert_eq!(meta.pixels, 32 * 24);
 
     // Properties are mutable while playing.
@@ -390,7 +395,7 @@ fn properties_have_documented_ranges_and_defaults() {
         ("bins", 2, 32, 10),
         ("blur", 0, 3, 1),
         ("subsample", 1, 8, 1),
-        ("columns", 1, 32, 1),
+        ("columns", 1, 32, 12),
     ] {
         let pspec = colorhist.find_property(name).unwrap();
         let pspec = pspec.downcast_ref::<glib::ParamSpecUInt>().unwrap();
@@ -426,6 +431,7 @@ fn normalize_gain_brings_a_darker_frame_back_and_records_its_gain() {
     h.set_src_caps(caps);
     let params = HistogramParams {
         normalize: Normalize::Gain,
+        columns: 12,
         ..HistogramParams::default()
     };
     let bright = pattern_buffer(&info, 3);

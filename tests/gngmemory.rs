@@ -38,6 +38,12 @@ fn run_pass(frames: &[Vec<u8>], sidecar: Option<&Path>, props: &str) -> PassResu
     run_pass_with(frames, sidecar, "", props)
 }
 
+/// As `run_pass`, with the paper's configuration: one whole-frame histogram
+/// (`colorhist columns=1`); `props` should say `scoring=paper`.
+fn run_paper(frames: &[Vec<u8>], sidecar: Option<&Path>, props: &str) -> PassResult {
+    run_pass_with(frames, sidecar, "columns=1", props)
+}
+
 /// As `run_pass`, with properties for colorhist too.
 fn run_pass_with(
     frames: &[Vec<u8>],
@@ -441,11 +447,11 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
         let props = |mode: &str| {
             format!(
                 "mode={mode} model-location=\"{}\" max-units=150 lambda=6 epsilon-b=0.05 \
-                 epsilon-n=0.002",
+                 epsilon-n=0.002 scoring=paper",
                 model.display()
             )
         };
-        let colorhist = format!("normalize={normalize}");
+        let colorhist = format!("columns=1 normalize={normalize}");
         let run = |pass: &Pass, mode: &str| {
             run_pass_with(&pass.frames, Some(&pass.sidecar), &colorhist, &props(mode))
         };
@@ -513,7 +519,7 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// The figures of plugin-docs/parameters.md: one setting changed at a time from the defaults,
+/// The figures of plugin-docs/parameters.md: one setting changed at a time from the paper's,
 /// learn, calibrate and detect on the world of `learns_a_room_and_detects_what_was_added`.
 ///
 ///     cargo test --release --test gngmemory parameter_sweep -- --ignored --nocapture
@@ -573,14 +579,16 @@ fn parameter_sweep() {
         let props = |mode: &str| {
             format!(
                 "mode={mode} model-location=\"{}\" max-units=150 lambda=6 epsilon-b=0.05 \
-                 epsilon-n=0.002 {memory}",
+                 epsilon-n=0.002 scoring=paper {memory}",
                 model.display()
             )
         };
+        // The paper's configuration, one setting changed.
+        let colorhist = format!("columns=1 {colorhist}");
         let run = |pass: &Pass, mode: &str| {
-            run_pass_with(&pass.frames, Some(&pass.sidecar), colorhist, &props(mode))
+            run_pass_with(&pass.frames, Some(&pass.sidecar), &colorhist, &props(mode))
         };
-        let learnt = run_pass_with(&learn_frames, Some(&learn_tum), colorhist, &props("learn"));
+        let learnt = run_pass_with(&learn_frames, Some(&learn_tum), &colorhist, &props("learn"));
         assert!(learnt.error.is_none(), "{:?}", learnt.error);
         scores(&run(&calibration, "calibrate"));
         let base = run(&unchanged, "detect");
@@ -615,14 +623,14 @@ fn learns_a_room_and_detects_what_was_added() {
     let model_props = |mode: &str| {
         format!(
             "mode={mode} model-location=\"{}\" max-units=150 lambda=6 epsilon-b=0.05 \
-             epsilon-n=0.002 message=all",
+             epsilon-n=0.002 message=all scoring=paper",
             model.display()
         )
     };
     // Learn on three loops, calibrate on a fourth: paths the detect passes never walk.
     let frames = FRAMES;
     let (learn_frames, learn_tum) = learn_walk(&room, &dir);
-    let learnt = run_pass(&learn_frames, Some(&learn_tum), &model_props("learn"));
+    let learnt = run_paper(&learn_frames, Some(&learn_tum), &model_props("learn"));
     assert!(learnt.error.is_none(), "{:?}", learnt.error);
     assert!(
         learnt.scores.iter().all(Option::is_none),
@@ -639,7 +647,7 @@ fn learns_a_room_and_detects_what_was_added() {
         1.0,
         10,
     );
-    let calibrated = run_pass(
+    let calibrated = run_paper(
         &calibration.frames,
         Some(&calibration.sidecar),
         &model_props("calibrate"),
@@ -669,20 +677,20 @@ fn learns_a_room_and_detects_what_was_added() {
     let with_small = render_pass(&room, &dir, "small", &path, Some(&small), light, 20);
 
     let detect = model_props("detect");
-    let base = run_pass(&unchanged.frames, Some(&unchanged.sidecar), &detect);
+    let base = run_paper(&unchanged.frames, Some(&unchanged.sidecar), &detect);
     let base_scores = scores(&base);
-    let large_scores = scores(&run_pass(
+    let large_scores = scores(&run_paper(
         &with_large.frames,
         Some(&with_large.sidecar),
         &detect,
     ));
-    let small_scores = scores(&run_pass(
+    let small_scores = scores(&run_paper(
         &with_small.frames,
         Some(&with_small.sidecar),
         &detect,
     ));
-    let no_pose_base = scores(&run_pass(&unchanged.frames, None, &detect));
-    let no_pose_small = scores(&run_pass(&with_small.frames, None, &detect));
+    let no_pose_base = scores(&run_paper(&unchanged.frames, None, &detect));
+    let no_pose_small = scores(&run_paper(&with_small.frames, None, &detect));
 
     // Messages: one per frame with message=all, with the pose.
     assert_eq!(base.messages.len(), frames);
@@ -713,7 +721,7 @@ fn learns_a_room_and_detects_what_was_added() {
     let big: Vec<usize> = (0..frames)
         .filter(|&i| with_large.shares[i] >= 0.15)
         .collect();
-    let large_run = run_pass(&with_large.frames, Some(&with_large.sidecar), &detect);
+    let large_run = run_paper(&with_large.frames, Some(&with_large.sidecar), &detect);
     let big_flagged = big
         .iter()
         .filter(|&&i| large_run.scores[i].as_ref().unwrap().changed)
@@ -724,7 +732,7 @@ fn learns_a_room_and_detects_what_was_added() {
     let small_share = with_small.shares.iter().copied().fold(0.0, f64::max);
     // The same unchanged walk with the light 3 % brighter.
     let brighter = render_pass(&room, &dir, "brighter", &path, None, 1.03, 20);
-    let bright_run = run_pass(&brighter.frames, Some(&brighter.sidecar), &detect);
+    let bright_run = run_paper(&brighter.frames, Some(&brighter.sidecar), &detect);
     let bright_flagged = bright_run
         .scores
         .iter()
@@ -932,6 +940,13 @@ fn a_model_learnt_with_other_bins_is_refused() {
         gst::StreamError::Format,
         &["bins=10", "bins=8", "learn a new model"],
     );
+    // So is the strip layout: a model of 12 strips (the default) against whole frames.
+    let r = run_pass_with(&frames[..2], None, "columns=1", &props);
+    expect_error(
+        &r,
+        gst::StreamError::Format,
+        &["columns=12", "columns=1 ", "learn a new model"],
+    );
     // The normalisation is part of what the model was learnt with.
     let r = run_pass_with(&frames[..2], None, "normalize=gain", &props);
     expect_error(
@@ -970,7 +985,13 @@ fn detect_without_calibration_needs_a_threshold() {
     assert!(r.error.is_none(), "{:?}", r.error);
     let s = r.scores[5].as_ref().unwrap();
     assert!(s.threshold > 0.0 && s.score.is_finite());
-    assert_eq!(s.expected.len(), 1000);
+    // The defaults: twelve strips, scored by strips, each strip's match reported.
+    assert_eq!(s.expected.len(), 12 * 1000);
+    assert_eq!(s.strips.len(), 12);
+    assert_eq!(
+        s.worst_strip().map(|k| f64::from(s.strips[k].score)),
+        Some(s.score).map(|v| f64::from(v as f32))
+    );
     let total: f32 = s.expected.iter().sum();
     assert!(
         (total - (W * H) as f32).abs() < 1.0,
@@ -1144,8 +1165,8 @@ type OverlaidFrame = (Vec<u8>, Vec<(u32, u32, u32, u32)>);
 fn overlay_pass(pass: &Pass, model: &Path, overlay: &str) -> Vec<OverlaidFrame> {
     let pipeline = common::launch(&format!(
         "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
-         ! posesidecar location=\"{}\" ! colorhist ! gngmemory mode=detect model-location=\"{}\" \
-         ! changeoverlay {overlay} ! appsink name=sink sync=false",
+         ! posesidecar location=\"{}\" ! colorhist columns=1 ! gngmemory mode=detect \
+         scoring=paper model-location=\"{}\" ! changeoverlay {overlay} ! appsink name=sink sync=false",
         pass.sidecar.display(),
         model.display()
     ));

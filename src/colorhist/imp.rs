@@ -21,7 +21,9 @@ static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
 const DEFAULT_BINS: u32 = 10;
 const DEFAULT_BLUR: u32 = 1;
 const DEFAULT_SUBSAMPLE: u32 = 1;
-const DEFAULT_COLUMNS: u32 = 1;
+// Twelve strips: what `gngmemory scoring=strips` (its default) measured best with; 1 is the
+// paper's whole frame.
+const DEFAULT_COLUMNS: u32 = 12;
 const DEFAULT_NORMALIZE: NoveltyNormalize = NoveltyNormalize::None;
 
 #[derive(Debug, Clone, Copy)]
@@ -93,7 +95,7 @@ impl ObjectImpl for ColorHist {
                     .build(),
                 glib::ParamSpecUInt::builder("columns")
                     .nick("Columns")
-                    .blurb("Vertical strips, one histogram each (1 = the paper's whole frame)")
+                    .blurb("Vertical strips, one histogram each, for gngmemory scoring=strips (1 = the paper's whole frame)")
                     .minimum(histogram::MIN_COLUMNS)
                     .maximum(histogram::MAX_COLUMNS)
                     .default_value(DEFAULT_COLUMNS)

@@ -37,11 +37,13 @@ const DEFAULT_SENSITIVITY: f64 = 3.0;
 const DEFAULT_MESSAGE: GngMemoryMessage = GngMemoryMessage::Changes;
 const DEFAULT_CHECKPOINT_INTERVAL: u64 = 0;
 const DEFAULT_SEED: u64 = 0;
-const DEFAULT_SCORING: GngMemoryScoring = GngMemoryScoring::Paper;
+// Strips: the best detection measured on the test world (plugin-docs/gngmemory.md); the
+// paper's is `scoring=paper` with `colorhist columns=1`.
+const DEFAULT_SCORING: GngMemoryScoring = GngMemoryScoring::Strips;
 const DEFAULT_NEIGHBORS: u32 = 48;
 const DEFAULT_SHIFT: u32 = 2;
-const DEFAULT_WINDOW: u32 = 5;
-const DEFAULT_MIN_FRAMES: u32 = 3;
+const DEFAULT_WINDOW: u32 = 6;
+const DEFAULT_MIN_FRAMES: u32 = 4;
 // In adapt mode the memory learns from unchanged frames at this fraction of the rates, so
 // that a lasting change is absorbed over many frames, a passing one hardly at all.
 const ADAPT_RATE: f32 = 0.1;
