@@ -302,6 +302,15 @@ fn bench_strips(c: &mut Criterion) {
         "plain {plain} fast {}",
         fast.score
     );
+    // Learning into the 500 units: the winner search runs over 12,009 dimensions.
+    let mut learner = m.clone();
+    group.bench_function("learn frame (pose)", |b| {
+        b.iter(|| {
+            i = (i + 1) % frames.len();
+            let (h, total, p) = &frames[i];
+            learner.learn(black_box(h), *total, Some(p))
+        })
+    });
     group.sample_size(10);
     group.bench_function("detect frame, the plain reference", |b| {
         b.iter(|| plain_strip_score(&m, black_box(h), &candidates, 2))
