@@ -1,7 +1,8 @@
 // A security-camera recorder with the plugin embedded: a camera (V4L2), a file or a test
 // source, scored against a learnt memory of the place; the video, with the changes painted,
-// is recorded in segments (H.264 MP4 with x264enc, else MJPEG Matroska), and every alert is written as a JSON line with its time, score,
-// regions and pose. Ctrl-C stops cleanly: the last segment is finalised and, in adapt mode,
+// is recorded in segments (H.264 MP4 with x264enc, else MJPEG Matroska), and every alert (a
+// frame in alarm: gngmemory's min-frames of the last window judged changed) is written as a
+// JSON line with its time, score, regions and pose. Ctrl-C stops cleanly: the last segment is finalised and, in adapt mode,
 // the model saved.
 //
 //     cargo run --release --example recorder -- --model lab.gng \
@@ -187,7 +188,7 @@ fn record(args: &Args) -> Result<(), String> {
     let segments = args.out.join(format!("segment-%05d.{extension}"));
     let description = format!(
         "{source} ! videoconvert ! {pose}colorhist ! gngmemory mode={mode} \
-         model-location=\"{}\"{threshold} message=changes ! changeoverlay draw-boxes=true \
+         model-location=\"{}\"{threshold} message=alarms ! changeoverlay draw-boxes=true \
          ! tee name=t \
          t. ! queue ! videoconvert ! {encoder} ! splitmuxsink location=\"{}\" \
               muxer-factory={muxer} max-size-time={} \

@@ -1226,3 +1226,94 @@ fn write_png_row(frames: &[&[u8]], path: &Path) {
         .timed_pop_filtered(gst::ClockTime::from_seconds(10), &[gst::MessageType::Eos]);
     pipeline.set_state(gst::State::Null).unwrap();
 }
+
+#[test]
+fn the_alarm_needs_min_frames_of_the_last_window() {
+    // An absolute threshold between the room's own frames and a frame of one flat colour, so
+    // that which frames are changed is known; the alarm must follow the k-of-n rule exactly.
+    let dir = scratch_dir();
+    let (model, frames) = small_model(&dir);
+    let flat = vec![30u8; W * H * 3];
+    let pattern = [
+        false, true, true, false, true, true, true, false, false, false, false, true, true,
+    ];
+    let input: Vec<Vec<u8>> = pattern
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| if c { flat.clone() } else { frames[i].clone() })
+        .collect();
+    let props = |threshold: f64| {
+        format!(
+            "mode=detect model-location=\"{}\" threshold={threshold} window=4 min-frames=3",
+            model.display()
+        )
+    };
+    // First the scores, to put the threshold between the two kinds of frame.
+    let probe = run_pass(&input, None, &props(1e9));
+    let s = scores(&probe);
+    let low = (0..pattern.len())
+        .filter(|&i| !pattern[i])
+        .map(|i| s[i])
+        .fold(0.0, f64::max);
+    let high = (0..pattern.len())
+        .filter(|&i| pattern[i])
+        .map(|i| s[i])
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        high > low,
+        "flat frames {high} must score above the room's {low}"
+    );
+    let r = run_pass(&input, None, &props((low + high) / 2.0));
+    let got: Vec<(bool, bool)> = r
+        .scores
+        .iter()
+        .map(|s| {
+            let s = s.as_ref().unwrap();
+            (s.changed, s.alarm)
+        })
+        .collect();
+    for (i, &(changed, alarm)) in got.iter().enumerate() {
+        assert_eq!(changed, pattern[i], "frame {i} changed");
+        let recent = pattern[i.saturating_sub(3)..=i]
+            .iter()
+            .filter(|&&c| c)
+            .count();
+        assert_eq!(
+            alarm,
+            recent >= 3,
+            "frame {i}: {recent} of the last 4 changed"
+        );
+    }
+    // The alarm frames of this pattern: 4 to 7, none for the last two changed frames.
+    let alarms: Vec<usize> = (0..got.len()).filter(|&i| got[i].1).collect();
+    assert_eq!(alarms, [4, 5, 6, 7]);
+    // Messages carry it.
+    let r = run_pass(
+        &input,
+        None,
+        &format!("{} message=all", props((low + high) / 2.0)),
+    );
+    let flags: Vec<bool> = r
+        .messages
+        .iter()
+        .map(|m| m.get::<bool>("alarm").unwrap())
+        .collect();
+    assert_eq!(flags, got.iter().map(|g| g.1).collect::<Vec<_>>());
+    // message=alarms posts for the frames in alarm only.
+    let r = run_pass(
+        &input,
+        None,
+        &format!("{} message=alarms", props((low + high) / 2.0)),
+    );
+    let stamps: Vec<u64> = r
+        .messages
+        .iter()
+        .map(|m| m.get::<u64>("timestamp").unwrap())
+        .collect();
+    let expected: Vec<u64> = alarms
+        .iter()
+        .map(|&i| (i as f64 / FPS * 1e9) as u64)
+        .collect();
+    assert_eq!(stamps, expected);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -854,6 +854,7 @@ impl BaseTransformImpl for GngMemory {
                 GngMemoryMessage::None => false,
                 GngMemoryMessage::Changes => score.changed,
                 GngMemoryMessage::All => true,
+                GngMemoryMessage::Alarms => score.alarm,
             };
             if post {
                 self.post_novelty(buf, &score, pose_meta.as_ref());

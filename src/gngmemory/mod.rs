@@ -73,6 +73,11 @@ pub enum GngMemoryMessage {
     Changes = 1,
     #[enum_value(name = "One for every frame scored", nick = "all")]
     All = 2,
+    #[enum_value(
+        name = "One for each frame in alarm (min-frames of the last window changed)",
+        nick = "alarms"
+    )]
+    Alarms = 3,
 }
 
 #[derive(Debug, Eq, PartialEq, Ord, PartialOrd, Hash, Clone, Copy, glib::Enum)]
