@@ -206,6 +206,55 @@ fn learn_walk(room: &Room, dir: &Path) -> (Vec<Vec<u8>>, PathBuf) {
     (learn_frames, learn_tum)
 }
 
+/// The world every measuring test uses: the room, the learn walk (three loops), the calibration
+/// pass (a fourth loop, normal light) and the detect path (a fifth, walked by no other pass).
+struct Site {
+    room: Room,
+    learn_frames: Vec<Vec<u8>>,
+    learn_tum: PathBuf,
+    calibration: Pass,
+    path: Vec<CameraPose>,
+}
+
+fn site(dir: &Path) -> Site {
+    let room = Room::new(42);
+    let (learn_frames, learn_tum) = learn_walk(&room, dir);
+    let calibration = render_pass(
+        &room,
+        dir,
+        "calibrate",
+        &world::loop_path(FRAMES, 1.25, 1.3, 0.35, 0.1),
+        None,
+        1.0,
+        10,
+    );
+    Site {
+        room,
+        learn_frames,
+        learn_tum,
+        calibration,
+        path: world::loop_path(FRAMES, 0.8, 0.4, 0.3, 0.08),
+    }
+}
+
+/// A small red panel: at most about 6 % of the frame.
+const SMALL: WallObject = WallObject {
+    angle: 4.0,
+    width: 0.22,
+    bottom: 0.6,
+    height: 0.5,
+    rgb: [220, 40, 40],
+};
+
+/// A large blue panel: up to a third of the frame.
+const LARGE: WallObject = WallObject {
+    angle: 1.2,
+    width: 0.9,
+    bottom: 0.2,
+    height: 1.6,
+    rgb: [40, 90, 200],
+};
+
 fn share_flagged(r: &PassResult) -> f64 {
     assert!(r.error.is_none(), "{:?}", r.error);
     let flagged = r
@@ -232,26 +281,15 @@ fn strips_beat_the_paper_on_a_moving_camera() {
     // frame. The paper's whole-frame score (columns=1 scoring=paper) against strips
     // (columns=12 scoring=strips), on the same frames and the same memory growth.
     let dir = scratch_dir();
-    let room = Room::new(42);
-    let (learn_frames, learn_tum) = learn_walk(&room, &dir);
-    let calibration = render_pass(
-        &room,
-        &dir,
-        "calibrate",
-        &world::loop_path(FRAMES, 1.25, 1.3, 0.35, 0.1),
-        None,
-        1.0,
-        10,
-    );
-    let path = world::loop_path(FRAMES, 0.8, 0.4, 0.3, 0.08);
+    let Site {
+        room,
+        learn_frames,
+        learn_tum,
+        calibration,
+        path,
+    } = site(&dir);
     let objects = [
-        WallObject {
-            angle: 4.0,
-            width: 0.22,
-            bottom: 0.6,
-            height: 0.5,
-            rgb: [220, 40, 40],
-        },
+        SMALL,
         WallObject {
             angle: 2.4,
             width: 0.3,
@@ -405,33 +443,16 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
     // and 12 % darker, and a pass with a small object under the normal light, on a path the
     // learning never walked, with pose noise. Both normalisations, on the same frames.
     let dir = scratch_dir();
-    let room = Room::new(42);
-    let (learn_frames, learn_tum) = learn_walk(&room, &dir);
-    let calibration = render_pass(
-        &room,
-        &dir,
-        "calibrate",
-        &world::loop_path(FRAMES, 1.25, 1.3, 0.35, 0.1),
-        None,
-        1.0,
-        10,
-    );
-    let path = world::loop_path(FRAMES, 0.8, 0.4, 0.3, 0.08);
-    let small = WallObject {
-        angle: 4.0,
-        width: 0.22,
-        bottom: 0.6,
-        height: 0.5,
-        rgb: [220, 40, 40],
-    };
+    let Site {
+        room,
+        learn_frames,
+        learn_tum,
+        calibration,
+        path,
+    } = site(&dir);
+    let small = SMALL;
     let unchanged = render_pass(&room, &dir, "unchanged", &path, None, 1.0, 20);
-    let large = WallObject {
-        angle: 1.2,
-        width: 0.9,
-        bottom: 0.2,
-        height: 1.6,
-        rgb: [40, 90, 200],
-    };
+    let large = LARGE;
     let changed = render_pass(&room, &dir, "small", &path, Some(&small), 1.0, 20);
     let with_large = render_pass(&room, &dir, "large", &path, Some(&large), 1.0, 20);
     let big: Vec<usize> = (0..FRAMES)
@@ -527,32 +548,15 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
 #[ignore = "a measurement for the documents, about a minute"]
 fn parameter_sweep() {
     let dir = scratch_dir();
-    let room = Room::new(42);
-    let (learn_frames, learn_tum) = learn_walk(&room, &dir);
-    let calibration = render_pass(
-        &room,
-        &dir,
-        "calibrate",
-        &world::loop_path(FRAMES, 1.25, 1.3, 0.35, 0.1),
-        None,
-        1.0,
-        10,
-    );
-    let path = world::loop_path(FRAMES, 0.8, 0.4, 0.3, 0.08);
-    let small = WallObject {
-        angle: 4.0,
-        width: 0.22,
-        bottom: 0.6,
-        height: 0.5,
-        rgb: [220, 40, 40],
-    };
-    let large = WallObject {
-        angle: 1.2,
-        width: 0.9,
-        bottom: 0.2,
-        height: 1.6,
-        rgb: [40, 90, 200],
-    };
+    let Site {
+        room,
+        learn_frames,
+        learn_tum,
+        calibration,
+        path,
+    } = site(&dir);
+    let small = SMALL;
+    let large = LARGE;
     let unchanged = render_pass(&room, &dir, "unchanged", &path, None, 1.0, 20);
     let with_small = render_pass(&room, &dir, "small", &path, Some(&small), 1.0, 20);
     let with_large = render_pass(&room, &dir, "large", &path, Some(&large), 1.0, 20);
@@ -659,20 +663,8 @@ fn learns_a_room_and_detects_what_was_added() {
     let path = world::loop_path(frames, 0.8, 0.4, 0.3, 0.08);
     let light = 1.0;
     let unchanged = render_pass(&room, &dir, "unchanged", &path, None, light, 20);
-    let large = WallObject {
-        angle: 1.2,
-        width: 0.9,
-        bottom: 0.2,
-        height: 1.6,
-        rgb: [40, 90, 200],
-    };
-    let small = WallObject {
-        angle: 4.0,
-        width: 0.22,
-        bottom: 0.6,
-        height: 0.5,
-        rgb: [220, 40, 40],
-    };
+    let large = LARGE;
+    let small = SMALL;
     let with_large = render_pass(&room, &dir, "large", &path, Some(&large), light, 20);
     let with_small = render_pass(&room, &dir, "small", &path, Some(&small), light, 20);
 
