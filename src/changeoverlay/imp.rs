@@ -13,7 +13,7 @@ use crate::backprojection::{BackProjector, Region, bin_excess, heat_level};
 use crate::histogram::{PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
 use crate::meta::{HistogramMeta, ScoreMeta};
 use crate::paint::{Area, FrameMut, paint, paint_area};
-use crate::video::{FORMATS, colorimetry, core_frame, pixel_format};
+use crate::video::{colorimetry, core_frame, pixel_format};
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
     gst::DebugCategory::new(
@@ -198,13 +198,7 @@ impl ElementImpl for ChangeOverlay {
     }
 
     fn pad_templates() -> &'static [gst::PadTemplate] {
-        static PAD_TEMPLATES: LazyLock<Vec<gst::PadTemplate>> = LazyLock::new(|| {
-            let caps = gst_video::VideoCapsBuilder::new()
-                .format_list(FORMATS.iter().map(|(f, _)| *f))
-                .build();
-            crate::pads::same_caps_templates(&caps)
-        });
-        PAD_TEMPLATES.as_ref()
+        crate::pads::video_templates()
     }
 }
 

@@ -8,7 +8,7 @@ use gst_base::subclass::prelude::*;
 use super::NoveltyNormalize;
 use crate::histogram::{self, HistogramParams, Histogrammer, PixelFormat, YuvToRgb};
 use crate::meta::HistogramMeta;
-use crate::video::{FORMATS, core_frame, pixel_format, yuv_conversion};
+use crate::video::{core_frame, pixel_format, yuv_conversion};
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
     gst::DebugCategory::new(
@@ -170,13 +170,7 @@ impl ElementImpl for ColorHist {
     }
 
     fn pad_templates() -> &'static [gst::PadTemplate] {
-        static PAD_TEMPLATES: LazyLock<Vec<gst::PadTemplate>> = LazyLock::new(|| {
-            let caps = gst_video::VideoCapsBuilder::new()
-                .format_list(FORMATS.iter().map(|(f, _)| *f))
-                .build();
-            crate::pads::same_caps_templates(&caps)
-        });
-        PAD_TEMPLATES.as_ref()
+        crate::pads::video_templates()
     }
 }
 

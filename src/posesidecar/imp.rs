@@ -219,9 +219,7 @@ impl ElementImpl for PoseSidecar {
     }
 
     fn pad_templates() -> &'static [gst::PadTemplate] {
-        static PAD_TEMPLATES: LazyLock<Vec<gst::PadTemplate>> =
-            LazyLock::new(|| crate::pads::same_caps_templates(&gst::Caps::new_any()));
-        PAD_TEMPLATES.as_ref()
+        crate::pads::any_templates()
     }
 }
 
