@@ -14,10 +14,11 @@
 // - the pixel at column x belongs to strip `x · columns / width`;
 // - chroma is taken from the sample that covers the pixel (x/2 for 4:2:2 and 4:2:0, y/2 for
 //   4:2:0), and YUV → RGB uses `YuvToRgb::convert`;
-// - with `normalize = gain`, the frame's mean brightness `m` is the mean of R + G + B over the
-//   pixels at x, y multiples of `gain_grid(width, height)` of the source frame (before any
-//   subsampling), the gain is `g = clamp(round(3 · GAIN_TARGET · 65536 · n / ΣRGB), MIN_GAIN,
-//   MAX_GAIN)` in 1/65536ths (`gain_for_sum`), and a blurred channel's bin becomes
+// - with `normalize = gain`, the frame's brightness is the mean of R + G + B over the middle
+//   half (`interquartile`) of the pixels at x, y multiples of `gain_grid(width, height)` of the
+//   source frame (before any subsampling), ranked by R + G + B; over those n pixels the gain is
+//   `g = clamp(round(3 · GAIN_TARGET · 65536 · n / ΣRGB), MIN_GAIN, MAX_GAIN)` in 1/65536ths
+//   (`gain_for_sum`), and a blurred channel's bin becomes
 //   `min(bins − 1, s · g · bins / (256 · n · 65536))`: the values are scaled so that the mean
 //   is GAIN_TARGET, clipping at the top bin. With `normalize = none` the gain is exactly 1 and
 //   the bin is the one above.
@@ -34,7 +35,8 @@ pub const MAX_COLUMNS: u32 = 32;
 
 /// A gain of 1, in the 1/65536ths gains are expressed in.
 pub const GAIN_ONE: u32 = 1 << 16;
-/// The mean brightness (of R, G, B, 0–255) that `normalize = gain` scales every frame to.
+/// The brightness (mean of R, G, B, 0–255, over the middle half of the pixels) that
+/// `normalize = gain` scales every frame to.
 pub const GAIN_TARGET: u32 = 128;
 /// The gain is held within 1/4 … 4: a black frame is not stretched to grey.
 pub const MIN_GAIN: u32 = GAIN_ONE / 4;
@@ -48,7 +50,7 @@ pub enum Normalize {
     /// The paper: the values as they are.
     #[default]
     None,
-    /// One gain a frame, so that its mean brightness is `GAIN_TARGET`.
+    /// One gain a frame, so that the mean brightness of its middle half is `GAIN_TARGET`.
     Gain,
 }
 
@@ -94,6 +96,27 @@ pub fn gain_grid(width: usize, height: usize) -> usize {
         .into_iter()
         .find(|&g| width.div_ceil(g) * height.div_ceil(g) >= GAIN_SAMPLES)
         .unwrap_or(1)
+}
+
+/// Of values counted per level (`levels[v]` values equal to v), ranked from 0: the sum of the
+/// values ranked ⌊n/4⌋ up to (not including) max(⌊3n/4⌋, ⌊n/4⌋ + 1), and how many those are.
+/// The mean of the middle half: a picture or a window entering the view moves it less than the
+/// mean.
+pub fn interquartile(levels: &[u32]) -> (u64, u64) {
+    let n: u64 = levels.iter().map(|&c| u64::from(c)).sum();
+    let lo = n / 4;
+    let hi = (3 * n / 4).max(lo + 1).min(n);
+    let (mut seen, mut sum, mut count) = (0u64, 0u64, 0u64);
+    for (level, &c) in levels.iter().enumerate() {
+        let c = u64::from(c);
+        let (a, b) = (seen.max(lo), (seen + c).min(hi));
+        if b > a {
+            sum += level as u64 * (b - a);
+            count += b - a;
+        }
+        seen += c;
+    }
+    (sum, count)
 }
 
 /// The gain (in 1/65536ths) for `n` sampled pixels whose R + G + B add up to `rgb_sum`.
@@ -942,24 +965,25 @@ impl Histogrammer {
         }
     }
 
-    /// The sum of R + G + B over the pixels of the gain grid, and how many they are.
+    /// The sum of R + G + B over the middle half of the gain grid's pixels (ranked by it), and
+    /// how many those are: see `interquartile`.
     fn brightness(&mut self, frame: &Frame) -> (u64, u64) {
         let g = gain_grid(frame.width, frame.height);
         let w = frame.width.div_ceil(g);
         // Borrow a row buffer of the cache: it is invalidated before every use anyway.
         let mut buf = std::mem::take(&mut self.cache.samples[0]);
         buf.resize(3 * w, 0);
-        let mut sum = 0u64;
+        let mut levels = [0u32; 766];
         for y in (0..frame.height).step_by(g) {
             fill_decimated(frame, y, g, &mut buf);
-            // Rows of at most 4096 pixels of three bytes stay within u32.
-            sum += buf
-                .chunks(3 * 4096)
-                .map(|c| u64::from(c.iter().map(|&v| u32::from(v)).sum::<u32>()))
-                .sum::<u64>();
+            let (r, rest) = buf.split_at(w);
+            let (gr, b) = rest.split_at(w);
+            for ((&r, &g), &b) in r.iter().zip(gr).zip(b) {
+                levels[usize::from(r) + usize::from(g) + usize::from(b)] += 1;
+            }
         }
         self.cache.samples[0] = buf;
-        (sum, (w * frame.height.div_ceil(g)) as u64)
+        interquartile(&levels)
     }
 
     fn use_gain(&mut self, gain: u32) -> Result<(), HistogramError> {

@@ -463,16 +463,29 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
 
     let mut report = Vec::new();
     let mut figures = Vec::new();
-    for normalize in ["none", "gain"] {
-        let model = dir.join(format!("room-{normalize}.gng"));
+    // The paper's configuration, then the default one (strips, with the growth and the
+    // sensitivity of the strips test).
+    let configurations = [
+        ("paper", "columns=1", "scoring=paper max-units=150 lambda=6"),
+        (
+            "strips",
+            "columns=12",
+            "scoring=strips max-units=600 lambda=2 sensitivity=1.75",
+        ),
+    ];
+    for (config, normalize) in configurations
+        .iter()
+        .flat_map(|c| ["none", "gain"].map(|n| (c, n)))
+    {
+        let (name, columns, memory) = *config;
+        let model = dir.join(format!("room-{name}-{normalize}.gng"));
         let props = |mode: &str| {
             format!(
-                "mode={mode} model-location=\"{}\" max-units=150 lambda=6 epsilon-b=0.05 \
-                 epsilon-n=0.002 scoring=paper",
+                "mode={mode} model-location=\"{}\" epsilon-b=0.05 epsilon-n=0.002 {memory}",
                 model.display()
             )
         };
-        let colorhist = format!("columns=1 normalize={normalize}");
+        let colorhist = format!("{columns} normalize={normalize}");
         let run = |pass: &Pass, mode: &str| {
             run_pass_with(&pass.frames, Some(&pass.sidecar), &colorhist, &props(mode))
         };
@@ -493,7 +506,7 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
             .count() as f64
             / big.len().max(1) as f64;
         report.push(format!(
-            "normalize={normalize}: automatic threshold flags {:.1} % of the unchanged pass, \
+            "{name} normalize={normalize}: automatic threshold flags {:.1} % of the unchanged pass, \
              {:.1} % at +12 % light, {:.1} % at -12 %, and {:.1} % of the {} frames where the \
              large object covers 15 % or more; small object recall at 1 % / 5 % false alarms \
              {:.1} % / {:.1} %",
@@ -514,10 +527,22 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
     let [
         (none_bright, none_dark, _, _),
         (bright, dark, gain_large, _),
+        (strips_none_bright, _, _, _),
+        (strips_bright, strips_dark, _, _),
     ] = figures[..]
     else {
         unreachable!()
     };
+    // With strips (the default scoring) too: none takes the light for a change, gain flags at
+    // most 5 % of each light-changed pass.
+    assert!(
+        strips_none_bright >= 0.5,
+        "strips none: {strips_none_bright}"
+    );
+    assert!(
+        strips_bright <= 0.05 && strips_dark <= 0.05,
+        "strips gain: {strips_bright} / {strips_dark}"
+    );
     // The paper's histograms take a light change for a change of the room ...
     assert!(
         none_bright >= 0.5 && none_dark >= 0.5,
@@ -534,9 +559,9 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
         "gain: large object flagged on {gain_large}"
     );
     // Not asserted, because it does not hold in this world (see plugin-docs/colorhist.md):
-    // issue 8's "recall at 1 % false alarms no worse than none". Each frame's gain follows what
-    // the view shows (0.82 to 1.26 along one loop), the learn and detect paths see different
-    // views, and that jitter across the bins' edges drowns the small object's score.
+    // issue 8's "recall at 1 % false alarms no worse than none" (paper 0 % against 61 %, strips
+    // 63 % against 95 %). Each frame's gain follows what the view shows, the learn and detect
+    // paths see different views, and that jitter across the bins' edges is score noise.
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -1,7 +1,7 @@
 // The obvious histogram code, kept deliberately simple: with `normalize=gain`, the mean
-// brightness over the gain grid gives the gain; take every `subsample`-th pixel, then for every
-// pixel blur it by summing its clamped window, bin each channel with the gain, count. The fast
-// code must match it exactly.
+// brightness of the middle half of the gain grid's pixels gives the gain; take every
+// `subsample`-th pixel, then for every pixel blur it by summing its clamped window, bin each
+// channel with the gain, count. The fast code must match it exactly.
 // Shared by the tests and the benchmark (which times it as the plain reference).
 
 use gstnovelty::histogram::{
@@ -9,25 +9,31 @@ use gstnovelty::histogram::{
     channel_bin_gain, gain_for_sum, gain_grid, strip_of,
 };
 
-/// The gain of `frame`: 1, or the one that scales its mean brightness over the gain grid to
-/// the target.
+/// The gain of `frame`: 1, or the one that scales the mean brightness of the middle half of
+/// the gain grid's pixels (sorted by R + G + B) to the target.
 pub fn reference_gain(frame: &Frame, params: HistogramParams) -> u32 {
     if params.normalize == Normalize::None {
         return GAIN_ONE;
     }
     let g = gain_grid(frame.width(), frame.height());
-    let (mut sum, mut n) = (0u64, 0u64);
+    let mut values = Vec::new();
     for y in (0..frame.height()).step_by(g) {
         for x in (0..frame.width()).step_by(g) {
-            sum += frame
-                .rgb_at(x, y)
-                .iter()
-                .map(|&v| u64::from(v))
-                .sum::<u64>();
-            n += 1;
+            values.push(
+                frame
+                    .rgb_at(x, y)
+                    .iter()
+                    .map(|&v| u64::from(v))
+                    .sum::<u64>(),
+            );
         }
     }
-    gain_for_sum(sum, n)
+    values.sort_unstable();
+    let n = values.len();
+    let lo = n / 4;
+    let hi = (3 * n / 4).max(lo + 1).min(n);
+    let middle = &values[lo..hi];
+    gain_for_sum(middle.iter().sum(), middle.len() as u64)
 }
 
 pub fn reference_histogram(frame: &Frame, params: HistogramParams) -> Histogram {
