@@ -5,7 +5,7 @@
 // a pixel counts only once it has been in the mask that many consecutive frames.
 
 use crate::histogram::{
-    Frame, GAIN_ONE, HistogramError, HistogramParams, Histogrammer, MAX_GAIN, MIN_GAIN, strip_of,
+    Frame, GAIN_ONE, HistogramError, HistogramParams, Histogrammer, check_gain, strip_of,
 };
 
 /// A kept region: its bounding box and its number of pixels.
@@ -34,6 +34,25 @@ pub fn bin_excess(actual: &[u32], expected: &[f32], out: &mut Vec<f32>) {
 /// and the larger the excess the darker (the paper's Fig. 5c).
 pub fn heat_level(e: f32) -> u8 {
     (255.0 / (1.0 + e.max(0.0))).round() as u8
+}
+
+/// Scored by strips: keeps the flags of only the strips whose own score is over `threshold`,
+/// by setting the excess of every other strip's bins (`bins_per_strip` each) below any ratio
+/// threshold. `strip_scores` must have one score a strip; otherwise nothing is changed.
+pub fn keep_changed_strips(
+    excess: &mut [f32],
+    strip_scores: impl ExactSizeIterator<Item = f32>,
+    threshold: f64,
+    bins_per_strip: usize,
+) {
+    if strip_scores.len() * bins_per_strip != excess.len() {
+        return;
+    }
+    for (strip, score) in excess.chunks_exact_mut(bins_per_strip).zip(strip_scores) {
+        if f64::from(score) <= threshold {
+            strip.fill(f32::MIN);
+        }
+    }
 }
 
 /// Back-projects histogram deviations onto frames, keeping its buffers between frames.
@@ -88,10 +107,7 @@ impl BackProjector {
     /// Bins the pixels with `gain` (1/65536ths), the gain the histogram meta records, until
     /// told otherwise.
     pub fn set_gain(&mut self, gain: u32) -> Result<(), HistogramError> {
-        if !(MIN_GAIN..=MAX_GAIN).contains(&gain) {
-            return Err(HistogramError::Gain(gain));
-        }
-        self.gain = gain;
+        self.gain = check_gain(gain)?;
         Ok(())
     }
 
@@ -369,5 +385,22 @@ mod tests {
             1,
             "held two frames"
         );
+    }
+
+    #[test]
+    fn only_the_changed_strips_keep_their_excess() {
+        let mut excess = vec![5.0f32; 6];
+        keep_changed_strips(&mut excess, [0.2f32, 0.9, 0.5].into_iter(), 0.5, 2);
+        assert_eq!(&excess[2..4], &[5.0, 5.0]);
+        assert!(
+            excess[..2]
+                .iter()
+                .chain(&excess[4..])
+                .all(|&e| e == f32::MIN)
+        );
+        // Scores that do not match the strips change nothing.
+        let mut excess = vec![5.0f32; 6];
+        keep_changed_strips(&mut excess, [0.0f32; 2].into_iter(), 0.5, 2);
+        assert!(excess.iter().all(|&e| e == 5.0));
     }
 }

@@ -88,6 +88,15 @@ impl fmt::Display for Normalize {
     }
 }
 
+/// `gain` when it is within `MIN_GAIN..=MAX_GAIN`, else the error that says so.
+pub fn check_gain(gain: u32) -> Result<u32, HistogramError> {
+    if (MIN_GAIN..=MAX_GAIN).contains(&gain) {
+        Ok(gain)
+    } else {
+        Err(HistogramError::Gain(gain))
+    }
+}
+
 /// The spacing of the pixels (in both directions, of the source frame) that the mean
 /// brightness is taken over: the coarsest of 16, 8, 4, 2 that still leaves `GAIN_SAMPLES`
 /// pixels (1080p: every 16th, 8160 pixels), else every pixel.
@@ -987,9 +996,7 @@ impl Histogrammer {
     }
 
     fn use_gain(&mut self, gain: u32) -> Result<(), HistogramError> {
-        if !(MIN_GAIN..=MAX_GAIN).contains(&gain) {
-            return Err(HistogramError::Gain(gain));
-        }
+        check_gain(gain)?;
         if gain != self.binner_gain {
             self.binner = Binner::new(self.params.window(), self.params.bins, gain);
             self.binner_gain = gain;

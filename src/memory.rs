@@ -127,6 +127,30 @@ pub fn strip_smoothing(columns: u32) -> f64 {
     KL_SMOOTHING / f64::from(columns.max(1))
 }
 
+/// The alarm rule: an alarm while at least `min_frames` of the last `window` frames were judged
+/// changed (`min_frames` capped at `window`, `window` at least 1).
+#[derive(Clone, Debug, Default)]
+pub struct AlarmRule {
+    recent: std::collections::VecDeque<bool>,
+}
+
+impl AlarmRule {
+    /// Takes in one frame's decision and says whether the frame is in alarm.
+    pub fn push(&mut self, changed: bool, window: u32, min_frames: u32) -> bool {
+        let window = window.max(1) as usize;
+        self.recent.push_back(changed);
+        while self.recent.len() > window {
+            self.recent.pop_front();
+        }
+        self.recent.iter().filter(|&&c| c).count() >= (min_frames as usize).clamp(1, window)
+    }
+
+    /// Forgets the frames seen (after a seek they are not the ones before the next).
+    pub fn reset(&mut self) {
+        self.recent.clear();
+    }
+}
+
 /// Running count, mean and variance of a unit's scores on unchanged footage (Welford).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UnitStats {
@@ -930,5 +954,25 @@ mod tests {
         // And without a pose, the histogram finds the units.
         let no_pose = m.assess_with(&turned, 400, None, strips).unwrap();
         assert!(no_pose.score < 0.05, "{}", no_pose.score);
+    }
+
+    #[test]
+    fn the_alarm_rule_counts_the_last_window() {
+        let mut rule = AlarmRule::default();
+        let decisions = [true, true, false, true, false, false, true];
+        let alarms: Vec<bool> = decisions.iter().map(|&c| rule.push(c, 4, 3)).collect();
+        assert_eq!(alarms, [false, false, false, true, false, false, false]);
+        // min-frames above the window is capped at the window.
+        let mut rule = AlarmRule::default();
+        assert!(!rule.push(true, 2, 9));
+        assert!(rule.push(true, 2, 9));
+        rule.reset();
+        assert!(!rule.push(true, 2, 9), "reset forgets the frames seen");
+        // A smaller window takes effect at once.
+        let mut rule = AlarmRule::default();
+        for _ in 0..5 {
+            rule.push(false, 5, 1);
+        }
+        assert!(rule.push(true, 1, 1));
     }
 }

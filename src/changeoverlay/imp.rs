@@ -9,7 +9,7 @@ use gst_video::prelude::*;
 use gst_video::subclass::prelude::*;
 
 use super::ChangeOverlayMode;
-use crate::backprojection::{BackProjector, Region, bin_excess, heat_level};
+use crate::backprojection::{BackProjector, Region, bin_excess, heat_level, keep_changed_strips};
 use crate::histogram::{PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
 use crate::meta::{HistogramMeta, ScoreMeta};
 use crate::paint::{Area, FrameMut, paint, paint_area};
@@ -274,16 +274,13 @@ impl BaseTransformImpl for ChangeOverlay {
         bin_excess(&histogram.counts, &score.expected, &mut state.excess);
         // Scored by strips: of a frame judged changed, only the strips over the threshold
         // changed (each back-projected against its own best match, which `expected` holds).
-        if score.changed
-            && !settings.always
-            && score.strips.len() == histogram.params.columns as usize
-        {
-            let n = histogram.params.bins_per_strip();
-            for (k, m) in score.strips.iter().enumerate() {
-                if f64::from(m.score) <= score.threshold {
-                    state.excess[k * n..(k + 1) * n].fill(f32::MIN);
-                }
-            }
+        if score.changed && !settings.always && !score.strips.is_empty() {
+            keep_changed_strips(
+                &mut state.excess,
+                score.strips.iter().map(|m| m.score),
+                score.threshold,
+                histogram.params.bins_per_strip(),
+            );
         }
 
         let (w, h) = (state.info.width() as usize, state.info.height() as usize);

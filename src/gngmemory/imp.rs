@@ -9,7 +9,7 @@ use gst_base::subclass::prelude::*;
 
 use super::{GngMemoryMessage, GngMemoryMode, GngMemoryScoring};
 use crate::gng::GngParams;
-use crate::memory::{FeatureLayout, Memory, Scoring};
+use crate::memory::{AlarmRule, FeatureLayout, Memory, Scoring};
 use crate::meta::{HistogramMeta, PoseMeta, ScoreMeta, StripScore};
 use crate::model::{self, ModelError};
 use crate::pose::Pose;
@@ -147,8 +147,8 @@ struct State {
     dirty: bool,
     last_checkpoint: Option<gst::ClockTime>,
     warned_uncalibrated: bool,
-    // Whether each of the last frames was judged changed, newest last, for the alarm rule.
-    recent: std::collections::VecDeque<bool>,
+    // The last frames' decisions, for the alarm rule.
+    alarm: AlarmRule,
 }
 
 #[derive(Default)]
@@ -626,7 +626,7 @@ impl BaseTransformImpl for GngMemory {
             dirty: false,
             last_checkpoint: None,
             warned_uncalibrated: false,
-            recent: Default::default(),
+            alarm: AlarmRule::default(),
         });
         Ok(())
     }
@@ -650,7 +650,7 @@ impl BaseTransformImpl for GngMemory {
             && let Some(state) = self.state.lock().unwrap().as_mut()
         {
             // After a seek the last frames are not the ones before this one.
-            state.recent.clear();
+            state.alarm.reset();
         }
         if let gst::EventView::Eos(_) = event.view() {
             let mut guard = self.state.lock().unwrap();
@@ -784,14 +784,7 @@ impl BaseTransformImpl for GngMemory {
                 }
                 _ => {}
             }
-            // The alarm rule: enough of the last `window` frames judged changed.
-            let window = s.window.max(1) as usize;
-            state.recent.push_back(changed);
-            while state.recent.len() > window {
-                state.recent.pop_front();
-            }
-            let alarm =
-                state.recent.iter().filter(|&&c| c).count() >= (s.min_frames as usize).min(window);
+            let alarm = state.alarm.push(changed, s.window, s.min_frames);
             let pixels = histogram.pixels as f64;
             score = Some(ScoreMeta {
                 score: a.score,
