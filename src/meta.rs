@@ -134,6 +134,25 @@ fn get_bytes(
         .map_err(|_| meta_error(meta, format!("field `{field}` is missing or not a GBytes")))
 }
 
+/// A GBytes field as little-endian 4-byte values (u32 or f32), refusing a length that is not a
+/// whole number of them.
+fn get_words(
+    meta: &'static str,
+    s: &gst::StructureRef,
+    field: &str,
+) -> Result<Vec<[u8; 4]>, MetaError> {
+    let b = get_bytes(meta, s, field)?;
+    if b.len() % 4 != 0 {
+        return Err(meta_error(
+            meta,
+            format!("`{field}` holds {} bytes, not whole 4-byte values", b.len()),
+        ));
+    }
+    Ok(b.chunks_exact(4)
+        .map(|c| [c[0], c[1], c[2], c[3]])
+        .collect())
+}
+
 fn u32_bytes(values: &[u32]) -> glib::Bytes {
     glib::Bytes::from_owned(
         values
@@ -298,23 +317,20 @@ impl HistogramMeta {
             return Err(meta_error(m, "a gain other than 1 with `normalize` none"));
         }
         let pixels = get_u64(m, s, "pixels")?;
-        let bytes = get_bytes(m, s, "counts")?;
-        let expected = params.len() * 4;
-        if bytes.len() != expected {
+        let words = get_words(m, s, "counts")?;
+        if words.len() != params.len() {
             return Err(meta_error(
                 m,
                 format!(
-                    "`counts` holds {} bytes, {} strips of {}³ u32 bins need {expected}",
-                    bytes.len(),
+                    "`counts` holds {} bytes, {} strips of {}³ u32 bins need {}",
+                    words.len() * 4,
                     params.columns,
-                    params.bins
+                    params.bins,
+                    params.len() * 4
                 ),
             ));
         }
-        let counts: Vec<u32> = bytes
-            .chunks_exact(4)
-            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
+        let counts: Vec<u32> = words.into_iter().map(u32::from_le_bytes).collect();
         let total: u64 = counts.iter().map(|&c| u64::from(c)).sum();
         if total != pixels {
             return Err(meta_error(
@@ -393,27 +409,14 @@ impl ScoreMeta {
         };
         let s = meta.structure();
         let m = SCORE_META_NAME;
-        let bytes = get_bytes(m, s, "expected")?;
-        if bytes.len() % 4 != 0 {
-            return Err(meta_error(
-                m,
-                format!("`expected` holds {} bytes, not whole f32s", bytes.len()),
-            ));
-        }
-        let words = |field: &str| -> Result<Vec<[u8; 4]>, MetaError> {
-            if !s.has_field(field) {
-                return Ok(Vec::new());
+        let expected = get_words(m, s, "expected")?;
+        // The strip fields are written with `scoring=strips` only.
+        let words = |field: &str| {
+            if s.has_field(field) {
+                get_words(m, s, field)
+            } else {
+                Ok(Vec::new())
             }
-            let b = get_bytes(m, s, field)?;
-            if b.len() % 4 != 0 {
-                return Err(meta_error(
-                    m,
-                    format!("`{field}` holds {} bytes, not whole 4-byte values", b.len()),
-                ));
-            }
-            Ok(b.chunks_exact(4)
-                .map(|c| [c[0], c[1], c[2], c[3]])
-                .collect())
         };
         let (scores, units, matches) = (
             words("strip-scores")?,
@@ -446,10 +449,7 @@ impl ScoreMeta {
             threshold: get_f64(m, s, "threshold")?,
             changed: get_bool(m, s, "changed")?,
             unit: get_u32(m, s, "unit")?,
-            expected: bytes
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect(),
+            expected: expected.into_iter().map(f32::from_le_bytes).collect(),
             alarm: if s.has_field("alarm") {
                 get_bool(m, s, "alarm")?
             } else {
