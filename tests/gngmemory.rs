@@ -237,6 +237,57 @@ fn site(dir: &Path) -> Site {
     }
 }
 
+impl Site {
+    /// A memory learnt on the learn walk and calibrated on the calibration pass into `model`,
+    /// with these colorhist and gngmemory properties.
+    fn train(&self, model: PathBuf, colorhist: &str, memory: &str) -> Trained {
+        let t = Trained {
+            model,
+            colorhist: colorhist.to_owned(),
+            memory: memory.to_owned(),
+        };
+        let learnt = run_pass_with(
+            &self.learn_frames,
+            Some(&self.learn_tum),
+            colorhist,
+            &t.props("learn"),
+        );
+        assert!(learnt.error.is_none(), "{:?}", learnt.error);
+        scores(&t.run(&self.calibration, "calibrate"));
+        t
+    }
+}
+
+/// A learnt and calibrated memory, and the settings it runs with.
+struct Trained {
+    model: PathBuf,
+    colorhist: String,
+    memory: String,
+}
+
+impl Trained {
+    fn props(&self, mode: &str) -> String {
+        format!(
+            "mode={mode} model-location=\"{}\" epsilon-b=0.05 epsilon-n=0.002 {}",
+            self.model.display(),
+            self.memory
+        )
+    }
+
+    fn run(&self, pass: &Pass, mode: &str) -> PassResult {
+        run_pass_with(
+            &pass.frames,
+            Some(&pass.sidecar),
+            &self.colorhist,
+            &self.props(mode),
+        )
+    }
+
+    fn detect(&self, pass: &Pass) -> PassResult {
+        self.run(pass, "detect")
+    }
+}
+
 /// A small red panel: at most about 6 % of the frame.
 const SMALL: WallObject = WallObject {
     angle: 4.0,
@@ -281,13 +332,8 @@ fn strips_beat_the_paper_on_a_moving_camera() {
     // frame. The paper's whole-frame score (columns=1 scoring=paper) against strips
     // (columns=12 scoring=strips), on the same frames and the same memory growth.
     let dir = scratch_dir();
-    let Site {
-        room,
-        learn_frames,
-        learn_tum,
-        calibration,
-        path,
-    } = site(&dir);
+    let site = site(&dir);
+    let (room, path) = (&site.room, &site.path);
     let objects = [
         SMALL,
         WallObject {
@@ -312,20 +358,12 @@ fn strips_beat_the_paper_on_a_moving_camera() {
         .map(|&d| {
             let light =
                 move |i: usize| 1.0 + d * (i as f64 / FRAMES as f64 * std::f64::consts::TAU).sin();
-            let unchanged = render_pass_lit(&room, &dir, "unchanged", &path, None, &light, 20);
+            let unchanged = render_pass_lit(room, &dir, "unchanged", path, None, &light, 20);
             let changed = objects
                 .iter()
                 .enumerate()
                 .map(|(k, o)| {
-                    render_pass_lit(
-                        &room,
-                        &dir,
-                        &format!("object{k}"),
-                        &path,
-                        Some(o),
-                        &light,
-                        20,
-                    )
+                    render_pass_lit(room, &dir, &format!("object{k}"), path, Some(o), &light, 20)
                 })
                 .collect();
             (unchanged, changed)
@@ -342,22 +380,15 @@ fn strips_beat_the_paper_on_a_moving_camera() {
     let mut figures = Vec::new();
     for (scoring, columns) in [("paper", 1), ("strips", 12)] {
         let model = dir.join(format!("room-{scoring}.gng"));
-        let props = |mode: &str| {
-            format!(
-                "mode={mode} model-location=\"{}\" max-units=600 lambda=2 epsilon-b=0.05 \
-                 epsilon-n=0.002 scoring={scoring} sensitivity=1.75 window=6 min-frames=4",
-                model.display()
-            )
-        };
-        let colorhist = format!("columns={columns}");
-        let run = |pass: &Pass, mode: &str| {
-            run_pass_with(&pass.frames, Some(&pass.sidecar), &colorhist, &props(mode))
-        };
-        let learnt = run_pass_with(&learn_frames, Some(&learn_tum), &colorhist, &props("learn"));
-        assert!(learnt.error.is_none(), "{:?}", learnt.error);
-        scores(&run(&calibration, "calibrate"));
+        let memory = site.train(
+            model,
+            &format!("columns={columns}"),
+            &format!(
+                "max-units=600 lambda=2 scoring={scoring} sensitivity=1.75 window=6 min-frames=4"
+            ),
+        );
         for (&drift, (unchanged, changed)) in drifts.iter().zip(&passes) {
-            let base = run(unchanged, "detect");
+            let base = memory.detect(unchanged);
             let base_scores = scores(&base);
             let alarm = |r: &PassResult, i: usize| r.scores[i].as_ref().unwrap().alarm;
             let base_alarms = (0..FRAMES).filter(|&i| alarm(&base, i)).count();
@@ -366,7 +397,7 @@ fn strips_beat_the_paper_on_a_moving_camera() {
             let mut events = 0;
             let mut on_object = (0usize, 0usize);
             for pass in changed {
-                let r = run(pass, "detect");
+                let r = memory.detect(pass);
                 events += usize::from((0..FRAMES).any(|i| pass.shares[i] >= 0.01 && alarm(&r, i)));
                 if columns > 1 {
                     // The worst strip reported covers the object, where it is flagged.
@@ -443,23 +474,18 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
     // and 12 % darker, and a pass with a small object under the normal light, on a path the
     // learning never walked, with pose noise. Both normalisations, on the same frames.
     let dir = scratch_dir();
-    let Site {
-        room,
-        learn_frames,
-        learn_tum,
-        calibration,
-        path,
-    } = site(&dir);
+    let site = site(&dir);
+    let (room, path) = (&site.room, &site.path);
     let small = SMALL;
-    let unchanged = render_pass(&room, &dir, "unchanged", &path, None, 1.0, 20);
+    let unchanged = render_pass(room, &dir, "unchanged", path, None, 1.0, 20);
     let large = LARGE;
-    let changed = render_pass(&room, &dir, "small", &path, Some(&small), 1.0, 20);
-    let with_large = render_pass(&room, &dir, "large", &path, Some(&large), 1.0, 20);
+    let changed = render_pass(room, &dir, "small", path, Some(&small), 1.0, 20);
+    let with_large = render_pass(room, &dir, "large", path, Some(&large), 1.0, 20);
     let big: Vec<usize> = (0..FRAMES)
         .filter(|&i| with_large.shares[i] >= 0.15)
         .collect();
-    let brighter = render_pass(&room, &dir, "brighter", &path, None, 1.12, 21);
-    let darker = render_pass(&room, &dir, "darker", &path, None, 0.88, 22);
+    let brighter = render_pass(room, &dir, "brighter", path, None, 1.12, 21);
+    let darker = render_pass(room, &dir, "darker", path, None, 0.88, 22);
 
     let mut report = Vec::new();
     let mut figures = Vec::new();
@@ -479,27 +505,15 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
     {
         let (name, columns, memory) = *config;
         let model = dir.join(format!("room-{name}-{normalize}.gng"));
-        let props = |mode: &str| {
-            format!(
-                "mode={mode} model-location=\"{}\" epsilon-b=0.05 epsilon-n=0.002 {memory}",
-                model.display()
-            )
-        };
-        let colorhist = format!("{columns} normalize={normalize}");
-        let run = |pass: &Pass, mode: &str| {
-            run_pass_with(&pass.frames, Some(&pass.sidecar), &colorhist, &props(mode))
-        };
-        let learnt = run_pass_with(&learn_frames, Some(&learn_tum), &colorhist, &props("learn"));
-        assert!(learnt.error.is_none(), "{:?}", learnt.error);
-        scores(&run(&calibration, "calibrate"));
-        let base = run(&unchanged, "detect");
-        let bright = share_flagged(&run(&brighter, "detect"));
-        let dark = share_flagged(&run(&darker, "detect"));
+        let memory = site.train(model, &format!("{columns} normalize={normalize}"), memory);
+        let base = memory.detect(&unchanged);
+        let bright = share_flagged(&memory.detect(&brighter));
+        let dark = share_flagged(&memory.detect(&darker));
         let base_scores = scores(&base);
-        let changed_scores = scores(&run(&changed, "detect"));
+        let changed_scores = scores(&memory.detect(&changed));
         let r1 = recall_at(&changed_scores, &changed.shares, &base_scores, 0.01);
         let r5 = recall_at(&changed_scores, &changed.shares, &base_scores, 0.05);
-        let large_run = run(&with_large, "detect");
+        let large_run = memory.detect(&with_large);
         let large_flagged = big
             .iter()
             .filter(|&&i| large_run.scores[i].as_ref().unwrap().changed)
@@ -573,20 +587,15 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
 #[ignore = "a measurement for the documents, about a minute"]
 fn parameter_sweep() {
     let dir = scratch_dir();
-    let Site {
-        room,
-        learn_frames,
-        learn_tum,
-        calibration,
-        path,
-    } = site(&dir);
+    let site = site(&dir);
+    let (room, path) = (&site.room, &site.path);
     let small = SMALL;
     let large = LARGE;
-    let unchanged = render_pass(&room, &dir, "unchanged", &path, None, 1.0, 20);
-    let with_small = render_pass(&room, &dir, "small", &path, Some(&small), 1.0, 20);
-    let with_large = render_pass(&room, &dir, "large", &path, Some(&large), 1.0, 20);
+    let unchanged = render_pass(room, &dir, "unchanged", path, None, 1.0, 20);
+    let with_small = render_pass(room, &dir, "small", path, Some(&small), 1.0, 20);
+    let with_large = render_pass(room, &dir, "large", path, Some(&large), 1.0, 20);
     let settings: &[(&str, &str, &str)] = &[
-        ("defaults", "", ""),
+        ("columns=1 scoring=paper", "", ""),
         ("bins=6", "bins=6", ""),
         ("bins=8", "bins=8", ""),
         ("bins=12", "bins=12", ""),
@@ -605,24 +614,15 @@ fn parameter_sweep() {
     for (name, colorhist, memory) in settings {
         let model = dir.join("sweep.gng");
         let _ = std::fs::remove_file(&model);
-        let props = |mode: &str| {
-            format!(
-                "mode={mode} model-location=\"{}\" max-units=150 lambda=6 epsilon-b=0.05 \
-                 epsilon-n=0.002 scoring=paper {memory}",
-                model.display()
-            )
-        };
         // The paper's configuration, one setting changed.
-        let colorhist = format!("columns=1 {colorhist}");
-        let run = |pass: &Pass, mode: &str| {
-            run_pass_with(&pass.frames, Some(&pass.sidecar), &colorhist, &props(mode))
-        };
-        let learnt = run_pass_with(&learn_frames, Some(&learn_tum), &colorhist, &props("learn"));
-        assert!(learnt.error.is_none(), "{:?}", learnt.error);
-        scores(&run(&calibration, "calibrate"));
-        let base = run(&unchanged, "detect");
-        let small_run = run(&with_small, "detect");
-        let large_run = run(&with_large, "detect");
+        let memory = site.train(
+            model,
+            &format!("columns=1 {colorhist}"),
+            &format!("max-units=150 lambda=6 scoring=paper {memory}"),
+        );
+        let base = memory.detect(&unchanged);
+        let small_run = memory.detect(&with_small);
+        let large_run = memory.detect(&with_large);
         let (base_scores, small_scores) = (scores(&base), scores(&small_run));
         let flagged_where = |r: &PassResult, shares: &[f64], min: f64| {
             let idx: Vec<usize> = (0..FRAMES).filter(|&i| shares[i] >= min).collect();
