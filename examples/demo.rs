@@ -273,6 +273,8 @@ struct Detection {
     regions: usize,
     /// A few changed frames as painted, RGB: (frame, pixels).
     stills: Vec<(usize, Vec<u8>)>,
+    /// Changed frames since the last still, that one included (none yet: no still).
+    changed_since_still: Option<usize>,
     width: usize,
     height: usize,
 }
@@ -287,10 +289,7 @@ impl Detection {
             .flatten()
             .map_or((0.0, 0.0, false), |s| (s.score, s.threshold, s.changed));
         let starts_run = s.2 && !self.scores.last().is_some_and(|p| p.2);
-        let since_still = match self.stills.last() {
-            Some(&(k, _)) => self.scores[k..].iter().filter(|p| p.2).count(),
-            None => usize::MAX,
-        };
+        let since_still = self.changed_since_still.unwrap_or(usize::MAX);
         if s.2
             && (starts_run || since_still >= 10)
             && self.stills.len() < 4
@@ -298,6 +297,10 @@ impl Detection {
         {
             self.stills
                 .push((self.scores.len(), map.as_slice().to_vec()));
+            self.changed_since_still = Some(0);
+        }
+        if s.2 {
+            self.changed_since_still = self.changed_since_still.map(|n| n + 1);
         }
         self.scores.push(s);
         self.times.push(time);
