@@ -38,21 +38,23 @@ pub fn heat_level(e: f32) -> u8 {
 
 /// Scored by strips: keeps the flags of only the strips whose own score is over `threshold`,
 /// by setting the excess of every other strip's bins (`bins_per_strip` each) below any ratio
-/// threshold. `strip_scores` must have one score a strip; otherwise nothing is changed.
+/// threshold. `strip_scores` must have one score a strip; otherwise nothing is changed and
+/// `false` is returned.
 pub fn keep_changed_strips(
     excess: &mut [f32],
     strip_scores: impl ExactSizeIterator<Item = f32>,
     threshold: f64,
     bins_per_strip: usize,
-) {
+) -> bool {
     if strip_scores.len() * bins_per_strip != excess.len() {
-        return;
+        return false;
     }
     for (strip, score) in excess.chunks_exact_mut(bins_per_strip).zip(strip_scores) {
         if f64::from(score) <= threshold {
             strip.fill(f32::MIN);
         }
     }
+    true
 }
 
 /// Back-projects histogram deviations onto frames, keeping its buffers between frames.
@@ -390,7 +392,12 @@ mod tests {
     #[test]
     fn only_the_changed_strips_keep_their_excess() {
         let mut excess = vec![5.0f32; 6];
-        keep_changed_strips(&mut excess, [0.2f32, 0.9, 0.5].into_iter(), 0.5, 2);
+        assert!(keep_changed_strips(
+            &mut excess,
+            [0.2f32, 0.9, 0.5].into_iter(),
+            0.5,
+            2
+        ));
         assert_eq!(&excess[2..4], &[5.0, 5.0]);
         assert!(
             excess[..2]
@@ -400,7 +407,12 @@ mod tests {
         );
         // Scores that do not match the strips change nothing.
         let mut excess = vec![5.0f32; 6];
-        keep_changed_strips(&mut excess, [0.0f32; 2].into_iter(), 0.5, 2);
+        assert!(!keep_changed_strips(
+            &mut excess,
+            [0.0f32; 2].into_iter(),
+            0.5,
+            2
+        ));
         assert!(excess.iter().all(|&e| e == 5.0));
     }
 }

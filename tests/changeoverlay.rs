@@ -419,7 +419,7 @@ fn scored_by_strips_only_the_changed_strips_are_marked() {
         ..params()
     };
     let right = [30, 4, 42, 14];
-    let marked = |strip_scores: [f32; 2]| {
+    let marked = |strip_scores: &[f32]| {
         let mut buffer = scene("RGB", &[PATCH, right]);
         let actual = histogram_with(&buffer, "RGB", params);
         let expected = histogram_with(&scene("RGB", &[]), "RGB", params);
@@ -450,7 +450,9 @@ fn scored_by_strips_only_the_changed_strips_are_marked() {
         (white(10, 8), white(35, 8))
     };
     // Both patches are new colours; only the strip over the threshold is marked.
-    assert_eq!(marked([2.0, 0.1]), (true, false));
-    assert_eq!(marked([0.1, 2.0]), (false, true));
-    assert_eq!(marked([2.0, 0.9]), (true, true));
+    assert_eq!(marked(&[2.0, 0.1]), (true, false));
+    assert_eq!(marked(&[0.1, 2.0]), (false, true));
+    assert_eq!(marked(&[2.0, 0.9]), (true, true));
+    // Strip scores that do not fit the histogram are not trusted: every strip is marked.
+    assert_eq!(marked(&[2.0, 0.1, 0.1]), (true, true));
 }

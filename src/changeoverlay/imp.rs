@@ -70,6 +70,7 @@ struct State {
     excess: Vec<f32>,
     warned_no_score: bool,
     warned_no_histogram: bool,
+    warned_strips: bool,
 }
 
 #[derive(Default)]
@@ -274,13 +275,26 @@ impl BaseTransformImpl for ChangeOverlay {
         bin_excess(&histogram.counts, &score.expected, &mut state.excess);
         // Scored by strips: of a frame judged changed, only the strips over the threshold
         // changed (each back-projected against its own best match, which `expected` holds).
-        if score.changed && !settings.always && !score.strips.is_empty() {
-            keep_changed_strips(
+        if score.changed
+            && !settings.always
+            && !score.strips.is_empty()
+            && !keep_changed_strips(
                 &mut state.excess,
                 score.strips.iter().map(|m| m.score),
                 score.threshold,
                 histogram.params.bins_per_strip(),
+            )
+            && !state.warned_strips
+        {
+            gst::warning!(
+                CAT,
+                imp = self,
+                "The score meta has {} strip scores for a histogram of {} strips: every strip \
+                 is back-projected",
+                score.strips.len(),
+                histogram.params.columns
             );
+            state.warned_strips = true;
         }
 
         let (w, h) = (state.info.width() as usize, state.info.height() as usize);
@@ -478,6 +492,7 @@ impl VideoFilterImpl for ChangeOverlay {
             excess: Vec::new(),
             warned_no_score: false,
             warned_no_histogram: false,
+            warned_strips: false,
         });
         Ok(())
     }
