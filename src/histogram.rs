@@ -635,6 +635,8 @@ type Sum = u16;
 const LANES: usize = 8;
 // Above this many counters (all copies), one copy is used so the scratch stays small.
 const MAX_LANE_COUNTERS: usize = 1 << 19;
+// Rows binned before they are counted, strip by strip, when there are several strips.
+const ROW_BLOCK: usize = 16;
 
 /// Planar R, G, B rows of the frame (deinterleaved or converted from YUV), each made once
 /// although the blur reads it 2·blur+1 times. Slot = y mod window rows, so the rows of one
@@ -644,6 +646,8 @@ struct RowCache {
     rows: Vec<usize>,
     // Y, U and V per pixel of the row being converted.
     samples: [Vec<u8>; 3],
+    // A whole source row as planar R, G, B, to decimate.
+    full: Vec<u8>,
 }
 
 impl RowCache {
@@ -652,6 +656,7 @@ impl RowCache {
             slots: vec![Vec::new(); window_rows],
             rows: vec![usize::MAX; window_rows],
             samples: Default::default(),
+            full: Vec::new(),
         }
     }
 
@@ -667,10 +672,14 @@ impl RowCache {
         if self.rows[slot] != y {
             let mut buf = std::mem::take(&mut self.slots[slot]);
             buf.resize(frame.width.div_ceil(step) * 3, 0);
-            if step == 1 {
-                self.fill(frame, y, &mut buf);
-            } else {
-                fill_decimated(frame, y * step, step, &mut buf);
+            match step {
+                1 => self.fill(frame, y, &mut buf),
+                // Dense enough that the whole row, made by the vectorised code, then every
+                // `step`-th pixel of it, is faster than per-pixel code.
+                2 => self.fill_picked::<2>(frame, y * 2, &mut buf),
+                3 => self.fill_picked::<3>(frame, y * 3, &mut buf),
+                4 => self.fill_picked::<4>(frame, y * 4, &mut buf),
+                _ => fill_decimated(frame, y * step, step, &mut buf),
             }
             self.slots[slot] = buf;
             self.rows[slot] = y;
@@ -699,6 +708,25 @@ impl RowCache {
             Xbgr | Abgr => deinterleave::<4, 3, 2, 1>(row, r, g, b),
             I420 | Nv12 | Yuy2 => self.convert(frame, y, [r, g, b]),
         }
+    }
+
+    /// Every `STEP`-th pixel of source row `y` as planar R, G, B (as `fill_decimated`).
+    #[inline(always)]
+    fn fill_picked<const STEP: usize>(&mut self, frame: &Frame, y: usize, out: &mut [u8]) {
+        let (w, picked) = (frame.width, frame.width.div_ceil(STEP));
+        let mut full = std::mem::take(&mut self.full);
+        full.resize(3 * w, 0);
+        self.fill(frame, y, &mut full);
+        for (plane, dst) in full.chunks_exact(w).zip(out.chunks_exact_mut(picked)) {
+            let mut groups = plane.chunks_exact(STEP);
+            for (d, g) in dst.iter_mut().zip(&mut groups) {
+                *d = g[0];
+            }
+            if let Some(&first) = groups.remainder().first() {
+                dst[picked - 1] = first;
+            }
+        }
+        self.full = full;
     }
 
     /// Converts row `y` of a YUV frame into planar R, G, B: the samples are first spread to
@@ -819,10 +847,19 @@ fn deinterleave<const BPP: usize, const R: usize, const G: usize, const B: usize
 ) {
     let mut done = 0;
     #[cfg(target_arch = "x86_64")]
-    if BPP == 3 && std::arch::is_x86_feature_detected!("ssse3") {
-        // Three-byte pixels defeat the compiler's vectoriser; byte shuffles do it 16 at a time.
-        // SAFETY: the CPU has SSSE3, checked just above.
-        done = unsafe { ssse3::deinterleave3(row, [R, G, B], [&mut *r, &mut *g, &mut *b]) };
+    if BPP == 3 {
+        // Three-byte pixels defeat the compiler's vectoriser; byte shuffles do it 32 or 16 at
+        // a time.
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            done =
+                unsafe { shuffle::deinterleave3_avx2(row, [R, G, B], [&mut *r, &mut *g, &mut *b]) };
+        }
+        if std::arch::is_x86_feature_detected!("ssse3") {
+            let [r, g, b] = [&mut r[done..], &mut g[done..], &mut b[done..]];
+            // SAFETY: the CPU has SSSE3, checked just above.
+            done += unsafe { shuffle::deinterleave3(&row[done * 3..], [R, G, B], [r, g, b]) };
+        }
     }
     let tail = row[done * BPP..].chunks_exact(BPP);
     for (((px, r), g), b) in tail
@@ -837,7 +874,7 @@ fn deinterleave<const BPP: usize, const R: usize, const G: usize, const B: usize
 }
 
 #[cfg(target_arch = "x86_64")]
-mod ssse3 {
+mod shuffle {
     use std::arch::x86_64::*;
 
     // For byte k of a 3-byte pixel: which of three 16-byte loads holds it for output lane i,
@@ -886,13 +923,96 @@ mod ssse3 {
         }
         blocks * 16
     }
+
+    /// The constants of `Binner::Multiply16` and of the bin index.
+    #[derive(Clone, Copy)]
+    pub struct Bin16 {
+        pub mul: u16,
+        pub shift: u16,
+        pub top: u16,
+        pub gr: u16,
+        pub gg: u16,
+    }
+
+    /// Bin indices of blurred channel sums as `Binner::Multiply16` gives them, 16 pixels at a
+    /// time (the compiler's own vectorisation widens the product to 32 bits). Returns how many
+    /// pixels it wrote.
+    #[target_feature(enable = "avx2")]
+    pub fn bin16(k: Bin16, [r, g, b]: [&[u16]; 3], out: &mut [u16]) -> usize {
+        let blocks = [r.len(), g.len(), b.len(), out.len()]
+            .into_iter()
+            .min()
+            .unwrap()
+            / 16;
+        let mul = _mm256_set1_epi16(k.mul as i16);
+        let shift = _mm_cvtsi32_si128(i32::from(k.shift));
+        let top = _mm256_set1_epi16(k.top as i16);
+        let (gr, gg) = (
+            _mm256_set1_epi16(k.gr as i16),
+            _mm256_set1_epi16(k.gg as i16),
+        );
+        let bin = |s: &[u16]| {
+            // SAFETY: `s` holds 16 values, read unaligned.
+            let v = unsafe { _mm256_loadu_si256(s.as_ptr().cast()) };
+            _mm256_min_epu16(_mm256_srl_epi16(_mm256_mulhi_epu16(v, mul), shift), top)
+        };
+        for blk in 0..blocks {
+            let at = blk * 16..blk * 16 + 16;
+            let idx = _mm256_add_epi16(
+                _mm256_add_epi16(
+                    _mm256_mullo_epi16(bin(&r[at.clone()]), gr),
+                    _mm256_mullo_epi16(bin(&g[at.clone()]), gg),
+                ),
+                bin(&b[at.clone()]),
+            );
+            // SAFETY: `out[at]` holds 16 values, written unaligned.
+            unsafe { _mm256_storeu_si256(out[at].as_mut_ptr().cast(), idx) };
+        }
+        blocks * 16
+    }
+
+    /// As `deinterleave3`, 32 pixels at a time: each 256-bit register holds two blocks of 16
+    /// pixels, one per 128-bit half, which the same in-lane shuffles split.
+    #[target_feature(enable = "avx2")]
+    pub fn deinterleave3_avx2(row: &[u8], offsets: [usize; 3], mut out: [&mut [u8]; 3]) -> usize {
+        let blocks = (row.len() / 96).min(out.iter().map(|o| o.len() / 32).min().unwrap_or(0));
+        let masks = offsets.map(|k| {
+            // SAFETY: each mask is 16 bytes, read unaligned.
+            MASKS[k]
+                .map(|m| _mm256_broadcastsi128_si256(unsafe { _mm_loadu_si128(m.as_ptr().cast()) }))
+        });
+        for blk in 0..blocks {
+            let src = &row[blk * 96..blk * 96 + 96];
+            // SAFETY: `src` holds 96 bytes, read as six unaligned 16-byte loads.
+            let v = std::array::from_fn::<_, 3, _>(|j| unsafe {
+                let lo = _mm_loadu_si128(src[16 * j..].as_ptr().cast());
+                let hi = _mm_loadu_si128(src[48 + 16 * j..].as_ptr().cast());
+                _mm256_inserti128_si256::<1>(_mm256_castsi128_si256(lo), hi)
+            });
+            for (plane, m) in out.iter_mut().zip(&masks) {
+                let x = _mm256_or_si256(
+                    _mm256_or_si256(
+                        _mm256_shuffle_epi8(v[0], m[0]),
+                        _mm256_shuffle_epi8(v[1], m[1]),
+                    ),
+                    _mm256_shuffle_epi8(v[2], m[2]),
+                );
+                let dst = &mut plane[blk * 32..blk * 32 + 32];
+                // SAFETY: `dst` holds 32 bytes, written unaligned.
+                unsafe { _mm256_storeu_si256(dst.as_mut_ptr().cast(), x) };
+            }
+        }
+        blocks * 32
+    }
 }
 
 /// Blurred channel sum → bin (with a gain), as `min((sum · mul) >> shift, top)` when such a
-/// pair reproduces `channel_bin_gain` exactly for every possible sum in 32-bit arithmetic (so
-/// it vectorises), else through a table.
+/// pair reproduces `channel_bin_gain` exactly for every possible sum: in 16-bit lanes (the high
+/// half of a 16×16-bit product, shifted further) when one fits, as twice the pixels go through
+/// a vector instruction, else in 32-bit lanes, else through a table.
 #[derive(Clone)]
 enum Binner {
+    Multiply16 { mul: u16, shift: u16, top: u16 },
     Multiply { mul: u32, shift: u32, top: u32 },
     Table(Vec<u16>),
 }
@@ -903,6 +1023,20 @@ impl Binner {
         let top = bins - 1;
         let exact = |s: u32| channel_bin_gain(s, window, bins, gain);
         let denominator = 256 * u64::from(window) * u64::from(GAIN_ONE);
+        for shift in 0..16u32 {
+            let mul = ((u64::from(gain) * u64::from(bins)) << (16 + shift)).div_ceil(denominator);
+            let Ok(mul) = u16::try_from(mul) else {
+                break;
+            };
+            let bin = |s: u32| (((s * u32::from(mul)) >> 16) >> shift).min(top);
+            if (0..=max_sum).all(|s| bin(s) == exact(s)) {
+                return Binner::Multiply16 {
+                    mul,
+                    shift: shift as u16,
+                    top: top as u16,
+                };
+            }
+        }
         for shift in 0..32u32 {
             let mul = ((u64::from(gain) * u64::from(bins)) << shift).div_ceil(denominator);
             if mul * u64::from(max_sum) >= 1 << 32 {
@@ -1050,28 +1184,39 @@ impl Histogrammer {
         let mask = span * lanes - 1;
         self.lanes.clear();
         self.lanes.resize(columns * span * lanes, 0);
-        for y in 0..height {
-            self.bin_row(frame, y, width, height);
+        // Rows are binned a block at a time and then counted strip by strip, so that one
+        // strip's counters stay in the L1 cache for a whole block.
+        let block = if columns == 1 { 1 } else { ROW_BLOCK };
+        let mut indices = std::mem::take(&mut self.indices);
+        indices.resize(block * width, 0);
+        for y0 in (0..height).step_by(block) {
+            let rows = block.min(height - y0);
+            for (dy, out) in indices.chunks_exact_mut(width).take(rows).enumerate() {
+                self.bin_row(frame, y0 + dy, width, height, out);
+            }
             for k in 0..columns {
                 let strip = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
-                let indices = &self.indices[bounds[k]..bounds[k + 1]];
-                if lanes == LANES {
-                    let mut groups = indices.chunks_exact(LANES);
-                    for g in &mut groups {
-                        for (lane, &idx) in g.iter().enumerate() {
-                            strip[(idx as usize * LANES + lane) & mask] += 1;
+                for row in indices.chunks_exact(width).take(rows) {
+                    let indices = &row[bounds[k]..bounds[k + 1]];
+                    if lanes == LANES {
+                        let mut groups = indices.chunks_exact(LANES);
+                        for g in &mut groups {
+                            for (lane, &idx) in g.iter().enumerate() {
+                                strip[(idx as usize * LANES + lane) & mask] += 1;
+                            }
                         }
-                    }
-                    for &idx in groups.remainder() {
-                        strip[(idx as usize * LANES) & mask] += 1;
-                    }
-                } else {
-                    for &idx in indices {
-                        strip[idx as usize & mask] += 1;
+                        for &idx in groups.remainder() {
+                            strip[(idx as usize * LANES) & mask] += 1;
+                        }
+                    } else {
+                        for &idx in indices {
+                            strip[idx as usize & mask] += 1;
+                        }
                     }
                 }
             }
         }
+        self.indices = indices;
         for (k, strip) in counts.chunks_exact_mut(n).enumerate() {
             let lanes_of = &self.lanes[k * (mask + 1)..];
             for (c, l) in strip.iter_mut().zip(lanes_of.chunks_exact(lanes)) {
@@ -1113,17 +1258,23 @@ impl Histogrammer {
         let step = self.params.subsample as usize;
         let (width, height) = (frame.width.div_ceil(step), frame.height.div_ceil(step));
         out.clear();
-        out.reserve(width * height);
-        for y in 0..height {
-            self.bin_row(frame, y, width, height);
-            out.extend_from_slice(&self.indices);
+        out.resize(width * height, 0);
+        for (y, row) in out.chunks_exact_mut(width).enumerate() {
+            self.bin_row(frame, y, width, height, row);
         }
     }
 
     /// The bin index (within a strip) of every pixel of row `y` of the decimated frame
-    /// (`width`×`height`), into `self.indices`.
+    /// (`width`×`height`), into `indices` (`width` long).
     #[inline(always)]
-    fn bin_row(&mut self, frame: &Frame, y: usize, width: usize, height: usize) {
+    fn bin_row(
+        &mut self,
+        frame: &Frame,
+        y: usize,
+        width: usize,
+        height: usize,
+        indices: &mut [u16],
+    ) {
         let r = self.params.blur as usize;
         let step = self.params.subsample as usize;
         let last = height - 1;
@@ -1149,13 +1300,37 @@ impl Histogrammer {
         let (h_r, rest) = hsum.split_at(width);
         let (h_g, h_b) = rest.split_at(width);
 
-        let indices = &mut self.indices;
-        indices.resize(width, 0);
-        let indices: &mut [u16] = indices;
         let bins = self.params.bins;
         let (gr, gg) = (bins * bins, bins);
         let px = indices.iter_mut().zip(h_r).zip(h_g).zip(h_b);
         match &self.binner {
+            &Binner::Multiply16 { mul, shift, top } => {
+                let (gr, gg) = (gr as u16, gg as u16);
+                let mut done = 0;
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    let binner = shuffle::Bin16 {
+                        mul,
+                        shift,
+                        top,
+                        gr,
+                        gg,
+                    };
+                    // SAFETY: the CPU has AVX2, checked just above.
+                    done = unsafe { shuffle::bin16(binner, [h_r, h_g, h_b], indices) };
+                }
+                let px = indices[done..]
+                    .iter_mut()
+                    .zip(&h_r[done..])
+                    .zip(&h_g[done..])
+                    .zip(&h_b[done..]);
+                // The high half of the 16×16-bit product: one vector multiply of 16 lanes.
+                let bin =
+                    |s: Sum| ((((u32::from(s) * u32::from(mul)) >> 16) as u16) >> shift).min(top);
+                for (((idx, &sr), &sg), &sb) in px {
+                    *idx = bin(sr) * gr + bin(sg) * gg + bin(sb);
+                }
+            }
             &Binner::Multiply { mul, shift, top } => {
                 for (((idx, &sr), &sg), &sb) in px {
                     let br = ((u32::from(sr) * mul) >> shift).min(top);
@@ -1211,5 +1386,56 @@ fn box_sum_row(v: &[Sum], h: &mut [Sum], width: usize, r: usize) {
         h[x] = (0..=2 * r)
             .map(|dx| v[(x + dx).saturating_sub(r).min(width - 1)])
             .sum();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bin_with(binner: &Binner, sum: u32) -> u32 {
+        match binner {
+            &Binner::Multiply16 { mul, shift, top } => {
+                ((((sum * u32::from(mul)) >> 16) as u16 >> shift).min(top)).into()
+            }
+            &Binner::Multiply { mul, shift, top } => ((sum * mul) >> shift).min(top),
+            Binner::Table(t) => t[sum as usize].into(),
+        }
+    }
+
+    #[test]
+    fn binner_reproduces_the_channel_bin_and_uses_16_bit_lanes_for_the_defaults() {
+        for bins in [2, 7, 10, 16, 32] {
+            for blur in 0..=3u32 {
+                let window = (2 * blur + 1).pow(2);
+                for gain in [MIN_GAIN, GAIN_ONE * 9 / 10, GAIN_ONE, 77_777, MAX_GAIN] {
+                    let binner = Binner::new(window, bins, gain);
+                    for sum in 0..=255 * window {
+                        assert_eq!(
+                            bin_with(&binner, sum),
+                            channel_bin_gain(sum, window, bins, gain),
+                            "bins {bins} window {window} gain {gain} sum {sum}"
+                        );
+                    }
+                }
+            }
+        }
+        // The speed of colorhist's defaults rests on this path: always without a gain, and
+        // for nearly every gain (the rest take the 32-bit path).
+        let p = HistogramParams::default();
+        let fast = |gain| {
+            matches!(
+                Binner::new(p.window(), p.bins, gain),
+                Binner::Multiply16 { .. }
+            )
+        };
+        assert!(fast(GAIN_ONE));
+        let gains: Vec<u32> = (MIN_GAIN..=MAX_GAIN).step_by(997).collect();
+        let n_fast = gains.iter().filter(|&&g| fast(g)).count();
+        assert!(
+            n_fast * 100 >= gains.len() * 95,
+            "{n_fast} of {}",
+            gains.len()
+        );
     }
 }

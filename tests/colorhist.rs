@@ -15,7 +15,7 @@ fn all_params() -> Vec<HistogramParams> {
     let mut out = Vec::new();
     for bins in [2, 10, 32] {
         for blur in 0..=3 {
-            for subsample in [1, 2, 3, 8] {
+            for subsample in [1, 2, 3, 4, 8] {
                 for columns in [1, 3, 32] {
                     if subsample == 8 && columns == 3 {
                         continue;
