@@ -229,17 +229,29 @@ pub enum YuvRange {
     Full,
 }
 
-const YUV_SHIFT: u32 = 14;
+// The conversion's terms are in 1/64ths of a level, each the rounded high half of a 16×16-bit
+// product (as `mulhrs`): the same numbers whether one pixel or 16 at a time is converted.
+const YUV_SHIFT: u32 = 6;
+// Fraction bits of the luma gain (up to 1.17) and of the chroma coefficients (up to 2.2).
+const LUMA_BITS: u32 = 14;
+const CHROMA_BITS: u32 = 13;
 
-/// Fixed-point YUV → RGB conversion, one definition for every code path.
+/// Fixed-point YUV → RGB conversion, one definition for every code path: within one level of
+/// the exact formula.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct YuvToRgb {
-    y_offset: i32,
-    y_gain: i32,
-    r_from_v: i32,
-    g_from_u: i32,
-    g_from_v: i32,
-    b_from_u: i32,
+    y_offset: i16,
+    y_gain: i16,
+    r_from_v: i16,
+    g_from_u: i16,
+    g_from_v: i16,
+    b_from_u: i16,
+}
+
+/// `(a · b) / 2^15`, rounded half up: the product as one vector instruction (`pmulhrsw`) forms it.
+#[inline(always)]
+fn mulhrs(a: i16, b: i16) -> i32 {
+    (i32::from(a) * i32::from(b) + (1 << 14)) >> 15
 }
 
 impl YuvToRgb {
@@ -250,37 +262,38 @@ impl YuvToRgb {
             YuvRange::Limited => (16, 255.0 / 219.0, 255.0 / 224.0),
             YuvRange::Full => (0, 1.0, 1.0),
         };
-        let one = f64::from(1u32 << YUV_SHIFT);
-        let fix = |v: f64| (v * one).round() as i32;
+        let fix = |v: f64, bits: u32| (v * f64::from(1u32 << bits)).round() as i16;
         YuvToRgb {
             y_offset,
-            y_gain: fix(y_scale),
-            r_from_v: fix(2.0 * (1.0 - kr) * c_scale),
-            g_from_u: fix(2.0 * kb * (1.0 - kb) / kg * c_scale),
-            g_from_v: fix(2.0 * kr * (1.0 - kr) / kg * c_scale),
-            b_from_u: fix(2.0 * (1.0 - kb) * c_scale),
+            y_gain: fix(y_scale, LUMA_BITS),
+            r_from_v: fix(2.0 * (1.0 - kr) * c_scale, CHROMA_BITS),
+            g_from_u: fix(2.0 * kb * (1.0 - kb) / kg * c_scale, CHROMA_BITS),
+            g_from_v: fix(2.0 * kr * (1.0 - kr) / kg * c_scale, CHROMA_BITS),
+            b_from_u: fix(2.0 * (1.0 - kb) * c_scale, CHROMA_BITS),
         }
     }
 
+    /// Luma in 1/64ths: `(y − offset) · 2^7` (fits 16 bits) times the gain in 2^-14ths.
     #[inline(always)]
     fn luma_term(&self, y: u8) -> i32 {
-        (i32::from(y) - self.y_offset) * self.y_gain + (1 << (YUV_SHIFT - 1))
+        mulhrs((i16::from(y) - self.y_offset) << 7, self.y_gain)
     }
 
+    /// Chroma terms in 1/64ths: `(c − 128) · 2^8` times coefficients in 2^-13ths.
     #[inline(always)]
     fn chroma_terms(&self, u: u8, v: u8) -> (i32, i32, i32) {
-        let u = i32::from(u) - 128;
-        let v = i32::from(v) - 128;
+        let u = (i16::from(u) - 128) << 8;
+        let v = (i16::from(v) - 128) << 8;
         (
-            self.r_from_v * v,
-            -(self.g_from_u * u + self.g_from_v * v),
-            self.b_from_u * u,
+            mulhrs(v, self.r_from_v),
+            -(mulhrs(u, self.g_from_u) + mulhrs(v, self.g_from_v)),
+            mulhrs(u, self.b_from_u),
         )
     }
 
     #[inline(always)]
     fn finish(term: i32) -> u8 {
-        (term >> YUV_SHIFT).clamp(0, 255) as u8
+        ((term + (1 << (YUV_SHIFT - 1))) >> YUV_SHIFT).clamp(0, 255) as u8
     }
 
     /// The RGB value of one YUV sample, rounded to nearest and clamped.
@@ -736,6 +749,26 @@ impl RowCache {
         let k = frame.yuv;
         let w = frame.width;
         let row = frame.row(0, y);
+        #[cfg(target_arch = "x86_64")]
+        if frame.format != PixelFormat::Yuy2 && std::arch::is_x86_feature_detected!("avx2") {
+            // Chroma straight from its half-width row, no spreading pass.
+            let chroma = match frame.format {
+                PixelFormat::I420 => {
+                    simd::Chroma420::Planar(frame.row(1, y / 2), frame.row(2, y / 2))
+                }
+                _ => simd::Chroma420::Interleaved(frame.row(1, y / 2)),
+            };
+            // SAFETY: the CPU has AVX2, checked just above.
+            let done = unsafe { simd::yuv420_to_rgb(&k, row, chroma, [&mut *r, &mut *g, &mut *b]) };
+            for x in done..w {
+                let (u, v) = match chroma {
+                    simd::Chroma420::Planar(u_row, v_row) => (u_row[x / 2], v_row[x / 2]),
+                    simd::Chroma420::Interleaved(uv) => (uv[x / 2 * 2], uv[x / 2 * 2 + 1]),
+                };
+                [r[x], g[x], b[x]] = k.convert(row[x], u, v);
+            }
+            return;
+        }
         let [luma, u_px, v_px] = &mut self.samples;
         for buf in [&mut *luma, &mut *u_px, &mut *v_px] {
             buf.resize(w.next_multiple_of(2), 0);
@@ -772,8 +805,17 @@ impl RowCache {
                 luma
             }
         };
-        let px = luma.iter().zip(u_px.iter()).zip(v_px.iter());
-        for ((((&yv, &u), &v), r), (g, b)) in px.zip(r.iter_mut()).zip(g.iter_mut().zip(b)) {
+        let mut done = 0;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            done = unsafe { simd::yuv_to_rgb(&k, [luma, u_px, v_px], [&mut *r, &mut *g, &mut *b]) };
+        }
+        let px = luma[done..].iter().zip(&u_px[done..]).zip(&v_px[done..]);
+        let out = r[done..]
+            .iter_mut()
+            .zip(g[done..].iter_mut().zip(&mut b[done..]));
+        for (((&yv, &u), &v), (r, (g, b))) in px.zip(out) {
             [*r, *g, *b] = k.convert(yv, u, v);
         }
     }
@@ -852,13 +894,12 @@ fn deinterleave<const BPP: usize, const R: usize, const G: usize, const B: usize
         // a time.
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
-            done =
-                unsafe { shuffle::deinterleave3_avx2(row, [R, G, B], [&mut *r, &mut *g, &mut *b]) };
+            done = unsafe { simd::deinterleave3_avx2(row, [R, G, B], [&mut *r, &mut *g, &mut *b]) };
         }
         if std::arch::is_x86_feature_detected!("ssse3") {
             let [r, g, b] = [&mut r[done..], &mut g[done..], &mut b[done..]];
             // SAFETY: the CPU has SSSE3, checked just above.
-            done += unsafe { shuffle::deinterleave3(&row[done * 3..], [R, G, B], [r, g, b]) };
+            done += unsafe { simd::deinterleave3(&row[done * 3..], [R, G, B], [r, g, b]) };
         }
     }
     let tail = row[done * BPP..].chunks_exact(BPP);
@@ -874,7 +915,7 @@ fn deinterleave<const BPP: usize, const R: usize, const G: usize, const B: usize
 }
 
 #[cfg(target_arch = "x86_64")]
-mod shuffle {
+mod simd {
     use std::arch::x86_64::*;
 
     // For byte k of a 3-byte pixel: which of three 16-byte loads holds it for output lane i,
@@ -969,6 +1010,179 @@ mod shuffle {
             unsafe { _mm256_storeu_si256(out[at].as_mut_ptr().cast(), idx) };
         }
         blocks * 16
+    }
+
+    /// The constants of `YuvToRgb` in every lane.
+    #[derive(Clone, Copy)]
+    struct Yuv {
+        y_offset: __m256i,
+        y_gain: __m256i,
+        r_v: __m256i,
+        g_u: __m256i,
+        g_v: __m256i,
+        b_u: __m256i,
+        half: __m256i,
+        c128: __m256i,
+    }
+
+    impl Yuv {
+        #[target_feature(enable = "avx2")]
+        fn new(k: &super::YuvToRgb) -> Self {
+            let c = |x: i16| _mm256_set1_epi16(x);
+            Yuv {
+                y_offset: c(k.y_offset),
+                y_gain: c(k.y_gain),
+                r_v: c(k.r_from_v),
+                g_u: c(k.g_from_u),
+                g_v: c(k.g_from_v),
+                b_u: c(k.b_from_u),
+                half: c(1 << (super::YUV_SHIFT - 1)),
+                c128: c(128),
+            }
+        }
+
+        /// `YuvToRgb::luma_term` of 16 samples.
+        #[target_feature(enable = "avx2")]
+        fn luma(&self, y: __m256i) -> __m256i {
+            _mm256_mulhrs_epi16(
+                _mm256_slli_epi16::<7>(_mm256_sub_epi16(y, self.y_offset)),
+                self.y_gain,
+            )
+        }
+
+        /// `YuvToRgb::chroma_terms` of 16 samples, the green one not negated.
+        #[target_feature(enable = "avx2")]
+        fn chroma(&self, u: __m256i, v: __m256i) -> [__m256i; 3] {
+            let cu = _mm256_slli_epi16::<8>(_mm256_sub_epi16(u, self.c128));
+            let cv = _mm256_slli_epi16::<8>(_mm256_sub_epi16(v, self.c128));
+            [
+                _mm256_mulhrs_epi16(cv, self.r_v),
+                _mm256_add_epi16(
+                    _mm256_mulhrs_epi16(cu, self.g_u),
+                    _mm256_mulhrs_epi16(cv, self.g_v),
+                ),
+                _mm256_mulhrs_epi16(cu, self.b_u),
+            ]
+        }
+
+        /// `YuvToRgb::finish` of the three sums, with saturation: a sum past the 16-bit range
+        /// is over 255 anyway, and packing clamps.
+        #[target_feature(enable = "avx2")]
+        fn rgb(&self, l: __m256i, [cr, cg, cb]: [__m256i; 3]) -> [__m256i; 3] {
+            let finish = |t| {
+                _mm256_srai_epi16::<{ super::YUV_SHIFT as i32 }>(_mm256_adds_epi16(t, self.half))
+            };
+            [
+                finish(_mm256_adds_epi16(l, cr)),
+                finish(_mm256_subs_epi16(l, cg)),
+                finish(_mm256_adds_epi16(l, cb)),
+            ]
+        }
+    }
+
+    /// 32 bytes as two vectors of 16 words.
+    #[target_feature(enable = "avx2")]
+    fn widen(s: &[u8]) -> [__m256i; 2] {
+        // SAFETY: `s` holds 32 bytes, read unaligned.
+        let x = unsafe { _mm256_loadu_si256(s[..32].as_ptr().cast()) };
+        [
+            _mm256_cvtepu8_epi16(_mm256_castsi256_si128(x)),
+            _mm256_cvtepu8_epi16(_mm256_extracti128_si256::<1>(x)),
+        ]
+    }
+
+    /// Writes 32 pixels of each plane, from two vectors of 16 words each.
+    #[target_feature(enable = "avx2")]
+    fn store_rgb(out: &mut [&mut [u8]; 3], at: usize, [lo, hi]: [[__m256i; 3]; 2]) {
+        for (c, plane) in out.iter_mut().enumerate() {
+            // Packing works per 128-bit half: put the four 8-byte groups back in order.
+            let bytes = _mm256_permute4x64_epi64::<0xD8>(_mm256_packus_epi16(lo[c], hi[c]));
+            // SAFETY: `plane[at..at + 32]` holds 32 bytes, written unaligned.
+            unsafe { _mm256_storeu_si256(plane[at..at + 32].as_mut_ptr().cast(), bytes) };
+        }
+    }
+
+    fn blocks_of(lens: impl IntoIterator<Item = usize>, out: &[&mut [u8]; 3]) -> usize {
+        lens.into_iter()
+            .chain(out.iter().map(|o| o.len()))
+            .min()
+            .unwrap()
+            / 32
+    }
+
+    /// `YuvToRgb::convert` of 32 pixels at a time, one U and V per pixel, in 16-bit lanes: the
+    /// terms of the scalar code. Returns how many pixels it wrote.
+    #[target_feature(enable = "avx2")]
+    pub fn yuv_to_rgb(
+        k: &super::YuvToRgb,
+        [y, u, v]: [&[u8]; 3],
+        mut out: [&mut [u8]; 3],
+    ) -> usize {
+        let blocks = blocks_of([y.len(), u.len(), v.len()], &out);
+        let k = Yuv::new(k);
+        for at in (0..blocks).map(|b| b * 32) {
+            let (ys, us, vs) = (widen(&y[at..]), widen(&u[at..]), widen(&v[at..]));
+            let half = |h: usize| k.rgb(k.luma(ys[h]), k.chroma(us[h], vs[h]));
+            store_rgb(&mut out, at, [half(0), half(1)]);
+        }
+        blocks * 32
+    }
+
+    /// The chroma of a 4:2:0 row: one U and V for every two pixels.
+    #[derive(Clone, Copy)]
+    pub enum Chroma420<'a> {
+        /// U and V rows (I420).
+        Planar(&'a [u8], &'a [u8]),
+        /// U, V pairs (NV12).
+        Interleaved(&'a [u8]),
+    }
+
+    /// As `yuv_to_rgb`, from a luma row and its 4:2:0 chroma row: the chroma terms are
+    /// formed once for the two pixels that share them.
+    #[target_feature(enable = "avx2")]
+    pub fn yuv420_to_rgb(
+        k: &super::YuvToRgb,
+        y: &[u8],
+        chroma: Chroma420,
+        mut out: [&mut [u8]; 3],
+    ) -> usize {
+        let chroma_pixels = match chroma {
+            Chroma420::Planar(u, v) => 2 * u.len().min(v.len()),
+            Chroma420::Interleaved(uv) => uv.len(),
+        };
+        let blocks = blocks_of([y.len(), chroma_pixels], &out);
+        let k = Yuv::new(k);
+        let low_byte = _mm256_set1_epi16(0xFF);
+        for at in (0..blocks).map(|b| b * 32) {
+            // The 16 U and V of these 32 pixels, as words.
+            let (u, v) = match chroma {
+                Chroma420::Planar(u, v) => {
+                    let c = at / 2;
+                    // SAFETY: `u[c..]` and `v[c..]` hold 16 bytes each, read unaligned.
+                    let load = |s: &[u8]| unsafe { _mm_loadu_si128(s[c..c + 16].as_ptr().cast()) };
+                    (_mm256_cvtepu8_epi16(load(u)), _mm256_cvtepu8_epi16(load(v)))
+                }
+                Chroma420::Interleaved(uv) => {
+                    // SAFETY: `uv[at..]` holds 32 bytes, read unaligned.
+                    let w = unsafe { _mm256_loadu_si256(uv[at..at + 32].as_ptr().cast()) };
+                    (_mm256_and_si256(w, low_byte), _mm256_srli_epi16::<8>(w))
+                }
+            };
+            // Each term twice, in pixel order: words 0–7 doubled for the first 16 pixels,
+            // 8–15 for the next (unpacking works per 128-bit half).
+            let twice = |t: __m256i| {
+                let (a, b) = (_mm256_unpacklo_epi16(t, t), _mm256_unpackhi_epi16(t, t));
+                [
+                    _mm256_permute2x128_si256::<0x20>(a, b),
+                    _mm256_permute2x128_si256::<0x31>(a, b),
+                ]
+            };
+            let [cr, cg, cb] = k.chroma(u, v).map(twice);
+            let ys = widen(&y[at..]);
+            let half = |h: usize| k.rgb(k.luma(ys[h]), [cr[h], cg[h], cb[h]]);
+            store_rgb(&mut out, at, [half(0), half(1)]);
+        }
+        blocks * 32
     }
 
     /// As `deinterleave3`, 32 pixels at a time: each 256-bit register holds two blocks of 16
@@ -1309,7 +1523,7 @@ impl Histogrammer {
                 let mut done = 0;
                 #[cfg(target_arch = "x86_64")]
                 if std::arch::is_x86_feature_detected!("avx2") {
-                    let binner = shuffle::Bin16 {
+                    let binner = simd::Bin16 {
                         mul,
                         shift,
                         top,
@@ -1317,7 +1531,7 @@ impl Histogrammer {
                         gg,
                     };
                     // SAFETY: the CPU has AVX2, checked just above.
-                    done = unsafe { shuffle::bin16(binner, [h_r, h_g, h_b], indices) };
+                    done = unsafe { simd::bin16(binner, [h_r, h_g, h_b], indices) };
                 }
                 let px = indices[done..]
                     .iter_mut()
@@ -1400,6 +1614,83 @@ mod tests {
             }
             &Binner::Multiply { mul, shift, top } => ((sum * mul) >> shift).min(top),
             Binner::Table(t) => t[sum as usize].into(),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn vector_yuv_conversion_is_the_scalar_one_for_every_sample() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let ramp: Vec<u8> = (0..=255).collect();
+        for matrix in [YuvMatrix::Bt601, YuvMatrix::Bt709, YuvMatrix::Bt2020] {
+            for range in [YuvRange::Limited, YuvRange::Full] {
+                let k = YuvToRgb::new(matrix, range);
+                let mut out = [[0u8; 256]; 3];
+                for u in 0..=255u8 {
+                    for v in 0..=255u8 {
+                        let (us, vs) = ([u; 256], [v; 256]);
+                        let [r, g, b] = &mut out;
+                        // SAFETY: the CPU has AVX2, checked above.
+                        let done = unsafe { simd::yuv_to_rgb(&k, [&ramp, &us, &vs], [r, g, b]) };
+                        assert_eq!(done, 256);
+                        for y in 0..=255u8 {
+                            let got = [0, 1, 2].map(|c| out[c][usize::from(y)]);
+                            assert_eq!(
+                                got,
+                                k.convert(y, u, v),
+                                "{matrix:?} {range:?} ({y},{u},{v})"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn vector_420_conversion_is_the_scalar_one_on_shared_chroma() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut byte = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 24) as u8
+        };
+        for matrix in [YuvMatrix::Bt601, YuvMatrix::Bt709, YuvMatrix::Bt2020] {
+            for range in [YuvRange::Limited, YuvRange::Full] {
+                let k = YuvToRgb::new(matrix, range);
+                for _ in 0..200 {
+                    let y: Vec<u8> = (0..96).map(|_| byte()).collect();
+                    let (u, v): (Vec<u8>, Vec<u8>) = (0..48).map(|_| (byte(), byte())).unzip();
+                    let uv: Vec<u8> = u.iter().zip(&v).flat_map(|(&a, &b)| [a, b]).collect();
+                    let expected: Vec<[u8; 3]> = (0..96)
+                        .map(|x| k.convert(y[x], u[x / 2], v[x / 2]))
+                        .collect();
+                    for chroma in [
+                        simd::Chroma420::Planar(&u, &v),
+                        simd::Chroma420::Interleaved(&uv),
+                    ] {
+                        let mut out = [[0u8; 96]; 3];
+                        let [r, g, b] = &mut out;
+                        // SAFETY: the CPU has AVX2, checked above.
+                        let done = unsafe { simd::yuv420_to_rgb(&k, &y, chroma, [r, g, b]) };
+                        assert_eq!(done, 96);
+                        for (x, want) in expected.iter().enumerate() {
+                            assert_eq!(
+                                [0, 1, 2].map(|c| out[c][x]),
+                                *want,
+                                "{matrix:?} {range:?} x {x}"
+                            );
+                        }
+                    }
+                }
+            }
         }
     }
 
