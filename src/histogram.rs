@@ -16,12 +16,13 @@
 //   4:2:0), and YUV → RGB uses `YuvToRgb::convert`;
 // - with `normalize = gain`, the frame's brightness is the mean of R + G + B over the middle
 //   half (`interquartile`) of the pixels at x, y multiples of `gain_grid(width, height)` of the
-//   source frame (before any subsampling), ranked by R + G + B; over those n pixels the gain is
-//   `g = clamp(round(3 · GAIN_TARGET · 65536 · n / ΣRGB), MIN_GAIN, MAX_GAIN)` in 1/65536ths
+//   source frame (before any subsampling), ranked by R + G + B; over those m pixels the gain is
+//   `g = clamp(round(3 · GAIN_TARGET · 65536 · m / ΣRGB), MIN_GAIN, MAX_GAIN)` in 1/65536ths
 //   (`gain_for_sum`), and a blurred channel's bin becomes
-//   `min(bins − 1, s · g · bins / (256 · n · 65536))`: the values are scaled so that the mean
-//   is GAIN_TARGET, clipping at the top bin. With `normalize = none` the gain is exactly 1 and
-//   the bin is the one above.
+//   `min(bins − 1, s · g · bins / (256 · n · 65536))`, with the scale applied as a 16-bit
+//   multiplier and shift (`gain_multiplier`, within about a thousandth of a bin): the values are
+//   scaled so that the mean is GAIN_TARGET, clipping at the top bin. With `normalize = none` the
+//   gain is exactly 1 and the bin is the one above, exactly.
 
 use std::fmt;
 
@@ -491,12 +492,30 @@ pub fn channel_bin(sum: u32, window: u32, bins: u32) -> u32 {
 }
 
 /// The bin of a blurred channel whose window sums to `sum` over `window` pixels, after the
-/// values were scaled by `gain` (1/65536ths), clipped to the top bin.
+/// values were scaled by `gain` (1/65536ths), clipped to the top bin. A gain of exactly 1 is
+/// `channel_bin`; any other is applied through `gain_multiplier`.
 #[inline]
 pub fn channel_bin_gain(sum: u32, window: u32, bins: u32, gain: u32) -> u32 {
-    let scaled = u64::from(sum) * u64::from(gain) * u64::from(bins);
-    let bin = scaled / (256 * u64::from(window) * u64::from(GAIN_ONE));
-    bin.min(u64::from(bins - 1)) as u32
+    if gain == GAIN_ONE {
+        return channel_bin(sum, window, bins);
+    }
+    let (mul, shift) = gain_multiplier(window, bins, gain);
+    (((sum * u32::from(mul)) >> 16) >> shift).min(bins - 1)
+}
+
+/// The 16-bit multiplier `m` and shift `k` that bin a channel sum `s` with `gain` as
+/// `((s · m) >> 16) >> k`: `m / 2^(16+k)` is `gain · bins / (256 · window · 65536)` rounded,
+/// with the largest `k` that keeps `m` within 16 bits (so within 2^-15 of it, about a
+/// thousandth of a bin at the largest sum). One vector instruction multiplies 16 such sums.
+pub fn gain_multiplier(window: u32, bins: u32, gain: u32) -> (u16, u32) {
+    let d = 256 * u64::from(window) * u64::from(GAIN_ONE);
+    let num = u64::from(gain) * u64::from(bins);
+    let rounded = |shift: u32| ((num << (16 + shift)) * 2 + d) / (2 * d);
+    let mut shift = 0;
+    while shift < 15 && rounded(shift + 1) < 1 << 16 {
+        shift += 1;
+    }
+    (rounded(shift).min(u64::from(u16::MAX)) as u16, shift)
 }
 
 /// The index of an (r, g, b) bin triple in a strip's histogram.
@@ -1235,6 +1254,15 @@ impl Binner {
     fn new(window: u32, bins: u32, gain: u32) -> Self {
         let max_sum = 255 * window;
         let top = bins - 1;
+        if gain != GAIN_ONE {
+            // The definition of binning with a gain.
+            let (mul, shift) = gain_multiplier(window, bins, gain);
+            return Binner::Multiply16 {
+                mul,
+                shift: shift as u16,
+                top: top as u16,
+            };
+        }
         let exact = |s: u32| channel_bin_gain(s, window, bins, gain);
         let denominator = 256 * u64::from(window) * u64::from(GAIN_ONE);
         for shift in 0..16u32 {
@@ -1702,6 +1730,15 @@ mod tests {
                 for gain in [MIN_GAIN, GAIN_ONE * 9 / 10, GAIN_ONE, 77_777, MAX_GAIN] {
                     let binner = Binner::new(window, bins, gain);
                     for sum in 0..=255 * window {
+                        // Within a thousandth of a bin of the exact scaling.
+                        let exact = f64::from(sum) * f64::from(gain) * f64::from(bins)
+                            / (256.0 * f64::from(window) * f64::from(GAIN_ONE));
+                        let clipped = exact.min(f64::from(bins) - 0.5);
+                        let got = f64::from(channel_bin_gain(sum, window, bins, gain));
+                        assert!(
+                            got <= clipped + 1e-3 && got > clipped - 1.0 - 1e-3,
+                            "bins {bins} window {window} gain {gain} sum {sum}: {got} for {exact}"
+                        );
                         assert_eq!(
                             bin_with(&binner, sum),
                             channel_bin_gain(sum, window, bins, gain),
@@ -1711,22 +1748,11 @@ mod tests {
                 }
             }
         }
-        // The speed of colorhist's defaults rests on this path: always without a gain, and
-        // for nearly every gain (the rest take the 32-bit path).
+        // The speed of colorhist's defaults rests on this path, with and without a gain.
         let p = HistogramParams::default();
-        let fast = |gain| {
-            matches!(
-                Binner::new(p.window(), p.bins, gain),
-                Binner::Multiply16 { .. }
-            )
-        };
-        assert!(fast(GAIN_ONE));
-        let gains: Vec<u32> = (MIN_GAIN..=MAX_GAIN).step_by(997).collect();
-        let n_fast = gains.iter().filter(|&&g| fast(g)).count();
-        assert!(
-            n_fast * 100 >= gains.len() * 95,
-            "{n_fast} of {}",
-            gains.len()
-        );
+        for gain in (MIN_GAIN..=MAX_GAIN).step_by(997).chain([GAIN_ONE, 72_803]) {
+            let binner = Binner::new(p.window(), p.bins, gain);
+            assert!(matches!(binner, Binner::Multiply16 { .. }), "gain {gain}");
+        }
     }
 }
