@@ -9,7 +9,7 @@ use crate::histogram::{
 };
 
 /// A kept region: its bounding box and its number of pixels.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Region {
     pub x: u32,
     pub y: u32,
@@ -64,14 +64,27 @@ pub struct BackProjector {
     // The gain of the histogram being back-projected (`colorhist normalize`).
     gain: u32,
     bins: Vec<u16>,
-    mask: Vec<bool>,
-    // Consecutive frames each pixel has been in the mask.
-    runs: Vec<u16>,
-    runs_size: (usize, usize),
+    // 1 for the pixels in the change mask, else 0.
+    mask: Vec<u8>,
+    // Consecutive frames each pixel has been in the mask, kept while `persistence` > 1.
+    held: Vec<u16>,
+    held_size: (usize, usize),
+    // KEPT for the pixels of kept regions, else 0.
     labels: Vec<u8>,
-    stack: Vec<u32>,
-    // Per global bin: over the ratio threshold.
-    flags: Vec<bool>,
+    // The mask's horizontal runs, row after row, and their union-find forest.
+    spans: Vec<Span>,
+    parent: Vec<u32>,
+    stats: Vec<Region>,
+    // Per strip, a power of two of flags (1 = the bin's excess is over the ratio threshold).
+    flags: Vec<u8>,
+}
+
+/// A run of mask pixels `x0..x1` of row `y`.
+#[derive(Clone, Copy, Debug)]
+struct Span {
+    y: u32,
+    x0: u32,
+    x1: u32,
 }
 
 /// What one frame's back-projection found.
@@ -94,10 +107,12 @@ impl BackProjector {
             gain: GAIN_ONE,
             bins: Vec::new(),
             mask: Vec::new(),
-            runs: Vec::new(),
-            runs_size: (0, 0),
+            held: Vec::new(),
+            held_size: (0, 0),
             labels: Vec::new(),
-            stack: Vec::new(),
+            spans: Vec::new(),
+            parent: Vec::new(),
+            stats: Vec::new(),
             flags: Vec::new(),
         })
     }
@@ -146,44 +161,64 @@ impl BackProjector {
     ) -> Changes {
         let (w, h) = (frame.width(), frame.height());
         self.map_bins(frame);
-        if self.runs_size != (w, h) {
-            self.runs.clear();
-            self.runs.resize(w * h, 0);
-            self.runs_size = (w, h);
-        }
-        self.mask.clear();
-        self.mask.resize(w * h, false);
-        let hold = persistence.max(1) as u16;
+        self.mark(w, h, excess, tau, persistence);
+        let regions = self.label_regions(w, h, min_area);
+        Changes { regions }
+    }
+
+    /// The change mask: pixels of flagged bins, held for `persistence` frames.
+    fn mark(&mut self, w: usize, h: usize, excess: &[f32], tau: f32, persistence: u32) {
         let n = self.params.bins_per_strip();
         let columns = self.params.columns as usize;
+        // A power of two of flags per strip, so that masking a pixel's bin proves it in range.
+        let span = n.next_power_of_two();
         self.flags.clear();
-        self.flags.extend(excess.iter().map(|&e| e > tau));
-        self.flags.resize(columns * n, false);
+        self.flags.resize(columns * span, 0);
+        for (k, flags) in self.flags.chunks_exact_mut(span).enumerate() {
+            let strip = excess.get(k * n..).unwrap_or_default();
+            for (f, &e) in flags.iter_mut().zip(strip.iter().take(n)) {
+                *f = u8::from(e > tau);
+            }
+        }
+        self.mask.clear();
+        self.mask.resize(w * h, 0);
+        let hold = persistence.max(1) as u16;
+        if hold > 1 && self.held_size != (w, h) {
+            self.held.clear();
+            self.held.resize(w * h, 0);
+            self.held_size = (w, h);
+        } else if hold == 1 {
+            // Nothing to hold: counting starts afresh when persistence is raised.
+            self.held_size = (0, 0);
+        }
         for y in 0..h {
             for k in 0..columns {
                 // The columns of strip k: x with x · columns / w == k.
                 let (x0, x1) = ((k * w).div_ceil(columns), ((k + 1) * w).div_ceil(columns));
                 let range = y * w + x0..y * w + x1;
-                let flags = &self.flags[k * n..(k + 1) * n];
+                let flags = &self.flags[k * span..(k + 1) * span];
                 let cells = self.bins[range.clone()]
                     .iter()
-                    .zip(&mut self.runs[range.clone()])
-                    .zip(&mut self.mask[range]);
-                for ((&bin, run), m) in cells {
-                    let flagged = flags.get(bin as usize).copied().unwrap_or(false);
-                    *run = if flagged { run.saturating_add(1) } else { 0 };
-                    *m = *run >= hold;
+                    .zip(&mut self.mask[range.clone()]);
+                if hold == 1 {
+                    for (&bin, m) in cells {
+                        *m = flags[bin as usize & (span - 1)];
+                    }
+                } else {
+                    for ((&bin, m), run) in cells.zip(&mut self.held[range]) {
+                        let flagged = flags[bin as usize & (span - 1)];
+                        *run = run.saturating_add(1) * u16::from(flagged);
+                        *m = u8::from(*run >= hold);
+                    }
                 }
             }
         }
-        let regions = self.label_regions(w, h, min_area);
-        Changes { regions }
     }
 
     /// Marks the pixels of one more frame as unchanged for the temporal filter (a frame that
     /// was not back-projected, such as one judged unchanged).
     pub fn reset_runs(&mut self) {
-        self.runs.iter_mut().for_each(|r| *r = 0);
+        self.held.fill(0);
     }
 
     /// Whether pixel `i` of the last `find` is in a kept region.
@@ -197,48 +232,72 @@ impl BackProjector {
         &self.bins
     }
 
-    // Flood fill (8-connected) of the mask. Labels: 0 unvisited or not in the mask, KEPT for
-    // pixels of regions of at least min_area, DROPPED for the others.
+    // 8-connected regions of the mask, from its horizontal runs: a run joins every run of the
+    // row above that it touches (diagonally too), in a union-find forest whose root is the
+    // component's first run in raster order, so regions come in the order of their first
+    // pixel. Regions of at least `min_area` pixels are kept and their pixels labelled KEPT.
     fn label_regions(&mut self, w: usize, h: usize, min_area: u32) -> Vec<Region> {
+        self.spans.clear();
+        self.parent.clear();
+        let mut above = 0..0;
+        for y in 0..h {
+            let start = self.spans.len();
+            push_runs(&self.mask[y * w..(y + 1) * w], y as u32, &mut self.spans);
+            let here = start..self.spans.len();
+            self.parent.extend(here.clone().map(|i| i as u32));
+            let mut j = above.start;
+            for i in here.clone() {
+                let Span { x0, x1, .. } = self.spans[i];
+                // Runs of the row above that end before this one's left neighbour are past.
+                while j < above.end && self.spans[j].x1 < x0 {
+                    j += 1;
+                }
+                let mut k = j;
+                while k < above.end && self.spans[k].x0 <= x1 {
+                    union(&mut self.parent, i as u32, k as u32);
+                    k += 1;
+                }
+            }
+            above = here;
+        }
+        self.stats.clear();
+        self.stats.resize(self.spans.len(), Region::default());
+        for i in 0..self.spans.len() {
+            let root = find_root(&mut self.parent, i as u32) as usize;
+            self.parent[i] = root as u32;
+            let Span { y, x0, x1 } = self.spans[i];
+            let r = &mut self.stats[root];
+            if r.area == 0 {
+                *r = Region {
+                    x: x0,
+                    y,
+                    width: x1,
+                    height: y,
+                    area: 0,
+                };
+            }
+            // Until the end: `width` holds the right edge, `height` the bottom row.
+            r.x = r.x.min(x0);
+            r.width = r.width.max(x1);
+            r.height = y;
+            r.area += x1 - x0;
+        }
         self.labels.clear();
         self.labels.resize(w * h, 0);
         let mut regions = Vec::new();
-        let mut members = Vec::new();
-        for start in 0..w * h {
-            if !self.mask[start] || self.labels[start] != 0 {
+        for (i, span) in self.spans.iter().enumerate() {
+            let root = self.parent[i] as usize;
+            if self.stats[root].area < min_area {
                 continue;
             }
-            members.clear();
-            self.stack.clear();
-            self.stack.push(start as u32);
-            self.labels[start] = VISITING;
-            let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
-            while let Some(p) = self.stack.pop() {
-                let p = p as usize;
-                members.push(p as u32);
-                let (x, y) = (p % w, p / w);
-                (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
-                for ny in y.saturating_sub(1)..=(y + 1).min(h - 1) {
-                    for nx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
-                        let q = ny * w + nx;
-                        if self.mask[q] && self.labels[q] == 0 {
-                            self.labels[q] = VISITING;
-                            self.stack.push(q as u32);
-                        }
-                    }
-                }
-            }
-            let keep = members.len() as u32 >= min_area;
-            for &m in &members {
-                self.labels[m as usize] = if keep { KEPT } else { DROPPED };
-            }
-            if keep {
+            let row = span.y as usize * w;
+            self.labels[row + span.x0 as usize..row + span.x1 as usize].fill(KEPT);
+            if root == i {
+                let r = self.stats[root];
                 regions.push(Region {
-                    x: x0 as u32,
-                    y: y0 as u32,
-                    width: (x1 - x0 + 1) as u32,
-                    height: (y1 - y0 + 1) as u32,
-                    area: members.len() as u32,
+                    width: r.width - r.x,
+                    height: r.height - r.y + 1,
+                    ..r
                 });
             }
         }
@@ -246,9 +305,71 @@ impl BackProjector {
     }
 }
 
-const VISITING: u8 = 1;
-const KEPT: u8 = 2;
-const DROPPED: u8 = 3;
+/// Appends the runs of 1s of one mask row (bytes 0 or 1), skipping 8 bytes at a time.
+fn push_runs(row: &[u8], y: u32, out: &mut Vec<Span>) {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    let word = |x: usize| {
+        row.get(x..x + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap()))
+    };
+    let mut x = 0;
+    while x < row.len() {
+        // To the next 1.
+        match word(x) {
+            Some(0) => {
+                x += 8;
+                continue;
+            }
+            Some(v) => x += v.trailing_zeros() as usize / 8,
+            None if row[x] == 0 => {
+                x += 1;
+                continue;
+            }
+            None => {}
+        }
+        let x0 = x;
+        // To the next 0.
+        loop {
+            match word(x) {
+                Some(ONES) => x += 8,
+                Some(v) => {
+                    x += (v ^ ONES).trailing_zeros() as usize / 8;
+                    break;
+                }
+                None => {
+                    while x < row.len() && row[x] != 0 {
+                        x += 1;
+                    }
+                    break;
+                }
+            }
+        }
+        out.push(Span {
+            y,
+            x0: x0 as u32,
+            x1: x as u32,
+        });
+    }
+}
+
+/// The root of `i`, halving the path on the way.
+fn find_root(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let up = parent[parent[i as usize] as usize];
+        parent[i as usize] = up;
+        i = up;
+    }
+    i
+}
+
+/// Joins the trees of `a` and `b` under the smaller root (the earlier run).
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find_root(parent, a), find_root(parent, b));
+    let (lo, hi) = (ra.min(rb), ra.max(rb));
+    parent[hi as usize] = lo;
+}
+
+const KEPT: u8 = 1;
 
 #[cfg(test)]
 mod tests {
@@ -316,6 +437,100 @@ mod tests {
         let mut excess = Vec::new();
         bin_excess(&actual, &expected, &mut excess);
         bp.find(&frame, &excess, 0.75, min_area, persistence)
+    }
+
+    /// The obvious 8-connected flood fill, regions in the raster order of their first pixel.
+    fn flood_regions(mask: &[u8], w: usize, h: usize, min_area: u32) -> (Vec<Region>, Vec<bool>) {
+        let mut seen = vec![false; w * h];
+        let mut kept = vec![false; w * h];
+        let mut regions = Vec::new();
+        for start in 0..w * h {
+            if mask[start] == 0 || seen[start] {
+                continue;
+            }
+            let (mut members, mut stack) = (Vec::new(), vec![start]);
+            seen[start] = true;
+            while let Some(p) = stack.pop() {
+                members.push(p);
+                let (x, y) = ((p % w) as i64, (p / w) as i64);
+                for (nx, ny) in (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (x + dx, y + dy))) {
+                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                        continue;
+                    }
+                    let q = ny as usize * w + nx as usize;
+                    if mask[q] != 0 && !seen[q] {
+                        seen[q] = true;
+                        stack.push(q);
+                    }
+                }
+            }
+            if members.len() as u32 >= min_area {
+                let xs = members.iter().map(|&p| (p % w) as u32);
+                let ys = members.iter().map(|&p| (p / w) as u32);
+                let (x0, x1) = (xs.clone().min().unwrap(), xs.max().unwrap());
+                let (y0, y1) = (ys.clone().min().unwrap(), ys.max().unwrap());
+                regions.push(Region {
+                    x: x0,
+                    y: y0,
+                    width: x1 - x0 + 1,
+                    height: y1 - y0 + 1,
+                    area: members.len() as u32,
+                });
+                members.iter().for_each(|&p| kept[p] = true);
+            }
+        }
+        (regions, kept)
+    }
+
+    #[test]
+    fn regions_from_runs_are_those_of_a_flood_fill() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut bp = BackProjector::new(params()).unwrap();
+        let mut cases = 0;
+        for &(w, h) in &[(1, 1), (1, 9), (9, 1), (7, 5), (17, 13), (64, 40), (33, 70)] {
+            for density in [5, 30, 50, 70, 95] {
+                for min_area in [1, 3, 20] {
+                    // Random masks, and blobs grown from seeds: diagonal touches, U shapes that
+                    // join two earlier runs, runs reaching the edges and 8-byte words.
+                    let mut mask: Vec<u8> = (0..w * h)
+                        .map(|_| u8::from(next() % 100 < density))
+                        .collect();
+                    if density == 50 {
+                        mask.iter_mut().for_each(|m| *m = 0);
+                        for _ in 0..4 {
+                            let (cx, cy) = ((next() as usize) % w, (next() as usize) % h);
+                            let r = (next() % 12) as i64;
+                            for y in 0..h {
+                                for x in 0..w {
+                                    let (dx, dy) = (x as i64 - cx as i64, y as i64 - cy as i64);
+                                    if dx * dx + dy * dy <= r * r && (dx + dy) % 3 != 0 {
+                                        mask[y * w + x] = 1;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    bp.mask = mask.clone();
+                    let regions = bp.label_regions(w, h, min_area);
+                    let (want, kept) = flood_regions(&mask, w, h, min_area);
+                    assert_eq!(
+                        regions, want,
+                        "{w}x{h} density {density} min_area {min_area}"
+                    );
+                    for (i, &k) in kept.iter().enumerate() {
+                        assert_eq!(bp.is_changed(i), k, "{w}x{h} pixel {i}");
+                    }
+                    cases += 1;
+                }
+            }
+        }
+        assert_eq!(cases, 7 * 5 * 3);
     }
 
     #[test]

@@ -984,6 +984,27 @@ mod simd {
         blocks * 16
     }
 
+    /// The high halves of the 16×16-bit products, as one `vpmulhuw`. The intrinsic is written
+    /// in the standard library as a widening multiply that the compiler here lowers to two
+    /// multiplies of 32-bit lanes and a pack, at twice the cost; the instruction is pure.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn mulhi_epu16(a: __m256i, b: __m256i) -> __m256i {
+        let r: __m256i;
+        // SAFETY: `vpmulhuw` reads two registers and writes a third, nothing else; callers are
+        // AVX2 functions.
+        unsafe {
+            std::arch::asm!(
+                "vpmulhuw {r}, {a}, {b}",
+                r = lateout(ymm_reg) r,
+                a = in(ymm_reg) a,
+                b = in(ymm_reg) b,
+                options(pure, nomem, nostack, preserves_flags),
+            );
+        }
+        r
+    }
+
     /// The constants of `Binner::Multiply16` and of the bin index.
     #[derive(Clone, Copy)]
     pub struct Bin16 {
@@ -1014,7 +1035,7 @@ mod simd {
         let bin = |s: &[u16]| {
             // SAFETY: `s` holds 16 values, read unaligned.
             let v = unsafe { _mm256_loadu_si256(s.as_ptr().cast()) };
-            _mm256_min_epu16(_mm256_srl_epi16(_mm256_mulhi_epu16(v, mul), shift), top)
+            _mm256_min_epu16(_mm256_srl_epi16(mulhi_epu16(v, mul), shift), top)
         };
         for blk in 0..blocks {
             let at = blk * 16..blk * 16 + 16;
