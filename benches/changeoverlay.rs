@@ -106,7 +106,39 @@ fn bench(c: &mut Criterion) {
         .add(b)
         .unwrap();
     }
+    // A changed frame, through the element: the same changed frame and expected histogram as
+    // above, judged changed; the harness hands the element a shared buffer, so making it
+    // writable (a copy of the frame) is part of this figure, as in a pipeline with a tee.
+    let mut changed_buffer = gst::Buffer::from_slice(changed.planes[0].clone());
+    {
+        let b = changed_buffer.get_mut().unwrap();
+        HistogramMeta::from(actual.clone()).add(b).unwrap();
+        ScoreMeta {
+            score: 2.0,
+            threshold: 0.5,
+            changed: true,
+            unit: 0,
+            expected: expected.clone(),
+            alarm: true,
+            strips: Vec::new(),
+        }
+        .add(b)
+        .unwrap();
+    }
+    let mut changed_h = gst_check::Harness::new("changeoverlay");
+    changed_h.set_src_caps_str(&format!(
+        "video/x-raw,format=RGB,width={W},height={H},framerate=30/1"
+    ));
+    let out = changed_h.push_and_pull(changed_buffer.clone()).unwrap();
+    let rois = out
+        .iter_meta::<gst_video::VideoRegionOfInterestMeta>()
+        .count();
+    assert_eq!(rois, 1, "the changed frame's object is found");
+
     let mut group = c.benchmark_group("changeoverlay-element");
+    group.bench_function("changed frame, overlay (harness push and pull)", |b| {
+        b.iter(|| changed_h.push_and_pull(changed_buffer.clone()).unwrap())
+    });
     group.bench_function("unchanged frame (harness push and pull)", |b| {
         b.iter(|| h.push_and_pull(buffer.clone()).unwrap())
     });

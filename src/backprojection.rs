@@ -64,13 +64,15 @@ pub struct BackProjector {
     // The gain of the histogram being back-projected (`colorhist normalize`).
     gain: u32,
     bins: Vec<u16>,
-    // 1 for the pixels in the change mask, else 0.
-    mask: Vec<u8>,
+    // One row of the change mask: 1 for the pixels in it, else 0.
+    row_mask: Vec<u8>,
     // Consecutive frames each pixel has been in the mask, kept while `persistence` > 1.
     held: Vec<u16>,
     held_size: (usize, usize),
-    // KEPT for the pixels of kept regions, else 0.
+    // KEPT for the pixels of kept regions, else 0; `kept` lists them as runs, so that the
+    // next frame clears just those.
     labels: Vec<u8>,
+    kept: Vec<Span>,
     // The mask's horizontal runs, row after row, and their union-find forest.
     spans: Vec<Span>,
     parent: Vec<u32>,
@@ -106,10 +108,11 @@ impl BackProjector {
             histogrammer: Histogrammer::new(full)?,
             gain: GAIN_ONE,
             bins: Vec::new(),
-            mask: Vec::new(),
+            row_mask: Vec::new(),
             held: Vec::new(),
             held_size: (0, 0),
             labels: Vec::new(),
+            kept: Vec::new(),
             spans: Vec::new(),
             parent: Vec::new(),
             stats: Vec::new(),
@@ -166,7 +169,8 @@ impl BackProjector {
         Changes { regions }
     }
 
-    /// The change mask: pixels of flagged bins, held for `persistence` frames.
+    /// The change mask, as its runs into `spans`: pixels of flagged bins, held for
+    /// `persistence` frames.
     fn mark(&mut self, w: usize, h: usize, excess: &[f32], tau: f32, persistence: u32) {
         let n = self.params.bins_per_strip();
         let columns = self.params.columns as usize;
@@ -180,8 +184,8 @@ impl BackProjector {
                 *f = u8::from(e > tau);
             }
         }
-        self.mask.clear();
-        self.mask.resize(w * h, 0);
+        self.row_mask.resize(w, 0);
+        self.spans.clear();
         let hold = persistence.max(1) as u16;
         if hold > 1 && self.held_size != (w, h) {
             self.held.clear();
@@ -199,7 +203,7 @@ impl BackProjector {
                 let flags = &self.flags[k * span..(k + 1) * span];
                 let cells = self.bins[range.clone()]
                     .iter()
-                    .zip(&mut self.mask[range.clone()]);
+                    .zip(&mut self.row_mask[x0..x1]);
                 if hold == 1 {
                     for (&bin, m) in cells {
                         *m = flags[bin as usize & (span - 1)];
@@ -212,6 +216,7 @@ impl BackProjector {
                     }
                 }
             }
+            push_runs(&self.row_mask, y as u32, &mut self.spans);
         }
     }
 
@@ -237,14 +242,19 @@ impl BackProjector {
     // component's first run in raster order, so regions come in the order of their first
     // pixel. Regions of at least `min_area` pixels are kept and their pixels labelled KEPT.
     fn label_regions(&mut self, w: usize, h: usize, min_area: u32) -> Vec<Region> {
-        self.spans.clear();
         self.parent.clear();
+        self.parent.extend(0..self.spans.len() as u32);
+        // The runs of the row above (if it is the row above) and of this row.
         let mut above = 0..0;
-        for y in 0..h {
-            let start = self.spans.len();
-            push_runs(&self.mask[y * w..(y + 1) * w], y as u32, &mut self.spans);
-            let here = start..self.spans.len();
-            self.parent.extend(here.clone().map(|i| i as u32));
+        let mut start = 0;
+        while start < self.spans.len() {
+            let y = self.spans[start].y;
+            let len = self.spans[start..].iter().take_while(|s| s.y == y).count();
+            let here = start..start + len;
+            start += len;
+            if above.start == above.end || self.spans[above.start].y + 1 != y {
+                above = 0..0;
+            }
             let mut j = above.start;
             for i in here.clone() {
                 let Span { x0, x1, .. } = self.spans[i];
@@ -282,8 +292,16 @@ impl BackProjector {
             r.height = y;
             r.area += x1 - x0;
         }
-        self.labels.clear();
-        self.labels.resize(w * h, 0);
+        if self.labels.len() == w * h {
+            for span in &self.kept {
+                let row = span.y as usize * w;
+                self.labels[row + span.x0 as usize..row + span.x1 as usize].fill(0);
+            }
+        } else {
+            self.labels.clear();
+            self.labels.resize(w * h, 0);
+        }
+        self.kept.clear();
         let mut regions = Vec::new();
         for (i, span) in self.spans.iter().enumerate() {
             let root = self.parent[i] as usize;
@@ -292,6 +310,7 @@ impl BackProjector {
             }
             let row = span.y as usize * w;
             self.labels[row + span.x0 as usize..row + span.x1 as usize].fill(KEPT);
+            self.kept.push(*span);
             if root == i {
                 let r = self.stats[root];
                 regions.push(Region {
@@ -516,7 +535,10 @@ mod tests {
                             }
                         }
                     }
-                    bp.mask = mask.clone();
+                    bp.spans.clear();
+                    for (y, row) in mask.chunks_exact(w).enumerate() {
+                        push_runs(row, y as u32, &mut bp.spans);
+                    }
                     let regions = bp.label_regions(w, h, min_area);
                     let (want, kept) = flood_regions(&mask, w, h, min_area);
                     assert_eq!(
