@@ -102,6 +102,7 @@ fn bench(c: &mut Criterion) {
             expected: expected.clone(),
             alarm: false,
             strips: Vec::new(),
+            light: 1.0,
         }
         .add(b)
         .unwrap();
@@ -121,6 +122,7 @@ fn bench(c: &mut Criterion) {
             expected: expected.clone(),
             alarm: true,
             strips: Vec::new(),
+            light: 1.0,
         }
         .add(b)
         .unwrap();

@@ -268,24 +268,57 @@ fn bench_strips(c: &mut Criterion) {
             (h, total, pose(&mut rng, 10.0))
         })
         .collect();
+    // As learnt (the plain reference computes this), and with gngmemory's default light
+    // tolerance.
     let scoring = Scoring::Strips {
         neighbors: 48,
         shift: 2,
+        light_tolerance: 0.0,
+    };
+    let light_scoring = Scoring::Strips {
+        neighbors: 48,
+        shift: 2,
+        light_tolerance: 0.15,
     };
     let mut group = c.benchmark_group("gngmemory-strips-12x1000-500-units");
     group.measurement_time(Duration::from_secs(4));
-    // Detect freezes the model: the per-unit cache fills on the first frames.
+    // Detect freezes the model: the per-unit caches fill on the first frames.
     for (h, total, p) in &frames {
         let _ = m.assess_with(h, *total, Some(p), scoring);
+        let _ = m.assess_with(h, *total, Some(p), light_scoring);
     }
-    let mut i = 0;
-    group.bench_function("detect frame (pose, 48 neighbours, shift 2)", |b| {
-        b.iter(|| {
-            i = (i + 1) % frames.len();
-            let (h, total, p) = &frames[i];
-            m.assess_with(black_box(h), *total, Some(p), scoring)
+    // The random frames' light, relative to their matches, is off 1 on most of them: the
+    // relit pass runs.
+    let off = frames
+        .iter()
+        .filter(|(h, total, p)| {
+            m.assess_with(h, *total, Some(p), light_scoring)
+                .unwrap()
+                .light
+                != 1.0
         })
-    });
+        .count();
+    println!(
+        "frames with a light estimated off 1: {off} of {}",
+        frames.len()
+    );
+    let mut i = 0;
+    for (name, set, sc) in [
+        (
+            "detect frame (pose, 48 neighbours, shift 2)",
+            &frames,
+            scoring,
+        ),
+        ("detect frame, light-tolerance 0.15", &frames, light_scoring),
+    ] {
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                i = (i + 1) % set.len();
+                let (h, total, p) = &set[i];
+                m.assess_with(black_box(h), *total, Some(p), sc)
+            })
+        });
+    }
     let (h, total, p) = &frames[0];
     let fast = m.assess_with(h, *total, Some(p), scoring).unwrap();
     let candidates: Vec<usize> = {

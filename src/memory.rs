@@ -188,15 +188,22 @@ impl UnitStats {
 }
 
 /// How a frame is scored against the memory.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Scoring {
     /// The paper: the whole histogram against the blend of the units nearest in pose (or the
     /// best match in histogram without a pose).
     Paper,
     /// Each vertical strip against the strips of the `neighbors` units nearest in pose (or in
     /// histogram without a pose), shifted by up to `shift` strips either way; a strip keeps its
-    /// best match, and the frame scores as its worst strip.
-    Strips { neighbors: usize, shift: usize },
+    /// best match, and the frame scores as its worst strip. With `light_tolerance` > 0, the
+    /// frame's light relative to its matches is estimated (within 1 ± `light_tolerance`) and,
+    /// when it differs by a step (`LIGHT_STEP`) or more, the strips are matched again against
+    /// the memory's relit to it (`relight`), each keeping the better match.
+    Strips {
+        neighbors: usize,
+        shift: usize,
+        light_tolerance: f64,
+    },
 }
 
 /// The best match of one strip of a frame.
@@ -208,6 +215,8 @@ pub struct StripMatch {
     pub unit: usize,
     /// Which of the unit's strips: the frame's strip plus the shift.
     pub strip: usize,
+    /// The light the unit's strip was relit to for the match (1 = as learnt).
+    pub light: f64,
 }
 
 /// What the memory expects at a frame, and how surprising the frame is.
@@ -222,6 +231,9 @@ pub struct Assessment {
     pub score: f64,
     /// With strips: each strip's best match, in order; empty for the paper's scoring.
     pub strips: Vec<StripMatch>,
+    /// The frame's light relative to the memory, as estimated for the strips (1 when not
+    /// estimated, or within half a step of 1).
+    pub light: f64,
 }
 
 impl Assessment {
@@ -241,6 +253,9 @@ struct StripCache {
     units: Vec<Option<UnitLogs>>,
 }
 
+/// A relit strip: unit, strip, light step.
+type RelitKey = (u32, u32, i32);
+
 /// One unit's strips for the strip scoring: columns · bins³ values of ln q, and per strip Σ ln q.
 type UnitLogs = (Box<[f32]>, Box<[f64]>);
 
@@ -256,7 +271,16 @@ pub struct Memory {
     stale_steps: u32,
     scratch: Vec<f32>,
     strip_cache: StripCache,
+    // Single strips of units relit to a light (its step), as (ln q, Σ ln q), filled as frames
+    // need them: (unit, strip, step) → logs.
+    relit: std::collections::HashMap<RelitKey, (Box<[f32]>, f64)>,
+    relit_pixels: f64,
+    light: LightTracker,
 }
+
+// Relit strips kept, at most (4 KiB each at 10 bins): light drifts slowly, so the strips of
+// the units in view at the current step, and a few steps around it.
+const RELIT_STRIPS: usize = 4096;
 
 // In the modes that keep learning, the pose index is rebuilt after this many steps, or at
 // once when a unit is inserted or removed; units move slowly in between.
@@ -278,6 +302,9 @@ impl Memory {
             stale_steps: 0,
             scratch: vec![0.0; layout.dim()],
             strip_cache: StripCache::default(),
+            relit: Default::default(),
+            relit_pixels: 0.0,
+            light: LightTracker::default(),
         }
     }
 
@@ -296,6 +323,9 @@ impl Memory {
             index: None,
             stale_steps: 0,
             strip_cache: StripCache::default(),
+            relit: Default::default(),
+            relit_pixels: 0.0,
+            light: LightTracker::default(),
         }
     }
 
@@ -340,6 +370,7 @@ impl Memory {
         let report = self.gng.learn(&x, mask);
         self.scratch = x;
         self.strip_cache.units.clear();
+        self.relit.clear();
         // Per-unit statistics follow the units: removals swap the last one in.
         for &removed in &report.removed {
             self.stats.swap_remove(removed);
@@ -398,6 +429,7 @@ impl Memory {
             unit,
             expected,
             score,
+            light: 1.0,
             strips: Vec::new(),
         })
     }
@@ -412,9 +444,18 @@ impl Memory {
     ) -> Option<Assessment> {
         match scoring {
             Scoring::Paper => self.assess(counts, pixels, pose),
-            Scoring::Strips { neighbors, shift } => {
-                self.assess_strips(counts, pixels, pose, neighbors.max(1), shift)
-            }
+            Scoring::Strips {
+                neighbors,
+                shift,
+                light_tolerance,
+            } => self.assess_strips(
+                counts,
+                pixels,
+                pose,
+                neighbors.max(1),
+                shift,
+                light_tolerance,
+            ),
         }
     }
 
@@ -437,36 +478,42 @@ impl Memory {
         d.into_iter().map(|(_, u)| u).collect()
     }
 
-    /// Fills the strip cache for `unit`, for strips assumed to hold `strip_pixels` pixels.
-    fn strip_logs(&mut self, unit: usize, strip_pixels: f64) {
-        let cache = &mut self.strip_cache;
+    /// Fills `cache` for `unit`, for strips assumed to hold `strip_pixels` pixels, relit by
+    /// `light`.
+    fn strip_logs(
+        gng: &Gng,
+        histogram: &HistogramParams,
+        layout: &FeatureLayout,
+        cache: &mut StripCache,
+        unit: usize,
+        strip_pixels: f64,
+    ) {
         if cache.strip_pixels != strip_pixels {
             cache.units.clear();
             cache.strip_pixels = strip_pixels;
         }
-        if cache.units.len() < self.gng.len() {
-            cache.units.resize(self.gng.len(), None);
+        if cache.units.len() < gng.len() {
+            cache.units.resize(gng.len(), None);
         }
         if cache.units[unit].is_some() {
             return;
         }
-        let n = self.histogram.bins_per_strip();
-        let columns = self.histogram.columns as usize;
-        let weights = &self.gng.weight(unit)[self.layout.hist_range()];
+        let n = histogram.bins_per_strip();
+        let columns = histogram.columns as usize;
+        let weights = &gng.weight(unit)[layout.hist_range()];
         let mut logq = vec![0f32; columns * n].into_boxed_slice();
         let mut sums = vec![0f64; columns].into_boxed_slice();
-        let mut e = vec![0f64; n];
-        let alpha = strip_smoothing(self.histogram.columns);
-        let denominator = strip_pixels + n as f64 * alpha;
+        let mut scratch = (Vec::new(), Vec::new());
         for k in 0..columns {
-            feature_distribution(&weights[k * n..(k + 1) * n], &mut e);
-            let mut sum = 0.0;
-            for (l, &p) in logq[k * n..(k + 1) * n].iter_mut().zip(&e) {
-                let v = ((p * strip_pixels + alpha) / denominator).ln();
-                *l = v as f32;
-                sum += v;
-            }
-            sums[k] = sum;
+            let w = &weights[k * n..(k + 1) * n];
+            sums[k] = strip_log(
+                w,
+                histogram,
+                strip_pixels,
+                1.0,
+                &mut logq[k * n..(k + 1) * n],
+                &mut scratch,
+            );
         }
         cache.units[unit] = Some((logq, sums));
     }
@@ -478,6 +525,7 @@ impl Memory {
         pose: Option<&Pose>,
         neighbors: usize,
         shift: usize,
+        tolerance: f64,
     ) -> Option<Assessment> {
         if self.gng.is_empty() {
             return None;
@@ -502,9 +550,298 @@ impl Memory {
         };
         let strip_pixels = pixels as f64 / columns as f64;
         for &u in &candidates {
-            self.strip_logs(u, strip_pixels);
+            let cache = &mut self.strip_cache;
+            Self::strip_logs(
+                &self.gng,
+                &self.histogram,
+                &self.layout,
+                cache,
+                u,
+                strip_pixels,
+            );
         }
+        let mut strips = match_strips(counts, n, columns, &candidates, &self.strip_cache, shift);
+        // The light: when the frame's differs from the memory's by a step or more, each strip
+        // is also matched against the strips relit to it, and keeps the better match.
+        let mut light = 1.0;
+        if tolerance > 0.0 {
+            let ratio = self.light_ratio(counts, &strips, tolerance);
+            light = self.light.update(ratio);
+            if light != 1.0 {
+                let step = ((light - 1.0) / LIGHT_STEP).round() as i32;
+                self.match_relit(counts, &mut strips, shift, step, strip_pixels);
+            }
+        }
+        // Each strip's expectation is its best match, with the strip's share of the pixels.
+        let mut expected = vec![0.0f64; self.layout.hist_dims];
+        let (mut e, mut relit) = (vec![0f64; n], Vec::with_capacity(n));
+        for (k, m) in strips.iter().enumerate() {
+            let share = counts[k * n..(k + 1) * n]
+                .iter()
+                .map(|&c| f64::from(c))
+                .sum::<f64>()
+                / pixels.max(1) as f64;
+            let w = &self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n];
+            feature_distribution(w, &mut e);
+            relight(&e, self.histogram.bins as usize, m.light, &mut relit);
+            for (o, &p) in expected[k * n..(k + 1) * n].iter_mut().zip(&relit) {
+                *o = p * share;
+            }
+        }
+        let score = strips.iter().map(|m| m.score).fold(0.0, f64::max);
+        Some(Assessment {
+            unit: candidates[0],
+            expected,
+            score,
+            strips,
+            light,
+        })
+    }
+
+    /// Each strip of `counts` against strips k − shift … k + shift of the unit it matched,
+    /// relit to light step `step`; a better match replaces the strip's.
+    fn match_relit(
+        &mut self,
+        counts: &[u32],
+        strips: &mut [StripMatch],
+        shift: usize,
+        step: i32,
+        strip_pixels: f64,
+    ) {
+        let n = self.histogram.bins_per_strip();
+        let columns = self.histogram.columns as usize;
+        let light = 1.0 + f64::from(step) * LIGHT_STEP;
         let alpha = strip_smoothing(self.histogram.columns);
+        if self.relit.len() > RELIT_STRIPS || self.relit_pixels != strip_pixels {
+            self.relit.clear();
+            self.relit_pixels = strip_pixels;
+        }
+        let mut scratch = (Vec::new(), Vec::new());
+        let mut nonzero: Vec<(u32, f32)> = Vec::new();
+        for (k, m) in strips.iter_mut().enumerate() {
+            let strip = &counts[k * n..(k + 1) * n];
+            nonzero.clear();
+            nonzero.extend(
+                strip
+                    .iter()
+                    .enumerate()
+                    .filter(|&(_, &c)| c > 0)
+                    .map(|(i, &c)| (i as u32, c as f32)),
+            );
+            let (total, plogp) = strip_entropy_terms(strip, &nonzero, alpha);
+            let unit = m.unit;
+            for j in k.saturating_sub(shift)..=(k + shift).min(columns - 1) {
+                let key = (unit as u32, j as u32, step);
+                if !self.relit.contains_key(&key) {
+                    let w = &self.gng.weight(unit)[j * n..(j + 1) * n];
+                    let mut logq = vec![0f32; n].into_boxed_slice();
+                    let sum = strip_log(
+                        w,
+                        &self.histogram,
+                        strip_pixels,
+                        light,
+                        &mut logq,
+                        &mut scratch,
+                    );
+                    self.relit.insert(key, (logq, sum));
+                }
+                let (lq, sum) = &self.relit[&key];
+                let cross: f64 = nonzero
+                    .iter()
+                    .map(|&(i, c)| c * lq[i as usize])
+                    .sum::<f32>()
+                    .into();
+                let kl = (plogp - (cross + alpha * sum) / total).max(0.0);
+                if kl < m.score {
+                    *m = StripMatch {
+                        score: kl,
+                        unit,
+                        strip: j,
+                        light,
+                    };
+                }
+            }
+        }
+    }
+
+    /// The light of the frame relative to the memory: the mean brightness of its strips over
+    /// that of their best matches (from the bins' centres), within 1 ± `tolerance`.
+    fn light_ratio(&self, counts: &[u32], strips: &[StripMatch], tolerance: f64) -> f64 {
+        let n = self.histogram.bins_per_strip();
+        let bins = self.histogram.bins as usize;
+        let bright: Vec<f64> = (0..n)
+            .map(|i| {
+                (((i / (bins * bins)) + (i / bins) % bins + i % bins) as f64 + 1.5) / bins as f64
+            })
+            .collect();
+        let mut e = vec![0f64; n];
+        let (mut frame, mut memory, mut total) = (0.0, 0.0, 0.0);
+        for (k, m) in strips.iter().enumerate() {
+            let strip = &counts[k * n..(k + 1) * n];
+            let c: f64 = strip.iter().map(|&c| f64::from(c)).sum();
+            frame += strip
+                .iter()
+                .zip(&bright)
+                .map(|(&c, &b)| f64::from(c) * b)
+                .sum::<f64>();
+            let w = &self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n];
+            feature_distribution(w, &mut e);
+            memory += c * e.iter().zip(&bright).map(|(&p, &b)| p * b).sum::<f64>();
+            total += c;
+        }
+        if total == 0.0 || memory <= 0.0 {
+            return 1.0;
+        }
+        (frame / memory).clamp(1.0 - tolerance, 1.0 + tolerance)
+    }
+
+    /// Forgets the light of the frames assessed so far (after a seek, say).
+    pub fn reset_light(&mut self) {
+        self.light = LightTracker::default();
+    }
+}
+
+/// ln q of one strip of a unit (its features `w`), relit to `light`, for strips assumed to
+/// hold `strip_pixels` pixels, into `out`; returns Σ ln q.
+fn strip_log(
+    w: &[f32],
+    histogram: &HistogramParams,
+    strip_pixels: f64,
+    light: f64,
+    out: &mut [f32],
+    (e, relit): &mut (Vec<f64>, Vec<f64>),
+) -> f64 {
+    let n = w.len();
+    e.resize(n, 0.0);
+    feature_distribution(w, e);
+    relight(e, histogram.bins as usize, light, relit);
+    let alpha = strip_smoothing(histogram.columns);
+    let denominator = strip_pixels + n as f64 * alpha;
+    let mut sum = 0.0;
+    for (l, &p) in out.iter_mut().zip(relit.iter()) {
+        let v = ((p * strip_pixels + alpha) / denominator).ln();
+        *l = v as f32;
+        sum += v;
+    }
+    sum
+}
+
+/// A strip's smoothed total and Σ p ln p (p = (c + α) / total), the empty bins at once.
+fn strip_entropy_terms<C: Copy + Into<f64>>(
+    strip: &[C],
+    nonzero: &[(u32, f32)],
+    alpha: f64,
+) -> (f64, f64) {
+    let n = strip.len();
+    let total: f64 = strip.iter().map(|&c| c.into()).sum::<f64>() + n as f64 * alpha;
+    let empty = (n - nonzero.len()) as f64;
+    let p0 = alpha / total;
+    let plogp = nonzero
+        .iter()
+        .map(|&(_, c)| {
+            let p = (f64::from(c) + alpha) / total;
+            p * p.ln()
+        })
+        .sum::<f64>()
+        + empty * p0 * p0.ln();
+    (total, plogp)
+}
+
+/// The memory is relit in steps of 1 %.
+pub const LIGHT_STEP: f64 = 0.01;
+/// The share of a new frame in the smoothed light ratio: light drifts over many frames, while
+/// a frame's own estimate moves with what is in view.
+pub const LIGHT_SMOOTHING: f64 = 0.2;
+
+/// The light ratio of the frames to the memory, smoothed over frames, and the step the
+/// memory is relit to: the step moves only when the smoothed ratio is three quarters of a
+/// step away, so a ratio between two steps does not flip between them (and their caches)
+/// frame by frame.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LightTracker {
+    smoothed: Option<f64>,
+    step: i32,
+}
+
+impl LightTracker {
+    /// Takes a frame's ratio; returns the light to relight the memory to.
+    pub fn update(&mut self, ratio: f64) -> f64 {
+        let smoothed = match self.smoothed {
+            Some(s) => s + LIGHT_SMOOTHING * (ratio - s),
+            None => ratio,
+        };
+        self.smoothed = Some(smoothed);
+        let at = |step: i32| 1.0 + f64::from(step) * LIGHT_STEP;
+        if (smoothed - at(self.step)).abs() > 0.75 * LIGHT_STEP {
+            self.step = ((smoothed - 1.0) / LIGHT_STEP).round() as i32;
+        }
+        at(self.step)
+    }
+}
+
+/// The distribution over bins³ colour bins that `e` becomes when every channel value is
+/// multiplied by `light`, assuming the values spread evenly within each bin; what passes the
+/// top is kept in the top bin.
+pub fn relight(e: &[f64], bins: usize, light: f64, out: &mut Vec<f64>) {
+    out.clear();
+    out.extend_from_slice(e);
+    if light == 1.0 {
+        return;
+    }
+    // Per source bin, the shares of its scaled interval [i·light, (i+1)·light) in each bin.
+    let transfer: Vec<Vec<(usize, f64)>> = (0..bins)
+        .map(|i| {
+            let (lo, hi) = (i as f64 * light, (i + 1) as f64 * light);
+            let mut shares = Vec::new();
+            let mut j = lo.floor() as usize;
+            while (j as f64) < hi && j < bins {
+                let overlap = hi.min((j + 1) as f64) - lo.max(j as f64);
+                if overlap > 0.0 {
+                    shares.push((j, overlap / (hi - lo)));
+                }
+                j += 1;
+            }
+            if hi > bins as f64 {
+                let past = (hi - lo.max(bins as f64)) / (hi - lo);
+                match shares.last_mut() {
+                    Some((j, f)) if *j == bins - 1 => *f += past,
+                    _ => shares.push((bins - 1, past)),
+                }
+            }
+            shares
+        })
+        .collect();
+    let mut from = out.clone();
+    for stride in [bins * bins, bins, 1] {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        for (i, &m) in from.iter().enumerate() {
+            if m == 0.0 {
+                continue;
+            }
+            let c = (i / stride) % bins;
+            let base = i - c * stride;
+            for &(j, f) in &transfer[c] {
+                out[base + j * stride] += f * m;
+            }
+        }
+        std::mem::swap(&mut from, out);
+    }
+    std::mem::swap(&mut from, out);
+}
+
+/// Each strip of `counts` against strips k − shift … k + shift of every candidate unit, in
+/// `cache` (as learnt): the best match of each.
+fn match_strips(
+    counts: &[u32],
+    n: usize,
+    columns: usize,
+    candidates: &[usize],
+    cache: &StripCache,
+    shift: usize,
+) -> Vec<StripMatch> {
+    let light = 1.0;
+    let alpha = strip_smoothing(columns as u32);
+    {
         let mut strips = Vec::with_capacity(columns);
         let mut nonzero: Vec<(u32, f32)> = Vec::new();
         for (k, strip) in counts.chunks_exact(n).enumerate() {
@@ -516,27 +853,17 @@ impl Memory {
                     .filter(|&(_, &c)| c > 0)
                     .map(|(i, &c)| (i as u32, c as f32)),
             );
-            let total: f64 = strip.iter().map(|&c| f64::from(c)).sum::<f64>() + n as f64 * alpha;
-            // Σ p ln p with p = (c + α) / total, the empty bins at once.
-            let empty = (n - nonzero.len()) as f64;
-            let p0 = alpha / total;
-            let plogp = nonzero
-                .iter()
-                .map(|&(_, c)| {
-                    let p = (f64::from(c) + alpha) / total;
-                    p * p.ln()
-                })
-                .sum::<f64>()
-                + empty * p0 * p0.ln();
+            let (total, plogp) = strip_entropy_terms(strip, &nonzero, alpha);
             let mut best = StripMatch {
                 score: f64::INFINITY,
                 unit: candidates[0],
                 strip: k,
+                light,
             };
             let lo = k.saturating_sub(shift);
             let hi = (k + shift).min(columns - 1);
-            for &u in &candidates {
-                let (logq, sums) = self.strip_cache.units[u].as_ref().expect("filled above");
+            for &u in candidates {
+                let (logq, sums) = cache.units[u].as_ref().expect("filled above");
                 for j in lo..=hi {
                     let lq = &logq[j * n..(j + 1) * n];
                     // Σ p ln q = (Σ c ln q + α Σ ln q) / total over the nonzero bins and all.
@@ -551,6 +878,7 @@ impl Memory {
                             score: kl,
                             unit: u,
                             strip: j,
+                            light,
                         };
                     }
                 }
@@ -558,30 +886,11 @@ impl Memory {
             best.score = best.score.max(0.0);
             strips.push(best);
         }
-        // Each strip's expectation is its best match, with the strip's share of the pixels.
-        let mut expected = vec![0.0f64; self.layout.hist_dims];
-        let mut e = vec![0f64; n];
-        for (k, m) in strips.iter().enumerate() {
-            let share = counts[k * n..(k + 1) * n]
-                .iter()
-                .map(|&c| f64::from(c))
-                .sum::<f64>()
-                / pixels.max(1) as f64;
-            let w = &self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n];
-            feature_distribution(w, &mut e);
-            for (o, &p) in expected[k * n..(k + 1) * n].iter_mut().zip(&e) {
-                *o = p * share;
-            }
-        }
-        let score = strips.iter().map(|m| m.score).fold(0.0, f64::max);
-        Some(Assessment {
-            unit: candidates[0],
-            expected,
-            score,
-            strips,
-        })
+        strips
     }
+}
 
+impl Memory {
     /// The `k` units nearest to pose features `q` in the pose sub-space, nearest first.
     pub fn nearest_in_pose(&mut self, q: &[f32; POSE_DIMS], k: usize) -> Vec<(usize, f32)> {
         if self.index.is_none() {
@@ -918,6 +1227,7 @@ mod tests {
         let strips = Scoring::Strips {
             neighbors: 4,
             shift: 1,
+            light_tolerance: 0.0,
         };
         // The camera turned by one strip: each strip finds its match one to the right.
         let turned = frame([1, 2, 3, 3]);
@@ -937,6 +1247,7 @@ mod tests {
         let rigid = Scoring::Strips {
             neighbors: 4,
             shift: 0,
+            light_tolerance: 0.0,
         };
         assert!(
             m.assess_with(&turned, 400, Some(&here), rigid)
@@ -954,6 +1265,100 @@ mod tests {
         // And without a pose, the histogram finds the units.
         let no_pose = m.assess_with(&turned, 400, None, strips).unwrap();
         assert!(no_pose.score < 0.05, "{}", no_pose.score);
+    }
+
+    #[test]
+    fn relighting_moves_mass_up_or_down_a_bin_and_keeps_it() {
+        let bins = 4;
+        let mut e = vec![0.0; bins * bins * bins];
+        // All in bin (1, 2, 3): the top bin in blue.
+        e[(bins + 2) * bins + 3] = 1.0;
+        let mut out = Vec::new();
+        relight(&e, bins, 1.0, &mut out);
+        assert_eq!(out, e);
+        // 10 % more light: [1, 2) becomes [1.1, 2.2) → 9/11 stay in 1, 2/11 go to 2; [2, 3) →
+        // [2.2, 3.3): 8/11 in 2, 3/11 in 3; blue stays in the top bin.
+        relight(&e, bins, 1.1, &mut out);
+        let at = |r: usize, g: usize, b: usize| out[(r * bins + g) * bins + b];
+        assert!((at(1, 2, 3) - 9.0 / 11.0 * 8.0 / 11.0).abs() < 1e-12);
+        assert!((at(2, 3, 3) - 2.0 / 11.0 * 3.0 / 11.0).abs() < 1e-12);
+        assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        // Less light moves it down, and nothing below bin 0 is lost.
+        relight(&e, bins, 0.8, &mut out);
+        assert!(out[(bins + 1) * bins + 2] > 0.0);
+        assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_light_step_moves_only_past_three_quarters_of_a_step() {
+        let mut t = LightTracker::default();
+        // The first frame sets the level at once.
+        assert_eq!(t.update(1.021), 1.02);
+        // A ratio half-way between two steps does not flip the step.
+        for _ in 0..50 {
+            assert_eq!(t.update(1.025), 1.02);
+        }
+        // A drift to 1.04 gets there, smoothed over a few frames, a step at a time.
+        let lights: Vec<f64> = (0..30).map(|_| t.update(1.04)).collect();
+        assert!(lights.windows(2).all(|w| w[1] >= w[0]), "{lights:?}");
+        assert!(lights[0] < 1.04 - 1e-9, "{lights:?}");
+        assert!((lights[29] - 1.04).abs() < 1e-12, "{lights:?}");
+    }
+
+    #[test]
+    fn strips_relit_to_the_frames_light_match_it() {
+        let hist = HistogramParams {
+            bins: 4,
+            columns: 2,
+            ..HistogramParams::default()
+        };
+        let n = 64;
+        let layout = FeatureLayout {
+            hist_dims: 2 * n,
+            pose_weight: 1.0,
+            orientation_weight: 1.0,
+        };
+        let mut m = Memory::new(hist, layout, GngParams::default(), 1);
+        // A view of two colours near the top of their bins.
+        let mut frame = vec![0u32; 2 * n];
+        frame[(4 + 1) * 4 + 1] = 200;
+        frame[n + (2 * 4 + 2) * 4 + 2] = 200;
+        let here = Pose {
+            position: [0.0; 3],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+        };
+        for _ in 0..300 {
+            m.learn(&frame, 400, Some(&here));
+        }
+        // 8 % more light, as `relight` models it: part of each colour crossed into the bins
+        // above.
+        let mut brighter = Vec::new();
+        for strip in frame.chunks_exact(n) {
+            let e: Vec<f64> = strip.iter().map(|&c| f64::from(c)).collect();
+            let mut out = Vec::new();
+            relight(&e, 4, 1.08, &mut out);
+            brighter.extend(out.iter().map(|&c| c.round() as u32));
+        }
+        let scoring = |light_tolerance| Scoring::Strips {
+            neighbors: 4,
+            shift: 0,
+            light_tolerance,
+        };
+        let rigid = m
+            .assess_with(&brighter, 400, Some(&here), scoring(0.0))
+            .unwrap();
+        let relit = m
+            .assess_with(&brighter, 400, Some(&here), scoring(0.15))
+            .unwrap();
+        assert_eq!(rigid.light, 1.0);
+        assert!(relit.light > 1.0, "light {}", relit.light);
+        assert!(
+            relit.score < 0.5 * rigid.score,
+            "relit {} rigid {}",
+            relit.score,
+            rigid.score
+        );
+        assert!(relit.strips.iter().all(|s| s.light == relit.light));
     }
 
     #[test]

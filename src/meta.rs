@@ -361,6 +361,9 @@ pub struct ScoreMeta {
     pub alarm: bool,
     /// With `scoring=strips`: each strip's score and best match, in order.
     pub strips: Vec<StripScore>,
+    /// The frame's light relative to the memory's, as `gngmemory light-tolerance` estimated
+    /// it (1 when not estimated).
+    pub light: f64,
 }
 
 /// One strip's score and the strip of the memory it matched best.
@@ -391,6 +394,7 @@ impl ScoreMeta {
             s.set("unit", self.unit);
             s.set("expected", f32_bytes(&self.expected));
             s.set("alarm", self.alarm);
+            s.set("light", self.light);
             if !self.strips.is_empty() {
                 let scores: Vec<f32> = self.strips.iter().map(|m| m.score).collect();
                 let units: Vec<u32> = self.strips.iter().map(|m| m.unit).collect();
@@ -456,6 +460,11 @@ impl ScoreMeta {
                 false
             },
             strips,
+            light: if s.has_field("light") {
+                get_f64(m, s, "light")?
+            } else {
+                1.0
+            },
         }))
     }
 }

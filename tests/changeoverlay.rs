@@ -136,6 +136,7 @@ fn frame_with_metas(format: &str, patches: &[[u32; 4]], changed: bool, pts_ms: u
         expected: expected.iter().map(|&c| c as f32).collect(),
         alarm: false,
         strips: Vec::new(),
+        light: 1.0,
     }
     .add(b)
     .unwrap();
@@ -192,6 +193,7 @@ fn mask_under_light(format: &str, normalize: Normalize, light: f64) -> Vec<bool>
         expected: expected.counts.iter().map(|&c| c as f32).collect(),
         alarm: false,
         strips: Vec::new(),
+        light: 1.0,
     }
     .add(b)
     .unwrap();
@@ -441,6 +443,7 @@ fn scored_by_strips_only_the_changed_strips_are_marked() {
                     strip: k as u32,
                 })
                 .collect(),
+            light: 1.0,
         }
         .add(b)
         .unwrap();

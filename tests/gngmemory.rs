@@ -458,12 +458,25 @@ fn strips_beat_the_paper_on_a_moving_camera() {
     // ... every object raises an alarm, the unchanged walk none.
     assert_eq!(strips1.2, objects.len(), "objects alarmed");
     assert_eq!(strips1.1, 0, "alarm frames on the unchanged walk");
-    // With 2 %, both lose, the paper most.
+    // With 2 %, the paper loses most of its recall; strips, matching the memory relit to the
+    // frame's light (light-tolerance, on by default), keep 0.6 (63.8 % when written) and alarm
+    // on every object, though not with a silent unchanged walk (3 alarm frames when written).
     assert!(
         strips2.0 > 2.0 * paper2.0,
         "strips {} paper {}",
         strips2.0,
         paper2.0
+    );
+    assert!(
+        strips2.0 >= 0.6,
+        "strips recall at 1 %, 2 % drift: {}",
+        strips2.0
+    );
+    assert_eq!(strips2.2, objects.len(), "objects alarmed at 2 % drift");
+    assert!(
+        strips2.1 <= 5,
+        "alarm frames on the unchanged walk: {}",
+        strips2.1
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -261,6 +261,7 @@ fn score_meta_as_a_plain_structure() {
                 strip: 0,
             },
         ],
+        light: 0.97,
     };
     score.add(buffer.get_mut().unwrap()).unwrap();
     let meta = CustomMeta::from_buffer(&buffer, SCORE_META_NAME).unwrap();
@@ -272,6 +273,7 @@ fn score_meta_as_a_plain_structure() {
     let bytes = s.get::<glib::Bytes>("expected").unwrap();
     assert_eq!(&bytes[4..8], &2.5f32.to_le_bytes());
     assert!(s.get::<bool>("alarm").unwrap());
+    assert_eq!(s.get::<f64>("light").unwrap(), 0.97);
     let units = s.get::<glib::Bytes>("strip-units").unwrap();
     assert_eq!(&units[4..8], &42u32.to_le_bytes());
     let matches = s.get::<glib::Bytes>("strip-matches").unwrap();
@@ -346,6 +348,7 @@ fn converters_keep_the_pose_and_drop_the_pixel_metas() {
             expected: vec![0.0; 8],
             alarm: false,
             strips: Vec::new(),
+            light: 1.0,
         }
         .add(b)
         .unwrap();

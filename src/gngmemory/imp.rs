@@ -44,6 +44,10 @@ const DEFAULT_NEIGHBORS: u32 = 48;
 const DEFAULT_SHIFT: u32 = 2;
 const DEFAULT_WINDOW: u32 = 6;
 const DEFAULT_MIN_FRAMES: u32 = 4;
+// Light drift between the passes: relit matches cut the unchanged walk's alarms and raised
+// recall at 5 % false alarms on the test world (plugin-docs/gngmemory.md).
+const DEFAULT_LIGHT_TOLERANCE: f64 = 0.15;
+const MAX_LIGHT_TOLERANCE: f64 = 0.5;
 // In adapt mode the memory learns from unchanged frames at this fraction of the rates, so
 // that a lasting change is absorbed over many frames, a passing one hardly at all.
 const ADAPT_RATE: f32 = 0.1;
@@ -63,6 +67,7 @@ struct Settings {
     scoring: GngMemoryScoring,
     neighbors: u32,
     shift: u32,
+    light_tolerance: f64,
     window: u32,
     min_frames: u32,
 }
@@ -91,6 +96,7 @@ impl Default for Settings {
             scoring: DEFAULT_SCORING,
             neighbors: DEFAULT_NEIGHBORS,
             shift: DEFAULT_SHIFT,
+            light_tolerance: DEFAULT_LIGHT_TOLERANCE,
             window: DEFAULT_WINDOW,
             min_frames: DEFAULT_MIN_FRAMES,
         }
@@ -121,6 +127,7 @@ impl From<&Settings> for FrameSettings {
                 GngMemoryScoring::Strips => Scoring::Strips {
                     neighbors: s.neighbors as usize,
                     shift: s.shift as usize,
+                    light_tolerance: s.light_tolerance,
                 },
             },
             window: s.window,
@@ -249,6 +256,7 @@ impl GngMemory {
             .field("changed", score.changed)
             .field("unit", score.unit)
             .field("alarm", score.alarm)
+            .field("light", score.light)
             .field("has-pose", pose.is_some())
             .build();
         if let Some(k) = score.worst_strip() {
@@ -400,6 +408,14 @@ impl ObjectImpl for GngMemory {
                     .default_value(DEFAULT_SHIFT)
                     .mutable_playing()
                     .build(),
+                glib::ParamSpecDouble::builder("light-tolerance")
+                    .nick("Light tolerance")
+                    .blurb("With scoring=strips: the largest change of light between the memory and a frame that is estimated and undone before matching, as a fraction (0.15 = ±15 %); 0 matches the strips as learnt")
+                    .minimum(0.0)
+                    .maximum(MAX_LIGHT_TOLERANCE)
+                    .default_value(DEFAULT_LIGHT_TOLERANCE)
+                    .mutable_playing()
+                    .build(),
                 glib::ParamSpecUInt::builder("window")
                     .nick("Window")
                     .blurb("The alarm rule looks at the last this many frames")
@@ -475,6 +491,7 @@ impl ObjectImpl for GngMemory {
             "scoring" => s.scoring = value.get().expect("type checked upstream"),
             "neighbors" => s.neighbors = value.get().expect("type checked upstream"),
             "shift" => s.shift = value.get().expect("type checked upstream"),
+            "light-tolerance" => s.light_tolerance = value.get().expect("type checked upstream"),
             "window" => s.window = value.get().expect("type checked upstream"),
             "min-frames" => s.min_frames = value.get().expect("type checked upstream"),
             _ => unimplemented!(),
@@ -505,6 +522,7 @@ impl ObjectImpl for GngMemory {
             "scoring" => s.scoring.to_value(),
             "neighbors" => s.neighbors.to_value(),
             "shift" => s.shift.to_value(),
+            "light-tolerance" => s.light_tolerance.to_value(),
             "window" => s.window.to_value(),
             "min-frames" => s.min_frames.to_value(),
             "units" => self.units.load(Relaxed).to_value(),
@@ -649,8 +667,11 @@ impl BaseTransformImpl for GngMemory {
         if let gst::EventView::FlushStop(_) = event.view()
             && let Some(state) = self.state.lock().unwrap().as_mut()
         {
-            // After a seek the last frames are not the ones before this one.
+            // After a seek the last frames are not the ones before this one, nor is their light.
             state.alarm.reset();
+            if let Some(memory) = state.memory.as_mut() {
+                memory.reset_light();
+            }
         }
         if let gst::EventView::Eos(_) = event.view() {
             let mut guard = self.state.lock().unwrap();
@@ -802,6 +823,7 @@ impl BaseTransformImpl for GngMemory {
                         strip: m.strip as u32,
                     })
                     .collect(),
+                light: a.light,
             });
         }
         self.units.store(memory.units() as u32, Relaxed);
