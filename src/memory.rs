@@ -617,18 +617,8 @@ impl Memory {
             self.relit_pixels = strip_pixels;
         }
         let mut scratch = (Vec::new(), Vec::new());
-        let mut nonzero: Vec<(u32, f32)> = Vec::new();
         for (k, m) in strips.iter_mut().enumerate() {
-            let strip = &counts[k * n..(k + 1) * n];
-            nonzero.clear();
-            nonzero.extend(
-                strip
-                    .iter()
-                    .enumerate()
-                    .filter(|&(_, &c)| c > 0)
-                    .map(|(i, &c)| (i as u32, c as f32)),
-            );
-            let (total, plogp) = strip_entropy_terms(strip, &nonzero, alpha);
+            let frame_strip = FrameStrip::new(&counts[k * n..(k + 1) * n], alpha);
             let unit = m.unit;
             for j in k.saturating_sub(shift)..=(k + shift).min(columns - 1) {
                 let key = (unit as u32, j as u32, step);
@@ -646,12 +636,7 @@ impl Memory {
                     self.relit.insert(key, (logq, sum));
                 }
                 let (lq, sum) = &self.relit[&key];
-                let cross: f64 = nonzero
-                    .iter()
-                    .map(|&(i, c)| c * lq[i as usize])
-                    .sum::<f32>()
-                    .into();
-                let kl = (plogp - (cross + alpha * sum) / total).max(0.0);
+                let kl = frame_strip.kl(lq, *sum, alpha).max(0.0);
                 if kl < m.score {
                     *m = StripMatch {
                         score: kl,
@@ -726,25 +711,50 @@ fn strip_log(
     sum
 }
 
-/// A strip's smoothed total and Σ p ln p (p = (c + α) / total), the empty bins at once.
-fn strip_entropy_terms<C: Copy + Into<f64>>(
-    strip: &[C],
-    nonzero: &[(u32, f32)],
-    alpha: f64,
-) -> (f64, f64) {
-    let n = strip.len();
-    let total: f64 = strip.iter().map(|&c| c.into()).sum::<f64>() + n as f64 * alpha;
-    let empty = (n - nonzero.len()) as f64;
-    let p0 = alpha / total;
-    let plogp = nonzero
-        .iter()
-        .map(|&(_, c)| {
-            let p = (f64::from(c) + alpha) / total;
-            p * p.ln()
-        })
-        .sum::<f64>()
-        + empty * p0 * p0.ln();
-    (total, plogp)
+/// One strip of a frame, ready to be compared with strips of the memory: its non-empty bins,
+/// its smoothed total, and Σ p ln p (p = (c + α) / total, the empty bins at once).
+struct FrameStrip {
+    nonzero: Vec<(u32, f32)>,
+    total: f64,
+    plogp: f64,
+}
+
+impl FrameStrip {
+    fn new(strip: &[u32], alpha: f64) -> Self {
+        let nonzero: Vec<(u32, f32)> = strip
+            .iter()
+            .enumerate()
+            .filter(|&(_, &c)| c > 0)
+            .map(|(i, &c)| (i as u32, c as f32))
+            .collect();
+        let total = strip.iter().map(|&c| f64::from(c)).sum::<f64>() + strip.len() as f64 * alpha;
+        let p0 = alpha / total;
+        let plogp = nonzero
+            .iter()
+            .map(|&(_, c)| {
+                let p = (f64::from(c) + alpha) / total;
+                p * p.ln()
+            })
+            .sum::<f64>()
+            + (strip.len() - nonzero.len()) as f64 * p0 * p0.ln();
+        FrameStrip {
+            nonzero,
+            total,
+            plogp,
+        }
+    }
+
+    /// D(strip ‖ q), for ln q = `lq` (smoothed with `alpha`) and Σ ln q = `sum`: Σ p ln q is
+    /// (Σ c ln q + α Σ ln q) / total, over the non-empty bins and all.
+    fn kl(&self, lq: &[f32], sum: f64, alpha: f64) -> f64 {
+        let cross: f64 = self
+            .nonzero
+            .iter()
+            .map(|&(i, c)| c * lq[i as usize])
+            .sum::<f32>()
+            .into();
+        self.plogp - (cross + alpha * sum) / self.total
+    }
 }
 
 /// The memory is relit in steps of 1 %.
@@ -843,17 +853,8 @@ fn match_strips(
     let alpha = strip_smoothing(columns as u32);
     {
         let mut strips = Vec::with_capacity(columns);
-        let mut nonzero: Vec<(u32, f32)> = Vec::new();
         for (k, strip) in counts.chunks_exact(n).enumerate() {
-            nonzero.clear();
-            nonzero.extend(
-                strip
-                    .iter()
-                    .enumerate()
-                    .filter(|&(_, &c)| c > 0)
-                    .map(|(i, &c)| (i as u32, c as f32)),
-            );
-            let (total, plogp) = strip_entropy_terms(strip, &nonzero, alpha);
+            let frame_strip = FrameStrip::new(strip, alpha);
             let mut best = StripMatch {
                 score: f64::INFINITY,
                 unit: candidates[0],
@@ -865,14 +866,7 @@ fn match_strips(
             for &u in candidates {
                 let (logq, sums) = cache.units[u].as_ref().expect("filled above");
                 for j in lo..=hi {
-                    let lq = &logq[j * n..(j + 1) * n];
-                    // Σ p ln q = (Σ c ln q + α Σ ln q) / total over the nonzero bins and all.
-                    let cross: f64 = nonzero
-                        .iter()
-                        .map(|&(i, c)| c * lq[i as usize])
-                        .sum::<f32>()
-                        .into();
-                    let kl = plogp - (cross + alpha * sums[j]) / total;
+                    let kl = frame_strip.kl(&logq[j * n..(j + 1) * n], sums[j], alpha);
                     if kl < best.score {
                         best = StripMatch {
                             score: kl,
