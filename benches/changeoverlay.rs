@@ -86,51 +86,40 @@ fn bench(c: &mut Criterion) {
     // A frame judged unchanged, through the element: it reads the score meta and returns.
     gst::init().unwrap();
     gstnovelty::plugin_register_static().unwrap();
-    let mut h = gst_check::Harness::new("changeoverlay");
-    h.set_src_caps_str(&format!(
-        "video/x-raw,format=RGB,width={W},height={H},framerate=30/1"
-    ));
-    let mut buffer = gst::Buffer::from_slice(unchanged.planes[0].clone());
-    {
+    let harness = || {
+        let mut h = gst_check::Harness::new("changeoverlay");
+        h.set_src_caps_str(&format!(
+            "video/x-raw,format=RGB,width={W},height={H},framerate=30/1"
+        ));
+        h
+    };
+    // A frame with the histogram of the changed frame and the unchanged expectation, judged
+    // `changed` or not.
+    let with_metas = |pixels: &[u8], changed: bool| {
+        let mut buffer = gst::Buffer::from_slice(pixels.to_vec());
         let b = buffer.get_mut().unwrap();
         HistogramMeta::from(actual.clone()).add(b).unwrap();
         ScoreMeta {
-            score: 0.1,
+            score: if changed { 2.0 } else { 0.1 },
             threshold: 0.5,
-            changed: false,
+            changed,
             unit: 0,
             expected: expected.clone(),
-            alarm: false,
+            alarm: changed,
             strips: Vec::new(),
             light: 1.0,
         }
         .add(b)
         .unwrap();
-    }
+        buffer
+    };
+    let mut h = harness();
+    let buffer = with_metas(&unchanged.planes[0], false);
     // A changed frame, through the element: the same changed frame and expected histogram as
     // above, judged changed; the harness hands the element a shared buffer, so making it
     // writable (a copy of the frame) is part of this figure, as in a pipeline with a tee.
-    let mut changed_buffer = gst::Buffer::from_slice(changed.planes[0].clone());
-    {
-        let b = changed_buffer.get_mut().unwrap();
-        HistogramMeta::from(actual.clone()).add(b).unwrap();
-        ScoreMeta {
-            score: 2.0,
-            threshold: 0.5,
-            changed: true,
-            unit: 0,
-            expected: expected.clone(),
-            alarm: true,
-            strips: Vec::new(),
-            light: 1.0,
-        }
-        .add(b)
-        .unwrap();
-    }
-    let mut changed_h = gst_check::Harness::new("changeoverlay");
-    changed_h.set_src_caps_str(&format!(
-        "video/x-raw,format=RGB,width={W},height={H},framerate=30/1"
-    ));
+    let changed_buffer = with_metas(&changed.planes[0], true);
+    let mut changed_h = harness();
     let out = changed_h.push_and_pull(changed_buffer.clone()).unwrap();
     let rois = out
         .iter_meta::<gst_video::VideoRegionOfInterestMeta>()

@@ -624,6 +624,25 @@ mod tests {
             1,
             "held two frames"
         );
+        // Frames at persistence 1 hold no count: raising it starts afresh, so the patch
+        // seen at 1 is not yet held at 3 on the next frame; then it is, after three.
+        assert_eq!(run(&mut bp, &changed, 20, 1).regions.len(), 1);
+        assert!(
+            run(&mut bp, &changed, 20, 3).regions.is_empty(),
+            "count restarted"
+        );
+        assert!(run(&mut bp, &changed, 20, 3).regions.is_empty());
+        assert_eq!(
+            run(&mut bp, &changed, 20, 3).regions.len(),
+            1,
+            "held three frames"
+        );
+        // reset_runs forgets a count on the way.
+        bp.reset_runs();
+        assert!(
+            run(&mut bp, &changed, 20, 3).regions.is_empty(),
+            "after a reset"
+        );
     }
 
     #[test]

@@ -478,8 +478,7 @@ impl Memory {
         d.into_iter().map(|(_, u)| u).collect()
     }
 
-    /// Fills `cache` for `unit`, for strips assumed to hold `strip_pixels` pixels, relit by
-    /// `light`.
+    /// Fills `cache` for `unit`, for strips assumed to hold `strip_pixels` pixels.
     fn strip_logs(
         gng: &Gng,
         histogram: &HistogramParams,
@@ -561,29 +560,48 @@ impl Memory {
             );
         }
         let mut strips = match_strips(counts, n, columns, &candidates, &self.strip_cache, shift);
+        // The distribution of each strip's match, as learnt: for the light and the expectation.
+        let distribution = |m: &StripMatch| {
+            let mut e = vec![0f64; n];
+            feature_distribution(
+                &self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n],
+                &mut e,
+            );
+            e
+        };
+        let mut matched: Vec<Vec<f64>> = strips.iter().map(distribution).collect();
         // The light: when the frame's differs from the memory's by a step or more, each strip
         // is also matched against the strips relit to it, and keeps the better match.
         let mut light = 1.0;
         if tolerance > 0.0 {
-            let ratio = self.light_ratio(counts, &strips, tolerance);
+            let ratio = self.light_ratio(counts, &matched, tolerance);
             light = self.light.update(ratio);
             if light != 1.0 {
                 let step = ((light - 1.0) / LIGHT_STEP).round() as i32;
+                let before: Vec<(usize, usize)> =
+                    strips.iter().map(|m| (m.unit, m.strip)).collect();
                 self.match_relit(counts, &mut strips, shift, step, strip_pixels);
+                for ((m, e), was) in strips.iter().zip(&mut matched).zip(before) {
+                    if (m.unit, m.strip) != was {
+                        feature_distribution(
+                            &self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n],
+                            e,
+                        );
+                    }
+                }
             }
         }
-        // Each strip's expectation is its best match, with the strip's share of the pixels.
+        // Each strip's expectation is its best match (relit when matched so), with the strip's
+        // share of the pixels.
         let mut expected = vec![0.0f64; self.layout.hist_dims];
-        let (mut e, mut relit) = (vec![0f64; n], Vec::with_capacity(n));
-        for (k, m) in strips.iter().enumerate() {
+        let mut relit = Vec::with_capacity(n);
+        for (k, (m, e)) in strips.iter().zip(&matched).enumerate() {
             let share = counts[k * n..(k + 1) * n]
                 .iter()
                 .map(|&c| f64::from(c))
                 .sum::<f64>()
                 / pixels.max(1) as f64;
-            let w = &self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n];
-            feature_distribution(w, &mut e);
-            relight(&e, self.histogram.bins as usize, m.light, &mut relit);
+            relight(e, self.histogram.bins as usize, m.light, &mut relit);
             for (o, &p) in expected[k * n..(k + 1) * n].iter_mut().zip(&relit) {
                 *o = p * share;
             }
@@ -650,8 +668,9 @@ impl Memory {
     }
 
     /// The light of the frame relative to the memory: the mean brightness of its strips over
-    /// that of their best matches (from the bins' centres), within 1 ± `tolerance`.
-    fn light_ratio(&self, counts: &[u32], strips: &[StripMatch], tolerance: f64) -> f64 {
+    /// that of their best matches (`matched`, one distribution a strip; from the bins'
+    /// centres), within 1 ± `tolerance`.
+    fn light_ratio(&self, counts: &[u32], matched: &[Vec<f64>], tolerance: f64) -> f64 {
         let n = self.histogram.bins_per_strip();
         let bins = self.histogram.bins as usize;
         let bright: Vec<f64> = (0..n)
@@ -659,18 +678,14 @@ impl Memory {
                 (((i / (bins * bins)) + (i / bins) % bins + i % bins) as f64 + 1.5) / bins as f64
             })
             .collect();
-        let mut e = vec![0f64; n];
         let (mut frame, mut memory, mut total) = (0.0, 0.0, 0.0);
-        for (k, m) in strips.iter().enumerate() {
-            let strip = &counts[k * n..(k + 1) * n];
+        for (strip, e) in counts.chunks_exact(n).zip(matched) {
             let c: f64 = strip.iter().map(|&c| f64::from(c)).sum();
             frame += strip
                 .iter()
                 .zip(&bright)
                 .map(|(&c, &b)| f64::from(c) * b)
                 .sum::<f64>();
-            let w = &self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n];
-            feature_distribution(w, &mut e);
             memory += c * e.iter().zip(&bright).map(|(&p, &b)| p * b).sum::<f64>();
             total += c;
         }
