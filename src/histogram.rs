@@ -53,16 +53,20 @@ pub enum Normalize {
     None,
     /// One gain a frame, so that the mean brightness of its middle half is `GAIN_TARGET`.
     Gain,
+    /// The gain that gngmemory downstream asks for (`novelty-light` upstream events): the one
+    /// that brings the frame back to the light its memory was learnt in; 1 until it asks.
+    Memory,
 }
 
 impl Normalize {
-    pub const ALL: [Normalize; 2] = [Normalize::None, Normalize::Gain];
+    pub const ALL: [Normalize; 3] = [Normalize::None, Normalize::Gain, Normalize::Memory];
 
     /// The name used in metas, model files' messages and properties.
     pub fn nick(self) -> &'static str {
         match self {
             Normalize::None => "none",
             Normalize::Gain => "gain",
+            Normalize::Memory => "memory",
         }
     }
 
@@ -75,11 +79,19 @@ impl Normalize {
         match self {
             Normalize::None => 0,
             Normalize::Gain => 1,
+            Normalize::Memory => 2,
         }
     }
 
     pub fn from_code(code: u32) -> Option<Self> {
         Self::ALL.into_iter().find(|n| n.code() == code)
+    }
+
+    /// Whether histograms taken with `self` and with `other` bin the same light alike: `memory`
+    /// bins as `none` until a memory asks for a gain, and then only to undo a change of light.
+    pub fn compatible(self, other: Normalize) -> bool {
+        let scale = |n: Normalize| if n == Normalize::Gain { 1 } else { 0 };
+        scale(self) == scale(other)
     }
 }
 
@@ -478,6 +490,16 @@ impl HistogramParams {
         (2 * self.blur + 1).pow(2)
     }
 
+    /// Whether histograms taken with `self` and `other` can be compared: the same layout and
+    /// compatible normalisations (`Normalize::compatible`).
+    pub fn bins_alike(&self, other: &HistogramParams) -> bool {
+        self.normalize.compatible(other.normalize)
+            && HistogramParams {
+                normalize: other.normalize,
+                ..*self
+            } == *other
+    }
+
     /// Pixels counted in a `width`×`height` frame: those of the decimated frame.
     pub fn pixels_counted(&self, width: usize, height: usize) -> u64 {
         let s = self.subsample as usize;
@@ -501,6 +523,24 @@ pub fn channel_bin_gain(sum: u32, window: u32, bins: u32, gain: u32) -> u32 {
     }
     let (mul, shift) = gain_multiplier(window, bins, gain);
     (((sum * u32::from(mul)) >> 16) >> shift).min(bins - 1)
+}
+
+/// `channel_bin_gain` as `normalize` bins: with `Normalize::Memory`, a channel at 255 in the
+/// whole window stays in the top bin whatever the gain. That gain undoes a change of light
+/// since the memory was learnt, and a highlight that the brighter light clipped was, as
+/// learnt, at least where the clipped value is: a gain below 1 would move it to a lower bin.
+#[inline]
+pub fn channel_bin_normalized(
+    sum: u32,
+    window: u32,
+    bins: u32,
+    gain: u32,
+    normalize: Normalize,
+) -> u32 {
+    if normalize == Normalize::Memory && sum == 255 * window {
+        return bins - 1;
+    }
+    channel_bin_gain(sum, window, bins, gain)
 }
 
 /// The 16-bit multiplier `m` and shift `k` that bin a channel sum `s` with `gain` as
@@ -1011,6 +1051,7 @@ mod simd {
         pub mul: u16,
         pub shift: u16,
         pub top: u16,
+        pub saturated: u16,
         pub gr: u16,
         pub gg: u16,
     }
@@ -1019,7 +1060,21 @@ mod simd {
     /// time (the compiler's own vectorisation widens the product to 32 bits). Returns how many
     /// pixels it wrote.
     #[target_feature(enable = "avx2")]
-    pub fn bin16(k: Bin16, [r, g, b]: [&[u16]; 3], out: &mut [u16]) -> usize {
+    pub fn bin16(k: Bin16, channels: [&[u16]; 3], out: &mut [u16]) -> usize {
+        if k.saturated == super::NOT_SATURATED {
+            bin16_with::<false>(k, channels, out)
+        } else {
+            bin16_with::<true>(k, channels, out)
+        }
+    }
+
+    /// `bin16`, with (`SATURATED`) or without the rule that a saturated window bins to the top.
+    #[target_feature(enable = "avx2")]
+    fn bin16_with<const SATURATED: bool>(
+        k: Bin16,
+        [r, g, b]: [&[u16]; 3],
+        out: &mut [u16],
+    ) -> usize {
         let blocks = [r.len(), g.len(), b.len(), out.len()]
             .into_iter()
             .min()
@@ -1032,10 +1087,18 @@ mod simd {
             _mm256_set1_epi16(k.gr as i16),
             _mm256_set1_epi16(k.gg as i16),
         );
+        let saturated = _mm256_set1_epi16(k.saturated as i16);
         let bin = |s: &[u16]| {
             // SAFETY: `s` holds 16 values, read unaligned.
             let v = unsafe { _mm256_loadu_si256(s.as_ptr().cast()) };
-            _mm256_min_epu16(_mm256_srl_epi16(mulhi_epu16(v, mul), shift), top)
+            let b = _mm256_min_epu16(_mm256_srl_epi16(mulhi_epu16(v, mul), shift), top);
+            if SATURATED {
+                // All ones where the window is saturated: the top bin there.
+                let at_top = _mm256_and_si256(_mm256_cmpeq_epi16(v, saturated), top);
+                _mm256_max_epu16(b, at_top)
+            } else {
+                b
+            }
         };
         for blk in 0..blocks {
             let at = blk * 16..blk * 16 + 16;
@@ -1266,13 +1329,28 @@ mod simd {
 /// a vector instruction, else in 32-bit lanes, else through a table.
 #[derive(Clone)]
 enum Binner {
-    Multiply16 { mul: u16, shift: u16, top: u16 },
-    Multiply { mul: u32, shift: u32, top: u32 },
+    // `saturated`: the sum of a window at 255, which bins to `top` (`NOT_SATURATED` when the
+    // product already does).
+    Multiply16 {
+        mul: u16,
+        shift: u16,
+        top: u16,
+        saturated: u16,
+    },
+    Multiply {
+        mul: u32,
+        shift: u32,
+        top: u32,
+    },
     Table(Vec<u16>),
 }
 
+/// No channel sum is this large (255 · 49 at most): `Binner::Multiply16` without the rule.
+const NOT_SATURATED: u16 = u16::MAX;
+
 impl Binner {
-    fn new(window: u32, bins: u32, gain: u32) -> Self {
+    /// The binner of `channel_bin_normalized`.
+    fn new(window: u32, bins: u32, gain: u32, normalize: Normalize) -> Self {
         let max_sum = 255 * window;
         let top = bins - 1;
         if gain != GAIN_ONE {
@@ -1282,6 +1360,11 @@ impl Binner {
                 mul,
                 shift: shift as u16,
                 top: top as u16,
+                saturated: if gain < GAIN_ONE && normalize == Normalize::Memory {
+                    max_sum as u16
+                } else {
+                    NOT_SATURATED
+                },
             };
         }
         let exact = |s: u32| channel_bin_gain(s, window, bins, gain);
@@ -1297,6 +1380,7 @@ impl Binner {
                     mul,
                     shift: shift as u16,
                     top: top as u16,
+                    saturated: NOT_SATURATED,
                 };
             }
         }
@@ -1320,6 +1404,8 @@ pub struct Histogrammer {
     binner: Binner,
     // The gain `binner` bins with.
     binner_gain: u32,
+    // With `Normalize::Memory`: the gain asked for.
+    requested_gain: u32,
     vsum: Vec<Sum>,
     hsum: Vec<Sum>,
     indices: Vec<u16>,
@@ -1332,8 +1418,9 @@ impl Histogrammer {
         params.validate()?;
         Ok(Histogrammer {
             params,
-            binner: Binner::new(params.window(), params.bins, GAIN_ONE),
+            binner: Binner::new(params.window(), params.bins, GAIN_ONE, params.normalize),
             binner_gain: GAIN_ONE,
+            requested_gain: GAIN_ONE,
             vsum: Vec::new(),
             hsum: Vec::new(),
             indices: Vec::new(),
@@ -1344,6 +1431,12 @@ impl Histogrammer {
 
     pub fn params(&self) -> &HistogramParams {
         &self.params
+    }
+
+    /// With `normalize = memory`: the gain (1/65536ths, clamped to `MIN_GAIN..=MAX_GAIN`) the
+    /// next frames are binned with.
+    pub fn set_requested_gain(&mut self, gain: u32) {
+        self.requested_gain = gain.clamp(MIN_GAIN, MAX_GAIN);
     }
 
     /// The histogram of `frame`.
@@ -1364,6 +1457,7 @@ impl Histogrammer {
     pub fn frame_gain(&mut self, frame: &Frame) -> u32 {
         match self.params.normalize {
             Normalize::None => GAIN_ONE,
+            Normalize::Memory => self.requested_gain,
             Normalize::Gain => {
                 let (sum, n) = self.brightness(frame);
                 gain_for_sum(sum, n)
@@ -1395,7 +1489,12 @@ impl Histogrammer {
     fn use_gain(&mut self, gain: u32) -> Result<(), HistogramError> {
         check_gain(gain)?;
         if gain != self.binner_gain {
-            self.binner = Binner::new(self.params.window(), self.params.bins, gain);
+            self.binner = Binner::new(
+                self.params.window(),
+                self.params.bins,
+                gain,
+                self.params.normalize,
+            );
             self.binner_gain = gain;
         }
         Ok(())
@@ -1567,7 +1666,12 @@ impl Histogrammer {
         let (gr, gg) = (bins * bins, bins);
         let px = indices.iter_mut().zip(h_r).zip(h_g).zip(h_b);
         match &self.binner {
-            &Binner::Multiply16 { mul, shift, top } => {
+            &Binner::Multiply16 {
+                mul,
+                shift,
+                top,
+                saturated,
+            } => {
                 let (gr, gg) = (gr as u16, gg as u16);
                 let mut done = 0;
                 #[cfg(target_arch = "x86_64")]
@@ -1576,6 +1680,7 @@ impl Histogrammer {
                         mul,
                         shift,
                         top,
+                        saturated,
                         gr,
                         gg,
                     };
@@ -1588,8 +1693,12 @@ impl Histogrammer {
                     .zip(&h_g[done..])
                     .zip(&h_b[done..]);
                 // The high half of the 16×16-bit product: one vector multiply of 16 lanes.
-                let bin =
-                    |s: Sum| ((((u32::from(s) * u32::from(mul)) >> 16) as u16) >> shift).min(top);
+                let bin = |s: Sum| {
+                    if s == saturated {
+                        return top;
+                    }
+                    ((((u32::from(s) * u32::from(mul)) >> 16) as u16) >> shift).min(top)
+                };
                 for (((idx, &sr), &sg), &sb) in px {
                     *idx = bin(sr) * gr + bin(sg) * gg + bin(sb);
                 }
@@ -1658,7 +1767,15 @@ mod tests {
 
     fn bin_with(binner: &Binner, sum: u32) -> u32 {
         match binner {
-            &Binner::Multiply16 { mul, shift, top } => {
+            &Binner::Multiply16 {
+                mul,
+                shift,
+                top,
+                saturated,
+            } => {
+                if sum == u32::from(saturated) {
+                    return top.into();
+                }
                 ((((sum * u32::from(mul)) >> 16) as u16 >> shift).min(top)).into()
             }
             &Binner::Multiply { mul, shift, top } => ((sum * mul) >> shift).min(top),
@@ -1748,10 +1865,13 @@ mod tests {
         for bins in [2, 7, 10, 16, 32] {
             for blur in 0..=3u32 {
                 let window = (2 * blur + 1).pow(2);
-                for gain in [MIN_GAIN, GAIN_ONE * 9 / 10, GAIN_ONE, 77_777, MAX_GAIN] {
-                    let binner = Binner::new(window, bins, gain);
+                for (gain, normalize) in [MIN_GAIN, GAIN_ONE * 9 / 10, GAIN_ONE, 77_777, MAX_GAIN]
+                    .into_iter()
+                    .flat_map(|g| Normalize::ALL.map(|n| (g, n)))
+                {
+                    let binner = Binner::new(window, bins, gain, normalize);
                     for sum in 0..=255 * window {
-                        // Within a thousandth of a bin of the exact scaling.
+                        // Within a thousandth of a bin of the exact scaling ...
                         let exact = f64::from(sum) * f64::from(gain) * f64::from(bins)
                             / (256.0 * f64::from(window) * f64::from(GAIN_ONE));
                         let clipped = exact.min(f64::from(bins) - 0.5);
@@ -1760,10 +1880,17 @@ mod tests {
                             got <= clipped + 1e-3 && got > clipped - 1.0 - 1e-3,
                             "bins {bins} window {window} gain {gain} sum {sum}: {got} for {exact}"
                         );
+                        // ... but for a saturated window following the memory's light.
+                        let want = channel_bin_normalized(sum, window, bins, gain, normalize);
+                        if normalize == Normalize::Memory && sum == 255 * window {
+                            assert_eq!(want, bins - 1);
+                        } else {
+                            assert_eq!(want, channel_bin_gain(sum, window, bins, gain));
+                        }
                         assert_eq!(
                             bin_with(&binner, sum),
-                            channel_bin_gain(sum, window, bins, gain),
-                            "bins {bins} window {window} gain {gain} sum {sum}"
+                            want,
+                            "bins {bins} window {window} gain {gain} sum {sum} {normalize}"
                         );
                     }
                 }
@@ -1772,8 +1899,10 @@ mod tests {
         // The speed of colorhist's defaults rests on this path, with and without a gain.
         let p = HistogramParams::default();
         for gain in (MIN_GAIN..=MAX_GAIN).step_by(997).chain([GAIN_ONE, 72_803]) {
-            let binner = Binner::new(p.window(), p.bins, gain);
-            assert!(matches!(binner, Binner::Multiply16 { .. }), "gain {gain}");
+            for normalize in Normalize::ALL {
+                let binner = Binner::new(p.window(), p.bins, gain, normalize);
+                assert!(matches!(binner, Binner::Multiply16 { .. }), "gain {gain}");
+            }
         }
     }
 }

@@ -256,6 +256,15 @@ struct StripCache {
 /// A relit strip: unit, strip, light step.
 type RelitKey = (u32, u32, i32);
 
+/// A strip of a unit relit to a light: ln q, Σ ln q, and the divergence of the strip as
+/// learnt from itself relit (what the relighting alone costs a match).
+#[derive(Clone, Debug)]
+struct RelitStrip {
+    logq: Box<[f32]>,
+    sum: f64,
+    spread: f64,
+}
+
 /// One unit's strips for the strip scoring: columns · bins³ values of ln q, and per strip Σ ln q.
 type UnitLogs = (Box<[f32]>, Box<[f64]>);
 
@@ -273,9 +282,10 @@ pub struct Memory {
     strip_cache: StripCache,
     // Single strips of units relit to a light (its step), as (ln q, Σ ln q), filled as frames
     // need them: (unit, strip, step) → logs.
-    relit: std::collections::HashMap<RelitKey, (Box<[f32]>, f64)>,
+    relit: std::collections::HashMap<RelitKey, RelitStrip>,
     relit_pixels: f64,
     light: LightTracker,
+    frame_gain: Option<f64>,
 }
 
 // Relit strips kept, at most (4 KiB each at 10 bins): light drifts slowly, so the strips of
@@ -305,6 +315,7 @@ impl Memory {
             relit: Default::default(),
             relit_pixels: 0.0,
             light: LightTracker::default(),
+            frame_gain: None,
         }
     }
 
@@ -326,6 +337,7 @@ impl Memory {
             relit: Default::default(),
             relit_pixels: 0.0,
             light: LightTracker::default(),
+            frame_gain: None,
         }
     }
 
@@ -505,7 +517,7 @@ impl Memory {
         let mut scratch = (Vec::new(), Vec::new());
         for k in 0..columns {
             let w = &weights[k * n..(k + 1) * n];
-            sums[k] = strip_log(
+            (sums[k], _) = strip_log(
                 w,
                 histogram,
                 strip_pixels,
@@ -570,10 +582,24 @@ impl Memory {
             e
         };
         let mut matched: Vec<Vec<f64>> = strips.iter().map(distribution).collect();
-        // The light: when the frame's differs from the memory's by a step or more, each strip
-        // is also matched against the strips relit to it, and keeps the better match.
         let mut light = 1.0;
-        if tolerance > 0.0 {
+        if tolerance > 0.0
+            && let Some(gain) = self.frame_gain
+        {
+            // The frame was scaled by `gain` upstream (`colorhist normalize=memory`): the light
+            // it shows over the memory, over that gain, is the scene's; the gain to ask for
+            // next is its inverse.
+            let shown = self.probe_light(counts, &mut strips, shift, strip_pixels);
+            light = self
+                .light
+                .follow((shown / gain).clamp(1.0 - tolerance, 1.0 + tolerance));
+            for (m, e) in strips.iter().zip(&mut matched) {
+                feature_distribution(&self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n], e);
+            }
+        } else if tolerance > 0.0 {
+            // Otherwise, when the frame's light differs from the memory's by a step or more,
+            // each strip is also matched against the strips relit to it, and keeps the better
+            // match.
             let ratio = self.light_ratio(counts, &matched, tolerance);
             light = self.light.update(ratio);
             if light != 1.0 {
@@ -643,7 +669,7 @@ impl Memory {
                 if !self.relit.contains_key(&key) {
                     let w = &self.gng.weight(unit)[j * n..(j + 1) * n];
                     let mut logq = vec![0f32; n].into_boxed_slice();
-                    let sum = strip_log(
+                    let (sum, spread) = strip_log(
                         w,
                         &self.histogram,
                         strip_pixels,
@@ -651,10 +677,10 @@ impl Memory {
                         &mut logq,
                         &mut scratch,
                     );
-                    self.relit.insert(key, (logq, sum));
+                    self.relit.insert(key, RelitStrip { logq, sum, spread });
                 }
-                let (lq, sum) = &self.relit[&key];
-                let kl = frame_strip.kl(lq, *sum, alpha).max(0.0);
+                let r = &self.relit[&key];
+                let kl = frame_strip.kl(&r.logq, r.sum, alpha).max(0.0);
                 if kl < m.score {
                     *m = StripMatch {
                         score: kl,
@@ -665,6 +691,65 @@ impl Memory {
                 }
             }
         }
+    }
+
+    /// The light the frame shows relative to the memory, within 1 ± `PROBE_STEPS` %: each
+    /// strip's match (its unit, strips k − shift … k + shift) is tried relit `PROBE_STEPS`
+    /// steps darker and brighter, and a parabola through the three sums of the strips' scores
+    /// (the lowest three quarters of them, so that a changed strip does not pull) has its
+    /// lowest point there. Relighting spreads a strip's colours over the neighbouring bins,
+    /// more of them upwards than downwards, so each relit score is first lessened by that
+    /// spreading's own cost (the memory's strip against itself relit): without it the
+    /// estimate leans 1–2 % dark. A relit match better than a strip's own replaces it.
+    fn probe_light(
+        &mut self,
+        counts: &[u32],
+        strips: &mut [StripMatch],
+        shift: usize,
+        strip_pixels: f64,
+    ) -> f64 {
+        let kept = (strips.len() * 3).div_ceil(4);
+        let total = |scores: &mut Vec<f64>| {
+            scores.sort_by(f64::total_cmp);
+            scores[..kept].iter().sum::<f64>()
+        };
+        let mut sums = [0.0; 3];
+        let mut own: Vec<f64> = strips.iter().map(|m| m.score).collect();
+        sums[1] = total(&mut own);
+        for (side, step) in [(0, -PROBE_STEPS), (2, PROBE_STEPS)] {
+            let mut probed: Vec<StripMatch> = strips
+                .iter()
+                .map(|m| StripMatch {
+                    score: f64::INFINITY,
+                    ..*m
+                })
+                .collect();
+            self.match_relit(counts, &mut probed, shift, step, strip_pixels);
+            let mut scores: Vec<f64> = probed
+                .iter()
+                .map(|m| m.score - self.relit[&(m.unit as u32, m.strip as u32, step)].spread)
+                .collect();
+            sums[side] = total(&mut scores);
+            for (m, p) in strips.iter_mut().zip(&probed) {
+                if p.score < m.score {
+                    *m = *p;
+                }
+            }
+        }
+        let [down, here, up] = sums;
+        let curvature = down - 2.0 * here + up;
+        // Differences below this are no evidence either way (a frame just as learnt).
+        const FLAT: f64 = 1e-4;
+        let offset = if curvature > FLAT {
+            (0.5 * (down - up) / curvature).clamp(-1.0, 1.0)
+        } else if down < here.min(up) - FLAT {
+            -1.0
+        } else if up < here.min(down) - FLAT {
+            1.0
+        } else {
+            0.0
+        };
+        1.0 + offset * f64::from(PROBE_STEPS) * LIGHT_STEP
     }
 
     /// The light of the frame relative to the memory: the mean brightness of its strips over
@@ -695,6 +780,13 @@ impl Memory {
         (frame / memory).clamp(1.0 - tolerance, 1.0 + tolerance)
     }
 
+    /// The gain the next frames were scaled by upstream to undo the light (`normalize =
+    /// memory`), or None when they were not: then strips are matched against the memory relit
+    /// to the frame's light instead.
+    pub fn set_frame_gain(&mut self, gain: Option<f64>) {
+        self.frame_gain = gain;
+    }
+
     /// Forgets the light of the frames assessed so far (after a seek, say).
     pub fn reset_light(&mut self) {
         self.light = LightTracker::default();
@@ -702,7 +794,8 @@ impl Memory {
 }
 
 /// ln q of one strip of a unit (its features `w`), relit to `light`, for strips assumed to
-/// hold `strip_pixels` pixels, into `out`; returns Σ ln q.
+/// hold `strip_pixels` pixels, into `out`; returns Σ ln q and the divergence of the strip as
+/// learnt (smoothed as a frame's strip is) from q.
 fn strip_log(
     w: &[f32],
     histogram: &HistogramParams,
@@ -710,7 +803,7 @@ fn strip_log(
     light: f64,
     out: &mut [f32],
     (e, relit): &mut (Vec<f64>, Vec<f64>),
-) -> f64 {
+) -> (f64, f64) {
     let n = w.len();
     e.resize(n, 0.0);
     feature_distribution(w, e);
@@ -718,12 +811,19 @@ fn strip_log(
     let alpha = strip_smoothing(histogram.columns);
     let denominator = strip_pixels + n as f64 * alpha;
     let mut sum = 0.0;
-    for (l, &p) in out.iter_mut().zip(relit.iter()) {
-        let v = ((p * strip_pixels + alpha) / denominator).ln();
+    for (l, &q) in out.iter_mut().zip(relit.iter()) {
+        let v = ((q * strip_pixels + alpha) / denominator).ln();
         *l = v as f32;
         sum += v;
     }
-    sum
+    let mut spread = 0.0;
+    if light != 1.0 {
+        for (&l, &p) in out.iter().zip(e.iter()) {
+            let p = (p * strip_pixels + alpha) / denominator;
+            spread += p * (p.ln() - f64::from(l));
+        }
+    }
+    (sum, spread)
 }
 
 /// One strip of a frame, ready to be compared with strips of the memory: its non-empty bins,
@@ -777,6 +877,11 @@ pub const LIGHT_STEP: f64 = 0.01;
 /// The share of a new frame in the smoothed light ratio: light drifts over many frames, while
 /// a frame's own estimate moves with what is in view.
 pub const LIGHT_SMOOTHING: f64 = 0.2;
+/// The same share when the frames are brought back to the memory's light upstream: each
+/// frame's measure is then made near its true light, where it is exact to about 1 %.
+pub const FOLLOW_SMOOTHING: f64 = 0.5;
+/// The light is probed this many steps (`LIGHT_STEP`) either side of the frame's.
+pub const PROBE_STEPS: i32 = 2;
 
 /// The light ratio of the frames to the memory, smoothed over frames, and the step the
 /// memory is relit to: the step moves only when the smoothed ratio is three quarters of a
@@ -789,6 +894,17 @@ pub struct LightTracker {
 }
 
 impl LightTracker {
+    /// Takes a frame's light as measured through the gain it was binned with; returns the
+    /// smoothed light, unquantised (colorhist bins with any gain as cheaply as another).
+    pub fn follow(&mut self, light: f64) -> f64 {
+        let smoothed = match self.smoothed {
+            Some(s) => s + FOLLOW_SMOOTHING * (light - s),
+            None => light,
+        };
+        self.smoothed = Some(smoothed);
+        smoothed
+    }
+
     /// Takes a frame's ratio; returns the light to relight the memory to.
     pub fn update(&mut self, ratio: f64) -> f64 {
         let smoothed = match self.smoothed {
@@ -1368,6 +1484,93 @@ mod tests {
             rigid.score
         );
         assert!(relit.strips.iter().all(|s| s.light == relit.light));
+    }
+
+    #[test]
+    fn the_probed_light_is_the_frames_over_the_gain_it_was_binned_with() {
+        let hist = HistogramParams {
+            bins: 4,
+            columns: 4,
+            ..HistogramParams::default()
+        };
+        let n = 64;
+        let layout = FeatureLayout {
+            hist_dims: 4 * n,
+            pose_weight: 1.0,
+            orientation_weight: 1.0,
+        };
+        let mut m = Memory::new(hist, layout, GngParams::default(), 1);
+        // Views whose colours spread over many bins, as a room's do.
+        let mut frame = vec![0u32; 4 * n];
+        for (i, c) in frame.iter_mut().enumerate() {
+            *c = ((i * 37 + 11) % 23) as u32 * 10;
+        }
+        let pixels: u32 = frame.iter().sum();
+        let here = Pose {
+            position: [0.0; 3],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+        };
+        for _ in 0..300 {
+            m.learn(&frame, u64::from(pixels), Some(&here));
+        }
+        let lit = |light: f64| -> Vec<u32> {
+            let mut out = Vec::new();
+            for strip in frame.chunks_exact(n) {
+                let e: Vec<f64> = strip.iter().map(|&c| f64::from(c)).collect();
+                let mut relit = Vec::new();
+                relight(&e, 4, light, &mut relit);
+                out.extend(relit.iter().map(|&c| c.round() as u32));
+            }
+            out
+        };
+        let scoring = Scoring::Strips {
+            neighbors: 4,
+            shift: 1,
+            light_tolerance: 0.15,
+        };
+        // As in a pipeline: each frame is binned with the gain that undoes the light measured
+        // so far (here: its histogram as `relight` models the scene's light times the gain).
+        for light in [1.0, 1.03, 0.97, 1.1, 0.9] {
+            m.reset_light();
+            let mut measured = Vec::new();
+            let mut gain = 1.0;
+            for _ in 0..12 {
+                m.set_frame_gain(Some(gain));
+                let counts = lit(light * gain);
+                let total: u32 = counts.iter().sum();
+                let a = m
+                    .assess_with(&counts, u64::from(total), Some(&here), scoring)
+                    .unwrap();
+                // At most 2 % a frame from the gain the frame was binned with.
+                assert!((a.light * gain - 1.0).abs() <= 0.0201, "{}", a.light * gain);
+                measured.push(a.light);
+                gain = 1.0 / a.light;
+            }
+            let last = measured[measured.len() - 1];
+            assert!(
+                (last - light).abs() < 0.01,
+                "light {light} measured as {measured:?}"
+            );
+        }
+        // Without the gain the light follows through the relit memory instead, and with no
+        // tolerance not at all.
+        m.reset_light();
+        m.set_frame_gain(None);
+        let counts = lit(1.0);
+        let total: u32 = counts.iter().sum();
+        let a = m
+            .assess_with(
+                &counts,
+                u64::from(total),
+                Some(&here),
+                Scoring::Strips {
+                    neighbors: 4,
+                    shift: 1,
+                    light_tolerance: 0.0,
+                },
+            )
+            .unwrap();
+        assert_eq!(a.light, 1.0);
     }
 
     #[test]

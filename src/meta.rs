@@ -16,6 +16,9 @@ use crate::histogram::{
 pub const POSE_META_NAME: &str = "GstNoveltyPoseMeta";
 pub const HISTOGRAM_META_NAME: &str = "GstNoveltyHistogramMeta";
 pub const SCORE_META_NAME: &str = "GstNoveltyScoreMeta";
+/// The custom upstream event gngmemory sends to `colorhist normalize=memory`, with `gain`
+/// (double): the gain that brings the frames back to the light of the memory.
+pub const LIGHT_EVENT_NAME: &str = "novelty-light";
 
 /// Registers the three custom metas; safe to call any number of times.
 ///
@@ -288,7 +291,9 @@ impl HistogramMeta {
                 Normalize::from_nick(&nick).ok_or_else(|| {
                     meta_error(
                         m,
-                        format!("`normalize` is \"{nick}\", expected \"none\" or \"gain\""),
+                        format!(
+                            "`normalize` is \"{nick}\", expected \"none\", \"gain\" or \"memory\""
+                        ),
                     )
                 })?
             } else {

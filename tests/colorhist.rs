@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::reference::{Rng, reference_histogram, scene_frame};
+use common::reference::{Rng, reference_histogram, reference_histogram_with, scene_frame};
 use gst::prelude::*;
 use gstnovelty::histogram::{
     Frame, GAIN_ONE, HistogramParams, Histogrammer, MAX_GAIN, Normalize, PixelFormat, YuvMatrix,
@@ -54,8 +54,13 @@ fn fast_histogram_matches_reference_for_every_format_and_setting() {
                 if (w, h) == (1, 1) && params.columns > 1 {
                     continue;
                 }
-                let fast = Histogrammer::new(params).unwrap().compute(&frame);
-                let slow = reference_histogram(&frame, params);
+                // normalize=memory with gains asked for below and above 1 (a bright scene's
+                // saturated windows stay in the top bin below 1).
+                let requested = [GAIN_ONE * 7 / 8, GAIN_ONE, GAIN_ONE * 9 / 8][checked % 3];
+                let mut fast = Histogrammer::new(params).unwrap();
+                fast.set_requested_gain(requested);
+                let fast = fast.compute(&frame);
+                let slow = reference_histogram_with(&frame, params, requested);
                 gains.insert(fast.gain);
                 assert_eq!(
                     fast, slow,
@@ -262,7 +267,8 @@ fn element_attaches_the_reference_histogram_and_leaves_pixels_alone() {
             blur: 1,
             subsample: 1,
             columns: 3,
-            normalize: Normalize::None,
+            // The element's default: as none while no gngmemory asks for a gain.
+            normalize: Normalize::Memory,
         };
         for seed in 0..3 {
             let input = pattern_buffer(&info, seed);
@@ -306,9 +312,11 @@ fn settings_and_resolution_can_change_mid_stream() {
     h.set_src_caps(caps);
     let out = h.push_and_pull(pattern_buffer(&info, 1)).unwrap();
     let meta = HistogramMeta::read(&out).unwrap().unwrap();
-    // The element's defaults: the paper's bins and blur, in twelve strips.
+    // The element's defaults: the paper's bins and blur, in twelve strips, following the light
+    // a gngmemory downstream measures.
     let defaults = HistogramParams {
         columns: 12,
+        normalize: Normalize::Memory,
         ..HistogramParams::default()
     };
     assert_eq!(meta.params, defaults);
@@ -326,7 +334,7 @@ fn settings_and_resolution_can_change_mid_stream() {
         blur: 1,
         subsample: 2,
         columns: 2,
-        normalize: Normalize::None,
+        normalize: Normalize::Memory,
     };
     let expected = expected_histogram(&input, &info, params, YuvToRgb::default());
     let out = h.push_and_pull(input).unwrap();
@@ -414,10 +422,14 @@ fn properties_have_documented_ranges_and_defaults() {
     assert!(pspec.flags().contains(gst::PARAM_FLAG_MUTABLE_PLAYING));
     let normalize = colorhist.property_value("normalize");
     let nick = |v: &glib::Value| v.get::<&glib::EnumValue>().unwrap().nick().to_string();
-    assert_eq!(nick(&normalize), "none", "the paper's values by default");
+    assert_eq!(
+        nick(&normalize),
+        "memory",
+        "following gngmemory's light by default"
+    );
     let class = glib::EnumClass::with_type(pspec.value_type()).unwrap();
     let nicks: Vec<&str> = class.values().iter().map(|v| v.nick()).collect();
-    assert_eq!(nicks, ["none", "gain"]);
+    assert_eq!(nicks, ["none", "gain", "memory"]);
 }
 
 #[test]
@@ -491,6 +503,84 @@ fn normalize_gain_brings_a_darker_frame_back_and_records_its_gain() {
     assert!(
         plain_same < same / 2,
         "none shares {plain_same}, gain {same}"
+    );
+}
+
+fn light_event<T: ToSendValue + Send>(gain: T) -> gst::Event {
+    let mut s = gst::Structure::new_empty(gstnovelty::meta::LIGHT_EVENT_NAME);
+    s.set_value("gain", gain.to_send_value());
+    gst::event::CustomUpstream::new(s)
+}
+
+#[test]
+fn normalize_memory_bins_with_the_gain_asked_from_downstream() {
+    let caps = caps_for("RGB", 40, 30, None);
+    let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
+    let mut h = harness_with(&[]);
+    h.set_src_caps(caps);
+    let params = HistogramParams {
+        normalize: Normalize::Memory,
+        columns: 12,
+        ..HistogramParams::default()
+    };
+    // A frame 12 % brighter than `pattern_buffer`'s, with its highlights clipped.
+    let brighter: Vec<u8> = pattern_buffer(&info, 4)
+        .map_readable()
+        .unwrap()
+        .iter()
+        .map(|&v| (f64::from(v) * 1.12).round().min(255.0) as u8)
+        .collect();
+    assert!(brighter.iter().filter(|&&v| v == 255).count() > 100);
+    let frame = || gst::Buffer::from_slice(brighter.clone());
+    let expected = |gain: u32| {
+        common::with_core_frame(
+            &frame(),
+            &info,
+            layout(info.format()),
+            YuvToRgb::default(),
+            |c| HistogramMeta::from(reference_histogram_with(c, params, gain)),
+        )
+    };
+    // Until asked, the gain is 1.
+    let out = h.push_and_pull(frame()).unwrap();
+    let meta = HistogramMeta::read(&out).unwrap().unwrap();
+    assert_eq!(
+        (meta.params.normalize, meta.gain),
+        (Normalize::Memory, GAIN_ONE)
+    );
+    assert_eq!(meta, expected(GAIN_ONE));
+    // Asked for 1/1.12, the next frames are binned with it (saturated windows staying in the
+    // top bin), and the meta records it.
+    assert!(h.push_upstream_event(light_event(1.0 / 1.12)));
+    let wanted = (f64::from(GAIN_ONE) / 1.12).round() as u32;
+    for _ in 0..2 {
+        let out = h.push_and_pull(frame()).unwrap();
+        let meta = HistogramMeta::read(&out).unwrap().unwrap();
+        assert_eq!(meta.gain, wanted);
+        assert_eq!(meta, expected(wanted));
+    }
+    // A malformed request is ignored: the gain stays.
+    for bad in [
+        light_event(-1.0),
+        light_event(f64::NAN),
+        light_event("bright"),
+    ] {
+        h.push_upstream_event(bad);
+        let out = h.push_and_pull(frame()).unwrap();
+        assert_eq!(HistogramMeta::read(&out).unwrap().unwrap().gain, wanted);
+    }
+    // A request beyond 4 is held at 4; with normalize=none the request is not used.
+    h.push_upstream_event(light_event(10.0));
+    let out = h.push_and_pull(frame()).unwrap();
+    assert_eq!(HistogramMeta::read(&out).unwrap().unwrap().gain, MAX_GAIN);
+    h.element()
+        .unwrap()
+        .set_property_from_str("normalize", "none");
+    let out = h.push_and_pull(frame()).unwrap();
+    let meta = HistogramMeta::read(&out).unwrap().unwrap();
+    assert_eq!(
+        (meta.params.normalize, meta.gain),
+        (Normalize::None, GAIN_ONE)
     );
 }
 

@@ -216,8 +216,7 @@ struct Site {
     path: Vec<CameraPose>,
 }
 
-fn site(dir: &Path) -> Site {
-    let room = Room::new(42);
+fn site(dir: &Path, room: Room) -> Site {
     let (learn_frames, learn_tum) = learn_walk(&room, dir);
     let calibration = render_pass(
         &room,
@@ -288,6 +287,10 @@ impl Trained {
     }
 }
 
+/// The memory of the strips tests: many units close to single views (strips need them), and
+/// the sensitivity that measured best there.
+const STRIPS_MEMORY: &str = "scoring=strips max-units=600 lambda=2 sensitivity=1.75";
+
 /// A small red panel: at most about 6 % of the frame.
 const SMALL: WallObject = WallObject {
     angle: 4.0,
@@ -328,11 +331,12 @@ fn recall_at(changed: &[f64], shares: &[f64], base: &[f64], rate: f64) -> f64 {
 fn strips_beat_the_paper_on_a_moving_camera() {
     // Issue 7. Learn on three loops and calibrate on a fourth under the normal light; detect on
     // a fifth path, with 2 cm / 1° pose noise and the light drifting along the walk (a sine of
-    // 1 %, then of 2 %), unchanged and with each of three objects of a few percent of the
-    // frame. The paper's whole-frame score (columns=1 scoring=paper) against strips
-    // (columns=12 scoring=strips), on the same frames and the same memory growth.
+    // 1 %, 2 %, then 3 %), unchanged and with each of three objects of a few percent of the
+    // frame. The paper's whole-frame score (columns=1 scoring=paper normalize=none) against
+    // the defaults (columns=12 scoring=strips normalize=memory), on the same frames and the
+    // same memory growth.
     let dir = scratch_dir();
-    let site = site(&dir);
+    let site = site(&dir, Room::new(42));
     let (room, path) = (&site.room, &site.path);
     let objects = [
         SMALL,
@@ -351,7 +355,7 @@ fn strips_beat_the_paper_on_a_moving_camera() {
             rgb: [230, 200, 60],
         },
     ];
-    let drifts = [0.01, 0.02];
+    let drifts = [0.01, 0.02, 0.03];
     // Per drift: the unchanged pass and one pass per object.
     let passes: Vec<(Pass, Vec<Pass>)> = drifts
         .iter()
@@ -378,13 +382,13 @@ fn strips_beat_the_paper_on_a_moving_camera() {
     // (scoring, drift) → (recall at 1 %, at 5 %, unchanged frames flagged, unchanged alarm
     // frames, objects alarmed on)
     let mut figures = Vec::new();
-    for (scoring, columns) in [("paper", 1), ("strips", 12)] {
+    for (scoring, columns, normalize) in [("paper", 1, "none"), ("strips", 12, "memory")] {
         let model = dir.join(format!("room-{scoring}.gng"));
         let memory = site.train(
             model,
-            &format!("columns={columns}"),
+            &format!("columns={columns} normalize={normalize}"),
             &format!(
-                "max-units=600 lambda=2 scoring={scoring} sensitivity=1.75 window=6 min-frames=4"
+                "max-units=600 lambda=2 scoring={scoring} sensitivity=1.5 window=6 min-frames=4"
             ),
         );
         for (&drift, (unchanged, changed)) in drifts.iter().zip(&passes) {
@@ -444,84 +448,88 @@ fn strips_beat_the_paper_on_a_moving_camera() {
         "(objects cover at most {:.1} % of the frame)",
         100.0 * largest
     );
-    let [paper1, paper2, strips1, strips2] = figures[..] else {
-        unreachable!()
-    };
-    // With 1 % of light drift: strips find most changed frames, several times the paper's...
-    assert!(strips1.0 >= 0.6, "strips recall at 1 %: {}", strips1.0);
+    // At every drift, strips (colorhist following the light gngmemory measures, the default)
+    // find most changed frames, raise an alarm on every object and none on the unchanged walk.
+    for (k, &drift) in drifts.iter().enumerate() {
+        let (paper, strips) = (figures[k], figures[drifts.len() + k]);
+        assert!(
+            strips.0 >= 0.6,
+            "strips recall at 1 %, drift {drift}: {}",
+            strips.0
+        );
+        assert!(
+            strips.0 >= 2.0 * paper.0,
+            "drift {drift}: strips {} paper {}",
+            strips.0,
+            paper.0
+        );
+        assert_eq!(strips.2, objects.len(), "objects alarmed, drift {drift}");
+        assert_eq!(
+            strips.1, 0,
+            "alarm frames on the unchanged walk, drift {drift}"
+        );
+    }
+    // The paper's score loses most of its recall as the drift grows; at 3 %, strips find ten
+    // times as many changed frames (92.6 % against 8.6 % when written; at 1 %, 90.2 % against
+    // 34.4 %, at 2 %, 92.6 % against 9.8 %).
+    let (paper3, strips3) = (figures[2].0, figures[5].0);
     assert!(
-        strips1.0 >= 2.0 * paper1.0,
-        "strips {} paper {}",
-        strips1.0,
-        paper1.0
-    );
-    // ... every object raises an alarm, the unchanged walk none.
-    assert_eq!(strips1.2, objects.len(), "objects alarmed");
-    assert_eq!(strips1.1, 0, "alarm frames on the unchanged walk");
-    // With 2 %, the paper loses most of its recall; strips, matching the memory relit to the
-    // frame's light (light-tolerance, on by default), keep 0.6 (63.8 % when written) and alarm
-    // on every object, though not with a silent unchanged walk (3 alarm frames when written).
-    assert!(
-        strips2.0 > 2.0 * paper2.0,
-        "strips {} paper {}",
-        strips2.0,
-        paper2.0
-    );
-    assert!(
-        strips2.0 >= 0.6,
-        "strips recall at 1 %, 2 % drift: {}",
-        strips2.0
-    );
-    assert_eq!(strips2.2, objects.len(), "objects alarmed at 2 % drift");
-    assert!(
-        strips2.1 <= 5,
-        "alarm frames on the unchanged walk: {}",
-        strips2.1
+        strips3 >= 10.0 * paper3,
+        "3 % drift: strips {strips3} paper {paper3}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-#[test]
-fn light_changes_are_not_changes_with_gain_normalisation() {
-    // Issue 8: learn and calibrate under the normal light; then unchanged passes 12 % brighter
-    // and 12 % darker, and a pass with a small object under the normal light, on a path the
-    // learning never walked, with pose noise. Both normalisations, on the same frames.
-    let dir = scratch_dir();
-    let site = site(&dir);
+/// What a configuration does with light: the shares of the +12 % and −12 % passes flagged,
+/// the share of the large object's big frames flagged, and the small object's recall at 1 %
+/// false alarms.
+type LightFigures = (f64, f64, f64, f64);
+
+/// Issue 8's passes on `site`: learn and calibrate under the normal light; then unchanged
+/// passes 12 % brighter and 12 % darker, and passes with a small and a large object under the
+/// normal light, on a path the learning never walked, with pose noise; each configuration
+/// (name, colorhist columns, gngmemory properties, normalize) on the same frames.
+fn light_passes(
+    site: &Site,
+    dir: &Path,
+    configurations: &[(&str, &str, &str, &str)],
+) -> Vec<LightFigures> {
     let (room, path) = (&site.room, &site.path);
-    let small = SMALL;
-    let unchanged = render_pass(room, &dir, "unchanged", path, None, 1.0, 20);
-    let large = LARGE;
-    let changed = render_pass(room, &dir, "small", path, Some(&small), 1.0, 20);
-    let with_large = render_pass(room, &dir, "large", path, Some(&large), 1.0, 20);
+    let unchanged = render_pass(room, dir, "unchanged", path, None, 1.0, 20);
+    let changed = render_pass(room, dir, "small", path, Some(&SMALL), 1.0, 20);
+    let with_large = render_pass(room, dir, "large", path, Some(&LARGE), 1.0, 20);
     let big: Vec<usize> = (0..FRAMES)
         .filter(|&i| with_large.shares[i] >= 0.15)
         .collect();
-    let brighter = render_pass(room, &dir, "brighter", path, None, 1.12, 21);
-    let darker = render_pass(room, &dir, "darker", path, None, 0.88, 22);
+    let brighter = render_pass(room, dir, "brighter", path, None, 1.12, 21);
+    let darker = render_pass(room, dir, "darker", path, None, 0.88, 22);
 
     let mut report = Vec::new();
     let mut figures = Vec::new();
-    // The paper's configuration, then the default one (strips, with the growth and the
-    // sensitivity of the strips test).
-    let configurations = [
-        ("paper", "columns=1", "scoring=paper max-units=150 lambda=6"),
-        (
-            "strips",
-            "columns=12",
-            "scoring=strips max-units=600 lambda=2 sensitivity=1.75",
-        ),
-    ];
-    for (config, normalize) in configurations
-        .iter()
-        .flat_map(|c| ["none", "gain"].map(|n| (c, n)))
-    {
-        let (name, columns, memory) = *config;
+    for &(name, columns, memory, normalize) in configurations {
         let model = dir.join(format!("room-{name}-{normalize}.gng"));
         let memory = site.train(model, &format!("{columns} normalize={normalize}"), memory);
         let base = memory.detect(&unchanged);
-        let bright = share_flagged(&memory.detect(&brighter));
-        let dark = share_flagged(&memory.detect(&darker));
+        let (bright_run, dark_run) = (memory.detect(&brighter), memory.detect(&darker));
+        let (bright, dark) = (share_flagged(&bright_run), share_flagged(&dark_run));
+        if normalize == "memory" && name == "strips" {
+            // gngmemory measures the light, and colorhist bins with the gain that undoes it.
+            for (run, light) in [(&bright_run, 1.12), (&dark_run, 0.88)] {
+                let measured: Vec<f64> = run.scores[30..]
+                    .iter()
+                    .map(|s| s.as_ref().unwrap().light)
+                    .collect();
+                let mean = measured.iter().sum::<f64>() / measured.len() as f64;
+                assert!(
+                    (mean - light).abs() < 0.01,
+                    "light {light} measured as {mean}"
+                );
+                assert!(
+                    measured.iter().all(|&l| (l - light).abs() < 0.03),
+                    "light {light}: {measured:?}"
+                );
+            }
+        }
         let base_scores = scores(&base);
         let changed_scores = scores(&memory.detect(&changed));
         let r1 = recall_at(&changed_scores, &changed.shares, &base_scores, 0.01);
@@ -551,17 +559,56 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
         "light test ({FRAMES} frames a pass, {W}x{H}, pose noise 2 cm / 1°):\n{}",
         report.join("\n")
     );
+    figures
+}
+
+#[test]
+fn light_changes_are_not_changes() {
+    // Issue 8, every normalisation: the paper's configuration, then the default one (strips,
+    // with the growth and the sensitivity of the strips test); `memory` only with strips,
+    // where gngmemory measures the light (the paper's scoring does not: `memory` would bin as
+    // `none`).
+    let dir = scratch_dir();
+    let site = site(&dir, Room::new(42));
+    let paper = "scoring=paper max-units=150 lambda=6";
+    let figures = light_passes(
+        &site,
+        &dir,
+        &[
+            ("paper", "columns=1", paper, "none"),
+            ("paper", "columns=1", paper, "gain"),
+            ("strips", "columns=12", STRIPS_MEMORY, "none"),
+            ("strips", "columns=12", STRIPS_MEMORY, "gain"),
+            ("strips", "columns=12", STRIPS_MEMORY, "memory"),
+        ],
+    );
     let [
-        (none_bright, none_dark, _, _),
+        (none_bright, none_dark, _, paper_none_recall),
         (bright, dark, gain_large, _),
-        (strips_none_bright, _, _, _),
+        (strips_none_bright, _, _, strips_none_recall),
         (strips_bright, strips_dark, _, _),
+        (memory_bright, memory_dark, memory_large, memory_recall),
     ] = figures[..]
     else {
         unreachable!()
     };
-    // With strips (the default scoring) too: none takes the light for a change, gain flags at
-    // most 5 % of each light-changed pass.
+    // The default (strips, colorhist normalize=memory): the light is measured against the
+    // memory and undone upstream, so neither light-changed pass is a change, and the changed
+    // pass is found as well as with no normalisation at all.
+    assert!(
+        memory_bright <= 0.05 && memory_dark <= 0.05,
+        "strips memory: {memory_bright} / {memory_dark}"
+    );
+    assert!(
+        memory_recall >= strips_none_recall,
+        "strips memory recall {memory_recall}, none {strips_none_recall}"
+    );
+    assert!(
+        memory_large >= 0.5,
+        "memory: large object flagged on {memory_large}"
+    );
+    // Without it, strips take the brighter light for a change (the memory relit to the light
+    // it estimates does not reach 12 %); a gain per frame does not, but loses recall.
     assert!(
         strips_none_bright >= 0.5,
         "strips none: {strips_none_bright}"
@@ -575,7 +622,8 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
         none_bright >= 0.5 && none_dark >= 0.5,
         "none: {none_bright} / {none_dark}"
     );
-    // ... the gain does not, and still sees a large change.
+    // ... the gain does not, and still sees a large change, though not the small one as well
+    // as `none` (see plugin-docs/colorhist.md).
     assert!(
         bright <= 0.05,
         "gain: {bright} of the brighter pass flagged"
@@ -585,10 +633,35 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
         gain_large >= 0.5,
         "gain: large object flagged on {gain_large}"
     );
-    // Not asserted, because it does not hold in this world (see plugin-docs/colorhist.md):
-    // issue 8's "recall at 1 % false alarms no worse than none" (paper 0 % against 61 %, strips
-    // 63 % against 95 %). Each frame's gain follows what the view shows, the learn and detect
-    // paths see different views, and that jitter across the bins' edges is score noise.
+    assert!(paper_none_recall > 0.0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn light_changes_are_not_changes_in_a_photographic_room() {
+    // The same on a room papered with photograph-like pictures (smooth colours, highlights
+    // that a brighter light clips), for the default strips against no normalisation.
+    let dir = scratch_dir();
+    let site = site(&dir, Room::photographic(42));
+    let figures = light_passes(
+        &site,
+        &dir,
+        &[
+            ("strips", "columns=12", STRIPS_MEMORY, "none"),
+            ("strips", "columns=12", STRIPS_MEMORY, "memory"),
+        ],
+    );
+    let [
+        (none_bright, _, _, none_recall),
+        (bright, dark, large, recall),
+    ] = figures[..]
+    else {
+        unreachable!()
+    };
+    assert!(none_bright >= 0.5, "none: {none_bright}");
+    assert!(bright <= 0.05 && dark <= 0.05, "memory: {bright} / {dark}");
+    assert!(recall >= none_recall, "memory {recall}, none {none_recall}");
+    assert!(large >= 0.5, "memory: large object flagged on {large}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -600,7 +673,7 @@ fn light_changes_are_not_changes_with_gain_normalisation() {
 #[ignore = "a measurement for the documents, about a minute"]
 fn parameter_sweep() {
     let dir = scratch_dir();
-    let site = site(&dir);
+    let site = site(&dir, Room::new(42));
     let (room, path) = (&site.room, &site.path);
     let small = SMALL;
     let large = LARGE;
@@ -630,7 +703,7 @@ fn parameter_sweep() {
         // The paper's configuration, one setting changed.
         let memory = site.train(
             model,
-            &format!("columns=1 {colorhist}"),
+            &format!("columns=1 normalize=none {colorhist}"),
             &format!("max-units=150 lambda=6 scoring=paper {memory}"),
         );
         let base = memory.detect(&unchanged);
@@ -977,13 +1050,22 @@ fn a_model_learnt_with_other_bins_is_refused() {
         gst::StreamError::Format,
         &["columns=12", "columns=1 ", "learn a new model"],
     );
-    // The normalisation is part of what the model was learnt with.
+    // The normalisation is part of what the model was learnt with ...
     let r = run_pass_with(&frames[..2], None, "normalize=gain", &props);
     expect_error(
         &r,
         gst::StreamError::Format,
-        &["normalize=none", "normalize=gain", "set colorhist to match"],
+        &[
+            "normalize=memory",
+            "normalize=gain",
+            "set colorhist to match",
+        ],
     );
+    // ... though `none` and `memory` (the default) bin the learnt light alike: either reads a
+    // model of the other.
+    let r = run_pass_with(&frames[..2], None, "normalize=none", &props);
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert_eq!(r.scores.len(), 2);
 }
 
 #[test]

@@ -1,3 +1,4 @@
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{LazyLock, Mutex};
 
 use gst::glib;
@@ -6,7 +7,9 @@ use gst::subclass::prelude::*;
 use gst_base::subclass::prelude::*;
 
 use super::NoveltyNormalize;
-use crate::histogram::{self, HistogramParams, Histogrammer, PixelFormat, YuvToRgb};
+use crate::histogram::{
+    self, GAIN_ONE, HistogramParams, Histogrammer, MAX_GAIN, MIN_GAIN, PixelFormat, YuvToRgb,
+};
 use crate::meta::HistogramMeta;
 use crate::video::{core_frame, pixel_format, yuv_conversion};
 
@@ -24,7 +27,10 @@ const DEFAULT_SUBSAMPLE: u32 = 1;
 // Twelve strips: what `gngmemory scoring=strips` (its default) measured best with; 1 is the
 // paper's whole frame.
 const DEFAULT_COLUMNS: u32 = 12;
-const DEFAULT_NORMALIZE: NoveltyNormalize = NoveltyNormalize::None;
+// Following the light gngmemory measures: with it the light-changed passes of the test world
+// are not changes and changed frames are found as without it (plugin-docs/colorhist.md); with
+// no gngmemory downstream it bins as `none`.
+const DEFAULT_NORMALIZE: NoveltyNormalize = NoveltyNormalize::Memory;
 
 #[derive(Debug, Clone, Copy)]
 struct Settings {
@@ -52,10 +58,22 @@ struct State {
     histogrammer: Histogrammer,
 }
 
-#[derive(Default)]
 pub struct ColorHist {
     settings: Mutex<Settings>,
     state: Mutex<Option<State>>,
+    // The gain (1/65536ths) the last `novelty-light` event from downstream asked for: apart
+    // from the state, as the event may come from another thread while a frame is binned.
+    requested_gain: AtomicU32,
+}
+
+impl Default for ColorHist {
+    fn default() -> Self {
+        ColorHist {
+            settings: Mutex::default(),
+            state: Mutex::default(),
+            requested_gain: AtomicU32::new(GAIN_ONE),
+        }
+    }
 }
 
 #[glib::object_subclass]
@@ -105,7 +123,9 @@ impl ObjectImpl for ColorHist {
                     .nick("Normalize")
                     .blurb(
                         "How the values are scaled before binning, against changes of light: \
-                         none (the paper) or gain (each frame to a fixed mean brightness)",
+                         none (the paper), gain (each frame to a fixed mean brightness) or \
+                         memory (by the gain gngmemory downstream measures against its memory; \
+                         as none without one)",
                     )
                     .mutable_playing()
                     .build(),
@@ -182,8 +202,33 @@ impl BaseTransformImpl for ColorHist {
 
     fn stop(&self) -> Result<(), gst::ErrorMessage> {
         *self.state.lock().unwrap() = None;
+        self.requested_gain.store(GAIN_ONE, Ordering::Relaxed);
         gst::debug!(CAT, imp = self, "Stopped");
         Ok(())
+    }
+
+    fn src_event(&self, event: gst::Event) -> bool {
+        // gngmemory's measure of the light: taken here, not passed on.
+        if let gst::EventView::CustomUpstream(e) = event.view()
+            && let Some(s) = e.structure()
+            && s.name() == crate::meta::LIGHT_EVENT_NAME
+        {
+            match s.get::<f64>("gain") {
+                Ok(g) if g.is_finite() && g > 0.0 => {
+                    let q = (g * f64::from(GAIN_ONE))
+                        .round()
+                        .clamp(f64::from(MIN_GAIN), f64::from(MAX_GAIN))
+                        as u32;
+                    let before = self.requested_gain.swap(q, Ordering::Relaxed);
+                    if before != q {
+                        gst::debug!(CAT, imp = self, "Downstream asks for gain {g:.4}");
+                    }
+                }
+                _ => gst::warning!(CAT, imp = self, "Ignoring a malformed {s}"),
+            }
+            return true;
+        }
+        self.parent_src_event(event)
     }
 
     fn set_caps(&self, incaps: &gst::Caps, outcaps: &gst::Caps) -> Result<(), gst::LoggableError> {
@@ -233,6 +278,9 @@ impl BaseTransformImpl for ColorHist {
             })?;
         }
 
+        state
+            .histogrammer
+            .set_requested_gain(self.requested_gain.load(Ordering::Relaxed));
         let histogram = {
             let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(&*buf, &state.info)
                 .map_err(|_| {

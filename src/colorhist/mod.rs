@@ -41,6 +41,11 @@ pub enum NoveltyNormalize {
         nick = "gain"
     )]
     Gain = 1,
+    #[enum_value(
+        name = "Memory: the gain gngmemory downstream measures against its memory, to undo a change of light",
+        nick = "memory"
+    )]
+    Memory = 2,
 }
 
 impl From<NoveltyNormalize> for crate::histogram::Normalize {
@@ -48,6 +53,7 @@ impl From<NoveltyNormalize> for crate::histogram::Normalize {
         match n {
             NoveltyNormalize::None => crate::histogram::Normalize::None,
             NoveltyNormalize::Gain => crate::histogram::Normalize::Gain,
+            NoveltyNormalize::Memory => crate::histogram::Normalize::Memory,
         }
     }
 }
@@ -57,6 +63,7 @@ impl From<crate::histogram::Normalize> for NoveltyNormalize {
         match n {
             crate::histogram::Normalize::None => NoveltyNormalize::None,
             crate::histogram::Normalize::Gain => NoveltyNormalize::Gain,
+            crate::histogram::Normalize::Memory => NoveltyNormalize::Memory,
         }
     }
 }

@@ -9,8 +9,9 @@ use gst_base::subclass::prelude::*;
 
 use super::{GngMemoryMessage, GngMemoryMode, GngMemoryScoring};
 use crate::gng::GngParams;
+use crate::histogram::{GAIN_ONE, Normalize};
 use crate::memory::{AlarmRule, FeatureLayout, Memory, Scoring};
-use crate::meta::{HistogramMeta, PoseMeta, ScoreMeta, StripScore};
+use crate::meta::{HistogramMeta, LIGHT_EVENT_NAME, PoseMeta, ScoreMeta, StripScore};
 use crate::model::{self, ModelError};
 use crate::pose::Pose;
 
@@ -47,6 +48,8 @@ const DEFAULT_MIN_FRAMES: u32 = 4;
 // Light drift between the passes: relit matches cut the unchanged walk's alarms and raised
 // recall at 5 % false alarms on the test world (plugin-docs/gngmemory.md).
 const DEFAULT_LIGHT_TOLERANCE: f64 = 0.15;
+// A new gain is asked of colorhist when it differs by this much (1/65536ths) from the frame's.
+const LIGHT_REQUEST_STEP: f64 = GAIN_ONE as f64 / 1000.0;
 const MAX_LIGHT_TOLERANCE: f64 = 0.5;
 // In adapt mode the memory learns from unchanged frames at this fraction of the rates, so
 // that a lasting change is absorbed over many frames, a passing one hardly at all.
@@ -410,7 +413,7 @@ impl ObjectImpl for GngMemory {
                     .build(),
                 glib::ParamSpecDouble::builder("light-tolerance")
                     .nick("Light tolerance")
-                    .blurb("With scoring=strips: the largest change of light between the memory and a frame that is estimated and undone before matching, as a fraction (0.15 = ±15 %); 0 matches the strips as learnt")
+                    .blurb("With scoring=strips: the largest change of light between the memory and a frame that is measured and undone, as a fraction (0.15 = ±15 %): by colorhist upstream when it has normalize=memory (its default), else by relighting the memory's strips; 0 matches the strips as they are")
                     .minimum(0.0)
                     .maximum(MAX_LIGHT_TOLERANCE)
                     .default_value(DEFAULT_LIGHT_TOLERANCE)
@@ -740,7 +743,7 @@ impl BaseTransformImpl for GngMemory {
             );
             Memory::new(histogram.params, layout, s.gng, s.seed)
         });
-        if memory.histogram != histogram.params {
+        if !memory.histogram.bins_alike(&histogram.params) {
             let (m, h) = (memory.histogram, histogram.params);
             drop(guard);
             gst::element_imp_error!(
@@ -756,6 +759,10 @@ impl BaseTransformImpl for GngMemory {
             return Err(gst::FlowError::Error);
         }
 
+        let follows_light = histogram.params.normalize == Normalize::Memory;
+        memory
+            .set_frame_gain(follows_light.then(|| f64::from(histogram.gain) / f64::from(GAIN_ONE)));
+        let mut light_request = None;
         let mut score = None;
         if state.mode == GngMemoryMode::Learn {
             memory.set_gng_params(s.gng);
@@ -805,6 +812,12 @@ impl BaseTransformImpl for GngMemory {
                 }
                 _ => {}
             }
+            // Ask colorhist for the gain that undoes the light, when it is a thousandth or
+            // more from the one this frame was binned with.
+            let wanted = f64::from(GAIN_ONE) / a.light;
+            if follows_light && (wanted - f64::from(histogram.gain)).abs() >= LIGHT_REQUEST_STEP {
+                light_request = Some(1.0 / a.light);
+            }
             let alarm = state.alarm.push(changed, s.window, s.min_frames);
             let pixels = histogram.pixels as f64;
             score = Some(ScoreMeta {
@@ -848,6 +861,16 @@ impl BaseTransformImpl for GngMemory {
             }
         }
         drop(guard);
+        if let Some(gain) = light_request {
+            gst::trace!(CAT, imp = self, "Asking upstream for gain {gain:.4}");
+            let event = gst::event::CustomUpstream::new(
+                gst::Structure::builder(LIGHT_EVENT_NAME)
+                    .field("gain", gain)
+                    .build(),
+            );
+            // Sent without the state's lock. Nothing upstream need take it.
+            let _ = self.obj().sink_pad().push_event(event);
+        }
         if let Some((path, err)) = checkpoint_error {
             gst::element_imp_warning!(
                 self,

@@ -1,19 +1,22 @@
 // The obvious histogram code, kept deliberately simple: with `normalize=gain`, the mean
-// brightness of the middle half of the gain grid's pixels gives the gain; take every
+// brightness of the middle half of the gain grid's pixels gives the gain (with
+// `normalize=memory`, the gain asked for); take every
 // `subsample`-th pixel, then for every pixel blur it by summing its clamped window, bin each
 // channel with the gain, count. The fast code must match it exactly.
 // Shared by the tests and the benchmark (which times it as the plain reference).
 
 use gstnovelty::histogram::{
     Frame, GAIN_ONE, Histogram, HistogramParams, Normalize, PixelFormat, YuvToRgb, bin_index,
-    channel_bin_gain, gain_for_sum, gain_grid, strip_of,
+    channel_bin_normalized, gain_for_sum, gain_grid, strip_of,
 };
 
-/// The gain of `frame`: 1, or the one that scales the mean brightness of the middle half of
-/// the gain grid's pixels (sorted by R + G + B) to the target.
-pub fn reference_gain(frame: &Frame, params: HistogramParams) -> u32 {
-    if params.normalize == Normalize::None {
-        return GAIN_ONE;
+/// The gain of `frame`: 1, `requested` (normalize=memory), or the one that scales the mean
+/// brightness of the middle half of the gain grid's pixels (sorted by R + G + B) to the target.
+pub fn reference_gain(frame: &Frame, params: HistogramParams, requested: u32) -> u32 {
+    match params.normalize {
+        Normalize::None => return GAIN_ONE,
+        Normalize::Memory => return requested,
+        Normalize::Gain => {}
     }
     let g = gain_grid(frame.width(), frame.height());
     let mut values = Vec::new();
@@ -37,13 +40,22 @@ pub fn reference_gain(frame: &Frame, params: HistogramParams) -> u32 {
 }
 
 pub fn reference_histogram(frame: &Frame, params: HistogramParams) -> Histogram {
+    reference_histogram_with(frame, params, GAIN_ONE)
+}
+
+/// As `reference_histogram`, with `normalize=memory` binning with `requested`.
+pub fn reference_histogram_with(
+    frame: &Frame,
+    params: HistogramParams,
+    requested: u32,
+) -> Histogram {
     let step = params.subsample as usize;
     // The decimated frame: every `step`-th pixel of every `step`-th row.
     let (w, h) = (frame.width().div_ceil(step), frame.height().div_ceil(step));
     let r = params.blur as i64;
     let window = params.window();
     let n = params.bins_per_strip();
-    let gain = reference_gain(frame, params);
+    let gain = reference_gain(frame, params, requested);
     let mut counts = vec![0u32; params.len()];
     let mut pixels = 0;
     for y in 0..h {
@@ -59,7 +71,8 @@ pub fn reference_histogram(frame: &Frame, params: HistogramParams) -> Histogram 
                     }
                 }
             }
-            let [br, bg, bb] = sum.map(|s| channel_bin_gain(s, window, params.bins, gain));
+            let [br, bg, bb] =
+                sum.map(|s| channel_bin_normalized(s, window, params.bins, gain, params.normalize));
             let strip = strip_of(x * step, frame.width(), params.columns);
             counts[strip * n + bin_index(br, bg, bb, params.bins)] += 1;
             pixels += 1;

@@ -74,6 +74,84 @@ impl Room {
     }
 }
 
+impl Room {
+    /// A room papered with photograph-like pictures instead of flat colours: each picture is
+    /// a field of fractal (1/f) noise in brightness and colour about a muted colour of its own,
+    /// from deep shadow to highlights near the top of the range, hung edge to edge on a wall of
+    /// textured paint. Its colours spread smoothly within and across the histogram's bins, as
+    /// those of real footage do, and a brighter light drives its highlights into clipping.
+    pub fn photographic(seed: u64) -> Self {
+        let mut rng = Rng::new(seed);
+        let mut unit = move || rng.below(1 << 24) as f64 / f64::from(1 << 24);
+        // Fractal noise on the texture grid, periodic round the wall: octaves of bilinear
+        // value noise, each octave's amplitude in proportion to its scale.
+        let mut fractal = |roughness: f64| -> Vec<f64> {
+            let mut field = vec![0.0f64; TEXTURE_W * TEXTURE_H];
+            let mut total = 0.0;
+            for scale in [256usize, 128, 64, 32, 16, 8, 4, 2] {
+                let amplitude = (scale as f64).powf(roughness);
+                total += amplitude;
+                let gw = TEXTURE_W / scale;
+                let gh = TEXTURE_H / scale + 2;
+                let grid: Vec<f64> = (0..gw * gh).map(|_| unit() * 2.0 - 1.0).collect();
+                for y in 0..TEXTURE_H {
+                    let fy = y as f64 / scale as f64;
+                    let (y0, ty) = (fy.floor() as usize, fy.fract());
+                    for x in 0..TEXTURE_W {
+                        let fx = x as f64 / scale as f64;
+                        let (x0, tx) = (fx.floor() as usize, fx.fract());
+                        let g = |gx: usize, gy: usize| grid[gy * gw + gx % gw];
+                        let top = g(x0, y0) * (1.0 - tx) + g(x0 + 1, y0) * tx;
+                        let bottom = g(x0, y0 + 1) * (1.0 - tx) + g(x0 + 1, y0 + 1) * tx;
+                        field[y * TEXTURE_W + x] += amplitude * (top * (1.0 - ty) + bottom * ty);
+                    }
+                }
+            }
+            field.iter_mut().for_each(|v| *v /= total);
+            field
+        };
+        let luma = fractal(0.9);
+        let hue_a = fractal(1.0);
+        let hue_b = fractal(1.0);
+        let grain = fractal(0.3);
+        let mut texture = vec![[0u8; 3]; TEXTURE_W * TEXTURE_H];
+        // The paint: a warm off-white, lightly mottled.
+        for (i, px) in texture.iter_mut().enumerate() {
+            let v = 175.0 + 40.0 * grain[i] + 15.0 * luma[i];
+            *px = [v + 8.0, v, v - 14.0].map(|c| c.round().clamp(0.0, 255.0) as u8);
+        }
+        // Pictures edge to edge, of 40–160 texels (10–40 cm) by most of the wall's height.
+        let mut x0 = 0;
+        while x0 + 40 < TEXTURE_W {
+            let w = 40 + (unit() * 120.0) as usize;
+            let (y0, y1) = (
+                4 + (unit() * 30.0) as usize,
+                TEXTURE_H - 4 - (unit() * 30.0) as usize,
+            );
+            // A muted colour of its own, a brightness and a contrast.
+            let level = 60.0 + unit() * 120.0;
+            let contrast = 50.0 + unit() * 70.0;
+            let tint = [unit() - 0.5, unit() - 0.5, unit() - 0.5].map(|t| t * 70.0);
+            let colourful = 30.0 + unit() * 50.0;
+            for y in y0..y1 {
+                for dx in 0..w.min(TEXTURE_W - x0) {
+                    let i = y * TEXTURE_W + x0 + dx;
+                    let l = level + contrast * 2.0 * luma[i];
+                    let (a, b) = (colourful * 2.0 * hue_a[i], colourful * 2.0 * hue_b[i]);
+                    let rgb = [
+                        l + tint[0] + a,
+                        l + tint[1] - 0.5 * a + 0.4 * b,
+                        l + tint[2] - 0.9 * b,
+                    ];
+                    texture[i] = rgb.map(|c| c.round().clamp(0.0, 255.0) as u8);
+                }
+            }
+            x0 += w + 6 + (unit() * 30.0) as usize;
+        }
+        Room { texture }
+    }
+}
+
 /// Where the camera is: position on the floor plane (metres) and heading (radians).
 #[derive(Clone, Copy, Debug)]
 pub struct CameraPose {
