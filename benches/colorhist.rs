@@ -5,7 +5,8 @@
 //
 // Criterion's figures are means over samples; after them, the best of 100 runs of the fast
 // path and of 3 runs of the plain loop are printed with their ratio, and the cost of
-// `normalize=gain` against `none` on the same frames, timed interleaved.
+// `normalize=gain` and of `normalize=memory` (binning with a gain gngmemory asked for) against
+// `none` on the same frames, timed interleaved.
 //
 // Every case alternates between two frames of slightly different brightness, so that with
 // `normalize=gain` each frame has a new gain (as in a video) and its binning is set up anew.
@@ -13,7 +14,9 @@
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use gstnovelty::histogram::{HistogramParams, Histogrammer, Normalize, PixelFormat, YuvToRgb};
+use gstnovelty::histogram::{
+    GAIN_ONE, HistogramParams, Histogrammer, Normalize, PixelFormat, YuvToRgb,
+};
 
 #[path = "../tests/common/reference.rs"]
 mod reference;
@@ -27,6 +30,16 @@ fn params(subsample: u32, normalize: Normalize) -> HistogramParams {
         normalize,
         ..HistogramParams::default()
     }
+}
+
+/// The gain `normalize=memory` is asked for in these cases: 10 % more light undone.
+const MEMORY_GAIN: u32 = (GAIN_ONE as f64 / 1.1) as u32;
+
+/// A histogrammer for `params`, asked for `MEMORY_GAIN` when it follows the memory.
+fn histogrammer(params: HistogramParams) -> Histogrammer {
+    let mut h = Histogrammer::new(params).unwrap();
+    h.set_requested_gain(MEMORY_GAIN);
+    h
 }
 
 /// Two 1080p frames of the scene, the second 2 % darker.
@@ -52,6 +65,8 @@ fn bench(c: &mut Criterion) {
     group
         .sample_size(30)
         .measurement_time(Duration::from_secs(4));
+    // The default, normalize=memory, as none until gngmemory asks for a gain, and with the
+    // gain that undoes 10 % more light (saturated windows kept in the top bin).
     let cases = [
         ("RGB", PixelFormat::Rgb, 1, Normalize::None),
         ("BGRx", PixelFormat::Bgrx, 1, Normalize::None),
@@ -61,12 +76,14 @@ fn bench(c: &mut Criterion) {
         ("RGB-subsample2", PixelFormat::Rgb, 2, Normalize::None),
         ("RGB-gain", PixelFormat::Rgb, 1, Normalize::Gain),
         ("I420-gain", PixelFormat::I420, 1, Normalize::Gain),
+        ("RGB-memory-1/1.1", PixelFormat::Rgb, 1, Normalize::Memory),
+        ("I420-memory-1/1.1", PixelFormat::I420, 1, Normalize::Memory),
     ];
     let mut fast_times = Vec::new();
     for (name, format, subsample, normalize) in cases {
         let frames = frames(format);
         let views = frames.each_ref().map(|f| f.frame(YuvToRgb::default()));
-        let mut h = Histogrammer::new(params(subsample, normalize)).unwrap();
+        let mut h = histogrammer(params(subsample, normalize));
         let mut i = 0;
         group.bench_function(name, |b| {
             b.iter(|| {
@@ -86,7 +103,7 @@ fn bench(c: &mut Criterion) {
     ] {
         let frames = frames(format);
         let view = frames[0].frame(YuvToRgb::default());
-        let mut h = Histogrammer::new(params(1, Normalize::Gain)).unwrap();
+        let mut h = histogrammer(params(1, Normalize::Gain));
         group.bench_function(name, |b| b.iter(|| h.frame_gain(&view)));
     }
     group.finish();
@@ -100,7 +117,11 @@ fn bench(c: &mut Criterion) {
         let plain = (0..3)
             .map(|_| {
                 let t = Instant::now();
-                std::hint::black_box(reference::reference_histogram(&frame, p));
+                std::hint::black_box(if normalize == Normalize::Memory {
+                    reference::reference_histogram_with(&frame, p, MEMORY_GAIN)
+                } else {
+                    reference::reference_histogram(&frame, p)
+                });
                 t.elapsed()
             })
             .min()
@@ -113,23 +134,25 @@ fn bench(c: &mut Criterion) {
         );
     }
 
-    // The cost of the gain: none and gain in turn, 10 rounds of the best of 20 each.
-    println!("\nnormalize=gain against none, interleaved, best of 200 runs each:");
-    for (name, format) in [("RGB", PixelFormat::Rgb), ("I420", PixelFormat::I420)] {
-        let frames = frames(format);
-        let mut none = Histogrammer::new(params(1, Normalize::None)).unwrap();
-        let mut gain = Histogrammer::new(params(1, Normalize::Gain)).unwrap();
-        let (mut t_none, mut t_gain) = (Duration::MAX, Duration::MAX);
-        for _ in 0..20 {
-            t_none = t_none.min(best_of(&mut none, &frames, 10));
-            t_gain = t_gain.min(best_of(&mut gain, &frames, 10));
+    // The cost of the gain: none and gain (or memory) in turn, 20 rounds of the best of 10.
+    for other in [Normalize::Gain, Normalize::Memory] {
+        println!("\nnormalize={other} against none, interleaved, best of 200 runs each:");
+        for (name, format) in [("RGB", PixelFormat::Rgb), ("I420", PixelFormat::I420)] {
+            let frames = frames(format);
+            let mut none = histogrammer(params(1, Normalize::None));
+            let mut gain = histogrammer(params(1, other));
+            let (mut t_none, mut t_gain) = (Duration::MAX, Duration::MAX);
+            for _ in 0..20 {
+                t_none = t_none.min(best_of(&mut none, &frames, 10));
+                t_gain = t_gain.min(best_of(&mut gain, &frames, 10));
+            }
+            println!(
+                "  {name:5} none {:7.3} ms   {other} {:7.3} ms   cost {:+5.1} %",
+                t_none.as_secs_f64() * 1e3,
+                t_gain.as_secs_f64() * 1e3,
+                100.0 * (t_gain.as_secs_f64() / t_none.as_secs_f64() - 1.0)
+            );
         }
-        println!(
-            "  {name:5} none {:7.3} ms   gain {:7.3} ms   cost {:+5.1} %",
-            t_none.as_secs_f64() * 1e3,
-            t_gain.as_secs_f64() * 1e3,
-            100.0 * (t_gain.as_secs_f64() / t_none.as_secs_f64() - 1.0)
-        );
     }
 }
 

@@ -3,7 +3,8 @@
 // of units (500, 5,000, 50,000: the pose k-d tree against a scan of every unit, the plain
 // reference, in the same run). Then `scoring=strips` at 12 strips, 500 units, 48 neighbours,
 // shift 2, against the obvious code (every bin of every candidate strip, no cache) in the same
-// run, and the size of that model's file.
+// run, and the size of that model's file; with the light followed upstream (colorhist
+// normalize=memory, the default), too.
 //
 //     cargo bench --bench gngmemory
 
@@ -303,14 +304,32 @@ fn bench_strips(c: &mut Criterion) {
         frames.len()
     );
     let mut i = 0;
-    for (name, set, sc) in [
+    // The default pipeline: colorhist normalize=memory scales the frames, and each frame's
+    // light is probed ±2 % (so the relit strips of its matches are cached too).
+    for (name, set, sc, follow) in [
         (
             "detect frame (pose, 48 neighbours, shift 2)",
             &frames,
             scoring,
+            false,
         ),
-        ("detect frame, light-tolerance 0.15", &frames, light_scoring),
+        (
+            "detect frame, light-tolerance 0.15",
+            &frames,
+            light_scoring,
+            false,
+        ),
+        (
+            "detect frame, light-tolerance 0.15, followed upstream (the default)",
+            &frames,
+            light_scoring,
+            true,
+        ),
     ] {
+        m.set_frame_gain(follow.then_some(1.0));
+        for (h, total, p) in set {
+            let _ = m.assess_with(h, *total, Some(p), sc);
+        }
         group.bench_function(name, |b| {
             b.iter(|| {
                 i = (i + 1) % set.len();
@@ -319,6 +338,7 @@ fn bench_strips(c: &mut Criterion) {
             })
         });
     }
+    m.set_frame_gain(None);
     let (h, total, p) = &frames[0];
     let fast = m.assess_with(h, *total, Some(p), scoring).unwrap();
     let candidates: Vec<usize> = {
