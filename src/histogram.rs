@@ -1348,6 +1348,17 @@ enum Binner {
 /// No channel sum is this large (255 · 49 at most): `Binner::Multiply16` without the rule.
 const NOT_SATURATED: u16 = u16::MAX;
 
+/// The bin of channel sum `sum` by `Binner::Multiply16`'s constants, one pixel at a time: the
+/// high half of the 16×16-bit product (what one vector multiply gives 16 lanes of), shifted
+/// and clipped to `top`; `saturated` bins to `top`.
+#[inline(always)]
+fn multiply16_bin(sum: u32, mul: u16, shift: u16, top: u16, saturated: u16) -> u16 {
+    if sum == u32::from(saturated) {
+        return top;
+    }
+    ((((sum * u32::from(mul)) >> 16) as u16) >> shift).min(top)
+}
+
 impl Binner {
     /// The binner of `channel_bin_normalized`.
     fn new(window: u32, bins: u32, gain: u32, normalize: Normalize) -> Self {
@@ -1692,13 +1703,7 @@ impl Histogrammer {
                     .zip(&h_r[done..])
                     .zip(&h_g[done..])
                     .zip(&h_b[done..]);
-                // The high half of the 16×16-bit product: one vector multiply of 16 lanes.
-                let bin = |s: Sum| {
-                    if s == saturated {
-                        return top;
-                    }
-                    ((((u32::from(s) * u32::from(mul)) >> 16) as u16) >> shift).min(top)
-                };
+                let bin = |s: Sum| multiply16_bin(s.into(), mul, shift, top, saturated);
                 for (((idx, &sr), &sg), &sb) in px {
                     *idx = bin(sr) * gr + bin(sg) * gg + bin(sb);
                 }
@@ -1772,12 +1777,7 @@ mod tests {
                 shift,
                 top,
                 saturated,
-            } => {
-                if sum == u32::from(saturated) {
-                    return top.into();
-                }
-                ((((sum * u32::from(mul)) >> 16) as u16 >> shift).min(top)).into()
-            }
+            } => multiply16_bin(sum, mul, shift, top, saturated).into(),
             &Binner::Multiply { mul, shift, top } => ((sum * mul) >> shift).min(top),
             Binner::Table(t) => t[sum as usize].into(),
         }

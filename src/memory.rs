@@ -1430,40 +1430,54 @@ mod tests {
         assert!((lights[29] - 1.04).abs() < 1e-12, "{lights:?}");
     }
 
-    #[test]
-    fn strips_relit_to_the_frames_light_match_it() {
+    /// A memory of strips of bins=4 (64 bins each) that has learnt `frame` at one pose, and
+    /// that pose.
+    fn memory_of(frame: &[u32], columns: u32) -> (Memory, Pose) {
         let hist = HistogramParams {
             bins: 4,
-            columns: 2,
+            columns,
             ..HistogramParams::default()
         };
-        let n = 64;
         let layout = FeatureLayout {
-            hist_dims: 2 * n,
+            hist_dims: frame.len(),
             pose_weight: 1.0,
             orientation_weight: 1.0,
         };
         let mut m = Memory::new(hist, layout, GngParams::default(), 1);
-        // A view of two colours near the top of their bins.
-        let mut frame = vec![0u32; 2 * n];
-        frame[(4 + 1) * 4 + 1] = 200;
-        frame[n + (2 * 4 + 2) * 4 + 2] = 200;
         let here = Pose {
             position: [0.0; 3],
             orientation: [0.0, 0.0, 0.0, 1.0],
         };
+        let pixels: u32 = frame.iter().sum();
         for _ in 0..300 {
-            m.learn(&frame, 400, Some(&here));
+            m.learn(frame, u64::from(pixels), Some(&here));
         }
+        (m, here)
+    }
+
+    /// `frame`'s strips of bins=4 under `light`, as `relight` models it.
+    fn relit_frame(frame: &[u32], light: f64) -> Vec<u32> {
+        let mut out = Vec::new();
+        for strip in frame.chunks_exact(64) {
+            let e: Vec<f64> = strip.iter().map(|&c| f64::from(c)).collect();
+            let mut relit = Vec::new();
+            relight(&e, 4, light, &mut relit);
+            out.extend(relit.iter().map(|&c| c.round() as u32));
+        }
+        out
+    }
+
+    #[test]
+    fn strips_relit_to_the_frames_light_match_it() {
+        let n = 64;
+        // A view of two colours near the top of their bins.
+        let mut frame = vec![0u32; 2 * n];
+        frame[(4 + 1) * 4 + 1] = 200;
+        frame[n + (2 * 4 + 2) * 4 + 2] = 200;
+        let (mut m, here) = memory_of(&frame, 2);
         // 8 % more light, as `relight` models it: part of each colour crossed into the bins
         // above.
-        let mut brighter = Vec::new();
-        for strip in frame.chunks_exact(n) {
-            let e: Vec<f64> = strip.iter().map(|&c| f64::from(c)).collect();
-            let mut out = Vec::new();
-            relight(&e, 4, 1.08, &mut out);
-            brighter.extend(out.iter().map(|&c| c.round() as u32));
-        }
+        let brighter = relit_frame(&frame, 1.08);
         let scoring = |light_tolerance| Scoring::Strips {
             neighbors: 4,
             shift: 0,
@@ -1488,41 +1502,10 @@ mod tests {
 
     #[test]
     fn the_probed_light_is_the_frames_over_the_gain_it_was_binned_with() {
-        let hist = HistogramParams {
-            bins: 4,
-            columns: 4,
-            ..HistogramParams::default()
-        };
-        let n = 64;
-        let layout = FeatureLayout {
-            hist_dims: 4 * n,
-            pose_weight: 1.0,
-            orientation_weight: 1.0,
-        };
-        let mut m = Memory::new(hist, layout, GngParams::default(), 1);
         // Views whose colours spread over many bins, as a room's do.
-        let mut frame = vec![0u32; 4 * n];
-        for (i, c) in frame.iter_mut().enumerate() {
-            *c = ((i * 37 + 11) % 23) as u32 * 10;
-        }
-        let pixels: u32 = frame.iter().sum();
-        let here = Pose {
-            position: [0.0; 3],
-            orientation: [0.0, 0.0, 0.0, 1.0],
-        };
-        for _ in 0..300 {
-            m.learn(&frame, u64::from(pixels), Some(&here));
-        }
-        let lit = |light: f64| -> Vec<u32> {
-            let mut out = Vec::new();
-            for strip in frame.chunks_exact(n) {
-                let e: Vec<f64> = strip.iter().map(|&c| f64::from(c)).collect();
-                let mut relit = Vec::new();
-                relight(&e, 4, light, &mut relit);
-                out.extend(relit.iter().map(|&c| c.round() as u32));
-            }
-            out
-        };
+        let frame: Vec<u32> = (0..4 * 64).map(|i| ((i * 37 + 11) % 23) * 10).collect();
+        let (mut m, here) = memory_of(&frame, 4);
+        let lit = |light: f64| relit_frame(&frame, light);
         let scoring = Scoring::Strips {
             neighbors: 4,
             shift: 1,
