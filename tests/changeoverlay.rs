@@ -6,7 +6,8 @@ mod common;
 use gst::prelude::*;
 use gst_video::prelude::*;
 use gstnovelty::histogram::{
-    Histogram, HistogramParams, Histogrammer, Normalize, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
+    GAIN_ONE, Histogram, HistogramParams, Histogrammer, Normalize, PixelFormat, YuvMatrix,
+    YuvRange, YuvToRgb,
 };
 use gstnovelty::meta::{HistogramMeta, ScoreMeta, StripScore};
 use gstnovelty::paint::{FrameMut, paint};
@@ -99,12 +100,21 @@ fn scene_lit(format: &str, patches: &[[u32; 4]], patch: [u8; 3], light: f64) -> 
 }
 
 fn histogram_of(buffer: &gst::Buffer, format: &str) -> Vec<u32> {
-    histogram_with(buffer, format, params()).counts
+    histogram_with(buffer, format, params(), GAIN_ONE).counts
 }
 
-fn histogram_with(buffer: &gst::Buffer, format: &str, params: HistogramParams) -> Histogram {
+/// The histogram of `buffer` with `params`, binned with gain `requested` if they follow the
+/// memory's light.
+fn histogram_with(
+    buffer: &gst::Buffer,
+    format: &str,
+    params: HistogramParams,
+    requested: u32,
+) -> Histogram {
     common::with_core_frame(buffer, &info(format), layout(format), yuv(), |core| {
-        Histogrammer::new(params).unwrap().compute(core)
+        let mut h = Histogrammer::new(params).unwrap();
+        h.set_requested_gain(requested);
+        h.compute(core)
     })
 }
 
@@ -124,7 +134,7 @@ fn frame_with_metas(format: &str, patches: &[[u32; 4]], changed: bool, pts_ms: u
         params: params(),
         pixels: u64::from(W * H),
         counts: actual,
-        gain: gstnovelty::histogram::GAIN_ONE,
+        gain: GAIN_ONE,
     }
     .add(b)
     .unwrap();
@@ -180,9 +190,11 @@ fn mask_under_light(format: &str, normalize: Normalize, light: f64) -> Vec<bool>
     };
     // Yellow as bright as the grey it covers, so the patch barely moves the frame's mean.
     let yellow = [250, 250, 100];
-    let expected = histogram_with(&scene(format, &[]), format, params);
+    let expected = histogram_with(&scene(format, &[]), format, params, GAIN_ONE);
     let mut buffer = scene_lit(format, &[PATCH], yellow, light);
-    let actual = histogram_with(&buffer, format, params);
+    // With normalize=memory, the gain gngmemory would ask for: the light undone.
+    let undo = (f64::from(GAIN_ONE) / light).round() as u32;
+    let actual = histogram_with(&buffer, format, params, undo);
     let b = buffer.get_mut().unwrap();
     HistogramMeta::from(actual).add(b).unwrap();
     ScoreMeta {
@@ -213,6 +225,18 @@ fn the_mask_follows_the_histograms_gain_under_other_light() {
         for (i, &marked) in gain.iter().enumerate() {
             let (x, y) = (i as u32 % W, i as u32 / W);
             assert_eq!(marked, in_patch(x, y, PATCH), "{format} gain ({x},{y})");
+        }
+        // So does the gain gngmemory asks for (normalize=memory), darker or brighter.
+        for light in [0.7, 1.15] {
+            let memory = mask_under_light(format, Normalize::Memory, light);
+            for (i, &marked) in memory.iter().enumerate() {
+                let (x, y) = (i as u32 % W, i as u32 / W);
+                assert_eq!(
+                    marked,
+                    in_patch(x, y, PATCH),
+                    "{format} memory, light {light} ({x},{y})"
+                );
+            }
         }
         // Without normalisation the whole darkened grey half is "changed".
         let none = mask_under_light(format, Normalize::None, 0.7);
@@ -423,8 +447,8 @@ fn scored_by_strips_only_the_changed_strips_are_marked() {
     let right = [30, 4, 42, 14];
     let marked = |strip_scores: &[f32]| {
         let mut buffer = scene("RGB", &[PATCH, right]);
-        let actual = histogram_with(&buffer, "RGB", params);
-        let expected = histogram_with(&scene("RGB", &[]), "RGB", params);
+        let actual = histogram_with(&buffer, "RGB", params, GAIN_ONE);
+        let expected = histogram_with(&scene("RGB", &[]), "RGB", params, GAIN_ONE);
         let b = buffer.get_mut().unwrap();
         HistogramMeta::from(actual).add(b).unwrap();
         ScoreMeta {
