@@ -22,7 +22,10 @@
 //   `min(bins − 1, s · g · bins / (256 · n · 65536))`, with the scale applied as a 16-bit
 //   multiplier and shift (`gain_multiplier`, within about a thousandth of a bin): the values are
 //   scaled so that the mean is GAIN_TARGET, clipping at the top bin. With `normalize = none` the
-//   gain is exactly 1 and the bin is the one above, exactly.
+//   gain is exactly 1 and the bin is the one above, exactly;
+// - with `normalize = memory`, the gain is the one asked for (`set_requested_gain`, from
+//   gngmemory downstream), binned as above except that a channel sum of 255 · n (saturated over
+//   the whole window) is the top bin whatever the gain (`channel_bin_normalized`).
 
 use std::fmt;
 

@@ -45,8 +45,9 @@ const DEFAULT_NEIGHBORS: u32 = 48;
 const DEFAULT_SHIFT: u32 = 2;
 const DEFAULT_WINDOW: u32 = 6;
 const DEFAULT_MIN_FRAMES: u32 = 4;
-// Light drift between the passes: relit matches cut the unchanged walk's alarms and raised
-// recall at 5 % false alarms on the test world (plugin-docs/gngmemory.md).
+// The light measured within ±15 %: with colorhist normalize=memory (its default) passes 12 %
+// brighter or darker than the learning were not changes on the test worlds, and changed frames
+// were found as without it (plugin-docs/colorhist.md).
 const DEFAULT_LIGHT_TOLERANCE: f64 = 0.15;
 // A new gain is asked of colorhist when it differs by this much (1/65536ths) from the frame's.
 const LIGHT_REQUEST_STEP: f64 = GAIN_ONE as f64 / 1000.0;
