@@ -69,9 +69,10 @@ pub struct BackProjector {
     // Consecutive frames each pixel has been in the mask, kept while `persistence` > 1.
     held: Vec<u16>,
     held_size: (usize, usize),
-    // KEPT for the pixels of kept regions, else 0; `kept` lists them as runs, so that the
-    // next frame clears just those.
+    // KEPT for the pixels of kept regions, else 0, for a frame of `labels_size`; `kept` lists
+    // them as runs, so that the next frame of that size clears just those.
     labels: Vec<u8>,
+    labels_size: (usize, usize),
     kept: Vec<Span>,
     // The mask's horizontal runs, row after row, and their union-find forest.
     spans: Vec<Span>,
@@ -112,6 +113,7 @@ impl BackProjector {
             held: Vec::new(),
             held_size: (0, 0),
             labels: Vec::new(),
+            labels_size: (0, 0),
             kept: Vec::new(),
             spans: Vec::new(),
             parent: Vec::new(),
@@ -292,7 +294,9 @@ impl BackProjector {
             r.height = y;
             r.area += x1 - x0;
         }
-        if self.labels.len() == w * h {
+        // The same size, not just as many pixels: the runs of a 160×90 frame are not where a
+        // 90×160 frame's labels are.
+        if self.labels_size == (w, h) {
             for span in &self.kept {
                 let row = span.y as usize * w;
                 self.labels[row + span.x0 as usize..row + span.x1 as usize].fill(0);
@@ -300,6 +304,7 @@ impl BackProjector {
         } else {
             self.labels.clear();
             self.labels.resize(w * h, 0);
+            self.labels_size = (w, h);
         }
         self.kept.clear();
         let mut regions = Vec::new();
@@ -603,6 +608,27 @@ mod tests {
             "two 5×5 squares joined at a corner"
         );
         assert!(!bp.is_changed(3 * W + 3));
+    }
+
+    #[test]
+    fn a_frame_of_another_shape_with_as_many_pixels_keeps_no_old_label() {
+        let mut bp = BackProjector::new(params()).unwrap();
+        let changed = scene(&[([5, 4, 15, 12], [250, 20, 20])]);
+        assert_eq!(run(&mut bp, &changed, 20, 1).regions.len(), 1);
+        // The same pixels turned on their side, nothing changed in them.
+        let tall = vec![100u8; W * H * 3];
+        let frame = Frame::new(
+            PixelFormat::Rgb,
+            H,
+            W,
+            &[&tall],
+            &[H * 3],
+            YuvToRgb::default(),
+        )
+        .unwrap();
+        let excess = vec![0.0f32; params().len()];
+        assert!(bp.find(&frame, &excess, 0.75, 1, 1).regions.is_empty());
+        assert!((0..W * H).all(|i| !bp.is_changed(i)));
     }
 
     #[test]
