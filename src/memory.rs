@@ -571,52 +571,46 @@ impl Memory {
                 strip_pixels,
             );
         }
-        let mut strips = match_strips(counts, n, columns, &candidates, &self.strip_cache, shift);
-        // The distribution of each strip's match, as learnt: for the light and the expectation.
-        let distribution = |m: &StripMatch| {
-            let mut e = vec![0f64; n];
-            feature_distribution(
-                &self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n],
-                &mut e,
-            );
-            e
-        };
-        let mut matched: Vec<Vec<f64>> = strips.iter().map(distribution).collect();
+        // Each strip of the frame, made once for every comparison below.
+        let alpha = strip_smoothing(self.histogram.columns);
+        let frame: Vec<FrameStrip> = counts
+            .chunks_exact(n)
+            .map(|s| FrameStrip::new(s, alpha))
+            .collect();
+        let mut strips = match_strips(&frame, n, columns, &candidates, &self.strip_cache, shift);
         let mut light = 1.0;
+        let mut matched = None;
         if tolerance > 0.0
             && let Some(gain) = self.frame_gain
         {
             // The frame was scaled by `gain` upstream (`colorhist normalize=memory`): the light
             // it shows over the memory, over that gain, is the scene's; the gain to ask for
             // next is its inverse.
-            let shown = self.probe_light(counts, &mut strips, shift, strip_pixels);
+            let shown = self.probe_light(&frame, &mut strips, shift, strip_pixels);
             light = self
                 .light
                 .follow((shown / gain).clamp(1.0 - tolerance, 1.0 + tolerance));
-            for (m, e) in strips.iter().zip(&mut matched) {
-                feature_distribution(&self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n], e);
-            }
         } else if tolerance > 0.0 {
             // Otherwise, when the frame's light differs from the memory's by a step or more,
             // each strip is also matched against the strips relit to it, and keeps the better
             // match.
-            let ratio = self.light_ratio(counts, &matched, tolerance);
+            let mut m = self.match_distributions(&strips);
+            let ratio = self.light_ratio(counts, &m, tolerance);
             light = self.light.update(ratio);
             if light != 1.0 {
                 let step = ((light - 1.0) / LIGHT_STEP).round() as i32;
                 let before: Vec<(usize, usize)> =
                     strips.iter().map(|m| (m.unit, m.strip)).collect();
-                self.match_relit(counts, &mut strips, shift, step, strip_pixels);
-                for ((m, e), was) in strips.iter().zip(&mut matched).zip(before) {
-                    if (m.unit, m.strip) != was {
-                        feature_distribution(
-                            &self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n],
-                            e,
-                        );
+                self.match_relit(&frame, &mut strips, shift, step, strip_pixels);
+                for ((s, e), was) in strips.iter().zip(&mut m).zip(before) {
+                    if (s.unit, s.strip) != was {
+                        self.match_distribution(s, e);
                     }
                 }
             }
+            matched = Some(m);
         }
+        let matched = matched.unwrap_or_else(|| self.match_distributions(&strips));
         // Each strip's expectation is its best match (relit when matched so), with the strip's
         // share of the pixels.
         let mut expected = vec![0.0f64; self.layout.hist_dims];
@@ -642,11 +636,30 @@ impl Memory {
         })
     }
 
-    /// Each strip of `counts` against strips k − shift … k + shift of the unit it matched,
+    /// The distribution of a strip's match, as learnt, into `e`.
+    fn match_distribution(&self, m: &StripMatch, e: &mut Vec<f64>) {
+        let n = self.histogram.bins_per_strip();
+        e.resize(n, 0.0);
+        feature_distribution(&self.gng.weight(m.unit)[m.strip * n..(m.strip + 1) * n], e);
+    }
+
+    /// The distributions of the strips' matches, as learnt: for the light and the expectation.
+    fn match_distributions(&self, strips: &[StripMatch]) -> Vec<Vec<f64>> {
+        strips
+            .iter()
+            .map(|m| {
+                let mut e = Vec::new();
+                self.match_distribution(m, &mut e);
+                e
+            })
+            .collect()
+    }
+
+    /// Each strip of the frame against strips k − shift … k + shift of the unit it matched,
     /// relit to light step `step`; a better match replaces the strip's.
     fn match_relit(
         &mut self,
-        counts: &[u32],
+        frame: &[FrameStrip],
         strips: &mut [StripMatch],
         shift: usize,
         step: i32,
@@ -661,8 +674,7 @@ impl Memory {
             self.relit_pixels = strip_pixels;
         }
         let mut scratch = (Vec::new(), Vec::new());
-        for (k, m) in strips.iter_mut().enumerate() {
-            let frame_strip = FrameStrip::new(&counts[k * n..(k + 1) * n], alpha);
+        for (k, (m, frame_strip)) in strips.iter_mut().zip(frame).enumerate() {
             let unit = m.unit;
             for j in k.saturating_sub(shift)..=(k + shift).min(columns - 1) {
                 let key = (unit as u32, j as u32, step);
@@ -703,7 +715,7 @@ impl Memory {
     /// estimate leans 1–2 % dark. A relit match better than a strip's own replaces it.
     fn probe_light(
         &mut self,
-        counts: &[u32],
+        frame: &[FrameStrip],
         strips: &mut [StripMatch],
         shift: usize,
         strip_pixels: f64,
@@ -724,7 +736,7 @@ impl Memory {
                     ..*m
                 })
                 .collect();
-            self.match_relit(counts, &mut probed, shift, step, strip_pixels);
+            self.match_relit(frame, &mut probed, shift, step, strip_pixels);
             let mut scores: Vec<f64> = probed
                 .iter()
                 .map(|m| m.score - self.relit[&(m.unit as u32, m.strip as u32, step)].spread)
@@ -970,49 +982,45 @@ pub fn relight(e: &[f64], bins: usize, light: f64, out: &mut Vec<f64>) {
     std::mem::swap(&mut from, out);
 }
 
-/// Each strip of `counts` against strips k − shift … k + shift of every candidate unit, in
+/// Each strip of the frame against strips k − shift … k + shift of every candidate unit, in
 /// `cache` (as learnt): the best match of each.
 fn match_strips(
-    counts: &[u32],
+    frame: &[FrameStrip],
     n: usize,
     columns: usize,
     candidates: &[usize],
     cache: &StripCache,
     shift: usize,
 ) -> Vec<StripMatch> {
-    let light = 1.0;
     let alpha = strip_smoothing(columns as u32);
-    {
-        let mut strips = Vec::with_capacity(columns);
-        for (k, strip) in counts.chunks_exact(n).enumerate() {
-            let frame_strip = FrameStrip::new(strip, alpha);
-            let mut best = StripMatch {
-                score: f64::INFINITY,
-                unit: candidates[0],
-                strip: k,
-                light,
-            };
-            let lo = k.saturating_sub(shift);
-            let hi = (k + shift).min(columns - 1);
-            for &u in candidates {
-                let (logq, sums) = cache.units[u].as_ref().expect("filled above");
-                for j in lo..=hi {
-                    let kl = frame_strip.kl(&logq[j * n..(j + 1) * n], sums[j], alpha);
-                    if kl < best.score {
-                        best = StripMatch {
-                            score: kl,
-                            unit: u,
-                            strip: j,
-                            light,
-                        };
-                    }
+    let mut strips = Vec::with_capacity(columns);
+    for (k, frame_strip) in frame.iter().enumerate() {
+        let mut best = StripMatch {
+            score: f64::INFINITY,
+            unit: candidates[0],
+            strip: k,
+            light: 1.0,
+        };
+        let lo = k.saturating_sub(shift);
+        let hi = (k + shift).min(columns - 1);
+        for &u in candidates {
+            let (logq, sums) = cache.units[u].as_ref().expect("filled above");
+            for j in lo..=hi {
+                let kl = frame_strip.kl(&logq[j * n..(j + 1) * n], sums[j], alpha);
+                if kl < best.score {
+                    best = StripMatch {
+                        score: kl,
+                        unit: u,
+                        strip: j,
+                        light: 1.0,
+                    };
                 }
             }
-            best.score = best.score.max(0.0);
-            strips.push(best);
         }
-        strips
+        best.score = best.score.max(0.0);
+        strips.push(best);
     }
+    strips
 }
 
 impl Memory {
