@@ -7,17 +7,15 @@
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use gstnovelty::backprojection::{BackProjector, bin_excess};
-use gstnovelty::histogram::{
+use gstnovelty::core::backprojection::{BackProjector, bin_excess};
+use gstnovelty::core::histogram::{
     HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
 };
+use gstnovelty::core::paint::{Area, FrameMut, paint_area};
 use gstnovelty::meta::{HistogramMeta, ScoreMeta};
-use gstnovelty::paint::{Area, FrameMut, paint_area};
 
 // Shared with the tests; only its scene generator is used here.
-#[allow(dead_code)]
-#[path = "../tests/common/reference.rs"]
-mod reference;
+use novelty_testkit::reference;
 
 const W: usize = 1920;
 const H: usize = 1080;

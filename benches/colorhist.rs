@@ -14,12 +14,11 @@
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use gstnovelty::histogram::{
+use gstnovelty::core::histogram::{
     GAIN_ONE, HistogramParams, Histogrammer, Normalize, PixelFormat, YuvToRgb,
 };
 
-#[path = "../tests/common/reference.rs"]
-mod reference;
+use novelty_testkit::reference;
 
 const W: usize = 1920;
 const H: usize = 1080;

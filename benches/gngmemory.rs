@@ -12,10 +12,10 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use gstnovelty::gng::{Gng, GngParams, SplitMix};
-use gstnovelty::histogram::HistogramParams;
-use gstnovelty::memory::{FeatureLayout, Memory, POSE_DIMS, Scoring, UnitStats};
-use gstnovelty::pose::Pose;
+use gstnovelty::core::gng::{Gng, GngParams, SplitMix};
+use gstnovelty::core::histogram::HistogramParams;
+use gstnovelty::core::memory::{FeatureLayout, Memory, POSE_DIMS, Scoring, UnitStats};
+use gstnovelty::core::pose::Pose;
 
 const BINS: usize = 1000;
 
@@ -60,9 +60,9 @@ fn memory(units: usize, rng: &mut SplitMix) -> Memory {
         let h = histogram(rng);
         let total: u64 = h.iter().map(|&c| u64::from(c)).sum();
         let mut f = vec![0.0f32; BINS];
-        gstnovelty::memory::histogram_features(&h, total, &mut f);
+        gstnovelty::core::memory::histogram_features(&h, total, &mut f);
         weights.extend_from_slice(&f);
-        gstnovelty::memory::pose_features(&pose(rng, span), &layout(), &mut scratch);
+        gstnovelty::core::memory::pose_features(&pose(rng, span), &layout(), &mut scratch);
         weights.extend_from_slice(&scratch);
     }
     let params = GngParams {
@@ -155,12 +155,15 @@ fn bench(c: &mut Criterion) {
                 let mut q = vec![0.0f32; POSE_DIMS];
                 b.iter(|| {
                     i = (i + 1) % frames.len();
-                    gstnovelty::memory::pose_features(&frames[i].2, &m.layout, &mut q);
+                    gstnovelty::core::memory::pose_features(&frames[i].2, &m.layout, &mut q);
                     let g = m.gng();
                     (0..g.len())
                         .map(|u| {
                             (
-                                gstnovelty::gng::squared_distance(&g.weight(u)[range.clone()], &q),
+                                gstnovelty::core::gng::squared_distance(
+                                    &g.weight(u)[range.clone()],
+                                    &q,
+                                ),
                                 u,
                             )
                         })
@@ -189,9 +192,9 @@ fn strip_memory(rng: &mut SplitMix) -> Memory {
         let h: Vec<u32> = (0..STRIPS).flat_map(|_| strip_histogram(rng)).collect();
         let total: u64 = h.iter().map(|&c| u64::from(c)).sum();
         let mut f = vec![0.0f32; hist_dims];
-        gstnovelty::memory::histogram_features(&h, total, &mut f);
+        gstnovelty::core::memory::histogram_features(&h, total, &mut f);
         weights.extend_from_slice(&f);
-        gstnovelty::memory::pose_features(&pose(rng, 10.0), &layout, &mut scratch);
+        gstnovelty::core::memory::pose_features(&pose(rng, 10.0), &layout, &mut scratch);
         weights.extend_from_slice(&scratch);
     }
     let params = GngParams {
@@ -226,7 +229,7 @@ fn strip_histogram(rng: &mut SplitMix) -> Vec<u32> {
 /// The obvious strip scoring: for every strip, every candidate unit and every shift, the KL
 /// divergence over every bin, the expected side taken from the unit's weights each time.
 fn plain_strip_score(m: &Memory, counts: &[u32], candidates: &[usize], shift: usize) -> f64 {
-    let alpha = gstnovelty::memory::strip_smoothing(STRIPS as u32);
+    let alpha = gstnovelty::core::memory::strip_smoothing(STRIPS as u32);
     let pixels: u64 = counts.iter().map(|&c| u64::from(c)).sum();
     let strip_pixels = pixels as f64 / STRIPS as f64;
     let mut e = vec![0f64; BINS];
@@ -238,7 +241,7 @@ fn plain_strip_score(m: &Memory, counts: &[u32], candidates: &[usize], shift: us
         for &u in candidates {
             for j in k.saturating_sub(shift)..=(k + shift).min(STRIPS - 1) {
                 let w = &m.gng().weight(u)[j * BINS..(j + 1) * BINS];
-                gstnovelty::memory::feature_distribution(w, &mut e);
+                gstnovelty::core::memory::feature_distribution(w, &mut e);
                 let denominator = strip_pixels + BINS as f64 * alpha;
                 let kl: f64 = strip
                     .iter()
@@ -343,7 +346,7 @@ fn bench_strips(c: &mut Criterion) {
     let fast = m.assess_with(h, *total, Some(p), scoring).unwrap();
     let candidates: Vec<usize> = {
         let mut q = [0.0f32; POSE_DIMS];
-        gstnovelty::memory::pose_features(p, &m.layout, &mut q);
+        gstnovelty::core::memory::pose_features(p, &m.layout, &mut q);
         m.nearest_in_pose(&q, 48)
             .into_iter()
             .map(|(u, _)| u)
@@ -369,7 +372,7 @@ fn bench_strips(c: &mut Criterion) {
         b.iter(|| plain_strip_score(&m, black_box(h), &candidates, 2))
     });
     group.finish();
-    let bytes = gstnovelty::model::encode(&m).len();
+    let bytes = gstnovelty::core::model::encode(&m).len();
     println!(
         "model file of 500 units x 12 strips x 1000 bins: {bytes} bytes ({:.1} MiB)",
         bytes as f64 / (1 << 20) as f64

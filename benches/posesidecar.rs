@@ -8,7 +8,7 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use gstnovelty::pose::{PoseAt, PoseFormat, PoseTrack};
+use gstnovelty::core::pose::{PoseAt, PoseFormat, PoseTrack};
 
 const POSES: usize = 1_000_000;
 

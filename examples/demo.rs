@@ -20,12 +20,7 @@ use gstnovelty::meta::ScoreMeta;
 
 #[allow(dead_code)]
 mod common;
-#[allow(dead_code)]
-#[path = "../tests/common/reference.rs"]
-mod reference;
-#[allow(dead_code)]
-#[path = "../tests/common/world.rs"]
-mod world;
+use novelty_testkit::world;
 
 const W: usize = 160;
 const H: usize = 120;
@@ -650,7 +645,7 @@ fn demo(args: &Args) -> Result<(), String> {
         width: 0.9,
         bottom: 0.2,
         height: 1.6,
-        rgb: [40, 90, 200],
+        look: world::Look::Flat([40, 90, 200]),
     };
     let (detect, detect_tum) = pass(
         "detect",

@@ -13,18 +13,12 @@
  */
 use gst::glib;
 
-pub mod backprojection;
 pub mod changeoverlay;
 pub mod colorhist;
-pub mod gng;
+pub mod core;
 pub mod gngmemory;
-pub mod histogram;
-pub mod memory;
 pub mod meta;
-pub mod model;
 mod pads;
-pub mod paint;
-pub mod pose;
 pub mod posesidecar;
 mod video;
 

@@ -9,7 +9,7 @@ use std::sync::Once;
 
 use gst::meta::CustomMeta;
 
-use crate::histogram::{
+use crate::core::histogram::{
     self, GAIN_ONE, HistogramError, HistogramParams, MAX_GAIN, MIN_GAIN, Normalize,
 };
 

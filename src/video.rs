@@ -4,7 +4,7 @@
 use gst_video::prelude::*;
 use gst_video::{VideoColorMatrix, VideoColorRange, VideoFormat};
 
-use crate::histogram::{self, Frame, PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
+use crate::core::histogram::{self, Frame, PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
 
 /// The formats the video elements read, and the core layout of each.
 pub(crate) const FORMATS: [(VideoFormat, PixelFormat); 13] = [

@@ -5,12 +5,12 @@ mod common;
 
 use gst::prelude::*;
 use gst_video::prelude::*;
-use gstnovelty::histogram::{
+use gstnovelty::core::histogram::{
     GAIN_ONE, Histogram, HistogramParams, Histogrammer, Normalize, PixelFormat, YuvMatrix,
     YuvRange, YuvToRgb,
 };
+use gstnovelty::core::paint::{FrameMut, paint};
 use gstnovelty::meta::{HistogramMeta, ScoreMeta, StripScore};
-use gstnovelty::paint::{FrameMut, paint};
 
 const W: u32 = 48;
 const H: u32 = 32;

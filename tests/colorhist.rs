@@ -5,7 +5,7 @@ mod common;
 
 use common::reference::{Rng, reference_histogram, reference_histogram_with, scene_frame};
 use gst::prelude::*;
-use gstnovelty::histogram::{
+use gstnovelty::core::histogram::{
     Frame, GAIN_ONE, HistogramParams, Histogrammer, MAX_GAIN, Normalize, PixelFormat, YuvMatrix,
     YuvRange, YuvToRgb,
 };

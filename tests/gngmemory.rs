@@ -7,7 +7,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use common::world::{self, CameraPose, Room, WallObject};
+use common::world::{self, CameraPose, Look, Room, WallObject};
 use gst::prelude::*;
 use gstnovelty::meta::ScoreMeta;
 
@@ -297,7 +297,7 @@ const SMALL: WallObject = WallObject {
     width: 0.22,
     bottom: 0.6,
     height: 0.5,
-    rgb: [220, 40, 40],
+    look: Look::Flat([220, 40, 40]),
 };
 
 /// A large blue panel: up to a third of the frame.
@@ -306,7 +306,7 @@ const LARGE: WallObject = WallObject {
     width: 0.9,
     bottom: 0.2,
     height: 1.6,
-    rgb: [40, 90, 200],
+    look: Look::Flat([40, 90, 200]),
 };
 
 fn share_flagged(r: &PassResult) -> f64 {
@@ -345,14 +345,14 @@ fn strips_beat_the_paper_on_a_moving_camera() {
             width: 0.3,
             bottom: 0.5,
             height: 0.45,
-            rgb: [60, 160, 70],
+            look: Look::Flat([60, 160, 70]),
         },
         WallObject {
             angle: 5.6,
             width: 0.25,
             bottom: 1.2,
             height: 0.35,
-            rgb: [230, 200, 60],
+            look: Look::Flat([230, 200, 60]),
         },
     ];
     let drifts = [0.01, 0.02, 0.03];
@@ -1173,7 +1173,7 @@ fn a_failed_save_keeps_the_previous_model() {
         before,
         "the previous model changed"
     );
-    assert!(gstnovelty::model::load(&model).is_ok());
+    assert!(gstnovelty::core::model::load(&model).is_ok());
 }
 
 #[test]
@@ -1259,14 +1259,20 @@ fn checkpoints_save_the_model_while_learning() {
         sink.pull_sample().unwrap();
     }
     // 2.4 s of stream, no EOS yet: checkpoints at 1 s and 2 s have written the model.
-    let saved = gstnovelty::model::load(&model).expect("a checkpointed model");
+    let saved = gstnovelty::core::model::load(&model).expect("a checkpointed model");
     assert_eq!(saved.gng().inputs(), 21, "saved at the frame of 2.0 s");
     let memory = pipeline.by_name("memory").unwrap();
     assert_eq!(memory.property::<u64>("frames-learned"), 25);
     assert!(memory.property::<u32>("units") >= 2);
     pipeline.set_state(gst::State::Null).unwrap();
     // Stopping without EOS saves what was learnt since.
-    assert_eq!(gstnovelty::model::load(&model).unwrap().gng().inputs(), 25);
+    assert_eq!(
+        gstnovelty::core::model::load(&model)
+            .unwrap()
+            .gng()
+            .inputs(),
+        25
+    );
 }
 
 /// An output frame's pixels and its region-of-interest boxes (x, y, width, height).

@@ -5,7 +5,7 @@ mod common;
 
 use gst::meta::CustomMeta;
 use gst::prelude::*;
-use gstnovelty::histogram::{GAIN_ONE, HistogramParams, Normalize};
+use gstnovelty::core::histogram::{GAIN_ONE, HistogramParams, Normalize};
 use gstnovelty::meta::{
     HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, SCORE_META_NAME, ScoreMeta,
     StripScore,

@@ -9,10 +9,12 @@ use gst_video::prelude::*;
 use gst_video::subclass::prelude::*;
 
 use super::ChangeOverlayMode;
-use crate::backprojection::{BackProjector, Region, bin_excess, heat_level, keep_changed_strips};
-use crate::histogram::{PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
+use crate::core::backprojection::{
+    BackProjector, Region, bin_excess, heat_level, keep_changed_strips,
+};
+use crate::core::histogram::{PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
+use crate::core::paint::{Area, FrameMut, paint, paint_area};
 use crate::meta::{HistogramMeta, ScoreMeta};
-use crate::paint::{Area, FrameMut, paint, paint_area};
 use crate::video::{colorimetry, core_frame, pixel_format};
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {

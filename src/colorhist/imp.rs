@@ -7,7 +7,7 @@ use gst::subclass::prelude::*;
 use gst_base::subclass::prelude::*;
 
 use super::NoveltyNormalize;
-use crate::histogram::{
+use crate::core::histogram::{
     self, GAIN_ONE, HistogramParams, Histogrammer, MAX_GAIN, MIN_GAIN, PixelFormat, YuvToRgb,
 };
 use crate::meta::HistogramMeta;

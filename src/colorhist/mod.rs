@@ -48,22 +48,22 @@ pub enum NoveltyNormalize {
     Memory = 2,
 }
 
-impl From<NoveltyNormalize> for crate::histogram::Normalize {
+impl From<NoveltyNormalize> for crate::core::histogram::Normalize {
     fn from(n: NoveltyNormalize) -> Self {
         match n {
-            NoveltyNormalize::None => crate::histogram::Normalize::None,
-            NoveltyNormalize::Gain => crate::histogram::Normalize::Gain,
-            NoveltyNormalize::Memory => crate::histogram::Normalize::Memory,
+            NoveltyNormalize::None => crate::core::histogram::Normalize::None,
+            NoveltyNormalize::Gain => crate::core::histogram::Normalize::Gain,
+            NoveltyNormalize::Memory => crate::core::histogram::Normalize::Memory,
         }
     }
 }
 
-impl From<crate::histogram::Normalize> for NoveltyNormalize {
-    fn from(n: crate::histogram::Normalize) -> Self {
+impl From<crate::core::histogram::Normalize> for NoveltyNormalize {
+    fn from(n: crate::core::histogram::Normalize) -> Self {
         match n {
-            crate::histogram::Normalize::None => NoveltyNormalize::None,
-            crate::histogram::Normalize::Gain => NoveltyNormalize::Gain,
-            crate::histogram::Normalize::Memory => NoveltyNormalize::Memory,
+            crate::core::histogram::Normalize::None => NoveltyNormalize::None,
+            crate::core::histogram::Normalize::Gain => NoveltyNormalize::Gain,
+            crate::core::histogram::Normalize::Memory => NoveltyNormalize::Memory,
         }
     }
 }

@@ -8,12 +8,12 @@ use gst_base::prelude::*;
 use gst_base::subclass::prelude::*;
 
 use super::{GngMemoryMessage, GngMemoryMode, GngMemoryScoring};
-use crate::gng::GngParams;
-use crate::histogram::{GAIN_ONE, Normalize};
-use crate::memory::{AlarmRule, FeatureLayout, Memory, Scoring};
+use crate::core::gng::GngParams;
+use crate::core::histogram::{GAIN_ONE, Normalize};
+use crate::core::memory::{AlarmRule, FeatureLayout, Memory, Scoring};
+use crate::core::model::{self, ModelError};
+use crate::core::pose::Pose;
 use crate::meta::{HistogramMeta, LIGHT_EVENT_NAME, PoseMeta, ScoreMeta, StripScore};
-use crate::model::{self, ModelError};
-use crate::pose::Pose;
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
     gst::DebugCategory::new(

@@ -7,8 +7,8 @@ use gst_base::prelude::*;
 use gst_base::subclass::prelude::*;
 
 use super::{PoseSidecarFormat, PoseSidecarTimeBase};
+use crate::core::pose::{PoseAt, PoseFormat, PoseTrack};
 use crate::meta::PoseMeta;
-use crate::pose::{PoseAt, PoseFormat, PoseTrack};
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
     gst::DebugCategory::new(

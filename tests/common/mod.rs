@@ -1,8 +1,9 @@
-// Shared by the integration tests: plugin registration and the histogram reference.
+// Shared by the integration tests: plugin registration, pipelines, and (from the testkit
+// crate) the test worlds and the histogram reference.
 #![allow(dead_code)]
 
-pub mod reference;
-pub mod world;
+#[allow(unused_imports)]
+pub use novelty_testkit::{photos, reference, world};
 
 use std::sync::Once;
 
@@ -49,9 +50,9 @@ pub fn app_sink(pipeline: &gst::Pipeline, name: &str) -> gst_app::AppSink {
 pub fn with_core_frame<R>(
     buffer: &gst::Buffer,
     info: &gst_video::VideoInfo,
-    format: gstnovelty::histogram::PixelFormat,
-    yuv: gstnovelty::histogram::YuvToRgb,
-    f: impl FnOnce(&gstnovelty::histogram::Frame) -> R,
+    format: gstnovelty::core::histogram::PixelFormat,
+    yuv: gstnovelty::core::histogram::YuvToRgb,
+    f: impl FnOnce(&gstnovelty::core::histogram::Frame) -> R,
 ) -> R {
     use gst_video::prelude::*;
     let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer.as_ref(), info)
@@ -64,7 +65,7 @@ pub fn with_core_frame<R>(
         .iter()
         .map(|&s| s as usize)
         .collect();
-    let core = gstnovelty::histogram::Frame::new(
+    let core = gstnovelty::core::histogram::Frame::new(
         format,
         info.width() as usize,
         info.height() as usize,

@@ -5,7 +5,7 @@
 // channel with the gain, count. The fast code must match it exactly.
 // Shared by the tests and the benchmark (which times it as the plain reference).
 
-use gstnovelty::histogram::{
+use gstnovelty::core::histogram::{
     Frame, GAIN_ONE, Histogram, HistogramParams, Normalize, PixelFormat, YuvToRgb, bin_index,
     channel_bin_normalized, gain_for_sum, gain_grid, strip_of,
 };

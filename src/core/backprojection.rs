@@ -4,7 +4,7 @@
 // least λ pixels are kept. A per-pixel counter adds the temporal filter the paper asks for:
 // a pixel counts only once it has been in the mask that many consecutive frames.
 
-use crate::histogram::{
+use crate::core::histogram::{
     Frame, GAIN_ONE, HistogramError, HistogramParams, Histogrammer, check_gain, strip_of,
 };
 
@@ -398,7 +398,7 @@ const KEPT: u8 = 1;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::histogram::{Normalize, PixelFormat, YuvToRgb};
+    use crate::core::histogram::{Normalize, PixelFormat, YuvToRgb};
 
     const W: usize = 40;
     const H: usize = 30;

@@ -5,7 +5,10 @@
 // hung on the wall, pose noise in its sidecar and a light level; the renderer reports, per
 // frame, the share of pixels that show the object (the ground truth).
 
-use super::reference::Rng;
+use std::sync::Arc;
+
+use crate::photos::{self, PhotoError, Picture};
+use crate::reference::Rng;
 
 pub const ROOM_RADIUS: f64 = 3.0;
 pub const WALL_HEIGHT: f64 = 2.6;
@@ -16,17 +19,30 @@ const HFOV: f64 = 1.2; // radians, about 69°
 const VFOV: f64 = 0.9;
 
 /// A rectangle on the wall, in wall coordinates: angle (radians) and height (metres).
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct WallObject {
     pub angle: f64,
     pub width: f64,
     pub bottom: f64,
     pub height: f64,
-    pub rgb: [u8; 3],
+    pub look: Look,
+}
+
+/// What an object on the wall looks like.
+#[derive(Clone, Debug)]
+pub enum Look {
+    /// A panel of one colour.
+    Flat([u8; 3]),
+    /// A picture stretched over the object.
+    Picture(Arc<Picture>),
 }
 
 pub struct Room {
     texture: Vec<[u8; 3]>,
+    texture_w: usize,
+    texture_h: usize,
+    // Texels interpolated bilinearly (photographs), or the nearest one (flat colours).
+    smooth: bool,
 }
 
 impl Room {
@@ -70,7 +86,12 @@ impl Room {
                 *ch = (i32::from(*ch) + rng.below(13) as i32 - 6).clamp(0, 255) as u8;
             }
         }
-        Room { texture }
+        Room {
+            texture,
+            texture_w: TEXTURE_W,
+            texture_h: TEXTURE_H,
+            smooth: false,
+        }
     }
 }
 
@@ -148,7 +169,177 @@ impl Room {
             }
             x0 += w + 6 + (unit() * 30.0) as usize;
         }
-        Room { texture }
+        Room {
+            texture,
+            texture_w: TEXTURE_W,
+            texture_h: TEXTURE_H,
+            smooth: false,
+        }
+    }
+}
+
+impl Room {
+    /// The texture at texel coordinates (x, y), interpolated bilinearly: round the wall in x,
+    /// clamped at the top and bottom in y.
+    fn texel_bilinear(&self, x: f64, y: f64) -> [u8; 3] {
+        let (tw, th) = (self.texture_w, self.texture_h);
+        let fx = (x - 0.5).rem_euclid(tw as f64);
+        let fy = (y - 0.5).clamp(0.0, (th - 1) as f64);
+        let (x0, y0) = (fx as usize % tw, fy as usize);
+        let (x1, y1) = ((x0 + 1) % tw, (y0 + 1).min(th - 1));
+        let (ax, ay) = (fx.fract(), fy - y0 as f64);
+        let t = |x: usize, y: usize| self.texture[y * tw + x];
+        let (a, b, c, d) = (t(x0, y0), t(x1, y0), t(x0, y1), t(x1, y1));
+        std::array::from_fn(|k| {
+            let top = f64::from(a[k]) * (1.0 - ax) + f64::from(b[k]) * ax;
+            let bottom = f64::from(c[k]) * (1.0 - ax) + f64::from(d[k]) * ax;
+            (top * (1.0 - ay) + bottom * ay).round() as u8
+        })
+    }
+}
+
+/// Texels per metre of the photographic room's wall, in both directions.
+const PHOTO_TEXELS_PER_METRE: f64 = 163.0;
+
+/// A photograph hung on the wall of a `PhotoRoom`, in wall coordinates (as a `WallObject`).
+#[derive(Clone, Debug)]
+pub struct Hung {
+    pub name: &'static str,
+    pub picture: Arc<Picture>,
+    /// The centre, in radians round the wall.
+    pub angle: f64,
+    /// Its width, in radians round the wall.
+    pub width: f64,
+    pub bottom: f64,
+    pub height: f64,
+}
+
+/// A room papered with real photographs (`photos::WALL_PHOTOS`, OpenCV's sample images) on
+/// a mottled off-white paint, hung as pictures are, 0.9–1.5 m high with gaps between them.
+pub struct PhotoRoom {
+    pub room: Room,
+    pub hung: Vec<Hung>,
+}
+
+impl PhotoRoom {
+    pub fn new(seed: u64) -> Result<PhotoRoom, PhotoError> {
+        let mut rng = Rng::new(seed);
+        let mut unit = move || rng.below(1 << 24) as f64 / f64::from(1 << 24);
+        let circumference = std::f64::consts::TAU * ROOM_RADIUS;
+        let tw = (circumference * PHOTO_TEXELS_PER_METRE).round() as usize;
+        let th = (WALL_HEIGHT * PHOTO_TEXELS_PER_METRE).round() as usize;
+        // The paint: a warm off-white, lightly mottled, with a slow change of tone round the
+        // room.
+        let mut grain = Rng::new(seed ^ 0x5eed);
+        let mut texture = Vec::with_capacity(tw * th);
+        for y in 0..th {
+            for x in 0..tw {
+                let a = x as f64 / tw as f64 * std::f64::consts::TAU;
+                let tone = 6.0 * (3.0 * a).sin() + 4.0 * (y as f64 / th as f64 - 0.5);
+                let n = grain.below(9) as f64 - 4.0;
+                let v = 190.0 + tone + n;
+                texture.push([v + 6.0, v, v - 12.0].map(|c| c.round().clamp(0.0, 255.0) as u8));
+            }
+        }
+        let mut hung = Vec::new();
+        let mut at = 0.3 * unit();
+        for name in photos::WALL_PHOTOS {
+            let picture = Picture::load(name)?;
+            let aspect = picture.width as f64 / picture.height as f64;
+            let mut height = 0.9 + 0.6 * unit();
+            let mut width = height * aspect;
+            if width > 1.7 {
+                width = 1.7;
+                height = width / aspect;
+            }
+            let gap = 0.1 + 0.25 * unit();
+            if at + width + 0.15 > circumference {
+                break;
+            }
+            let bottom = (0.55 + 0.4 * unit()).min(2.45 - height);
+            let (pw, ph) = (
+                (width * PHOTO_TEXELS_PER_METRE).round() as usize,
+                (height * PHOTO_TEXELS_PER_METRE).round() as usize,
+            );
+            let scaled = picture.resized(pw, ph);
+            let x0 = (at * PHOTO_TEXELS_PER_METRE).round() as usize;
+            let y0 = ((WALL_HEIGHT - bottom - height) * PHOTO_TEXELS_PER_METRE).round() as usize;
+            for py in 0..ph.min(th - y0) {
+                for px in 0..pw {
+                    // Seen from inside the room, the wall angle grows to the left: the picture
+                    // is laid right to left so that it reads as it should.
+                    let x = (x0 + pw - 1 - px) % tw;
+                    let i = (py * pw + px) * 3;
+                    texture[(y0 + py) * tw + x] =
+                        [scaled.rgb[i], scaled.rgb[i + 1], scaled.rgb[i + 2]];
+                }
+            }
+            hung.push(Hung {
+                name,
+                picture: Arc::new(picture),
+                angle: (at + width / 2.0) / ROOM_RADIUS,
+                width: width / ROOM_RADIUS,
+                bottom,
+                height,
+            });
+            at += width + gap;
+        }
+        Ok(PhotoRoom {
+            room: Room {
+                texture,
+                texture_w: tw,
+                texture_h: th,
+                smooth: true,
+            },
+            hung,
+        })
+    }
+
+    /// New objects, each a crop of a photograph that is on no wall (`photos::OBJECT_PHOTOS`),
+    /// from about 2 % of a frame to about 15 % at the distances the walks see them from, spread
+    /// round the room.
+    pub fn new_objects(&self) -> Result<Vec<WallObject>, PhotoError> {
+        // Photo, crop (fractions), width and height (metres), angle (radians), bottom (metres).
+        type Spec = (&'static str, [f64; 4], f64, f64, f64, f64);
+        let specs: [Spec; 4] = [
+            ("smarties.png", [0.0, 0.45, 0.75, 1.0], 0.4, 0.35, 0.7, 1.0),
+            ("HappyFish.jpg", [0.0, 0.0, 1.0, 1.0], 0.55, 0.42, 2.2, 1.2),
+            ("butterfly.jpg", [0.0, 0.0, 1.0, 1.0], 0.75, 0.55, 3.7, 0.8),
+            ("messi5.jpg", [0.0, 0.0, 1.0, 1.0], 1.2, 0.75, 5.2, 0.6),
+        ];
+        specs
+            .iter()
+            .map(|&(name, [x0, y0, x1, y1], w, h, angle, bottom)| {
+                Ok(WallObject {
+                    angle,
+                    width: w / ROOM_RADIUS,
+                    bottom,
+                    height: h,
+                    look: Look::Picture(Arc::new(Picture::load(name)?.crop(x0, y0, x1, y1))),
+                })
+            })
+            .collect()
+    }
+
+    /// Familiar objects moved: a crop of the first and of the second picture on the wall (the
+    /// baboon's face, fruit), each hung on the far side of the room from where it is.
+    pub fn moved_objects(&self) -> Vec<WallObject> {
+        let moved = |k: usize, crop: [f64; 4], w: f64, h: f64, bottom: f64| {
+            let from = &self.hung[k];
+            WallObject {
+                angle: (from.angle + std::f64::consts::PI + 0.4).rem_euclid(std::f64::consts::TAU),
+                width: w / ROOM_RADIUS,
+                bottom,
+                height: h,
+                look: Look::Picture(Arc::new(
+                    from.picture.crop(crop[0], crop[1], crop[2], crop[3]),
+                )),
+            }
+        };
+        vec![
+            moved(0, [0.2, 0.05, 0.8, 0.6], 0.45, 0.42, 1.1),
+            moved(1, [0.05, 0.3, 0.6, 0.85], 0.5, 0.5, 0.9),
+        ]
     }
 }
 
@@ -190,6 +381,26 @@ pub struct Frame {
     pub object_mask: Vec<bool>,
 }
 
+/// How a frame is exposed: the light multiplying every value, and the camera's sensor noise
+/// (its standard deviation in levels, drawn afresh for every frame from `seed`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Exposure {
+    pub light: f64,
+    pub noise: f64,
+    pub seed: u64,
+}
+
+impl Exposure {
+    /// `light`, without noise.
+    pub fn lit(light: f64) -> Self {
+        Exposure {
+            light,
+            noise: 0.0,
+            seed: 0,
+        }
+    }
+}
+
 /// Renders one frame, `width`×`height` RGB, with `light` multiplying every value.
 pub fn render(
     room: &Room,
@@ -199,11 +410,34 @@ pub fn render(
     object: Option<&WallObject>,
     light: f64,
 ) -> Frame {
+    let objects: Vec<&WallObject> = object.into_iter().collect();
+    render_with(room, pose, width, height, &objects, Exposure::lit(light))
+}
+
+/// Renders one frame with any number of objects (the later ones in front) and `exposure`;
+/// the ground truth is the union of the objects.
+pub fn render_with(
+    room: &Room,
+    pose: CameraPose,
+    width: usize,
+    height: usize,
+    objects: &[&WallObject],
+    exposure: Exposure,
+) -> Frame {
     let mut rgb = vec![0u8; width * height * 3];
     let mut object_pixels = 0usize;
     let mut object_mask = vec![false; width * height];
     let floor = [90u8, 80, 70];
     let ceiling = [220u8, 220, 215];
+    let (tw, th) = (room.texture_w, room.texture_h);
+    let mut rng = Rng::new(exposure.seed);
+    // Roughly Gaussian: the sum of three uniforms, scaled to the asked deviation.
+    let mut noise = || -> f64 {
+        let u: f64 = (0..3)
+            .map(|_| rng.below(1 << 20) as f64 / f64::from(1u32 << 20) - 0.5)
+            .sum();
+        u * 2.0 * exposure.noise
+    };
     for u in 0..width {
         let phi = pose.heading + (0.5 - (u as f64 + 0.5) / width as f64) * HFOV;
         let (dx, dy) = (phi.cos(), phi.sin());
@@ -213,7 +447,8 @@ pub fn render(
         let t = -b + (b * b - c).sqrt();
         let (hx, hy) = (pose.x + t * dx, pose.y + t * dy);
         let wall_angle = hy.atan2(hx).rem_euclid(std::f64::consts::TAU);
-        let tex_x = ((wall_angle / std::f64::consts::TAU) * TEXTURE_W as f64) as usize % TEXTURE_W;
+        let tex_u = wall_angle / std::f64::consts::TAU * tw as f64;
+        let tex_x = tex_u as usize % tw;
         // Perpendicular distance for a flat image plane.
         let depth = t * (phi - pose.heading).cos();
         for v in 0..height {
@@ -223,24 +458,40 @@ pub fn render(
                 floor
             } else if h >= WALL_HEIGHT {
                 ceiling
+            } else if room.smooth {
+                room.texel_bilinear(tex_u, (1.0 - h / WALL_HEIGHT) * th as f64)
             } else {
-                let tex_y = ((1.0 - h / WALL_HEIGHT) * TEXTURE_H as f64) as usize;
-                room.texture[tex_y.min(TEXTURE_H - 1) * TEXTURE_W + tex_x]
+                let tex_y = ((1.0 - h / WALL_HEIGHT) * th as f64) as usize;
+                room.texture[tex_y.min(th - 1) * tw + tex_x]
             };
-            if let Some(o) = object {
+            let mut on_object = false;
+            for o in objects {
                 let mut da = (wall_angle - o.angle).rem_euclid(std::f64::consts::TAU);
                 if da > std::f64::consts::PI {
                     da -= std::f64::consts::TAU;
                 }
                 if da.abs() <= o.width / 2.0 && h >= o.bottom && h <= o.bottom + o.height {
-                    px = o.rgb;
-                    object_pixels += 1;
-                    object_mask[v * width + u] = true;
+                    px = match &o.look {
+                        Look::Flat(rgb) => *rgb,
+                        // The wall angle grows to the left, seen from inside.
+                        Look::Picture(p) => p.at(
+                            (o.width / 2.0 - da) / o.width,
+                            (o.bottom + o.height - h) / o.height,
+                        ),
+                    };
+                    on_object = true;
                 }
+            }
+            if on_object {
+                object_pixels += 1;
+                object_mask[v * width + u] = true;
             }
             let i = (v * width + u) * 3;
             for k in 0..3 {
-                rgb[i + k] = (f64::from(px[k]) * light).round().clamp(0.0, 255.0) as u8;
+                let n = if exposure.noise > 0.0 { noise() } else { 0.0 };
+                rgb[i + k] = (f64::from(px[k]) * exposure.light + n)
+                    .round()
+                    .clamp(0.0, 255.0) as u8;
             }
         }
     }

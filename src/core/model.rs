@@ -21,9 +21,9 @@ use std::fmt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::gng::{Edge, Gng, GngParams};
-use crate::histogram::{HistogramParams, Normalize};
-use crate::memory::{FeatureLayout, LOG_EPSILON, Memory, POSE_DIMS, UnitStats};
+use crate::core::gng::{Edge, Gng, GngParams};
+use crate::core::histogram::{HistogramParams, Normalize};
+use crate::core::memory::{FeatureLayout, LOG_EPSILON, Memory, POSE_DIMS, UnitStats};
 
 pub const MAGIC: [u8; 8] = *b"NOVGNG\r\n";
 pub const VERSION: u32 = 2;
@@ -417,7 +417,7 @@ pub fn save_bytes(bytes: &[u8], path: &Path) -> Result<(), ModelError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gng::SplitMix;
+    use crate::core::gng::SplitMix;
 
     fn trained() -> Memory {
         let hist = HistogramParams {
@@ -443,7 +443,7 @@ mod tests {
         for _ in 0..2000 {
             let counts: Vec<u32> = (0..8).map(|_| (rng.next_u64() % 50) as u32).collect();
             let total = counts.iter().map(|&c| u64::from(c)).sum();
-            let pose = crate::pose::Pose {
+            let pose = crate::core::pose::Pose {
                 position: [rng.signed_unit() as f64, 0.0, 1.0],
                 orientation: [0.0, 0.0, 0.0, 1.0],
             };

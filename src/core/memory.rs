@@ -3,9 +3,9 @@
 // histogram for a place, the KL-divergence score, and per-unit score statistics for the
 // automatic threshold.
 
-use crate::gng::{Gng, GngParams, StepReport};
-use crate::histogram::HistogramParams;
-use crate::pose::Pose;
+use crate::core::gng::{Gng, GngParams, StepReport};
+use crate::core::histogram::HistogramParams;
+use crate::core::pose::Pose;
 
 /// Pose features: position (3), and the rotated camera x and z axes (3 + 3), which together
 /// fix the orientation continuously (359° and 1° are close) whatever the axis convention.
@@ -1166,7 +1166,7 @@ impl PoseIndex {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gng::SplitMix;
+    use crate::core::gng::SplitMix;
 
     fn layout() -> FeatureLayout {
         FeatureLayout {
@@ -1204,7 +1204,7 @@ mod tests {
             pose_features(&yaw(deg), &layout(), &mut out);
             out
         };
-        let d = |a: [f32; 9], b: [f32; 9]| crate::gng::squared_distance(&a, &b).sqrt();
+        let d = |a: [f32; 9], b: [f32; 9]| crate::core::gng::squared_distance(&a, &b).sqrt();
         assert!(d(f(359.0), f(1.0)) < 0.05);
         assert!(d(f(90.0), f(270.0)) > 1.9);
     }
@@ -1257,7 +1257,7 @@ mod tests {
         for _ in 0..200 {
             let q: [f32; POSE_DIMS] = std::array::from_fn(|_| 6.0 * rng.signed_unit());
             let mut scan: Vec<(f32, usize)> = (0..g.len())
-                .map(|u| (crate::gng::squared_distance(&g.weight(u)[2..], &q), u))
+                .map(|u| (crate::core::gng::squared_distance(&g.weight(u)[2..], &q), u))
                 .collect();
             scan.sort_by(|a, b| a.0.total_cmp(&b.0));
             let got = index.nearest(&q, 3);

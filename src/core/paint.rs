@@ -3,7 +3,7 @@
 // converted once with the stream's colorimetry, and chroma is painted from the pixel at the
 // top-left of each chroma sample's block.
 
-use crate::histogram::{PixelFormat, YuvMatrix, YuvRange, rgb_to_yuv};
+use crate::core::histogram::{PixelFormat, YuvMatrix, YuvRange, rgb_to_yuv};
 
 /// A frame's planes, writable.
 pub struct FrameMut<'a> {

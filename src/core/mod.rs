@@ -1,0 +1,11 @@
+// SPDX-License-Identifier: MPL-2.0
+//! The algorithm core: plain Rust, no GStreamer. Each element of the plugin is a thin shell
+//! that turns a buffer into a call of one of these modules.
+
+pub mod backprojection;
+pub mod gng;
+pub mod histogram;
+pub mod memory;
+pub mod model;
+pub mod paint;
+pub mod pose;
