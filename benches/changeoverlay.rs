@@ -106,6 +106,7 @@ fn bench(c: &mut Criterion) {
             alarm: changed,
             strips: Vec::new(),
             light: 1.0,
+            threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
         }
         .add(b)
         .unwrap();

@@ -9,9 +9,12 @@ use std::sync::Once;
 
 use gst::meta::CustomMeta;
 
+use crate::core::detector::ThresholdSource;
 use crate::core::histogram::{
     self, GAIN_ONE, HistogramError, HistogramParams, MAX_GAIN, MIN_GAIN, Normalize,
 };
+use crate::core::memory::strips::worst_strip;
+use crate::core::pose::Pose;
 
 pub const POSE_META_NAME: &str = "GstNoveltyPoseMeta";
 pub const HISTOGRAM_META_NAME: &str = "GstNoveltyHistogramMeta";
@@ -189,6 +192,30 @@ pub struct PoseMeta {
 }
 
 impl PoseMeta {
+    /// The meta of `pose`.
+    pub fn from_pose(pose: &Pose, interpolated: bool) -> Self {
+        let [x, y, z] = pose.position;
+        let [qx, qy, qz, qw] = pose.orientation;
+        PoseMeta {
+            x,
+            y,
+            z,
+            qx,
+            qy,
+            qz,
+            qw,
+            interpolated,
+        }
+    }
+
+    /// The pose the meta holds.
+    pub fn pose(&self) -> Pose {
+        Pose {
+            position: [self.x, self.y, self.z],
+            orientation: [self.qx, self.qy, self.qz, self.qw],
+        }
+    }
+
     /// Attaches the pose to `buffer`, replacing any pose meta it had.
     pub fn add(&self, buffer: &mut gst::BufferRef) -> Result<(), glib::BoolError> {
         add_structure(buffer, POSE_META_NAME, |s| {
@@ -369,6 +396,8 @@ pub struct ScoreMeta {
     /// The frame's light relative to the memory's, as `gngmemory light-tolerance` estimated
     /// it (1 when not estimated).
     pub light: f64,
+    /// Which rule set `threshold`.
+    pub threshold_rule: ThresholdSource,
 }
 
 /// One strip's score and the strip of the memory it matched best.
@@ -384,8 +413,7 @@ pub struct StripScore {
 impl ScoreMeta {
     /// The strip that gave the frame's score, with strips.
     pub fn worst_strip(&self) -> Option<usize> {
-        (0..self.strips.len())
-            .max_by(|&a, &b| self.strips[a].score.total_cmp(&self.strips[b].score))
+        worst_strip(self.strips.iter().map(|m| f64::from(m.score)))
     }
 }
 
@@ -400,6 +428,7 @@ impl ScoreMeta {
             s.set("expected", f32_bytes(&self.expected));
             s.set("alarm", self.alarm);
             s.set("light", self.light);
+            s.set("threshold-rule", self.threshold_rule.nick());
             if !self.strips.is_empty() {
                 let scores: Vec<f32> = self.strips.iter().map(|m| m.score).collect();
                 let units: Vec<u32> = self.strips.iter().map(|m| m.unit).collect();
@@ -469,6 +498,13 @@ impl ScoreMeta {
                 get_f64(m, s, "light")?
             } else {
                 1.0
+            },
+            threshold_rule: match s.get::<&str>("threshold-rule") {
+                Ok(nick) => ThresholdSource::from_nick(nick).ok_or_else(|| {
+                    meta_error(m, format!("threshold-rule \"{nick}\" is none of fixed, false-alarm-rate, sigma, none"))
+                })?,
+                Err(_) if !s.has_field("threshold-rule") => ThresholdSource::None,
+                Err(e) => return Err(meta_error(m, format!("threshold-rule: {e}"))),
             },
         }))
     }

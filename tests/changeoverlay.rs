@@ -147,6 +147,7 @@ fn frame_with_metas(format: &str, patches: &[[u32; 4]], changed: bool, pts_ms: u
         alarm: false,
         strips: Vec::new(),
         light: 1.0,
+        threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
     }
     .add(b)
     .unwrap();
@@ -206,6 +207,7 @@ fn mask_under_light(format: &str, normalize: Normalize, light: f64) -> Vec<bool>
         alarm: false,
         strips: Vec::new(),
         light: 1.0,
+        threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
     }
     .add(b)
     .unwrap();
@@ -468,6 +470,7 @@ fn scored_by_strips_only_the_changed_strips_are_marked() {
                 })
                 .collect(),
             light: 1.0,
+            threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
         }
         .add(b)
         .unwrap();

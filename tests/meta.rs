@@ -5,6 +5,7 @@ mod common;
 
 use gst::meta::CustomMeta;
 use gst::prelude::*;
+use gstnovelty::core::detector::ThresholdSource;
 use gstnovelty::core::histogram::{GAIN_ONE, HistogramParams, Normalize};
 use gstnovelty::meta::{
     HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, SCORE_META_NAME, ScoreMeta,
@@ -262,6 +263,7 @@ fn score_meta_as_a_plain_structure() {
             },
         ],
         light: 0.97,
+        threshold_rule: ThresholdSource::FalseAlarmRate,
     };
     score.add(buffer.get_mut().unwrap()).unwrap();
     let meta = CustomMeta::from_buffer(&buffer, SCORE_META_NAME).unwrap();
@@ -274,6 +276,7 @@ fn score_meta_as_a_plain_structure() {
     assert_eq!(&bytes[4..8], &2.5f32.to_le_bytes());
     assert!(s.get::<bool>("alarm").unwrap());
     assert_eq!(s.get::<f64>("light").unwrap(), 0.97);
+    assert_eq!(s.get::<&str>("threshold-rule").unwrap(), "false-alarm-rate");
     let units = s.get::<glib::Bytes>("strip-units").unwrap();
     assert_eq!(&units[4..8], &42u32.to_le_bytes());
     let matches = s.get::<glib::Bytes>("strip-matches").unwrap();
@@ -349,6 +352,7 @@ fn converters_keep_the_pose_and_drop_the_pixel_metas() {
             alarm: false,
             strips: Vec::new(),
             light: 1.0,
+            threshold_rule: ThresholdSource::Fixed,
         }
         .add(b)
         .unwrap();

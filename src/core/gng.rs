@@ -1,12 +1,31 @@
-// Growing Neural Gas (Fritzke, "A Growing Neural Gas Network Learns Topologies", NIPS 1995),
-// online, one input at a time, bounded by a maximum number of units. Plain Rust.
+// SPDX-License-Identifier: MPL-2.0
+// Growing Neural Gas (Fritzke, "A Growing Neural Gas Network Learns Topologies", NIPS 1995)
+// and the Grow-When-Required network (Marsland, Shapiro & Nehmzow, "A self-organising network
+// that grows when required", Neural Networks 2002), online, one input at a time. Plain Rust,
+// over any storage of the units' weights (`Weights`): dense vectors here, the memory's compact
+// units in `memory::units`.
 //
-// Each input: find the nearest unit s1 and the second nearest s2; age s1's edges; add the
+// GNG, each input: find the nearest unit s1 and the second nearest s2; age s1's edges; add the
 // *squared* distance to s1's error; move s1 by ε_b and its neighbours by ε_n towards the
 // input; refresh (or create) the edge s1–s2; drop edges older than a_max and units left with
 // no edge. Every λ inputs, while below `max_units`, insert a unit halfway between the unit q of
 // largest error and its neighbour f of largest error, rewire q–r–f, and scale the errors of q
 // and f by α (r takes q's new error). Every input, all errors decay by d.
+//
+// GWR, each input: s1 and s2 as above, and the edge s1–s2 refreshed. When the input is further
+// than the insertion threshold from s1, it is badly represented: a unit r is inserted at the
+// input itself, wired to s1 and s2 in place of their edge. Otherwise s1 moves by ε_b·h(s1) and
+// its neighbours by ε_n·h(n) towards the input, h the habituation of a firing counter
+// (Marsland's dh = τ(α(1 − h) − 1) per firing): a unit settles as it keeps firing. Then s1's
+// edges age, and old edges and lone units go. A revisited place finds units within the
+// threshold and adds nothing; a new place adds units as it is seen.
+//
+// Two departures from Marsland, for a memory of the views of a video: r is the input itself
+// (his is halfway between s1 and the input), a view that was seen rather than a blend of two;
+// and insertion does not wait for s1 to be habituated. His inputs are independent samples of a
+// distribution, where a fresh unit must be trained before another is added beside it; a
+// video's frames follow each other, r is already the view, and waiting left gaps along the
+// path that a second walk over the same footage filled (1.5 to 2.7 times the units).
 //
 // A mask restricts which dimensions the distances (and the adaptation) use, so that inputs
 // missing part of their features (a frame without a pose) still learn from the rest.
@@ -20,13 +39,13 @@ pub struct GngParams {
     pub eps_b: f32,
     /// ε_n: how far the winner's neighbours move.
     pub eps_n: f32,
-    /// λ: inputs between insertions.
+    /// λ: inputs between insertions (GNG).
     pub lambda: u32,
     /// a_max: the age at which an edge is dropped.
     pub max_age: u32,
-    /// α: error scaling of the two units a new one is put between.
+    /// α: error scaling of the two units a new one is put between (GNG).
     pub alpha: f32,
-    /// d: error decay per input.
+    /// d: error decay per input (GNG).
     pub decay: f32,
     /// Units never exceed this.
     pub max_units: u32,
@@ -45,6 +64,12 @@ impl Default for GngParams {
         }
     }
 }
+
+/// GWR habituation per firing, of the winner and of its neighbours (Marsland's τ_b, τ_n), and
+/// its α: h falls from 1 towards 1 − 1/α, below 0.1 after 8 firings as a winner.
+pub const TAU_WINNER: f32 = 0.3;
+pub const TAU_NEIGHBOUR: f32 = 0.1;
+pub const HABITUATION_ALPHA: f32 = 1.05;
 
 /// A small deterministic generator (splitmix64), so that a given seed gives a given network.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -73,48 +98,6 @@ pub struct Edge {
     pub age: u32,
 }
 
-/// The network: units (weight vectors and accumulated errors) and the edges between them.
-#[derive(Clone, Debug)]
-pub struct Gng {
-    dim: usize,
-    params: GngParams,
-    weights: Vec<f32>,
-    errors: Vec<f64>,
-    // Per unit: (neighbour, age).
-    adjacency: Vec<Vec<(u32, u32)>>,
-    inputs: u64,
-    rng: SplitMix,
-}
-
-/// Two networks are equal when their units, edges (in any order) and state are.
-impl PartialEq for Gng {
-    fn eq(&self, other: &Self) -> bool {
-        let sorted = |g: &Gng| {
-            let mut e = g.edges();
-            e.sort_by_key(|e| (e.a, e.b));
-            e
-        };
-        self.dim == other.dim
-            && self.params == other.params
-            && self.weights == other.weights
-            && self.errors == other.errors
-            && self.inputs == other.inputs
-            && self.rng == other.rng
-            && sorted(self) == sorted(other)
-    }
-}
-
-/// What one learning step did to the units, so that owners of per-unit data can follow.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct StepReport {
-    /// The winner (index after the step's removals).
-    pub winner: usize,
-    /// A unit appended at the end.
-    pub inserted: bool,
-    /// Units removed, in order, each by swap-remove: unit `removed` took the last unit's place.
-    pub removed: Vec<usize>,
-}
-
 /// Squared Euclidean distance.
 #[inline(always)]
 pub fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
@@ -139,49 +122,272 @@ pub fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
     acc.iter().sum::<f32>() + tail
 }
 
-impl Gng {
-    /// An empty network of `dim`-dimensional units; the first input creates its two units.
-    pub fn new(dim: usize, params: GngParams, seed: u64) -> Self {
-        Gng {
+/// How a network's units' weights are stored.
+pub trait Weights {
+    fn len(&self) -> usize;
+
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Dimensions of a unit.
+    fn dim(&self) -> usize;
+
+    /// The nearest and the second nearest of `candidates` (every unit when `None`) to `x` over
+    /// the dimensions in `mask`, with their squared distances; the second is `usize::MAX` when
+    /// there is only one. `None` when there is no candidate.
+    fn nearest_two(
+        &self,
+        x: &[f32],
+        mask: Range<usize>,
+        candidates: Option<&[usize]>,
+    ) -> Option<[(usize, f32); 2]>;
+
+    /// Moves `unit` by `rate` of the way towards `x` in the dimensions of `mask`.
+    fn move_towards(&mut self, unit: usize, x: &[f32], mask: &Range<usize>, rate: f32);
+
+    /// Appends a unit at `x`.
+    fn push(&mut self, x: &[f32]);
+
+    /// The weights of `unit` into `out` (`dim` long).
+    fn get(&self, unit: usize, out: &mut [f32]);
+
+    /// Replaces the weights of `unit` by `x`.
+    fn set(&mut self, unit: usize, x: &[f32]);
+
+    /// Removes `unit`, moving the last unit into its place.
+    fn swap_remove(&mut self, unit: usize);
+}
+
+/// Weights as one dense vector per unit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DenseWeights {
+    dim: usize,
+    data: Vec<f32>,
+    // Chosen once: the distance loop compiled for AVX2 when the CPU has it.
+    avx2: bool,
+}
+
+impl DenseWeights {
+    pub fn new(dim: usize) -> Self {
+        Self::from_vec(dim, Vec::new())
+    }
+
+    /// Units from their weights, one after another.
+    pub fn from_vec(dim: usize, data: Vec<f32>) -> Self {
+        DenseWeights {
             dim,
+            data,
+            avx2: crate::core::simd::has_avx2(),
+        }
+    }
+
+    pub fn weight(&self, unit: usize) -> &[f32] {
+        &self.data[unit * self.dim..(unit + 1) * self.dim]
+    }
+
+    pub fn as_slice(&self) -> &[f32] {
+        &self.data
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn nearest_two_avx2(
+        &self,
+        x: &[f32],
+        mask: Range<usize>,
+        candidates: Option<&[usize]>,
+    ) -> Option<[(usize, f32); 2]> {
+        self.nearest_two_generic(x, mask, candidates)
+    }
+
+    #[inline(always)]
+    fn nearest_two_generic(
+        &self,
+        x: &[f32],
+        mask: Range<usize>,
+        candidates: Option<&[usize]>,
+    ) -> Option<[(usize, f32); 2]> {
+        // Distances are summed a block at a time, and a unit is dropped as soon as its
+        // partial sum passes the second best: most units are ruled out early.
+        const BLOCK: usize = 256;
+        let x = &x[mask.clone()];
+        let mut best = [(usize::MAX, f32::INFINITY); 2];
+        let mut consider = |unit: usize| {
+            let w = &self.weight(unit)[mask.clone()];
+            let mut d = 0.0;
+            for (wb, xb) in w.chunks(BLOCK).zip(x.chunks(BLOCK)) {
+                d += squared_distance(wb, xb);
+                if d >= best[1].1 {
+                    break;
+                }
+            }
+            if d < best[0].1 {
+                best[1] = best[0];
+                best[0] = (unit, d);
+            } else if d < best[1].1 {
+                best[1] = (unit, d);
+            }
+        };
+        match candidates {
+            Some(c) => c.iter().for_each(|&u| consider(u)),
+            None => (0..self.len()).for_each(consider),
+        }
+        (best[0].0 != usize::MAX).then_some(best)
+    }
+}
+
+impl Weights for DenseWeights {
+    fn len(&self) -> usize {
+        self.data.len() / self.dim.max(1)
+    }
+
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn nearest_two(
+        &self,
+        x: &[f32],
+        mask: Range<usize>,
+        candidates: Option<&[usize]>,
+    ) -> Option<[(usize, f32); 2]> {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only when the CPU has AVX2.
+            return unsafe { self.nearest_two_avx2(x, mask, candidates) };
+        }
+        self.nearest_two_generic(x, mask, candidates)
+    }
+
+    fn move_towards(&mut self, unit: usize, x: &[f32], mask: &Range<usize>, rate: f32) {
+        let w = &mut self.data[unit * self.dim..(unit + 1) * self.dim];
+        for (wi, &xi) in w[mask.clone()].iter_mut().zip(&x[mask.clone()]) {
+            *wi += rate * (xi - *wi);
+        }
+    }
+
+    fn push(&mut self, x: &[f32]) {
+        self.data.extend_from_slice(&x[..self.dim]);
+    }
+
+    fn get(&self, unit: usize, out: &mut [f32]) {
+        out.copy_from_slice(self.weight(unit));
+    }
+
+    fn set(&mut self, unit: usize, x: &[f32]) {
+        self.data[unit * self.dim..(unit + 1) * self.dim].copy_from_slice(&x[..self.dim]);
+    }
+
+    fn swap_remove(&mut self, unit: usize) {
+        let last = self.len() - 1;
+        if unit != last {
+            let dim = self.dim;
+            let (head, tail) = self.data.split_at_mut(last * dim);
+            head[unit * dim..(unit + 1) * dim].copy_from_slice(&tail[..dim]);
+        }
+        self.data.truncate(last * self.dim);
+    }
+}
+
+/// The network: units (their weights, accumulated errors, habituation and firings) and the
+/// edges between them.
+#[derive(Clone, Debug)]
+pub struct Gng<W> {
+    params: GngParams,
+    weights: W,
+    errors: Vec<f64>,
+    habituation: Vec<f32>,
+    wins: Vec<u32>,
+    // Per unit: (neighbour, age).
+    adjacency: Vec<Vec<(u32, u32)>>,
+    inputs: u64,
+    rng: SplitMix,
+}
+
+/// Two networks are equal when their units, edges (in any order) and state are.
+impl<W: Weights + PartialEq> PartialEq for Gng<W> {
+    fn eq(&self, other: &Self) -> bool {
+        let sorted = |g: &Gng<W>| {
+            let mut e = g.edges();
+            e.sort_by_key(|e| (e.a, e.b));
+            e
+        };
+        self.params == other.params
+            && self.weights == other.weights
+            && self.errors == other.errors
+            && self.habituation == other.habituation
+            && self.wins == other.wins
+            && self.inputs == other.inputs
+            && self.rng == other.rng
+            && sorted(self) == sorted(other)
+    }
+}
+
+/// What one learning step did to the units, so that owners of per-unit data can follow.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StepReport {
+    /// The winner (index after the step's removals).
+    pub winner: usize,
+    /// The winner's squared distance from the input, before the step.
+    pub distance2: f32,
+    /// A unit appended at the end.
+    pub inserted: bool,
+    /// Units whose weights moved (indices before the step's removals).
+    pub moved: Vec<usize>,
+    /// Units removed, in order, each by swap-remove: unit `removed` took the last unit's place.
+    pub removed: Vec<usize>,
+}
+
+/// The per-unit state of a network, for a model file: errors, habituation, firings.
+pub struct UnitState {
+    pub errors: Vec<f64>,
+    pub habituation: Vec<f32>,
+    pub wins: Vec<u32>,
+}
+
+impl<W: Weights> Gng<W> {
+    /// An empty network over `weights` (which must hold no unit); the first input creates its
+    /// two units.
+    pub fn new(weights: W, params: GngParams, seed: u64) -> Self {
+        Gng {
             params,
-            weights: Vec::new(),
+            weights,
             errors: Vec::new(),
+            habituation: Vec::new(),
+            wins: Vec::new(),
             adjacency: Vec::new(),
             inputs: 0,
             rng: SplitMix(seed),
         }
     }
 
-    /// Rebuilds a network from its parts (a loaded model). The caller has checked them.
+    /// Rebuilds a network from its parts (a loaded model). The caller has checked them: as
+    /// many of each per-unit value as units, and edges between units that exist.
     pub fn from_parts(
-        dim: usize,
+        weights: W,
         params: GngParams,
-        weights: Vec<f32>,
-        errors: Vec<f64>,
+        state: UnitState,
         edges: &[Edge],
         inputs: u64,
         rng_state: u64,
     ) -> Self {
-        let n = errors.len();
+        let n = weights.len();
         let mut adjacency = vec![Vec::new(); n];
         for e in edges {
             adjacency[e.a as usize].push((e.b, e.age));
             adjacency[e.b as usize].push((e.a, e.age));
         }
         Gng {
-            dim,
             params,
             weights,
-            errors,
+            errors: state.errors,
+            habituation: state.habituation,
+            wins: state.wins,
             adjacency,
             inputs,
             rng: SplitMix(rng_state),
         }
-    }
-
-    pub fn dim(&self) -> usize {
-        self.dim
     }
 
     pub fn params(&self) -> &GngParams {
@@ -209,12 +415,12 @@ impl Gng {
         self.rng.0
     }
 
-    pub fn weight(&self, unit: usize) -> &[f32] {
-        &self.weights[unit * self.dim..(unit + 1) * self.dim]
+    pub fn weights(&self) -> &W {
+        &self.weights
     }
 
-    pub fn weights(&self) -> &[f32] {
-        &self.weights
+    pub fn weights_mut(&mut self) -> &mut W {
+        &mut self.weights
     }
 
     pub fn error(&self, unit: usize) -> f64 {
@@ -223,6 +429,15 @@ impl Gng {
 
     pub fn errors(&self) -> &[f64] {
         &self.errors
+    }
+
+    pub fn habituation(&self) -> &[f32] {
+        &self.habituation
+    }
+
+    /// How often each unit has won.
+    pub fn wins(&self) -> &[u32] {
+        &self.wins
     }
 
     pub fn neighbours(&self, unit: usize) -> impl Iterator<Item = usize> + '_ {
@@ -246,69 +461,58 @@ impl Gng {
         out
     }
 
-    /// The nearest and second nearest units to `x` over the dimensions in `mask`, with their
-    /// squared distances. `None` for an empty network.
+    /// Bytes the network's own per-unit state takes on the heap (the weights not counted).
+    pub fn state_heap_bytes(&self) -> usize {
+        let per_unit = 8 + 4 + 4 + std::mem::size_of::<Vec<(u32, u32)>>();
+        let edges: usize = self
+            .adjacency
+            .iter()
+            .map(|l| l.capacity() * 8 + if l.capacity() > 0 { 16 } else { 0 })
+            .sum();
+        self.len() * per_unit + edges
+    }
+
+    /// The nearest and second nearest units to `x` over `mask` (see `Weights::nearest_two`).
     pub fn nearest_two(&self, x: &[f32], mask: Range<usize>) -> Option<[(usize, f32); 2]> {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, checked just above.
-            return unsafe { self.nearest_two_avx2(x, mask) };
-        }
-        self.nearest_two_generic(x, mask)
+        self.weights.nearest_two(x, mask, None)
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn nearest_two_avx2(&self, x: &[f32], mask: Range<usize>) -> Option<[(usize, f32); 2]> {
-        self.nearest_two_generic(x, mask)
+    fn push_unit(&mut self, x: &[f32], error: f64) -> usize {
+        self.weights.push(x);
+        self.errors.push(error);
+        self.habituation.push(1.0);
+        self.wins.push(0);
+        self.adjacency.push(Vec::new());
+        self.len() - 1
     }
 
-    #[inline(always)]
-    fn nearest_two_generic(&self, x: &[f32], mask: Range<usize>) -> Option<[(usize, f32); 2]> {
-        // Distances are summed a block at a time, and a unit is dropped as soon as its
-        // partial sum passes the second best: most units are ruled out early.
-        const BLOCK: usize = 256;
-        let x = &x[mask.clone()];
-        let mut best = [(usize::MAX, f32::INFINITY); 2];
-        for unit in 0..self.len() {
-            let w = &self.weight(unit)[mask.clone()];
-            let mut d = 0.0;
-            for (wb, xb) in w.chunks(BLOCK).zip(x.chunks(BLOCK)) {
-                d += squared_distance(wb, xb);
-                if d >= best[1].1 {
-                    break;
-                }
-            }
-            if d < best[0].1 {
-                best[1] = best[0];
-                best[0] = (unit, d);
-            } else if d < best[1].1 {
-                best[1] = (unit, d);
-            }
+    /// The first input: Fritzke starts from two units; ours start at the first input,
+    /// jittered by the seed so that they can separate.
+    fn start(&mut self, x: &[f32]) {
+        while self.len() < 2 {
+            let jitter: Vec<f32> = x
+                .iter()
+                .map(|&v| v + 1e-3 * self.rng.signed_unit())
+                .collect();
+            self.push_unit(&jitter, 0.0);
         }
-        (best[0].0 != usize::MAX).then_some(best)
+        self.connect(0, 1);
     }
 
-    /// Learns from one input, using and adapting only the dimensions in `mask`.
-    pub fn learn(&mut self, x: &[f32], mask: Range<usize>) -> StepReport {
-        assert_eq!(x.len(), self.dim, "input dimension");
-        self.inputs += 1;
-        if self.len() < 2 {
-            // Fritzke starts from two units; ours start at the first input, jittered by the
-            // seed so that they can separate.
-            while self.len() < 2 {
-                let jitter: Vec<f32> = x
-                    .iter()
-                    .map(|&v| v + 1e-3 * self.rng.signed_unit())
-                    .collect();
-                self.weights.extend_from_slice(&jitter);
-                self.errors.push(0.0);
-                self.adjacency.push(Vec::new());
-            }
-            self.connect(0, 1);
-            return StepReport::default();
-        }
-        let [(s1, d1), (s2, _)] = self.nearest_two(x, mask.clone()).expect("two units");
+    /// The winner and the second of `candidates` (all units when `None`), falling back to all
+    /// units when fewer than two candidates are given.
+    fn winners(
+        &self,
+        x: &[f32],
+        mask: &Range<usize>,
+        candidates: Option<&[usize]>,
+    ) -> Option<[(usize, f32); 2]> {
+        let candidates = candidates.filter(|c| c.len() >= 2);
+        let best = self.weights.nearest_two(x, mask.clone(), candidates)?;
+        (best[1].0 != usize::MAX).then_some(best)
+    }
+
+    fn age_edges_of(&mut self, s1: usize) {
         for k in 0..self.adjacency[s1].len() {
             let n = self.adjacency[s1][k].0 as usize;
             self.adjacency[s1][k].1 += 1;
@@ -319,27 +523,46 @@ impl Gng {
                 edge.1 += 1;
             }
         }
-        self.errors[s1] += f64::from(d1);
-        let dim = self.dim;
-        let move_towards = |w: &mut [f32], rate: f32| {
-            for (wi, &xi) in w[mask.clone()].iter_mut().zip(&x[mask.clone()]) {
-                *wi += rate * (xi - *wi);
-            }
-        };
-        move_towards(
-            &mut self.weights[s1 * dim..(s1 + 1) * dim],
-            self.params.eps_b,
-        );
-        for k in 0..self.adjacency[s1].len() {
-            let n = self.adjacency[s1][k].0 as usize;
-            move_towards(&mut self.weights[n * dim..(n + 1) * dim], self.params.eps_n);
-        }
-        self.connect(s1, s2);
+    }
 
+    /// Learns from one input by GNG, using and adapting only the dimensions in `mask`; the
+    /// winners are sought among every unit.
+    pub fn learn(&mut self, x: &[f32], mask: Range<usize>) -> StepReport {
+        self.learn_gng(x, mask, None)
+    }
+
+    /// Learns from one input by GNG, the winners sought among `candidates` when given.
+    pub fn learn_gng(
+        &mut self,
+        x: &[f32],
+        mask: Range<usize>,
+        candidates: Option<&[usize]>,
+    ) -> StepReport {
+        assert_eq!(x.len(), self.weights.dim(), "input dimension");
+        self.inputs += 1;
+        if self.len() < 2 {
+            self.start(x);
+            return StepReport::default();
+        }
+        let Some([(s1, d1), (s2, _)]) = self.winners(x, &mask, candidates) else {
+            return StepReport::default();
+        };
+        self.age_edges_of(s1);
+        self.errors[s1] += f64::from(d1);
+        self.wins[s1] = self.wins[s1].saturating_add(1);
         let mut report = StepReport {
             winner: s1,
+            distance2: d1,
+            moved: vec![s1],
             ..StepReport::default()
         };
+        self.weights.move_towards(s1, x, &mask, self.params.eps_b);
+        for k in 0..self.adjacency[s1].len() {
+            let n = self.adjacency[s1][k].0 as usize;
+            self.weights.move_towards(n, x, &mask, self.params.eps_n);
+            report.moved.push(n);
+        }
+        self.connect(s1, s2);
         self.drop_old_edges(&mut report);
 
         if self
@@ -353,6 +576,111 @@ impl Gng {
         for e in &mut self.errors {
             *e *= d;
         }
+        report
+    }
+
+    /// Learns from one input by GWR with insertion threshold `threshold` (a distance), the
+    /// winners sought among `candidates` when given.
+    pub fn learn_gwr(
+        &mut self,
+        x: &[f32],
+        mask: Range<usize>,
+        candidates: Option<&[usize]>,
+        threshold: f32,
+    ) -> StepReport {
+        assert_eq!(x.len(), self.weights.dim(), "input dimension");
+        self.inputs += 1;
+        if self.len() < 2 {
+            self.start(x);
+            return StepReport::default();
+        }
+        let Some([(s1, d1), (s2, _)]) = self.winners(x, &mask, candidates) else {
+            return StepReport::default();
+        };
+        let mut report = StepReport {
+            winner: s1,
+            distance2: d1,
+            ..StepReport::default()
+        };
+        let novel = d1 > threshold * threshold && self.len() < self.params.max_units as usize;
+        if novel {
+            // The unit starts where its features are known: at the input in `mask`, as the
+            // winner elsewhere (a frame without a pose keeps the winner's place).
+            let mut w = vec![0.0; self.weights.dim()];
+            self.weights.get(s1, &mut w);
+            w[mask.clone()].copy_from_slice(&x[mask.clone()]);
+            let r = self.push_unit(&w, 0.0);
+            self.disconnect(s1, s2);
+            self.connect(r, s1);
+            self.connect(r, s2);
+            report.inserted = true;
+        } else {
+            let h = self.habituation[s1];
+            self.weights
+                .move_towards(s1, x, &mask, self.params.eps_b * h);
+            report.moved.push(s1);
+            for k in 0..self.adjacency[s1].len() {
+                let n = self.adjacency[s1][k].0 as usize;
+                let rate = self.params.eps_n * self.habituation[n];
+                self.weights.move_towards(n, x, &mask, rate);
+                report.moved.push(n);
+            }
+            self.connect(s1, s2);
+        }
+        self.age_edges_of(s1);
+        let habituate = |h: &mut f32, tau: f32| {
+            *h = (*h + tau * (HABITUATION_ALPHA * (1.0 - *h) - 1.0)).clamp(0.0, 1.0);
+        };
+        habituate(&mut self.habituation[s1], TAU_WINNER);
+        for k in 0..self.adjacency[s1].len() {
+            let n = self.adjacency[s1][k].0 as usize;
+            habituate(&mut self.habituation[n], TAU_NEIGHBOUR);
+        }
+        self.wins[s1] = self.wins[s1].saturating_add(1);
+        self.drop_old_edges(&mut report);
+        report
+    }
+
+    /// Merges unit `b` into unit `a`: a moves to their mean weighted by how often each won,
+    /// takes b's edges, errors and firings, and b is removed (the last unit takes its place).
+    /// Returns the report of the removal.
+    pub fn merge(&mut self, a: usize, b: usize) -> StepReport {
+        assert!(
+            a != b && a < self.len() && b < self.len(),
+            "two units to merge"
+        );
+        let dim = self.weights.dim();
+        let (mut wa, mut wb) = (vec![0.0; dim], vec![0.0; dim]);
+        self.weights.get(a, &mut wa);
+        self.weights.get(b, &mut wb);
+        let (na, nb) = (self.wins[a].max(1) as f32, self.wins[b].max(1) as f32);
+        let share = nb / (na + nb);
+        for (x, y) in wa.iter_mut().zip(&wb) {
+            *x += share * (y - *x);
+        }
+        self.weights.set(a, &wa);
+        self.errors[a] += self.errors[b];
+        self.habituation[a] = self.habituation[a].min(self.habituation[b]);
+        self.wins[a] = self.wins[a].saturating_add(self.wins[b]);
+        for (n, age) in self.adjacency[b].clone() {
+            let n = n as usize;
+            if n != a {
+                self.connect(a, n);
+                if let Some(e) = self.adjacency[a].iter_mut().find(|(m, _)| *m as usize == n) {
+                    e.1 = e.1.min(age);
+                }
+                if let Some(e) = self.adjacency[n].iter_mut().find(|(m, _)| *m as usize == a) {
+                    e.1 = e.1.min(age);
+                }
+            }
+        }
+        let mut report = StepReport {
+            winner: if a == self.len() - 1 { b } else { a },
+            moved: vec![a],
+            ..StepReport::default()
+        };
+        self.swap_remove(b);
+        report.removed.push(b);
         report
     }
 
@@ -403,9 +731,6 @@ impl Gng {
             self.disconnect(unit, n as usize);
         }
         if unit != last {
-            let dim = self.dim;
-            let (head, tail) = self.weights.split_at_mut(last * dim);
-            head[unit * dim..(unit + 1) * dim].copy_from_slice(&tail[..dim]);
             for (n, _) in self.adjacency[last].clone() {
                 for edge in &mut self.adjacency[n as usize] {
                     if edge.0 as usize == last {
@@ -414,37 +739,36 @@ impl Gng {
                 }
             }
         }
-        self.weights.truncate(last * self.dim);
+        self.weights.swap_remove(unit);
         self.errors.swap_remove(unit);
+        self.habituation.swap_remove(unit);
+        self.wins.swap_remove(unit);
         self.adjacency.swap_remove(unit);
     }
 
     fn insert(&mut self) -> bool {
-        let q = (0..self.len())
-            .max_by(|&a, &b| self.errors[a].total_cmp(&self.errors[b]))
-            .expect("units");
+        let Some(q) = (0..self.len()).max_by(|&a, &b| self.errors[a].total_cmp(&self.errors[b]))
+        else {
+            return false;
+        };
         let Some(f) = self
             .neighbours(q)
             .max_by(|&a, &b| self.errors[a].total_cmp(&self.errors[b]))
         else {
             return false;
         };
-        let r = self.len();
-        let w: Vec<f32> = self
-            .weight(q)
-            .iter()
-            .zip(self.weight(f))
-            .map(|(a, b)| 0.5 * (a + b))
-            .collect();
-        self.weights.extend_from_slice(&w);
-        self.adjacency.push(Vec::new());
-        self.disconnect(q, f);
-        self.connect(q, r);
-        self.connect(r, f);
+        let dim = self.weights.dim();
+        let (mut wq, mut wf) = (vec![0.0; dim], vec![0.0; dim]);
+        self.weights.get(q, &mut wq);
+        self.weights.get(f, &mut wf);
+        let w: Vec<f32> = wq.iter().zip(&wf).map(|(a, b)| 0.5 * (a + b)).collect();
         let alpha = f64::from(self.params.alpha);
         self.errors[q] *= alpha;
         self.errors[f] *= alpha;
-        self.errors.push(self.errors[q]);
+        let r = self.push_unit(&w, self.errors[q]);
+        self.disconnect(q, f);
+        self.connect(q, r);
+        self.connect(r, f);
         true
     }
 }
@@ -470,7 +794,7 @@ mod tests {
             .collect()
     }
 
-    fn quantisation_error(g: &Gng, points: &[[f32; 2]]) -> f32 {
+    fn quantisation_error(g: &Gng<DenseWeights>, points: &[[f32; 2]]) -> f32 {
         points
             .iter()
             .map(|p| g.nearest_two(p, 0..2).unwrap()[0].1.sqrt())
@@ -488,7 +812,7 @@ mod tests {
             max_units: 40,
             ..GngParams::default()
         };
-        let mut g = Gng::new(2, params, 7);
+        let mut g = Gng::new(DenseWeights::new(2), params, 7);
         let test = points_from(&mut rng, &centres, 1.0, 400);
         let mut errors = Vec::new();
         for (i, p) in points_from(&mut rng, &centres, 1.0, 20_000)
@@ -507,7 +831,7 @@ mod tests {
         assert!(*errors.last().unwrap() < 0.45, "{errors:?}");
         // Every unit sits near a cluster; no edge joins two clusters.
         let cluster = |u: usize| {
-            let w = g.weight(u);
+            let w = g.weights().weight(u);
             centres
                 .iter()
                 .position(|c| (w[0] - c[0]).abs() < 2.5 && (w[1] - c[1]).abs() < 2.5)
@@ -516,7 +840,7 @@ mod tests {
             assert!(
                 cluster(u).is_some(),
                 "unit {u} at {:?} is between clusters",
-                g.weight(u)
+                g.weights().weight(u)
             );
         }
         for e in g.edges() {
@@ -536,7 +860,7 @@ mod tests {
     fn learns_a_ring() {
         let mut rng = SplitMix(3);
         let mut g = Gng::new(
-            2,
+            DenseWeights::new(2),
             GngParams {
                 max_units: 30,
                 eps_b: 0.1,
@@ -552,13 +876,17 @@ mod tests {
         }
         assert_eq!(g.len(), 30);
         for u in 0..g.len() {
-            let w = g.weight(u);
+            let w = g.weights().weight(u);
             let r = (w[0] * w[0] + w[1] * w[1]).sqrt();
             assert!((r - 5.0).abs() < 0.5, "unit {u} at radius {r}");
         }
         // Edges join neighbours along the ring: short, never across it.
         for e in g.edges() {
-            let d = squared_distance(g.weight(e.a as usize), g.weight(e.b as usize)).sqrt();
+            let d = squared_distance(
+                g.weights().weight(e.a as usize),
+                g.weights().weight(e.b as usize),
+            )
+            .sqrt();
             assert!(d < 3.0, "edge {e:?} of length {d}");
         }
     }
@@ -567,7 +895,7 @@ mod tests {
     fn the_same_seed_gives_the_same_network() {
         let run = |seed| {
             let mut g = Gng::new(
-                3,
+                DenseWeights::new(3),
                 GngParams {
                     max_units: 20,
                     ..GngParams::default()
@@ -584,17 +912,17 @@ mod tests {
             g
         };
         assert!(run(5) == run(5));
-        assert!(run(5).weights() != run(6).weights());
+        assert!(run(5).weights().as_slice() != run(6).weights().as_slice());
     }
 
     #[test]
     fn a_masked_input_only_moves_the_dimensions_it_has() {
-        let mut g = Gng::new(4, GngParams::default(), 0);
+        let mut g = Gng::new(DenseWeights::new(4), GngParams::default(), 0);
         g.learn(&[0.0, 0.0, 5.0, 5.0], 0..4);
-        let before: Vec<f32> = g.weight(0).to_vec();
+        let before: Vec<f32> = g.weights().weight(0).to_vec();
         g.learn(&[1.0, 1.0, 100.0, 100.0], 0..2);
-        let w = g.weight(0).to_vec();
-        let w1 = g.weight(1).to_vec();
+        let w = g.weights().weight(0).to_vec();
+        let w1 = g.weights().weight(1).to_vec();
         // Whichever unit won, dimensions 2 and 3 did not move.
         assert!((w[2] - before[2]).abs() < 1e-2 && (w1[2] - before[2]).abs() < 1e-2);
     }
@@ -608,7 +936,7 @@ mod tests {
             max_units: 50,
             ..GngParams::default()
         };
-        let mut g = Gng::new(2, params, 2);
+        let mut g = Gng::new(DenseWeights::new(2), params, 2);
         let mut rng = SplitMix(4);
         for _ in 0..5000 {
             let r = g.learn(&[10.0 * rng.signed_unit(), 10.0 * rng.signed_unit()], 0..2);

@@ -3,9 +3,11 @@
 //! that turns a buffer into a call of one of these modules.
 
 pub mod backprojection;
+pub mod detector;
 pub mod gng;
 pub mod histogram;
 pub mod memory;
 pub mod model;
 pub mod paint;
 pub mod pose;
+pub mod simd;

@@ -7,12 +7,15 @@ use gst::subclass::prelude::*;
 use gst_base::prelude::*;
 use gst_base::subclass::prelude::*;
 
-use super::{GngMemoryMessage, GngMemoryMode, GngMemoryScoring};
+use super::{GngMemoryGrowth, GngMemoryMessage, GngMemoryMode, GngMemoryScoring};
+use crate::core::detector::{self, Decision, Detector, Mode, ThresholdSettings};
 use crate::core::gng::GngParams;
 use crate::core::histogram::{GAIN_ONE, Normalize};
-use crate::core::memory::{AlarmRule, FeatureLayout, Memory, Scoring};
+use crate::core::memory::features::FeatureLayout;
+use crate::core::memory::growth::{DEFAULT_INSERTION_FRACTION, Growth};
+use crate::core::memory::light::LightMode;
+use crate::core::memory::{Memory, Scoring};
 use crate::core::model::{self, ModelError};
-use crate::core::pose::Pose;
 use crate::meta::{HistogramMeta, LIGHT_EVENT_NAME, PoseMeta, ScoreMeta, StripScore};
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
@@ -24,7 +27,12 @@ static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
 });
 
 const DEFAULT_MODE: GngMemoryMode = GngMemoryMode::Detect;
-const DEFAULT_MAX_UNITS: u32 = 500;
+// Growth when required, bounded by the budget: the count is no limit unless asked for.
+const DEFAULT_GROWTH: GngMemoryGrowth = GngMemoryGrowth::Gwr;
+const DEFAULT_INSERTION_THRESHOLD: f64 = DEFAULT_INSERTION_FRACTION as f64;
+const DEFAULT_MEMORY_BUDGET: u32 = 128;
+const MAX_MEMORY_BUDGET: u32 = 1 << 20;
+const DEFAULT_MAX_UNITS: u32 = 1_000_000;
 const DEFAULT_EPSILON_B: f64 = 0.05;
 const DEFAULT_EPSILON_N: f64 = 0.0006;
 const DEFAULT_LAMBDA: u32 = 100;
@@ -34,37 +42,35 @@ const DEFAULT_DECAY: f64 = 0.995;
 const DEFAULT_POSE_WEIGHT: f64 = 10.0;
 const DEFAULT_ORIENTATION_WEIGHT: f64 = 10.0;
 const DEFAULT_THRESHOLD: f64 = 0.0;
+const DEFAULT_FALSE_ALARM_RATE: f64 = 0.01;
+const MAX_FALSE_ALARM_RATE: f64 = 0.5;
 const DEFAULT_SENSITIVITY: f64 = 3.0;
 const DEFAULT_MESSAGE: GngMemoryMessage = GngMemoryMessage::Changes;
 const DEFAULT_CHECKPOINT_INTERVAL: u64 = 0;
 const DEFAULT_SEED: u64 = 0;
-// Strips: the best detection measured on the test world (plugin-docs/gngmemory.md); the
-// paper's is `scoring=paper` with `colorhist columns=1`.
+// Strips: the best detection measured (plugin-docs/gngmemory.md); the paper's is
+// `scoring=paper` with `colorhist columns=1`.
 const DEFAULT_SCORING: GngMemoryScoring = GngMemoryScoring::Strips;
 const DEFAULT_NEIGHBORS: u32 = 48;
 const DEFAULT_SHIFT: u32 = 2;
 const DEFAULT_WINDOW: u32 = 6;
 const DEFAULT_MIN_FRAMES: u32 = 4;
-// The light measured within ±15 %: with colorhist normalize=memory (its default) passes 12 %
-// brighter or darker than the learning were not changes on the test worlds, and changed frames
-// were found as without it (plugin-docs/colorhist.md).
+// The light measured within ±15 %: with colorhist normalize=memory (its default), passes 12 %
+// brighter or darker than the learning are not changes (plugin-docs/colorhist.md).
 const DEFAULT_LIGHT_TOLERANCE: f64 = 0.15;
-// A new gain is asked of colorhist when it differs by this much (1/65536ths) from the frame's.
-const LIGHT_REQUEST_STEP: f64 = GAIN_ONE as f64 / 1000.0;
 const MAX_LIGHT_TOLERANCE: f64 = 0.5;
-// In adapt mode the memory learns from unchanged frames at this fraction of the rates, so
-// that a lasting change is absorbed over many frames, a passing one hardly at all.
-const ADAPT_RATE: f32 = 0.1;
 
 #[derive(Debug, Clone)]
 struct Settings {
     mode: GngMemoryMode,
     location: Option<String>,
     gng: GngParams,
+    growth: GngMemoryGrowth,
+    insertion_threshold: f64,
+    memory_budget: u32,
     pose_weight: f64,
     orientation_weight: f64,
-    threshold: f64,
-    sensitivity: f64,
+    thresholds: ThresholdSettings,
     message: GngMemoryMessage,
     checkpoint_interval: u64,
     seed: u64,
@@ -90,10 +96,16 @@ impl Default for Settings {
                 decay: DEFAULT_DECAY as f32,
                 max_units: DEFAULT_MAX_UNITS,
             },
+            growth: DEFAULT_GROWTH,
+            insertion_threshold: DEFAULT_INSERTION_THRESHOLD,
+            memory_budget: DEFAULT_MEMORY_BUDGET,
             pose_weight: DEFAULT_POSE_WEIGHT,
             orientation_weight: DEFAULT_ORIENTATION_WEIGHT,
-            threshold: DEFAULT_THRESHOLD,
-            sensitivity: DEFAULT_SENSITIVITY,
+            thresholds: ThresholdSettings {
+                threshold: DEFAULT_THRESHOLD,
+                false_alarm_rate: DEFAULT_FALSE_ALARM_RATE,
+                sensitivity: DEFAULT_SENSITIVITY,
+            },
             message: DEFAULT_MESSAGE,
             checkpoint_interval: DEFAULT_CHECKPOINT_INTERVAL,
             seed: DEFAULT_SEED,
@@ -111,10 +123,11 @@ impl Default for Settings {
 #[derive(Clone, Copy)]
 struct FrameSettings {
     gng: GngParams,
+    growth: Growth,
+    budget: usize,
     pose_weight: f64,
     orientation_weight: f64,
-    threshold: f64,
-    sensitivity: f64,
+    thresholds: ThresholdSettings,
     message: GngMemoryMessage,
     checkpoint_interval: u64,
     seed: u64,
@@ -134,13 +147,19 @@ impl From<&Settings> for FrameSettings {
                     light_tolerance: s.light_tolerance,
                 },
             },
+            growth: match s.growth {
+                GngMemoryGrowth::Gng => Growth::Gng,
+                GngMemoryGrowth::Gwr => Growth::Gwr {
+                    fraction: s.insertion_threshold as f32,
+                },
+            },
+            budget: s.memory_budget as usize * (1 << 20),
             window: s.window,
             min_frames: s.min_frames,
             gng: s.gng,
             pose_weight: s.pose_weight,
             orientation_weight: s.orientation_weight,
-            threshold: s.threshold,
-            sensitivity: s.sensitivity,
+            thresholds: s.thresholds,
             message: s.message,
             checkpoint_interval: s.checkpoint_interval,
             seed: s.seed,
@@ -148,18 +167,26 @@ impl From<&Settings> for FrameSettings {
     }
 }
 
+fn core_mode(mode: GngMemoryMode) -> Mode {
+    match mode {
+        GngMemoryMode::Learn => Mode::Learn,
+        GngMemoryMode::Calibrate => Mode::Calibrate,
+        GngMemoryMode::Detect => Mode::Detect,
+        GngMemoryMode::Adapt => Mode::Adapt,
+    }
+}
+
 struct State {
-    mode: GngMemoryMode,
+    mode: Mode,
     location: PathBuf,
     // None in learn mode until the first frame says what histograms to expect.
     memory: Option<Memory>,
     frames_learned: u64,
     // Changes not yet written to the model file.
     dirty: bool,
-    last_checkpoint: Option<gst::ClockTime>,
-    warned_uncalibrated: bool,
-    // The last frames' decisions, for the alarm rule.
-    alarm: AlarmRule,
+    detector: Detector,
+    // The memory reached its budget and merged units (said once).
+    warned_full: bool,
 }
 
 #[derive(Default)]
@@ -169,10 +196,7 @@ pub struct GngMemory {
     // Read-only properties, kept apart so reading them never waits for a frame.
     units: std::sync::atomic::AtomicU32,
     frames_learned: std::sync::atomic::AtomicU64,
-}
-
-fn writes_model(mode: GngMemoryMode) -> bool {
-    mode != GngMemoryMode::Detect
+    model_bytes: std::sync::atomic::AtomicU64,
 }
 
 fn model_error(path: &Path, err: ModelError) -> gst::ErrorMessage {
@@ -261,6 +285,7 @@ impl GngMemory {
             .field("unit", score.unit)
             .field("alarm", score.alarm)
             .field("light", score.light)
+            .field("threshold-rule", score.threshold_rule.nick())
             .field("has-pose", pose.is_some())
             .build();
         if let Some(k) = score.worst_strip() {
@@ -303,9 +328,30 @@ impl ObjectImpl for GngMemory {
                     .blurb("The model file: read at start, written at EOS and stop in the modes that learn or calibrate")
                     .mutable_ready()
                     .build(),
+                glib::ParamSpecEnum::builder_with_default("growth", DEFAULT_GROWTH)
+                    .nick("Growth")
+                    .blurb("gwr: a unit where a frame is further than insertion-threshold from the units that match it, none on a revisit; gng: the paper's, a unit every lambda frames")
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecDouble::builder("insertion-threshold")
+                    .nick("Insertion threshold")
+                    .blurb("With growth=gwr: a frame further from its best unit than this fraction of its own length (the norm of its histogram features) is new, and becomes a unit")
+                    .minimum(0.01)
+                    .maximum(10.0)
+                    .default_value(DEFAULT_INSERTION_THRESHOLD)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt::builder("memory-budget")
+                    .nick("Memory budget")
+                    .blurb("The most the memory takes, in MiB (units, calibration, index); when full, the closest pair of units near the place being learnt is merged")
+                    .minimum(1)
+                    .maximum(MAX_MEMORY_BUDGET)
+                    .default_value(DEFAULT_MEMORY_BUDGET)
+                    .mutable_playing()
+                    .build(),
                 glib::ParamSpecUInt::builder("max-units")
                     .nick("Maximum units")
-                    .blurb("The memory never grows past this many units (the paper: 497)")
+                    .blurb("The memory never grows past this many units (the paper: 497); the budget bounds it first by default")
                     .minimum(2)
                     .maximum(1_000_000)
                     .default_value(DEFAULT_MAX_UNITS)
@@ -377,15 +423,23 @@ impl ObjectImpl for GngMemory {
                     .build(),
                 glib::ParamSpecDouble::builder("threshold")
                     .nick("Threshold")
-                    .blurb("A frame scoring above this is changed; 0 = automatic, per unit, from the calibration")
+                    .blurb("A frame scoring above this is changed; 0 = automatic, per place, from the calibration")
                     .minimum(0.0)
                     .maximum(f64::MAX)
                     .default_value(DEFAULT_THRESHOLD)
                     .mutable_playing()
                     .build(),
+                glib::ParamSpecDouble::builder("false-alarm-rate")
+                    .nick("False-alarm rate")
+                    .blurb("The automatic threshold flags this share of unchanged frames at each place (from the calibration scores of the place and its neighbours); 0 = the σ rule of sensitivity")
+                    .minimum(0.0)
+                    .maximum(MAX_FALSE_ALARM_RATE)
+                    .default_value(DEFAULT_FALSE_ALARM_RATE)
+                    .mutable_playing()
+                    .build(),
                 glib::ParamSpecDouble::builder("sensitivity")
                     .nick("Sensitivity")
-                    .blurb("The automatic threshold is the unit's calibration mean + this many standard deviations")
+                    .blurb("With false-alarm-rate=0: the automatic threshold is the place's calibration mean + this many standard deviations")
                     .minimum(0.0)
                     .maximum(1000.0)
                     .default_value(DEFAULT_SENSITIVITY)
@@ -463,6 +517,11 @@ impl ObjectImpl for GngMemory {
                     .blurb("Frames the memory has learnt from since it started")
                     .read_only()
                     .build(),
+                glib::ParamSpecUInt64::builder("model-bytes")
+                    .nick("Model bytes")
+                    .blurb("Bytes the memory takes now (what memory-budget bounds)")
+                    .read_only()
+                    .build(),
             ]
         });
         PROPERTIES.as_ref()
@@ -485,8 +544,16 @@ impl ObjectImpl for GngMemory {
             "orientation-weight" => {
                 s.orientation_weight = value.get().expect("type checked upstream")
             }
-            "threshold" => s.threshold = value.get().expect("type checked upstream"),
-            "sensitivity" => s.sensitivity = value.get().expect("type checked upstream"),
+            "growth" => s.growth = value.get().expect("type checked upstream"),
+            "insertion-threshold" => {
+                s.insertion_threshold = value.get().expect("type checked upstream")
+            }
+            "memory-budget" => s.memory_budget = value.get().expect("type checked upstream"),
+            "threshold" => s.thresholds.threshold = value.get().expect("type checked upstream"),
+            "false-alarm-rate" => {
+                s.thresholds.false_alarm_rate = value.get().expect("type checked upstream")
+            }
+            "sensitivity" => s.thresholds.sensitivity = value.get().expect("type checked upstream"),
             "message" => s.message = value.get().expect("type checked upstream"),
             "checkpoint-interval" => {
                 s.checkpoint_interval = value.get().expect("type checked upstream")
@@ -518,8 +585,12 @@ impl ObjectImpl for GngMemory {
             "decay" => f64::from(s.gng.decay).to_value(),
             "pose-weight" => s.pose_weight.to_value(),
             "orientation-weight" => s.orientation_weight.to_value(),
-            "threshold" => s.threshold.to_value(),
-            "sensitivity" => s.sensitivity.to_value(),
+            "growth" => s.growth.to_value(),
+            "insertion-threshold" => s.insertion_threshold.to_value(),
+            "memory-budget" => s.memory_budget.to_value(),
+            "threshold" => s.thresholds.threshold.to_value(),
+            "false-alarm-rate" => s.thresholds.false_alarm_rate.to_value(),
+            "sensitivity" => s.thresholds.sensitivity.to_value(),
             "message" => s.message.to_value(),
             "checkpoint-interval" => s.checkpoint_interval.to_value(),
             "seed" => s.seed.to_value(),
@@ -531,6 +602,7 @@ impl ObjectImpl for GngMemory {
             "min-frames" => s.min_frames.to_value(),
             "units" => self.units.load(Relaxed).to_value(),
             "frames-learned" => self.frames_learned.load(Relaxed).to_value(),
+            "model-bytes" => self.model_bytes.load(Relaxed).to_value(),
             _ => unimplemented!(),
         }
     }
@@ -566,21 +638,25 @@ impl BaseTransformImpl for GngMemory {
     fn start(&self) -> Result<(), gst::ErrorMessage> {
         use std::sync::atomic::Ordering::Relaxed;
         let s = self.settings.lock().unwrap().clone();
-        let Some(location) = s.location.as_deref().map(PathBuf::from) else {
-            return Err(gst::error_msg!(
-                gst::ResourceError::NotFound,
-                (
-                    "No model file: set `model-location` (mode {:?} {})",
-                    s.mode,
-                    if s.mode == GngMemoryMode::Learn {
-                        "writes it"
-                    } else {
-                        "reads it"
-                    }
-                )
-            ));
+        let mode = core_mode(s.mode);
+        let location = match s.location.as_deref() {
+            Some(l) if !l.is_empty() => PathBuf::from(l),
+            _ => {
+                return Err(gst::error_msg!(
+                    gst::ResourceError::NotFound,
+                    (
+                        "No model file: set `model-location` (mode {:?} {})",
+                        s.mode,
+                        if s.mode == GngMemoryMode::Learn {
+                            "writes it"
+                        } else {
+                            "reads it"
+                        }
+                    )
+                ));
+            }
         };
-        if writes_model(s.mode) {
+        if mode.writes_model() {
             // Refuse now, not after an hour of learning at EOS.
             model::check_writable(&location).map_err(|err| {
                 gst::error_msg!(
@@ -597,7 +673,7 @@ impl BaseTransformImpl for GngMemory {
                 )
             })?;
         }
-        let memory = match s.mode {
+        let mut memory = match s.mode {
             GngMemoryMode::Learn if !location.exists() => None,
             _ => Some(model::load(&location).map_err(|e| model_error(&location, e))?),
         };
@@ -605,25 +681,19 @@ impl BaseTransformImpl for GngMemory {
             gst::info!(
                 CAT,
                 imp = self,
-                "Loaded {} units learnt with bins={} blur={} subsample={} columns={} from {}",
+                "Loaded {} units learnt with {} from {}",
                 m.units(),
-                m.histogram.bins,
-                m.histogram.blur,
-                m.histogram.subsample,
-                m.histogram.columns,
+                m.histogram,
                 location.display()
             );
         }
-        let mut memory = memory;
-        match s.mode {
-            GngMemoryMode::Calibrate => {
-                if let Some(m) = memory.as_mut() {
-                    m.clear_stats();
-                }
-            }
-            GngMemoryMode::Detect | GngMemoryMode::Adapt if s.threshold == 0.0 => {
-                let calibrated = memory.as_ref().is_some_and(|m| m.pooled_stats().count >= 2);
-                if !calibrated {
+        match (mode, s.thresholds.rule(), memory.as_mut()) {
+            (Mode::Calibrate, _, Some(m)) => m.clear_calibration(),
+            (Mode::Detect | Mode::Adapt, Some(rule), m) => {
+                let scores = m.as_ref().map_or(0, |m| m.calibration_scores());
+                let samples = m.as_ref().is_some_and(|m| m.has_calibration_samples());
+                use crate::core::memory::calibration::ThresholdRule;
+                if scores < 2 {
                     return Err(gst::error_msg!(
                         gst::LibraryError::Settings,
                         (
@@ -634,21 +704,35 @@ impl BaseTransformImpl for GngMemory {
                         )
                     ));
                 }
+                if matches!(rule, ThresholdRule::FalseAlarmRate(_)) && !samples {
+                    return Err(gst::error_msg!(
+                        gst::LibraryError::Settings,
+                        (
+                            "Model \"{}\" was calibrated by an earlier version, which kept no \
+                             scores to set a false-alarm rate from: run mode=calibrate again, \
+                             or set false-alarm-rate=0 for the σ rule of `sensitivity`",
+                            location.display()
+                        )
+                    ));
+                }
             }
             _ => {}
         }
         self.units
             .store(memory.as_ref().map_or(0, |m| m.units() as u32), Relaxed);
+        self.model_bytes.store(
+            memory.as_ref().map_or(0, |m| m.heap_bytes() as u64),
+            Relaxed,
+        );
         self.frames_learned.store(0, Relaxed);
         *self.state.lock().unwrap() = Some(State {
-            mode: s.mode,
+            mode,
             location,
             memory,
             frames_learned: 0,
             dirty: false,
-            last_checkpoint: None,
-            warned_uncalibrated: false,
-            alarm: AlarmRule::default(),
+            detector: Detector::default(),
+            warned_full: false,
         });
         Ok(())
     }
@@ -672,7 +756,7 @@ impl BaseTransformImpl for GngMemory {
             && let Some(state) = self.state.lock().unwrap().as_mut()
         {
             // After a seek the last frames are not the ones before this one, nor is their light.
-            state.alarm.reset();
+            state.detector.reset();
             if let Some(memory) = state.memory.as_mut() {
                 memory.reset_light();
             }
@@ -723,10 +807,7 @@ impl BaseTransformImpl for GngMemory {
                 None
             }
         };
-        let pose = pose_meta.map(|p| Pose {
-            position: [p.x, p.y, p.z],
-            orientation: [p.qx, p.qy, p.qz, p.qw],
-        });
+        let pose = pose_meta.as_ref().map(PoseMeta::pose);
 
         let mut guard = self.state.lock().unwrap();
         let state = guard.as_mut().ok_or(gst::FlowError::Flushing)?;
@@ -742,7 +823,7 @@ impl BaseTransformImpl for GngMemory {
                 "New model for {:?}, {layout:?}",
                 histogram.params
             );
-            Memory::new(histogram.params, layout, s.gng, s.seed)
+            Memory::new(histogram.params, layout, s.gng, s.growth, s.seed)
         });
         if !memory.histogram.bins_alike(&histogram.params) {
             let (m, h) = (memory.histogram, histogram.params);
@@ -759,75 +840,72 @@ impl BaseTransformImpl for GngMemory {
             );
             return Err(gst::FlowError::Error);
         }
+        memory.set_growth(s.growth);
+        memory.set_budget(Some(s.budget));
 
+        let frame_gain = f64::from(histogram.gain) / f64::from(GAIN_ONE);
         let follows_light = histogram.params.normalize == Normalize::Memory;
-        memory
-            .set_frame_gain(follows_light.then(|| f64::from(histogram.gain) / f64::from(GAIN_ONE)));
+        let light_mode = if follows_light {
+            LightMode::Upstream { gain: frame_gain }
+        } else {
+            LightMode::Relight
+        };
         let mut light_request = None;
         let mut score = None;
-        if state.mode == GngMemoryMode::Learn {
-            memory.set_gng_params(s.gng);
-            memory.learn(&histogram.counts, histogram.pixels, pose.as_ref());
+        let mut merged = 0;
+        let learn = |memory: &mut Memory, params: GngParams| {
+            memory.set_gng_params(params);
+            memory.learn(&histogram.counts, histogram.pixels, pose.as_ref())
+        };
+        if state.mode == Mode::Learn {
+            merged += learn(memory, s.gng).merged;
             state.frames_learned += 1;
             state.dirty = true;
-        } else if let Some(a) = memory.assess_with(
+        } else if let Some(a) = memory.assess(
             &histogram.counts,
             histogram.pixels,
             pose.as_ref(),
             s.scoring,
+            light_mode,
         ) {
-            let auto = memory.auto_threshold(a.unit, s.sensitivity);
-            let threshold = if s.threshold > 0.0 {
-                Some(s.threshold)
-            } else {
-                auto
-            };
-            let changed = match (state.mode, threshold) {
-                (GngMemoryMode::Calibrate, _) => false,
-                (_, Some(t)) => a.score > t,
-                (_, None) => {
-                    if !state.warned_uncalibrated {
-                        gst::warning!(
-                            CAT,
-                            imp = self,
-                            "Automatic threshold without calibration: nothing is judged changed"
-                        );
-                        state.warned_uncalibrated = true;
-                    }
-                    false
-                }
-            };
-            match state.mode {
-                GngMemoryMode::Calibrate => {
-                    memory.record(a.unit, a.score);
-                    state.dirty = true;
-                }
-                GngMemoryMode::Adapt if !changed => {
-                    let mut slow = s.gng;
-                    slow.eps_b *= ADAPT_RATE;
-                    slow.eps_n *= ADAPT_RATE;
-                    memory.set_gng_params(slow);
-                    memory.learn(&histogram.counts, histogram.pixels, pose.as_ref());
-                    state.frames_learned += 1;
-                    state.dirty = true;
-                }
-                _ => {}
+            let calibrated = s
+                .thresholds
+                .rule()
+                .and_then(|rule| memory.threshold(a.unit, rule));
+            let d: Decision = state.detector.decide(
+                state.mode,
+                a.score,
+                calibrated,
+                &s.thresholds,
+                s.window,
+                s.min_frames,
+            );
+            if d.warn_uncalibrated {
+                gst::warning!(
+                    CAT,
+                    imp = self,
+                    "Automatic threshold without calibration: nothing is judged changed"
+                );
             }
-            // Ask colorhist for the gain that undoes the light, when it is a thousandth or
-            // more from the one this frame was binned with.
-            let wanted = f64::from(GAIN_ONE) / a.light;
-            if follows_light && (wanted - f64::from(histogram.gain)).abs() >= LIGHT_REQUEST_STEP {
-                light_request = Some(1.0 / a.light);
+            if d.record {
+                memory.record(a.unit, a.score);
+                state.dirty = true;
             }
-            let alarm = state.alarm.push(changed, s.window, s.min_frames);
-            let pixels = histogram.pixels as f64;
+            if d.learn {
+                merged += learn(memory, detector::adapt_params(s.gng)).merged;
+                state.frames_learned += 1;
+                state.dirty = true;
+            }
+            if follows_light {
+                light_request = detector::light_request(a.light, frame_gain);
+            }
             score = Some(ScoreMeta {
                 score: a.score,
-                threshold: threshold.unwrap_or(0.0),
-                changed,
+                threshold: d.threshold.unwrap_or(0.0),
+                changed: d.changed,
                 unit: a.unit as u32,
-                expected: a.expected.iter().map(|&p| (p * pixels) as f32).collect(),
-                alarm,
+                expected: a.expected_counts(histogram.pixels),
+                alarm: d.alarm,
                 strips: a
                     .strips
                     .iter()
@@ -838,30 +916,41 @@ impl BaseTransformImpl for GngMemory {
                     })
                     .collect(),
                 light: a.light,
+                threshold_rule: d.source,
             });
         }
-        self.units.store(memory.units() as u32, Relaxed);
+        let full = merged > 0 && !state.warned_full;
+        state.warned_full |= full;
+        let (units, bytes) = (memory.units(), memory.heap_bytes());
+        self.units.store(units as u32, Relaxed);
+        self.model_bytes.store(bytes as u64, Relaxed);
         self.frames_learned.store(state.frames_learned, Relaxed);
 
         // Checkpoints in the modes that write the model.
         let mut checkpoint_error = None;
-        if s.checkpoint_interval > 0
-            && writes_model(state.mode)
+        if state.mode.writes_model()
             && let Some(pts) = buf.pts()
+            && state
+                .detector
+                .checkpoint_due(pts.nseconds(), s.checkpoint_interval)
+            && let Err(err) = self.save_model(state)
         {
-            let due = state
-                .last_checkpoint
-                .is_some_and(|last| pts.saturating_sub(last).nseconds() >= s.checkpoint_interval);
-            if state.last_checkpoint.is_none() {
-                state.last_checkpoint = Some(pts);
-            } else if due {
-                state.last_checkpoint = Some(pts);
-                if let Err(err) = self.save_model(state) {
-                    checkpoint_error = Some((state.location.clone(), err));
-                }
-            }
+            checkpoint_error = Some((state.location.clone(), err));
         }
         drop(guard);
+        if full {
+            gst::element_imp_warning!(
+                self,
+                gst::ResourceError::NoSpaceLeft,
+                (
+                    "The memory is full ({} units in its budget of {} MiB): from now on the \
+                     closest units near each new place are merged to make room; raise \
+                     memory-budget to keep more views",
+                    units,
+                    s.budget >> 20
+                )
+            );
+        }
         if let Some(gain) = light_request {
             gst::trace!(CAT, imp = self, "Asking upstream for gain {gain:.4}");
             let event = gst::event::CustomUpstream::new(
@@ -899,9 +988,10 @@ impl BaseTransformImpl for GngMemory {
             gst::log!(
                 CAT,
                 imp = self,
-                "score {:.4} threshold {:.4} changed {} unit {}",
+                "score {:.4} threshold {:.4} ({}) changed {} unit {}",
                 score.score,
                 score.threshold,
+                score.threshold_rule.nick(),
                 score.changed,
                 score.unit
             );

@@ -96,6 +96,22 @@ pub enum GngMemoryScoring {
     Strips = 1,
 }
 
+#[derive(Debug, Eq, PartialEq, Ord, PartialOrd, Hash, Clone, Copy, glib::Enum)]
+#[repr(u32)]
+#[enum_type(name = "GstGngMemoryGrowth")]
+pub enum GngMemoryGrowth {
+    #[enum_value(
+        name = "GNG: the paper's, a unit every lambda frames while below max-units",
+        nick = "gng"
+    )]
+    Gng = 0,
+    #[enum_value(
+        name = "GWR: grow when required, a unit where a frame is new, none on a revisit",
+        nick = "gwr"
+    )]
+    Gwr = 1,
+}
+
 pub fn register(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {
     gst::Element::register(
         Some(plugin),

@@ -279,16 +279,7 @@ impl BaseTransformImpl for PoseSidecar {
                 state.warned = None;
                 drop(state_guard);
                 gst::trace!(CAT, imp = self, "Pose at {t:.6} s: {pose:?}");
-                let meta = PoseMeta {
-                    x: pose.position[0],
-                    y: pose.position[1],
-                    z: pose.position[2],
-                    qx: pose.orientation[0],
-                    qy: pose.orientation[1],
-                    qz: pose.orientation[2],
-                    qw: pose.orientation[3],
-                    interpolated,
-                };
+                let meta = PoseMeta::from_pose(&pose, interpolated);
                 meta.add(buf).map_err(|e| {
                     gst::element_imp_error!(
                         self,

@@ -11,26 +11,51 @@ pub const DEFAULT_DIR: &str = "/usr/share/doc/opencv-doc/examples/data";
 /// Set to another folder holding the same files to use those instead.
 pub const DIR_VARIABLE: &str = "NOVELTY_PHOTOS";
 
-/// Colour photographs hung on the walls of the photographic room, in the order they are hung.
-pub const WALL_PHOTOS: [&str; 18] = [
+/// The photographs hung on the walls of the photographic room: OpenCV's sample photographs,
+/// grey ones and the pairs of near-identical shots (stereo pairs, two exposures, an edited
+/// copy) among them, as a building has look-alike places.
+pub const WALL_PHOTOS: [&str; 41] = [
     "baboon.jpg",
     "fruits.jpg",
     "building.jpg",
     "home.jpg",
     "orange.jpg",
+    "apple.jpg",
     "starry_night.jpg",
     "squirrel_cls.jpg",
     "aero1.jpg",
+    "aero3.jpg",
     "board.jpg",
     "stuff.jpg",
     "leuvenA.jpg",
+    "leuvenB.jpg",
     "graf1.png",
+    "graf3.png",
     "rubberwhale1.png",
-    "apple.jpg",
+    "rubberwhale2.png",
     "chicky_512.png",
     "pca_test1.jpg",
     "left.jpg",
+    "right.jpg",
     "aloeL.jpg",
+    "aloeR.jpg",
+    "ela_original.jpg",
+    "ela_modified.jpg",
+    "Blender_Suzanne1.jpg",
+    "Blender_Suzanne2.jpg",
+    "licenseplate_motion.jpg",
+    "text_defocus.jpg",
+    "text_motion.jpg",
+    "sudoku.png",
+    "blox.jpg",
+    "basketball1.png",
+    "basketball2.png",
+    "box.png",
+    "box_in_scene.png",
+    "left01.jpg",
+    "left02.jpg",
+    "right01.jpg",
+    "right02.jpg",
 ];
 
 /// Colour photographs that are never on the walls: the new objects are cut from these.

@@ -214,8 +214,10 @@ pub struct Hung {
     pub height: f64,
 }
 
-/// A room papered with real photographs (`photos::WALL_PHOTOS`, OpenCV's sample images) on
-/// a mottled off-white paint, hung as pictures are, 0.9–1.5 m high with gaps between them.
+/// A room papered with real photographs (`photos::WALL_PHOTOS`, OpenCV's samples) on a
+/// mottled off-white paint, hung as a gallery wall is: in columns round the room, two pictures
+/// of 0.55–0.95 m a column, in an order shuffled by the seed (so that look-alike
+/// pairs hang apart).
 pub struct PhotoRoom {
     pub room: Room,
     pub hung: Vec<Hung>,
@@ -224,6 +226,10 @@ pub struct PhotoRoom {
 impl PhotoRoom {
     pub fn new(seed: u64) -> Result<PhotoRoom, PhotoError> {
         let mut rng = Rng::new(seed);
+        let mut order: Vec<&'static str> = photos::WALL_PHOTOS.to_vec();
+        for i in (1..order.len()).rev() {
+            order.swap(i, rng.below(i as u64 + 1) as usize);
+        }
         let mut unit = move || rng.below(1 << 24) as f64 / f64::from(1 << 24);
         let circumference = std::f64::consts::TAU * ROOM_RADIUS;
         let tw = (circumference * PHOTO_TEXELS_PER_METRE).round() as usize;
@@ -242,47 +248,63 @@ impl PhotoRoom {
             }
         }
         let mut hung = Vec::new();
-        let mut at = 0.3 * unit();
-        for name in photos::WALL_PHOTOS {
-            let picture = Picture::load(name)?;
-            let aspect = picture.width as f64 / picture.height as f64;
-            let mut height = 0.9 + 0.6 * unit();
-            let mut width = height * aspect;
-            if width > 1.7 {
-                width = 1.7;
-                height = width / aspect;
-            }
-            let gap = 0.1 + 0.25 * unit();
-            if at + width + 0.15 > circumference {
+        let mut photos = order.into_iter().peekable();
+        let mut at = 0.1 + 0.2 * unit();
+        'columns: while photos.peek().is_some() {
+            let column = 0.7 + 0.4 * unit();
+            if at + column + 0.1 > circumference {
                 break;
             }
-            let bottom = (0.55 + 0.4 * unit()).min(2.45 - height);
-            let (pw, ph) = (
-                (width * PHOTO_TEXELS_PER_METRE).round() as usize,
-                (height * PHOTO_TEXELS_PER_METRE).round() as usize,
-            );
-            let scaled = picture.resized(pw, ph);
-            let x0 = (at * PHOTO_TEXELS_PER_METRE).round() as usize;
-            let y0 = ((WALL_HEIGHT - bottom - height) * PHOTO_TEXELS_PER_METRE).round() as usize;
-            for py in 0..ph.min(th - y0) {
-                for px in 0..pw {
-                    // Seen from inside the room, the wall angle grows to the left: the picture
-                    // is laid right to left so that it reads as it should.
-                    let x = (x0 + pw - 1 - px) % tw;
-                    let i = (py * pw + px) * 3;
-                    texture[(y0 + py) * tw + x] =
-                        [scaled.rgb[i], scaled.rgb[i + 1], scaled.rgb[i + 2]];
+            let mut bottom = 0.35 + 0.3 * unit();
+            let mut widest: f64 = 0.0;
+            while let Some(&name) = photos.peek() {
+                let picture = Picture::load(name)?;
+                let aspect = picture.width as f64 / picture.height as f64;
+                let mut height = 0.55 + 0.4 * unit();
+                let mut width = height * aspect;
+                if width > column {
+                    width = column;
+                    height = width / aspect;
+                }
+                if bottom + height > 2.45 {
+                    break;
+                }
+                photos.next();
+                // Centred in the column.
+                let left = at + (column - width) / 2.0;
+                let (pw, ph) = (
+                    (width * PHOTO_TEXELS_PER_METRE).round() as usize,
+                    (height * PHOTO_TEXELS_PER_METRE).round() as usize,
+                );
+                let scaled = picture.resized(pw, ph);
+                let x0 = (left * PHOTO_TEXELS_PER_METRE).round() as usize;
+                let y0 =
+                    ((WALL_HEIGHT - bottom - height) * PHOTO_TEXELS_PER_METRE).round() as usize;
+                for py in 0..ph.min(th - y0) {
+                    for px in 0..pw {
+                        // Seen from inside the room, the wall angle grows to the left: the
+                        // picture is laid right to left so that it reads as it should.
+                        let x = (x0 + pw - 1 - px) % tw;
+                        let i = (py * pw + px) * 3;
+                        texture[(y0 + py) * tw + x] =
+                            [scaled.rgb[i], scaled.rgb[i + 1], scaled.rgb[i + 2]];
+                    }
+                }
+                hung.push(Hung {
+                    name,
+                    picture: Arc::new(picture),
+                    angle: (left + width / 2.0) / ROOM_RADIUS,
+                    width: width / ROOM_RADIUS,
+                    bottom,
+                    height,
+                });
+                widest = widest.max(width);
+                bottom += height + 0.08 + 0.12 * unit();
+                if hung.len() == photos::WALL_PHOTOS.len() {
+                    break 'columns;
                 }
             }
-            hung.push(Hung {
-                name,
-                picture: Arc::new(picture),
-                angle: (at + width / 2.0) / ROOM_RADIUS,
-                width: width / ROOM_RADIUS,
-                bottom,
-                height,
-            });
-            at += width + gap;
+            at += column.max(widest) + 0.08 + 0.15 * unit();
         }
         Ok(PhotoRoom {
             room: Room {
@@ -321,25 +343,27 @@ impl PhotoRoom {
             .collect()
     }
 
-    /// Familiar objects moved: a crop of the first and of the second picture on the wall (the
-    /// baboon's face, fruit), each hung on the far side of the room from where it is.
+    /// Familiar objects moved: two pictures of the wall (the baboon, the fruit), each also hung,
+    /// whole and at its size, on the far side of the room from where it is.
     pub fn moved_objects(&self) -> Vec<WallObject> {
-        let moved = |k: usize, crop: [f64; 4], w: f64, h: f64, bottom: f64| {
-            let from = &self.hung[k];
-            WallObject {
-                angle: (from.angle + std::f64::consts::PI + 0.4).rem_euclid(std::f64::consts::TAU),
-                width: w / ROOM_RADIUS,
-                bottom,
-                height: h,
-                look: Look::Picture(Arc::new(
-                    from.picture.crop(crop[0], crop[1], crop[2], crop[3]),
-                )),
-            }
-        };
-        vec![
-            moved(0, [0.2, 0.05, 0.8, 0.6], 0.45, 0.42, 1.1),
-            moved(1, [0.05, 0.3, 0.6, 0.85], 0.5, 0.5, 0.9),
-        ]
+        ["baboon.jpg", "fruits.jpg"]
+            .iter()
+            .map(|name| {
+                let from = self
+                    .hung
+                    .iter()
+                    .find(|h| h.name == *name)
+                    .expect("the picture is on the wall");
+                WallObject {
+                    angle: (from.angle + std::f64::consts::PI + 0.4)
+                        .rem_euclid(std::f64::consts::TAU),
+                    width: from.width,
+                    bottom: 0.9,
+                    height: from.height,
+                    look: Look::Picture(Arc::clone(&from.picture)),
+                }
+            })
+            .collect()
     }
 }
 

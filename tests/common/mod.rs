@@ -76,3 +76,129 @@ pub fn with_core_frame<R>(
     .expect("a whole frame");
     f(&core)
 }
+
+/// What a pass through a pipeline gave: each output buffer's score meta, the `novelty`
+/// messages, the first error, and the memory's read-only properties at the end.
+pub struct PassOutput {
+    pub scores: Vec<Option<gstnovelty::meta::ScoreMeta>>,
+    pub messages: Vec<gst::Structure>,
+    pub error: Option<(glib::Error, String)>,
+    pub units: u32,
+    pub model_bytes: u64,
+}
+
+impl PassOutput {
+    /// Each frame's score (every frame must have one, and no error happened).
+    pub fn scores(&self) -> Vec<f64> {
+        assert!(self.error.is_none(), "{:?}", self.error);
+        self.scores
+            .iter()
+            .map(|s| s.as_ref().expect("a score meta").score)
+            .collect()
+    }
+
+    /// Frames judged changed by the automatic threshold.
+    pub fn changed(&self) -> Vec<bool> {
+        assert!(self.error.is_none(), "{:?}", self.error);
+        self.scores
+            .iter()
+            .map(|s| s.as_ref().expect("a score meta").changed)
+            .collect()
+    }
+
+    /// Frames in alarm.
+    pub fn alarms(&self) -> Vec<bool> {
+        assert!(self.error.is_none(), "{:?}", self.error);
+        self.scores
+            .iter()
+            .map(|s| s.as_ref().expect("a score meta").alarm)
+            .collect()
+    }
+}
+
+/// Pushes RGB `frames` (`width`×`height`, at `fps`) through `appsrc ! ELEMENTS ! appsink`,
+/// where `elements` names the memory `gngmemory name=memory ...` when there is one, and
+/// collects what comes out.
+pub fn run_frames(
+    frames: &[Vec<u8>],
+    width: usize,
+    height: usize,
+    fps: f64,
+    elements: &str,
+) -> PassOutput {
+    use gst::prelude::*;
+    init();
+    let pipeline = launch(&format!(
+        "appsrc name=src format=time caps=video/x-raw,format=RGB,width={width},height={height},\
+         framerate={}/1 ! {elements} ! appsink name=sink sync=false",
+        fps.round() as u32
+    ));
+    let src = app_src(&pipeline, "src");
+    let sink = app_sink(&pipeline, "sink");
+    let bus = pipeline.bus().unwrap();
+    let mut out = PassOutput {
+        scores: Vec::new(),
+        messages: Vec::new(),
+        error: None,
+        units: 0,
+        model_bytes: 0,
+    };
+    let take_error = |msg: &gst::Message| match msg.view() {
+        gst::MessageView::Error(e) => Some((e.error(), e.error().message().to_string())),
+        _ => None,
+    };
+    if pipeline.set_state(gst::State::Playing).is_err() {
+        let msg = bus
+            .timed_pop_filtered(gst::ClockTime::from_seconds(5), &[gst::MessageType::Error])
+            .expect("an error message");
+        out.error = take_error(&msg);
+        pipeline.set_state(gst::State::Null).unwrap();
+        return out;
+    }
+    // The sink is drained on its own thread, so that the source never waits for it.
+    let drain = std::thread::spawn(move || {
+        let mut scores = Vec::new();
+        while let Ok(sample) = sink.pull_sample() {
+            scores.push(gstnovelty::meta::ScoreMeta::read(sample.buffer().unwrap()).unwrap());
+        }
+        scores
+    });
+    for (i, rgb) in frames.iter().enumerate() {
+        let mut buffer = gst::Buffer::from_slice(rgb.clone());
+        buffer
+            .get_mut()
+            .unwrap()
+            .set_pts(gst::ClockTime::from_nseconds((i as f64 / fps * 1e9) as u64));
+        if src.push_buffer(buffer).is_err() {
+            break;
+        }
+    }
+    let _ = src.end_of_stream();
+    while let Some(msg) = bus.timed_pop(gst::ClockTime::from_seconds(60)) {
+        if let Some(s) = msg.structure().filter(|s| s.name() == "novelty") {
+            out.messages.push(s.to_owned());
+        }
+        if let Some(e) = take_error(&msg) {
+            out.error = Some(e);
+            break;
+        }
+        if msg.type_() == gst::MessageType::Eos {
+            break;
+        }
+    }
+    if let Some(memory) = pipeline.by_name("memory") {
+        out.units = memory.property::<u32>("units");
+        out.model_bytes = memory.property::<u64>("model-bytes");
+    }
+    pipeline.set_state(gst::State::Null).unwrap();
+    out.scores = drain.join().expect("the sink's thread");
+    out
+}
+
+/// The score above which a share `rate` of `baseline` lies.
+pub fn quantile_threshold(baseline: &[f64], rate: f64) -> f64 {
+    let mut s = baseline.to_vec();
+    s.sort_by(f64::total_cmp);
+    let k = ((1.0 - rate) * s.len() as f64).floor() as usize;
+    s[k.min(s.len() - 1)]
+}

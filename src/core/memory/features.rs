@@ -1,0 +1,190 @@
+// SPDX-License-Identifier: MPL-2.0
+// A frame as the memory sees it: the feature vector of its histogram and pose (paper III-B),
+// the distribution a vector of histogram features stands for, and the KL divergence between a
+// histogram and an expected distribution (paper IV).
+
+use crate::core::pose::Pose;
+
+/// Pose features: position (3), and the rotated camera x and z axes (3 + 3), which together
+/// fix the orientation continuously (359° and 1° are close) whatever the axis convention.
+pub const POSE_DIMS: usize = 9;
+
+/// Histogram features are ln(1 + p/ε) of the normalised counts p: 0 for an empty bin, and the
+/// log damps the large bins (the wall's colour), as the paper does.
+pub const LOG_EPSILON: f32 = 1e-3;
+
+/// Additive smoothing of both histograms in the KL divergence, in counts per bin.
+pub const KL_SMOOTHING: f64 = 0.5;
+
+/// How a frame becomes a feature vector.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FeatureLayout {
+    /// Histogram dimensions: columns · bins³.
+    pub hist_dims: usize,
+    /// Metres → feature units.
+    pub pose_weight: f32,
+    /// Unit axis vectors → feature units.
+    pub orientation_weight: f32,
+}
+
+impl FeatureLayout {
+    pub fn dim(&self) -> usize {
+        self.hist_dims + POSE_DIMS
+    }
+
+    pub fn hist_range(&self) -> std::ops::Range<usize> {
+        0..self.hist_dims
+    }
+
+    pub fn pose_range(&self) -> std::ops::Range<usize> {
+        self.hist_dims..self.hist_dims + POSE_DIMS
+    }
+}
+
+/// ln(1 + p/ε) of each bin's share of `pixels`.
+pub fn histogram_features(counts: &[u32], pixels: u64, out: &mut [f32]) {
+    let scale = 1.0 / (pixels.max(1) as f32 * LOG_EPSILON);
+    for (o, &c) in out.iter_mut().zip(counts) {
+        *o = (c as f32 * scale).ln_1p();
+    }
+}
+
+/// The share of a bin that a histogram feature stands for, before normalisation.
+#[inline]
+pub fn feature_mass(f: f32) -> f64 {
+    f64::from(f.max(0.0)).exp_m1() * f64::from(LOG_EPSILON)
+}
+
+/// The share of each bin that histogram features stand for, normalised to sum to 1.
+pub fn feature_distribution(features: &[f32], out: &mut [f64]) {
+    let mut total = 0.0;
+    for (o, &f) in out.iter_mut().zip(features) {
+        *o = feature_mass(f);
+        total += *o;
+    }
+    normalise(out, total);
+}
+
+/// `out` divided by `total`, or uniform when it holds nothing.
+pub fn normalise(out: &mut [f64], total: f64) {
+    if total > 0.0 {
+        out.iter_mut().for_each(|o| *o /= total);
+    } else {
+        let n = out.len() as f64;
+        out.iter_mut().for_each(|o| *o = 1.0 / n);
+    }
+}
+
+fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+    let [x, y, z, w] = q;
+    // v + 2w(u×v) + 2u×(u×v), u = (x, y, z)
+    let u = [x, y, z];
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
+    let t = cross(u, v).map(|c| 2.0 * c);
+    let ut = cross(u, t);
+    [
+        v[0] + w * t[0] + ut[0],
+        v[1] + w * t[1] + ut[1],
+        v[2] + w * t[2] + ut[2],
+    ]
+}
+
+/// Position × `pose_weight`, then the rotated x and z axes × `orientation_weight`.
+pub fn pose_features(pose: &Pose, layout: &FeatureLayout, out: &mut [f32]) {
+    let ex = rotate(pose.orientation, [1.0, 0.0, 0.0]);
+    let ez = rotate(pose.orientation, [0.0, 0.0, 1.0]);
+    let pw = f64::from(layout.pose_weight);
+    let ow = f64::from(layout.orientation_weight);
+    for k in 0..3 {
+        out[k] = (pose.position[k] * pw) as f32;
+        out[3 + k] = (ex[k] * ow) as f32;
+        out[6 + k] = (ez[k] * ow) as f32;
+    }
+}
+
+/// D(actual ‖ expected), both smoothed by `KL_SMOOTHING` counts a bin; `expected` is a
+/// distribution (sums to 1), scaled here to the actual total.
+pub fn kl_divergence(actual: &[u32], pixels: u64, expected: &[f64]) -> f64 {
+    let n = actual.len() as f64;
+    let total = pixels as f64 + n * KL_SMOOTHING;
+    let mut kl = 0.0;
+    for (&c, &e) in actual.iter().zip(expected) {
+        let p = (f64::from(c) + KL_SMOOTHING) / total;
+        let q = (e * pixels as f64 + KL_SMOOTHING) / total;
+        kl += p * (p / q).ln();
+    }
+    kl.max(0.0)
+}
+
+/// The additive smoothing of a strip's histograms, per bin: `KL_SMOOTHING` shared among the
+/// strips, so that a strip's histogram is smoothed as much, relative to its pixels, as a
+/// whole frame's.
+pub fn strip_smoothing(columns: u32) -> f64 {
+    KL_SMOOTHING / f64::from(columns.max(1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn layout() -> FeatureLayout {
+        FeatureLayout {
+            hist_dims: 8,
+            pose_weight: 1.0,
+            orientation_weight: 1.0,
+        }
+    }
+
+    #[test]
+    fn features_round_trip_to_the_distribution() {
+        let counts = [0u32, 10, 30, 60, 0, 0, 0, 900];
+        let mut f = [0.0f32; 8];
+        histogram_features(&counts, 1000, &mut f);
+        assert_eq!(f[0], 0.0);
+        assert!(f[7] > f[3] && f[3] > f[1]);
+        let mut p = [0.0f64; 8];
+        feature_distribution(&f, &mut p);
+        for (c, p) in counts.iter().zip(p) {
+            assert!((f64::from(*c) / 1000.0 - p).abs() < 1e-4, "{c} {p}");
+        }
+    }
+
+    #[test]
+    fn headings_359_and_1_degrees_are_close() {
+        let yaw = |deg: f64| {
+            let a = deg.to_radians() / 2.0;
+            Pose {
+                position: [0.0; 3],
+                orientation: [0.0, 0.0, a.sin(), a.cos()],
+            }
+        };
+        let f = |deg| {
+            let mut out = [0.0f32; POSE_DIMS];
+            pose_features(&yaw(deg), &layout(), &mut out);
+            out
+        };
+        let d = |a: [f32; 9], b: [f32; 9]| crate::core::gng::squared_distance(&a, &b).sqrt();
+        assert!(d(f(359.0), f(1.0)) < 0.05);
+        assert!(d(f(90.0), f(270.0)) > 1.9);
+    }
+
+    #[test]
+    fn kl_is_zero_for_the_expected_histogram_and_grows_with_change() {
+        let counts = [100u32, 200, 300, 400];
+        let expected = [0.1, 0.2, 0.3, 0.4];
+        assert!(kl_divergence(&counts, 1000, &expected) < 1e-12);
+        let changed = [100u32, 200, 100, 600];
+        let more = [0u32, 0, 0, 1000];
+        let a = kl_divergence(&changed, 1000, &expected);
+        let b = kl_divergence(&more, 1000, &expected);
+        assert!(a > 0.05 && b > a, "{a} {b}");
+        // An empty expected bin stays finite.
+        assert!(kl_divergence(&[1000, 0, 0, 0], 1000, &[0.0, 0.5, 0.5, 0.0]).is_finite());
+    }
+}

@@ -1,0 +1,335 @@
+// The memory on the room papered with real photographs (testkit's PhotoSite), walked as a user
+// would: README's learn → calibrate → detect pipelines with every property at its default but
+// `model-location`. The learning walk has three loops (2,400 frames of 320×240), calibration a
+// fourth loop and detection a fifth path no other pass walks (900 frames each), with 2 cm / 1°
+// of pose noise, ±2 % of light drift and sensor noise; four new objects, crops of photographs
+// that are on no wall (3 to 18 % of the frame), and two pictures of the wall hung again on the
+// far side of the room. The paper's configuration is measured beside the defaults.
+//
+//     cargo test --release --test photographs -- --nocapture
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::quantile_threshold;
+use novelty_testkit::site::{Pass, PhotoSite, Recording};
+use novelty_testkit::world::WallObject;
+
+fn scratch_dir(name: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("novelty-photographs-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A recorded pass with its sidecar written out.
+struct Walk {
+    pass: Pass,
+    sidecar: PathBuf,
+}
+
+fn walk(dir: &Path, name: &str, pass: Pass) -> Walk {
+    let sidecar = dir.join(format!("{name}.tum"));
+    std::fs::write(&sidecar, &pass.sidecar).unwrap();
+    Walk { pass, sidecar }
+}
+
+/// How a configuration is run: colorhist's and gngmemory's properties, with a pose or without.
+#[derive(Clone)]
+struct Config {
+    name: &'static str,
+    colorhist: &'static str,
+    memory: &'static str,
+    pose: bool,
+}
+
+impl Config {
+    fn run(&self, walk: &Walk, model: &Path, mode: &str, extra: &str) -> common::PassOutput {
+        let pose = if self.pose {
+            format!("posesidecar location=\"{}\" ! ", walk.sidecar.display())
+        } else {
+            String::new()
+        };
+        let r = common::run_frames(
+            &walk.pass.frames,
+            walk.pass.width,
+            walk.pass.height,
+            10.0,
+            &format!(
+                "{pose}colorhist {} ! gngmemory name=memory mode={mode} model-location=\"{}\" {} {extra}",
+                self.colorhist,
+                model.display(),
+                self.memory
+            ),
+        );
+        assert!(r.error.is_none(), "{} {mode}: {:?}", self.name, r.error);
+        r
+    }
+}
+
+/// What one configuration gave.
+#[derive(Debug, Default)]
+struct Figures {
+    units: u32,
+    model_bytes: u64,
+    file_bytes: u64,
+    recall_1: f64,
+    recall_5: f64,
+    changed_flagged: f64,
+    unchanged_flagged: f64,
+    unchanged_alarm_frames: usize,
+    exceedance: f64,
+    objects_alarmed: usize,
+    moved_recall_1: [f64; 2],
+    moved_flagged: [f64; 2],
+}
+
+/// Frames where the object covers at least this share count as showing it.
+const SHOWN: f64 = 0.01;
+
+/// Learns, calibrates and detects with `config`; `objects` and `moved` are the test walks with
+/// the new and the moved objects.
+fn measure(
+    config: &Config,
+    dir: &Path,
+    learn: &Walk,
+    calibration: &Walk,
+    unchanged: &Walk,
+    objects: &[Walk],
+    moved: &[Walk],
+) -> Figures {
+    let model = dir.join(format!("{}.gng", config.name));
+    let _ = std::fs::remove_file(&model);
+    let learnt = config.run(learn, &model, "learn", "");
+    config.run(calibration, &model, "calibrate", "");
+    let base = config.run(unchanged, &model, "detect", "");
+    let base_scores = base.scores();
+    let t1 = quantile_threshold(&base_scores, 0.01);
+    let t5 = quantile_threshold(&base_scores, 0.05);
+    let share = |v: &[bool]| v.iter().filter(|&&c| c).count() as f64 / v.len().max(1) as f64;
+    let mut f = Figures {
+        units: learnt.units,
+        model_bytes: learnt.model_bytes,
+        file_bytes: std::fs::metadata(&model).unwrap().len(),
+        unchanged_flagged: share(&base.changed()),
+        unchanged_alarm_frames: base.alarms().iter().filter(|&&a| a).count(),
+        ..Figures::default()
+    };
+    let (mut shown, mut hit1, mut hit5, mut flagged, mut above) = (0, 0, 0, 0, 0);
+    for w in objects {
+        let r = config.run(w, &model, "detect", "");
+        let (scores, changed, alarms) = (r.scores(), r.changed(), r.alarms());
+        let frames = w.pass.showing(SHOWN);
+        shown += frames.len();
+        hit1 += frames.iter().filter(|&&i| scores[i] > t1).count();
+        hit5 += frames.iter().filter(|&&i| scores[i] > t5).count();
+        flagged += frames.iter().filter(|&&i| changed[i]).count();
+        // The paper's figure: the changed frame scores above the same frame unchanged.
+        above += frames
+            .iter()
+            .filter(|&&i| scores[i] > base_scores[i])
+            .count();
+        f.objects_alarmed += usize::from(frames.iter().any(|&i| alarms[i]));
+    }
+    let n = shown.max(1) as f64;
+    (f.recall_1, f.recall_5, f.changed_flagged, f.exceedance) = (
+        hit1 as f64 / n,
+        hit5 as f64 / n,
+        flagged as f64 / n,
+        above as f64 / n,
+    );
+    for (k, w) in moved.iter().enumerate() {
+        let r = config.run(w, &model, "detect", "");
+        let (scores, changed) = (r.scores(), r.changed());
+        let frames = w.pass.showing(SHOWN);
+        let n = frames.len().max(1) as f64;
+        f.moved_recall_1[k] = frames.iter().filter(|&&i| scores[i] > t1).count() as f64 / n;
+        f.moved_flagged[k] = frames.iter().filter(|&&i| changed[i]).count() as f64 / n;
+    }
+    f
+}
+
+#[test]
+fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
+    let dir = scratch_dir("site");
+    let site = PhotoSite::new(Recording::default()).unwrap_or_else(|e| panic!("{e}"));
+    let learn = walk(&dir, "learn", site.learn_walk());
+    let calibration = walk(&dir, "calibrate", site.calibration_walk());
+    let unchanged = walk(&dir, "unchanged", site.test_walk(&[]));
+    let new_objects = site.room.new_objects().unwrap();
+    let moved_objects = site.room.moved_objects();
+    let objects: Vec<Walk> = new_objects
+        .iter()
+        .enumerate()
+        .map(|(k, o)| walk(&dir, &format!("new{k}"), site.test_walk(&[o])))
+        .collect();
+    let moved: Vec<Walk> = moved_objects
+        .iter()
+        .enumerate()
+        .map(|(k, o)| {
+            walk(
+                &dir,
+                &format!("moved{k}"),
+                site.test_walk(&[o as &WallObject]),
+            )
+        })
+        .collect();
+    let largest = |walks: &[Walk]| {
+        walks
+            .iter()
+            .map(|w| w.pass.shares.iter().copied().fold(0.0, f64::max))
+            .collect::<Vec<f64>>()
+    };
+
+    let configs = [
+        Config {
+            name: "defaults",
+            colorhist: "",
+            memory: "",
+            pose: true,
+        },
+        Config {
+            name: "defaults-without-pose",
+            colorhist: "",
+            memory: "",
+            pose: false,
+        },
+        Config {
+            name: "paper",
+            colorhist: "columns=1 normalize=none",
+            memory: "scoring=paper growth=gng max-units=500",
+            pose: true,
+        },
+    ];
+    let figures: Vec<Figures> = configs
+        .iter()
+        .map(|c| measure(c, &dir, &learn, &calibration, &unchanged, &objects, &moved))
+        .collect();
+
+    // The false-alarm rate asked for: 5 % instead of 1 %, on the defaults' model.
+    let defaults_model = dir.join("defaults.gng");
+    let at_5 = configs[0].run(
+        &unchanged,
+        &defaults_model,
+        "detect",
+        "false-alarm-rate=0.05",
+    );
+    let flagged_at_5 =
+        at_5.changed().iter().filter(|&&c| c).count() as f64 / at_5.scores.len() as f64;
+
+    // Growth: the same footage learnt again adds (almost) nothing; twice the ground, about
+    // twice the units. Half of the first loop against the whole of it.
+    let again = configs[0].run(&learn, &defaults_model, "learn", "");
+    let loop_frames = site.recording.loop_frames;
+    let part = |name: &str, range: std::ops::Range<usize>| {
+        let mut pass = site.record(&site.learn_path()[range], &[], 1);
+        pass.sidecar = learn.pass.sidecar.clone();
+        walk(&dir, name, pass)
+    };
+    let half = part("half", 0..loop_frames / 2);
+    let whole = part("whole", 0..loop_frames);
+    let units_of = |w: &Walk, name: &str| {
+        let model = dir.join(format!("{name}.gng"));
+        let _ = std::fs::remove_file(&model);
+        configs[0].run(w, &model, "learn", "").units
+    };
+    let (units_half, units_whole) = (units_of(&half, "half"), units_of(&whole, "whole"));
+
+    println!(
+        "photographic room, {}×{} at 10 fps: learn {} frames, calibrate {}, detect {} a pass",
+        site.recording.width,
+        site.recording.height,
+        learn.pass.frames.len(),
+        calibration.pass.frames.len(),
+        unchanged.pass.frames.len()
+    );
+    println!(
+        "new objects: largest share of a frame {:?}; moved pictures {:?}; frames showing them \
+         (≥ 1 %) {:?} / {:?}",
+        largest(&objects),
+        largest(&moved),
+        objects
+            .iter()
+            .map(|w| w.pass.showing(SHOWN).len())
+            .collect::<Vec<_>>(),
+        moved
+            .iter()
+            .map(|w| w.pass.showing(SHOWN).len())
+            .collect::<Vec<_>>()
+    );
+    println!(
+        "| configuration | recall at 1 % / 5 % FA | changed frames flagged | unchanged flagged \
+         (in alarm) | changed > unchanged | objects alarmed | moved: recall at 1 % / flagged | \
+         units | model (KB a unit, file / memory) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for (c, f) in configs.iter().zip(&figures) {
+        println!(
+            "| {} | {:.1} / {:.1} % | {:.1} % | {:.2} % ({}) | {:.1} % | {} of {} | {:.0} %, {:.0} % / {:.0} %, {:.0} % | {} | {:.2} / {:.2} |",
+            c.name,
+            100.0 * f.recall_1,
+            100.0 * f.recall_5,
+            100.0 * f.changed_flagged,
+            100.0 * f.unchanged_flagged,
+            f.unchanged_alarm_frames,
+            100.0 * f.exceedance,
+            f.objects_alarmed,
+            objects.len(),
+            100.0 * f.moved_recall_1[0],
+            100.0 * f.moved_recall_1[1],
+            100.0 * f.moved_flagged[0],
+            100.0 * f.moved_flagged[1],
+            f.units,
+            f.file_bytes as f64 / f.units.max(1) as f64 / 1024.0,
+            f.model_bytes as f64 / f.units.max(1) as f64 / 1024.0,
+        );
+    }
+    println!(
+        "false-alarm-rate=0.05: {:.2} % of the unchanged walk flagged; learning the walk again: \
+         {} → {} units; half a loop {} units, the whole loop {} ({:.2}×)",
+        100.0 * flagged_at_5,
+        figures[0].units,
+        again.units,
+        units_half,
+        units_whole,
+        f64::from(units_whole) / f64::from(units_half.max(1))
+    );
+
+    let (d, no_pose) = (&figures[0], &figures[1]);
+    assert!(d.recall_1 >= 0.8, "recall at 1 % FA {}", d.recall_1);
+    assert!(
+        d.exceedance >= 0.95,
+        "changed above unchanged {}",
+        d.exceedance
+    );
+    assert!(
+        (0.005..=0.015).contains(&d.unchanged_flagged),
+        "unchanged flagged at false-alarm-rate=0.01: {}",
+        d.unchanged_flagged
+    );
+    assert!(
+        (0.025..=0.075).contains(&flagged_at_5),
+        "unchanged flagged at false-alarm-rate=0.05: {flagged_at_5}"
+    );
+    assert_eq!(
+        d.unchanged_alarm_frames, 0,
+        "alarm frames on the unchanged walk"
+    );
+    assert_eq!(d.objects_alarmed, objects.len(), "objects alarmed");
+    assert!(
+        f64::from(again.units) <= 1.05 * f64::from(d.units),
+        "learning the walk again: {} → {}",
+        d.units,
+        again.units
+    );
+    let ratio = f64::from(units_whole) / f64::from(units_half.max(1));
+    assert!((1.6..=2.4).contains(&ratio), "twice the ground: {ratio}×");
+    assert!(
+        d.file_bytes as f64 / f64::from(d.units) <= 4096.0,
+        "{} bytes a unit on disk",
+        d.file_bytes as f64 / f64::from(d.units)
+    );
+    assert!(no_pose.recall_1 > 0.0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
