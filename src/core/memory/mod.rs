@@ -780,41 +780,48 @@ impl Memory {
     }
 
     /// The calibration of `unit`'s neighbourhood: its own and its neighbours' in the network,
-    /// breadth first, until `POOL_SCORES` scores are pooled (all units when its part of the
-    /// network holds fewer).
-    fn pool(&self, unit: usize) -> (Vec<f32>, UnitStats) {
+    /// breadth first, until `POOL_SCORES` scores are pooled; a part of the network cut off
+    /// from the rest with fewer is topped up from the units nearest in pose.
+    fn pool(&mut self, unit: usize) -> (Vec<f32>, UnitStats) {
         let mut scores: Vec<f32> = Vec::new();
         let mut stats = UnitStats::default();
-        let mut seen = vec![false; self.gng.len()];
+        let mut seen = std::collections::HashSet::from([unit]);
         let mut queue = std::collections::VecDeque::from([unit]);
-        seen[unit] = true;
+        let enough = |scores: &Vec<f32>, stats: &UnitStats| {
+            scores.len() >= POOL_SCORES || stats.count as usize >= POOL_SCORES && scores.is_empty()
+        };
         while let Some(u) = queue.pop_front() {
             let c = &self.calibration[u];
             scores.extend_from_slice(&c.scores);
             stats.merge(&c.stats);
-            if scores.len() >= POOL_SCORES
-                || (scores.is_empty() && stats.count as usize >= POOL_SCORES)
-            {
+            if enough(&scores, &stats) {
                 return (scores, stats);
             }
             for n in self.gng.neighbours(u) {
-                if !seen[n] {
-                    seen[n] = true;
+                if seen.insert(n) {
                     queue.push_back(n);
                 }
             }
         }
-        if scores.len() < POOL_SCORES {
-            // A part of the network cut off from the rest, with few scores: all of them.
-            let mut all = Vec::new();
-            for c in &self.calibration {
-                all.extend_from_slice(&c.scores);
+        let q = *self.gng.weights().pose(unit);
+        let mut k = 64;
+        loop {
+            let near = self.nearest_in_pose(&q, k);
+            for &(u, _) in &near {
+                if seen.insert(u) {
+                    let c = &self.calibration[u];
+                    scores.extend_from_slice(&c.scores);
+                    stats.merge(&c.stats);
+                    if enough(&scores, &stats) {
+                        return (scores, stats);
+                    }
+                }
             }
-            if all.len() > scores.len() {
-                return (all, self.pooled_stats());
+            if near.len() < k {
+                return (scores, stats);
             }
+            k *= 4;
         }
-        (scores, stats)
     }
 
     /// The network's state for a model file.
