@@ -1,5 +1,5 @@
-// The whole product on a built-in default: a synthetic walk through a room papered with
-// pictures, with a pose sidecar; learn, calibrate, then detect with a panel added to the wall,
+// The whole product on a built-in default: walks through a room papered with photographs,
+// with a pose sidecar; learn, calibrate, then detect with a new picture hung on the wall,
 // all through real GStreamer pipelines of the plugin's elements. Writes to demo-output/:
 // scores.csv, score.png (the score over the frames with the threshold and the frames judged
 // changed, like the paper's Fig. 4), stills of changed frames, and the detection video
@@ -20,14 +20,11 @@ use gstnovelty::meta::ScoreMeta;
 
 #[allow(dead_code)]
 mod common;
-use novelty_testkit::world;
+use novelty_testkit::site::{self, PhotoSite, Recording};
 
 const W: usize = 160;
 const H: usize = 120;
 const FPS: u64 = 10;
-// The memory's growth for the demo's walks and for footage given with --video: a unit every
-// 6 frames up to 200, so that a walk of a few hundred frames is learnt in one pass.
-const GNG: &str = "max-units=200 lambda=6 epsilon-n=0.002";
 
 struct Args {
     frames: usize,
@@ -182,7 +179,7 @@ fn write_pngs(frames: &[&[u8]], pattern: &Path, width: usize, height: usize) -> 
 }
 
 /// The score over the frames (the paper's Fig. 4): scores in blue, the threshold in red,
-/// changed frames marked by a red tick, frames where the panel is visible shaded.
+/// changed frames marked by a red tick, frames where the new picture is visible shaded.
 fn plot(scores: &[(f64, f64, bool)], visible: &[bool]) -> (Vec<u8>, usize, usize) {
     let (pw, ph) = (800usize, 300usize);
     let mut img = vec![255u8; pw * ph * 3];
@@ -260,6 +257,8 @@ fn main() {
 struct Detection {
     /// (score, threshold, changed) of each frame.
     scores: Vec<(f64, f64, bool)>,
+    /// Whether each frame was in alarm (the alarm rule: 4 of the last 6 frames changed).
+    alarms: Vec<bool>,
     /// Seconds from the start of each frame.
     times: Vec<f64>,
     /// The camera's (x, y) on each frame, NaN without a pose.
@@ -268,7 +267,7 @@ struct Detection {
     regions: usize,
     /// A few changed frames as painted, RGB: (frame, pixels).
     stills: Vec<(usize, Vec<u8>)>,
-    /// Changed frames since the last still, that one included (none yet: no still).
+    /// Frames in alarm since the last still, that one included (none yet: no still).
     changed_since_still: Option<usize>,
     width: usize,
     height: usize,
@@ -276,16 +275,14 @@ struct Detection {
 
 impl Detection {
     /// Takes in one output buffer (RGB, `width`×`height`), keeping it as a still (four at
-    /// most) when it starts a run of changed frames or is the tenth changed frame since the
-    /// last still.
+    /// most) when it starts an alarm or is the tenth frame in alarm since the last still.
     fn push(&mut self, buffer: &gst::BufferRef, time: f64) {
-        let s = ScoreMeta::read(buffer)
-            .ok()
-            .flatten()
-            .map_or((0.0, 0.0, false), |s| (s.score, s.threshold, s.changed));
-        let starts_run = s.2 && !self.scores.last().is_some_and(|p| p.2);
+        let meta = ScoreMeta::read(buffer).ok().flatten();
+        let alarm = meta.as_ref().is_some_and(|s| s.alarm);
+        let s = meta.map_or((0.0, 0.0, false), |s| (s.score, s.threshold, s.changed));
+        let starts_run = alarm && !self.alarms.last().is_some_and(|&a| a);
         let since_still = self.changed_since_still.unwrap_or(usize::MAX);
-        if s.2
+        if alarm
             && (starts_run || since_still >= 10)
             && self.stills.len() < 4
             && let Ok(map) = buffer.map_readable()
@@ -294,9 +291,10 @@ impl Detection {
                 .push((self.scores.len(), map.as_slice().to_vec()));
             self.changed_since_still = Some(0);
         }
-        if s.2 {
+        if alarm {
             self.changed_since_still = self.changed_since_still.map(|n| n + 1);
         }
+        self.alarms.push(alarm);
         self.scores.push(s);
         self.times.push(time);
     }
@@ -358,6 +356,15 @@ fn report(
     );
     let (img, pw, ph) = plot(&det.scores, &visible);
     write_pngs(&[&img], &out.join("score.png"), pw, ph)?;
+    // Stills of an earlier run in the same folder would pass for this one's.
+    if let Ok(entries) = std::fs::read_dir(out) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with("still-") && name.ends_with(".png") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
     for (i, still) in &det.stills {
         write_pngs(
             &[still],
@@ -379,22 +386,39 @@ fn report(
         let shown = visible.iter().filter(|&&v| v).count();
         let caught = changed.iter().filter(|&&i| visible[i]).count();
         println!(
-            "  the panel was visible (>1 % of the frame) in {shown} frames; {caught} of them judged changed"
+            "  the new picture was visible (>1 % of the frame) in {shown} frames; {caught} of them judged changed"
         );
         println!(
-            "  frames judged changed without the panel in view: {}",
+            "  frames judged changed without the new picture in view: {}",
             changed.len() - caught
         );
     }
-    for (a, b) in spans(&changed).iter().take(6) {
+    // The alarms (the frames a user is told about), a line each.
+    let alarms: Vec<usize> = (0..det.alarms.len()).filter(|&i| det.alarms[i]).collect();
+    let alarm_spans = spans(&alarms);
+    println!(
+        "  alarms (4 of the last 6 frames changed): {} over {} frames",
+        alarm_spans.len(),
+        alarms.len()
+    );
+    for (a, b) in alarm_spans.iter().take(6) {
         let (x, y) = det.pose(*a);
         let place = if x.is_nan() {
             String::new()
         } else {
             format!(", camera near x={x:.2} m, y={y:.2} m")
         };
+        let seen = if truth.is_some() {
+            let with = (*a..=*b).filter(|&i| visible[i]).count();
+            format!(
+                "; the new picture in view on {with} of its {} frames",
+                b - a + 1
+            )
+        } else {
+            String::new()
+        };
         println!(
-            "  changed: frames {a}–{b} ({:.1}–{:.1} s){place}",
+            "  alarm: frames {a}–{b} ({:.1}–{:.1} s){place}{seen}",
             det.times[*a], det.times[*b]
         );
     }
@@ -532,7 +556,7 @@ fn footage(args: &Args, video: &Path) -> Result<(), String> {
             run_file(
                 mode,
                 &format!(
-                    "{source} ! gngmemory mode={mode} model-location=\"{}\" {GNG} ! fakesink",
+                    "{source} ! gngmemory mode={mode} model-location=\"{}\" ! fakesink",
                     model.display()
                 ),
                 |_, _| {},
@@ -587,49 +611,42 @@ fn demo(args: &Args) -> Result<(), String> {
     let out = &args.out;
     let caps = format!("video/x-raw,format=RGB,width={W},height={H},framerate={FPS}/1");
     let frames = args.frames;
-    let room = world::Room::new(42);
-    println!("gst-plugin-novelty demo: a walk through a room, {W}x{H}, {frames} frames a pass");
+    let site = PhotoSite::new(Recording {
+        width: W,
+        height: H,
+        fps: FPS as f64,
+        loop_frames: frames,
+        walk_frames: frames,
+        ..Recording::default()
+    })
+    .map_err(|e| e.to_string())?;
+    println!(
+        "gst-plugin-novelty demo: walks through a room papered with photographs, {W}x{H}, \
+         {frames} frames a pass"
+    );
 
     // Learn: three loops round the room; calibrate on a fourth; detect on a fifth path, with
-    // a blue panel hung on the wall. Every sidecar has 2 cm and 1° of pose noise.
+    // a picture that was on no wall hung up. Every sidecar has 2 cm and 1° of pose noise, the
+    // light drifts by 2 %, the camera has sensor noise.
     let model = out.join("room.gng");
     let _ = std::fs::remove_file(&model);
-    let pass =
-        |name: &str, path: &[world::CameraPose], object: Option<&world::WallObject>, seed| {
-            let rendered: Vec<world::Frame> = path
-                .iter()
-                .map(|&p| world::render(&room, p, W, H, object, 1.0))
-                .collect();
-            let sidecar = out.join(format!("{name}.tum"));
-            std::fs::write(
-                &sidecar,
-                world::tum_sidecar(path, FPS as f64, 0.02, 1f64.to_radians(), seed),
-            )
-            .map_err(|e| e.to_string())?;
-            Ok::<_, String>((rendered, sidecar))
-        };
-    let mut learn_path = Vec::new();
-    for (radius, phase) in [(0.5, 0.0), (1.0, 0.7), (1.5, 2.1)] {
-        learn_path.extend(world::loop_path(frames, radius, phase, 0.35, 0.1));
-    }
-    let (learn, learn_tum) = pass("learn", &learn_path, None, 1)?;
-    let gng = GNG;
+    let save = |name: &str, pass: site::Pass| {
+        let sidecar = out.join(format!("{name}.tum"));
+        std::fs::write(&sidecar, &pass.sidecar).map_err(|e| e.to_string())?;
+        Ok::<_, String>((pass, sidecar))
+    };
+    let (learn, learn_tum) = save("learn", site.learn_walk())?;
     run(
         "learn",
         &format!(
             "appsrc name=src format=time caps={caps} ! posesidecar location=\"{}\" ! colorhist \
-             ! gngmemory mode=learn model-location=\"{}\" {gng} ! fakesink",
+             ! gngmemory mode=learn model-location=\"{}\" ! fakesink",
             learn_tum.display(),
             model.display()
         ),
-        &learn.iter().map(|f| f.rgb.clone()).collect::<Vec<_>>(),
+        &learn.frames,
     )?;
-    let (calib, calib_tum) = pass(
-        "calibrate",
-        &world::loop_path(frames, 1.25, 1.3, 0.35, 0.1),
-        None,
-        2,
-    )?;
+    let (calib, calib_tum) = save("calibrate", site.calibration_walk())?;
     run(
         "calibrate",
         &format!(
@@ -638,21 +655,11 @@ fn demo(args: &Args) -> Result<(), String> {
             calib_tum.display(),
             model.display()
         ),
-        &calib.iter().map(|f| f.rgb.clone()).collect::<Vec<_>>(),
+        &calib.frames,
     )?;
-    let panel = world::WallObject {
-        angle: 1.2,
-        width: 0.9,
-        bottom: 0.2,
-        height: 1.6,
-        look: world::Look::Flat([40, 90, 200]),
-    };
-    let (detect, detect_tum) = pass(
-        "detect",
-        &world::loop_path(frames, 0.8, 0.4, 0.3, 0.08),
-        Some(&panel),
-        3,
-    )?;
+    let objects = site.room.new_objects().map_err(|e| e.to_string())?;
+    let picture = &objects[3];
+    let (detect, detect_tum) = save("detect", site.test_walk(&[picture]))?;
     let (outputs, messages) = run(
         "detect",
         &format!(
@@ -662,7 +669,7 @@ fn demo(args: &Args) -> Result<(), String> {
             detect_tum.display(),
             model.display()
         ),
-        &detect.iter().map(|f| f.rgb.clone()).collect::<Vec<_>>(),
+        &detect.frames,
     )?;
 
     let mut det = Detection {
@@ -674,7 +681,7 @@ fn demo(args: &Args) -> Result<(), String> {
         det.push(b, i as f64 / FPS as f64);
     }
     det.take_messages(&messages);
-    let truth: Vec<f64> = detect.iter().map(|f| f.object_share).collect();
+    let truth: Vec<f64> = detect.shares.clone();
 
     // The detection video.
     let video_data: Vec<Vec<u8>> = outputs
@@ -712,13 +719,13 @@ fn demo(args: &Args) -> Result<(), String> {
                      ! filesink location=\"{}\"",
                     path.display()
                 ),
-                &frames.iter().map(|f| f.rgb.clone()).collect::<Vec<_>>(),
+                &frames.frames,
             )?;
             std::fs::copy(tum, out.join(format!("{name}.tum"))).map_err(|e| e.to_string())?;
         }
         println!(
             "\nthe walks, as raw-RGB Matroska with their sidecars: walk1 (learnt), walk2 \
-             (calibrated), walk3 (detected, with the panel) .mkv and .tum in {}/",
+             (calibrated), walk3 (detected, with the new picture) .mkv and .tum in {}/",
             out.display()
         );
     }

@@ -9,6 +9,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use common::world::{self, CameraPose, Look, Room, WallObject};
 use gst::prelude::*;
+use gstnovelty::core::detector::ThresholdSource;
 use gstnovelty::meta::ScoreMeta;
 
 const W: usize = 96;
@@ -517,7 +518,10 @@ fn light_passes(
         let (bright_run, dark_run) = (memory.detect(&brighter), memory.detect(&darker));
         let (bright, dark) = (share_flagged(&bright_run), share_flagged(&dark_run));
         if normalize == "memory" && name == "strips" {
-            // gngmemory measures the light, and colorhist bins with the gain that undoes it.
+            // gngmemory measures the light, and colorhist bins with the gain that undoes it: the
+            // mean within 1 %, every frame within 4 % (the gain asked for reaches colorhist a
+            // frame or two later, as the threads run; the estimate of a frame moves by a few
+            // percent with what is in view, most in the room of real photographs).
             for (run, light) in [(&bright_run, 1.12), (&dark_run, 0.88)] {
                 let measured: Vec<f64> = run.scores[30..]
                     .iter()
@@ -528,9 +532,13 @@ fn light_passes(
                     (mean - light).abs() < 0.01,
                     "light {light} measured as {mean}"
                 );
+                let worst = measured
+                    .iter()
+                    .map(|&l| (l - light).abs())
+                    .fold(0.0, f64::max);
                 assert!(
-                    measured.iter().all(|&l| (l - light).abs() < 0.03),
-                    "light {light}: {measured:?}"
+                    worst < 0.04,
+                    "light {light}: a frame off by {worst}: {measured:?}"
                 );
             }
         }
@@ -1115,6 +1123,28 @@ fn detect_without_calibration_needs_a_threshold() {
     assert!(r.error.is_none(), "{:?}", r.error);
     let s = r.scores[5].as_ref().unwrap();
     assert!(s.threshold > 0.0 && s.score.is_finite());
+    // Set by the false-alarm rate asked for, and said so; a fixed threshold and the σ rule are
+    // named too, in the meta and in the message.
+    assert_eq!(s.threshold_rule, ThresholdSource::FalseAlarmRate);
+    for (extra, rule) in [
+        ("threshold=1.5", ThresholdSource::Fixed),
+        ("false-alarm-rate=0", ThresholdSource::Sigma),
+    ] {
+        let r = run_pass(
+            &frames[..3],
+            None,
+            &format!(
+                "mode=detect model-location=\"{}\" message=all {extra}",
+                model.display()
+            ),
+        );
+        assert!(r.error.is_none(), "{:?}", r.error);
+        assert_eq!(r.scores[1].as_ref().unwrap().threshold_rule, rule);
+        assert_eq!(
+            r.messages[1].get::<&str>("threshold-rule").unwrap(),
+            rule.nick()
+        );
+    }
     // The defaults: twelve strips, scored by strips, each strip's match reported.
     assert_eq!(s.expected.len(), 12 * 1000);
     assert_eq!(s.strips.len(), 12);
@@ -1127,6 +1157,133 @@ fn detect_without_calibration_needs_a_threshold() {
         (total - (W * H) as f32).abs() < 1.0,
         "expected counts sum to {total}"
     );
+}
+
+#[test]
+fn an_empty_model_location_is_refused_at_start() {
+    let frames = vec![vec![128u8; W * H * 3]; 2];
+    for mode in ["learn", "detect threshold=1"] {
+        let r = run_pass(&frames, None, &format!("mode={mode} model-location=\"\""));
+        expect_error(&r, gst::ResourceError::NotFound, &["model-location"]);
+        assert!(r.scores.is_empty(), "refused before the first frame");
+    }
+}
+
+#[test]
+fn a_full_memory_merges_warns_once_and_stays_within_its_budget() {
+    // Frames of ever new colours, a colour of its own every 8 columns: every one a new place,
+    // so the memory grows until its budget (1 MiB, some 600 units here) and then merges.
+    let mut rng = common::reference::Rng::new(17);
+    let frames: Vec<Vec<u8>> = (0..1500)
+        .map(|_| {
+            let colours: Vec<[u64; 3]> = (0..W / 8)
+                .map(|_| [rng.below(256), rng.below(256), rng.below(256)])
+                .collect();
+            (0..W * H * 3)
+                .map(|i| {
+                    let base = colours[(i / 3) % W / 8][i % 3];
+                    ((base + rng.below(60)) % 256) as u8
+                })
+                .collect()
+        })
+        .collect();
+    common::init();
+    let dir = scratch_dir();
+    let model = dir.join("full.gng");
+    let pipeline = common::launch(&format!(
+        "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
+         ! colorhist ! gngmemory name=memory mode=learn memory-budget=1 model-location=\"{}\" \
+         ! fakesink",
+        model.display()
+    ));
+    let src = common::app_src(&pipeline, "src");
+    pipeline.set_state(gst::State::Playing).unwrap();
+    for (i, rgb) in frames.iter().enumerate() {
+        let mut b = gst::Buffer::from_slice(rgb.clone());
+        b.get_mut()
+            .unwrap()
+            .set_pts(gst::ClockTime::from_mseconds(100 * i as u64));
+        src.push_buffer(b).unwrap();
+    }
+    src.end_of_stream().unwrap();
+    let bus = pipeline.bus().unwrap();
+    let mut warnings = Vec::new();
+    while let Some(msg) = bus.timed_pop(gst::ClockTime::from_seconds(30)) {
+        match msg.view() {
+            gst::MessageView::Warning(w) => warnings.push(w.error().message().to_string()),
+            gst::MessageView::Error(e) => panic!("{}", e.error()),
+            gst::MessageView::Eos(_) => break,
+            _ => {}
+        }
+    }
+    let memory = pipeline.by_name("memory").unwrap();
+    let bytes = memory.property::<u64>("model-bytes");
+    let units = memory.property::<u32>("units");
+    pipeline.set_state(gst::State::Null).unwrap();
+    assert_eq!(
+        warnings.len(),
+        1,
+        "{warnings:?} ({units} units, {bytes} bytes)"
+    );
+    assert!(
+        warnings[0].contains("memory is full") && warnings[0].contains("memory-budget"),
+        "{}",
+        warnings[0]
+    );
+    assert!(bytes <= 1 << 20, "{bytes} bytes");
+    assert!(units > 200, "{units} units in 1 MiB");
+    let saved = gstnovelty::core::model::load(&model).unwrap();
+    assert_eq!(saved.units() as u32, units);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_calibration_without_scores_needs_calibrating_again_for_a_false_alarm_rate() {
+    // As a model of format 2 loads: per-unit statistics, no scores kept.
+    let dir = scratch_dir();
+    let (model, frames) = small_model(&dir);
+    let c = run_pass(
+        &frames,
+        None,
+        &format!("mode=calibrate model-location=\"{}\"", model.display()),
+    );
+    assert!(c.error.is_none(), "{:?}", c.error);
+    let m = gstnovelty::core::model::load(&model).unwrap();
+    let stats_only = m
+        .calibration()
+        .iter()
+        .map(|c| gstnovelty::core::memory::calibration::UnitCalibration {
+            stats: c.stats,
+            scores: Vec::new(),
+        })
+        .collect();
+    let old = gstnovelty::core::memory::Memory::from_parts(
+        m.histogram,
+        m.layout,
+        m.gng().clone(),
+        m.growth(),
+        stats_only,
+    );
+    gstnovelty::core::model::save(&old, &model).unwrap();
+    let detect = |extra: &str| {
+        run_pass(
+            &frames[..3],
+            None,
+            &format!("mode=detect model-location=\"{}\" {extra}", model.display()),
+        )
+    };
+    expect_error(
+        &detect(""),
+        gst::LibraryError::Settings,
+        &["no scores", "mode=calibrate", "false-alarm-rate=0"],
+    );
+    let r = detect("false-alarm-rate=0");
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert_eq!(
+        r.scores[0].as_ref().unwrap().threshold_rule,
+        ThresholdSource::Sigma
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -38,10 +38,21 @@ fn walk(dir: &Path, name: &str, pass: Pass) -> Walk {
 /// How a configuration is run: colorhist's and gngmemory's properties, with a pose or without.
 #[derive(Clone)]
 struct Config {
-    name: &'static str,
-    colorhist: &'static str,
-    memory: &'static str,
+    name: String,
+    colorhist: String,
+    memory: String,
     pose: bool,
+}
+
+impl Config {
+    fn new(name: &str, colorhist: &str, memory: &str, pose: bool) -> Self {
+        Config {
+            name: name.into(),
+            colorhist: colorhist.into(),
+            memory: memory.into(),
+            pose,
+        }
+    }
 }
 
 impl Config {
@@ -150,31 +161,60 @@ fn measure(
     f
 }
 
-#[test]
-fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
-    let dir = scratch_dir("site");
+/// The site's walks, recorded into `dir`.
+struct Walks {
+    site: PhotoSite,
+    learn: Walk,
+    calibration: Walk,
+    unchanged: Walk,
+    objects: Vec<Walk>,
+    moved: Vec<Walk>,
+}
+
+fn walks(dir: &Path) -> Walks {
     let site = PhotoSite::new(Recording::default()).unwrap_or_else(|e| panic!("{e}"));
-    let learn = walk(&dir, "learn", site.learn_walk());
-    let calibration = walk(&dir, "calibrate", site.calibration_walk());
-    let unchanged = walk(&dir, "unchanged", site.test_walk(&[]));
+    let learn = walk(dir, "learn", site.learn_walk());
+    let calibration = walk(dir, "calibrate", site.calibration_walk());
+    let unchanged = walk(dir, "unchanged", site.test_walk(&[]));
     let new_objects = site.room.new_objects().unwrap();
     let moved_objects = site.room.moved_objects();
     let objects: Vec<Walk> = new_objects
         .iter()
         .enumerate()
-        .map(|(k, o)| walk(&dir, &format!("new{k}"), site.test_walk(&[o])))
+        .map(|(k, o)| walk(dir, &format!("new{k}"), site.test_walk(&[o])))
         .collect();
     let moved: Vec<Walk> = moved_objects
         .iter()
         .enumerate()
         .map(|(k, o)| {
             walk(
-                &dir,
+                dir,
                 &format!("moved{k}"),
                 site.test_walk(&[o as &WallObject]),
             )
         })
         .collect();
+    Walks {
+        site,
+        learn,
+        calibration,
+        unchanged,
+        objects,
+        moved,
+    }
+}
+
+#[test]
+fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
+    let dir = scratch_dir("site");
+    let Walks {
+        site,
+        learn,
+        calibration,
+        unchanged,
+        objects,
+        moved,
+    } = walks(&dir);
     let largest = |walks: &[Walk]| {
         walks
             .iter()
@@ -183,24 +223,14 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
     };
 
     let configs = [
-        Config {
-            name: "defaults",
-            colorhist: "",
-            memory: "",
-            pose: true,
-        },
-        Config {
-            name: "defaults-without-pose",
-            colorhist: "",
-            memory: "",
-            pose: false,
-        },
-        Config {
-            name: "paper",
-            colorhist: "columns=1 normalize=none",
-            memory: "scoring=paper growth=gng max-units=500",
-            pose: true,
-        },
+        Config::new("defaults", "", "", true),
+        Config::new("defaults-without-pose", "", "", false),
+        Config::new(
+            "paper",
+            "columns=1 normalize=none",
+            "scoring=paper growth=gng max-units=500",
+            true,
+        ),
     ];
     let figures: Vec<Figures> = configs
         .iter()
@@ -261,12 +291,12 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
     println!(
         "| configuration | recall at 1 % / 5 % FA | changed frames flagged | unchanged flagged \
          (in alarm) | changed > unchanged | objects alarmed | moved: recall at 1 % / flagged | \
-         units | model (KB a unit, file / memory) |"
+         units | model file (KB a unit) | heap (MiB) |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for (c, f) in configs.iter().zip(&figures) {
         println!(
-            "| {} | {:.1} / {:.1} % | {:.1} % | {:.2} % ({}) | {:.1} % | {} of {} | {:.0} %, {:.0} % / {:.0} %, {:.0} % | {} | {:.2} / {:.2} |",
+            "| {} | {:.1} / {:.1} % | {:.1} % | {:.2} % ({}) | {:.1} % | {} of {} | {:.0} %, {:.0} % / {:.0} %, {:.0} % | {} | {:.2} | {:.1} |",
             c.name,
             100.0 * f.recall_1,
             100.0 * f.recall_5,
@@ -282,7 +312,7 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
             100.0 * f.moved_flagged[1],
             f.units,
             f.file_bytes as f64 / f.units.max(1) as f64 / 1024.0,
-            f.model_bytes as f64 / f.units.max(1) as f64 / 1024.0,
+            f.model_bytes as f64 / f64::from(1 << 20),
         );
     }
     println!(
@@ -331,5 +361,47 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
         d.file_bytes as f64 / f64::from(d.units)
     );
     assert!(no_pose.recall_1 > 0.0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The figures of gngmemory.md's "Choosing the insertion threshold": the defaults with
+/// `insertion-threshold` changed.
+///
+///     cargo test --release --test photographs insertion_threshold -- --ignored --nocapture
+#[test]
+#[ignore = "a measurement for the documents, a few minutes"]
+fn insertion_threshold_sweep() {
+    let dir = scratch_dir("sweep");
+    let w = walks(&dir);
+    println!(
+        "| insertion-threshold | units | model file | recall at 1 % / 5 % FA | unchanged flagged | changed flagged |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for fraction in [0.25, 0.35, 0.5, 0.7, 1.0] {
+        let config = Config::new(
+            &format!("fraction-{fraction}"),
+            "",
+            &format!("insertion-threshold={fraction}"),
+            true,
+        );
+        let f = measure(
+            &config,
+            &dir,
+            &w.learn,
+            &w.calibration,
+            &w.unchanged,
+            &w.objects,
+            &w.moved,
+        );
+        println!(
+            "| {fraction} | {} | {:.2} MiB | {:.1} / {:.1} % | {:.2} % | {:.1} % |",
+            f.units,
+            f.file_bytes as f64 / f64::from(1 << 20),
+            100.0 * f.recall_1,
+            100.0 * f.recall_5,
+            100.0 * f.unchanged_flagged,
+            100.0 * f.changed_flagged
+        );
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

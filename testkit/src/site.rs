@@ -33,8 +33,10 @@ pub struct Recording {
     pub width: usize,
     pub height: usize,
     pub fps: f64,
-    /// Frames of each learning loop; the calibration and test walks have 9/8 of it.
+    /// Frames of each of the three learning loops.
     pub loop_frames: usize,
+    /// Frames of the calibration walk and of the test walk.
+    pub walk_frames: usize,
     /// The sensor's noise, its standard deviation in levels.
     pub noise: f64,
     /// The light's drift along each walk: a slow sine of this amplitude (0.02 = ±2 %).
@@ -50,6 +52,7 @@ impl Default for Recording {
             height: 240,
             fps: 10.0,
             loop_frames: 800,
+            walk_frames: 900,
             noise: 2.0,
             drift: 0.02,
         }
@@ -74,10 +77,6 @@ impl PhotoSite {
         })
     }
 
-    fn walk_frames(&self) -> usize {
-        self.recording.loop_frames * 9 / 8
-    }
-
     /// The learning walk: three loops round the room (radii 0.5, 1.0 and 1.5 m), looking at
     /// the walls with the head swinging.
     pub fn learn_path(&self) -> Vec<CameraPose> {
@@ -90,12 +89,12 @@ impl PhotoSite {
 
     /// The calibration walk: a fourth loop, 1.25 m.
     pub fn calibration_path(&self) -> Vec<CameraPose> {
-        world::loop_path(self.walk_frames(), 1.25, 1.3, 0.35, 0.1)
+        world::loop_path(self.recording.walk_frames, 1.25, 1.3, 0.35, 0.1)
     }
 
     /// The test walk: a fifth path (0.8 m, its own head swing) that no other pass walks.
     pub fn test_path(&self) -> Vec<CameraPose> {
-        world::loop_path(self.walk_frames(), 0.8, 0.4, 0.3, 0.08)
+        world::loop_path(self.recording.walk_frames, 0.8, 0.4, 0.3, 0.08)
     }
 
     pub fn learn_walk(&self) -> Pass {

@@ -216,8 +216,7 @@ impl Memory {
     }
 
     /// The bytes the memory's model takes on the heap: the units, the network's state, the
-    /// calibration and the pose index (the caches of the scoring, a few megabytes at most, not
-    /// counted).
+    /// calibration and the pose index; not the caches (`cache_bytes`, a few MiB at most).
     pub fn heap_bytes(&self) -> usize {
         let calibration: usize = self
             .calibration
@@ -231,9 +230,9 @@ impl Memory {
             + self.index.as_ref().map_or(0, PoseIndex::heap_bytes)
     }
 
-    /// Bytes of the scoring's caches (not part of the model).
+    /// Bytes of the caches: the scoring's, and the dense copies of the units being learnt.
     pub fn cache_bytes(&self) -> usize {
-        self.strip_cache.heap_bytes()
+        self.strip_cache.heap_bytes() + self.gng.weights().learning_bytes()
     }
 
     pub fn calibration(&self) -> &[UnitCalibration] {

@@ -304,14 +304,18 @@ impl Units {
     }
 
     /// Bytes the units take on the heap (with the allocations' own bookkeeping, 16 bytes
-    /// each, as glibc's allocator has it).
+    /// each, as glibc's allocator has it), the dense copies of the units being learnt apart.
     pub fn heap_bytes(&self) -> usize {
         let per_unit = std::mem::size_of::<[f32; POSE_DIMS]>()
             + std::mem::size_of::<Box<[u8]>>()
             + std::mem::size_of::<f32>()
             + 16;
-        let hot: usize = self.hot.iter().map(|(_, d)| d.len() * 4 + 32).sum();
-        self.len() * per_unit + self.hist.iter().map(|b| b.len()).sum::<usize>() + hot
+        self.len() * per_unit + self.hist.iter().map(|b| b.len()).sum::<usize>()
+    }
+
+    /// Bytes of the dense copies of the units being learnt (`HOT_UNITS` at most).
+    pub fn learning_bytes(&self) -> usize {
+        self.hot.iter().map(|(_, d)| d.len() * 4 + 32).sum()
     }
 
     /// The encoded histogram of `unit`, as the model file stores it.
