@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 use common::quantile_threshold;
 use novelty_testkit::site::{Pass, PhotoSite, Recording};
-use novelty_testkit::world::WallObject;
+use novelty_testkit::world::{PhotoRoom, WallObject};
 
 fn scratch_dir(name: &str) -> PathBuf {
     let dir =
@@ -403,5 +403,52 @@ fn insertion_threshold_sweep() {
             100.0 * f.changed_flagged
         );
     }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Two rooms alike, one picture hanging in the first only; then hung at its place in the second
+/// too, so that the second looks just like the first: without a pose, the memory of the first
+/// room explains it; with one, the second room's memory does not.
+#[test]
+fn the_pose_tells_two_rooms_alike_apart() {
+    let dir = scratch_dir("twin");
+    let (room, object) = PhotoRoom::twin(42).unwrap_or_else(|e| panic!("{e}"));
+    let site = PhotoSite::with_room(room, Recording::default());
+    let learn = walk(&dir, "learn", site.learn_walk());
+    let calibration = walk(&dir, "calibrate", site.calibration_walk());
+    let unchanged = walk(&dir, "unchanged", site.test_walk(&[]));
+    let hung = walk(&dir, "hung", site.test_walk(&[&object]));
+    let mut rows = Vec::new();
+    for pose in [true, false] {
+        let config = Config::new(if pose { "pose" } else { "no-pose" }, "", "", pose);
+        let f = measure(
+            &config,
+            &dir,
+            &learn,
+            &calibration,
+            &unchanged,
+            std::slice::from_ref(&hung),
+            &[],
+        );
+        println!(
+            "two rooms alike, the picture of the first hung in the second ({} frames show it), \
+             {}: recall at 1 % / 5 % FA {:.1} / {:.1} %, its frames flagged {:.1} %, unchanged \
+             walk flagged {:.2} %, {} units",
+            hung.pass.showing(SHOWN).len(),
+            config.name,
+            100.0 * f.recall_1,
+            100.0 * f.recall_5,
+            100.0 * f.changed_flagged,
+            100.0 * f.unchanged_flagged,
+            f.units
+        );
+        rows.push(f);
+    }
+    assert!(
+        rows[0].recall_1 >= rows[1].recall_1 + 0.2,
+        "with pose {}, without {}",
+        rows[0].recall_1,
+        rows[1].recall_1
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -77,6 +77,11 @@ impl PhotoSite {
         })
     }
 
+    /// The same walks in another room.
+    pub fn with_room(room: PhotoRoom, recording: Recording) -> Self {
+        PhotoSite { room, recording }
+    }
+
     /// The learning walk: three loops round the room (radii 0.5, 1.0 and 1.5 m), looking at
     /// the walls with the head swinging.
     pub fn learn_path(&self) -> Vec<CameraPose> {

@@ -223,8 +223,82 @@ pub struct PhotoRoom {
     pub hung: Vec<Hung>,
 }
 
+/// The paint of the photographic rooms on a `tw`×`th` wall: a warm off-white, lightly
+/// mottled, with a slow change of tone round the room.
+fn paint(tw: usize, th: usize, seed: u64) -> Vec<[u8; 3]> {
+    let mut grain = Rng::new(seed ^ 0x5eed);
+    let mut texture = Vec::with_capacity(tw * th);
+    for y in 0..th {
+        for x in 0..tw {
+            let a = x as f64 / tw as f64 * std::f64::consts::TAU;
+            let tone = 6.0 * (3.0 * a).sin() + 4.0 * (y as f64 / th as f64 - 0.5);
+            let n = grain.below(9) as f64 - 4.0;
+            let v = 190.0 + tone + n;
+            texture.push([v + 6.0, v, v - 12.0].map(|c| c.round().clamp(0.0, 255.0) as u8));
+        }
+    }
+    texture
+}
+
 impl PhotoRoom {
     pub fn new(seed: u64) -> Result<PhotoRoom, PhotoError> {
+        Self::hang(seed, std::f64::consts::TAU * ROOM_RADIUS)
+    }
+
+    /// Two rooms alike, as a building has: the photographs of `new` hung over half the wall,
+    /// and the other half the same, but for one picture that hangs in the first half only.
+    /// Returns the room and that picture as an object hung at its place in the second half
+    /// (which makes the second half look just like the first).
+    pub fn twin(seed: u64) -> Result<(PhotoRoom, WallObject), PhotoError> {
+        let half = std::f64::consts::PI * ROOM_RADIUS;
+        let mut twin = Self::hang(seed, half)?;
+        let (tw, th) = (twin.room.texture_w, twin.room.texture_h);
+        let missing = twin.hung.len() / 2;
+        for y in 0..th {
+            for x in 0..tw / 2 {
+                twin.room.texture[y * tw + x + tw / 2] = twin.room.texture[y * tw + x];
+            }
+        }
+        // The missing picture's place in the second half, bare paint (the first half's).
+        let h = twin.hung[missing].clone();
+        let bare = paint(tw, th, seed);
+        let texel = |m: f64| (m * PHOTO_TEXELS_PER_METRE).round() as usize;
+        let (x0, x1) = (
+            texel((h.angle - h.width / 2.0) * ROOM_RADIUS) + tw / 2,
+            texel((h.angle + h.width / 2.0) * ROOM_RADIUS) + tw / 2 + 1,
+        );
+        let (y0, y1) = (
+            texel(WALL_HEIGHT - h.bottom - h.height),
+            texel(WALL_HEIGHT - h.bottom) + 1,
+        );
+        for y in y0..y1.min(th) {
+            for x in x0..x1.min(tw) {
+                twin.room.texture[y * tw + x] = bare[y * tw + x - tw / 2];
+            }
+        }
+        let copies: Vec<Hung> = twin
+            .hung
+            .iter()
+            .enumerate()
+            .filter(|&(k, _)| k != missing)
+            .map(|(_, h)| Hung {
+                angle: h.angle + std::f64::consts::PI,
+                ..h.clone()
+            })
+            .collect();
+        let object = WallObject {
+            angle: h.angle + std::f64::consts::PI,
+            width: h.width,
+            bottom: h.bottom,
+            height: h.height,
+            look: Look::Picture(Arc::clone(&h.picture)),
+        };
+        twin.hung.extend(copies);
+        Ok((twin, object))
+    }
+
+    /// Hangs the photographs over the first `span` metres of the wall.
+    fn hang(seed: u64, span: f64) -> Result<PhotoRoom, PhotoError> {
         let mut rng = Rng::new(seed);
         let mut order: Vec<&'static str> = photos::WALL_PHOTOS.to_vec();
         for i in (1..order.len()).rev() {
@@ -234,25 +308,13 @@ impl PhotoRoom {
         let circumference = std::f64::consts::TAU * ROOM_RADIUS;
         let tw = (circumference * PHOTO_TEXELS_PER_METRE).round() as usize;
         let th = (WALL_HEIGHT * PHOTO_TEXELS_PER_METRE).round() as usize;
-        // The paint: a warm off-white, lightly mottled, with a slow change of tone round the
-        // room.
-        let mut grain = Rng::new(seed ^ 0x5eed);
-        let mut texture = Vec::with_capacity(tw * th);
-        for y in 0..th {
-            for x in 0..tw {
-                let a = x as f64 / tw as f64 * std::f64::consts::TAU;
-                let tone = 6.0 * (3.0 * a).sin() + 4.0 * (y as f64 / th as f64 - 0.5);
-                let n = grain.below(9) as f64 - 4.0;
-                let v = 190.0 + tone + n;
-                texture.push([v + 6.0, v, v - 12.0].map(|c| c.round().clamp(0.0, 255.0) as u8));
-            }
-        }
+        let mut texture = paint(tw, th, seed);
         let mut hung = Vec::new();
         let mut photos = order.into_iter().peekable();
         let mut at = 0.1 + 0.2 * unit();
         'columns: while photos.peek().is_some() {
             let column = 0.7 + 0.4 * unit();
-            if at + column + 0.1 > circumference {
+            if at + column + 0.1 > span {
                 break;
             }
             let mut bottom = 0.35 + 0.3 * unit();
