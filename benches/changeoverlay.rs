@@ -8,9 +8,9 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use gstnovelty::core::backprojection::{BackProjector, bin_excess};
-use gstnovelty::core::histogram::{
-    HistogramParams, Histogrammer, PixelFormat, YuvMatrix, YuvRange, YuvToRgb,
-};
+use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
+use gstnovelty::core::frame::PixelFormat;
+use gstnovelty::core::histogram::{HistogramParams, Histogrammer};
 use gstnovelty::core::paint::{Area, FrameMut, paint_area};
 use gstnovelty::meta::{HistogramMeta, ScoreMeta};
 

@@ -14,9 +14,9 @@
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use gstnovelty::core::histogram::{
-    GAIN_ONE, HistogramParams, Histogrammer, Normalize, PixelFormat, YuvToRgb,
-};
+use gstnovelty::core::colour::YuvToRgb;
+use gstnovelty::core::frame::PixelFormat;
+use gstnovelty::core::histogram::{GAIN_ONE, HistogramParams, Histogrammer, Normalize};
 
 use novelty_testkit::reference;
 

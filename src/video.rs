@@ -4,7 +4,8 @@
 use gst_video::prelude::*;
 use gst_video::{VideoColorMatrix, VideoColorRange, VideoFormat};
 
-use crate::core::histogram::{self, Frame, PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
+use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
+use crate::core::frame::{Frame, PixelFormat};
 
 /// The formats the video elements read, and the core layout of each.
 pub(crate) const FORMATS: [(VideoFormat, PixelFormat); 13] = [
@@ -59,7 +60,7 @@ pub(crate) fn core_frame<'a, T>(
     frame: &'a gst_video::VideoFrameRef<T>,
     format: PixelFormat,
     yuv: YuvToRgb,
-) -> Result<Frame<'a>, histogram::HistogramError> {
+) -> Result<Frame<'a>, crate::core::frame::FrameError> {
     let n = frame.n_planes() as usize;
     let mut planes: [&[u8]; 3] = [&[]; 3];
     let mut strides = [0usize; 3];

@@ -5,10 +5,9 @@ mod common;
 
 use gst::prelude::*;
 use gst_video::prelude::*;
-use gstnovelty::core::histogram::{
-    GAIN_ONE, Histogram, HistogramParams, Histogrammer, Normalize, PixelFormat, YuvMatrix,
-    YuvRange, YuvToRgb,
-};
+use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
+use gstnovelty::core::frame::PixelFormat;
+use gstnovelty::core::histogram::{GAIN_ONE, Histogram, HistogramParams, Histogrammer, Normalize};
 use gstnovelty::core::paint::{FrameMut, paint};
 use gstnovelty::meta::{HistogramMeta, ScoreMeta, StripScore};
 

@@ -5,10 +5,9 @@ mod common;
 
 use common::reference::{Rng, reference_histogram, reference_histogram_with, scene_frame};
 use gst::prelude::*;
-use gstnovelty::core::histogram::{
-    Frame, GAIN_ONE, HistogramParams, Histogrammer, MAX_GAIN, Normalize, PixelFormat, YuvMatrix,
-    YuvRange, YuvToRgb,
-};
+use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
+use gstnovelty::core::frame::{Frame, PixelFormat};
+use gstnovelty::core::histogram::{GAIN_ONE, HistogramParams, Histogrammer, MAX_GAIN, Normalize};
 use gstnovelty::meta::HistogramMeta;
 
 fn all_params() -> Vec<HistogramParams> {

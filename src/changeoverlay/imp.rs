@@ -12,7 +12,8 @@ use super::ChangeOverlayMode;
 use crate::core::backprojection::{
     BackProjector, Region, bin_excess, heat_level, keep_changed_strips,
 };
-use crate::core::histogram::{PixelFormat, YuvMatrix, YuvRange, YuvToRgb};
+use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
+use crate::core::frame::PixelFormat;
 use crate::core::paint::{Area, FrameMut, paint, paint_area};
 use crate::meta::{HistogramMeta, ScoreMeta};
 use crate::video::{colorimetry, core_frame, pixel_format};

@@ -7,9 +7,9 @@ use gst::subclass::prelude::*;
 use gst_base::subclass::prelude::*;
 
 use super::NoveltyNormalize;
-use crate::core::histogram::{
-    self, GAIN_ONE, HistogramParams, Histogrammer, MAX_GAIN, MIN_GAIN, PixelFormat, YuvToRgb,
-};
+use crate::core::colour::YuvToRgb;
+use crate::core::frame::PixelFormat;
+use crate::core::histogram::{self, GAIN_ONE, HistogramParams, Histogrammer, MAX_GAIN, MIN_GAIN};
 use crate::meta::HistogramMeta;
 use crate::video::{core_frame, pixel_format, yuv_conversion};
 

@@ -4,8 +4,9 @@
 // least λ pixels are kept. A per-pixel counter adds the temporal filter the paper asks for:
 // a pixel counts only once it has been in the mask that many consecutive frames.
 
+use crate::core::frame::Frame;
 use crate::core::histogram::{
-    Frame, GAIN_ONE, HistogramError, HistogramParams, Histogrammer, check_gain, strip_of,
+    GAIN_ONE, HistogramError, HistogramParams, Histogrammer, check_gain, strip_of,
 };
 
 /// A kept region: its bounding box and its number of pixels.
@@ -398,7 +399,9 @@ const KEPT: u8 = 1;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::histogram::{Normalize, PixelFormat, YuvToRgb};
+    use crate::core::colour::YuvToRgb;
+    use crate::core::frame::PixelFormat;
+    use crate::core::histogram::Normalize;
 
     const W: usize = 40;
     const H: usize = 30;

@@ -3,7 +3,9 @@
 //! that turns a buffer into a call of one of these modules.
 
 pub mod backprojection;
+pub mod colour;
 pub mod detector;
+pub mod frame;
 pub mod gng;
 pub mod histogram;
 pub mod memory;

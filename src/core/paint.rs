@@ -3,7 +3,8 @@
 // converted once with the stream's colorimetry, and chroma is painted from the pixel at the
 // top-left of each chroma sample's block.
 
-use crate::core::histogram::{PixelFormat, YuvMatrix, YuvRange, rgb_to_yuv};
+use crate::core::colour::{YuvMatrix, YuvRange, rgb_to_yuv};
+use crate::core::frame::PixelFormat;
 
 /// A frame's planes, writable.
 pub struct FrameMut<'a> {

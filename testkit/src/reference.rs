@@ -5,9 +5,11 @@
 // channel with the gain, count. The fast code must match it exactly.
 // Shared by the tests and the benchmark (which times it as the plain reference).
 
+use gstnovelty::core::colour::YuvToRgb;
+use gstnovelty::core::frame::{Frame, PixelFormat};
 use gstnovelty::core::histogram::{
-    Frame, GAIN_ONE, Histogram, HistogramParams, Normalize, PixelFormat, YuvToRgb, bin_index,
-    channel_bin_normalized, gain_for_sum, gain_grid, strip_of,
+    GAIN_ONE, Histogram, HistogramParams, Normalize, bin_index, channel_bin_normalized,
+    gain_for_sum, gain_grid, strip_of,
 };
 
 /// The gain of `frame`: 1, `requested` (normalize=memory), or the one that scales the mean

@@ -50,9 +50,9 @@ pub fn app_sink(pipeline: &gst::Pipeline, name: &str) -> gst_app::AppSink {
 pub fn with_core_frame<R>(
     buffer: &gst::Buffer,
     info: &gst_video::VideoInfo,
-    format: gstnovelty::core::histogram::PixelFormat,
-    yuv: gstnovelty::core::histogram::YuvToRgb,
-    f: impl FnOnce(&gstnovelty::core::histogram::Frame) -> R,
+    format: gstnovelty::core::frame::PixelFormat,
+    yuv: gstnovelty::core::colour::YuvToRgb,
+    f: impl FnOnce(&gstnovelty::core::frame::Frame) -> R,
 ) -> R {
     use gst_video::prelude::*;
     let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer.as_ref(), info)
@@ -65,7 +65,7 @@ pub fn with_core_frame<R>(
         .iter()
         .map(|&s| s as usize)
         .collect();
-    let core = gstnovelty::core::histogram::Frame::new(
+    let core = gstnovelty::core::frame::Frame::new(
         format,
         info.width() as usize,
         info.height() as usize,

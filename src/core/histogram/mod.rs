@@ -1,0 +1,533 @@
+// SPDX-License-Identifier: MPL-2.0
+// Colour histograms of video frames (paper section III-A), in plain Rust.
+//
+// A frame is blurred with a (2·blur+1)² box, each of R, G, B is quantised into `bins` equal bins
+// and the pixels are counted, one histogram per vertical strip (`columns`). YUV frames are
+// converted to RGB per pixel first, so a model learnt on RGB works on YUV.
+//
+// Definitions that the fast code and the reference in the tests share, exactly:
+// - the box is clamped at the frame's edges (edge pixels are repeated);
+// - a blurred channel is the window's sum `s` over `n = (2·blur+1)²` pixels, and its bin is
+//   `s · bins / (256 · n)` in integers, i.e. `floor(mean · bins / 256)`;
+// - with `subsample = k`, the frame is first decimated to its pixels at x, y multiples of k,
+//   and the blur and the count work on that smaller frame (so the cost falls as k², and
+//   subsample 2 of a 1080p frame is the 540p frame of the same view);
+// - the pixel at column x belongs to strip `x · columns / width`;
+// - chroma is taken from the sample that covers the pixel (x/2 for 4:2:2 and 4:2:0, y/2 for
+//   4:2:0), and YUV → RGB uses `YuvToRgb::convert`;
+// - with `normalize = gain`, the frame's brightness is the mean of R + G + B over the middle
+//   half (`interquartile`) of the pixels at x, y multiples of `gain_grid(width, height)` of the
+//   source frame (before any subsampling), ranked by R + G + B; over those m pixels the gain is
+//   `g = clamp(round(3 · GAIN_TARGET · 65536 · m / ΣRGB), MIN_GAIN, MAX_GAIN)` in 1/65536ths
+//   (`gain_for_sum`), and a blurred channel's bin becomes
+//   `min(bins − 1, s · g · bins / (256 · n · 65536))`, with the scale applied as a 16-bit
+//   multiplier and shift (`gain_multiplier`, within about a thousandth of a bin): the values are
+//   scaled so that the mean is GAIN_TARGET, clipping at the top bin. With `normalize = none` the
+//   gain is exactly 1 and the bin is the one above, exactly;
+// - with `normalize = memory`, the gain is the one asked for (`set_requested_gain`, by a memory
+//   downstream), binned as above except that a channel sum of 255 · n (saturated over the whole
+//   window) is the top bin whatever the gain (`channel_bin_normalized`).
+//
+// The parts: `gain` (the gain and the normalisations), `binning` (the definitions above and
+// the integer binner that reproduces them), `rows` (the rows of the frame as planar RGB, and
+// the blur), `simd` (the kernels, scalar and vector, chosen once); this file holds the
+// parameters and the `Histogrammer`, which counts.
+
+pub mod binning;
+pub mod gain;
+mod rows;
+pub mod simd;
+
+use std::fmt;
+
+use binning::Binner;
+pub use binning::{
+    bin_index, channel_bin, channel_bin_gain, channel_bin_normalized, gain_multiplier, strip_of,
+};
+pub use gain::{
+    GAIN_ONE, GAIN_SAMPLES, GAIN_TARGET, MAX_GAIN, MIN_GAIN, Normalize, check_gain, gain_for_sum,
+    gain_grid, interquartile,
+};
+use rows::{RowCache, Sum, box_sum_row, fill_decimated, vertical_sum};
+use simd::{Bin16, Kernels};
+
+use crate::core::frame::Frame;
+
+pub const MIN_BINS: u32 = 2;
+pub const MAX_BINS: u32 = 32;
+pub const MAX_BLUR: u32 = 3;
+pub const MIN_SUBSAMPLE: u32 = 1;
+pub const MAX_SUBSAMPLE: u32 = 8;
+pub const MIN_COLUMNS: u32 = 1;
+pub const MAX_COLUMNS: u32 = 32;
+
+/// How a histogram is taken.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct HistogramParams {
+    /// Bins per channel (the histogram has bins³ bins per strip).
+    pub bins: u32,
+    /// Box blur radius: the window is (2·blur+1)² pixels.
+    pub blur: u32,
+    /// Count every `subsample`-th pixel in each direction.
+    pub subsample: u32,
+    /// Vertical strips, one histogram each.
+    pub columns: u32,
+    /// How the values are scaled before binning.
+    pub normalize: Normalize,
+}
+
+impl Default for HistogramParams {
+    fn default() -> Self {
+        HistogramParams {
+            bins: 10,
+            blur: 1,
+            subsample: 1,
+            columns: 1,
+            normalize: Normalize::None,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum HistogramError {
+    Param {
+        name: &'static str,
+        value: u32,
+        min: u32,
+        max: u32,
+    },
+    Gain(u32),
+}
+
+impl fmt::Display for HistogramError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            HistogramError::Param {
+                name,
+                value,
+                min,
+                max,
+            } => write!(f, "{name} = {value} is outside {min}..={max}"),
+            HistogramError::Gain(g) => write!(
+                f,
+                "gain {} is outside {}..={}",
+                f64::from(*g) / f64::from(GAIN_ONE),
+                f64::from(MIN_GAIN) / f64::from(GAIN_ONE),
+                f64::from(MAX_GAIN) / f64::from(GAIN_ONE)
+            ),
+        }
+    }
+}
+
+impl std::error::Error for HistogramError {}
+
+impl fmt::Display for HistogramParams {
+    /// As `colorhist` properties: `bins=10 blur=1 subsample=1 columns=1 normalize=none`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "bins={} blur={} subsample={} columns={} normalize={}",
+            self.bins, self.blur, self.subsample, self.columns, self.normalize
+        )
+    }
+}
+
+impl HistogramParams {
+    pub fn validate(&self) -> Result<(), HistogramError> {
+        let check = |name, value, min, max| {
+            if (min..=max).contains(&value) {
+                Ok(())
+            } else {
+                Err(HistogramError::Param {
+                    name,
+                    value,
+                    min,
+                    max,
+                })
+            }
+        };
+        check("bins", self.bins, MIN_BINS, MAX_BINS)?;
+        check("blur", self.blur, 0, MAX_BLUR)?;
+        check("subsample", self.subsample, MIN_SUBSAMPLE, MAX_SUBSAMPLE)?;
+        check("columns", self.columns, MIN_COLUMNS, MAX_COLUMNS)
+    }
+
+    /// Bins in one strip's histogram: bins³.
+    pub fn bins_per_strip(&self) -> usize {
+        (self.bins as usize).pow(3)
+    }
+
+    /// Length of the whole histogram: columns · bins³.
+    pub fn len(&self) -> usize {
+        self.columns as usize * self.bins_per_strip()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Pixels in the blur window.
+    pub fn window(&self) -> u32 {
+        (2 * self.blur + 1).pow(2)
+    }
+
+    /// Whether histograms taken with `self` and `other` can be compared: the same layout and
+    /// compatible normalisations (`Normalize::compatible`).
+    pub fn bins_alike(&self, other: &HistogramParams) -> bool {
+        self.normalize.compatible(other.normalize)
+            && HistogramParams {
+                normalize: other.normalize,
+                ..*self
+            } == *other
+    }
+
+    /// Pixels counted in a `width`×`height` frame: those of the decimated frame.
+    pub fn pixels_counted(&self, width: usize, height: usize) -> u64 {
+        let s = self.subsample as usize;
+        (width.div_ceil(s) * height.div_ceil(s)) as u64
+    }
+}
+
+/// A colour histogram of one frame: `columns` strips of bins³ counts each.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Histogram {
+    pub params: HistogramParams,
+    /// Pixels counted, over all strips.
+    pub pixels: u64,
+    /// Strip after strip, bin `(r·bins + g)·bins + b` within a strip.
+    pub counts: Vec<u32>,
+    /// The gain the values were scaled by before binning, in 1/65536ths (`GAIN_ONE` unless
+    /// `params.normalize` is `Gain`).
+    pub gain: u32,
+}
+
+impl Histogram {
+    pub fn strip(&self, strip: usize) -> &[u32] {
+        let n = self.params.bins_per_strip();
+        &self.counts[strip * n..(strip + 1) * n]
+    }
+}
+
+// Copies of the histogram that consecutive pixels count into in turn: flat regions put runs of
+// pixels in one bin, and a single copy would make each count wait for the previous one.
+const LANES: usize = 8;
+// Above this many counters (all copies), one copy is used so the scratch stays small.
+const MAX_LANE_COUNTERS: usize = 1 << 19;
+// Rows binned before they are counted, strip by strip, when there are several strips.
+const ROW_BLOCK: usize = 16;
+
+/// Computes histograms, reusing its buffers from frame to frame.
+pub struct Histogrammer {
+    params: HistogramParams,
+    binner: Binner,
+    // The gain `binner` bins with.
+    binner_gain: u32,
+    // With `Normalize::Memory`: the gain asked for.
+    requested_gain: u32,
+    vsum: Vec<Sum>,
+    hsum: Vec<Sum>,
+    indices: Vec<u16>,
+    lanes: Vec<u32>,
+    cache: RowCache,
+    // The kernels, chosen when the histogrammer is made.
+    kernels: Kernels,
+}
+
+impl Histogrammer {
+    /// A histogrammer with the fastest kernels this CPU runs (the scalar ones when
+    /// `NOVELTY_FORCE_SCALAR` is set).
+    pub fn new(params: HistogramParams) -> Result<Self, HistogramError> {
+        Self::with_kernels(params, Kernels::detect())
+    }
+
+    /// A histogrammer with the scalar kernels alone, whatever the CPU.
+    pub fn scalar(params: HistogramParams) -> Result<Self, HistogramError> {
+        Self::with_kernels(params, Kernels::scalar())
+    }
+
+    fn with_kernels(params: HistogramParams, kernels: Kernels) -> Result<Self, HistogramError> {
+        params.validate()?;
+        Ok(Histogrammer {
+            params,
+            binner: Binner::new(params.window(), params.bins, GAIN_ONE, params.normalize),
+            binner_gain: GAIN_ONE,
+            requested_gain: GAIN_ONE,
+            vsum: Vec::new(),
+            hsum: Vec::new(),
+            indices: Vec::new(),
+            lanes: Vec::new(),
+            cache: RowCache::new(2 * params.blur as usize + 1, kernels),
+            kernels,
+        })
+    }
+
+    pub fn params(&self) -> &HistogramParams {
+        &self.params
+    }
+
+    /// With `normalize = memory`: the gain (1/65536ths, clamped to `MIN_GAIN..=MAX_GAIN`) the
+    /// next frames are binned with.
+    pub fn set_requested_gain(&mut self, gain: u32) {
+        self.requested_gain = gain.clamp(MIN_GAIN, MAX_GAIN);
+    }
+
+    /// The histogram of `frame`.
+    pub fn compute(&mut self, frame: &Frame) -> Histogram {
+        let gain = self.frame_gain(frame);
+        let mut counts = vec![0u32; self.params.len()];
+        let pixels = self.accumulate(frame, gain, &mut counts);
+        Histogram {
+            params: self.params,
+            pixels,
+            counts,
+            gain,
+        }
+    }
+
+    /// The gain `frame` is binned with: `GAIN_ONE` without normalisation, else the one that
+    /// brings its mean brightness to `GAIN_TARGET`.
+    pub fn frame_gain(&mut self, frame: &Frame) -> u32 {
+        match self.params.normalize {
+            Normalize::None => GAIN_ONE,
+            Normalize::Memory => self.requested_gain,
+            Normalize::Gain => {
+                let (sum, n) = self.brightness(frame);
+                gain_for_sum(sum, n)
+            }
+        }
+    }
+
+    /// The sum of R + G + B over the middle half of the gain grid's pixels (ranked by it), and
+    /// how many those are: see `interquartile`.
+    fn brightness(&mut self, frame: &Frame) -> (u64, u64) {
+        let g = gain_grid(frame.width(), frame.height());
+        let w = frame.width().div_ceil(g);
+        // Borrow a row buffer of the cache: it is invalidated before every use anyway.
+        let mut buf = std::mem::take(&mut self.cache.samples[0]);
+        buf.resize(3 * w, 0);
+        let mut levels = [0u32; 766];
+        for y in (0..frame.height()).step_by(g) {
+            fill_decimated(frame, y, g, &mut buf);
+            let (r, rest) = buf.split_at(w);
+            let (gr, b) = rest.split_at(w);
+            for ((&r, &g), &b) in r.iter().zip(gr).zip(b) {
+                levels[usize::from(r) + usize::from(g) + usize::from(b)] += 1;
+            }
+        }
+        self.cache.samples[0] = buf;
+        interquartile(&levels)
+    }
+
+    fn use_gain(&mut self, gain: u32) -> Result<(), HistogramError> {
+        check_gain(gain)?;
+        if gain != self.binner_gain {
+            self.binner = Binner::new(
+                self.params.window(),
+                self.params.bins,
+                gain,
+                self.params.normalize,
+            );
+            self.binner_gain = gain;
+        }
+        Ok(())
+    }
+
+    /// Adds the pixels of `frame`, binned with `gain` (as `frame_gain` gives it), to `counts`
+    /// (of length `params().len()`) and returns how many were counted.
+    ///
+    /// # Panics
+    /// When `counts` has the wrong length or `gain` is outside `MIN_GAIN..=MAX_GAIN`.
+    pub fn accumulate(&mut self, frame: &Frame, gain: u32, counts: &mut [u32]) -> u64 {
+        assert_eq!(counts.len(), self.params.len(), "histogram length");
+        self.use_gain(gain).expect("a gain within range");
+        #[cfg(target_arch = "x86_64")]
+        if self.kernels.avx2() {
+            // SAFETY: the AVX2 kernels are chosen only when the CPU has AVX2.
+            return unsafe { self.accumulate_avx2(frame, counts) };
+        }
+        self.accumulate_generic(frame, counts)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn accumulate_avx2(&mut self, frame: &Frame, counts: &mut [u32]) -> u64 {
+        self.accumulate_generic(frame, counts)
+    }
+
+    #[inline(always)]
+    fn accumulate_generic(&mut self, frame: &Frame, counts: &mut [u32]) -> u64 {
+        self.cache.invalidate();
+        let step = self.params.subsample as usize;
+        let n = self.params.bins_per_strip();
+        let columns = self.params.columns as usize;
+        // The decimated frame: every `step`-th pixel of every `step`-th row.
+        let (width, height) = (frame.width().div_ceil(step), frame.height().div_ceil(step));
+        // Decimated column i is source column i · step; where each strip starts, and the end.
+        let mut bounds = [0usize; MAX_COLUMNS as usize + 1];
+        for (k, bound) in bounds.iter_mut().enumerate().take(columns + 1) {
+            *bound = (k * frame.width()).div_ceil(columns).div_ceil(step);
+        }
+        // Each strip's counters span a power of two, so that masking the index proves it in
+        // bounds and the counting loop needs no checks.
+        let span = n.next_power_of_two();
+        let lanes = if columns * span * LANES <= MAX_LANE_COUNTERS {
+            LANES
+        } else {
+            1
+        };
+        let mask = span * lanes - 1;
+        self.lanes.clear();
+        self.lanes.resize(columns * span * lanes, 0);
+        // Rows are binned a block at a time and then counted strip by strip, so that one
+        // strip's counters stay in the L1 cache for a whole block.
+        let block = if columns == 1 { 1 } else { ROW_BLOCK };
+        let mut indices = std::mem::take(&mut self.indices);
+        indices.resize(block * width, 0);
+        for y0 in (0..height).step_by(block) {
+            let rows = block.min(height - y0);
+            for (dy, out) in indices.chunks_exact_mut(width).take(rows).enumerate() {
+                self.bin_row(frame, y0 + dy, width, height, out);
+            }
+            for k in 0..columns {
+                let strip = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
+                for row in indices.chunks_exact(width).take(rows) {
+                    let indices = &row[bounds[k]..bounds[k + 1]];
+                    if lanes == LANES {
+                        let mut groups = indices.chunks_exact(LANES);
+                        for g in &mut groups {
+                            for (lane, &idx) in g.iter().enumerate() {
+                                strip[(idx as usize * LANES + lane) & mask] += 1;
+                            }
+                        }
+                        for &idx in groups.remainder() {
+                            strip[(idx as usize * LANES) & mask] += 1;
+                        }
+                    } else {
+                        for &idx in indices {
+                            strip[idx as usize & mask] += 1;
+                        }
+                    }
+                }
+            }
+        }
+        self.indices = indices;
+        for (k, strip) in counts.chunks_exact_mut(n).enumerate() {
+            let lanes_of = &self.lanes[k * (mask + 1)..];
+            for (c, l) in strip.iter_mut().zip(lanes_of.chunks_exact(lanes)) {
+                *c += l.iter().sum::<u32>();
+            }
+        }
+        (width * height) as u64
+    }
+
+    /// The bin index (within its strip) of every pixel of the (decimated) frame, row after row,
+    /// into `out`: the same blur, bins, colorimetry and `gain` (the histogram's) as the
+    /// histogram, for back-projection.
+    pub fn bin_map(
+        &mut self,
+        frame: &Frame,
+        gain: u32,
+        out: &mut Vec<u16>,
+    ) -> Result<(), HistogramError> {
+        self.use_gain(gain)?;
+        #[cfg(target_arch = "x86_64")]
+        if self.kernels.avx2() {
+            // SAFETY: the AVX2 kernels are chosen only when the CPU has AVX2.
+            unsafe { self.bin_map_avx2(frame, out) };
+            return Ok(());
+        }
+        self.bin_map_generic(frame, out);
+        Ok(())
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn bin_map_avx2(&mut self, frame: &Frame, out: &mut Vec<u16>) {
+        self.bin_map_generic(frame, out)
+    }
+
+    #[inline(always)]
+    fn bin_map_generic(&mut self, frame: &Frame, out: &mut Vec<u16>) {
+        self.cache.invalidate();
+        let step = self.params.subsample as usize;
+        let (width, height) = (frame.width().div_ceil(step), frame.height().div_ceil(step));
+        out.clear();
+        out.resize(width * height, 0);
+        for (y, row) in out.chunks_exact_mut(width).enumerate() {
+            self.bin_row(frame, y, width, height, row);
+        }
+    }
+
+    /// The bin index (within a strip) of every pixel of row `y` of the decimated frame
+    /// (`width`×`height`), into `indices` (`width` long).
+    #[inline(always)]
+    fn bin_row(
+        &mut self,
+        frame: &Frame,
+        y: usize,
+        width: usize,
+        height: usize,
+        indices: &mut [u16],
+    ) {
+        let r = self.params.blur as usize;
+        let step = self.params.subsample as usize;
+        let last = height - 1;
+        let window_row = |dy: usize| (y + dy).saturating_sub(r).min(last);
+        for dy in 0..=2 * r {
+            self.cache.load(frame, window_row(dy), step);
+        }
+        let cache = &self.cache;
+        let vsum = &mut self.vsum;
+        vsum.resize(3 * width, 0);
+        match r {
+            0 => vertical_sum::<1>(std::array::from_fn(|d| cache.get(window_row(d))), vsum),
+            1 => vertical_sum::<3>(std::array::from_fn(|d| cache.get(window_row(d))), vsum),
+            2 => vertical_sum::<5>(std::array::from_fn(|d| cache.get(window_row(d))), vsum),
+            _ => vertical_sum::<7>(std::array::from_fn(|d| cache.get(window_row(d))), vsum),
+        }
+        let hsum = &mut self.hsum;
+        hsum.resize(3 * width, 0);
+        for c in 0..3 {
+            let seg = c * width..(c + 1) * width;
+            box_sum_row(&vsum[seg.clone()], &mut hsum[seg], width, r);
+        }
+        let (h_r, rest) = hsum.split_at(width);
+        let (h_g, h_b) = rest.split_at(width);
+
+        let bins = self.params.bins;
+        let (gr, gg) = (bins * bins, bins);
+        let px = indices.iter_mut().zip(h_r).zip(h_g).zip(h_b);
+        match &self.binner {
+            &Binner::Multiply16 {
+                mul,
+                shift,
+                top,
+                saturated,
+            } => {
+                let binner = Bin16 {
+                    mul,
+                    shift,
+                    top,
+                    saturated,
+                    gr: gr as u16,
+                    gg: gg as u16,
+                };
+                self.kernels.bin16(binner, [h_r, h_g, h_b], indices);
+            }
+            &Binner::Multiply { mul, shift, top } => {
+                for (((idx, &sr), &sg), &sb) in px {
+                    let br = ((u32::from(sr) * mul) >> shift).min(top);
+                    let bg = ((u32::from(sg) * mul) >> shift).min(top);
+                    let bb = ((u32::from(sb) * mul) >> shift).min(top);
+                    *idx = (br * gr + bg * gg + bb) as u16;
+                }
+            }
+            Binner::Table(t) => {
+                let bin = |s: Sum| u32::from(t[s as usize]);
+                for (((idx, &sr), &sg), &sb) in px {
+                    *idx = (bin(sr) * gr + bin(sg) * gg + bin(sb)) as u16;
+                }
+            }
+        }
+    }
+}

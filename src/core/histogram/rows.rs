@@ -1,0 +1,279 @@
+// SPDX-License-Identifier: MPL-2.0
+// The rows the blur reads: each source row made once as planar R, G, B (deinterleaved, or
+// converted from YUV, and decimated by `subsample`), kept while the blur's window needs it; and
+// the box blur itself, a vertical then a horizontal sum, clamped at the frame's edges.
+
+use super::simd::{Chroma420, Kernels};
+use crate::core::frame::{Frame, PixelFormat};
+
+// Sums of up to 7 rows of bytes fit in u16 (7·255), and of 7×7 windows too (49·255).
+pub(super) type Sum = u16;
+
+/// Planar R, G, B rows of the frame (deinterleaved or converted from YUV), each made once
+/// although the blur reads it 2·blur+1 times. Slot = y mod window rows, so the rows of one
+/// window never share a slot.
+pub(super) struct RowCache {
+    kernels: Kernels,
+    slots: Vec<Vec<u8>>,
+    rows: Vec<usize>,
+    // Y, U and V per pixel of the row being converted.
+    pub(super) samples: [Vec<u8>; 3],
+    // A whole source row as planar R, G, B, to decimate.
+    full: Vec<u8>,
+}
+
+impl RowCache {
+    pub(super) fn new(window_rows: usize, kernels: Kernels) -> Self {
+        RowCache {
+            kernels,
+            slots: vec![Vec::new(); window_rows],
+            rows: vec![usize::MAX; window_rows],
+            samples: Default::default(),
+            full: Vec::new(),
+        }
+    }
+
+    pub(super) fn invalidate(&mut self) {
+        self.rows.fill(usize::MAX);
+    }
+
+    /// Makes row `y` of the frame decimated by `step` (planar R, G, B of `width.div_ceil(step)`
+    /// bytes each, from source row `y · step`) ready for `get`.
+    #[inline(always)]
+    pub(super) fn load(&mut self, frame: &Frame, y: usize, step: usize) {
+        let slot = y % self.slots.len();
+        if self.rows[slot] != y {
+            let mut buf = std::mem::take(&mut self.slots[slot]);
+            buf.resize(frame.width().div_ceil(step) * 3, 0);
+            match step {
+                1 => self.fill(frame, y, &mut buf),
+                // Dense enough that the whole row, made by the vectorised code, then every
+                // `step`-th pixel of it, is faster than per-pixel code.
+                2 => self.fill_picked::<2>(frame, y * 2, &mut buf),
+                3 => self.fill_picked::<3>(frame, y * 3, &mut buf),
+                4 => self.fill_picked::<4>(frame, y * 4, &mut buf),
+                _ => fill_decimated(frame, y * step, step, &mut buf),
+            }
+            self.slots[slot] = buf;
+            self.rows[slot] = y;
+        }
+    }
+
+    /// Row `y`, which `load` made ready.
+    #[inline(always)]
+    pub(super) fn get(&self, y: usize) -> &[u8] {
+        &self.slots[y % self.slots.len()]
+    }
+
+    #[inline(always)]
+    fn fill(&mut self, frame: &Frame, y: usize, out: &mut [u8]) {
+        let w = frame.width();
+        let (r, rest) = out.split_at_mut(w);
+        let (g, b) = rest.split_at_mut(w);
+        let row = frame.row(0, y);
+        let k = self.kernels;
+        use PixelFormat::*;
+        match frame.format() {
+            Rgb => k.deinterleave3(row, [0, 1, 2], [r, g, b]),
+            Bgr => k.deinterleave3(row, [2, 1, 0], [r, g, b]),
+            Rgbx | Rgba => deinterleave4::<0, 1, 2>(row, r, g, b),
+            Bgrx | Bgra => deinterleave4::<2, 1, 0>(row, r, g, b),
+            Xrgb | Argb => deinterleave4::<1, 2, 3>(row, r, g, b),
+            Xbgr | Abgr => deinterleave4::<3, 2, 1>(row, r, g, b),
+            I420 | Nv12 | Yuy2 => self.convert(frame, y, [r, g, b]),
+        }
+    }
+
+    /// Every `STEP`-th pixel of source row `y` as planar R, G, B (as `fill_decimated`).
+    #[inline(always)]
+    fn fill_picked<const STEP: usize>(&mut self, frame: &Frame, y: usize, out: &mut [u8]) {
+        let (w, picked) = (frame.width(), frame.width().div_ceil(STEP));
+        let mut full = std::mem::take(&mut self.full);
+        full.resize(3 * w, 0);
+        self.fill(frame, y, &mut full);
+        for (plane, dst) in full.chunks_exact(w).zip(out.chunks_exact_mut(picked)) {
+            let mut groups = plane.chunks_exact(STEP);
+            for (d, g) in dst.iter_mut().zip(&mut groups) {
+                *d = g[0];
+            }
+            if let Some(&first) = groups.remainder().first() {
+                dst[picked - 1] = first;
+            }
+        }
+        self.full = full;
+    }
+
+    /// Converts row `y` of a YUV frame into planar R, G, B: the samples are first spread to
+    /// one Y, U, V per pixel, then converted in one elementwise (vectorisable) pass.
+    #[inline(always)]
+    fn convert(&mut self, frame: &Frame, y: usize, [r, g, b]: [&mut [u8]; 3]) {
+        let k = *frame.yuv();
+        let w = frame.width();
+        let row = frame.row(0, y);
+        if frame.format() != PixelFormat::Yuy2 {
+            // Chroma straight from its half-width row, no spreading pass, where a kernel does
+            // that.
+            let chroma = match frame.format() {
+                PixelFormat::I420 => Chroma420::Planar(frame.row(1, y / 2), frame.row(2, y / 2)),
+                _ => Chroma420::Interleaved(frame.row(1, y / 2)),
+            };
+            let out = [&mut *r, &mut *g, &mut *b];
+            if self.kernels.yuv420_to_rgb(&k, row, chroma, out).is_some() {
+                return;
+            }
+        }
+        let [luma, u_px, v_px] = &mut self.samples;
+        for buf in [&mut *luma, &mut *u_px, &mut *v_px] {
+            buf.resize(w.next_multiple_of(2), 0);
+        }
+        let spread = u_px.chunks_exact_mut(2).zip(v_px.chunks_exact_mut(2));
+        // A byte twice, as the two bytes of a u16: a form the vectoriser handles.
+        let twice = |d: &mut [u8], s: u8| d.copy_from_slice(&(u16::from(s) * 0x0101).to_le_bytes());
+        let luma: &[u8] = match frame.format() {
+            PixelFormat::I420 => {
+                let (u_row, v_row) = (frame.row(1, y / 2), frame.row(2, y / 2));
+                for (d, &s) in u_px.chunks_exact_mut(2).zip(u_row) {
+                    twice(d, s);
+                }
+                for (d, &s) in v_px.chunks_exact_mut(2).zip(v_row) {
+                    twice(d, s);
+                }
+                row
+            }
+            PixelFormat::Nv12 => {
+                for ((u2, v2), uv) in spread.zip(frame.row(1, y / 2).chunks_exact(2)) {
+                    twice(u2, uv[0]);
+                    twice(v2, uv[1]);
+                }
+                row
+            }
+            _ => {
+                let src = luma.chunks_exact_mut(2).zip(row.chunks_exact(4));
+                for ((u2, v2), (y2, mp)) in spread.zip(src) {
+                    u2.fill(mp[1]);
+                    v2.fill(mp[3]);
+                    y2[0] = mp[0];
+                    y2[1] = mp[2];
+                }
+                luma
+            }
+        };
+        let (u_px, v_px): (&[u8], &[u8]) = (u_px, v_px);
+        self.kernels
+            .yuv_to_rgb(&k, [&luma[..w], &u_px[..w], &v_px[..w]], [r, g, b]);
+    }
+}
+
+/// Every `step`-th pixel of source row `y` as planar R, G, B: a quarter of the pixels or fewer,
+/// so plain per-pixel code.
+pub(super) fn fill_decimated(frame: &Frame, y: usize, step: usize, out: &mut [u8]) {
+    let w = frame.width().div_ceil(step);
+    let (r, rest) = out.split_at_mut(w);
+    let (g, b) = rest.split_at_mut(w);
+    let planes = r.iter_mut().zip(g.iter_mut().zip(b.iter_mut()));
+    let row = frame.row(0, y);
+    let k = *frame.yuv();
+    use PixelFormat::*;
+    match frame.format() {
+        Rgb => return decimate::<3, 0, 1, 2>(row, step, planes),
+        Bgr => return decimate::<3, 2, 1, 0>(row, step, planes),
+        Rgbx | Rgba => return decimate::<4, 0, 1, 2>(row, step, planes),
+        Bgrx | Bgra => return decimate::<4, 2, 1, 0>(row, step, planes),
+        Xrgb | Argb => return decimate::<4, 1, 2, 3>(row, step, planes),
+        Xbgr | Abgr => return decimate::<4, 3, 2, 1>(row, step, planes),
+        I420 | Nv12 | Yuy2 => {}
+    }
+    let put = |(r, (g, b)): (&mut u8, (&mut u8, &mut u8)), rgb: [u8; 3]| {
+        (*r, *g, *b) = (rgb[0], rgb[1], rgb[2]);
+    };
+    match frame.format() {
+        PixelFormat::I420 => {
+            let (u_row, v_row) = (frame.row(1, y / 2), frame.row(2, y / 2));
+            for (i, o) in planes.enumerate() {
+                let x = i * step;
+                put(o, k.convert(row[x], u_row[x / 2], v_row[x / 2]));
+            }
+        }
+        PixelFormat::Nv12 => {
+            let uv = frame.row(1, y / 2);
+            for (i, o) in planes.enumerate() {
+                let x = i * step;
+                put(o, k.convert(row[x], uv[x / 2 * 2], uv[x / 2 * 2 + 1]));
+            }
+        }
+        _ => {
+            for (i, o) in planes.enumerate() {
+                let x = i * step;
+                let mp = &row[x / 2 * 4..x / 2 * 4 + 4];
+                put(o, k.convert(row[2 * x], mp[1], mp[3]));
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn decimate<'a, const BPP: usize, const R: usize, const G: usize, const B: usize>(
+    row: &[u8],
+    step: usize,
+    planes: impl Iterator<Item = (&'a mut u8, (&'a mut u8, &'a mut u8))>,
+) {
+    // Chunk i starts at pixel i · step, and holds at least that pixel.
+    for (px, (r, (g, b))) in row.chunks(step * BPP).zip(planes) {
+        (*r, *g, *b) = (px[R], px[G], px[B]);
+    }
+}
+
+/// 4-byte pixels into three planes (the compiler vectorises this one).
+#[inline(always)]
+fn deinterleave4<const R: usize, const G: usize, const B: usize>(
+    row: &[u8],
+    r: &mut [u8],
+    g: &mut [u8],
+    b: &mut [u8],
+) {
+    for (((px, r), g), b) in row.chunks_exact(4).zip(r).zip(g).zip(b) {
+        *r = px[R];
+        *g = px[G];
+        *b = px[B];
+    }
+}
+
+/// Elementwise sums of `N` rows, in one pass.
+#[inline(always)]
+pub(super) fn vertical_sum<const N: usize>(rows: [&[u8]; N], out: &mut [Sum]) {
+    let len = out.len();
+    let rows: [&[u8]; N] = rows.map(|row| &row[..len]);
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = rows.iter().map(|row| Sum::from(row[i])).sum();
+    }
+}
+
+/// Sums of every `N` consecutive values, in one pass.
+#[inline(always)]
+fn box_sum_interior<const N: usize>(v: &[Sum], out: &mut [Sum]) {
+    for (o, w) in out.iter_mut().zip(v.windows(N)) {
+        let w: &[Sum; N] = w.try_into().unwrap();
+        *o = w.iter().sum();
+    }
+}
+
+/// Horizontal box sums of one channel's row of `width` pixels: the interior in contiguous
+/// passes, the `r` pixels at each edge with clamping.
+#[inline(always)]
+pub(super) fn box_sum_row(v: &[Sum], h: &mut [Sum], width: usize, r: usize) {
+    if width > 2 * r {
+        let interior = &mut h[r..width - r];
+        match r {
+            0 => interior.copy_from_slice(v),
+            1 => box_sum_interior::<3>(v, interior),
+            2 => box_sum_interior::<5>(v, interior),
+            _ => box_sum_interior::<7>(v, interior),
+        }
+    }
+    let edges = (0..r.min(width)).chain(width.saturating_sub(r).max(r.min(width))..width);
+    for x in edges {
+        h[x] = (0..=2 * r)
+            .map(|dx| v[(x + dx).saturating_sub(r).min(width - 1)])
+            .sum();
+    }
+}
