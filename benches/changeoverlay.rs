@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // changeoverlay on 1920×1080: a changed frame in overlay mode (bin map, mask, regions, paint;
 // target ≤ 4 ms) and a frame judged unchanged through the element (target ≤ 0.05 ms), with
 // colorhist's histogram of the same frame as the reference cost in the same run.

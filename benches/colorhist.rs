@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // The cost of `colorhist` on a 1080p frame, for each kind of layout, against the plain
 // per-pixel loop (blur, bin, count) of the tests' reference on the same frame.
 //
@@ -16,7 +17,7 @@ use std::time::{Duration, Instant};
 use criterion::{Criterion, criterion_group, criterion_main};
 use gstnovelty::core::colour::YuvToRgb;
 use gstnovelty::core::frame::PixelFormat;
-use gstnovelty::core::histogram::{GAIN_ONE, HistogramParams, Histogrammer, Normalize};
+use gstnovelty::core::histogram::{Gain, HistogramParams, Histogrammer, Normalize};
 
 use novelty_testkit::reference;
 
@@ -32,12 +33,14 @@ fn params(subsample: u32, normalize: Normalize) -> HistogramParams {
 }
 
 /// The gain `normalize=memory` is asked for in these cases: 10 % more light undone.
-const MEMORY_GAIN: u32 = (GAIN_ONE as f64 / 1.1) as u32;
+fn memory_gain() -> Gain {
+    Gain::undoing(1.1)
+}
 
-/// A histogrammer for `params`, asked for `MEMORY_GAIN` when it follows the memory.
+/// A histogrammer for `params`, asked for `memory_gain()` when it follows the memory.
 fn histogrammer(params: HistogramParams) -> Histogrammer {
     let mut h = Histogrammer::new(params).unwrap();
-    h.set_requested_gain(MEMORY_GAIN);
+    h.set_requested_gain(memory_gain());
     h
 }
 
@@ -117,7 +120,7 @@ fn bench(c: &mut Criterion) {
             .map(|_| {
                 let t = Instant::now();
                 std::hint::black_box(if normalize == Normalize::Memory {
-                    reference::reference_histogram_with(&frame, p, MEMORY_GAIN)
+                    reference::reference_histogram_with(&frame, p, memory_gain())
                 } else {
                     reference::reference_histogram(&frame, p)
                 });

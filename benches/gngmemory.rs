@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use gstnovelty::core::gng::{Edge, Gng, GngParams, SplitMix, UnitState};
-use gstnovelty::core::histogram::HistogramParams;
+use gstnovelty::core::histogram::{Gain, HistogramParams};
 use gstnovelty::core::memory::calibration::{ThresholdRule, UnitCalibration};
 use gstnovelty::core::memory::features::{
     FeatureLayout, POSE_DIMS, histogram_features, pose_features,
@@ -231,7 +231,7 @@ fn bench_detect(c: &mut Criterion) {
         // Detect freezes the model; the caches fill on the first frames.
         for f in &frames {
             detect(&mut m, f, LightMode::Off);
-            detect(&mut m, f, LightMode::Upstream { gain: 1.0 });
+            detect(&mut m, f, LightMode::Upstream { gain: Gain::ONE });
         }
         let mut i = 0;
         group.bench_with_input(BenchmarkId::new("detect frame", units), &units, |b, _| {
@@ -246,7 +246,7 @@ fn bench_detect(c: &mut Criterion) {
             |b, _| {
                 b.iter(|| {
                     i = (i + 1) % frames.len();
-                    detect(&mut m, &frames[i], LightMode::Upstream { gain: 1.0 })
+                    detect(&mut m, &frames[i], LightMode::Upstream { gain: Gain::ONE })
                 })
             },
         );
@@ -259,7 +259,7 @@ fn bench_detect(c: &mut Criterion) {
             |b, _| {
                 b.iter(|| {
                     i = (i + 1) % cold.len();
-                    detect(&mut m, &cold[i], LightMode::Upstream { gain: 1.0 })
+                    detect(&mut m, &cold[i], LightMode::Upstream { gain: Gain::ONE })
                 })
             },
         );

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // posesidecar's core: loading a trajectory of 1,000,000 poses (target < 1 s, < 64 bytes a
 // pose) and the per-frame lookup (target O(log n), well under 1 µs), with a linear scan as
 // the plain reference for the lookup.

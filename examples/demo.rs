@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // The whole product on a built-in default: walks through a room papered with photographs,
 // with a pose sidecar; learn, calibrate, then detect with a new picture hung on the wall,
 // all through real GStreamer pipelines of the plugin's elements. Writes to demo-output/:

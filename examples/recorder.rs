@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // A security-camera recorder with the plugin embedded: a camera (V4L2), a file or a test
 // source, scored against a learnt memory of the place; the video, with the changes painted,
 // is recorded in segments (H.264 MP4 with x264enc, else MJPEG Matroska), and every alert (a

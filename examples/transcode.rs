@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // Offline transcoding with overlays: decode a file, score every frame against a learnt model,
 // paint where the change is, and encode the result, with a progress bar.
 //

@@ -1,4 +1,5 @@
 #!/bin/sh
+# SPDX-License-Identifier: MPL-2.0
 # Called by meson: builds the plugin with cargo and copies it where meson expects it.
 # usage: cargo-build.sh SOURCE_DIR BUILD_DIR OUTPUT
 set -eu

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // gst-plugin-novelty: change detection for moving cameras, after Kit, Sullivan and Ballard,
 // "Novelty Detection Using Growing Neural Gas for Visuo-Spatial Memory" (IROS 2011).
 #![allow(clippy::non_send_fields_in_send_ty, unused_doc_comments)]

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // The metas our elements exchange: GStreamer custom metas (a GstStructure on the buffer), so
 // that C, Python and Rust applications read and write them alike. Each has a typed Rust API
 // here, used by the elements, the tests and the examples.
@@ -10,9 +11,7 @@ use std::sync::Once;
 use gst::meta::CustomMeta;
 
 use crate::core::detector::ThresholdSource;
-use crate::core::histogram::{
-    self, GAIN_ONE, HistogramError, HistogramParams, MAX_GAIN, MIN_GAIN, Normalize,
-};
+use crate::core::histogram::{self, Gain, HistogramParams, Normalize};
 use crate::core::memory::strips::worst_strip;
 use crate::core::pose::Pose;
 
@@ -22,6 +21,29 @@ pub const SCORE_META_NAME: &str = "GstNoveltyScoreMeta";
 /// The custom upstream event gngmemory sends to `colorhist normalize=memory`, with `gain`
 /// (double): the gain that brings the frames back to the light of the memory.
 pub const LIGHT_EVENT_NAME: &str = "novelty-light";
+
+/// The `novelty-light` event asking colorhist to bin the next frames with `gain`.
+pub fn light_event(gain: Gain) -> gst::Event {
+    gst::event::CustomUpstream::new(
+        gst::Structure::builder(LIGHT_EVENT_NAME)
+            .field("gain", gain.to_f64())
+            .build(),
+    )
+}
+
+/// The gain a `novelty-light` event asks for, held within the gain's limits; `None` for any
+/// other event, an error naming the field for a malformed one.
+pub fn light_event_gain(event: &gst::Event) -> Option<Result<Gain, String>> {
+    let gst::EventView::CustomUpstream(e) = event.view() else {
+        return None;
+    };
+    let s = e.structure().filter(|s| s.name() == LIGHT_EVENT_NAME)?;
+    Some(match s.get::<f64>("gain") {
+        Ok(g) if g.is_finite() && g > 0.0 => Ok(Gain::nearest(g)),
+        Ok(g) => Err(format!("`gain` is {g}, expected a positive number")),
+        Err(e) => Err(format!("`gain`: {e}")),
+    })
+}
 
 /// Registers the three custom metas; safe to call any number of times.
 ///
@@ -263,9 +285,9 @@ pub struct HistogramMeta {
     pub pixels: u64,
     /// `columns` strips of bins³ counts, bin `(r·bins + g)·bins + b` within a strip.
     pub counts: Vec<u32>,
-    /// The gain the values were scaled by before binning, in 1/65536ths (`GAIN_ONE` without
-    /// normalisation); in the structure, `gain` as a double.
-    pub gain: u32,
+    /// The gain the values were scaled by before binning (1 without normalisation); in the
+    /// structure, `gain` as a double.
+    pub gain: Gain,
 }
 
 impl From<histogram::Histogram> for HistogramMeta {
@@ -288,7 +310,7 @@ impl HistogramMeta {
             s.set("subsample", self.params.subsample);
             s.set("columns", self.params.columns);
             s.set("normalize", self.params.normalize.nick());
-            s.set("gain", f64::from(self.gain) / f64::from(GAIN_ONE));
+            s.set("gain", self.gain.to_f64());
             s.set("pixels", self.pixels);
             s.set("counts", u32_bytes(&self.counts));
         })
@@ -335,17 +357,11 @@ impl HistogramMeta {
             if !g.is_finite() {
                 return Err(meta_error(m, format!("`gain` is {g}")));
             }
-            let q = (g * f64::from(GAIN_ONE))
-                .round()
-                .clamp(0.0, f64::from(u32::MAX)) as u32;
-            if !(MIN_GAIN..=MAX_GAIN).contains(&q) {
-                return Err(meta_error(m, HistogramError::Gain(q).to_string()));
-            }
-            q
+            Gain::from_f64(g).map_err(|e| meta_error(m, e.to_string()))?
         } else {
-            GAIN_ONE
+            Gain::ONE
         };
-        if params.normalize == Normalize::None && gain != GAIN_ONE {
+        if params.normalize == Normalize::None && gain != Gain::ONE {
             return Err(meta_error(m, "a gain other than 1 with `normalize` none"));
         }
         let pixels = get_u64(m, s, "pixels")?;

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // What the elements' pads share: each is an analyser or tagger with one always-present sink
 // and src pad of the same caps.
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // GStreamer glue the video elements share: the formats they read, and views of mapped
 // frames for the plain-Rust core.
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // changeoverlay: synthetic frames whose expected histogram is that of the unchanged scene, with
 // a coloured patch added; the element must find exactly the patch, in every mode and layout.
 
@@ -7,7 +8,7 @@ use gst::prelude::*;
 use gst_video::prelude::*;
 use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use gstnovelty::core::frame::PixelFormat;
-use gstnovelty::core::histogram::{GAIN_ONE, Histogram, HistogramParams, Histogrammer, Normalize};
+use gstnovelty::core::histogram::{Gain, Histogram, HistogramParams, Histogrammer, Normalize};
 use gstnovelty::core::paint::{FrameMut, paint};
 use gstnovelty::meta::{HistogramMeta, ScoreMeta, StripScore};
 
@@ -99,7 +100,7 @@ fn scene_lit(format: &str, patches: &[[u32; 4]], patch: [u8; 3], light: f64) -> 
 }
 
 fn histogram_of(buffer: &gst::Buffer, format: &str) -> Vec<u32> {
-    histogram_with(buffer, format, params(), GAIN_ONE).counts
+    histogram_with(buffer, format, params(), Gain::ONE).counts
 }
 
 /// The histogram of `buffer` with `params`, binned with gain `requested` if they follow the
@@ -108,7 +109,7 @@ fn histogram_with(
     buffer: &gst::Buffer,
     format: &str,
     params: HistogramParams,
-    requested: u32,
+    requested: Gain,
 ) -> Histogram {
     common::with_core_frame(buffer, &info(format), layout(format), yuv(), |core| {
         let mut h = Histogrammer::new(params).unwrap();
@@ -133,7 +134,7 @@ fn frame_with_metas(format: &str, patches: &[[u32; 4]], changed: bool, pts_ms: u
         params: params(),
         pixels: u64::from(W * H),
         counts: actual,
-        gain: GAIN_ONE,
+        gain: Gain::ONE,
     }
     .add(b)
     .unwrap();
@@ -190,10 +191,10 @@ fn mask_under_light(format: &str, normalize: Normalize, light: f64) -> Vec<bool>
     };
     // Yellow as bright as the grey it covers, so the patch barely moves the frame's mean.
     let yellow = [250, 250, 100];
-    let expected = histogram_with(&scene(format, &[]), format, params, GAIN_ONE);
+    let expected = histogram_with(&scene(format, &[]), format, params, Gain::ONE);
     let mut buffer = scene_lit(format, &[PATCH], yellow, light);
     // With normalize=memory, the gain gngmemory would ask for: the light undone.
-    let undo = (f64::from(GAIN_ONE) / light).round() as u32;
+    let undo = Gain::undoing(light);
     let actual = histogram_with(&buffer, format, params, undo);
     let b = buffer.get_mut().unwrap();
     HistogramMeta::from(actual).add(b).unwrap();
@@ -448,8 +449,8 @@ fn scored_by_strips_only_the_changed_strips_are_marked() {
     let right = [30, 4, 42, 14];
     let marked = |strip_scores: &[f32]| {
         let mut buffer = scene("RGB", &[PATCH, right]);
-        let actual = histogram_with(&buffer, "RGB", params, GAIN_ONE);
-        let expected = histogram_with(&scene("RGB", &[]), "RGB", params, GAIN_ONE);
+        let actual = histogram_with(&buffer, "RGB", params, Gain::ONE);
+        let expected = histogram_with(&scene("RGB", &[]), "RGB", params, Gain::ONE);
         let b = buffer.get_mut().unwrap();
         HistogramMeta::from(actual).add(b).unwrap();
         ScoreMeta {

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // colorhist: the fast histogram against the plain reference, and the element through
 // gst_check::Harness and real pipelines.
 
@@ -7,7 +8,7 @@ use common::reference::{Rng, reference_histogram, reference_histogram_with, scen
 use gst::prelude::*;
 use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use gstnovelty::core::frame::{Frame, PixelFormat};
-use gstnovelty::core::histogram::{GAIN_ONE, HistogramParams, Histogrammer, MAX_GAIN, Normalize};
+use gstnovelty::core::histogram::{Gain, HistogramParams, Histogrammer, Normalize};
 use gstnovelty::meta::HistogramMeta;
 
 fn all_params() -> Vec<HistogramParams> {
@@ -55,7 +56,11 @@ fn fast_histogram_matches_reference_for_every_format_and_setting() {
                 }
                 // normalize=memory with gains asked for below and above 1 (a bright scene's
                 // saturated windows stay in the top bin below 1).
-                let requested = [GAIN_ONE * 7 / 8, GAIN_ONE, GAIN_ONE * 9 / 8][checked % 3];
+                let requested = [
+                    Gain::nearest(7.0 / 8.0),
+                    Gain::ONE,
+                    Gain::nearest(9.0 / 8.0),
+                ][checked % 3];
                 let mut fast = Histogrammer::new(params).unwrap();
                 fast.set_requested_gain(requested);
                 let fast = fast.compute(&frame);
@@ -71,9 +76,9 @@ fn fast_histogram_matches_reference_for_every_format_and_setting() {
     }
     assert!(checked > 16_000, "only {checked} cases checked");
     // The gains met cover darkening and brightening, and both clamps.
-    assert!(gains.contains(&GAIN_ONE) && gains.len() > 20, "{gains:?}");
-    assert!(gains.iter().any(|&g| g < GAIN_ONE * 9 / 10), "{gains:?}");
-    assert!(gains.contains(&MAX_GAIN));
+    assert!(gains.contains(&Gain::ONE) && gains.len() > 20, "{gains:?}");
+    assert!(gains.iter().any(|&g| g < Gain::nearest(0.9)), "{gains:?}");
+    assert!(gains.contains(&Gain::MAX));
 }
 
 #[test]
@@ -463,7 +468,7 @@ fn normalize_gain_brings_a_darker_frame_back_and_records_its_gain() {
         metas.push(meta);
     }
     // The darker frame gets a gain 1/0.6 times as large (up to rounding of the pixels) ...
-    let ratio = f64::from(metas[1].gain) / f64::from(metas[0].gain);
+    let ratio = metas[1].gain.to_f64() / metas[0].gain.to_f64();
     assert!((ratio - 1.0 / 0.6).abs() < 0.02, "gain ratio {ratio}");
     // ... and a histogram close to the brighter one's: most pixels land in the same bins.
     let same: u32 = metas[0]
@@ -491,7 +496,7 @@ fn normalize_gain_brings_a_darker_frame_back_and_records_its_gain() {
             .collect();
         let out = h.push_and_pull(gst::Buffer::from_mut_slice(data)).unwrap();
         let meta = HistogramMeta::read(&out).unwrap().unwrap();
-        assert_eq!(meta.gain, GAIN_ONE);
+        assert_eq!(meta.gain, Gain::ONE);
         plain.push(meta.counts);
     }
     let plain_same: u32 = plain[0]
@@ -531,7 +536,7 @@ fn normalize_memory_bins_with_the_gain_asked_from_downstream() {
         .collect();
     assert!(brighter.iter().filter(|&&v| v == 255).count() > 100);
     let frame = || gst::Buffer::from_slice(brighter.clone());
-    let expected = |gain: u32| {
+    let expected = |gain: Gain| {
         common::with_core_frame(
             &frame(),
             &info,
@@ -545,13 +550,13 @@ fn normalize_memory_bins_with_the_gain_asked_from_downstream() {
     let meta = HistogramMeta::read(&out).unwrap().unwrap();
     assert_eq!(
         (meta.params.normalize, meta.gain),
-        (Normalize::Memory, GAIN_ONE)
+        (Normalize::Memory, Gain::ONE)
     );
-    assert_eq!(meta, expected(GAIN_ONE));
+    assert_eq!(meta, expected(Gain::ONE));
     // Asked for 1/1.12, the next frames are binned with it (saturated windows staying in the
     // top bin), and the meta records it.
     assert!(h.push_upstream_event(light_event(1.0 / 1.12)));
-    let wanted = (f64::from(GAIN_ONE) / 1.12).round() as u32;
+    let wanted = Gain::undoing(1.12);
     for _ in 0..2 {
         let out = h.push_and_pull(frame()).unwrap();
         let meta = HistogramMeta::read(&out).unwrap().unwrap();
@@ -571,7 +576,7 @@ fn normalize_memory_bins_with_the_gain_asked_from_downstream() {
     // A request beyond 4 is held at 4; with normalize=none the request is not used.
     h.push_upstream_event(light_event(10.0));
     let out = h.push_and_pull(frame()).unwrap();
-    assert_eq!(HistogramMeta::read(&out).unwrap().unwrap().gain, MAX_GAIN);
+    assert_eq!(HistogramMeta::read(&out).unwrap().unwrap().gain, Gain::MAX);
     h.element()
         .unwrap()
         .set_property_from_str("normalize", "none");
@@ -579,7 +584,7 @@ fn normalize_memory_bins_with_the_gain_asked_from_downstream() {
     let meta = HistogramMeta::read(&out).unwrap().unwrap();
     assert_eq!(
         (meta.params.normalize, meta.gain),
-        (Normalize::None, GAIN_ONE)
+        (Normalize::None, Gain::ONE)
     );
 }
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // gngmemory: through real pipelines (appsrc ! posesidecar ! colorhist ! gngmemory ! appsink)
 // on the synthetic room of tests/common/world.rs: learn, calibrate and detect on different
 // paths with pose noise and light drift; and every bad input's error.
@@ -484,8 +485,7 @@ fn strips_beat_the_paper_on_a_moving_camera() {
         );
     }
     // The paper's score loses most of its recall as the drift grows; at 3 %, strips find ten
-    // times as many changed frames (92.6 % against 8.6 % when written; at 1 %, 90.2 % against
-    // 34.4 %, at 2 %, 92.6 % against 9.8 %).
+    // times as many changed frames (the figures: plugin-docs/gngmemory.md).
     let (paper3, strips3) = (figures[2].0, figures[5].0);
     assert!(
         strips3 >= 10.0 * paper3,

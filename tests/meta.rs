@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // The custom metas, read and written both through the typed API and as the plain
 // GstStructure a C or Python application sees (`gst_buffer_get_custom_meta`).
 
@@ -6,7 +7,7 @@ mod common;
 use gst::meta::CustomMeta;
 use gst::prelude::*;
 use gstnovelty::core::detector::ThresholdSource;
-use gstnovelty::core::histogram::{GAIN_ONE, HistogramParams, Normalize};
+use gstnovelty::core::histogram::{Gain, HistogramParams, Normalize};
 use gstnovelty::meta::{
     HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, SCORE_META_NAME, ScoreMeta,
     StripScore,
@@ -34,7 +35,7 @@ fn sample_histogram() -> HistogramMeta {
         params,
         pixels: counts.iter().map(|&c| u64::from(c)).sum(),
         counts,
-        gain: GAIN_ONE * 5 / 4,
+        gain: Gain::nearest(1.25),
     }
 }
 
@@ -79,7 +80,7 @@ fn histogram_meta_written_by_another_application_is_read() {
     }
     let h = HistogramMeta::read(&buffer).unwrap().unwrap();
     assert_eq!(h.params.columns, 1);
-    assert_eq!((h.params.normalize, h.gain), (Normalize::None, GAIN_ONE));
+    assert_eq!((h.params.normalize, h.gain), (Normalize::None, Gain::ONE));
     assert_eq!(h.counts, vec![0, 1, 0, 0, 2, 0, 0, 0]);
 }
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // The memory on the room papered with real photographs (testkit's PhotoSite), walked as a user
 // would: README's learn → calibrate → detect pipelines with every property at its default but
 // `model-location`. The learning walk has three loops (2,400 frames of 320×240), calibration a

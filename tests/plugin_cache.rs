@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // Keeps plugin-docs/ true to the code: the plugin cache JSON (elements, pads, properties,
 // enums, as GStreamer's documentation cache describes them) is generated from the registered
 // plugin and must match the committed file; each element page must document every property.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // posesidecar: poses from TUM and CSV files on the buffers, interpolation, time mapping,
 // gaps, seeking, every bad input's error, and reading the pose from Python.
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // What the examples share: reading errors off a pipeline's bus.
 
 /// An error message as one line: the error and, when there is one, its debug detail.

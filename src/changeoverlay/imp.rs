@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 use std::sync::{LazyLock, Mutex};
 
 use gst::glib;
@@ -14,7 +15,7 @@ use crate::core::backprojection::{
 };
 use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use crate::core::frame::PixelFormat;
-use crate::core::paint::{Area, FrameMut, paint, paint_area};
+use crate::core::paint::{FrameMut, paint, paint_area, paint_box};
 use crate::meta::{HistogramMeta, ScoreMeta};
 use crate::video::{colorimetry, core_frame, pixel_format};
 
@@ -266,15 +267,11 @@ impl BaseTransformImpl for ChangeOverlay {
                 gst::FlowError::Error
             })?);
         }
-        if let Err(e) = state
+        state
             .projector
             .as_mut()
             .expect("set above")
-            .set_gain(histogram.gain)
-        {
-            gst::element_imp_error!(self, gst::StreamError::Format, ("Bad histogram: {}", e));
-            return Err(gst::FlowError::Error);
-        }
+            .set_gain(histogram.gain);
         bin_excess(&histogram.counts, &score.expected, &mut state.excess);
         // Scored by strips: of a frame judged changed, only the strips over the threshold
         // changed (each back-projected against its own best match, which `expected` holds).
@@ -358,13 +355,7 @@ impl BaseTransformImpl for ChangeOverlay {
             let result = match settings.mode {
                 // Only the regions' boxes can hold kept pixels.
                 ChangeOverlayMode::Overlay => changes.regions.iter().try_for_each(|reg| {
-                    let area = Area {
-                        x0: reg.x as usize,
-                        y0: reg.y as usize,
-                        x1: (reg.x + reg.width) as usize,
-                        y1: (reg.y + reg.height) as usize,
-                    };
-                    paint_area(&mut target, area, &[rgb], alpha, m, r, |i| {
+                    paint_area(&mut target, reg.bounds(), &[rgb], alpha, m, r, |i| {
                         projector.is_changed(i).then_some(0)
                     })
                 }),
@@ -387,40 +378,10 @@ impl BaseTransformImpl for ChangeOverlay {
                 if !settings.draw_boxes || changes.regions.is_empty() {
                     return Ok(());
                 }
-                // Each box as its four edges, one pixel wide.
-                changes.regions.iter().try_for_each(|reg| {
-                    let (x0, y0) = (reg.x as usize, reg.y as usize);
-                    let (x1, y1) = (x0 + reg.width as usize, y0 + reg.height as usize);
-                    let edges = [
-                        Area {
-                            x0,
-                            y0,
-                            x1,
-                            y1: y0 + 1,
-                        },
-                        Area {
-                            x0,
-                            y0: y1 - 1,
-                            x1,
-                            y1,
-                        },
-                        Area {
-                            x0,
-                            y0,
-                            x1: x0 + 1,
-                            y1,
-                        },
-                        Area {
-                            x0: x1 - 1,
-                            y0,
-                            x1,
-                            y1,
-                        },
-                    ];
-                    edges.into_iter().try_for_each(|e| {
-                        paint_area(&mut target, e, &[rgb], 1.0, m, r, |_| Some(0))
-                    })
-                })
+                changes
+                    .regions
+                    .iter()
+                    .try_for_each(|reg| paint_box(&mut target, reg.bounds(), rgb, m, r))
             });
             result.map_err(|e| {
                 gst::element_imp_error!(self, gst::StreamError::Format, ("Cannot paint: {}", e));

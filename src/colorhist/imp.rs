@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{LazyLock, Mutex};
 
@@ -9,7 +10,7 @@ use gst_base::subclass::prelude::*;
 use super::NoveltyNormalize;
 use crate::core::colour::YuvToRgb;
 use crate::core::frame::PixelFormat;
-use crate::core::histogram::{self, GAIN_ONE, HistogramParams, Histogrammer, MAX_GAIN, MIN_GAIN};
+use crate::core::histogram::{self, Gain, HistogramParams, Histogrammer};
 use crate::meta::HistogramMeta;
 use crate::video::{core_frame, pixel_format, yuv_conversion};
 
@@ -71,7 +72,7 @@ impl Default for ColorHist {
         ColorHist {
             settings: Mutex::default(),
             state: Mutex::default(),
-            requested_gain: AtomicU32::new(GAIN_ONE),
+            requested_gain: AtomicU32::new(Gain::ONE.q16()),
         }
     }
 }
@@ -202,29 +203,23 @@ impl BaseTransformImpl for ColorHist {
 
     fn stop(&self) -> Result<(), gst::ErrorMessage> {
         *self.state.lock().unwrap() = None;
-        self.requested_gain.store(GAIN_ONE, Ordering::Relaxed);
+        self.requested_gain
+            .store(Gain::ONE.q16(), Ordering::Relaxed);
         gst::debug!(CAT, imp = self, "Stopped");
         Ok(())
     }
 
     fn src_event(&self, event: gst::Event) -> bool {
         // gngmemory's measure of the light: taken here, not passed on.
-        if let gst::EventView::CustomUpstream(e) = event.view()
-            && let Some(s) = e.structure()
-            && s.name() == crate::meta::LIGHT_EVENT_NAME
-        {
-            match s.get::<f64>("gain") {
-                Ok(g) if g.is_finite() && g > 0.0 => {
-                    let q = (g * f64::from(GAIN_ONE))
-                        .round()
-                        .clamp(f64::from(MIN_GAIN), f64::from(MAX_GAIN))
-                        as u32;
-                    let before = self.requested_gain.swap(q, Ordering::Relaxed);
-                    if before != q {
-                        gst::debug!(CAT, imp = self, "Downstream asks for gain {g:.4}");
+        if let Some(asked) = crate::meta::light_event_gain(&event) {
+            match asked {
+                Ok(gain) => {
+                    let before = self.requested_gain.swap(gain.q16(), Ordering::Relaxed);
+                    if before != gain.q16() {
+                        gst::debug!(CAT, imp = self, "Downstream asks for gain {gain}");
                     }
                 }
-                _ => gst::warning!(CAT, imp = self, "Ignoring a malformed {s}"),
+                Err(e) => gst::warning!(CAT, imp = self, "Ignoring a malformed light event: {e}"),
             }
             return true;
         }
@@ -278,9 +273,9 @@ impl BaseTransformImpl for ColorHist {
             })?;
         }
 
-        state
-            .histogrammer
-            .set_requested_gain(self.requested_gain.load(Ordering::Relaxed));
+        state.histogrammer.set_requested_gain(Gain::clamped_q16(
+            self.requested_gain.load(Ordering::Relaxed),
+        ));
         let histogram = {
             let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(&*buf, &state.info)
                 .map_err(|_| {

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 /**
  * SECTION:element-colorhist
  *
@@ -9,9 +10,11 @@
  * input (I420, NV12, YUY2) is converted to RGB per pixel with the stream's colorimetry, so no
  * `videoconvert` is needed in front and a model learnt from RGB works on YUV.
  *
- * With `normalize=gain` every frame's values are first scaled so that its mean brightness is
- * mid-grey, so that a change of light or exposure does not move the histogram; the gain
- * travels in the meta, and `changeoverlay` bins the pixels with the same gain.
+ * Against changes of light or exposure, `normalize` scales every frame's values by a gain
+ * before binning: `memory` (the default) by the gain a `novelty-light` upstream event from
+ * `gngmemory` asks for, the inverse of the light it measured against its memory (1 until one
+ * comes); `gain` so that the frame's mean brightness is mid-grey; `none` not at all (the
+ * paper). The gain travels in the meta, and `changeoverlay` bins the pixels with it.
  *
  * ## Example pipeline
  * |[

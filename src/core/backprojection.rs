@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // Where in the image the change is: the paper's Algorithm 2, in plain Rust. Per bin, the
 // relative excess of the actual count over the expected one; pixels whose (blurred) colour
 // falls in a bin over the ratio threshold τ form the change mask; 8-connected regions of at
@@ -5,9 +6,8 @@
 // a pixel counts only once it has been in the mask that many consecutive frames.
 
 use crate::core::frame::Frame;
-use crate::core::histogram::{
-    GAIN_ONE, HistogramError, HistogramParams, Histogrammer, check_gain, strip_of,
-};
+use crate::core::histogram::{Gain, HistogramError, HistogramParams, Histogrammer, strip_of};
+use crate::core::paint::Area;
 
 /// A kept region: its bounding box and its number of pixels.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -17,6 +17,18 @@ pub struct Region {
     pub width: u32,
     pub height: u32,
     pub area: u32,
+}
+
+impl Region {
+    /// The region's bounding box, in pixels.
+    pub fn bounds(&self) -> Area {
+        Area {
+            x0: self.x as usize,
+            y0: self.y as usize,
+            x1: (self.x + self.width) as usize,
+            y1: (self.y + self.height) as usize,
+        }
+    }
 }
 
 /// The relative excess of each bin: (actual − expected) / (expected + 1). The +1 keeps a
@@ -63,7 +75,7 @@ pub struct BackProjector {
     params: HistogramParams,
     histogrammer: Histogrammer,
     // The gain of the histogram being back-projected (`colorhist normalize`).
-    gain: u32,
+    gain: Gain,
     bins: Vec<u16>,
     // One row of the change mask: 1 for the pixels in it, else 0.
     row_mask: Vec<u8>,
@@ -108,7 +120,7 @@ impl BackProjector {
         Ok(BackProjector {
             params,
             histogrammer: Histogrammer::new(full)?,
-            gain: GAIN_ONE,
+            gain: Gain::ONE,
             bins: Vec::new(),
             row_mask: Vec::new(),
             held: Vec::new(),
@@ -127,17 +139,13 @@ impl BackProjector {
         &self.params
     }
 
-    /// Bins the pixels with `gain` (1/65536ths), the gain the histogram meta records, until
-    /// told otherwise.
-    pub fn set_gain(&mut self, gain: u32) -> Result<(), HistogramError> {
-        self.gain = check_gain(gain)?;
-        Ok(())
+    /// Bins the pixels with `gain`, the gain the histogram meta records, until told otherwise.
+    pub fn set_gain(&mut self, gain: Gain) {
+        self.gain = gain;
     }
 
     fn map_bins(&mut self, frame: &Frame) {
-        self.histogrammer
-            .bin_map(frame, self.gain, &mut self.bins)
-            .expect("a gain checked by set_gain");
+        self.histogrammer.bin_map(frame, self.gain, &mut self.bins);
     }
 
     /// Each pixel's bin (within its strip), as `colorhist` bins it.

@@ -8,6 +8,7 @@
 use std::collections::VecDeque;
 
 use crate::core::gng::GngParams;
+use crate::core::histogram::Gain;
 use crate::core::memory::calibration::ThresholdRule;
 
 /// What the memory does with the frames (`gngmemory mode`).
@@ -44,10 +45,12 @@ pub const LIGHT_REQUEST_STEP: f64 = 0.001;
 
 /// The gain to ask colorhist for, when the light measured (`light`) calls for one that differs
 /// by `LIGHT_REQUEST_STEP` or more from the gain the frame was binned with.
-pub fn light_request(light: f64, frame_gain: f64) -> Option<f64> {
-    let wanted = 1.0 / light;
-    (light.is_finite() && light > 0.0 && (wanted - frame_gain).abs() >= LIGHT_REQUEST_STEP)
-        .then_some(wanted)
+pub fn light_request(light: f64, frame_gain: Gain) -> Option<Gain> {
+    if !(light.is_finite() && light > 0.0) {
+        return None;
+    }
+    let wanted = Gain::undoing(light);
+    ((wanted.to_f64() - frame_gain.to_f64()).abs() >= LIGHT_REQUEST_STEP).then_some(wanted)
 }
 
 /// Which rule set a frame's threshold.
@@ -324,10 +327,14 @@ mod tests {
 
     #[test]
     fn a_new_gain_is_asked_for_a_thousandth_or_more() {
-        assert_eq!(light_request(1.0, 1.0), None);
-        assert_eq!(light_request(1.0 / 1.0005, 1.0), None);
-        assert_eq!(light_request(0.5, 1.0), Some(2.0));
-        assert_eq!(light_request(f64::NAN, 1.0), None);
+        assert_eq!(light_request(1.0, Gain::ONE), None);
+        assert_eq!(light_request(1.0 / 1.0005, Gain::ONE), None);
+        assert_eq!(light_request(0.5, Gain::ONE), Some(Gain::nearest(2.0)));
+        assert_eq!(light_request(f64::NAN, Gain::ONE), None);
+        assert_eq!(light_request(0.0, Gain::ONE), None);
+        // Past the gain's limit, what is asked for is the limit, and once there, nothing more.
+        assert_eq!(light_request(0.1, Gain::ONE), Some(Gain::MAX));
+        assert_eq!(light_request(0.1, Gain::MAX), None);
         let slow = adapt_params(GngParams::default());
         assert!((slow.eps_b - 0.005).abs() < 1e-9);
     }

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // Painting on video frames in place, in each format's own layout (no conversion): a pixel is
 // given one of a few palette colours, blended by an alpha. For YUV layouts the palette is
 // converted once with the stream's colorimetry, and chroma is painted from the pixel at the
@@ -62,6 +63,35 @@ pub struct Area {
     pub y0: usize,
     pub x1: usize,
     pub y1: usize,
+}
+
+impl Area {
+    /// The four edges of the rectangle, one pixel wide (none for an empty rectangle).
+    pub fn edges(self) -> Vec<Area> {
+        if self.x0 >= self.x1 || self.y0 >= self.y1 {
+            return Vec::new();
+        }
+        let Area { x0, y0, x1, y1 } = self;
+        vec![
+            Area { y1: y0 + 1, ..self },
+            Area { y0: y1 - 1, ..self },
+            Area { x1: x0 + 1, ..self },
+            Area { x0: x1 - 1, ..self },
+        ]
+    }
+}
+
+/// Draws the outline of `area`, one pixel wide, in the opaque colour `rgb`.
+pub fn paint_box(
+    frame: &mut FrameMut,
+    area: Area,
+    rgb: [u8; 3],
+    matrix: YuvMatrix,
+    range: YuvRange,
+) -> Result<(), String> {
+    area.edges()
+        .into_iter()
+        .try_for_each(|e| paint_area(frame, e, &[rgb], 1.0, matrix, range, |_| Some(0)))
 }
 
 /// As `paint`, visiting only the pixels of `area` (clipped to the frame): for painting a few
@@ -196,6 +226,53 @@ mod tests {
         .unwrap();
         assert_eq!(y, vec![16, 16, 235, 16, 16, 16, 16, 16]);
         assert_eq!((u[1], v[1]), (128, 128));
+    }
+
+    #[test]
+    fn a_box_is_its_outline_clipped_to_the_frame() {
+        let (w, h) = (6, 5);
+        let mut rgb = vec![0u8; w * h * 3];
+        let mut f = FrameMut {
+            format: PixelFormat::Rgb,
+            width: w,
+            height: h,
+            planes: vec![&mut rgb],
+            strides: vec![w * 3],
+        };
+        let red = [255, 0, 0];
+        let (m, r) = (YuvMatrix::Bt601, YuvRange::Limited);
+        let area = Area {
+            x0: 1,
+            y0: 1,
+            x1: 5,
+            y1: 4,
+        };
+        paint_box(&mut f, area, red, m, r).unwrap();
+        // Out of the frame, nothing is drawn and nothing fails; an empty box draws nothing.
+        let outside = Area {
+            x0: 4,
+            y0: 3,
+            x1: 9,
+            y1: 9,
+        };
+        paint_box(&mut f, outside, red, m, r).unwrap();
+        let empty = Area {
+            x0: 2,
+            y0: 2,
+            x1: 2,
+            y1: 4,
+        };
+        assert!(empty.edges().is_empty());
+        paint_box(&mut f, empty, red, m, r).unwrap();
+        let drawn: Vec<String> = rgb
+            .chunks_exact(w * 3)
+            .map(|row| {
+                row.chunks_exact(3)
+                    .map(|p| if p == red { '#' } else { '.' })
+                    .collect()
+            })
+            .collect();
+        assert_eq!(drawn, ["......", ".####.", ".#..#.", ".#####", "....#."]);
     }
 
     #[test]

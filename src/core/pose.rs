@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // Camera poses from a sidecar file, in plain Rust: parsing (TUM RGB-D trajectories and CSV),
 // and the pose at any time, interpolated linearly in position and by slerp in orientation.
 

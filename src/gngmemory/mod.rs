@@ -1,11 +1,12 @@
+// SPDX-License-Identifier: MPL-2.0
 /**
  * SECTION:element-gngmemory
  *
- * The visuo-spatial memory of Kit, Sullivan and Ballard (IROS 2011): a Growing Neural Gas
- * that learns which colour histograms (`GstNoveltyHistogramMeta`, from `colorhist`) belong
- * where the camera is (`GstNoveltyPoseMeta`, from `posesidecar`, when present), and scores
- * each new frame by how surprising it is for that place: the KL divergence between the
- * frame's histogram and the one the memory expects. The score travels on the buffer as a
+ * The visuo-spatial memory of Kit, Sullivan and Ballard (IROS 2011): a network of units that
+ * learns which colour histograms (`GstNoveltyHistogramMeta`, from `colorhist`) belong where the
+ * camera is (`GstNoveltyPoseMeta`, from `posesidecar`, when present), and scores each new
+ * frame by how surprising it is for that place: the KL divergence between the frame's
+ * histogram and the one the memory expects. The score travels on the buffer as a
  * `GstNoveltyScoreMeta` and on the bus as `novelty` element messages.
  *
  * Modes: `learn` trains on every frame; `calibrate` records, per unit, the scores of
@@ -13,10 +14,21 @@
  * `adapt` detects, then learns slowly from the frames judged unchanged. The memory lives in
  * the file named by `model-location`.
  *
+ * `growth=gwr` (the default) adds a unit where a frame is further than `insertion-threshold`
+ * of its own length from the units that match it, and none on a revisit; `growth=gng` is the
+ * paper's, a unit every `lambda` frames. Units are kept sparse and quantised, and the memory
+ * stays within `memory-budget` by merging its closest units.
+ *
  * `scoring=strips` (with `colorhist columns=12`) scores each vertical strip against the strips
  * of the `neighbors` units nearest in pose, shifted by up to `shift` strips, and the frame as
- * its worst strip: tolerant of the view shifts of a moving camera. `alarm` (meta and message)
- * is raised while `min-frames` of the last `window` frames were judged changed.
+ * its worst strip: tolerant of the view shifts of a moving camera. With `light-tolerance`, the
+ * frame's light relative to the memory is measured and, for `colorhist normalize=memory`, sent
+ * upstream as a `novelty-light` event whose `gain` colorhist bins the next frames with.
+ *
+ * The automatic threshold flags `false-alarm-rate` of the unchanged frames at each place, from
+ * the calibration scores of the place and its neighbours (`false-alarm-rate=0`: mean +
+ * `sensitivity`·σ); `threshold` fixes one instead. `alarm` (meta and message) is raised while
+ * `min-frames` of the last `window` frames were judged changed.
  *
  * ## Example pipelines
  * |[
@@ -34,6 +46,7 @@ use gst::glib;
 use gst::prelude::*;
 
 mod imp;
+mod settings;
 
 glib::wrapper! {
     pub struct GngMemory(ObjectSubclass<imp::GngMemory>)

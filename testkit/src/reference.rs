@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // The obvious histogram code, kept deliberately simple: with `normalize=gain`, the mean
 // brightness of the middle half of the gain grid's pixels gives the gain (with
 // `normalize=memory`, the gain asked for); take every
@@ -8,15 +9,15 @@
 use gstnovelty::core::colour::YuvToRgb;
 use gstnovelty::core::frame::{Frame, PixelFormat};
 use gstnovelty::core::histogram::{
-    GAIN_ONE, Histogram, HistogramParams, Normalize, bin_index, channel_bin_normalized,
-    gain_for_sum, gain_grid, strip_of,
+    Gain, Histogram, HistogramParams, Normalize, bin_index, channel_bin_normalized, gain_for_sum,
+    gain_grid, strip_of,
 };
 
 /// The gain of `frame`: 1, `requested` (normalize=memory), or the one that scales the mean
 /// brightness of the middle half of the gain grid's pixels (sorted by R + G + B) to the target.
-pub fn reference_gain(frame: &Frame, params: HistogramParams, requested: u32) -> u32 {
+pub fn reference_gain(frame: &Frame, params: HistogramParams, requested: Gain) -> Gain {
     match params.normalize {
-        Normalize::None => return GAIN_ONE,
+        Normalize::None => return Gain::ONE,
         Normalize::Memory => return requested,
         Normalize::Gain => {}
     }
@@ -42,14 +43,14 @@ pub fn reference_gain(frame: &Frame, params: HistogramParams, requested: u32) ->
 }
 
 pub fn reference_histogram(frame: &Frame, params: HistogramParams) -> Histogram {
-    reference_histogram_with(frame, params, GAIN_ONE)
+    reference_histogram_with(frame, params, Gain::ONE)
 }
 
 /// As `reference_histogram`, with `normalize=memory` binning with `requested`.
 pub fn reference_histogram_with(
     frame: &Frame,
     params: HistogramParams,
-    requested: u32,
+    requested: Gain,
 ) -> Histogram {
     let step = params.subsample as usize;
     // The decimated frame: every `step`-th pixel of every `step`-th row.

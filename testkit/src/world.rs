@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // A small synthetic world for end-to-end tests of a moving camera: a round room whose wall is
 // papered with coloured pictures, seen by a pinhole camera that walks paths with head turns.
 // The view is ray-cast per column, so moving the camera changes what enters and leaves the

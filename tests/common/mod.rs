@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // Shared by the integration tests: plugin registration, pipelines, and (from the testkit
 // crate) the test worlds and the histogram reference.
 #![allow(dead_code)]

@@ -3,7 +3,7 @@
 // gain, the bin index of a colour and the strip of a column; and the `Binner` that reproduces
 // them exactly with the cheapest integer arithmetic for a given gain.
 
-use super::gain::{GAIN_ONE, Normalize};
+use super::gain::{GAIN_ONE, Gain, Normalize};
 
 /// The bin of a blurred channel whose window sums to `sum` over `window` pixels.
 #[inline]
@@ -15,8 +15,8 @@ pub fn channel_bin(sum: u32, window: u32, bins: u32) -> u32 {
 /// values were scaled by `gain` (1/65536ths), clipped to the top bin. A gain of exactly 1 is
 /// `channel_bin`; any other is applied through `gain_multiplier`.
 #[inline]
-pub fn channel_bin_gain(sum: u32, window: u32, bins: u32, gain: u32) -> u32 {
-    if gain == GAIN_ONE {
+pub fn channel_bin_gain(sum: u32, window: u32, bins: u32, gain: Gain) -> u32 {
+    if gain == Gain::ONE {
         return channel_bin(sum, window, bins);
     }
     let (mul, shift) = gain_multiplier(window, bins, gain);
@@ -32,7 +32,7 @@ pub fn channel_bin_normalized(
     sum: u32,
     window: u32,
     bins: u32,
-    gain: u32,
+    gain: Gain,
     normalize: Normalize,
 ) -> u32 {
     if normalize == Normalize::Memory && sum == 255 * window {
@@ -45,9 +45,9 @@ pub fn channel_bin_normalized(
 /// `((s · m) >> 16) >> k`: `m / 2^(16+k)` is `gain · bins / (256 · window · 65536)` rounded,
 /// with the largest `k` that keeps `m` within 16 bits (so within 2^-15 of it, about a
 /// thousandth of a bin at the largest sum). One vector instruction multiplies 16 such sums.
-pub fn gain_multiplier(window: u32, bins: u32, gain: u32) -> (u16, u32) {
+pub fn gain_multiplier(window: u32, bins: u32, gain: Gain) -> (u16, u32) {
     let d = 256 * u64::from(window) * u64::from(GAIN_ONE);
-    let num = u64::from(gain) * u64::from(bins);
+    let num = u64::from(gain.q16()) * u64::from(bins);
     let rounded = |shift: u32| ((num << (16 + shift)) * 2 + d) / (2 * d);
     let mut shift = 0;
     while shift < 15 && rounded(shift + 1) < 1 << 16 {
@@ -106,17 +106,17 @@ pub(crate) fn multiply16_bin(sum: u32, mul: u16, shift: u16, top: u16, saturated
 
 impl Binner {
     /// The binner of `channel_bin_normalized`.
-    pub(super) fn new(window: u32, bins: u32, gain: u32, normalize: Normalize) -> Self {
+    pub(super) fn new(window: u32, bins: u32, gain: Gain, normalize: Normalize) -> Self {
         let max_sum = 255 * window;
         let top = bins - 1;
-        if gain != GAIN_ONE {
+        if gain != Gain::ONE {
             // The definition of binning with a gain.
             let (mul, shift) = gain_multiplier(window, bins, gain);
             return Binner::Multiply16 {
                 mul,
                 shift: shift as u16,
                 top: top as u16,
-                saturated: if gain < GAIN_ONE && normalize == Normalize::Memory {
+                saturated: if gain < Gain::ONE && normalize == Normalize::Memory {
                     max_sum as u16
                 } else {
                     NOT_SATURATED
@@ -126,7 +126,8 @@ impl Binner {
         let exact = |s: u32| channel_bin_gain(s, window, bins, gain);
         let denominator = 256 * u64::from(window) * u64::from(GAIN_ONE);
         for shift in 0..16u32 {
-            let mul = ((u64::from(gain) * u64::from(bins)) << (16 + shift)).div_ceil(denominator);
+            let mul =
+                ((u64::from(gain.q16()) * u64::from(bins)) << (16 + shift)).div_ceil(denominator);
             let Ok(mul) = u16::try_from(mul) else {
                 break;
             };
@@ -141,7 +142,7 @@ impl Binner {
             }
         }
         for shift in 0..32u32 {
-            let mul = ((u64::from(gain) * u64::from(bins)) << shift).div_ceil(denominator);
+            let mul = ((u64::from(gain.q16()) * u64::from(bins)) << shift).div_ceil(denominator);
             if mul * u64::from(max_sum) >= 1 << 32 {
                 break;
             }
@@ -180,13 +181,14 @@ mod tests {
                 let window = (2 * blur + 1).pow(2);
                 for (gain, normalize) in [MIN_GAIN, GAIN_ONE * 9 / 10, GAIN_ONE, 77_777, MAX_GAIN]
                     .into_iter()
+                    .map(|q| Gain::from_q16(q).unwrap())
                     .flat_map(|g| Normalize::ALL.map(|n| (g, n)))
                 {
                     let binner = Binner::new(window, bins, gain, normalize);
                     for sum in 0..=255 * window {
                         // Within a thousandth of a bin of the exact scaling ...
-                        let exact = f64::from(sum) * f64::from(gain) * f64::from(bins)
-                            / (256.0 * f64::from(window) * f64::from(GAIN_ONE));
+                        let exact = f64::from(sum) * gain.to_f64() * f64::from(bins)
+                            / (256.0 * f64::from(window));
                         let clipped = exact.min(f64::from(bins) - 0.5);
                         let got = f64::from(channel_bin_gain(sum, window, bins, gain));
                         assert!(
@@ -212,6 +214,7 @@ mod tests {
         // The speed of colorhist's defaults rests on this path, with and without a gain.
         let p = HistogramParams::default();
         for gain in (MIN_GAIN..=MAX_GAIN).step_by(997).chain([GAIN_ONE, 72_803]) {
+            let gain = Gain::from_q16(gain).unwrap();
             for normalize in Normalize::ALL {
                 let binner = Binner::new(p.window(), p.bins, gain, normalize);
                 assert!(matches!(binner, Binner::Multiply16 { .. }), "gain {gain}");

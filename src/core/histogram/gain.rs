@@ -1,21 +1,89 @@
 // SPDX-License-Identifier: MPL-2.0
 // The gain a frame's values are scaled by before binning (`normalize`), against changes of
-// light: in 1/65536ths (`GAIN_ONE` is 1). With `normalize=gain` it brings the frame's mean
-// brightness to `GAIN_TARGET`; with `normalize=memory` it is the one asked for, the inverse of
-// the light the memory downstream measured (a frame of light 1.1 is binned with gain 1/1.1).
+// light: one type, `Gain`, 1/65536ths inside (what the integer binning multiplies by), f64 at
+// the edges (events, metas, the memory). The light the memory measures is its inverse: a frame
+// whose light is 1.1 times the memory's is binned with gain 1/1.1 (`Gain::undoing`). With
+// `normalize=gain` the gain brings the frame's mean brightness to `GAIN_TARGET`; with
+// `normalize=memory` it is the one asked for.
 
 use std::fmt;
 
 use super::HistogramError;
 
-/// A gain of 1, in the 1/65536ths gains are expressed in.
-pub const GAIN_ONE: u32 = 1 << 16;
+/// A gain of 1, in 1/65536ths.
+pub(crate) const GAIN_ONE: u32 = 1 << 16;
 /// The brightness (mean of R, G, B, 0–255, over the middle half of the pixels) that
 /// `normalize = gain` scales every frame to.
 pub const GAIN_TARGET: u32 = 128;
-/// The gain is held within 1/4 … 4: a black frame is not stretched to grey.
-pub const MIN_GAIN: u32 = GAIN_ONE / 4;
-pub const MAX_GAIN: u32 = GAIN_ONE * 4;
+// The gain is held within 1/4 … 4: a black frame is not stretched to grey.
+pub(crate) const MIN_GAIN: u32 = GAIN_ONE / 4;
+pub(crate) const MAX_GAIN: u32 = GAIN_ONE * 4;
+
+/// A gain, within 1/4 … 4, held as 1/65536ths.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Gain(u32);
+
+impl Gain {
+    pub const ONE: Gain = Gain(GAIN_ONE);
+    pub const MIN: Gain = Gain(MIN_GAIN);
+    pub const MAX: Gain = Gain(MAX_GAIN);
+
+    /// A gain of `q16` 1/65536ths, when it is within `MIN..=MAX`.
+    pub fn from_q16(q16: u32) -> Result<Gain, HistogramError> {
+        if (MIN_GAIN..=MAX_GAIN).contains(&q16) {
+            Ok(Gain(q16))
+        } else {
+            Err(HistogramError::Gain(q16))
+        }
+    }
+
+    /// The gain nearest `q16` 1/65536ths within `MIN..=MAX`.
+    pub fn clamped_q16(q16: u32) -> Gain {
+        Gain(q16.clamp(MIN_GAIN, MAX_GAIN))
+    }
+
+    /// The gain `g`, to the nearest 1/65536th, when it is within `MIN..=MAX`.
+    pub fn from_f64(g: f64) -> Result<Gain, HistogramError> {
+        let q = (g * f64::from(GAIN_ONE)).round();
+        if q.is_finite() && q >= f64::from(MIN_GAIN) && q <= f64::from(MAX_GAIN) {
+            Ok(Gain(q as u32))
+        } else {
+            Err(HistogramError::Gain(
+                q.clamp(0.0, f64::from(u32::MAX)) as u32
+            ))
+        }
+    }
+
+    /// The gain nearest `g` within `MIN..=MAX` (1 for a NaN).
+    pub fn nearest(g: f64) -> Gain {
+        if g.is_nan() {
+            return Gain::ONE;
+        }
+        let q = (g * f64::from(GAIN_ONE)).round();
+        Gain(q.clamp(f64::from(MIN_GAIN), f64::from(MAX_GAIN)) as u32)
+    }
+
+    /// The gain that brings a frame of `light` (relative to the memory's) back to the memory's.
+    pub fn undoing(light: f64) -> Gain {
+        Gain::nearest(1.0 / light)
+    }
+
+    /// In 1/65536ths.
+    pub fn q16(self) -> u32 {
+        self.0
+    }
+
+    pub fn to_f64(self) -> f64 {
+        f64::from(self.0) / f64::from(GAIN_ONE)
+    }
+}
+
+impl fmt::Display for Gain {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{:.4}", self.to_f64())
+    }
+}
+
 /// The mean brightness is taken over at least this many pixels when the frame has them.
 pub const GAIN_SAMPLES: usize = 8000;
 
@@ -75,15 +143,6 @@ impl fmt::Display for Normalize {
     }
 }
 
-/// `gain` when it is within `MIN_GAIN..=MAX_GAIN`, else the error that says so.
-pub fn check_gain(gain: u32) -> Result<u32, HistogramError> {
-    if (MIN_GAIN..=MAX_GAIN).contains(&gain) {
-        Ok(gain)
-    } else {
-        Err(HistogramError::Gain(gain))
-    }
-}
-
 /// The spacing of the pixels (in both directions, of the source frame) that the mean
 /// brightness is taken over: the coarsest of 16, 8, 4, 2 that still leaves `GAIN_SAMPLES`
 /// pixels (1080p: every 16th, 8160 pixels), else every pixel.
@@ -115,12 +174,37 @@ pub fn interquartile(levels: &[u32]) -> (u64, u64) {
     (sum, count)
 }
 
-/// The gain (in 1/65536ths) for `n` sampled pixels whose R + G + B add up to `rgb_sum`.
-pub fn gain_for_sum(rgb_sum: u64, n: u64) -> u32 {
+/// The gain for `n` sampled pixels whose R + G + B add up to `rgb_sum`: the one that brings
+/// their mean to `GAIN_TARGET`, to the nearest 1/65536th.
+pub fn gain_for_sum(rgb_sum: u64, n: u64) -> Gain {
     if rgb_sum == 0 {
-        return MAX_GAIN;
+        return Gain::MAX;
     }
     let num = 3 * u128::from(GAIN_TARGET) * u128::from(GAIN_ONE) * u128::from(n);
     let gain = (2 * num + u128::from(rgb_sum)) / (2 * u128::from(rgb_sum));
-    gain.clamp(u128::from(MIN_GAIN), u128::from(MAX_GAIN)) as u32
+    Gain(gain.clamp(u128::from(MIN_GAIN), u128::from(MAX_GAIN)) as u32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_gain_is_one_number_in_range_whichever_way_it_comes_in() {
+        assert_eq!(Gain::from_f64(1.0).unwrap(), Gain::ONE);
+        assert_eq!(Gain::from_q16(GAIN_ONE / 2).unwrap().to_f64(), 0.5);
+        assert!(Gain::from_f64(5.0).is_err() && Gain::from_f64(f64::NAN).is_err());
+        assert!(Gain::from_q16(MAX_GAIN + 1).is_err());
+        assert_eq!(Gain::nearest(100.0), Gain::MAX);
+        assert_eq!(Gain::nearest(f64::NAN), Gain::ONE);
+        assert_eq!(Gain::clamped_q16(0), Gain::MIN);
+        // A frame 10 % brighter than the memory is binned with 1/1.1.
+        assert!((Gain::undoing(1.1).to_f64() - 1.0 / 1.1).abs() < 1e-5);
+        assert_eq!(
+            Gain::from_f64(Gain::from_q16(77_777).unwrap().to_f64())
+                .unwrap()
+                .q16(),
+            77_777
+        );
+    }
 }

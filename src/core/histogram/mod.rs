@@ -44,9 +44,9 @@ use binning::Binner;
 pub use binning::{
     bin_index, channel_bin, channel_bin_gain, channel_bin_normalized, gain_multiplier, strip_of,
 };
+use gain::{GAIN_ONE, MAX_GAIN, MIN_GAIN};
 pub use gain::{
-    GAIN_ONE, GAIN_SAMPLES, GAIN_TARGET, MAX_GAIN, MIN_GAIN, Normalize, check_gain, gain_for_sum,
-    gain_grid, interquartile,
+    GAIN_SAMPLES, GAIN_TARGET, Gain, Normalize, gain_for_sum, gain_grid, interquartile,
 };
 use rows::{RowCache, Sum, box_sum_row, fill_decimated, vertical_sum};
 use simd::{Bin16, Kernels};
@@ -196,9 +196,8 @@ pub struct Histogram {
     pub pixels: u64,
     /// Strip after strip, bin `(r·bins + g)·bins + b` within a strip.
     pub counts: Vec<u32>,
-    /// The gain the values were scaled by before binning, in 1/65536ths (`GAIN_ONE` unless
-    /// `params.normalize` is `Gain`).
-    pub gain: u32,
+    /// The gain the values were scaled by before binning (1 with `Normalize::None`).
+    pub gain: Gain,
 }
 
 impl Histogram {
@@ -221,9 +220,9 @@ pub struct Histogrammer {
     params: HistogramParams,
     binner: Binner,
     // The gain `binner` bins with.
-    binner_gain: u32,
+    binner_gain: Gain,
     // With `Normalize::Memory`: the gain asked for.
-    requested_gain: u32,
+    requested_gain: Gain,
     vsum: Vec<Sum>,
     hsum: Vec<Sum>,
     indices: Vec<u16>,
@@ -249,9 +248,9 @@ impl Histogrammer {
         params.validate()?;
         Ok(Histogrammer {
             params,
-            binner: Binner::new(params.window(), params.bins, GAIN_ONE, params.normalize),
-            binner_gain: GAIN_ONE,
-            requested_gain: GAIN_ONE,
+            binner: Binner::new(params.window(), params.bins, Gain::ONE, params.normalize),
+            binner_gain: Gain::ONE,
+            requested_gain: Gain::ONE,
             vsum: Vec::new(),
             hsum: Vec::new(),
             indices: Vec::new(),
@@ -265,10 +264,9 @@ impl Histogrammer {
         &self.params
     }
 
-    /// With `normalize = memory`: the gain (1/65536ths, clamped to `MIN_GAIN..=MAX_GAIN`) the
-    /// next frames are binned with.
-    pub fn set_requested_gain(&mut self, gain: u32) {
-        self.requested_gain = gain.clamp(MIN_GAIN, MAX_GAIN);
+    /// With `normalize = memory`: the gain the next frames are binned with.
+    pub fn set_requested_gain(&mut self, gain: Gain) {
+        self.requested_gain = gain;
     }
 
     /// The histogram of `frame`.
@@ -286,9 +284,9 @@ impl Histogrammer {
 
     /// The gain `frame` is binned with: `GAIN_ONE` without normalisation, else the one that
     /// brings its mean brightness to `GAIN_TARGET`.
-    pub fn frame_gain(&mut self, frame: &Frame) -> u32 {
+    pub fn frame_gain(&mut self, frame: &Frame) -> Gain {
         match self.params.normalize {
-            Normalize::None => GAIN_ONE,
+            Normalize::None => Gain::ONE,
             Normalize::Memory => self.requested_gain,
             Normalize::Gain => {
                 let (sum, n) = self.brightness(frame);
@@ -318,8 +316,7 @@ impl Histogrammer {
         interquartile(&levels)
     }
 
-    fn use_gain(&mut self, gain: u32) -> Result<(), HistogramError> {
-        check_gain(gain)?;
+    fn use_gain(&mut self, gain: Gain) {
         if gain != self.binner_gain {
             self.binner = Binner::new(
                 self.params.window(),
@@ -329,17 +326,16 @@ impl Histogrammer {
             );
             self.binner_gain = gain;
         }
-        Ok(())
     }
 
     /// Adds the pixels of `frame`, binned with `gain` (as `frame_gain` gives it), to `counts`
     /// (of length `params().len()`) and returns how many were counted.
     ///
     /// # Panics
-    /// When `counts` has the wrong length or `gain` is outside `MIN_GAIN..=MAX_GAIN`.
-    pub fn accumulate(&mut self, frame: &Frame, gain: u32, counts: &mut [u32]) -> u64 {
+    /// When `counts` has the wrong length.
+    pub fn accumulate(&mut self, frame: &Frame, gain: Gain, counts: &mut [u32]) -> u64 {
         assert_eq!(counts.len(), self.params.len(), "histogram length");
-        self.use_gain(gain).expect("a gain within range");
+        self.use_gain(gain);
         #[cfg(target_arch = "x86_64")]
         if self.kernels.avx2() {
             // SAFETY: the AVX2 kernels are chosen only when the CPU has AVX2.
@@ -423,21 +419,15 @@ impl Histogrammer {
     /// The bin index (within its strip) of every pixel of the (decimated) frame, row after row,
     /// into `out`: the same blur, bins, colorimetry and `gain` (the histogram's) as the
     /// histogram, for back-projection.
-    pub fn bin_map(
-        &mut self,
-        frame: &Frame,
-        gain: u32,
-        out: &mut Vec<u16>,
-    ) -> Result<(), HistogramError> {
-        self.use_gain(gain)?;
+    pub fn bin_map(&mut self, frame: &Frame, gain: Gain, out: &mut Vec<u16>) {
+        self.use_gain(gain);
         #[cfg(target_arch = "x86_64")]
         if self.kernels.avx2() {
             // SAFETY: the AVX2 kernels are chosen only when the CPU has AVX2.
             unsafe { self.bin_map_avx2(frame, out) };
-            return Ok(());
+            return;
         }
         self.bin_map_generic(frame, out);
-        Ok(())
     }
 
     #[cfg(target_arch = "x86_64")]

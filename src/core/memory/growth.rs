@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: MPL-2.0
 // How the memory grows (`growth`). The paper's GNG inserts a unit every λ frames, which on a
-// video seen once starves the memory (25 units for a 2,400-frame walk) and keeps growing on a
-// walk it has already learnt. Grow-When-Required (`gng::Gng::learn_gwr`) inserts a unit where a
+// video seen once starves the memory (a few dozen units for a walk of thousands of frames,
+// plugin-docs/gngmemory.md) and keeps growing on a walk it has already learnt. Grow-When-Required (`gng::Gng::learn_gwr`) inserts a unit where a
 // frame lies further than an insertion threshold from the units that match it, and none on a
 // revisit.
 //

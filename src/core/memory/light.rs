@@ -9,13 +9,15 @@
 //   mean brightness to its matches' (`light_ratio`), smoothed and held to steps of 1 %
 //   (`LightTracker::update`), and the memory's strips are relit to it (`relight`).
 
+use crate::core::histogram::Gain;
+
 /// How the frames' light is undone.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum LightMode {
     /// Not at all (`light-tolerance` 0, or the paper's scoring).
     Off,
     /// Upstream: the frame was binned with this gain, asked for by the memory.
-    Upstream { gain: f64 },
+    Upstream { gain: Gain },
     /// By relighting the memory's strips to the frame's light.
     Relight,
 }

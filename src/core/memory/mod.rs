@@ -548,7 +548,7 @@ impl Memory {
                 let shown = self.probe_light(&frame, &mut strips, shift, &scale);
                 light = self
                     .light
-                    .follow((shown / gain).clamp(1.0 - tolerance, 1.0 + tolerance));
+                    .follow((shown / gain.to_f64()).clamp(1.0 - tolerance, 1.0 + tolerance));
             }
             LightMode::Relight => {
                 // When the frame's light differs from the memory's by a step or more, each
@@ -648,8 +648,8 @@ impl Memory {
     /// (the lowest three quarters of them, so that a changed strip does not pull) has its
     /// lowest point there. Relighting spreads a strip's colours over the neighbouring bins,
     /// more of them upwards than downwards, so each relit score is first lessened by that
-    /// spreading's own cost (the memory's strip against itself relit): without it the
-    /// estimate leans 1–2 % dark. A relit match better than a strip's own replaces it.
+    /// spreading's own cost (the memory's strip against itself relit), without which the
+    /// estimate leans dark. A relit match better than a strip's own replaces it.
     fn probe_light(
         &mut self,
         frame: &[FrameStrip],

@@ -1,8 +1,10 @@
+// SPDX-License-Identifier: MPL-2.0
 // The memory's own tests: queries by pose, strips under shifts and light, growth, the budget,
 // the compact units' scores against dense ones, and the pooled thresholds.
 
 use super::*;
 use crate::core::gng::SplitMix;
+use crate::core::histogram::Gain;
 use calibration::tail_quantile;
 
 fn layout() -> FeatureLayout {
@@ -255,9 +257,9 @@ fn the_probed_light_is_the_frames_over_the_gain_it_was_binned_with() {
     for light in [1.0, 1.03, 0.97, 1.1, 0.9] {
         m.reset_light();
         let mut measured = Vec::new();
-        let mut gain = 1.0;
+        let mut gain = Gain::ONE;
         for _ in 0..12 {
-            let counts = lit(light * gain);
+            let counts = lit(light * gain.to_f64());
             let total: u32 = counts.iter().sum();
             let a = m
                 .assess(
@@ -269,9 +271,10 @@ fn the_probed_light_is_the_frames_over_the_gain_it_was_binned_with() {
                 )
                 .unwrap();
             // At most 2 % a frame from the gain the frame was binned with.
-            assert!((a.light * gain - 1.0).abs() <= 0.0201, "{}", a.light * gain);
+            let shown = a.light * gain.to_f64();
+            assert!((shown - 1.0).abs() <= 0.0201, "{shown}");
             measured.push(a.light);
-            gain = 1.0 / a.light;
+            gain = Gain::undoing(a.light);
         }
         let last = measured[measured.len() - 1];
         assert!(

@@ -14,7 +14,7 @@
 use std::ops::Range;
 
 use super::features::POSE_DIMS;
-use crate::core::gng::Weights;
+use crate::core::gng::{NearestTwo, Weights};
 
 /// Units kept dense while they learn, the most recently learnt first out last.
 const HOT_UNITS: usize = 32;
@@ -448,21 +448,13 @@ impl Weights for Units {
             .iter()
             .map(|v| v * v)
             .sum();
-        let mut best = [(usize::MAX, f32::INFINITY); 2];
-        let mut consider = |u: usize| {
-            let d = self.distance2(u, x, &mask, x_norm2);
-            if d < best[0].1 {
-                best[1] = best[0];
-                best[0] = (u, d);
-            } else if d < best[1].1 {
-                best[1] = (u, d);
-            }
-        };
+        let mut best = NearestTwo::default();
+        let mut consider = |u: usize| best.offer(u, self.distance2(u, x, &mask, x_norm2));
         match candidates {
             Some(c) => c.iter().for_each(|&u| consider(u)),
             None => (0..self.len()).for_each(consider),
         }
-        (best[0].0 != usize::MAX).then_some(best)
+        best.get()
     }
 
     fn move_towards(&mut self, unit: usize, x: &[f32], mask: &Range<usize>, rate: f32) {

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: MPL-2.0
 // The model file: round trips, every damage refused, earlier formats read.
 
 use super::*;
