@@ -32,6 +32,22 @@ pub fn has_avx2() -> bool {
     *AVX2
 }
 
+/// Whether NEON kernels may run: on aarch64 (where every CPU has NEON), unless the scalar ones
+/// are forced.
+pub fn has_neon() -> bool {
+    static NEON: LazyLock<bool> = LazyLock::new(|| {
+        #[cfg(target_arch = "aarch64")]
+        {
+            !scalar_forced() && std::arch::is_aarch64_feature_detected!("neon")
+        }
+        #[cfg(not(target_arch = "aarch64"))]
+        {
+            false
+        }
+    });
+    *NEON
+}
+
 /// Whether SSSE3 kernels may run (as `has_avx2`).
 pub fn has_ssse3() -> bool {
     static SSSE3: LazyLock<bool> = LazyLock::new(|| {

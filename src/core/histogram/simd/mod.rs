@@ -1,14 +1,15 @@
 // SPDX-License-Identifier: MPL-2.0
 // The histogram's kernels: the portable scalar set (`scalar`), which defines every result, and
-// the vector sets of each architecture (`x86_64`: SSSE3 and AVX2), tested against it. Which
+// the vector sets of each architecture (`x86_64`: SSSE3 and AVX2; `aarch64`: NEON), tested
+// against it. Which
 // runs is chosen once, when a `Histogrammer` is made (`Kernels::detect`), never per row; with
 // `NOVELTY_FORCE_SCALAR` set (`core::simd`) only the scalar set runs, so that a test run checks
 // it end to end. A vector kernel does the pixels that fill its vectors and the scalar one
 // finishes the row.
-//
-// There is no aarch64 set yet: on every target but x86-64 the scalar set runs (and the
-// compiler vectorises what it can of it).
+// On any other target the scalar set runs (and the compiler vectorises what it can of it).
 
+#[cfg(target_arch = "aarch64")]
+pub(crate) mod aarch64;
 pub(crate) mod scalar;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod x86_64;
@@ -40,6 +41,7 @@ pub enum Chroma420<'a> {
 pub struct Kernels {
     avx2: bool,
     ssse3: bool,
+    neon: bool,
 }
 
 impl Kernels {
@@ -48,6 +50,7 @@ impl Kernels {
         Kernels {
             avx2: crate::core::simd::has_avx2(),
             ssse3: crate::core::simd::has_ssse3(),
+            neon: crate::core::simd::has_neon(),
         }
     }
 
@@ -56,6 +59,7 @@ impl Kernels {
         Kernels {
             avx2: false,
             ssse3: false,
+            neon: false,
         }
     }
 
@@ -83,6 +87,11 @@ impl Kernels {
                 done += unsafe { x86_64::deinterleave3(&row[done * 3..], offsets, planes) };
             }
         }
+        #[cfg(target_arch = "aarch64")]
+        if self.neon {
+            // SAFETY: `neon` is set only when the CPU has NEON.
+            done = unsafe { aarch64::deinterleave3(row, offsets, [&mut *r, &mut *g, &mut *b]) };
+        }
         scalar::deinterleave3(row, offsets, [r, g, b], done);
     }
 
@@ -94,6 +103,11 @@ impl Kernels {
         if self.avx2 {
             // SAFETY: `avx2` is set only when the CPU has AVX2.
             done = unsafe { x86_64::yuv_to_rgb(k, yuv, [&mut *r, &mut *g, &mut *b]) };
+        }
+        #[cfg(target_arch = "aarch64")]
+        if self.neon {
+            // SAFETY: `neon` is set only when the CPU has NEON.
+            done = unsafe { aarch64::yuv_to_rgb(k, yuv, [&mut *r, &mut *g, &mut *b]) };
         }
         scalar::yuv_to_rgb(k, yuv, [r, g, b], done);
     }
@@ -114,6 +128,13 @@ impl Kernels {
             scalar::yuv420_to_rgb(k, y, chroma, [r, g, b], done);
             return Some(());
         }
+        #[cfg(target_arch = "aarch64")]
+        if self.neon {
+            // SAFETY: `neon` is set only when the CPU has NEON.
+            let done = unsafe { aarch64::yuv420_to_rgb(k, y, chroma, [&mut *r, &mut *g, &mut *b]) };
+            scalar::yuv420_to_rgb(k, y, chroma, [r, g, b], done);
+            return Some(());
+        }
         let _ = (k, y, chroma, r, g, b);
         None
     }
@@ -127,6 +148,11 @@ impl Kernels {
             // SAFETY: `avx2` is set only when the CPU has AVX2.
             done = unsafe { x86_64::bin16(k, channels, out) };
         }
+        #[cfg(target_arch = "aarch64")]
+        if self.neon {
+            // SAFETY: `neon` is set only when the CPU has NEON.
+            done = unsafe { aarch64::bin16(k, channels, out) };
+        }
         scalar::bin16(k, channels, out, done);
     }
 }
@@ -134,6 +160,121 @@ impl Kernels {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::colour::{YuvMatrix, YuvRange};
+    use crate::core::histogram::binning::NOT_SATURATED;
+
+    // Every kernel of the set this CPU runs against the scalar definitions (with the scalar
+    // set forced, the scalar set against `YuvToRgb::convert`).
+    #[test]
+    fn the_yuv_conversion_is_the_scalar_one_for_every_sample() {
+        let kernels = Kernels::detect();
+        let ramp: Vec<u8> = (0..=255).collect();
+        for matrix in [YuvMatrix::Bt601, YuvMatrix::Bt709, YuvMatrix::Bt2020] {
+            for range in [YuvRange::Limited, YuvRange::Full] {
+                let k = YuvToRgb::new(matrix, range);
+                let mut out = [[0u8; 256]; 3];
+                for u in 0..=255u8 {
+                    for v in 0..=255u8 {
+                        let (us, vs) = ([u; 256], [v; 256]);
+                        let [r, g, b] = &mut out;
+                        kernels.yuv_to_rgb(&k, [&ramp, &us, &vs], [r, g, b]);
+                        for y in 0..=255u8 {
+                            let got = [0, 1, 2].map(|c| out[c][usize::from(y)]);
+                            assert_eq!(
+                                got,
+                                k.convert(y, u, v),
+                                "{matrix:?} {range:?} ({y},{u},{v})"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_420_conversion_is_the_scalar_one_on_shared_chroma() {
+        let kernels = Kernels::detect();
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut byte = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 24) as u8
+        };
+        for matrix in [YuvMatrix::Bt601, YuvMatrix::Bt709, YuvMatrix::Bt2020] {
+            for range in [YuvRange::Limited, YuvRange::Full] {
+                let k = YuvToRgb::new(matrix, range);
+                for _ in 0..200 {
+                    let y: Vec<u8> = (0..96).map(|_| byte()).collect();
+                    let (u, v): (Vec<u8>, Vec<u8>) = (0..48).map(|_| (byte(), byte())).unzip();
+                    let uv: Vec<u8> = u.iter().zip(&v).flat_map(|(&a, &b)| [a, b]).collect();
+                    let expected: Vec<[u8; 3]> = (0..96)
+                        .map(|x| k.convert(y[x], u[x / 2], v[x / 2]))
+                        .collect();
+                    for chroma in [Chroma420::Planar(&u, &v), Chroma420::Interleaved(&uv)] {
+                        let mut out = [[0u8; 96]; 3];
+                        let [r, g, b] = &mut out;
+                        if kernels.yuv420_to_rgb(&k, &y, chroma, [r, g, b]).is_none() {
+                            // This set spreads the chroma for `yuv_to_rgb`, tested above.
+                            return;
+                        }
+                        for (x, want) in expected.iter().enumerate() {
+                            assert_eq!(
+                                [0, 1, 2].map(|c| out[c][x]),
+                                *want,
+                                "{matrix:?} {range:?} x {x}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn deinterleave_and_binning_are_the_scalar_ones() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut word = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let kernels = [Kernels::detect(), Kernels::scalar()];
+        for width in [1usize, 15, 16, 33, 97, 200] {
+            let row: Vec<u8> = (0..width * 3).map(|_| word() as u8).collect();
+            let mut out = [
+                [vec![0u8; width], vec![0u8; width], vec![0u8; width]],
+                [vec![0u8; width], vec![0u8; width], vec![0u8; width]],
+            ];
+            for (k, o) in kernels.iter().zip(&mut out) {
+                let [r, g, b] = o;
+                k.deinterleave3(&row, [2, 1, 0], [r, g, b]);
+            }
+            assert_eq!(out[0], out[1], "width {width}");
+            assert_eq!(out[1][0][0], row[2]);
+            let sums: Vec<Vec<u16>> = (0..3)
+                .map(|_| (0..width).map(|_| (word() % 2296) as u16).collect())
+                .collect();
+            for (mul, shift, saturated) in [(40_000u16, 3u16, 2295u16), (65_535, 0, NOT_SATURATED)]
+            {
+                let k16 = Bin16 {
+                    mul,
+                    shift,
+                    top: 9,
+                    saturated,
+                    gr: 100,
+                    gg: 10,
+                };
+                let mut bins = [vec![0u16; width], vec![0u16; width]];
+                for (k, o) in kernels.iter().zip(&mut bins) {
+                    k.bin16(k16, [&sums[0], &sums[1], &sums[2]], o);
+                }
+                assert_eq!(bins[0], bins[1], "width {width}");
+            }
+        }
+    }
 
     #[test]
     fn forcing_the_scalar_kernels_chooses_them() {

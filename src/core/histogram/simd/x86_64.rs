@@ -323,126 +323,49 @@ mod tests {
     use super::*;
     use crate::core::colour::{YuvMatrix, YuvRange};
 
-    // Every vector kernel against the scalar definitions; on a CPU without AVX2 there is
-    // nothing to compare.
+    // What each kernel gives is checked in `simd`'s tests, through the set a CPU runs; here,
+    // that each does every pixel that fills its vectors (the scalar tail would hide one that
+    // did none).
     #[test]
-    fn vector_yuv_conversion_is_the_scalar_one_for_every_sample() {
-        if !crate::core::simd::has_avx2() {
+    fn each_kernel_does_its_whole_vectors() {
+        if !crate::core::simd::has_avx2() || !crate::core::simd::has_ssse3() {
             return;
         }
-        let ramp: Vec<u8> = (0..=255).collect();
-        for matrix in [YuvMatrix::Bt601, YuvMatrix::Bt709, YuvMatrix::Bt2020] {
-            for range in [YuvRange::Limited, YuvRange::Full] {
-                let k = YuvToRgb::new(matrix, range);
-                let mut out = [[0u8; 256]; 3];
-                for u in 0..=255u8 {
-                    for v in 0..=255u8 {
-                        let (us, vs) = ([u; 256], [v; 256]);
-                        let [r, g, b] = &mut out;
-                        // SAFETY: the CPU has AVX2, checked above.
-                        let done = unsafe { yuv_to_rgb(&k, [&ramp, &us, &vs], [r, g, b]) };
-                        assert_eq!(done, 256);
-                        for y in 0..=255u8 {
-                            let got = [0, 1, 2].map(|c| out[c][usize::from(y)]);
-                            assert_eq!(
-                                got,
-                                k.convert(y, u, v),
-                                "{matrix:?} {range:?} ({y},{u},{v})"
-                            );
-                        }
-                    }
-                }
-            }
+        let k = YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Limited);
+        let (src, uv) = ([7u8; 300], [128u8; 50]);
+        let mut out = [[0u8; 100]; 3];
+        let [r, g, b] = &mut out;
+        // SAFETY: the CPU has AVX2 and SSSE3, checked above.
+        unsafe {
+            assert_eq!(
+                deinterleave3(&src, [2, 1, 0], [&mut *r, &mut *g, &mut *b]),
+                96
+            );
+            assert_eq!(
+                deinterleave3_avx2(&src, [2, 1, 0], [&mut *r, &mut *g, &mut *b]),
+                96
+            );
+            assert_eq!(
+                yuv_to_rgb(&k, [&src, &src, &src], [&mut *r, &mut *g, &mut *b]),
+                96
+            );
+            let planar = Chroma420::Planar(&uv, &uv);
+            assert_eq!(
+                yuv420_to_rgb(&k, &src, planar, [&mut *r, &mut *g, &mut *b]),
+                96
+            );
         }
-    }
-
-    #[test]
-    fn vector_420_conversion_is_the_scalar_one_on_shared_chroma() {
-        if !crate::core::simd::has_avx2() {
-            return;
-        }
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut byte = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 24) as u8
+        let sums = [100u16; 40];
+        let mut bins = [0u16; 40];
+        let k16 = Bin16 {
+            mul: 40_000,
+            shift: 3,
+            top: 9,
+            saturated: 2295,
+            gr: 100,
+            gg: 10,
         };
-        for matrix in [YuvMatrix::Bt601, YuvMatrix::Bt709, YuvMatrix::Bt2020] {
-            for range in [YuvRange::Limited, YuvRange::Full] {
-                let k = YuvToRgb::new(matrix, range);
-                for _ in 0..200 {
-                    let y: Vec<u8> = (0..96).map(|_| byte()).collect();
-                    let (u, v): (Vec<u8>, Vec<u8>) = (0..48).map(|_| (byte(), byte())).unzip();
-                    let uv: Vec<u8> = u.iter().zip(&v).flat_map(|(&a, &b)| [a, b]).collect();
-                    let expected: Vec<[u8; 3]> = (0..96)
-                        .map(|x| k.convert(y[x], u[x / 2], v[x / 2]))
-                        .collect();
-                    for chroma in [Chroma420::Planar(&u, &v), Chroma420::Interleaved(&uv)] {
-                        let mut out = [[0u8; 96]; 3];
-                        let [r, g, b] = &mut out;
-                        // SAFETY: the CPU has AVX2, checked above.
-                        let done = unsafe { yuv420_to_rgb(&k, &y, chroma, [r, g, b]) };
-                        assert_eq!(done, 96);
-                        for (x, want) in expected.iter().enumerate() {
-                            assert_eq!(
-                                [0, 1, 2].map(|c| out[c][x]),
-                                *want,
-                                "{matrix:?} {range:?} x {x}"
-                            );
-                        }
-                    }
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn vector_deinterleave_and_binning_are_the_scalar_ones() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut word = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
-        let kernels = [
-            super::super::Kernels::detect(),
-            super::super::Kernels::scalar(),
-        ];
-        for width in [1usize, 15, 16, 33, 97, 200] {
-            let row: Vec<u8> = (0..width * 3).map(|_| word() as u8).collect();
-            let mut out = [
-                [vec![0u8; width], vec![0u8; width], vec![0u8; width]],
-                [vec![0u8; width], vec![0u8; width], vec![0u8; width]],
-            ];
-            for (k, o) in kernels.iter().zip(&mut out) {
-                let [r, g, b] = o;
-                k.deinterleave3(&row, [2, 1, 0], [r, g, b]);
-            }
-            assert_eq!(out[0], out[1], "width {width}");
-            assert_eq!(out[1][0][0], row[2]);
-            let sums: Vec<Vec<u16>> = (0..3)
-                .map(|_| (0..width).map(|_| (word() % 2296) as u16).collect())
-                .collect();
-            for (mul, shift, saturated) in [
-                (40_000u16, 3u16, 2295u16),
-                (65_535, 0, crate::core::histogram::binning::NOT_SATURATED),
-            ] {
-                let k16 = Bin16 {
-                    mul,
-                    shift,
-                    top: 9,
-                    saturated,
-                    gr: 100,
-                    gg: 10,
-                };
-                let mut bins = [vec![0u16; width], vec![0u16; width]];
-                for (k, o) in kernels.iter().zip(&mut bins) {
-                    k.bin16(k16, [&sums[0], &sums[1], &sums[2]], o);
-                }
-                assert_eq!(bins[0], bins[1], "width {width}");
-            }
-        }
+        // SAFETY: the CPU has AVX2, checked above.
+        assert_eq!(unsafe { bin16(k16, [&sums, &sums, &sums], &mut bins) }, 32);
     }
 }
