@@ -273,6 +273,7 @@ impl PoseMeta {
         if values.iter().any(|v| !v.is_finite()) {
             return Err(meta_error(m, "a field is NaN or infinite"));
         }
+        pose.pose().check().map_err(|e| meta_error(m, e))?;
         Ok(Some(pose))
     }
 }

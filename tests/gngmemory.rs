@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use common::world::{self, CameraPose, Look, Room, WallObject};
 use gst::prelude::*;
 use gstnovelty::core::detector::ThresholdSource;
-use gstnovelty::meta::ScoreMeta;
+use gstnovelty::meta::{PoseMeta, ScoreMeta};
 
 const W: usize = 96;
 const H: usize = 72;
@@ -1393,6 +1393,91 @@ fn no_histogram_meta_says_to_put_colorhist_upstream() {
         "{}",
         err.error().message()
     );
+}
+
+#[test]
+fn absurd_pose_metas_are_refused_with_a_warning_and_learning_goes_on() {
+    // Poses an application might forge: finite but absurd, or NaN. Each such frame is learnt
+    // without its pose, and the bus says so once.
+    common::init();
+    let dir = scratch_dir();
+    let model = dir.join("forged.gng");
+    let mut h = gst_check::Harness::new_parse(&format!(
+        "colorhist ! gngmemory mode=learn model-location=\"{}\"",
+        model.display()
+    ));
+    h.set_src_caps_str(&format!(
+        "video/x-raw,format=RGB,width={W},height={H},framerate=10/1"
+    ));
+    let bus = gst::Bus::new();
+    h.element().unwrap().set_bus(Some(&bus));
+    let room = Room::new(5);
+    let good = PoseMeta {
+        x: 0.5,
+        y: 0.0,
+        z: 0.0,
+        qx: 0.0,
+        qy: 0.0,
+        qz: 0.0,
+        qw: 1.0,
+        interpolated: false,
+    };
+    let poses = [
+        PoseMeta { x: 1e38, ..good },
+        PoseMeta {
+            qx: 1e200,
+            qw: 0.0,
+            ..good
+        },
+        PoseMeta { x: 3e18, ..good },
+        PoseMeta {
+            y: f64::NAN,
+            ..good
+        },
+        good,
+        PoseMeta { x: 0.52, ..good },
+    ];
+    for (i, pose) in poses.iter().enumerate() {
+        let camera = CameraPose {
+            x: pose.x.clamp(-1.0, 1.0),
+            y: 0.0,
+            heading: 0.02 * i as f64,
+        };
+        let rgb = world::render(&room, camera, W, H, None, 1.0).rgb;
+        let mut b = gst::Buffer::from_slice(rgb);
+        let bm = b.get_mut().unwrap();
+        bm.set_pts(gst::ClockTime::from_mseconds(100 * i as u64));
+        pose.add(bm).unwrap();
+        assert_eq!(h.push(b), Ok(gst::FlowSuccess::Ok), "frame {i}");
+        h.pull().unwrap();
+    }
+    let memory = h.element().unwrap();
+    let memory = memory
+        .downcast_ref::<gst::Bin>()
+        .and_then(|bin| {
+            bin.iterate_elements()
+                .find(|e| e.factory().unwrap().name() == "gngmemory")
+        })
+        .unwrap();
+    assert_eq!(memory.property::<u64>("frames-learned"), 6);
+    let warnings: Vec<String> =
+        std::iter::from_fn(|| bus.pop_filtered(&[gst::MessageType::Warning]))
+            .map(|m| match m.view() {
+                gst::MessageView::Warning(w) => w.error().message().to_string(),
+                _ => unreachable!(),
+            })
+            .collect();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("Refusing a pose meta") && warnings[0].contains("position x is 1e38"),
+        "{}",
+        warnings[0]
+    );
+    assert!(bus.pop_filtered(&[gst::MessageType::Error]).is_none());
+    drop(h);
+    let saved = gstnovelty::core::model::load(&model).unwrap();
+    assert!(saved.units() >= 2, "{} units", saved.units());
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

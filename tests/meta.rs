@@ -238,6 +238,38 @@ fn pose_meta_as_a_plain_structure() {
         s.set("qw", f64::NAN);
     }
     assert!(PoseMeta::read(&buffer).is_err());
+
+    // Finite but absurd, as an application might write them: refused, naming the field.
+    let absurd = [
+        (PoseMeta { x: 1e38, ..pose }, "position x is 1e38"),
+        (
+            PoseMeta {
+                qx: 1e200,
+                qy: 0.0,
+                qz: 0.0,
+                qw: 0.0,
+                ..pose
+            },
+            "quaternion qx is 1e200",
+        ),
+        (
+            PoseMeta {
+                qx: 0.0,
+                qy: 0.0,
+                qz: 0.0,
+                qw: 0.0,
+                ..pose
+            },
+            "quaternion is zero",
+        ),
+    ];
+    for (forged, needle) in absurd {
+        let mut buffer = gst::Buffer::with_size(1).unwrap();
+        forged.add(buffer.get_mut().unwrap()).unwrap();
+        let err = PoseMeta::read(&buffer).unwrap_err().to_string();
+        assert!(err.contains(needle), "“{err}” lacks “{needle}”");
+        assert!(err.contains(POSE_META_NAME), "{err}");
+    }
 }
 
 #[test]

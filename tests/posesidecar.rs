@@ -354,6 +354,42 @@ fn malformed_files_are_format_errors_naming_file_line_and_fault() {
             "0 0 0 0 0 0 0 0\n",
             ":1: the orientation quaternion is zero",
         ),
+        // Finite but absurd: a position or a quaternion past its bound, a time past the clock.
+        (
+            "far3e18.tum",
+            "0 1 0 0 0 0 0 1\n1 3e18 0 0 0 0 0 1\n",
+            ":2: position x is 3e18: a position must be finite and within ±1e6 m",
+        ),
+        (
+            "far1e19.tum",
+            "0 1 0 0 0 0 0 1\n1 1e19 0 0 0 0 0 1\n",
+            ":2: position x is 1e19",
+        ),
+        (
+            "far1e38.tum",
+            "0 0 1e38 0 0 0 0 1\n",
+            ":1: position y is 1e38",
+        ),
+        (
+            "far1e300.tum",
+            "0 0 0 -1e300 0 0 0 1\n",
+            ":1: position z is -1e300",
+        ),
+        (
+            "quat.tum",
+            "0 0 0 0 1e200 0 0 0\n",
+            ":1: quaternion qx is 1e200",
+        ),
+        (
+            "late.tum",
+            "0 0 0 0 0 0 0 1\n1e38 0 0 0 0 0 0 1\n",
+            ":2: timestamp 1e38 s is beyond the ±1.8e10 s",
+        ),
+        (
+            "far.csv",
+            "time,x,y,yaw\n0,0,0,0\n1,-2e6,0,0\n",
+            ":3: position x is -2e6",
+        ),
         (
             "cols.csv",
             "time,x,y,yaw\n0,0,0\n",

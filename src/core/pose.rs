@@ -11,6 +11,48 @@ pub struct Pose {
     pub orientation: [f64; 4],
 }
 
+/// The furthest a position may be from its trajectory's origin on any axis, in metres: no
+/// camera's trajectory reaches it, and feature distances stay far from overflow within it.
+pub const MAX_POSITION: f64 = 1e6;
+/// The largest a quaternion's component may be before normalisation: its squared length stays
+/// far from overflow.
+pub const MAX_QUATERNION: f64 = 1e6;
+/// The largest time a pose may have, in seconds either way: GStreamer's clock (nanoseconds in
+/// 64 bits) ends at about 1.8·10¹⁰ s.
+pub const MAX_TIME: f64 = 1.8e10;
+
+impl Pose {
+    /// Checks that the pose is one a camera can have: a finite position within
+    /// `MAX_POSITION`, and a finite, non-zero quaternion within `MAX_QUATERNION`.
+    pub fn check(&self) -> Result<(), String> {
+        check_pose(self.position, self.orientation).map(|_| ())
+    }
+}
+
+/// As `Pose::check`; gives the quaternion's length.
+fn check_pose(position: [f64; 3], q: [f64; 4]) -> Result<f64, String> {
+    for (v, name) in position.iter().zip(["x", "y", "z"]) {
+        if !v.is_finite() || v.abs() > MAX_POSITION {
+            return Err(format!(
+                "position {name} is {v:e}: a position must be finite and within ±{MAX_POSITION:e} m"
+            ));
+        }
+    }
+    for (v, name) in q.iter().zip(["qx", "qy", "qz", "qw"]) {
+        if !v.is_finite() || v.abs() > MAX_QUATERNION {
+            return Err(format!(
+                "quaternion {name} is {v:e}: a component must be finite and within \
+                 ±{MAX_QUATERNION:e}"
+            ));
+        }
+    }
+    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if norm < ZERO_QUATERNION {
+        return Err("the orientation quaternion is zero, which is no rotation".into());
+    }
+    Ok(norm)
+}
+
 /// The layouts a pose file can have.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PoseFormat {
@@ -436,13 +478,13 @@ impl Builder {
                 ),
             ));
         }
-        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if norm < ZERO_QUATERNION {
+        if t.abs() > MAX_TIME {
             return Err(error_at(
                 line_no,
-                "the orientation quaternion is zero, which is no rotation",
+                format!("timestamp {t:e} s is beyond the ±{MAX_TIME:e} s GStreamer's clock holds"),
             ));
         }
+        let norm = check_pose(position, q).map_err(|e| error_at(line_no, e))?;
         if (norm - 1.0).abs() > UNIT_TOLERANCE {
             self.warnings.push(PoseWarning {
                 line: line_no,
@@ -460,6 +502,34 @@ impl Builder {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_pose_is_checked_against_its_bounds() {
+        let at = |x: f64, q: [f64; 4]| Pose {
+            position: [x, 0.0, 0.0],
+            orientation: q,
+        };
+        let unit = [0.0, 0.0, 0.0, 1.0];
+        assert!(at(MAX_POSITION, unit).check().is_ok());
+        assert!(
+            at(-MAX_POSITION, [MAX_QUATERNION, 0.0, 0.0, 0.0])
+                .check()
+                .is_ok()
+        );
+        for (pose, needle) in [
+            (at(1.000_001e6, unit), "position x is 1.000001e6"),
+            (at(f64::NAN, unit), "position x is NaN"),
+            (at(0.0, [1e200, 0.0, 0.0, 0.0]), "quaternion qx is 1e200"),
+            (
+                at(0.0, [0.0, f64::INFINITY, 0.0, 0.0]),
+                "quaternion qy is inf",
+            ),
+            (at(0.0, [0.0; 4]), "quaternion is zero"),
+        ] {
+            let err = pose.check().unwrap_err();
+            assert!(err.contains(needle), "“{err}” lacks “{needle}”");
+        }
+    }
 
     fn track(text: &str) -> PoseTrack {
         PoseTrack::parse(text, PoseFormat::Auto).unwrap().0

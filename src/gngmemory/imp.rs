@@ -38,6 +38,8 @@ struct State {
     detector: Detector,
     // The memory reached its budget and merged units (said once).
     warned_full: bool,
+    // A pose meta was refused (said once a stream; each such frame goes on without a pose).
+    warned_pose: bool,
 }
 
 #[derive(Default)]
@@ -316,6 +318,7 @@ impl BaseTransformImpl for GngMemory {
             dirty: false,
             detector: Detector::default(),
             warned_full: false,
+            warned_pose: false,
         });
         Ok(())
     }
@@ -383,11 +386,11 @@ impl BaseTransformImpl for GngMemory {
                 return Err(gst::FlowError::Error);
             }
         };
-        let pose_meta = match PoseMeta::read(buf) {
-            Ok(p) => p,
+        let (pose_meta, pose_error) = match PoseMeta::read(buf) {
+            Ok(p) => (p, None),
             Err(e) => {
                 gst::warning!(CAT, imp = self, "Ignoring a malformed pose meta: {e}");
-                None
+                (None, Some(e))
             }
         };
         let pose = pose_meta.as_ref().map(PoseMeta::pose);
@@ -504,6 +507,8 @@ impl BaseTransformImpl for GngMemory {
         }
         let full = merged > 0 && !state.warned_full;
         state.warned_full |= full;
+        let pose_error = pose_error.filter(|_| !state.warned_pose);
+        state.warned_pose |= pose_error.is_some();
         let (units, bytes) = (memory.units(), memory.heap_bytes());
         self.units.store(units as u32, Relaxed);
         self.model_bytes.store(bytes as u64, Relaxed);
@@ -521,6 +526,18 @@ impl BaseTransformImpl for GngMemory {
             checkpoint_error = Some((state.location.clone(), err));
         }
         drop(guard);
+        if let Some(e) = pose_error {
+            gst::element_imp_warning!(
+                self,
+                gst::StreamError::Format,
+                (
+                    "Refusing a pose meta: {}; such frames are matched without a pose (said \
+                     once a stream)",
+                    e
+                ),
+                ["{e:?}"]
+            );
+        }
         if full {
             gst::element_imp_warning!(
                 self,
