@@ -1322,6 +1322,60 @@ fn learn_refuses_an_unwritable_location_at_start() {
 }
 
 #[test]
+fn a_second_writer_is_refused_and_a_killed_saves_temp_file_is_removed() {
+    common::init();
+    let dir = scratch_dir();
+    let model = dir.join("shared.gng");
+    let frames = vec![vec![128u8; W * H * 3]; 2];
+    // A save cut short by a kill left its temporary file.
+    let stale = dir.join(".shared.gng.tmp-4194999");
+    std::fs::write(&stale, b"half a model").unwrap();
+    let first = common::launch(&format!(
+        "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
+         ! colorhist ! gngmemory mode=learn model-location=\"{}\" ! fakesink",
+        model.display()
+    ));
+    first.set_state(gst::State::Paused).unwrap();
+    assert!(
+        !stale.exists(),
+        "the first writer removes the stale temporary file"
+    );
+    for mode in ["learn", "calibrate"] {
+        let r = run_pass(
+            &frames,
+            None,
+            &format!("mode={mode} model-location=\"{}\"", model.display()),
+        );
+        expect_error(
+            &r,
+            gst::ResourceError::Busy,
+            &[
+                "shared.gng",
+                &format!("being written by process {}", std::process::id()),
+                "choose another model-location",
+            ],
+        );
+        assert!(r.scores.is_empty(), "refused before the first frame");
+    }
+    first.set_state(gst::State::Null).unwrap();
+    // Once the first has stopped, the lock is free.
+    let r = run_pass(
+        &frames,
+        None,
+        &format!("mode=learn model-location=\"{}\"", model.display()),
+    );
+    assert!(r.error.is_none(), "{:?}", r.error);
+    // A directory is refused at start too.
+    let r = run_pass(
+        &frames,
+        None,
+        &format!("mode=learn model-location=\"{}\"", dir.display()),
+    );
+    expect_error(&r, gst::ResourceError::OpenWrite, &["is a directory"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn a_failed_save_keeps_the_previous_model() {
     let dir = scratch_dir();
     let (model, frames) = small_model(&dir);

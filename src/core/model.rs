@@ -62,6 +62,8 @@ pub enum ModelError {
     Corrupt,
     /// Well-formed bytes that make no valid model.
     Invalid(String),
+    /// Another writer holds the model's lock file (`holder`: its process id, when it says).
+    Locked { lock: PathBuf, holder: Option<u32> },
 }
 
 impl fmt::Display for ModelError {
@@ -80,6 +82,13 @@ impl fmt::Display for ModelError {
             ),
             ModelError::Corrupt => f.write_str("corrupt: the checksum does not match its content"),
             ModelError::Invalid(why) => write!(f, "invalid: {why}"),
+            ModelError::Locked { lock, holder } => {
+                match holder {
+                    Some(pid) => write!(f, "being written by process {pid}")?,
+                    None => f.write_str("being written by another process")?,
+                }
+                write!(f, " (it holds the lock on {})", lock.display())
+            }
         }
     }
 }
@@ -600,6 +609,82 @@ fn temp_path(path: &Path) -> PathBuf {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "model".into());
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// A writer's hold on a model: an advisory lock (`flock`) on `.NAME.lock` beside it, which
+/// holds the writer's process id, kept until dropped. The model file itself is replaced by a
+/// rename at every save, so it cannot carry the lock; readers never need it. The lock file
+/// stays when released: removing it could let two writers lock two different files.
+#[derive(Debug)]
+pub struct WriterLock {
+    _file: std::fs::File,
+}
+
+fn lock_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "model".into());
+    path.with_file_name(format!(".{name}.lock"))
+}
+
+/// Takes the writer's lock of the model at `path`, or says which process holds it.
+pub fn lock_for_writing(path: &Path) -> Result<WriterLock, ModelError> {
+    let lock = lock_path(path);
+    let io = |error| ModelError::Io {
+        path: lock.clone(),
+        error,
+    };
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&lock)
+        .map_err(io)?;
+    match file.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let mut text = String::new();
+            let _ = std::io::Read::read_to_string(&mut file, &mut text);
+            return Err(ModelError::Locked {
+                holder: text.trim().parse().ok(),
+                lock,
+            });
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
+    }
+    file.set_len(0).map_err(io)?;
+    write!(file, "{}", std::process::id()).map_err(io)?;
+    Ok(WriterLock { _file: file })
+}
+
+/// Removes the temporary files a writer of the model at `path` left when it was killed
+/// mid-save (`.NAME.tmp-PID`). Called with the writer's lock held, so that no other writer
+/// of this model is saving. Returns the files removed.
+pub fn remove_stale_temps(path: &Path) -> Vec<PathBuf> {
+    let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+        return Vec::new();
+    };
+    let prefix = format!(".{name}.tmp-");
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .and_then(|n| n.strip_prefix(&prefix))
+                .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+        })
+        .filter(|p| std::fs::remove_file(p).is_ok())
+        .collect()
 }
 
 /// Checks, before hours of learning, that a model can be written at `path`: creates and

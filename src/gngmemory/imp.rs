@@ -40,6 +40,8 @@ struct State {
     warned_full: bool,
     // A pose meta was refused (said once a stream; each such frame goes on without a pose).
     warned_pose: bool,
+    // The writer's lock on the model, in the modes that write it; released at stop.
+    _writer_lock: Option<model::WriterLock>,
 }
 
 #[derive(Default)]
@@ -241,8 +243,17 @@ impl BaseTransformImpl for GngMemory {
                 ));
             }
         };
-        if mode.writes_model() {
+        let writer_lock = if mode.writes_model() {
             // Refuse now, not after an hour of learning at EOS.
+            if location.is_dir() {
+                return Err(gst::error_msg!(
+                    gst::ResourceError::OpenWrite,
+                    (
+                        "Cannot write the model to \"{}\": it is a directory",
+                        location.display()
+                    )
+                ));
+            }
             model::check_writable(&location).map_err(|err| {
                 gst::error_msg!(
                     gst::ResourceError::OpenWrite,
@@ -257,7 +268,39 @@ impl BaseTransformImpl for GngMemory {
                     ["{err:?}"]
                 )
             })?;
-        }
+            let lock = model::lock_for_writing(&location).map_err(|err| {
+                let (domain, why) = match &err {
+                    ModelError::Io { error, .. } => (
+                        gst::ResourceError::OpenWrite,
+                        format!("its lock file cannot be written: {error}"),
+                    ),
+                    other => (
+                        gst::ResourceError::Busy,
+                        format!("it is {other}; stop that writer or choose another model-location"),
+                    ),
+                };
+                gst::error_msg!(
+                    domain,
+                    (
+                        "Cannot write the model to \"{}\": {}",
+                        location.display(),
+                        why
+                    ),
+                    ["{err:?}"]
+                )
+            })?;
+            for stale in model::remove_stale_temps(&location) {
+                gst::info!(
+                    CAT,
+                    imp = self,
+                    "Removed {}, left by a save that was cut short",
+                    stale.display()
+                );
+            }
+            Some(lock)
+        } else {
+            None
+        };
         let mut memory = match s.mode {
             GngMemoryMode::Learn if !location.exists() => None,
             _ => Some(model::load(&location).map_err(|e| model_error(&location, e))?),
@@ -319,6 +362,7 @@ impl BaseTransformImpl for GngMemory {
             detector: Detector::default(),
             warned_full: false,
             warned_pose: false,
+            _writer_lock: writer_lock,
         });
         Ok(())
     }

@@ -298,3 +298,48 @@ fn save_is_atomic_and_a_failed_save_keeps_the_previous_model() {
     assert!(leftovers.is_empty(), "{leftovers:?}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn one_writer_holds_the_lock_and_stale_temps_are_removed() {
+    let dir = std::env::temp_dir().join(format!("novelty-lock-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = dir.join("m.gng");
+    let first = lock_for_writing(&model).unwrap();
+    // A second writer, even in this process, is refused and told who holds the lock.
+    match lock_for_writing(&model).unwrap_err() {
+        ModelError::Locked { lock, holder } => {
+            assert_eq!(holder, Some(std::process::id()));
+            assert_eq!(lock, dir.join(".m.gng.lock"));
+        }
+        other => panic!("{other}"),
+    }
+    let err = lock_for_writing(&model).unwrap_err().to_string();
+    assert!(
+        err.contains(&format!("being written by process {}", std::process::id())),
+        "{err}"
+    );
+    drop(first);
+    let again = lock_for_writing(&model).unwrap();
+
+    // Saves cut short by a kill leave `.NAME.tmp-PID`; nothing else is touched.
+    for name in [
+        ".m.gng.tmp-123",
+        ".m.gng.tmp-4567",
+        ".m.gng.tmp-x",
+        ".other.gng.tmp-1",
+        "m.gng",
+    ] {
+        std::fs::write(dir.join(name), b"x").unwrap();
+    }
+    let mut removed = remove_stale_temps(&model);
+    removed.sort();
+    assert_eq!(
+        removed,
+        [dir.join(".m.gng.tmp-123"), dir.join(".m.gng.tmp-4567")]
+    );
+    for kept in [".m.gng.tmp-x", ".other.gng.tmp-1", "m.gng", ".m.gng.lock"] {
+        assert!(dir.join(kept).exists(), "{kept}");
+    }
+    drop(again);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
