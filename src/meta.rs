@@ -499,7 +499,7 @@ impl ScoreMeta {
                 strip: u32::from_le_bytes(st),
             })
             .collect();
-        Ok(Some(ScoreMeta {
+        let meta = ScoreMeta {
             score: get_f64(m, s, "score")?,
             threshold: get_f64(m, s, "threshold")?,
             changed: get_bool(m, s, "changed")?,
@@ -523,6 +523,26 @@ impl ScoreMeta {
                 Err(_) if !s.has_field("threshold-rule") => ThresholdSource::None,
                 Err(e) => return Err(meta_error(m, format!("threshold-rule: {e}"))),
             },
-        }))
+        };
+        // What changeoverlay computes from these must stay finite.
+        if !(meta.score.is_finite() && meta.threshold.is_finite() && meta.light.is_finite()) {
+            return Err(meta_error(
+                m,
+                "`score`, `threshold` and `light` must be finite",
+            ));
+        }
+        if meta.expected.iter().any(|e| !e.is_finite() || *e < 0.0) {
+            return Err(meta_error(
+                m,
+                "`expected` holds a negative, NaN or infinite count",
+            ));
+        }
+        if meta.strips.iter().any(|st| !st.score.is_finite()) {
+            return Err(meta_error(
+                m,
+                "`strip-scores` holds a NaN or infinite score",
+            ));
+        }
+        Ok(Some(meta))
     }
 }

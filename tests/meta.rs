@@ -339,6 +339,27 @@ fn score_meta_as_a_plain_structure() {
         err.to_string().contains("2 strip scores, 3 strip units"),
         "{err}"
     );
+
+    // Values that are not finite, as a fuzzer found them accepted: refused.
+    let mut nan_expected = score.clone();
+    nan_expected.expected[1] = f32::NAN;
+    let mut negative = score.clone();
+    negative.expected[0] = -1.0;
+    let mut nan_strip = score.clone();
+    nan_strip.strips[0].score = f32::NAN;
+    let mut infinite = score.clone();
+    infinite.score = f64::INFINITY;
+    for (forged, needle) in [
+        (nan_expected, "`expected` holds"),
+        (negative, "`expected` holds"),
+        (nan_strip, "`strip-scores` holds"),
+        (infinite, "must be finite"),
+    ] {
+        let mut b = gst::Buffer::with_size(1).unwrap();
+        forged.add(b.get_mut().unwrap()).unwrap();
+        let err = ScoreMeta::read(&b).unwrap_err().to_string();
+        assert!(err.contains(needle), "“{err}” lacks “{needle}”");
+    }
 }
 
 #[test]
