@@ -10,7 +10,7 @@
 
 use std::arch::aarch64::*;
 
-use super::{Bin16, Chroma420};
+use super::{Bin16, Chroma420, blocks_of};
 use crate::core::colour::{YUV_SHIFT, YuvToRgb};
 
 /// Splits 3-byte pixels into three planes, 16 pixels at a time; `offsets` gives the byte of
@@ -160,19 +160,11 @@ fn store_rgb(out: &mut [&mut [u8]; 3], at: usize, [lo, hi]: [[int16x8_t; 3]; 2])
     }
 }
 
-fn blocks_of(lens: impl IntoIterator<Item = usize>, out: &[&mut [u8]; 3]) -> usize {
-    lens.into_iter()
-        .chain(out.iter().map(|o| o.len()))
-        .min()
-        .unwrap_or(0)
-        / 16
-}
-
 /// `YuvToRgb::convert` of 16 pixels at a time, one U and V per pixel, in 16-bit lanes: the
 /// terms of the scalar code. Returns how many pixels it wrote.
 #[target_feature(enable = "neon")]
 pub fn yuv_to_rgb(k: &YuvToRgb, [y, u, v]: [&[u8]; 3], mut out: [&mut [u8]; 3]) -> usize {
-    let blocks = blocks_of([y.len(), u.len(), v.len()], &out);
+    let blocks = blocks_of([y.len(), u.len(), v.len()], &out, 16);
     let k = Yuv::new(k);
     for at in (0..blocks).map(|b| b * 16) {
         let (ys, us, vs) = (widen(&y[at..]), widen(&u[at..]), widen(&v[at..]));
@@ -190,7 +182,7 @@ pub fn yuv420_to_rgb(k: &YuvToRgb, y: &[u8], chroma: Chroma420, mut out: [&mut [
         Chroma420::Planar(u, v) => 2 * u.len().min(v.len()),
         Chroma420::Interleaved(uv) => uv.len(),
     };
-    let blocks = blocks_of([y.len(), chroma_pixels], &out);
+    let blocks = blocks_of([y.len(), chroma_pixels], &out, 16);
     let k = Yuv::new(k);
     for at in (0..blocks).map(|b| b * 16) {
         // The 8 U and V of these 16 pixels, as words.

@@ -36,6 +36,20 @@ pub enum Chroma420<'a> {
     Interleaved(&'a [u8]),
 }
 
+/// How many whole blocks of `width` pixels the input rows (`lens`) and the three output planes
+/// all hold.
+#[cfg_attr(
+    not(any(target_arch = "x86_64", target_arch = "aarch64")),
+    allow(dead_code)
+)]
+fn blocks_of(lens: impl IntoIterator<Item = usize>, out: &[&mut [u8]; 3], width: usize) -> usize {
+    lens.into_iter()
+        .chain(out.iter().map(|o| o.len()))
+        .min()
+        .unwrap_or(0)
+        / width
+}
+
 /// The kernels a histogrammer runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Kernels {

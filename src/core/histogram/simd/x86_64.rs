@@ -5,7 +5,7 @@
 
 use std::arch::x86_64::*;
 
-use super::{Bin16, Chroma420};
+use super::{Bin16, Chroma420, blocks_of};
 use crate::core::colour::{YUV_SHIFT, YuvToRgb};
 use crate::core::histogram::binning::NOT_SATURATED;
 
@@ -220,19 +220,11 @@ fn store_rgb(out: &mut [&mut [u8]; 3], at: usize, [lo, hi]: [[__m256i; 3]; 2]) {
     }
 }
 
-fn blocks_of(lens: impl IntoIterator<Item = usize>, out: &[&mut [u8]; 3]) -> usize {
-    lens.into_iter()
-        .chain(out.iter().map(|o| o.len()))
-        .min()
-        .unwrap()
-        / 32
-}
-
 /// `YuvToRgb::convert` of 32 pixels at a time, one U and V per pixel, in 16-bit lanes: the
 /// terms of the scalar code. Returns how many pixels it wrote.
 #[target_feature(enable = "avx2")]
 pub fn yuv_to_rgb(k: &YuvToRgb, [y, u, v]: [&[u8]; 3], mut out: [&mut [u8]; 3]) -> usize {
-    let blocks = blocks_of([y.len(), u.len(), v.len()], &out);
+    let blocks = blocks_of([y.len(), u.len(), v.len()], &out, 32);
     let k = Yuv::new(k);
     for at in (0..blocks).map(|b| b * 32) {
         let (ys, us, vs) = (widen(&y[at..]), widen(&u[at..]), widen(&v[at..]));
@@ -250,7 +242,7 @@ pub fn yuv420_to_rgb(k: &YuvToRgb, y: &[u8], chroma: Chroma420, mut out: [&mut [
         Chroma420::Planar(u, v) => 2 * u.len().min(v.len()),
         Chroma420::Interleaved(uv) => uv.len(),
     };
-    let blocks = blocks_of([y.len(), chroma_pixels], &out);
+    let blocks = blocks_of([y.len(), chroma_pixels], &out, 32);
     let k = Yuv::new(k);
     let low_byte = _mm256_set1_epi16(0xFF);
     for at in (0..blocks).map(|b| b * 32) {
