@@ -217,7 +217,9 @@ const RULE: ThresholdRule = ThresholdRule::FalseAlarmRate(0.01);
 
 /// What gngmemory does with a detect frame: the assessment and its place's threshold.
 fn detect(m: &mut Memory, (h, total, p): &(Vec<u32>, u64, Pose), light: LightMode) -> Option<f64> {
-    let a = m.assess(black_box(h), *total, Some(p), SCORING, light)?;
+    let a = m
+        .assess(black_box(h), *total, Some(p), SCORING, light)
+        .ok()??;
     m.threshold(a.unit, RULE).map(|t| a.score - t)
 }
 

@@ -486,3 +486,56 @@ fn scored_by_strips_only_the_changed_strips_are_marked() {
     // Strip scores that do not fit the histogram are not trusted: every strip is marked.
     assert_eq!(marked(&[2.0, 0.1, 0.1]), (true, true));
 }
+
+#[test]
+fn forged_metas_that_do_not_fit_the_frame_never_panic() {
+    // Metas written by an application, consistent in themselves but not with the frame: more
+    // strips than the frame has columns, strip and unit indices far out of range, an expected
+    // histogram of zeros, a strip score for every other strip.
+    let bins_per_strip = 8usize.pow(3);
+    for columns in [W + 16, 1000] {
+        for mode in ["mask", "overlay", "heatmap"] {
+            let params = HistogramParams {
+                columns,
+                ..params()
+            };
+            let strips = columns as usize;
+            let mut counts = vec![0u32; strips * bins_per_strip];
+            counts[0] = W * H;
+            let mut buffer = scene("RGB", &[PATCH]);
+            let b = buffer.get_mut().unwrap();
+            HistogramMeta {
+                params,
+                pixels: u64::from(W * H),
+                counts,
+                gain: Gain::ONE,
+            }
+            .add(b)
+            .unwrap();
+            ScoreMeta {
+                score: 3.0,
+                threshold: 0.5,
+                changed: true,
+                unit: u32::MAX,
+                expected: vec![0.0; strips * bins_per_strip],
+                alarm: true,
+                strips: (0..strips / 2)
+                    .map(|k| StripScore {
+                        score: 2.0,
+                        unit: u32::MAX - k as u32,
+                        strip: 1_000_000_000 + k as u32,
+                    })
+                    .collect(),
+                light: 1.0,
+                threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
+            }
+            .add(b)
+            .unwrap();
+            let mut h = harness("RGB", &format!("mode={mode} draw-boxes=true"));
+            let out = h
+                .push_and_pull(buffer)
+                .unwrap_or_else(|e| panic!("{columns} columns, {mode}: {e:?}"));
+            assert_eq!(out.size(), (W * H * 3) as usize);
+        }
+    }
+}

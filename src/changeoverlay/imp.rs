@@ -261,17 +261,14 @@ impl BaseTransformImpl for ChangeOverlay {
                 return Ok(gst::FlowSuccess::Ok);
             }
         };
-        if state.projector.as_ref().map(|p| *p.params()) != Some(histogram.params) {
-            state.projector = Some(BackProjector::new(histogram.params).map_err(|e| {
+        let projector = match &mut state.projector {
+            Some(p) if *p.params() == histogram.params => p,
+            slot => slot.insert(BackProjector::new(histogram.params).map_err(|e| {
                 gst::element_imp_error!(self, gst::StreamError::Format, ("Bad histogram: {}", e));
                 gst::FlowError::Error
-            })?);
-        }
-        state
-            .projector
-            .as_mut()
-            .expect("set above")
-            .set_gain(histogram.gain);
+            })?),
+        };
+        projector.set_gain(histogram.gain);
         bin_excess(&histogram.counts, &score.expected, &mut state.excess);
         // Scored by strips: of a frame judged changed, only the strips over the threshold
         // changed (each back-projected against its own best match, which `expected` holds).
@@ -312,7 +309,6 @@ impl BaseTransformImpl for ChangeOverlay {
                 gst::element_imp_error!(self, gst::StreamError::Format, ("Bad frame: {}", e));
                 gst::FlowError::Error
             })?;
-            let projector = state.projector.as_mut().expect("set above");
             projector.find(
                 &core,
                 &state.excess,
@@ -321,7 +317,6 @@ impl BaseTransformImpl for ChangeOverlay {
                 settings.persistence,
             )
         };
-        let projector = state.projector.as_ref().expect("set above");
 
         let needs_paint =
             settings.mode != ChangeOverlayMode::Overlay || !changes.regions.is_empty();

@@ -343,7 +343,7 @@ fn push_runs(row: &[u8], y: u32, out: &mut Vec<Span>) {
     const ONES: u64 = 0x0101_0101_0101_0101;
     let word = |x: usize| {
         row.get(x..x + 8)
-            .map(|b| u64::from_le_bytes(b.try_into().unwrap()))
+            .map(|b| u64::from_le_bytes(b.try_into().expect("a range of 8 bytes")))
     };
     let mut x = 0;
     while x < row.len() {

@@ -350,6 +350,15 @@ fn read_header(r: &mut Reader, with_levels: bool) -> Result<Header, ModelError> 
 
 /// Reads the edges, each between two units that exist, each once.
 fn read_edges(r: &mut Reader, edges: u64, units: usize) -> Result<Vec<Edge>, ModelError> {
+    // An edge takes 12 bytes: a count claiming more than the file holds is refused before
+    // anything is allocated for it.
+    let left = r.data.len() - r.pos;
+    if edges.saturating_mul(12) > left as u64 {
+        return Err(ModelError::Truncated {
+            needed: (r.pos as u64).saturating_add(edges.saturating_mul(12)),
+            got: r.data.len() as u64,
+        });
+    }
     let mut edge_list = Vec::with_capacity(edges as usize);
     let mut seen = std::collections::HashSet::new();
     for _ in 0..edges {
@@ -384,7 +393,7 @@ pub fn decode(data: &[u8]) -> Result<Memory, ModelError> {
             got: data.len() as u64,
         });
     }
-    let version = u32::from_le_bytes(data[8..12].try_into().expect("4 bytes"));
+    let version = u32::from_le_bytes(data[8..12].try_into().expect("12 bytes checked above"));
     if version > VERSION {
         return Err(ModelError::NewerVersion(version));
     }
@@ -408,8 +417,14 @@ fn check_whole(data: &[u8], needed: u128) -> Result<(), ModelError> {
         });
     }
     let body = &data[..data.len() - 4];
-    let stored = u32::from_le_bytes(data[data.len() - 4..].try_into().expect("4 bytes"));
-    if (data.len() as u64) != needed || crc32(body) != stored {
+    let stored = u32::from_le_bytes(
+        data[data.len() - 4..]
+            .try_into()
+            .expect("a length of at least `needed` checked above"),
+    );
+    // A fuzzer cannot forge checksums: built for fuzzing (`cargo fuzz` sets `cfg(fuzzing)`),
+    // the decoder skips the CRC so that mutated files reach the parsing and the checks past it.
+    if (data.len() as u64) != needed || (crc32(body) != stored && !cfg!(fuzzing)) {
         return Err(ModelError::Corrupt);
     }
     Ok(())

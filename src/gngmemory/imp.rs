@@ -13,9 +13,9 @@ use super::{GngMemoryMessage, GngMemoryMode};
 use crate::core::detector::{self, Decision, Detector, Mode};
 use crate::core::gng::GngParams;
 use crate::core::histogram::Normalize;
-use crate::core::memory::Memory;
 use crate::core::memory::features::FeatureLayout;
 use crate::core::memory::light::LightMode;
+use crate::core::memory::{FrameError, Memory};
 use crate::core::model::{self, ModelError};
 use crate::meta::{HistogramMeta, PoseMeta, ScoreMeta, StripScore, light_event};
 
@@ -117,6 +117,28 @@ impl GngMemory {
             state.location.display()
         );
         Ok(())
+    }
+
+    /// Posts that the frame at `pts` could not be learnt or assessed (`what`): the memory is
+    /// left as it was, and the stream stops rather than go on without the frame.
+    fn frame_error(
+        &self,
+        what: &str,
+        pts: Option<gst::ClockTime>,
+        e: FrameError,
+    ) -> gst::FlowError {
+        gst::element_imp_error!(
+            self,
+            gst::StreamError::Failed,
+            (
+                "Cannot {} the frame at {}: {}; the memory is left as it was",
+                what,
+                pts.display(),
+                e
+            ),
+            ["{e:?}"]
+        );
+        gst::FlowError::Error
     }
 
     fn post_novelty(&self, buf: &gst::BufferRef, score: &ScoreMeta, pose: Option<&PoseMeta>) {
@@ -487,17 +509,34 @@ impl BaseTransformImpl for GngMemory {
             memory.set_gng_params(params);
             memory.learn(&histogram.counts, histogram.pixels, pose.as_ref())
         };
+        let assessed = if state.mode == Mode::Learn {
+            None
+        } else {
+            match memory.assess(
+                &histogram.counts,
+                histogram.pixels,
+                pose.as_ref(),
+                s.scoring,
+                light_mode,
+            ) {
+                Ok(a) => a,
+                Err(e) => {
+                    drop(guard);
+                    return Err(self.frame_error("assess", buf.pts(), e));
+                }
+            }
+        };
         if state.mode == Mode::Learn {
-            merged += learn(memory, s.gng).merged;
+            match learn(memory, s.gng) {
+                Ok(r) => merged += r.merged,
+                Err(e) => {
+                    drop(guard);
+                    return Err(self.frame_error("learn", buf.pts(), e));
+                }
+            }
             state.frames_learned += 1;
             state.dirty = true;
-        } else if let Some(a) = memory.assess(
-            &histogram.counts,
-            histogram.pixels,
-            pose.as_ref(),
-            s.scoring,
-            light_mode,
-        ) {
+        } else if let Some(a) = assessed {
             let calibrated = s
                 .thresholds
                 .rule()
@@ -522,7 +561,13 @@ impl BaseTransformImpl for GngMemory {
                 state.dirty = true;
             }
             if d.learn {
-                merged += learn(memory, detector::adapt_params(s.gng)).merged;
+                match learn(memory, detector::adapt_params(s.gng)) {
+                    Ok(r) => merged += r.merged,
+                    Err(e) => {
+                        drop(guard);
+                        return Err(self.frame_error("adapt to", buf.pts(), e));
+                    }
+                }
                 state.frames_learned += 1;
                 state.dirty = true;
             }

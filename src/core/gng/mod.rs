@@ -140,7 +140,8 @@ impl NearestTwo {
         self.0[1].1
     }
 
-    /// Offers `unit` at squared distance `d`.
+    /// Offers `unit` at squared distance `d`. A NaN or infinite `d` is never taken: both
+    /// comparisons fail, so an input whose distances all overflowed finds no winner.
     #[inline(always)]
     pub fn offer(&mut self, unit: usize, d: f32) {
         if d < self.0[0].1 {
@@ -369,6 +370,30 @@ pub struct StepReport {
     pub removed: Vec<usize>,
 }
 
+/// Why a learning step could not use an input. The input is left unlearnt and the network
+/// unchanged.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StepError {
+    /// A value of the input, in the dimensions learnt, is NaN or infinite.
+    InputNotFinite,
+    /// Fewer than two units are at a finite distance from the input: its squared distance
+    /// overflowed, or the units' weights are not finite.
+    NoFiniteDistance,
+}
+
+impl std::fmt::Display for StepError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StepError::InputNotFinite => f.write_str("a feature of the input is not finite"),
+            StepError::NoFiniteDistance => {
+                f.write_str("fewer than two units are at a finite distance from the input")
+            }
+        }
+    }
+}
+
+impl std::error::Error for StepError {}
+
 /// The per-unit state of a network, for a model file: errors, habituation, firings.
 pub struct UnitState {
     pub errors: Vec<f64>,
@@ -529,25 +554,34 @@ impl<W: Weights> Gng<W> {
         self.connect(0, 1);
     }
 
-    /// The winner and the second of `candidates` (all units when `None`), falling back to all
-    /// units when fewer than two candidates are given.
-    /// Counts the input and finds its two winners: `None` while the network starts (under two
-    /// units, the input becomes one) or when fewer than two units are offered.
+    /// Counts the input and finds its two winners among `candidates` (all units when `None`,
+    /// or when fewer than two are given). `Ok(None)` while the network starts: under two
+    /// units, the input becomes one.
     fn begin_step(
         &mut self,
         x: &[f32],
         mask: &Range<usize>,
         candidates: Option<&[usize]>,
-    ) -> Option<[(usize, f32); 2]> {
+    ) -> Result<Option<[(usize, f32); 2]>, StepError> {
+        // The memory makes every input from its own layout, the dimension of its units.
         assert_eq!(x.len(), self.weights.dim(), "input dimension");
-        self.inputs += 1;
-        if self.len() < 2 {
-            self.start(x);
-            return None;
+        if !x[mask.clone()].iter().all(|v| v.is_finite()) {
+            return Err(StepError::InputNotFinite);
         }
-        self.winners(x, mask, candidates)
+        if self.len() < 2 {
+            self.inputs = self.inputs.wrapping_add(1);
+            self.start(x);
+            return Ok(None);
+        }
+        let winners = self
+            .winners(x, mask, candidates)
+            .ok_or(StepError::NoFiniteDistance)?;
+        self.inputs = self.inputs.wrapping_add(1);
+        Ok(Some(winners))
     }
 
+    /// The two units nearest `x`: `None` when fewer than two are at a finite distance (a NaN
+    /// or infinite distance is never offered as a winner's).
     fn winners(
         &self,
         x: &[f32],
@@ -562,19 +596,19 @@ impl<W: Weights> Gng<W> {
     fn age_edges_of(&mut self, s1: usize) {
         for k in 0..self.adjacency[s1].len() {
             let n = self.adjacency[s1][k].0 as usize;
-            self.adjacency[s1][k].1 += 1;
+            self.adjacency[s1][k].1 = self.adjacency[s1][k].1.saturating_add(1);
             if let Some(edge) = self.adjacency[n]
                 .iter_mut()
                 .find(|(m, _)| *m as usize == s1)
             {
-                edge.1 += 1;
+                edge.1 = edge.1.saturating_add(1);
             }
         }
     }
 
     /// Learns from one input by GNG, using and adapting only the dimensions in `mask`; the
     /// winners are sought among every unit.
-    pub fn learn(&mut self, x: &[f32], mask: Range<usize>) -> StepReport {
+    pub fn learn(&mut self, x: &[f32], mask: Range<usize>) -> Result<StepReport, StepError> {
         self.learn_gng(x, mask, None)
     }
 
@@ -584,9 +618,9 @@ impl<W: Weights> Gng<W> {
         x: &[f32],
         mask: Range<usize>,
         candidates: Option<&[usize]>,
-    ) -> StepReport {
-        let Some([(s1, d1), (s2, _)]) = self.begin_step(x, &mask, candidates) else {
-            return StepReport::default();
+    ) -> Result<StepReport, StepError> {
+        let Some([(s1, d1), (s2, _)]) = self.begin_step(x, &mask, candidates)? else {
+            return Ok(StepReport::default());
         };
         self.age_edges_of(s1);
         self.errors[s1] += f64::from(d1);
@@ -617,7 +651,7 @@ impl<W: Weights> Gng<W> {
         for e in &mut self.errors {
             *e *= d;
         }
-        report
+        Ok(report)
     }
 
     /// Learns from one input by GWR with insertion threshold `threshold` (a distance), the
@@ -628,9 +662,9 @@ impl<W: Weights> Gng<W> {
         mask: Range<usize>,
         candidates: Option<&[usize]>,
         threshold: f32,
-    ) -> StepReport {
-        let Some([(s1, d1), (s2, _)]) = self.begin_step(x, &mask, candidates) else {
-            return StepReport::default();
+    ) -> Result<StepReport, StepError> {
+        let Some([(s1, d1), (s2, _)]) = self.begin_step(x, &mask, candidates)? else {
+            return Ok(StepReport::default());
         };
         let mut report = StepReport {
             winner: s1,
@@ -673,13 +707,15 @@ impl<W: Weights> Gng<W> {
         }
         self.wins[s1] = self.wins[s1].saturating_add(1);
         self.drop_old_edges(&mut report);
-        report
+        Ok(report)
     }
 
     /// Merges unit `b` into unit `a`: a moves to their mean weighted by how often each won,
     /// takes b's edges, errors and firings, and b is removed (the last unit takes its place).
     /// Returns the report of the removal.
     pub fn merge(&mut self, a: usize, b: usize) -> StepReport {
+        // The memory's budget passes two distinct units it found among the network's: never
+        // an index from outside.
         assert!(
             a != b && a < self.len() && b < self.len(),
             "two units to merge"

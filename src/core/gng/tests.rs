@@ -40,7 +40,7 @@ fn learns_clusters_and_links_only_within_them() {
         .iter()
         .enumerate()
     {
-        g.learn(p, 0..2);
+        g.learn(p, 0..2).expect("a finite input");
         if i % 2000 == 1999 {
             errors.push(quantisation_error(&g, &test));
         }
@@ -93,7 +93,8 @@ fn learns_a_ring() {
     for _ in 0..30_000 {
         let a = std::f32::consts::TAU * (rng.signed_unit() + 1.0) / 2.0;
         let r = 5.0 + 0.3 * rng.signed_unit();
-        g.learn(&[r * a.cos(), r * a.sin()], 0..2);
+        g.learn(&[r * a.cos(), r * a.sin()], 0..2)
+            .expect("a finite input");
     }
     assert_eq!(g.len(), 30);
     for u in 0..g.len() {
@@ -128,7 +129,8 @@ fn the_same_seed_gives_the_same_network() {
             g.learn(
                 &[rng.signed_unit(), rng.signed_unit(), rng.signed_unit()],
                 0..3,
-            );
+            )
+            .expect("a finite input");
         }
         g
     };
@@ -139,9 +141,11 @@ fn the_same_seed_gives_the_same_network() {
 #[test]
 fn a_masked_input_only_moves_the_dimensions_it_has() {
     let mut g = Gng::new(DenseWeights::new(4), GngParams::default(), 0);
-    g.learn(&[0.0, 0.0, 5.0, 5.0], 0..4);
+    g.learn(&[0.0, 0.0, 5.0, 5.0], 0..4)
+        .expect("a finite input");
     let before: Vec<f32> = g.weights().weight(0).to_vec();
-    g.learn(&[1.0, 1.0, 100.0, 100.0], 0..2);
+    g.learn(&[1.0, 1.0, 100.0, 100.0], 0..2)
+        .expect("a finite input");
     let w = g.weights().weight(0).to_vec();
     let w1 = g.weights().weight(1).to_vec();
     // Whichever unit won, dimensions 2 and 3 did not move.
@@ -160,7 +164,9 @@ fn edges_and_indices_stay_consistent_through_removals() {
     let mut g = Gng::new(DenseWeights::new(2), params, 2);
     let mut rng = SplitMix(4);
     for _ in 0..5000 {
-        let r = g.learn(&[10.0 * rng.signed_unit(), 10.0 * rng.signed_unit()], 0..2);
+        let r = g
+            .learn(&[10.0 * rng.signed_unit(), 10.0 * rng.signed_unit()], 0..2)
+            .expect("a finite input");
         assert!(r.winner < g.len());
         for (a, list) in g.adjacency.iter().enumerate() {
             for &(b, age) in list {
@@ -169,4 +175,60 @@ fn edges_and_indices_stay_consistent_through_removals() {
             }
         }
     }
+}
+
+#[test]
+fn an_input_that_cannot_be_learnt_is_an_error_and_changes_nothing() {
+    let mut g = Gng::new(DenseWeights::new(2), GngParams::default(), 3);
+    for p in [[0.0, 0.0], [1.0, 1.0], [0.5, 0.0]] {
+        g.learn(&p, 0..2).expect("a finite input");
+    }
+    let weights = |g: &Gng<DenseWeights>| {
+        (0..g.len())
+            .map(|u| {
+                let mut w = [0.0; 2];
+                g.weights().get(u, &mut w);
+                w
+            })
+            .collect::<Vec<_>>()
+    };
+    let (units, before, inputs) = (g.len(), weights(&g), g.inputs);
+    assert_eq!(
+        g.learn(&[f32::NAN, 0.0], 0..2),
+        Err(StepError::InputNotFinite)
+    );
+    assert_eq!(
+        g.learn(&[f32::INFINITY, 0.0], 0..2),
+        Err(StepError::InputNotFinite)
+    );
+    // Finite, but its squared distance from every unit overflows f32.
+    assert_eq!(
+        g.learn_gwr(&[3e19, 0.0], 0..2, None, 0.1),
+        Err(StepError::NoFiniteDistance)
+    );
+    assert_eq!(
+        g.learn(&[0.0, -1e30], 0..2),
+        Err(StepError::NoFiniteDistance)
+    );
+    assert_eq!((g.len(), weights(&g), g.inputs), (units, before, inputs));
+    // A NaN outside the mask is not learnt from, so it is no error.
+    g.learn(&[0.2, f32::NAN], 0..1)
+        .expect("the masked dimension is finite");
+}
+
+#[test]
+fn units_whose_weights_are_not_finite_are_never_winners() {
+    let mut g = Gng::new(DenseWeights::new(2), GngParams::default(), 3);
+    for p in [[0.0, 0.0], [1.0, 1.0]] {
+        g.learn(&p, 0..2).expect("a finite input");
+    }
+    g.weights.set(0, &[f32::NAN, 0.0]);
+    assert_eq!(
+        g.learn(&[0.5, 0.5], 0..2),
+        Err(StepError::NoFiniteDistance),
+        "one unit at a finite distance is not two"
+    );
+    g.weights.set(0, &[0.0, 0.0]);
+    let r = g.learn(&[0.5, 0.5], 0..2).expect("both units finite again");
+    assert!(r.distance2.is_finite());
 }

@@ -252,7 +252,7 @@ pub(super) fn vertical_sum<const N: usize>(rows: [&[u8]; N], out: &mut [Sum]) {
 #[inline(always)]
 fn box_sum_interior<const N: usize>(v: &[Sum], out: &mut [Sum]) {
     for (o, w) in out.iter_mut().zip(v.windows(N)) {
-        let w: &[Sum; N] = w.try_into().unwrap();
+        let w: &[Sum; N] = w.try_into().expect("windows(N) yields N values");
         *o = w.iter().sum();
     }
 }

@@ -44,7 +44,8 @@ pub struct UnitStats {
 
 impl UnitStats {
     pub fn add(&mut self, x: f64) {
-        self.count += 1;
+        // Counts come from model files too: they saturate rather than wrap.
+        self.count = self.count.saturating_add(1);
         let delta = x - self.mean;
         self.mean += delta / self.count as f64;
         self.m2 += delta * (x - self.mean);
@@ -54,7 +55,7 @@ impl UnitStats {
         if other.count == 0 {
             return;
         }
-        let n = self.count + other.count;
+        let n = self.count.saturating_add(other.count);
         let delta = other.mean - self.mean;
         self.mean += delta * other.count as f64 / n as f64;
         self.m2 += other.m2 + delta * delta * self.count as f64 * other.count as f64 / n as f64;

@@ -8,6 +8,7 @@
 // the closest pair of units near the place being learnt is merged.
 
 pub mod calibration;
+mod error;
 pub mod features;
 pub mod growth;
 pub mod light;
@@ -21,6 +22,7 @@ use crate::core::gng::{Gng, GngParams, SplitMix, StepReport, UnitState, Weights}
 use crate::core::histogram::HistogramParams;
 use crate::core::pose::Pose;
 use calibration::{POOL_SCORES, ThresholdRule, UnitCalibration, UnitStats, pool_threshold};
+pub use error::FrameError;
 use features::{
     FeatureLayout, POSE_DIMS, feature_distribution, histogram_features, kl_divergence,
     pose_features,
@@ -252,9 +254,18 @@ impl Memory {
         }
     }
 
-    /// Learns from one frame. Frames without a pose train the histogram part only.
-    pub fn learn(&mut self, counts: &[u32], pixels: u64, pose: Option<&Pose>) -> LearnReport {
+    /// Learns from one frame. Frames without a pose train the histogram part only. A frame
+    /// that cannot be learnt leaves the memory as it was.
+    pub fn learn(
+        &mut self,
+        counts: &[u32],
+        pixels: u64,
+        pose: Option<&Pose>,
+    ) -> Result<LearnReport, FrameError> {
         let mask = self.features(counts, pixels, pose);
+        if !self.scratch[mask.clone()].iter().all(|v| v.is_finite()) {
+            return Err(FrameError::FeaturesNotFinite);
+        }
         let x = std::mem::take(&mut self.scratch);
         let candidates = match pose {
             Some(_) if !self.gng.is_empty() => {
@@ -278,6 +289,13 @@ impl Memory {
                     .learn_gwr(&x, mask.clone(), candidates.as_deref(), t)
             }
         };
+        let step = match step {
+            Ok(step) => step,
+            Err(e) => {
+                self.scratch = x;
+                return Err(e.into());
+            }
+        };
         self.follow(&step, before);
         let mut report = LearnReport {
             inserted: step.inserted || before < 2,
@@ -292,7 +310,7 @@ impl Memory {
         }
         self.scratch = x;
         report.merged = self.keep_within_budget();
-        report
+        Ok(report)
     }
 
     /// Per-unit data follows a learning step (taken from `before` units): caches of the units
@@ -391,6 +409,7 @@ impl Memory {
     }
 
     /// Assesses a frame with `scoring`; `light` says how its light is undone (strips only).
+    /// `None` while the memory is empty.
     pub fn assess(
         &mut self,
         counts: &[u32],
@@ -398,11 +417,15 @@ impl Memory {
         pose: Option<&Pose>,
         scoring: Scoring,
         light: LightMode,
-    ) -> Option<Assessment> {
+    ) -> Result<Option<Assessment>, FrameError> {
         if self.gng.is_empty() {
-            return None;
+            return Ok(None);
         }
-        match scoring {
+        let mask = self.features(counts, pixels, pose);
+        if !self.scratch[mask].iter().all(|v| v.is_finite()) {
+            return Err(FrameError::FeaturesNotFinite);
+        }
+        let assessment = match scoring {
             Scoring::Paper => self.assess_paper(counts, pixels, pose),
             Scoring::Strips {
                 neighbors,
@@ -424,7 +447,11 @@ impl Memory {
                     light,
                 )
             }
+        }?;
+        if !assessment.score.is_finite() {
+            return Err(FrameError::ScoreNotFinite);
         }
+        Ok(Some(assessment))
     }
 
     /// The paper: the expected histogram for where the frame was taken (the units nearest in
@@ -434,7 +461,7 @@ impl Memory {
         counts: &[u32],
         pixels: u64,
         pose: Option<&Pose>,
-    ) -> Option<Assessment> {
+    ) -> Result<Assessment, FrameError> {
         let hist = self.layout.hist_range();
         let mut expected = vec![0.0f64; hist.len()];
         let mut dense = vec![0.0f32; hist.len()];
@@ -444,6 +471,9 @@ impl Memory {
                 let mut q = [0.0f32; POSE_DIMS];
                 pose_features(pose, &self.layout, &mut q);
                 let nearest = self.nearest_in_pose(&q, POSE_NEIGHBOURS);
+                if nearest.first().is_none_or(|&(_, d2)| !d2.is_finite()) {
+                    return Err(FrameError::NoFiniteDistance);
+                }
                 unit = nearest[0].0;
                 // Inverse-distance blend of the nearest units' distributions.
                 let mut part = vec![0.0f64; hist.len()];
@@ -461,14 +491,18 @@ impl Memory {
             }
             None => {
                 let mask = self.features(counts, pixels, None);
-                let [(best, _), _] = self.gng.weights().nearest_two(&self.scratch, mask, None)?;
+                let [(best, _), _] = self
+                    .gng
+                    .weights()
+                    .nearest_two(&self.scratch, mask, None)
+                    .ok_or(FrameError::NoFiniteDistance)?;
                 unit = best;
                 self.gng.weights().decode_hist(unit, &mut dense);
                 feature_distribution(&dense, &mut expected);
             }
         }
         let score = kl_divergence(counts, pixels, &expected);
-        Some(Assessment {
+        Ok(Assessment {
             unit,
             expected,
             score,
@@ -505,17 +539,18 @@ impl Memory {
         shift: usize,
         tolerance: f64,
         light_mode: LightMode,
-    ) -> Option<Assessment> {
+    ) -> Result<Assessment, FrameError> {
         let n = self.histogram.bins_per_strip();
         let columns = self.histogram.columns as usize;
         let candidates: Vec<usize> = match pose {
             Some(pose) => {
                 let mut q = [0.0f32; POSE_DIMS];
                 pose_features(pose, &self.layout, &mut q);
-                self.nearest_in_pose(&q, neighbors)
-                    .into_iter()
-                    .map(|(u, _)| u)
-                    .collect()
+                let nearest = self.nearest_in_pose(&q, neighbors);
+                if nearest.first().is_none_or(|&(_, d2)| !d2.is_finite()) {
+                    return Err(FrameError::NoFiniteDistance);
+                }
+                nearest.into_iter().map(|(u, _)| u).collect()
             }
             None => {
                 self.features(counts, pixels, None);
@@ -523,7 +558,7 @@ impl Memory {
             }
         };
         if candidates.is_empty() {
-            return None;
+            return Err(FrameError::NoFiniteDistance);
         }
         let scale = StripScale {
             alpha: features::strip_smoothing(self.histogram.columns),
@@ -587,7 +622,7 @@ impl Memory {
             }
         }
         let score = strips.iter().map(|m| m.score).fold(0.0, f64::max);
-        Some(Assessment {
+        Ok(Assessment {
             unit: candidates[0],
             expected,
             score,
@@ -703,11 +738,12 @@ impl Memory {
     /// The `k` units nearest to pose features `q` in the pose sub-space, nearest first.
     pub fn nearest_in_pose(&mut self, q: &[f32; POSE_DIMS], k: usize) -> Vec<(usize, f32)> {
         if self.index.is_none() {
-            self.index = Some(PoseIndex::build(self.gng.weights()));
             self.unindexed.clear();
             self.stale_steps = 0;
         }
-        let index = self.index.as_ref().expect("built above");
+        let index = self
+            .index
+            .get_or_insert_with(|| PoseIndex::build(self.gng.weights()));
         let mut near = index.nearest(q, k);
         if !self.unindexed.is_empty() {
             let units = self.gng.weights();

@@ -243,7 +243,8 @@ impl StripCache {
         }
     }
 
-    /// D(frame strip ‖ strip `k` of `unit`), for a unit `fill` cached.
+    /// D(frame strip ‖ strip `k` of `unit`), for a unit `fill` cached: `match_strips` only
+    /// compares the candidates it was given after `fill` cached them.
     pub fn kl(&self, frame: &FrameStrip, unit: usize, k: usize) -> f64 {
         self.units[unit]
             .as_ref()

@@ -40,16 +40,20 @@ fn a_masked_query_returns_the_unit_nearest_in_pose() {
     let blue = [0u32, 0, 0, 0, 0, 0, 0, 100];
     for i in 0..3000 {
         if i % 2 == 0 {
-            m.learn(&red, 100, Some(&place(0.0)));
+            m.learn(&red, 100, Some(&place(0.0)))
+                .expect("a finite frame");
         } else {
-            m.learn(&blue, 100, Some(&place(10.0)));
+            m.learn(&blue, 100, Some(&place(10.0)))
+                .expect("a finite frame");
         }
     }
     let at_red = m
         .assess(&red, 100, Some(&place(0.2)), Scoring::Paper, LightMode::Off)
+        .expect("a finite frame")
         .unwrap();
     let at_blue = m
         .assess(&red, 100, Some(&place(9.8)), Scoring::Paper, LightMode::Off)
+        .expect("a finite frame")
         .unwrap();
     assert!(at_red.expected[0] > 0.9, "{:?}", at_red.expected);
     assert!(at_blue.expected[7] > 0.9, "{:?}", at_blue.expected);
@@ -103,7 +107,8 @@ fn strips_match_a_shifted_view_and_point_at_the_new_strip() {
         orientation: [0.0, 0.0, 0.0, 1.0],
     };
     for _ in 0..500 {
-        m.learn(&frame([0, 1, 2, 3]), 400, Some(&here));
+        m.learn(&frame([0, 1, 2, 3]), 400, Some(&here))
+            .expect("a finite frame");
     }
     let strips = Scoring::Strips {
         neighbors: 4,
@@ -114,9 +119,11 @@ fn strips_match_a_shifted_view_and_point_at_the_new_strip() {
     let turned = frame([1, 2, 3, 3]);
     let a = m
         .assess(&turned, 400, Some(&here), strips, LightMode::Off)
+        .expect("a finite frame")
         .unwrap();
     let paper = m
         .assess(&turned, 400, Some(&here), Scoring::Paper, LightMode::Off)
+        .expect("a finite frame")
         .unwrap();
     assert!(a.score < 0.05, "strips {}", a.score);
     assert!(paper.score > 0.3, "paper {}", paper.score);
@@ -136,6 +143,7 @@ fn strips_match_a_shifted_view_and_point_at_the_new_strip() {
     };
     assert!(
         m.assess(&turned, 400, Some(&here), rigid, LightMode::Off)
+            .expect("a finite frame")
             .unwrap()
             .score
             > 1.0
@@ -149,6 +157,7 @@ fn strips_match_a_shifted_view_and_point_at_the_new_strip() {
             strips,
             LightMode::Off,
         )
+        .expect("a finite frame")
         .unwrap();
     assert_eq!(changed.worst_strip(), Some(2));
     assert!(changed.score > 1.0, "{}", changed.score);
@@ -156,6 +165,7 @@ fn strips_match_a_shifted_view_and_point_at_the_new_strip() {
     // And without a pose, the histogram finds the units.
     let no_pose = m
         .assess(&turned, 400, None, strips, LightMode::Off)
+        .expect("a finite frame")
         .unwrap();
     assert!(no_pose.score < 0.05, "{}", no_pose.score);
 }
@@ -179,7 +189,8 @@ fn memory_of(frame: &[u32], columns: u32) -> (Memory, Pose) {
     };
     let pixels: u32 = frame.iter().sum();
     for _ in 0..300 {
-        m.learn(frame, u64::from(pixels), Some(&here));
+        m.learn(frame, u64::from(pixels), Some(&here))
+            .expect("a finite frame");
     }
     (m, here)
 }
@@ -220,6 +231,7 @@ fn strips_relit_to_the_frames_light_match_it() {
             scoring(0.0),
             LightMode::Relight,
         )
+        .expect("a finite frame")
         .unwrap();
     let relit = m
         .assess(
@@ -229,6 +241,7 @@ fn strips_relit_to_the_frames_light_match_it() {
             scoring(0.15),
             LightMode::Relight,
         )
+        .expect("a finite frame")
         .unwrap();
     assert_eq!(rigid.light, 1.0);
     assert!(relit.light > 1.0, "light {}", relit.light);
@@ -269,6 +282,7 @@ fn the_probed_light_is_the_frames_over_the_gain_it_was_binned_with() {
                     scoring,
                     LightMode::Upstream { gain },
                 )
+                .expect("a finite frame")
                 .unwrap();
             // At most 2 % a frame from the gain the frame was binned with.
             let shown = a.light * gain.to_f64();
@@ -299,6 +313,7 @@ fn the_probed_light_is_the_frames_over_the_gain_it_was_binned_with() {
             },
             LightMode::Relight,
         )
+        .expect("a finite frame")
         .unwrap();
     assert_eq!(a.light, 1.0);
 }
@@ -342,7 +357,7 @@ fn walk_corridor(m: &mut Memory, from: f64, to: f64) {
     let mut x = from;
     while x < to {
         let (c, p, pose) = corridor_frame(x);
-        m.learn(&c, p, Some(&pose));
+        m.learn(&c, p, Some(&pose)).expect("a finite frame");
         x += 0.05;
     }
 }
@@ -392,18 +407,23 @@ fn a_full_memory_merges_the_closest_units_and_stays_within_its_budget() {
     let mut free = corridor_memory(Growth::Gwr { fraction: 0.2 });
     walk_corridor(&mut free, 0.0, 24.0);
     let mut bounded = corridor_memory(Growth::Gwr { fraction: 0.2 });
-    bounded.learn(
-        &corridor_frame(0.0).0,
-        corridor_frame(0.0).1,
-        Some(&corridor_frame(0.0).2),
-    );
+    bounded
+        .learn(
+            &corridor_frame(0.0).0,
+            corridor_frame(0.0).1,
+            Some(&corridor_frame(0.0).2),
+        )
+        .expect("a finite frame");
     let budget = bounded.heap_bytes() + free.units() / 2 * (free.heap_bytes() / free.units());
     bounded.set_budget(Some(budget));
     let mut x = 0.05;
     let mut merged = 0;
     while x < 24.0 {
         let (c, p, pose) = corridor_frame(x);
-        merged += bounded.learn(&c, p, Some(&pose)).merged;
+        merged += bounded
+            .learn(&c, p, Some(&pose))
+            .expect("a finite frame")
+            .merged;
         assert!(
             bounded.heap_bytes() <= budget,
             "{} > {budget}",
@@ -433,6 +453,7 @@ fn a_full_memory_merges_the_closest_units_and_stays_within_its_budget() {
                 },
                 LightMode::Off,
             )
+            .expect("a finite frame")
             .unwrap();
         let near = bounded.gng().weights().pose(a.unit)[0];
         assert!(
@@ -547,6 +568,7 @@ fn compact_units_score_as_dense_ones_within_the_quantisation() {
         let pixels: u64 = c.iter().map(|&c| u64::from(c)).sum();
         let compact = m
             .assess(&c, pixels, None, scoring, LightMode::Off)
+            .expect("a finite frame")
             .unwrap()
             .score;
         let reference = dense_strip_score(&dense, &c, pixels, columns, n, 1);
@@ -642,4 +664,58 @@ fn thresholds_pool_the_neighbourhood_and_mean_the_rate_asked() {
     // Uncalibrated: none.
     m.clear_calibration();
     assert_eq!(m.threshold(5, rule), None);
+}
+
+#[test]
+fn a_pose_too_far_out_is_an_error_for_learning_and_scoring_and_changes_nothing() {
+    // The core takes any pose (the borders refuse these before they get here): a position
+    // whose features are not finite, or whose distance from every unit overflows, is an error.
+    let hist = HistogramParams {
+        bins: 2,
+        ..HistogramParams::default()
+    };
+    let growth = Growth::Gwr {
+        fraction: growth::DEFAULT_INSERTION_FRACTION,
+    };
+    let mut m = Memory::new(hist, layout(), GngParams::default(), growth, 1);
+    let at = |x: f64| Pose {
+        position: [x, 0.0, 0.0],
+        orientation: [0.0, 0.0, 0.0, 1.0],
+    };
+    let red = [100u32, 0, 0, 0, 0, 0, 0, 0];
+    for k in 0..20 {
+        m.learn(&red, 100, Some(&at(0.05 * f64::from(k))))
+            .expect("a finite frame");
+    }
+    let strips = Scoring::Strips {
+        neighbors: 4,
+        shift: 1,
+        light_tolerance: 0.0,
+    };
+    let units = m.units();
+    for (x, error) in [
+        (1e38, FrameError::NoFiniteDistance),
+        (1e300, FrameError::FeaturesNotFinite),
+        (3e19, FrameError::NoFiniteDistance),
+    ] {
+        assert_eq!(
+            m.learn(&red, 100, Some(&at(x))),
+            Err(error),
+            "learning at {x}"
+        );
+        for scoring in [Scoring::Paper, strips] {
+            assert_eq!(
+                m.assess(&red, 100, Some(&at(x)), scoring, LightMode::Off)
+                    .map(|_| ()),
+                Err(error),
+                "scoring at {x} with {scoring:?}"
+            );
+        }
+    }
+    assert_eq!(m.units(), units);
+    let a = m
+        .assess(&red, 100, Some(&at(0.5)), strips, LightMode::Off)
+        .expect("a finite frame")
+        .expect("a memory");
+    assert!(a.score.is_finite());
 }

@@ -34,7 +34,8 @@ fn trained_with(growth: Growth) -> Memory {
             position: [rng.signed_unit() as f64, 0.0, 1.0],
             orientation: [0.0, 0.0, 0.0, 1.0],
         };
-        m.learn(&counts, total, Some(&pose));
+        m.learn(&counts, total, Some(&pose))
+            .expect("a finite frame");
         let units = m.units();
         m.record(i % units, f64::from(rng.signed_unit().abs()));
     }
@@ -342,4 +343,34 @@ fn one_writer_holds_the_lock_and_stale_temps_are_removed() {
     }
     drop(again);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn what_the_model_fuzzer_found_is_refused_or_saturates() {
+    let m = trained();
+    let bytes = encode(&m);
+    // An edge count far beyond the file, with a valid checksum: refused before 12 GB are
+    // allocated for it.
+    let err = decode(&patched(&bytes, 112, u32::MAX)).unwrap_err();
+    assert!(matches!(err, ModelError::Truncated { .. }), "{err}");
+    // An input count at its largest, and the first unit's calibration count: learning and
+    // calibrating on go on (the counts wrap and saturate) rather than overflow.
+    let mut b = patched(&bytes, 92, u32::MAX);
+    b = patched(&b, 96, u32::MAX);
+    let unit_len = u32::from_le_bytes(b[124 + 52..124 + 56].try_into().unwrap()) as usize;
+    let count = 124 + 56 + unit_len;
+    b = patched(&b, count, u32::MAX);
+    b = patched(&b, count + 4, u32::MAX);
+    let mut again = decode(&b).expect("huge counts are counts");
+    assert_eq!(again.calibration()[0].stats.count, u64::MAX);
+    let pose = crate::core::pose::Pose {
+        position: [0.1, 0.0, 1.0],
+        orientation: [0.0, 0.0, 0.0, 1.0],
+    };
+    let counts = [3u32; 16];
+    again
+        .learn(&counts, 48, Some(&pose))
+        .expect("a finite frame");
+    again.record(0, 0.5);
+    assert_eq!(again.calibration()[0].stats.count, u64::MAX);
 }

@@ -92,11 +92,7 @@ pub fn bin16(k: Bin16, channels: [&[u16]; 3], out: &mut [u16]) -> usize {
 /// `bin16`, with (`SATURATED`) or without the rule that a saturated window bins to the top.
 #[target_feature(enable = "avx2")]
 fn bin16_with<const SATURATED: bool>(k: Bin16, [r, g, b]: [&[u16]; 3], out: &mut [u16]) -> usize {
-    let blocks = [r.len(), g.len(), b.len(), out.len()]
-        .into_iter()
-        .min()
-        .unwrap()
-        / 16;
+    let blocks = r.len().min(g.len()).min(b.len()).min(out.len()) / 16;
     let mul = _mm256_set1_epi16(k.mul as i16);
     let shift = _mm_cvtsi32_si128(i32::from(k.shift));
     let top = _mm256_set1_epi16(k.top as i16);
