@@ -8,12 +8,14 @@
  *
  * A visual memory for moving cameras: `colorhist` measures the colours of each frame,
  * `posesidecar` says where the camera was, `gngmemory` learns what belongs where and scores
- * how surprising each frame is, and `changeoverlay` shows where the change is.
+ * how surprising each frame is, `changeoverlay` shows where the change is, and `changeevents`
+ * turns the alarm into events.
  *
  * Since: plugins-rs-0.1.0
  */
 use gst::glib;
 
+pub mod changeevents;
 pub mod changeoverlay;
 pub mod colorhist;
 pub mod core;
@@ -29,6 +31,7 @@ fn plugin_init(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {
     posesidecar::register(plugin)?;
     gngmemory::register(plugin)?;
     changeoverlay::register(plugin)?;
+    changeevents::register(plugin)?;
     Ok(())
 }
 

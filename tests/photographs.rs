@@ -95,6 +95,32 @@ struct Figures {
     objects_alarmed: usize,
     moved_recall_1: [f64; 2],
     moved_flagged: [f64; 2],
+    /// Per object walk: its incidents (spans of frames showing it, apart by more than
+    /// changeevents' end-after) and the events changeevents gave.
+    events: Vec<(usize, usize)>,
+    unchanged_events: usize,
+}
+
+/// Frames (at 10 fps) of changeevents' default end-after, 2 s.
+const END_AFTER_FRAMES: usize = 20;
+
+/// Spans of `frames` (sorted) apart by more than `END_AFTER_FRAMES`.
+fn incidents(frames: &[usize]) -> usize {
+    if frames.is_empty() {
+        return 0;
+    }
+    1 + frames
+        .windows(2)
+        .filter(|w| w[1] - w[0] > END_AFTER_FRAMES)
+        .count()
+}
+
+/// Events begun in a pass.
+fn events_begun(r: &common::PassOutput) -> usize {
+    r.events
+        .iter()
+        .filter(|s| s.get::<&str>("type") == Ok("new"))
+        .count()
 }
 
 /// Frames where the object covers at least this share count as showing it.
@@ -115,7 +141,8 @@ fn measure(
     let _ = std::fs::remove_file(&model);
     let learnt = config.run(learn, &model, "learn", "");
     config.run(calibration, &model, "calibrate", "");
-    let base = config.run(unchanged, &model, "detect", "");
+    const EVENTS: &str = "! changeoverlay ! changeevents";
+    let base = config.run(unchanged, &model, "detect", EVENTS);
     let base_scores = base.scores();
     let t1 = quantile_threshold(&base_scores, 0.01);
     let t5 = quantile_threshold(&base_scores, 0.05);
@@ -126,13 +153,15 @@ fn measure(
         file_bytes: std::fs::metadata(&model).unwrap().len(),
         unchanged_flagged: share(&base.changed()),
         unchanged_alarm_frames: base.alarms().iter().filter(|&&a| a).count(),
+        unchanged_events: events_begun(&base),
         ..Figures::default()
     };
     let (mut shown, mut hit1, mut hit5, mut flagged, mut above) = (0, 0, 0, 0, 0);
     for w in objects {
-        let r = config.run(w, &model, "detect", "");
+        let r = config.run(w, &model, "detect", EVENTS);
         let (scores, changed, alarms) = (r.scores(), r.changed(), r.alarms());
         let frames = w.pass.showing(SHOWN);
+        f.events.push((incidents(&frames), events_begun(&r)));
         shown += frames.len();
         hit1 += frames.iter().filter(|&&i| scores[i] > t1).count();
         hit5 += frames.iter().filter(|&&i| scores[i] > t5).count();
@@ -317,6 +346,11 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
         );
     }
     println!(
+        "changeevents (defaults): {} events on the unchanged walk; per new object (incidents, \
+         events): {:?}",
+        figures[0].unchanged_events, figures[0].events
+    );
+    println!(
         "false-alarm-rate=0.05: {:.2} % of the unchanged walk flagged; learning the walk again: \
          {} → {} units; half a loop {} units, the whole loop {} ({:.2}×)",
         100.0 * flagged_at_5,
@@ -348,6 +382,10 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
         "alarm frames on the unchanged walk"
     );
     assert_eq!(d.objects_alarmed, objects.len(), "objects alarmed");
+    assert_eq!(d.unchanged_events, 0, "events on the unchanged walk");
+    for (k, &(incidents, events)) in d.events.iter().enumerate() {
+        assert_eq!(events, incidents, "object {k}: one event an incident");
+    }
     assert!(
         f64::from(again.units) <= 1.05 * f64::from(d.units),
         "learning the walk again: {} → {}",

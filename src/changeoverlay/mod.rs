@@ -24,6 +24,8 @@ use gst::prelude::*;
 
 mod imp;
 
+pub(crate) use imp::ROI_TYPE;
+
 glib::wrapper! {
     pub struct ChangeOverlay(ObjectSubclass<imp::ChangeOverlay>)
         @extends gst_video::VideoFilter, gst_base::BaseTransform, gst::Element, gst::Object;

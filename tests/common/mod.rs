@@ -83,6 +83,8 @@ pub fn with_core_frame<R>(
 pub struct PassOutput {
     pub scores: Vec<Option<gstnovelty::meta::ScoreMeta>>,
     pub messages: Vec<gst::Structure>,
+    /// The `novelty-event` messages, where `changeevents` is in the pipeline.
+    pub events: Vec<gst::Structure>,
     pub error: Option<(glib::Error, String)>,
     pub units: u32,
     pub model_bytes: u64,
@@ -140,6 +142,7 @@ pub fn run_frames(
     let mut out = PassOutput {
         scores: Vec::new(),
         messages: Vec::new(),
+        events: Vec::new(),
         error: None,
         units: 0,
         model_bytes: 0,
@@ -178,6 +181,9 @@ pub fn run_frames(
     while let Some(msg) = bus.timed_pop(gst::ClockTime::from_seconds(60)) {
         if let Some(s) = msg.structure().filter(|s| s.name() == "novelty") {
             out.messages.push(s.to_owned());
+        }
+        if let Some(s) = msg.structure().filter(|s| s.name() == "novelty-event") {
+            out.events.push(s.to_owned());
         }
         if let Some(e) = take_error(&msg) {
             out.error = Some(e);

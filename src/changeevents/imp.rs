@@ -1,0 +1,489 @@
+// SPDX-License-Identifier: MPL-2.0
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{LazyLock, Mutex};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use gst::glib;
+use gst::prelude::*;
+use gst::subclass::prelude::*;
+use gst_base::prelude::*;
+use gst_base::subclass::prelude::*;
+use serde_json::{Value, json};
+
+use crate::changeoverlay::ROI_TYPE;
+use crate::core::events::{Event, EventSettings, EventTracker, Notice, Observation, Rect, Times};
+use crate::core::pose::Pose;
+use crate::meta::{PoseMeta, ScoreMeta};
+
+static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
+    gst::DebugCategory::new(
+        "changeevents",
+        gst::DebugColorFlags::empty(),
+        Some("Change events out of the novelty alarm"),
+    )
+});
+
+const DEFAULT_CAMERA: &str = "camera";
+
+#[derive(Debug, Clone)]
+struct Settings {
+    camera: String,
+    events: EventSettings,
+    location: Option<String>,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            camera: DEFAULT_CAMERA.into(),
+            events: EventSettings::default(),
+            location: None,
+        }
+    }
+}
+
+struct State {
+    tracker: EventTracker,
+    camera: String,
+    journal: Option<(PathBuf, BufWriter<File>)>,
+    warned_no_score: bool,
+    warned_journal: bool,
+}
+
+#[derive(Default)]
+pub struct ChangeEvents {
+    settings: Mutex<Settings>,
+    state: Mutex<Option<State>>,
+    /// Events begun since the element was made: the sequence number in their ids.
+    started: AtomicU64,
+}
+
+#[glib::object_subclass]
+impl ObjectSubclass for ChangeEvents {
+    const NAME: &'static str = "GstChangeEvents";
+    type Type = super::ChangeEvents;
+    type ParentType = gst_base::BaseTransform;
+}
+
+impl ObjectImpl for ChangeEvents {
+    fn properties() -> &'static [glib::ParamSpec] {
+        static PROPERTIES: LazyLock<Vec<glib::ParamSpec>> = LazyLock::new(|| {
+            let d = EventSettings::default();
+            vec![
+                glib::ParamSpecString::builder("camera")
+                    .nick("Camera")
+                    .blurb("The camera's name: the first part of each event's id")
+                    .default_value(Some(DEFAULT_CAMERA))
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecUInt64::builder("end-after")
+                    .nick("End after")
+                    .blurb("An event ends once the alarm has been down this long (ns)")
+                    .minimum(1)
+                    .default_value(d.end_after)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt64::builder("max-duration")
+                    .nick("Maximum duration")
+                    .blurb("An event this long is ended and a new one begun (ns; 0: no bound)")
+                    .default_value(d.max_duration)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt64::builder("update-interval")
+                    .nick("Update interval")
+                    .blurb(
+                        "Updates of an event, when its peak or regions grow, at most this \
+                         often (ns)",
+                    )
+                    .default_value(d.update_interval)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecString::builder("location")
+                    .nick("Location")
+                    .blurb(
+                        "A file each event message is appended to as a line of JSON (none \
+                         when unset)",
+                    )
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecUInt64::builder("events")
+                    .nick("Events")
+                    .blurb("Events begun since the element was made")
+                    .read_only()
+                    .build(),
+            ]
+        });
+        PROPERTIES.as_ref()
+    }
+
+    fn set_property(&self, _id: usize, value: &glib::Value, pspec: &glib::ParamSpec) {
+        let mut s = self.settings.lock().unwrap();
+        match pspec.name() {
+            "camera" => {
+                s.camera = value
+                    .get::<Option<String>>()
+                    .expect("type checked upstream")
+                    .unwrap_or_else(|| DEFAULT_CAMERA.into())
+            }
+            "end-after" => s.events.end_after = value.get().expect("type checked upstream"),
+            "max-duration" => s.events.max_duration = value.get().expect("type checked upstream"),
+            "update-interval" => {
+                s.events.update_interval = value.get().expect("type checked upstream")
+            }
+            "location" => s.location = value.get().expect("type checked upstream"),
+            other => unreachable!("no property {other}"),
+        }
+        gst::info!(CAT, imp = self, "Set {} to {:?}", pspec.name(), value);
+    }
+
+    fn property(&self, _id: usize, pspec: &glib::ParamSpec) -> glib::Value {
+        let s = self.settings.lock().unwrap();
+        match pspec.name() {
+            "camera" => s.camera.to_value(),
+            "end-after" => s.events.end_after.to_value(),
+            "max-duration" => s.events.max_duration.to_value(),
+            "update-interval" => s.events.update_interval.to_value(),
+            "location" => s.location.to_value(),
+            "events" => self.started.load(Ordering::Relaxed).to_value(),
+            other => unreachable!("no property {other}"),
+        }
+    }
+}
+
+impl GstObjectImpl for ChangeEvents {}
+
+impl ElementImpl for ChangeEvents {
+    fn metadata() -> Option<&'static gst::subclass::ElementMetadata> {
+        static ELEMENT_METADATA: LazyLock<gst::subclass::ElementMetadata> = LazyLock::new(|| {
+            gst::subclass::ElementMetadata::new(
+                "Change events",
+                "Filter/Analyzer/Video",
+                "Turns the novelty alarm into events (new, update, end) with their times, peak, \
+                 pose and regions, as novelty-event messages and JSON lines",
+                "gst-plugin-novelty developers",
+            )
+        });
+        Some(&*ELEMENT_METADATA)
+    }
+
+    fn pad_templates() -> &'static [gst::PadTemplate] {
+        crate::pads::any_templates()
+    }
+}
+
+impl BaseTransformImpl for ChangeEvents {
+    const MODE: gst_base::subclass::BaseTransformMode =
+        gst_base::subclass::BaseTransformMode::AlwaysInPlace;
+    const PASSTHROUGH_ON_SAME_CAPS: bool = false;
+    const TRANSFORM_IP_ON_PASSTHROUGH: bool = false;
+
+    fn start(&self) -> Result<(), gst::ErrorMessage> {
+        let s = self.settings.lock().unwrap().clone();
+        let journal = match s.location.as_deref() {
+            None | Some("") => None,
+            Some(l) => {
+                let path = PathBuf::from(l);
+                let file = std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&path)
+                    .map_err(|e| {
+                        gst::error_msg!(
+                            gst::ResourceError::OpenWrite,
+                            (
+                                "Cannot append events to \"{}\": {}; set `location` to a \
+                                 file in a directory that exists and can be written",
+                                path.display(),
+                                e
+                            ),
+                            ["{e:?}"]
+                        )
+                    })?;
+                Some((path, BufWriter::new(file)))
+            }
+        };
+        *self.state.lock().unwrap() = Some(State {
+            tracker: EventTracker::new(s.events),
+            camera: s.camera,
+            journal,
+            warned_no_score: false,
+            warned_journal: false,
+        });
+        Ok(())
+    }
+
+    fn stop(&self) -> Result<(), gst::ErrorMessage> {
+        self.finish();
+        *self.state.lock().unwrap() = None;
+        Ok(())
+    }
+
+    fn sink_event(&self, event: gst::Event) -> bool {
+        if matches!(
+            event.view(),
+            gst::EventView::Eos(_) | gst::EventView::FlushStop(_)
+        ) {
+            self.finish();
+        }
+        self.parent_sink_event(event)
+    }
+
+    fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
+        let events = self.settings.lock().unwrap().events;
+        let score = ScoreMeta::read(buf);
+        let pose = PoseMeta::read(buf).ok().flatten().map(|p| p.pose());
+        let regions: Vec<Rect> = buf
+            .iter_meta::<gst_video::VideoRegionOfInterestMeta>()
+            .filter(|m| m.roi_type() == ROI_TYPE)
+            .map(|m| {
+                let (x, y, width, height) = m.rect();
+                Rect {
+                    x,
+                    y,
+                    width,
+                    height,
+                }
+            })
+            .collect();
+        let times = self.times_of(buf);
+
+        let mut guard = self.state.lock().unwrap();
+        let state = guard.as_mut().ok_or(gst::FlowError::Flushing)?;
+        state.tracker.set_settings(events);
+        let (score, times) = match (score, times) {
+            (Ok(Some(score)), Some(times)) => (score, times),
+            (other, times) => {
+                if !state.warned_no_score {
+                    state.warned_no_score = true;
+                    drop(guard);
+                    gst::element_imp_warning!(
+                        self,
+                        gst::StreamError::Format,
+                        (
+                            "Frames without {}: they take no part in events; put gngmemory \
+                             (mode detect or adapt) upstream (said once)",
+                            if times.is_none() {
+                                "a timestamp"
+                            } else {
+                                "a score meta"
+                            }
+                        ),
+                        ["{other:?}"]
+                    );
+                }
+                return Ok(gst::FlowSuccess::Ok);
+            }
+        };
+        let observation = Observation {
+            times,
+            alarm: score.alarm,
+            score: score.score,
+            unit: score.unit,
+            pose,
+            regions: &regions,
+        };
+        let camera = state.camera.clone();
+        let notices = state.tracker.observe(&observation, || self.new_id(&camera));
+        self.publish(state, &notices);
+        drop(guard);
+        for notice in &notices {
+            self.post(notice, &camera);
+        }
+        Ok(gst::FlowSuccess::Ok)
+    }
+}
+
+impl ChangeEvents {
+    /// The buffer's timestamp with its stream and running time; `None` without a timestamp.
+    fn times_of(&self, buf: &gst::BufferRef) -> Option<Times> {
+        let pts = buf.pts()?;
+        let segment = self.obj().segment();
+        let segment = segment.downcast_ref::<gst::ClockTime>();
+        Some(Times {
+            timestamp: pts.nseconds(),
+            stream_time: segment
+                .and_then(|s| s.to_stream_time(pts))
+                .map(|t| t.nseconds()),
+            running_time: segment
+                .and_then(|s| s.to_running_time(pts))
+                .map(|t| t.nseconds()),
+        })
+    }
+
+    /// An id unique across restarts: the camera, the wall-clock time in ms, a sequence number.
+    fn new_id(&self, camera: &str) -> String {
+        let seq = self.started.fetch_add(1, Ordering::Relaxed) + 1;
+        let ms = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_millis());
+        format!("{camera}-{ms}-{seq}")
+    }
+
+    /// Ends the open event, if any, and says so.
+    fn finish(&self) {
+        let mut guard = self.state.lock().unwrap();
+        let Some(state) = guard.as_mut() else {
+            return;
+        };
+        let Some(notice) = state.tracker.finish() else {
+            return;
+        };
+        let camera = state.camera.clone();
+        self.publish(state, std::slice::from_ref(&notice));
+        drop(guard);
+        self.post(&notice, &camera);
+    }
+
+    /// Appends the notices to the journal, if any; a failed write is warned about once and
+    /// the events go on (on the bus).
+    fn publish(&self, state: &mut State, notices: &[Notice]) {
+        let Some((path, journal)) = state.journal.as_mut() else {
+            return;
+        };
+        let mut result = Ok(());
+        for n in notices {
+            let line = notice_json(n, &state.camera).to_string();
+            result = result
+                .and_then(|_| writeln!(journal, "{line}"))
+                .and_then(|_| journal.flush());
+        }
+        if let Err(e) = result
+            && !state.warned_journal
+        {
+            state.warned_journal = true;
+            gst::element_imp_warning!(
+                self,
+                gst::ResourceError::Write,
+                (
+                    "Cannot append events to \"{}\": {}; they are still posted on the bus \
+                     (said once)",
+                    path.display(),
+                    e
+                ),
+                ["{e:?}"]
+            );
+        }
+    }
+
+    fn post(&self, notice: &Notice, camera: &str) {
+        gst::debug!(
+            CAT,
+            imp = self,
+            "Event {} {}",
+            notice.event.id,
+            notice.kind.as_str()
+        );
+        let s = notice_structure(notice, camera);
+        let _ = self
+            .obj()
+            .post_message(gst::message::Element::builder(s).src(&*self.obj()).build());
+    }
+}
+
+const NONE: u64 = u64::MAX;
+
+fn rect_structure(r: &Rect) -> gst::Structure {
+    gst::Structure::builder("region")
+        .field("x", r.x)
+        .field("y", r.y)
+        .field("width", r.width)
+        .field("height", r.height)
+        .build()
+}
+
+fn pose_structure(p: &Pose) -> gst::Structure {
+    let [x, y, z] = p.position;
+    let [qx, qy, qz, qw] = p.orientation;
+    gst::Structure::builder("pose")
+        .field("x", x)
+        .field("y", y)
+        .field("z", z)
+        .field("qx", qx)
+        .field("qy", qy)
+        .field("qz", qz)
+        .field("qw", qw)
+        .build()
+}
+
+/// The `novelty-event` message's structure.
+fn notice_structure(n: &Notice, camera: &str) -> gst::Structure {
+    let e = &n.event;
+    let mut b = gst::Structure::builder("novelty-event")
+        .field("type", n.kind.as_str())
+        .field("id", &e.id)
+        .field("camera", camera);
+    for (name, t, known) in [
+        ("start", e.start, true),
+        ("peak", e.peak, true),
+        ("end", e.last, e.ended),
+    ] {
+        let or_none = |v: Option<u64>| v.filter(|_| known).unwrap_or(NONE);
+        b = b
+            .field(format!("{name}-timestamp"), or_none(Some(t.timestamp)))
+            .field(format!("{name}-stream-time"), or_none(t.stream_time))
+            .field(format!("{name}-running-time"), or_none(t.running_time));
+    }
+    b = b
+        .field("peak-score", e.peak_score)
+        .field("peak-unit", e.peak_unit)
+        .field("peak-moved", n.peak_moved)
+        .field("frames", e.frames)
+        .field("units", gst::Array::new(e.units.iter().copied()))
+        .field("units-left-out", e.units_left_out)
+        .field(
+            "peak-regions",
+            gst::List::new(e.peak_regions.iter().map(rect_structure)),
+        );
+    if let Some(u) = &e.union {
+        b = b.field("region", rect_structure(u));
+    }
+    if let Some(l) = &e.largest {
+        b = b.field("largest-region", rect_structure(l));
+    }
+    if let Some(p) = &e.peak_pose {
+        b = b.field("peak-pose", pose_structure(p));
+    }
+    b.build()
+}
+
+fn times_json(t: &Times) -> Value {
+    json!({
+        "timestamp": t.timestamp,
+        "stream_time": t.stream_time,
+        "running_time": t.running_time,
+    })
+}
+
+fn rect_json(r: &Rect) -> Value {
+    json!({"x": r.x, "y": r.y, "width": r.width, "height": r.height})
+}
+
+/// The event as one line of the journal.
+pub(crate) fn notice_json(n: &Notice, camera: &str) -> Value {
+    let e: &Event = &n.event;
+    json!({
+        "type": n.kind.as_str(),
+        "id": e.id,
+        "camera": camera,
+        "start": times_json(&e.start),
+        "peak": times_json(&e.peak),
+        "end": if e.ended { times_json(&e.last) } else { Value::Null },
+        "peak_score": e.peak_score,
+        "peak_unit": e.peak_unit,
+        "peak_pose": e.peak_pose.map(|p| json!({
+            "x": p.position[0], "y": p.position[1], "z": p.position[2],
+            "qx": p.orientation[0], "qy": p.orientation[1], "qz": p.orientation[2],
+            "qw": p.orientation[3],
+        })),
+        "peak_moved": n.peak_moved,
+        "frames": e.frames,
+        "units": e.units,
+        "units_left_out": e.units_left_out,
+        "peak_regions": e.peak_regions.iter().map(rect_json).collect::<Vec<_>>(),
+        "region": e.union.as_ref().map(rect_json),
+        "largest_region": e.largest.as_ref().map(rect_json),
+    })
+}

@@ -1,0 +1,49 @@
+// SPDX-License-Identifier: MPL-2.0
+/**
+ * SECTION:element-changeevents
+ *
+ * Turns the per-frame alarm of `gngmemory` (the `alarm` of its `GstNoveltyScoreMeta`) into
+ * events, the shape camera-system users know: one event per incident, with an id that stays
+ * the same for its whole life and is unique across restarts (`camera`, the wall-clock time it
+ * began, a sequence number). Each event is posted as `novelty-event` element messages: `new`
+ * when the alarm rises, `update` while it lasts, when its peak score or its regions grow (at
+ * most every `update-interval`), and `end` once the alarm has been down for `end-after`. An
+ * event longer than `max-duration` is ended and a new one begun. An event still open at end
+ * of stream, a flush or a stop is ended there.
+ *
+ * An event carries its start, peak and end times (buffer timestamp, stream and running time),
+ * the peak score and the unit matched at it, the pose at the peak (`GstNoveltyPoseMeta`, from
+ * `posesidecar`), the regions of the peak frame and the union and largest of every region
+ * during it (`GstVideoRegionOfInterestMeta`s of type `novelty-change`, from `changeoverlay`
+ * upstream), and the units matched. With `location`, each message is also appended to a file
+ * as a line of JSON.
+ *
+ * The element passes every buffer on untouched.
+ *
+ * ## Example pipeline
+ * |[
+ * gst-launch-1.0 -m filesrc location=walk3.mp4 ! decodebin ! posesidecar location=walk3.tum \
+ *     ! colorhist ! gngmemory mode=detect model-location=lab.gng ! changeoverlay \
+ *     ! changeevents camera=hall location=events.jsonl ! fakesink
+ * ]|
+ *
+ * Since: plugins-rs-0.1.0
+ */
+use gst::glib;
+use gst::prelude::*;
+
+mod imp;
+
+glib::wrapper! {
+    pub struct ChangeEvents(ObjectSubclass<imp::ChangeEvents>)
+        @extends gst_base::BaseTransform, gst::Element, gst::Object;
+}
+
+pub fn register(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {
+    gst::Element::register(
+        Some(plugin),
+        "changeevents",
+        gst::Rank::NONE,
+        ChangeEvents::static_type(),
+    )
+}

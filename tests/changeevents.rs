@@ -1,0 +1,321 @@
+// SPDX-License-Identifier: MPL-2.0
+// changeevents: the alarm of score metas in, novelty-event messages and JSON lines out; one
+// event per incident, new → update → end, split when too long, ended at end of stream; the
+// regions, pose and units it gathers; a journal that cannot be written.
+
+mod common;
+
+use gst::prelude::*;
+use gstnovelty::core::detector::ThresholdSource;
+use gstnovelty::meta::{PoseMeta, ScoreMeta};
+
+const FRAME_MS: u64 = 100;
+
+struct Frame {
+    alarm: bool,
+    score: f64,
+    unit: u32,
+    region: Option<(u32, u32, u32, u32)>,
+    pose_x: Option<f64>,
+}
+
+fn quiet() -> Frame {
+    Frame {
+        alarm: false,
+        score: 0.1,
+        unit: 0,
+        region: None,
+        pose_x: None,
+    }
+}
+
+fn alarm(score: f64, unit: u32, region: (u32, u32, u32, u32)) -> Frame {
+    Frame {
+        alarm: true,
+        score,
+        unit,
+        region: Some(region),
+        pose_x: Some(f64::from(unit)),
+    }
+}
+
+fn buffer(k: u64, f: &Frame) -> gst::Buffer {
+    let mut buffer = gst::Buffer::new();
+    let b = buffer.get_mut().unwrap();
+    b.set_pts(gst::ClockTime::from_mseconds(k * FRAME_MS));
+    b.set_duration(gst::ClockTime::from_mseconds(FRAME_MS));
+    ScoreMeta {
+        score: f.score,
+        threshold: 0.5,
+        changed: f.alarm,
+        unit: f.unit,
+        expected: vec![1.0; 8],
+        alarm: f.alarm,
+        strips: Vec::new(),
+        light: 1.0,
+        threshold_rule: ThresholdSource::Fixed,
+    }
+    .add(b)
+    .unwrap();
+    if let Some(r) = f.region {
+        gst_video::VideoRegionOfInterestMeta::add(b, "novelty-change", r);
+        // Regions of other kinds are not the change's.
+        gst_video::VideoRegionOfInterestMeta::add(b, "face", (0, 0, 1, 1));
+    }
+    if let Some(x) = f.pose_x {
+        PoseMeta {
+            x,
+            y: 0.5,
+            z: 1.5,
+            qx: 0.0,
+            qy: 0.0,
+            qz: 0.0,
+            qw: 1.0,
+            interpolated: false,
+        }
+        .add(b)
+        .unwrap();
+    }
+    buffer
+}
+
+/// Pushes `frames` through `changeevents props`, then end of stream; the `novelty-event`
+/// structures posted, in order.
+fn events(props: &str, frames: &[Frame]) -> Vec<gst::Structure> {
+    common::init();
+    let mut h = gst_check::Harness::new_parse(&format!("changeevents {props}"));
+    let bus = gst::Bus::new();
+    h.element().unwrap().set_bus(Some(&bus));
+    h.set_src_caps_str("video/x-raw,format=RGB,width=64,height=48,framerate=10/1");
+    for (k, f) in frames.iter().enumerate() {
+        let out = h.push_and_pull(buffer(k as u64, f)).unwrap();
+        assert_eq!(
+            out.pts(),
+            Some(gst::ClockTime::from_mseconds(k as u64 * FRAME_MS))
+        );
+    }
+    assert!(h.push_event(gst::event::Eos::new()));
+    let mut out = Vec::new();
+    while let Some(msg) = bus.pop() {
+        if let gst::MessageView::Element(m) = msg.view()
+            && let Some(s) = m.structure()
+            && s.name() == "novelty-event"
+        {
+            out.push(s.to_owned());
+        }
+    }
+    out
+}
+
+fn kinds(events: &[gst::Structure]) -> Vec<(String, String)> {
+    events
+        .iter()
+        .map(|s| {
+            (
+                s.get::<String>("type").unwrap(),
+                s.get::<String>("id").unwrap(),
+            )
+        })
+        .collect()
+}
+
+/// 20 quiet frames, 30 in alarm with a peak at frame 35 and regions moving right, 40 quiet.
+fn incident() -> Vec<Frame> {
+    let mut frames: Vec<Frame> = (0..20).map(|_| quiet()).collect();
+    for k in 20..50 {
+        let score = if k == 35 {
+            9.0
+        } else {
+            1.0 + (k % 5) as f64 * 0.1
+        };
+        frames.push(alarm(score, k % 3, (k - 20, 10, 8, 6)));
+    }
+    frames.extend((0..40).map(|_| quiet()));
+    frames
+}
+
+#[test]
+fn one_incident_is_one_event_with_new_updates_and_end_in_order() {
+    let ev = events("camera=hall", &incident());
+    let k = kinds(&ev);
+    assert_eq!(k.first().unwrap().0, "new", "{k:?}");
+    assert_eq!(k.last().unwrap().0, "end", "{k:?}");
+    assert!(
+        k[1..k.len() - 1].iter().all(|(t, _)| t == "update"),
+        "{k:?}"
+    );
+    assert!(k.len() >= 3, "updates while the regions grow: {k:?}");
+    let id = &k[0].1;
+    assert!(k.iter().all(|(_, i)| i == id), "one id: {k:?}");
+    assert!(id.starts_with("hall-"), "{id}");
+
+    let end = ev.last().unwrap();
+    let ms = |f: &str| end.get::<u64>(f).unwrap() / 1_000_000;
+    assert_eq!(ms("start-timestamp"), 2000);
+    assert_eq!(ms("peak-timestamp"), 3500);
+    assert_eq!(ms("end-timestamp"), 4900, "the last frame in alarm");
+    assert_eq!(ms("start-running-time"), 2000);
+    assert_eq!(ms("end-stream-time"), 4900);
+    assert_eq!(end.get::<f64>("peak-score").unwrap(), 9.0);
+    assert_eq!(end.get::<u64>("frames").unwrap(), 30);
+    assert_eq!(end.get::<u32>("peak-unit").unwrap(), 35 % 3);
+    let units: Vec<u32> = end
+        .get::<gst::Array>("units")
+        .unwrap()
+        .iter()
+        .map(|v| v.get::<u32>().unwrap())
+        .collect();
+    assert_eq!(units, vec![2, 0, 1]);
+    let region = end.get::<gst::Structure>("region").unwrap();
+    let r = |s: &gst::Structure, f: &str| s.get::<u32>(f).unwrap();
+    assert_eq!(
+        (
+            r(&region, "x"),
+            r(&region, "y"),
+            r(&region, "width"),
+            r(&region, "height")
+        ),
+        (0, 10, 29 + 8, 6),
+        "the union of the regions that moved right"
+    );
+    let pose = end.get::<gst::Structure>("peak-pose").unwrap();
+    assert_eq!(pose.get::<f64>("x").unwrap(), f64::from(35 % 3));
+    // Before the end, the end is unknown.
+    assert_eq!(ev[0].get::<u64>("end-timestamp").unwrap(), u64::MAX);
+}
+
+#[test]
+fn an_unchanged_walk_gives_no_event_and_a_stream_ending_in_alarm_ends_its_event() {
+    assert!(events("", &(0..100).map(|_| quiet()).collect::<Vec<_>>()).is_empty());
+    let frames: Vec<Frame> = (0..30)
+        .map(|k| {
+            if k < 20 {
+                quiet()
+            } else {
+                alarm(2.0, 1, (1, 1, 4, 4))
+            }
+        })
+        .collect();
+    let ev = events("", &frames);
+    let k = kinds(&ev);
+    assert_eq!(
+        k.iter().map(|(t, _)| t.as_str()).collect::<Vec<_>>(),
+        ["new", "end"]
+    );
+    assert_eq!(
+        ev[1].get::<u64>("end-timestamp").unwrap(),
+        2_900_000_000,
+        "ended at end of stream, at its last frame"
+    );
+}
+
+#[test]
+fn end_after_joins_short_dips_and_max_duration_splits_long_alarms() {
+    // Alarm 2 s, down 1 s, alarm 2 s: one event with the default end-after of 2 s, two with 0.5 s.
+    let frames = || -> Vec<Frame> {
+        (0..80)
+            .map(|k| {
+                if (10..30).contains(&k) || (40..60).contains(&k) {
+                    alarm(1.0, 0, (0, 0, 2, 2))
+                } else {
+                    quiet()
+                }
+            })
+            .collect()
+    };
+    let ids = |ev: &[gst::Structure]| {
+        let mut ids: Vec<String> = kinds(ev).into_iter().map(|k| k.1).collect();
+        ids.dedup();
+        ids.len()
+    };
+    assert_eq!(ids(&events("", &frames())), 1);
+    assert_eq!(ids(&events("end-after=500000000", &frames())), 2);
+    // 10 s in alarm with max-duration 3 s: four events, each ended before the next begins.
+    let long: Vec<Frame> = (0..100).map(|_| alarm(1.0, 0, (0, 0, 2, 2))).collect();
+    let ev = events(
+        "max-duration=3000000000 update-interval=100000000000",
+        &long,
+    );
+    let k: Vec<String> = kinds(&ev).into_iter().map(|k| k.0).collect();
+    assert_eq!(k, ["new", "end", "new", "end", "new", "end", "new", "end"]);
+}
+
+#[test]
+fn the_journal_has_a_json_line_per_message_and_an_unwritable_one_is_refused_at_start() {
+    let dir = std::env::temp_dir().join(format!("novelty-events-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let journal = dir.join("events.jsonl");
+    let ev = events(
+        &format!("camera=door location=\"{}\"", journal.display()),
+        &incident(),
+    );
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), ev.len());
+    for (line, s) in lines.iter().zip(&ev) {
+        assert_eq!(line["type"], s.get::<String>("type").unwrap());
+        assert_eq!(line["id"], s.get::<String>("id").unwrap());
+        assert_eq!(line["camera"], "door");
+    }
+    let end = lines.last().unwrap();
+    assert_eq!(end["end"]["timestamp"], 4_900_000_000u64);
+    assert_eq!(end["peak_score"], 9.0);
+    assert_eq!(end["region"]["width"], 37);
+    assert!(lines[0]["end"].is_null());
+    // A second run appends.
+    events(&format!("location=\"{}\"", journal.display()), &incident());
+    let again = std::fs::read_to_string(&journal).unwrap().lines().count();
+    assert_eq!(again, 2 * lines.len());
+
+    common::init();
+    let bad = dir.join("no-such-dir").join("events.jsonl");
+    let pipeline = common::launch(&format!(
+        "videotestsrc num-buffers=1 ! changeevents location=\"{}\" ! fakesink",
+        bad.display()
+    ));
+    let _ = pipeline.set_state(gst::State::Playing);
+    let msg = pipeline
+        .bus()
+        .unwrap()
+        .timed_pop_filtered(gst::ClockTime::from_seconds(10), &[gst::MessageType::Error])
+        .expect("an error at start");
+    let gst::MessageView::Error(e) = msg.view() else {
+        unreachable!()
+    };
+    let text = e.error().to_string();
+    assert!(
+        text.contains("Cannot append events to") && text.contains("no-such-dir"),
+        "{text}"
+    );
+    pipeline.set_state(gst::State::Null).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn frames_without_a_score_pass_with_a_warning_once() {
+    common::init();
+    let mut h = gst_check::Harness::new("changeevents");
+    let bus = gst::Bus::new();
+    h.element().unwrap().set_bus(Some(&bus));
+    h.set_src_caps_str("video/x-raw,format=RGB,width=64,height=48,framerate=10/1");
+    for k in 0..5 {
+        let mut b = gst::Buffer::with_size(3).unwrap();
+        b.get_mut()
+            .unwrap()
+            .set_pts(gst::ClockTime::from_mseconds(k * 100));
+        let out = h.push_and_pull(b).unwrap();
+        assert_eq!(out.size(), 3);
+    }
+    let warnings: Vec<String> = std::iter::from_fn(|| bus.pop())
+        .filter_map(|m| match m.view() {
+            gst::MessageView::Warning(w) => Some(w.error().to_string()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("a score meta"), "{warnings:?}");
+}
