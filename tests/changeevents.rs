@@ -39,8 +39,15 @@ fn alarm(score: f64, unit: u32, region: (u32, u32, u32, u32)) -> Frame {
     }
 }
 
+const W: usize = 64;
+const H: usize = 48;
+/// The colour of a frame: blue for the frame of the highest score (9), grey otherwise.
+const PEAK: [u8; 3] = [20, 40, 220];
+const GREY: [u8; 3] = [128, 128, 128];
+
 fn buffer(k: u64, f: &Frame) -> gst::Buffer {
-    let mut buffer = gst::Buffer::new();
+    let colour = if f.score >= 9.0 { PEAK } else { GREY };
+    let mut buffer = gst::Buffer::from_slice(colour.repeat(W * H));
     let b = buffer.get_mut().unwrap();
     b.set_pts(gst::ClockTime::from_mseconds(k * FRAME_MS));
     b.set_duration(gst::ClockTime::from_mseconds(FRAME_MS));
@@ -318,4 +325,47 @@ fn frames_without_a_score_pass_with_a_warning_once() {
         .collect();
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(warnings[0].contains("a score meta"), "{warnings:?}");
+}
+
+#[test]
+fn each_event_leaves_a_snapshot_of_its_peak_with_the_regions_outlined() {
+    let dir = std::env::temp_dir().join(format!("novelty-snapshots-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let ev = events(
+        &format!("camera=door snapshot-dir=\"{}\"", dir.join("snaps").display()),
+        &incident(),
+    );
+    let end = ev.last().unwrap();
+    let path = std::path::PathBuf::from(end.get::<String>("snapshot").unwrap());
+    assert_eq!(
+        path.file_name().unwrap().to_string_lossy(),
+        format!("{}.jpg", end.get::<String>("id").unwrap())
+    );
+    let image = image::open(&path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_rgb8();
+    assert_eq!(image.dimensions(), (W as u32, H as u32));
+    // The peak frame (blue), not the last one in alarm (grey); its region (15, 10, 8×6)
+    // outlined in red.
+    let p = image.get_pixel(40, 40).0;
+    assert!(p[2] > 170 && p[0] < 70, "the peak frame's colour: {p:?}");
+    let edge = image.get_pixel(15, 10).0;
+    assert!(edge[0] > 180 && edge[2] < 120, "the outline: {edge:?}");
+    let files: Vec<_> = std::fs::read_dir(dir.join("snaps")).unwrap().collect();
+    assert_eq!(files.len(), 1, "one file an event, no temporary left: {files:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn snapshots_need_raw_video() {
+    common::init();
+    let dir = std::env::temp_dir().join(format!("novelty-snapraw-{}", std::process::id()));
+    let mut h = gst_check::Harness::new_parse(&format!(
+        "changeevents snapshot-dir=\"{}\"",
+        dir.display()
+    ));
+    h.set_src_caps_str("application/x-other");
+    let f = alarm(1.0, 0, (0, 0, 2, 2));
+    assert_eq!(h.push(buffer(0, &f)), Err(gst::FlowError::NotNegotiated));
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -13,10 +13,16 @@ use gst_base::prelude::*;
 use gst_base::subclass::prelude::*;
 use serde_json::{Value, json};
 
+use super::snapshots::{Job, SnapshotWriter};
 use crate::changeoverlay::ROI_TYPE;
-use crate::core::events::{Event, EventSettings, EventTracker, Notice, Observation, Rect, Times};
+use crate::core::colour::YuvToRgb;
+use crate::core::events::{
+    Event, EventSettings, EventTracker, Notice, NoticeKind, Observation, Rect, Times,
+};
+use crate::core::frame::PixelFormat;
 use crate::core::pose::Pose;
 use crate::meta::{PoseMeta, ScoreMeta};
+use crate::video::{pixel_format, yuv_conversion};
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
     gst::DebugCategory::new(
@@ -27,12 +33,16 @@ static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
 });
 
 const DEFAULT_CAMERA: &str = "camera";
+// Wide enough to tell what changed, small enough for a phone notification.
+const DEFAULT_SNAPSHOT_WIDTH: u32 = 1280;
 
 #[derive(Debug, Clone)]
 struct Settings {
     camera: String,
     events: EventSettings,
     location: Option<String>,
+    snapshot_dir: Option<String>,
+    snapshot_width: u32,
 }
 
 impl Default for Settings {
@@ -41,7 +51,34 @@ impl Default for Settings {
             camera: DEFAULT_CAMERA.into(),
             events: EventSettings::default(),
             location: None,
+            snapshot_dir: None,
+            snapshot_width: DEFAULT_SNAPSHOT_WIDTH,
         }
+    }
+}
+
+/// The raw video the snapshots are taken of.
+#[derive(Clone)]
+struct Video {
+    info: gst_video::VideoInfo,
+    format: PixelFormat,
+    yuv: YuvToRgb,
+}
+
+/// Snapshots: where, the writer, the open event's peak frame and its regions.
+struct Snapshots {
+    dir: PathBuf,
+    writer: SnapshotWriter,
+    peak: Option<(gst::Buffer, Vec<Rect>)>,
+}
+
+impl State {
+    /// Where snapshots go, when they are taken (snapshot-dir set, and raw video).
+    fn snapshot_dir(&self) -> Option<PathBuf> {
+        self.snapshots
+            .as_ref()
+            .filter(|_| self.video.is_some())
+            .map(|s| s.dir.clone())
     }
 }
 
@@ -49,6 +86,8 @@ struct State {
     tracker: EventTracker,
     camera: String,
     journal: Option<(PathBuf, BufWriter<File>)>,
+    video: Option<Video>,
+    snapshots: Option<Snapshots>,
     warned_no_score: bool,
     warned_journal: bool,
 }
@@ -109,6 +148,28 @@ impl ObjectImpl for ChangeEvents {
                     )
                     .mutable_ready()
                     .build(),
+                glib::ParamSpecString::builder("snapshot-dir")
+                    .nick("Snapshot directory")
+                    .blurb(
+                        "A directory (made if missing) for each event's snapshot, ID.jpg: the \
+                         frame at its peak with the regions outlined (none when unset)",
+                    )
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecUInt::builder("snapshot-width")
+                    .nick("Snapshot width")
+                    .blurb("Snapshots at most this wide, scaled down to it (0: the frame's width)")
+                    .default_value(DEFAULT_SNAPSHOT_WIDTH)
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecUInt64::builder("snapshots-dropped")
+                    .nick("Snapshots dropped")
+                    .blurb(
+                        "Snapshots of a peak not written because the writer was behind (an \
+                         event's final one always is)",
+                    )
+                    .read_only()
+                    .build(),
                 glib::ParamSpecUInt64::builder("events")
                     .nick("Events")
                     .blurb("Events begun since the element was made")
@@ -134,6 +195,8 @@ impl ObjectImpl for ChangeEvents {
                 s.events.update_interval = value.get().expect("type checked upstream")
             }
             "location" => s.location = value.get().expect("type checked upstream"),
+            "snapshot-dir" => s.snapshot_dir = value.get().expect("type checked upstream"),
+            "snapshot-width" => s.snapshot_width = value.get().expect("type checked upstream"),
             other => unreachable!("no property {other}"),
         }
         gst::info!(CAT, imp = self, "Set {} to {:?}", pspec.name(), value);
@@ -147,6 +210,18 @@ impl ObjectImpl for ChangeEvents {
             "max-duration" => s.events.max_duration.to_value(),
             "update-interval" => s.events.update_interval.to_value(),
             "location" => s.location.to_value(),
+            "snapshot-dir" => s.snapshot_dir.to_value(),
+            "snapshot-width" => s.snapshot_width.to_value(),
+            "snapshots-dropped" => {
+                drop(s);
+                self.state
+                    .lock()
+                    .unwrap()
+                    .as_ref()
+                    .and_then(|st| st.snapshots.as_ref())
+                    .map_or(0, |sn| sn.writer.dropped())
+                    .to_value()
+            }
             "events" => self.started.load(Ordering::Relaxed).to_value(),
             other => unreachable!("no property {other}"),
         }
@@ -205,10 +280,35 @@ impl BaseTransformImpl for ChangeEvents {
                 Some((path, BufWriter::new(file)))
             }
         };
+        let snapshots = match s.snapshot_dir.as_deref() {
+            None | Some("") => None,
+            Some(d) => {
+                let dir = PathBuf::from(d);
+                std::fs::create_dir_all(&dir).map_err(|e| {
+                    gst::error_msg!(
+                        gst::ResourceError::OpenWrite,
+                        (
+                            "Cannot make the snapshot directory \"{}\": {}; set \
+                             `snapshot-dir` to a directory that can be written",
+                            dir.display(),
+                            e
+                        ),
+                        ["{e:?}"]
+                    )
+                })?;
+                Some(Snapshots {
+                    dir,
+                    writer: SnapshotWriter::start(self.obj().downgrade(), s.snapshot_width),
+                    peak: None,
+                })
+            }
+        };
         *self.state.lock().unwrap() = Some(State {
             tracker: EventTracker::new(s.events),
             camera: s.camera,
             journal,
+            video: None,
+            snapshots,
             warned_no_score: false,
             warned_journal: false,
         });
@@ -217,7 +317,31 @@ impl BaseTransformImpl for ChangeEvents {
 
     fn stop(&self) -> Result<(), gst::ErrorMessage> {
         self.finish();
-        *self.state.lock().unwrap() = None;
+        // Dropping the state waits for the snapshots queued: they are on disk once stopped.
+        let state = self.state.lock().unwrap().take();
+        drop(state);
+        Ok(())
+    }
+
+    fn set_caps(&self, incaps: &gst::Caps, _outcaps: &gst::Caps) -> Result<(), gst::LoggableError> {
+        let video = gst_video::VideoInfo::from_caps(incaps)
+            .ok()
+            .and_then(|info| {
+                let format = pixel_format(info.format())?;
+                let yuv = yuv_conversion(&info);
+                Some(Video { info, format, yuv })
+            });
+        let mut guard = self.state.lock().unwrap();
+        let Some(state) = guard.as_mut() else {
+            return Ok(());
+        };
+        if state.snapshots.is_some() && video.is_none() {
+            return Err(gst::loggable_error!(
+                CAT,
+                "snapshot-dir needs raw video in a format colorhist reads, not {incaps}"
+            ));
+        }
+        state.video = video;
         Ok(())
     }
 
@@ -287,10 +411,24 @@ impl BaseTransformImpl for ChangeEvents {
         };
         let camera = state.camera.clone();
         let notices = state.tracker.observe(&observation, || self.new_id(&camera));
+        // The ends first, with the peak of the event they end; then this frame, if it is the
+        // peak of the event now open; then the new event's and the updates' snapshots.
+        let (ends, rest): (Vec<&Notice>, Vec<&Notice>) =
+            notices.iter().partition(|n| n.kind == NoticeKind::End);
+        ends.iter().for_each(|n| snapshot(state, n));
+        if let (Some(snapshots), Some(open)) = (state.snapshots.as_mut(), state.tracker.open())
+            && open.peak.timestamp == observation.times.timestamp
+            && open.last.timestamp == observation.times.timestamp
+            && let Ok(copy) = buf.copy_deep()
+        {
+            snapshots.peak = Some((copy, regions.clone()));
+        }
+        rest.iter().for_each(|n| snapshot(state, n));
         self.publish(state, &notices);
+        let dir = state.snapshot_dir();
         drop(guard);
         for notice in &notices {
-            self.post(notice, &camera);
+            self.post(notice, &camera, dir.as_deref());
         }
         Ok(gst::FlowSuccess::Ok)
     }
@@ -332,20 +470,23 @@ impl ChangeEvents {
             return;
         };
         let camera = state.camera.clone();
+        snapshot(state, &notice);
         self.publish(state, std::slice::from_ref(&notice));
+        let dir = state.snapshot_dir();
         drop(guard);
-        self.post(&notice, &camera);
+        self.post(&notice, &camera, dir.as_deref());
     }
 
     /// Appends the notices to the journal, if any; a failed write is warned about once and
     /// the events go on (on the bus).
     fn publish(&self, state: &mut State, notices: &[Notice]) {
+        let dir = state.snapshot_dir();
         let Some((path, journal)) = state.journal.as_mut() else {
             return;
         };
         let mut result = Ok(());
         for n in notices {
-            let line = notice_json(n, &state.camera).to_string();
+            let line = notice_json(n, &state.camera, dir.as_deref()).to_string();
             result = result
                 .and_then(|_| writeln!(journal, "{line}"))
                 .and_then(|_| journal.flush());
@@ -368,7 +509,7 @@ impl ChangeEvents {
         }
     }
 
-    fn post(&self, notice: &Notice, camera: &str) {
+    fn post(&self, notice: &Notice, camera: &str, snapshot_dir: Option<&std::path::Path>) {
         gst::debug!(
             CAT,
             imp = self,
@@ -376,11 +517,47 @@ impl ChangeEvents {
             notice.event.id,
             notice.kind.as_str()
         );
-        let s = notice_structure(notice, camera);
+        let s = notice_structure(notice, camera, snapshot_dir);
         let _ = self
             .obj()
             .post_message(gst::message::Element::builder(s).src(&*self.obj()).build());
     }
+}
+
+/// Queues the snapshot of `notice`'s event when its peak moved: the peak frame kept for it,
+/// outlined. An event's end waits for room in the queue; the others are dropped when it is
+/// full, a later one (at least the end's) replacing them.
+fn snapshot(state: &mut State, notice: &Notice) {
+    let (Some(snapshots), Some(video)) = (state.snapshots.as_mut(), state.video.as_ref()) else {
+        return;
+    };
+    let end = notice.kind == NoticeKind::End;
+    let peak = if end {
+        snapshots.peak.take()
+    } else {
+        snapshots.peak.clone()
+    };
+    if !notice.peak_moved {
+        return;
+    }
+    let Some((buffer, regions)) = peak else {
+        return;
+    };
+    snapshots.writer.submit(
+        Job {
+            buffer,
+            info: video.info.clone(),
+            format: video.format,
+            yuv: video.yuv,
+            regions,
+            path: snapshot_path(&snapshots.dir, &notice.event.id),
+        },
+        end,
+    );
+}
+
+fn snapshot_path(dir: &std::path::Path, id: &str) -> PathBuf {
+    dir.join(format!("{id}.jpg"))
 }
 
 const NONE: u64 = u64::MAX;
@@ -409,7 +586,11 @@ fn pose_structure(p: &Pose) -> gst::Structure {
 }
 
 /// The `novelty-event` message's structure.
-fn notice_structure(n: &Notice, camera: &str) -> gst::Structure {
+fn notice_structure(
+    n: &Notice,
+    camera: &str,
+    snapshot_dir: Option<&std::path::Path>,
+) -> gst::Structure {
     let e = &n.event;
     let mut b = gst::Structure::builder("novelty-event")
         .field("type", n.kind.as_str())
@@ -446,6 +627,12 @@ fn notice_structure(n: &Notice, camera: &str) -> gst::Structure {
     if let Some(p) = &e.peak_pose {
         b = b.field("peak-pose", pose_structure(p));
     }
+    if let Some(dir) = snapshot_dir {
+        b = b.field(
+            "snapshot",
+            snapshot_path(dir, &e.id).to_string_lossy().as_ref(),
+        );
+    }
     b.build()
 }
 
@@ -462,7 +649,11 @@ fn rect_json(r: &Rect) -> Value {
 }
 
 /// The event as one line of the journal.
-pub(crate) fn notice_json(n: &Notice, camera: &str) -> Value {
+pub(crate) fn notice_json(
+    n: &Notice,
+    camera: &str,
+    snapshot_dir: Option<&std::path::Path>,
+) -> Value {
     let e: &Event = &n.event;
     json!({
         "type": n.kind.as_str(),
@@ -485,5 +676,6 @@ pub(crate) fn notice_json(n: &Notice, camera: &str) -> Value {
         "peak_regions": e.peak_regions.iter().map(rect_json).collect::<Vec<_>>(),
         "region": e.union.as_ref().map(rect_json),
         "largest_region": e.largest.as_ref().map(rect_json),
+        "snapshot": snapshot_dir.map(|d| snapshot_path(d, &e.id).to_string_lossy().into_owned()),
     })
 }

@@ -33,6 +33,7 @@ use gst::glib;
 use gst::prelude::*;
 
 mod imp;
+mod snapshots;
 
 glib::wrapper! {
     pub struct ChangeEvents(ObjectSubclass<imp::ChangeEvents>)

@@ -167,9 +167,9 @@ impl EventTracker {
         self.settings = settings;
     }
 
-    /// Whether an event is open.
-    pub fn is_open(&self) -> bool {
-        self.open.is_some()
+    /// The event open, as it stands.
+    pub fn open(&self) -> Option<&Event> {
+        self.open.as_ref().map(|o| &o.event)
     }
 
     /// Takes a frame; `new_id` names an event that starts at it. Returns the notices due, in

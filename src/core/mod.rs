@@ -14,3 +14,4 @@ pub mod model;
 pub mod paint;
 pub mod pose;
 pub mod simd;
+pub mod snapshot;
