@@ -5,114 +5,8 @@
 
 mod common;
 
+use common::events::{Frame, H, W, alarm, buffer, events, incident, quiet};
 use gst::prelude::*;
-use gstnovelty::core::detector::ThresholdSource;
-use gstnovelty::meta::{PoseMeta, ScoreMeta};
-
-const FRAME_MS: u64 = 100;
-
-struct Frame {
-    alarm: bool,
-    score: f64,
-    unit: u32,
-    region: Option<(u32, u32, u32, u32)>,
-    pose_x: Option<f64>,
-}
-
-fn quiet() -> Frame {
-    Frame {
-        alarm: false,
-        score: 0.1,
-        unit: 0,
-        region: None,
-        pose_x: None,
-    }
-}
-
-fn alarm(score: f64, unit: u32, region: (u32, u32, u32, u32)) -> Frame {
-    Frame {
-        alarm: true,
-        score,
-        unit,
-        region: Some(region),
-        pose_x: Some(f64::from(unit)),
-    }
-}
-
-const W: usize = 64;
-const H: usize = 48;
-/// The colour of a frame: blue for the frame of the highest score (9), grey otherwise.
-const PEAK: [u8; 3] = [20, 40, 220];
-const GREY: [u8; 3] = [128, 128, 128];
-
-fn buffer(k: u64, f: &Frame) -> gst::Buffer {
-    let colour = if f.score >= 9.0 { PEAK } else { GREY };
-    let mut buffer = gst::Buffer::from_slice(colour.repeat(W * H));
-    let b = buffer.get_mut().unwrap();
-    b.set_pts(gst::ClockTime::from_mseconds(k * FRAME_MS));
-    b.set_duration(gst::ClockTime::from_mseconds(FRAME_MS));
-    ScoreMeta {
-        score: f.score,
-        threshold: 0.5,
-        changed: f.alarm,
-        unit: f.unit,
-        expected: vec![1.0; 8],
-        alarm: f.alarm,
-        strips: Vec::new(),
-        light: 1.0,
-        threshold_rule: ThresholdSource::Fixed,
-    }
-    .add(b)
-    .unwrap();
-    if let Some(r) = f.region {
-        gst_video::VideoRegionOfInterestMeta::add(b, "novelty-change", r);
-        // Regions of other kinds are not the change's.
-        gst_video::VideoRegionOfInterestMeta::add(b, "face", (0, 0, 1, 1));
-    }
-    if let Some(x) = f.pose_x {
-        PoseMeta {
-            x,
-            y: 0.5,
-            z: 1.5,
-            qx: 0.0,
-            qy: 0.0,
-            qz: 0.0,
-            qw: 1.0,
-            interpolated: false,
-        }
-        .add(b)
-        .unwrap();
-    }
-    buffer
-}
-
-/// Pushes `frames` through `changeevents props`, then end of stream; the `novelty-event`
-/// structures posted, in order.
-fn events(props: &str, frames: &[Frame]) -> Vec<gst::Structure> {
-    common::init();
-    let mut h = gst_check::Harness::new_parse(&format!("changeevents {props}"));
-    let bus = gst::Bus::new();
-    h.element().unwrap().set_bus(Some(&bus));
-    h.set_src_caps_str("video/x-raw,format=RGB,width=64,height=48,framerate=10/1");
-    for (k, f) in frames.iter().enumerate() {
-        let out = h.push_and_pull(buffer(k as u64, f)).unwrap();
-        assert_eq!(
-            out.pts(),
-            Some(gst::ClockTime::from_mseconds(k as u64 * FRAME_MS))
-        );
-    }
-    assert!(h.push_event(gst::event::Eos::new()));
-    let mut out = Vec::new();
-    while let Some(msg) = bus.pop() {
-        if let gst::MessageView::Element(m) = msg.view()
-            && let Some(s) = m.structure()
-            && s.name() == "novelty-event"
-        {
-            out.push(s.to_owned());
-        }
-    }
-    out
-}
 
 fn kinds(events: &[gst::Structure]) -> Vec<(String, String)> {
     events
@@ -124,21 +18,6 @@ fn kinds(events: &[gst::Structure]) -> Vec<(String, String)> {
             )
         })
         .collect()
-}
-
-/// 20 quiet frames, 30 in alarm with a peak at frame 35 and regions moving right, 40 quiet.
-fn incident() -> Vec<Frame> {
-    let mut frames: Vec<Frame> = (0..20).map(|_| quiet()).collect();
-    for k in 20..50 {
-        let score = if k == 35 {
-            9.0
-        } else {
-            1.0 + (k % 5) as f64 * 0.1
-        };
-        frames.push(alarm(score, k % 3, (k - 20, 10, 8, 6)));
-    }
-    frames.extend((0..40).map(|_| quiet()));
-    frames
 }
 
 #[test]
@@ -332,7 +211,10 @@ fn each_event_leaves_a_snapshot_of_its_peak_with_the_regions_outlined() {
     let dir = std::env::temp_dir().join(format!("novelty-snapshots-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let ev = events(
-        &format!("camera=door snapshot-dir=\"{}\"", dir.join("snaps").display()),
+        &format!(
+            "camera=door snapshot-dir=\"{}\"",
+            dir.join("snaps").display()
+        ),
         &incident(),
     );
     let end = ev.last().unwrap();
@@ -352,7 +234,11 @@ fn each_event_leaves_a_snapshot_of_its_peak_with_the_regions_outlined() {
     let edge = image.get_pixel(15, 10).0;
     assert!(edge[0] > 180 && edge[2] < 120, "the outline: {edge:?}");
     let files: Vec<_> = std::fs::read_dir(dir.join("snaps")).unwrap().collect();
-    assert_eq!(files.len(), 1, "one file an event, no temporary left: {files:?}");
+    assert_eq!(
+        files.len(),
+        1,
+        "one file an event, no temporary left: {files:?}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -360,10 +246,8 @@ fn each_event_leaves_a_snapshot_of_its_peak_with_the_regions_outlined() {
 fn snapshots_need_raw_video() {
     common::init();
     let dir = std::env::temp_dir().join(format!("novelty-snapraw-{}", std::process::id()));
-    let mut h = gst_check::Harness::new_parse(&format!(
-        "changeevents snapshot-dir=\"{}\"",
-        dir.display()
-    ));
+    let mut h =
+        gst_check::Harness::new_parse(&format!("changeevents snapshot-dir=\"{}\"", dir.display()));
     h.set_src_caps_str("application/x-other");
     let f = alarm(1.0, 0, (0, 0, 2, 2));
     assert_eq!(h.push(buffer(0, &f)), Err(gst::FlowError::NotNegotiated));

@@ -13,14 +13,15 @@ use gst_base::prelude::*;
 use gst_base::subclass::prelude::*;
 use serde_json::{Value, json};
 
+use super::messages::{notice_json, notice_structure, snapshot_path};
+use super::mqtt::{Broker, Message, Publisher};
 use super::snapshots::{Job, SnapshotWriter};
 use crate::changeoverlay::ROI_TYPE;
 use crate::core::colour::YuvToRgb;
 use crate::core::events::{
-    Event, EventSettings, EventTracker, Notice, NoticeKind, Observation, Rect, Times,
+    EventSettings, EventTracker, Notice, NoticeKind, Observation, Rect, Times,
 };
 use crate::core::frame::PixelFormat;
-use crate::core::pose::Pose;
 use crate::meta::{PoseMeta, ScoreMeta};
 use crate::video::{pixel_format, yuv_conversion};
 
@@ -33,6 +34,7 @@ static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
 });
 
 const DEFAULT_CAMERA: &str = "camera";
+const DEFAULT_MQTT_PREFIX: &str = "novelty";
 // Wide enough to tell what changed, small enough for a phone notification.
 const DEFAULT_SNAPSHOT_WIDTH: u32 = 1280;
 
@@ -43,6 +45,8 @@ struct Settings {
     location: Option<String>,
     snapshot_dir: Option<String>,
     snapshot_width: u32,
+    mqtt_broker: Option<String>,
+    mqtt_prefix: String,
 }
 
 impl Default for Settings {
@@ -53,6 +57,8 @@ impl Default for Settings {
             location: None,
             snapshot_dir: None,
             snapshot_width: DEFAULT_SNAPSHOT_WIDTH,
+            mqtt_broker: None,
+            mqtt_prefix: DEFAULT_MQTT_PREFIX.into(),
         }
     }
 }
@@ -65,11 +71,15 @@ struct Video {
     yuv: YuvToRgb,
 }
 
-/// Snapshots: where, the writer, the open event's peak frame and its regions.
+/// Snapshots: where (a directory, MQTT, or both), the writer, the open event's peak frame and
+/// its regions.
 struct Snapshots {
-    dir: PathBuf,
+    dir: Option<PathBuf>,
     writer: SnapshotWriter,
     peak: Option<(gst::Buffer, Vec<Rect>)>,
+    /// The peak kept has been handed to the writer (a snapshot dropped for want of room is
+    /// handed again with the next notice, at the latest the end's).
+    handed: bool,
 }
 
 impl State {
@@ -78,8 +88,16 @@ impl State {
         self.snapshots
             .as_ref()
             .filter(|_| self.video.is_some())
-            .map(|s| s.dir.clone())
+            .and_then(|s| s.dir.clone())
     }
+}
+
+/// MQTT: the publisher, its topics' stem (`PREFIX/CAMERA`), and the last event as published
+/// (the `before` of the next).
+struct Mqtt {
+    publisher: Publisher,
+    stem: String,
+    last: Option<(String, Value)>,
 }
 
 struct State {
@@ -88,6 +106,7 @@ struct State {
     journal: Option<(PathBuf, BufWriter<File>)>,
     video: Option<Video>,
     snapshots: Option<Snapshots>,
+    mqtt: Option<Mqtt>,
     warned_no_score: bool,
     warned_journal: bool,
 }
@@ -170,6 +189,31 @@ impl ObjectImpl for ChangeEvents {
                     )
                     .read_only()
                     .build(),
+                glib::ParamSpecString::builder("mqtt-broker")
+                    .nick("MQTT broker")
+                    .blurb(
+                        "Publish events, snapshots and state to this broker, \
+                         mqtt://HOST[:PORT] (none when unset)",
+                    )
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecString::builder("mqtt-prefix")
+                    .nick("MQTT prefix")
+                    .blurb(
+                        "Topics: PREFIX/CAMERA/events, PREFIX/CAMERA/snapshot, \
+                         PREFIX/CAMERA/state, PREFIX/available",
+                    )
+                    .default_value(Some(DEFAULT_MQTT_PREFIX))
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecUInt64::builder("mqtt-dropped")
+                    .nick("MQTT messages dropped")
+                    .blurb(
+                        "Messages for the broker dropped, the oldest first, while it could not \
+                         take them",
+                    )
+                    .read_only()
+                    .build(),
                 glib::ParamSpecUInt64::builder("events")
                     .nick("Events")
                     .blurb("Events begun since the element was made")
@@ -197,6 +241,13 @@ impl ObjectImpl for ChangeEvents {
             "location" => s.location = value.get().expect("type checked upstream"),
             "snapshot-dir" => s.snapshot_dir = value.get().expect("type checked upstream"),
             "snapshot-width" => s.snapshot_width = value.get().expect("type checked upstream"),
+            "mqtt-broker" => s.mqtt_broker = value.get().expect("type checked upstream"),
+            "mqtt-prefix" => {
+                s.mqtt_prefix = value
+                    .get::<Option<String>>()
+                    .expect("type checked upstream")
+                    .unwrap_or_else(|| DEFAULT_MQTT_PREFIX.into())
+            }
             other => unreachable!("no property {other}"),
         }
         gst::info!(CAT, imp = self, "Set {} to {:?}", pspec.name(), value);
@@ -220,6 +271,18 @@ impl ObjectImpl for ChangeEvents {
                     .as_ref()
                     .and_then(|st| st.snapshots.as_ref())
                     .map_or(0, |sn| sn.writer.dropped())
+                    .to_value()
+            }
+            "mqtt-broker" => s.mqtt_broker.to_value(),
+            "mqtt-prefix" => s.mqtt_prefix.to_value(),
+            "mqtt-dropped" => {
+                drop(s);
+                self.state
+                    .lock()
+                    .unwrap()
+                    .as_ref()
+                    .and_then(|st| st.mqtt.as_ref())
+                    .map_or(0, |m| m.publisher.dropped())
                     .to_value()
             }
             "events" => self.started.load(Ordering::Relaxed).to_value(),
@@ -280,7 +343,42 @@ impl BaseTransformImpl for ChangeEvents {
                 Some((path, BufWriter::new(file)))
             }
         };
-        let snapshots = match s.snapshot_dir.as_deref() {
+        let mqtt = match s.mqtt_broker.as_deref() {
+            None | Some("") => None,
+            Some(url) => {
+                let broker = Broker::parse(url).map_err(|e| {
+                    gst::error_msg!(
+                        gst::ResourceError::Settings,
+                        (
+                            "mqtt-broker \"{}\" is not a broker's address: {}; give \
+                             mqtt://HOST[:PORT]",
+                            url,
+                            e
+                        )
+                    )
+                })?;
+                let client_id = format!(
+                    "novelty-{}-{}-{}",
+                    s.camera,
+                    std::process::id(),
+                    self.started.load(Ordering::Relaxed)
+                );
+                let publisher =
+                    Publisher::start(&broker, &client_id, &s.mqtt_prefix, self.obj().downgrade())
+                        .map_err(|e| {
+                        gst::error_msg!(
+                            gst::ResourceError::Failed,
+                            ("Cannot start the MQTT client: {}", e)
+                        )
+                    })?;
+                Some(Mqtt {
+                    publisher,
+                    stem: format!("{}/{}", s.mqtt_prefix, s.camera),
+                    last: None,
+                })
+            }
+        };
+        let snapshot_dir = match s.snapshot_dir.as_deref() {
             None | Some("") => None,
             Some(d) => {
                 let dir = PathBuf::from(d);
@@ -296,19 +394,22 @@ impl BaseTransformImpl for ChangeEvents {
                         ["{e:?}"]
                     )
                 })?;
-                Some(Snapshots {
-                    dir,
-                    writer: SnapshotWriter::start(self.obj().downgrade(), s.snapshot_width),
-                    peak: None,
-                })
+                Some(dir)
             }
         };
+        let snapshots = (snapshot_dir.is_some() || mqtt.is_some()).then(|| Snapshots {
+            dir: snapshot_dir,
+            writer: SnapshotWriter::start(self.obj().downgrade(), s.snapshot_width),
+            peak: None,
+            handed: true,
+        });
         *self.state.lock().unwrap() = Some(State {
             tracker: EventTracker::new(s.events),
             camera: s.camera,
             journal,
             video: None,
             snapshots,
+            mqtt,
             warned_no_score: false,
             warned_journal: false,
         });
@@ -317,9 +418,15 @@ impl BaseTransformImpl for ChangeEvents {
 
     fn stop(&self) -> Result<(), gst::ErrorMessage> {
         self.finish();
-        // Dropping the state waits for the snapshots queued: they are on disk once stopped.
+        // The snapshots queued are written (and queued for MQTT), then what MQTT has queued
+        // is sent: once stopped, both are out.
         let state = self.state.lock().unwrap().take();
-        drop(state);
+        if let Some(mut state) = state {
+            drop(state.snapshots.take());
+            if let Some(mut mqtt) = state.mqtt.take() {
+                mqtt.publisher.stop();
+            }
+        }
         Ok(())
     }
 
@@ -335,7 +442,7 @@ impl BaseTransformImpl for ChangeEvents {
         let Some(state) = guard.as_mut() else {
             return Ok(());
         };
-        if state.snapshots.is_some() && video.is_none() {
+        if state.snapshots.as_ref().is_some_and(|s| s.dir.is_some()) && video.is_none() {
             return Err(gst::loggable_error!(
                 CAT,
                 "snapshot-dir needs raw video in a format colorhist reads, not {incaps}"
@@ -422,6 +529,7 @@ impl BaseTransformImpl for ChangeEvents {
             && let Ok(copy) = buf.copy_deep()
         {
             snapshots.peak = Some((copy, regions.clone()));
+            snapshots.handed = false;
         }
         rest.iter().for_each(|n| snapshot(state, n));
         self.publish(state, &notices);
@@ -481,6 +589,11 @@ impl ChangeEvents {
     /// the events go on (on the bus).
     fn publish(&self, state: &mut State, notices: &[Notice]) {
         let dir = state.snapshot_dir();
+        if let Some(mqtt) = state.mqtt.as_mut() {
+            for n in notices {
+                mqtt_publish(mqtt, n, &state.camera, dir.as_deref());
+            }
+        }
         let Some((path, journal)) = state.journal.as_mut() else {
             return;
         };
@@ -524,9 +637,10 @@ impl ChangeEvents {
     }
 }
 
-/// Queues the snapshot of `notice`'s event when its peak moved: the peak frame kept for it,
-/// outlined. An event's end waits for room in the queue; the others are dropped when it is
-/// full, a later one (at least the end's) replacing them.
+/// Queues the snapshot of `notice`'s event when its peak moved since the last snapshot handed
+/// to the writer: the peak frame kept for it, outlined. An event's end waits for room in the
+/// queue; the others are dropped when it is full, a later one (at least the end's) replacing
+/// them.
 fn snapshot(state: &mut State, notice: &Notice) {
     let (Some(snapshots), Some(video)) = (state.snapshots.as_mut(), state.video.as_ref()) else {
         return;
@@ -537,145 +651,60 @@ fn snapshot(state: &mut State, notice: &Notice) {
     } else {
         snapshots.peak.clone()
     };
-    if !notice.peak_moved {
+    if snapshots.handed {
         return;
     }
     let Some((buffer, regions)) = peak else {
         return;
     };
-    snapshots.writer.submit(
+    snapshots.handed = snapshots.writer.submit(
         Job {
             buffer,
             info: video.info.clone(),
             format: video.format,
             yuv: video.yuv,
             regions,
-            path: snapshot_path(&snapshots.dir, &notice.event.id),
+            path: snapshots
+                .dir
+                .as_ref()
+                .map(|d| snapshot_path(d, &notice.event.id)),
+            mqtt: state
+                .mqtt
+                .as_ref()
+                .map(|m| (m.publisher.sender(), format!("{}/snapshot", m.stem))),
         },
         end,
     );
 }
 
-fn snapshot_path(dir: &std::path::Path, id: &str) -> PathBuf {
-    dir.join(format!("{id}.jpg"))
-}
-
-const NONE: u64 = u64::MAX;
-
-fn rect_structure(r: &Rect) -> gst::Structure {
-    gst::Structure::builder("region")
-        .field("x", r.x)
-        .field("y", r.y)
-        .field("width", r.width)
-        .field("height", r.height)
-        .build()
-}
-
-fn pose_structure(p: &Pose) -> gst::Structure {
-    let [x, y, z] = p.position;
-    let [qx, qy, qz, qw] = p.orientation;
-    gst::Structure::builder("pose")
-        .field("x", x)
-        .field("y", y)
-        .field("z", z)
-        .field("qx", qx)
-        .field("qy", qy)
-        .field("qz", qz)
-        .field("qw", qw)
-        .build()
-}
-
-/// The `novelty-event` message's structure.
-fn notice_structure(
-    n: &Notice,
-    camera: &str,
-    snapshot_dir: Option<&std::path::Path>,
-) -> gst::Structure {
-    let e = &n.event;
-    let mut b = gst::Structure::builder("novelty-event")
-        .field("type", n.kind.as_str())
-        .field("id", &e.id)
-        .field("camera", camera);
-    for (name, t, known) in [
-        ("start", e.start, true),
-        ("peak", e.peak, true),
-        ("end", e.last, e.ended),
-    ] {
-        let or_none = |v: Option<u64>| v.filter(|_| known).unwrap_or(NONE);
-        b = b
-            .field(format!("{name}-timestamp"), or_none(Some(t.timestamp)))
-            .field(format!("{name}-stream-time"), or_none(t.stream_time))
-            .field(format!("{name}-running-time"), or_none(t.running_time));
+/// Publishes a notice the way camera-system users expect (Frigate's events): on
+/// `PREFIX/CAMERA/events`, `{type, before, after}`, the event as last published and as it is
+/// now; `ON` on `PREFIX/CAMERA/state` (retained) when it begins, `OFF` when it ends.
+fn mqtt_publish(mqtt: &mut Mqtt, n: &Notice, camera: &str, dir: Option<&std::path::Path>) {
+    let after = notice_json(n, camera, dir);
+    let before = match mqtt.last.take() {
+        Some((id, v)) if id == n.event.id => v,
+        _ => after.clone(),
+    };
+    let payload = json!({"type": n.kind.as_str(), "before": before, "after": after});
+    mqtt.publisher.send(Message {
+        topic: format!("{}/events", mqtt.stem),
+        payload: payload.to_string().into_bytes(),
+        retain: false,
+    });
+    let state = match n.kind {
+        NoticeKind::New => Some("ON"),
+        NoticeKind::End => Some("OFF"),
+        NoticeKind::Update => None,
+    };
+    if let Some(state) = state {
+        mqtt.publisher.send(Message {
+            topic: format!("{}/state", mqtt.stem),
+            payload: state.into(),
+            retain: true,
+        });
     }
-    b = b
-        .field("peak-score", e.peak_score)
-        .field("peak-unit", e.peak_unit)
-        .field("peak-moved", n.peak_moved)
-        .field("frames", e.frames)
-        .field("units", gst::Array::new(e.units.iter().copied()))
-        .field("units-left-out", e.units_left_out)
-        .field(
-            "peak-regions",
-            gst::List::new(e.peak_regions.iter().map(rect_structure)),
-        );
-    if let Some(u) = &e.union {
-        b = b.field("region", rect_structure(u));
+    if n.kind != NoticeKind::End {
+        mqtt.last = Some((n.event.id.clone(), after));
     }
-    if let Some(l) = &e.largest {
-        b = b.field("largest-region", rect_structure(l));
-    }
-    if let Some(p) = &e.peak_pose {
-        b = b.field("peak-pose", pose_structure(p));
-    }
-    if let Some(dir) = snapshot_dir {
-        b = b.field(
-            "snapshot",
-            snapshot_path(dir, &e.id).to_string_lossy().as_ref(),
-        );
-    }
-    b.build()
-}
-
-fn times_json(t: &Times) -> Value {
-    json!({
-        "timestamp": t.timestamp,
-        "stream_time": t.stream_time,
-        "running_time": t.running_time,
-    })
-}
-
-fn rect_json(r: &Rect) -> Value {
-    json!({"x": r.x, "y": r.y, "width": r.width, "height": r.height})
-}
-
-/// The event as one line of the journal.
-pub(crate) fn notice_json(
-    n: &Notice,
-    camera: &str,
-    snapshot_dir: Option<&std::path::Path>,
-) -> Value {
-    let e: &Event = &n.event;
-    json!({
-        "type": n.kind.as_str(),
-        "id": e.id,
-        "camera": camera,
-        "start": times_json(&e.start),
-        "peak": times_json(&e.peak),
-        "end": if e.ended { times_json(&e.last) } else { Value::Null },
-        "peak_score": e.peak_score,
-        "peak_unit": e.peak_unit,
-        "peak_pose": e.peak_pose.map(|p| json!({
-            "x": p.position[0], "y": p.position[1], "z": p.position[2],
-            "qx": p.orientation[0], "qy": p.orientation[1], "qz": p.orientation[2],
-            "qw": p.orientation[3],
-        })),
-        "peak_moved": n.peak_moved,
-        "frames": e.frames,
-        "units": e.units,
-        "units_left_out": e.units_left_out,
-        "peak_regions": e.peak_regions.iter().map(rect_json).collect::<Vec<_>>(),
-        "region": e.union.as_ref().map(rect_json),
-        "largest_region": e.largest.as_ref().map(rect_json),
-        "snapshot": snapshot_dir.map(|d| snapshot_path(d, &e.id).to_string_lossy().into_owned()),
-    })
 }

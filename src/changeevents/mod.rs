@@ -16,7 +16,15 @@
  * `posesidecar`), the regions of the peak frame and the union and largest of every region
  * during it (`GstVideoRegionOfInterestMeta`s of type `novelty-change`, from `changeoverlay`
  * upstream), and the units matched. With `location`, each message is also appended to a file
- * as a line of JSON.
+ * as a line of JSON. With `snapshot-dir`, each event leaves `ID.jpg`, the frame at its peak
+ * with the regions outlined, written on a thread of its own.
+ *
+ * With `mqtt-broker` (`mqtt://HOST[:PORT]`), events are published as camera-system users
+ * expect: `PREFIX/CAMERA/events` (JSON `{type, before, after}`), `PREFIX/CAMERA/snapshot` (the
+ * peak's JPEG, retained), `PREFIX/CAMERA/state` (`ON`/`OFF`, retained) and `PREFIX/available`
+ * (`online`, `offline` also as the last will). The streaming thread never waits for the
+ * network: messages queue up to a bound, the oldest dropped and counted (`mqtt-dropped`), and
+ * a broker that is down is retried every second.
  *
  * The element passes every buffer on untouched.
  *
@@ -33,6 +41,8 @@ use gst::glib;
 use gst::prelude::*;
 
 mod imp;
+mod messages;
+mod mqtt;
 mod snapshots;
 
 glib::wrapper! {

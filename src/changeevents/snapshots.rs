@@ -12,6 +12,7 @@ use std::thread::JoinHandle;
 
 use gst::glib;
 
+use super::mqtt::{Message, Sender};
 use crate::core::colour::YuvToRgb;
 use crate::core::events::Rect;
 use crate::core::frame::PixelFormat;
@@ -28,7 +29,9 @@ pub struct Job {
     pub format: PixelFormat,
     pub yuv: YuvToRgb,
     pub regions: Vec<Rect>,
-    pub path: PathBuf,
+    /// The file to write, and the topic to publish the JPEG on (retained).
+    pub path: Option<PathBuf>,
+    pub mqtt: Option<(Sender, String)>,
 }
 
 pub struct SnapshotWriter {
@@ -54,9 +57,11 @@ impl SnapshotWriter {
                             element,
                             gst::ResourceError::Write,
                             (
-                                "Cannot write the snapshot \"{}\": {}; events go on without \
-                                 it (said once)",
-                                job.path.display(),
+                                "Cannot make the snapshot {}: {}; events go on without it \
+                                 (said once)",
+                                job.path
+                                    .as_ref()
+                                    .map_or("for MQTT".into(), |p| format!("\"{}\"", p.display())),
                                 e
                             )
                         );
@@ -117,5 +122,15 @@ fn write(job: &Job, max_width: u32) -> Result<(), String> {
     let mut image = RgbImage::from_frame(&core, max_width);
     image.outline(&job.regions, job.info.width());
     let jpeg = image.to_jpeg()?;
-    write_atomically(&job.path, &jpeg).map_err(|e| e.to_string())
+    if let Some(path) = &job.path {
+        write_atomically(path, &jpeg).map_err(|e| e.to_string())?;
+    }
+    if let Some((mqtt, topic)) = &job.mqtt {
+        mqtt.send(Message {
+            topic: topic.clone(),
+            payload: jpeg,
+            retain: true,
+        });
+    }
+    Ok(())
 }

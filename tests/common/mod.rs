@@ -6,6 +6,8 @@
 #[allow(unused_imports)]
 pub use novelty_testkit::{photos, reference, world};
 
+pub mod events;
+
 use std::sync::Once;
 
 /// Initialises GStreamer and registers the plugin statically, once per test binary.

@@ -1,0 +1,130 @@
+// SPDX-License-Identifier: MPL-2.0
+// What changeevents says of an event: the `novelty-event` message's structure and the same as
+// JSON (journal lines, MQTT's `after`), and where its snapshot is.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::{Value, json};
+
+use crate::core::events::{Event, Notice, Rect, Times};
+use crate::core::pose::Pose;
+
+pub(super) fn snapshot_path(dir: &Path, id: &str) -> PathBuf {
+    dir.join(format!("{id}.jpg"))
+}
+
+const NONE: u64 = u64::MAX;
+
+fn rect_structure(r: &Rect) -> gst::Structure {
+    gst::Structure::builder("region")
+        .field("x", r.x)
+        .field("y", r.y)
+        .field("width", r.width)
+        .field("height", r.height)
+        .build()
+}
+
+fn pose_structure(p: &Pose) -> gst::Structure {
+    let [x, y, z] = p.position;
+    let [qx, qy, qz, qw] = p.orientation;
+    gst::Structure::builder("pose")
+        .field("x", x)
+        .field("y", y)
+        .field("z", z)
+        .field("qx", qx)
+        .field("qy", qy)
+        .field("qz", qz)
+        .field("qw", qw)
+        .build()
+}
+
+/// The `novelty-event` message's structure.
+pub(super) fn notice_structure(
+    n: &Notice,
+    camera: &str,
+    snapshot_dir: Option<&Path>,
+) -> gst::Structure {
+    let e = &n.event;
+    let mut b = gst::Structure::builder("novelty-event")
+        .field("type", n.kind.as_str())
+        .field("id", &e.id)
+        .field("camera", camera);
+    for (name, t, known) in [
+        ("start", e.start, true),
+        ("peak", e.peak, true),
+        ("end", e.last, e.ended),
+    ] {
+        let or_none = |v: Option<u64>| v.filter(|_| known).unwrap_or(NONE);
+        b = b
+            .field(format!("{name}-timestamp"), or_none(Some(t.timestamp)))
+            .field(format!("{name}-stream-time"), or_none(t.stream_time))
+            .field(format!("{name}-running-time"), or_none(t.running_time));
+    }
+    b = b
+        .field("peak-score", e.peak_score)
+        .field("peak-unit", e.peak_unit)
+        .field("peak-moved", n.peak_moved)
+        .field("frames", e.frames)
+        .field("units", gst::Array::new(e.units.iter().copied()))
+        .field("units-left-out", e.units_left_out)
+        .field(
+            "peak-regions",
+            gst::List::new(e.peak_regions.iter().map(rect_structure)),
+        );
+    if let Some(u) = &e.union {
+        b = b.field("region", rect_structure(u));
+    }
+    if let Some(l) = &e.largest {
+        b = b.field("largest-region", rect_structure(l));
+    }
+    if let Some(p) = &e.peak_pose {
+        b = b.field("peak-pose", pose_structure(p));
+    }
+    if let Some(dir) = snapshot_dir {
+        b = b.field(
+            "snapshot",
+            snapshot_path(dir, &e.id).to_string_lossy().as_ref(),
+        );
+    }
+    b.build()
+}
+
+fn times_json(t: &Times) -> Value {
+    json!({
+        "timestamp": t.timestamp,
+        "stream_time": t.stream_time,
+        "running_time": t.running_time,
+    })
+}
+
+fn rect_json(r: &Rect) -> Value {
+    json!({"x": r.x, "y": r.y, "width": r.width, "height": r.height})
+}
+
+/// The event as one line of the journal.
+pub(super) fn notice_json(n: &Notice, camera: &str, snapshot_dir: Option<&Path>) -> Value {
+    let e: &Event = &n.event;
+    json!({
+        "type": n.kind.as_str(),
+        "id": e.id,
+        "camera": camera,
+        "start": times_json(&e.start),
+        "peak": times_json(&e.peak),
+        "end": if e.ended { times_json(&e.last) } else { Value::Null },
+        "peak_score": e.peak_score,
+        "peak_unit": e.peak_unit,
+        "peak_pose": e.peak_pose.map(|p| json!({
+            "x": p.position[0], "y": p.position[1], "z": p.position[2],
+            "qx": p.orientation[0], "qy": p.orientation[1], "qz": p.orientation[2],
+            "qw": p.orientation[3],
+        })),
+        "peak_moved": n.peak_moved,
+        "frames": e.frames,
+        "units": e.units,
+        "units_left_out": e.units_left_out,
+        "peak_regions": e.peak_regions.iter().map(rect_json).collect::<Vec<_>>(),
+        "region": e.union.as_ref().map(rect_json),
+        "largest_region": e.largest.as_ref().map(rect_json),
+        "snapshot": snapshot_dir.map(|d| snapshot_path(d, &e.id).to_string_lossy().into_owned()),
+    })
+}

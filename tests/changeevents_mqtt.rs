@@ -1,0 +1,391 @@
+// SPDX-License-Identifier: MPL-2.0
+// changeevents over MQTT, against a real broker: Debian's mosquitto, started on a loopback
+// port for each test (scripts/setup installs it). A subscriber records every message; the
+// element's events, state, availability and snapshots are asserted in order. Also: the broker
+// stopped mid-stream and started again, a broker that never answers, and a wrong URL.
+
+mod common;
+
+use std::net::TcpListener;
+use std::process::{Child, Command};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::events::{Frame, alarm, buffer, incident, quiet};
+use gst::prelude::*;
+use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A mosquitto on 127.0.0.1:`port`, killed when dropped.
+struct Mosquitto {
+    child: Child,
+    _dir: tempdir::Dir,
+}
+
+mod tempdir {
+    pub struct Dir(pub std::path::PathBuf);
+    impl Drop for Dir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+impl Mosquitto {
+    fn start(port: u16) -> Mosquitto {
+        let dir = std::env::temp_dir().join(format!("novelty-mqtt-{}-{port}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let conf = dir.join("mosquitto.conf");
+        std::fs::write(
+            &conf,
+            format!("listener {port} 127.0.0.1\nallow_anonymous true\npersistence false\n"),
+        )
+        .unwrap();
+        let child = Command::new("mosquitto")
+            .arg("-c")
+            .arg(&conf)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| {
+                panic!("cannot run mosquitto ({e}): install it (scripts/setup does)")
+            });
+        let start = Instant::now();
+        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+            assert!(
+                start.elapsed() < Duration::from_secs(10),
+                "mosquitto did not start"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Mosquitto {
+            child,
+            _dir: tempdir::Dir(dir),
+        }
+    }
+}
+
+impl Drop for Mosquitto {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Received {
+    topic: String,
+    payload: Vec<u8>,
+    retain: bool,
+}
+
+/// Records every message on `novelty/#`, subscribing again after each reconnection.
+struct Subscriber {
+    received: Arc<Mutex<Vec<Received>>>,
+    subscribed: Arc<Mutex<u32>>,
+}
+
+impl Subscriber {
+    fn start(port: u16) -> Subscriber {
+        let received = Arc::new(Mutex::new(Vec::new()));
+        let subscribed = Arc::new(Mutex::new(0));
+        let mut options = MqttOptions::new(format!("test-sub-{port}"), "127.0.0.1", port);
+        options.set_max_packet_size(16 << 20, 16 << 20);
+        let (client, mut connection) = Client::new(options, 16);
+        let (r, s) = (received.clone(), subscribed.clone());
+        std::thread::spawn(move || {
+            loop {
+                match connection.recv_timeout(Duration::from_millis(200)) {
+                    Ok(Ok(Event::Incoming(Packet::ConnAck(_)))) => {
+                        let _ = client.try_subscribe("novelty/#", QoS::AtLeastOnce);
+                    }
+                    Ok(Ok(Event::Incoming(Packet::SubAck(_)))) => *s.lock().unwrap() += 1,
+                    Ok(Ok(Event::Incoming(Packet::Publish(p)))) => {
+                        r.lock().unwrap().push(Received {
+                            topic: p.topic.clone(),
+                            payload: p.payload.to_vec(),
+                            retain: p.retain,
+                        })
+                    }
+                    Ok(Err(_)) => std::thread::sleep(Duration::from_millis(100)),
+                    Err(rumqttc::RecvTimeoutError::Disconnected) => break,
+                    _ => {}
+                }
+            }
+        });
+        let sub = Subscriber {
+            received,
+            subscribed,
+        };
+        sub.wait_for("subscribed", |s| *s.subscribed.lock().unwrap() >= 1);
+        sub
+    }
+
+    fn wait_for(&self, what: &str, done: impl Fn(&Subscriber) -> bool) {
+        let start = Instant::now();
+        while !done(self) {
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "waited for {what}: {:?}; events {:?}",
+                self.topics(),
+                self.events()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    fn topics(&self) -> Vec<String> {
+        self.received
+            .lock()
+            .unwrap()
+            .iter()
+            .map(|r| match r.topic.as_str() {
+                "novelty/available" | "novelty/door/state" => {
+                    format!("{}={}", r.topic, String::from_utf8_lossy(&r.payload))
+                }
+                _ => r.topic.clone(),
+            })
+            .collect()
+    }
+
+    fn on(&self, topic: &str) -> Vec<Received> {
+        self.received
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|r| r.topic == topic)
+            .cloned()
+            .collect()
+    }
+
+    /// The events received: (type, after.id) in order.
+    fn events(&self) -> Vec<(String, String)> {
+        self.on("novelty/door/events")
+            .iter()
+            .map(|r| {
+                let v: serde_json::Value = serde_json::from_slice(&r.payload).unwrap();
+                assert_eq!(v["type"], v["after"]["type"]);
+                assert_eq!(v["before"]["id"], v["after"]["id"]);
+                (
+                    v["type"].as_str().unwrap().to_string(),
+                    v["after"]["id"].as_str().unwrap().to_string(),
+                )
+            })
+            .collect()
+    }
+
+    fn ends(&self) -> usize {
+        self.events().iter().filter(|e| e.0 == "end").count()
+    }
+}
+
+fn harness(port: u16) -> gst_check::Harness {
+    common::init();
+    let mut h = gst_check::Harness::new_parse(&format!(
+        "changeevents name=events camera=door mqtt-broker=mqtt://127.0.0.1:{port}"
+    ));
+    h.set_src_caps_str("video/x-raw,format=RGB,width=64,height=48,framerate=10/1");
+    h
+}
+
+fn push(h: &mut gst_check::Harness, from: u64, frames: &[Frame]) -> u64 {
+    for (k, f) in frames.iter().enumerate() {
+        h.push_and_pull(buffer(from + k as u64, f)).unwrap();
+    }
+    from + frames.len() as u64
+}
+
+/// Each event's types, in the order received: new, updates, end.
+fn assert_each_in_order(events: &[(String, String)]) {
+    let mut ids: Vec<&str> = events.iter().map(|e| e.1.as_str()).collect();
+    ids.dedup();
+    for id in ids {
+        let kinds: Vec<&str> = events
+            .iter()
+            .filter(|e| e.1 == id)
+            .map(|e| e.0.as_str())
+            .collect();
+        assert_eq!(kinds.first(), Some(&"new"), "{id}: {kinds:?}");
+        assert_eq!(kinds.last(), Some(&"end"), "{id}: {kinds:?}");
+        assert!(kinds[1..kinds.len() - 1].iter().all(|k| *k == "update"));
+    }
+}
+
+#[test]
+fn events_state_availability_and_snapshots_reach_the_broker_in_order() {
+    let port = free_port();
+    let _broker = Mosquitto::start(port);
+    let sub = Subscriber::start(port);
+    let mut h = harness(port);
+    let mut frames = incident();
+    frames.extend(incident());
+    push(&mut h, 0, &frames);
+    assert!(h.push_event(gst::event::Eos::new()));
+    drop(h);
+    sub.wait_for("two ends and offline", |s| {
+        s.ends() == 2 && s.on("novelty/available").len() >= 2
+    });
+    let events = sub.events();
+    assert_each_in_order(&events);
+    let mut ids: Vec<&String> = events.iter().map(|e| &e.1).collect();
+    ids.dedup();
+    assert_eq!(ids.len(), 2, "{events:?}");
+    let state: Vec<String> = sub
+        .on("novelty/door/state")
+        .iter()
+        .map(|r| String::from_utf8(r.payload.clone()).unwrap())
+        .collect();
+    assert_eq!(state, ["ON", "OFF", "ON", "OFF"]);
+    let available: Vec<String> = sub
+        .on("novelty/available")
+        .iter()
+        .map(|r| String::from_utf8(r.payload.clone()).unwrap())
+        .collect();
+    assert_eq!(available.first().map(String::as_str), Some("online"));
+    assert_eq!(available.last().map(String::as_str), Some("offline"));
+    let snapshots = sub.on("novelty/door/snapshot");
+    assert!(snapshots.len() >= 2, "a snapshot an event at least");
+    let last = image::load_from_memory(&snapshots.last().unwrap().payload)
+        .unwrap()
+        .to_rgb8();
+    assert_eq!(last.dimensions(), (64, 48));
+    // The snapshot is of the peak frame (blue).
+    let p = last.get_pixel(40, 40).0;
+    assert!(p[2] > 170 && p[0] < 70, "{p:?}");
+    // A subscriber that comes later gets the retained ones.
+    let late = Subscriber::start(port);
+    late.wait_for("the retained state", |s| {
+        !s.on("novelty/door/state").is_empty()
+    });
+    let retained = late.on("novelty/door/state");
+    assert!(retained[0].retain);
+    assert_eq!(retained[0].payload, b"OFF");
+}
+
+#[test]
+fn a_broker_stopped_mid_stream_and_restarted_gets_the_events_after_it() {
+    let port = free_port();
+    let broker = Mosquitto::start(port);
+    let sub = Subscriber::start(port);
+    let mut h = harness(port);
+    let bus = gst::Bus::new();
+    h.element().unwrap().set_bus(Some(&bus));
+    // (a bin from new_parse: its element's messages reach this bus)
+    let mut k = push(&mut h, 0, &incident());
+    sub.wait_for("the first event's end", |s| s.ends() == 1);
+    drop(broker);
+    // While the broker is away: an incident, and a warning on the bus.
+    k = push(&mut h, k, &incident());
+    let warning = bus
+        .timed_pop_filtered(
+            gst::ClockTime::from_seconds(20),
+            &[gst::MessageType::Warning],
+        )
+        .expect("a warning that the broker is away");
+    let gst::MessageView::Warning(w) = warning.view() else {
+        unreachable!()
+    };
+    assert!(
+        w.error()
+            .to_string()
+            .contains("Cannot reach the MQTT broker"),
+        "{}",
+        w.error()
+    );
+    let _broker = Mosquitto::start(port);
+    sub.wait_for("the subscriber back", |s| {
+        *s.subscribed.lock().unwrap() >= 2
+    });
+    sub.wait_for("the element back online", |s| {
+        s.on("novelty/available")
+            .iter()
+            .any(|r| r.payload == b"online")
+    });
+    push(&mut h, k, &incident());
+    assert!(h.push_event(gst::event::Eos::new()));
+    drop(h);
+    sub.wait_for("the third event's end", |s| {
+        let ids: std::collections::BTreeSet<String> = s.events().into_iter().map(|e| e.1).collect();
+        ids.len() >= 2 && s.events().last().is_some_and(|e| e.0 == "end")
+    });
+    let events = sub.events();
+    assert_each_in_order(&events);
+    println!("events received across the outage: {events:?}");
+}
+
+#[test]
+fn a_broker_that_never_answers_blocks_nothing_and_drops_are_counted() {
+    // A listener that takes connections and never says a word.
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let held = Arc::new(Mutex::new(Vec::new()));
+    let h2 = held.clone();
+    std::thread::spawn(move || {
+        for s in listener.incoming().flatten() {
+            h2.lock().unwrap().push(s);
+        }
+    });
+    let mut h = harness(port);
+    // 300 incidents, each 5 frames in alarm and 25 quiet (the end): several messages each,
+    // far more than the queue holds.
+    let mut frames = Vec::new();
+    for _ in 0..300 {
+        frames.extend((0..5).map(|_| alarm(2.0, 1, (1, 1, 8, 8))));
+        frames.extend((0..25).map(|_| quiet()));
+    }
+    push(&mut h, 0, &frames);
+    let element = h
+        .element()
+        .unwrap()
+        .downcast::<gst::Bin>()
+        .unwrap()
+        .by_name("events")
+        .unwrap();
+    assert_eq!(element.property::<u64>("events"), 300);
+    let dropped = element.property::<u64>("mqtt-dropped");
+    assert!(dropped > 0, "the queue's overflow counted");
+    drop(element);
+    let stop = Instant::now();
+    drop(h);
+    println!(
+        "never-answering broker: 300 events, {dropped} messages dropped while playing; stopped \
+         in {:.1} s",
+        stop.elapsed().as_secs_f64()
+    );
+}
+
+#[test]
+fn a_wrong_broker_url_is_an_error_at_start() {
+    common::init();
+    for (url, says) in [
+        ("http://127.0.0.1:1883", "does not start with mqtt://"),
+        ("mqtt://host:70000", "port"),
+        ("mqtts://host", "TLS"),
+    ] {
+        let pipeline = common::launch(&format!(
+            "videotestsrc num-buffers=1 ! changeevents mqtt-broker={url} ! fakesink"
+        ));
+        let _ = pipeline.set_state(gst::State::Playing);
+        let msg = pipeline
+            .bus()
+            .unwrap()
+            .timed_pop_filtered(gst::ClockTime::from_seconds(10), &[gst::MessageType::Error])
+            .expect("an error at start");
+        let gst::MessageView::Error(e) = msg.view() else {
+            unreachable!()
+        };
+        let text = e.error().to_string();
+        assert!(
+            text.contains(url) && text.contains(says) && text.contains("mqtt://HOST[:PORT]"),
+            "{url}: {text}"
+        );
+        pipeline.set_state(gst::State::Null).unwrap();
+    }
+}
