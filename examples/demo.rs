@@ -3,7 +3,8 @@
 // with a pose sidecar; learn, calibrate, then detect with a new picture hung on the wall,
 // all through real GStreamer pipelines of the plugin's elements. Writes to demo-output/:
 // scores.csv, score.png (the score over the frames with the threshold and the frames judged
-// changed, like the paper's Fig. 4), stills of changed frames, and the detection video
+// changed, like the paper's Fig. 4), stills of changed frames, the events (changeevents:
+// events.jsonl, and events/ with a snapshot of each one's peak), and the detection video
 // (H.264 MP4 when x264enc is installed, else numbered PNG frames).
 //
 // On a user's own footage, `--video FILE [--pose FILE] [--model FILE]`: when the model does not
@@ -272,6 +273,31 @@ struct Detection {
     changed_since_still: Option<usize>,
     width: usize,
     height: usize,
+    /// The events changeevents ended: id, start, end, peak time and score, snapshot.
+    events: Vec<EventSummary>,
+}
+
+struct EventSummary {
+    id: String,
+    start: f64,
+    end: f64,
+    peak: f64,
+    peak_score: f64,
+    snapshot: Option<String>,
+}
+
+/// changeevents after the overlay: events journalled in OUT/events.jsonl, snapshots of their
+/// peaks in OUT/events/. An earlier run's are removed first (the journal is appended to).
+fn events_stage(out: &Path) -> String {
+    let journal = out.join("events.jsonl");
+    let snapshots = out.join("events");
+    let _ = std::fs::remove_file(&journal);
+    let _ = std::fs::remove_dir_all(&snapshots);
+    format!(
+        "changeevents camera=demo location=\"{}\" snapshot-dir=\"{}\"",
+        journal.display(),
+        snapshots.display()
+    )
 }
 
 impl Detection {
@@ -317,6 +343,19 @@ impl Detection {
             .iter()
             .filter(|m| m.name() == "novelty-regions")
             .count();
+        let seconds = |m: &gst::Structure, f: &str| m.get::<u64>(f).unwrap_or(0) as f64 / 1e9;
+        self.events = messages
+            .iter()
+            .filter(|m| m.name() == "novelty-event" && m.get::<&str>("type") == Ok("end"))
+            .map(|m| EventSummary {
+                id: m.get::<String>("id").unwrap_or_default(),
+                start: seconds(m, "start-stream-time"),
+                end: seconds(m, "end-stream-time"),
+                peak: seconds(m, "peak-stream-time"),
+                peak_score: m.get::<f64>("peak-score").unwrap_or(f64::NAN),
+                snapshot: m.get::<String>("snapshot").ok(),
+            })
+            .collect();
     }
 
     fn pose(&self, i: usize) -> (f64, f64) {
@@ -423,8 +462,26 @@ fn report(
             det.times[*a], det.times[*b]
         );
     }
+    println!("  events (changeevents): {}", det.events.len());
+    for e in det.events.iter().take(6) {
+        println!(
+            "  event {}: {:.1}–{:.1} s, peak {:.3} at {:.1} s{}",
+            e.id,
+            e.start,
+            e.end,
+            e.peak_score,
+            e.peak,
+            e.snapshot
+                .as_ref()
+                .map(|s| format!(", snapshot {s}"))
+                .unwrap_or_default()
+        );
+    }
     println!("\nwritten to {}/", out.display());
-    println!("  scores.csv, score.png, {} stills", det.stills.len());
+    println!(
+        "  scores.csv, score.png, {} stills, events.jsonl and events/ (a snapshot an event)",
+        det.stills.len()
+    );
     println!("  detection video: {}", video_path.display());
     Ok(())
 }
@@ -587,10 +644,11 @@ fn footage(args: &Args, video: &Path) -> Result<(), String> {
     let mut det = Detection::default();
     let description = format!(
         "{source} ! gngmemory mode=detect model-location=\"{}\" message=all \
-         ! changeoverlay draw-boxes=true ! videoconvert ! video/x-raw,format=RGB ! tee name=t \
+         ! changeoverlay draw-boxes=true ! {} ! videoconvert ! video/x-raw,format=RGB ! tee name=t \
          t. ! queue ! appsink name=sink sync=false \
          t. ! queue ! videoconvert ! {writer}",
-        model.display()
+        model.display(),
+        events_stage(out)
     );
     let messages = run_file("detect", &description, |sample, t| {
         if let Some(info) = sample
@@ -666,9 +724,10 @@ fn demo(args: &Args) -> Result<(), String> {
         &format!(
             "appsrc name=src format=time caps={caps} ! posesidecar location=\"{}\" ! colorhist \
              ! gngmemory mode=detect model-location=\"{}\" message=all ! changeoverlay \
-             draw-boxes=true ! appsink name=sink sync=false",
+             draw-boxes=true ! {} ! appsink name=sink sync=false",
             detect_tum.display(),
-            model.display()
+            model.display(),
+            events_stage(out)
         ),
         &detect.frames,
     )?;
