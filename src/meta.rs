@@ -18,6 +18,7 @@ use crate::core::pose::Pose;
 pub const POSE_META_NAME: &str = "GstNoveltyPoseMeta";
 pub const HISTOGRAM_META_NAME: &str = "GstNoveltyHistogramMeta";
 pub const SCORE_META_NAME: &str = "GstNoveltyScoreMeta";
+pub const REFERENCE_META_NAME: &str = "GstNoveltyReferenceMeta";
 /// The custom upstream event gngmemory sends to `colorhist normalize=memory`, with `gain`
 /// (double): the gain that brings the frames back to the light of the memory.
 pub const LIGHT_EVENT_NAME: &str = "novelty-light";
@@ -45,7 +46,7 @@ pub fn light_event_gain(event: &gst::Event) -> Option<Result<Gain, String>> {
     })
 }
 
-/// Registers the three custom metas; safe to call any number of times.
+/// Registers the custom metas; safe to call any number of times.
 ///
 /// The pose meta has no tags, so converters and scalers keep it. The histogram and score metas
 /// describe the pixels' colours, so they are tagged `video`, `colorspace` and `size`, and a
@@ -57,6 +58,7 @@ pub fn register() {
         CustomMeta::register(POSE_META_NAME, &[]);
         CustomMeta::register(HISTOGRAM_META_NAME, &pixel_tags);
         CustomMeta::register(SCORE_META_NAME, &pixel_tags);
+        CustomMeta::register(REFERENCE_META_NAME, &pixel_tags);
     });
 }
 
@@ -544,5 +546,48 @@ impl ScoreMeta {
             ));
         }
         Ok(Some(meta))
+    }
+}
+
+/// What the memory saw where the frame was taken: the thumbnail (JPEG) of the unit the frame
+/// matched, put on frames judged changed by gngmemory when that unit has one; the "before" of
+/// an event.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferenceMeta {
+    pub unit: u32,
+    pub jpeg: Vec<u8>,
+}
+
+/// A reference larger than this is no thumbnail of ours.
+const MAX_REFERENCE_BYTES: usize = 1 << 20;
+
+impl ReferenceMeta {
+    /// Attaches the reference to `buffer`, replacing any it had.
+    pub fn add(&self, buffer: &mut gst::BufferRef) -> Result<(), glib::BoolError> {
+        add_structure(buffer, REFERENCE_META_NAME, |s| {
+            s.set("unit", self.unit);
+            s.set("jpeg", glib::Bytes::from(&self.jpeg[..]));
+        })
+    }
+
+    /// The reference on `buffer`: `Ok(None)` when it has none.
+    pub fn read(buffer: &gst::BufferRef) -> Result<Option<ReferenceMeta>, MetaError> {
+        let Ok(meta) = CustomMeta::from_buffer(buffer, REFERENCE_META_NAME) else {
+            return Ok(None);
+        };
+        let s = meta.structure();
+        let m = REFERENCE_META_NAME;
+        let unit = get_u32(m, s, "unit")?;
+        let jpeg = get_bytes(m, s, "jpeg")?;
+        if jpeg.len() > MAX_REFERENCE_BYTES || !jpeg.starts_with(&[0xFF, 0xD8, 0xFF]) {
+            return Err(meta_error(
+                m,
+                format!("`jpeg` ({} bytes) is not a JPEG thumbnail", jpeg.len()),
+            ));
+        }
+        Ok(Some(ReferenceMeta {
+            unit,
+            jpeg: jpeg.to_vec(),
+        }))
     }
 }

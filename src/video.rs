@@ -78,3 +78,35 @@ pub(crate) fn core_frame<'a, T>(
         yuv,
     )
 }
+
+/// Raw video in a format the elements read, as negotiated: enough to view a buffer's frame.
+#[derive(Clone, Debug)]
+pub(crate) struct RawVideo {
+    pub(crate) info: gst_video::VideoInfo,
+    pub(crate) format: PixelFormat,
+    pub(crate) yuv: YuvToRgb,
+}
+
+impl RawVideo {
+    /// The caps' video, `None` for caps that are not raw video in one of `FORMATS`.
+    pub(crate) fn from_caps(caps: &gst::CapsRef) -> Option<RawVideo> {
+        let info = gst_video::VideoInfo::from_caps(caps).ok()?;
+        let format = pixel_format(info.format())?;
+        let yuv = yuv_conversion(&info);
+        Some(RawVideo { info, format, yuv })
+    }
+
+    /// `buffer`'s frame in RGB, at most `max_width` wide (0: its own width).
+    pub(crate) fn rgb(
+        &self,
+        buffer: &gst::BufferRef,
+        max_width: u32,
+    ) -> Result<crate::core::snapshot::RgbImage, String> {
+        let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer, &self.info)
+            .map_err(|_| "the frame cannot be mapped".to_string())?;
+        let core = core_frame(&frame, self.format, self.yuv).map_err(|e| e.to_string())?;
+        Ok(crate::core::snapshot::RgbImage::from_frame(
+            &core, max_width,
+        ))
+    }
+}

@@ -9,8 +9,8 @@ use gst::prelude::*;
 use gstnovelty::core::detector::ThresholdSource;
 use gstnovelty::core::histogram::{Gain, HistogramParams, Normalize};
 use gstnovelty::meta::{
-    HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, SCORE_META_NAME, ScoreMeta,
-    StripScore,
+    HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, ReferenceMeta, SCORE_META_NAME,
+    ScoreMeta, StripScore,
 };
 
 fn le_u32(values: &[u32]) -> glib::Bytes {
@@ -419,4 +419,45 @@ fn converters_keep_the_pose_and_drop_the_pixel_metas() {
     assert_eq!(HistogramMeta::read(out).unwrap(), None);
     assert_eq!(ScoreMeta::read(out).unwrap(), None);
     pipeline.set_state(gst::State::Null).unwrap();
+}
+
+#[test]
+fn reference_meta_as_a_plain_structure_and_what_is_refused() {
+    common::init();
+    let jpeg = vec![0xFF, 0xD8, 0xFF, 0xE0, 1, 2, 3];
+    let mut buffer = gst::Buffer::with_size(1).unwrap();
+    let r = ReferenceMeta {
+        unit: 7,
+        jpeg: jpeg.clone(),
+    };
+    r.add(buffer.get_mut().unwrap()).unwrap();
+    let meta = CustomMeta::from_buffer(&buffer, "GstNoveltyReferenceMeta").unwrap();
+    assert_eq!(meta.structure().get::<u32>("unit").unwrap(), 7);
+    assert_eq!(
+        &meta.structure().get::<glib::Bytes>("jpeg").unwrap()[..],
+        &jpeg[..]
+    );
+    assert_eq!(ReferenceMeta::read(&buffer).unwrap(), Some(r));
+    // Not a JPEG, or no bytes at all: an error naming the meta, not a panic.
+    for bad in [
+        gst::Structure::builder("x")
+            .field("unit", 1u32)
+            .field("jpeg", glib::Bytes::from(&b"\x89PNG"[..]))
+            .build(),
+        gst::Structure::builder("x").field("unit", 1u32).build(),
+        gst::Structure::builder("x")
+            .field("unit", -1i32)
+            .field("jpeg", glib::Bytes::from(&jpeg[..]))
+            .build(),
+    ] {
+        let mut b = gst::Buffer::with_size(1).unwrap();
+        {
+            let mut m = CustomMeta::add(b.get_mut().unwrap(), "GstNoveltyReferenceMeta").unwrap();
+            for (f, v) in bad.iter() {
+                m.mut_structure().set_value(f, v.clone());
+            }
+        }
+        let e = ReferenceMeta::read(&b).unwrap_err();
+        assert!(e.to_string().contains("GstNoveltyReferenceMeta"), "{e}");
+    }
 }

@@ -85,7 +85,10 @@ impl Config {
 struct Figures {
     units: u32,
     model_bytes: u64,
+    /// The model file without its thumbnails, which are counted apart.
     file_bytes: u64,
+    thumbnails: usize,
+    thumbnail_bytes: u64,
     recall_1: f64,
     recall_5: f64,
     changed_flagged: f64,
@@ -146,11 +149,25 @@ fn measure(
     let base_scores = base.scores();
     let t1 = quantile_threshold(&base_scores, 0.01);
     let t5 = quantile_threshold(&base_scores, 0.05);
+    // The thumbnails' part of the file (format 4): per unit 8 bytes and its JPEG.
+    let memory = gstnovelty::core::model::load(&model).unwrap();
+    let thumbs = memory.thumbnails().clone();
+    let thumbnail_section = if thumbs.is_empty() {
+        0
+    } else {
+        thumbs
+            .slots()
+            .iter()
+            .map(|t| 8 + t.as_ref().map_or(0, |t| t.jpeg.len() as u64))
+            .sum()
+    };
     let share = |v: &[bool]| v.iter().filter(|&&c| c).count() as f64 / v.len().max(1) as f64;
     let mut f = Figures {
         units: learnt.units,
         model_bytes: learnt.model_bytes,
-        file_bytes: std::fs::metadata(&model).unwrap().len(),
+        file_bytes: std::fs::metadata(&model).unwrap().len() - thumbnail_section,
+        thumbnails: thumbs.count(),
+        thumbnail_bytes: thumbnail_section,
         unchanged_flagged: share(&base.changed()),
         unchanged_alarm_frames: base.alarms().iter().filter(|&&a| a).count(),
         unchanged_events: events_begun(&base),
@@ -345,6 +362,12 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
             f.model_bytes as f64 / f64::from(1 << 20),
         );
     }
+    println!(
+        "thumbnails (defaults): {} of {} units, {:.2} KB a unit in the file besides the model's own",
+        figures[0].thumbnails,
+        figures[0].units,
+        figures[0].thumbnail_bytes as f64 / f64::from(figures[0].units.max(1)) / 1024.0
+    );
     println!(
         "changeevents (defaults): {} events on the unchanged walk; per new object (incidents, \
          events): {:?}",

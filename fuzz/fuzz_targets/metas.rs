@@ -12,16 +12,18 @@ use std::sync::Once;
 use gst::glib;
 use gst::meta::CustomMeta;
 use gstnovelty::meta::{
-    self, HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, SCORE_META_NAME, ScoreMeta,
+    self, HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, REFERENCE_META_NAME,
+    ReferenceMeta, SCORE_META_NAME, ScoreMeta,
 };
 use libfuzzer_sys::fuzz_target;
 
-const ARRAYS: [&str; 5] = [
+const ARRAYS: [&str; 6] = [
     "counts",
     "expected",
     "strip-scores",
     "strip-units",
     "strip-matches",
+    "jpeg",
 ];
 
 fn with_meta(name: &str, fields: &gst::StructureRef) -> gst::Buffer {
@@ -66,6 +68,11 @@ fuzz_target!(|data: &[u8]| {
         let mut b = gst::Buffer::with_size(1).unwrap();
         s.add(b.get_mut().unwrap()).unwrap();
         assert_eq!(ScoreMeta::read(&b).unwrap().unwrap(), s);
+    }
+    if let Ok(Some(r)) = ReferenceMeta::read(&with_meta(REFERENCE_META_NAME, &fields)) {
+        let mut b = gst::Buffer::with_size(1).unwrap();
+        r.add(b.get_mut().unwrap()).unwrap();
+        assert_eq!(ReferenceMeta::read(&b).unwrap().unwrap(), r);
     }
     if let Ok(Some(p)) = PoseMeta::read(&with_meta(POSE_META_NAME, &fields)) {
         p.pose().check().expect("a pose meta read is within bounds");

@@ -17,13 +17,11 @@ use super::messages::{notice_json, notice_structure, snapshot_path};
 use super::mqtt::{Broker, Message, Publisher};
 use super::snapshots::{Job, SnapshotWriter};
 use crate::changeoverlay::ROI_TYPE;
-use crate::core::colour::YuvToRgb;
 use crate::core::events::{
     EventSettings, EventTracker, Notice, NoticeKind, Observation, Rect, Times,
 };
-use crate::core::frame::PixelFormat;
-use crate::meta::{PoseMeta, ScoreMeta};
-use crate::video::{pixel_format, yuv_conversion};
+use crate::meta::{PoseMeta, ReferenceMeta, ScoreMeta};
+use crate::video::RawVideo;
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
     gst::DebugCategory::new(
@@ -63,12 +61,12 @@ impl Default for Settings {
     }
 }
 
-/// The raw video the snapshots are taken of.
+/// The open event's peak frame, its regions, and the memory's picture of the place.
 #[derive(Clone)]
-struct Video {
-    info: gst_video::VideoInfo,
-    format: PixelFormat,
-    yuv: YuvToRgb,
+struct Peak {
+    buffer: gst::Buffer,
+    regions: Vec<Rect>,
+    reference: Option<std::sync::Arc<[u8]>>,
 }
 
 /// Snapshots: where (a directory, MQTT, or both), the writer, the open event's peak frame and
@@ -76,7 +74,7 @@ struct Video {
 struct Snapshots {
     dir: Option<PathBuf>,
     writer: SnapshotWriter,
-    peak: Option<(gst::Buffer, Vec<Rect>)>,
+    peak: Option<Peak>,
     /// The peak kept has been handed to the writer (a snapshot dropped for want of room is
     /// handed again with the next notice, at the latest the end's).
     handed: bool,
@@ -104,7 +102,7 @@ struct State {
     tracker: EventTracker,
     camera: String,
     journal: Option<(PathBuf, BufWriter<File>)>,
-    video: Option<Video>,
+    video: Option<RawVideo>,
     snapshots: Option<Snapshots>,
     mqtt: Option<Mqtt>,
     warned_no_score: bool,
@@ -431,13 +429,7 @@ impl BaseTransformImpl for ChangeEvents {
     }
 
     fn set_caps(&self, incaps: &gst::Caps, _outcaps: &gst::Caps) -> Result<(), gst::LoggableError> {
-        let video = gst_video::VideoInfo::from_caps(incaps)
-            .ok()
-            .and_then(|info| {
-                let format = pixel_format(info.format())?;
-                let yuv = yuv_conversion(&info);
-                Some(Video { info, format, yuv })
-            });
+        let video = RawVideo::from_caps(incaps);
         let mut guard = self.state.lock().unwrap();
         let Some(state) = guard.as_mut() else {
             return Ok(());
@@ -466,6 +458,10 @@ impl BaseTransformImpl for ChangeEvents {
         let events = self.settings.lock().unwrap().events;
         let score = ScoreMeta::read(buf);
         let pose = PoseMeta::read(buf).ok().flatten().map(|p| p.pose());
+        let reference = ReferenceMeta::read(buf)
+            .ok()
+            .flatten()
+            .map(|r| std::sync::Arc::<[u8]>::from(r.jpeg));
         let regions: Vec<Rect> = buf
             .iter_meta::<gst_video::VideoRegionOfInterestMeta>()
             .filter(|m| m.roi_type() == ROI_TYPE)
@@ -515,6 +511,7 @@ impl BaseTransformImpl for ChangeEvents {
             unit: score.unit,
             pose,
             regions: &regions,
+            reference: reference.is_some(),
         };
         let camera = state.camera.clone();
         let notices = state.tracker.observe(&observation, || self.new_id(&camera));
@@ -528,7 +525,11 @@ impl BaseTransformImpl for ChangeEvents {
             && open.last.timestamp == observation.times.timestamp
             && let Ok(copy) = buf.copy_deep()
         {
-            snapshots.peak = Some((copy, regions.clone()));
+            snapshots.peak = Some(Peak {
+                buffer: copy,
+                regions: regions.clone(),
+                reference: reference.clone(),
+            });
             snapshots.handed = false;
         }
         rest.iter().for_each(|n| snapshot(state, n));
@@ -654,16 +655,20 @@ fn snapshot(state: &mut State, notice: &Notice) {
     if snapshots.handed {
         return;
     }
-    let Some((buffer, regions)) = peak else {
+    let Some(Peak {
+        buffer,
+        regions,
+        reference,
+    }) = peak
+    else {
         return;
     };
     snapshots.handed = snapshots.writer.submit(
         Job {
             buffer,
-            info: video.info.clone(),
-            format: video.format,
-            yuv: video.yuv,
+            video: video.clone(),
             regions,
+            reference,
             path: snapshots
                 .dir
                 .as_ref()

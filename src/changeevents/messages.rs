@@ -13,6 +13,15 @@ pub(super) fn snapshot_path(dir: &Path, id: &str) -> PathBuf {
     dir.join(format!("{id}.jpg"))
 }
 
+/// The reference image beside a snapshot: `ID-reference.jpg`.
+pub(super) fn reference_path(snapshot: &Path) -> PathBuf {
+    let stem = snapshot
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    snapshot.with_file_name(format!("{stem}-reference.jpg"))
+}
+
 const NONE: u64 = u64::MAX;
 
 fn rect_structure(r: &Rect) -> gst::Structure {
@@ -81,10 +90,14 @@ pub(super) fn notice_structure(
         b = b.field("peak-pose", pose_structure(p));
     }
     if let Some(dir) = snapshot_dir {
-        b = b.field(
-            "snapshot",
-            snapshot_path(dir, &e.id).to_string_lossy().as_ref(),
-        );
+        let snapshot = snapshot_path(dir, &e.id);
+        if e.peak_reference {
+            b = b.field(
+                "reference",
+                reference_path(&snapshot).to_string_lossy().as_ref(),
+            );
+        }
+        b = b.field("snapshot", snapshot.to_string_lossy().as_ref());
     }
     b.build()
 }
@@ -126,5 +139,8 @@ pub(super) fn notice_json(n: &Notice, camera: &str, snapshot_dir: Option<&Path>)
         "region": e.union.as_ref().map(rect_json),
         "largest_region": e.largest.as_ref().map(rect_json),
         "snapshot": snapshot_dir.map(|d| snapshot_path(d, &e.id).to_string_lossy().into_owned()),
+        "reference": snapshot_dir
+            .filter(|_| e.peak_reference)
+            .map(|d| reference_path(&snapshot_path(d, &e.id)).to_string_lossy().into_owned()),
     })
 }

@@ -13,11 +13,9 @@ use std::thread::JoinHandle;
 use gst::glib;
 
 use super::mqtt::{Message, Sender};
-use crate::core::colour::YuvToRgb;
 use crate::core::events::Rect;
-use crate::core::frame::PixelFormat;
-use crate::core::snapshot::{RgbImage, write_atomically};
-use crate::video::core_frame;
+use crate::core::snapshot::write_atomically;
+use crate::video::RawVideo;
 
 /// Snapshots waiting to be written.
 const QUEUE: usize = 4;
@@ -25,10 +23,10 @@ const QUEUE: usize = 4;
 /// One snapshot to write: the frame, what to outline on it, where.
 pub struct Job {
     pub buffer: gst::Buffer,
-    pub info: gst_video::VideoInfo,
-    pub format: PixelFormat,
-    pub yuv: YuvToRgb,
+    pub video: RawVideo,
     pub regions: Vec<Rect>,
+    /// The memory's picture of the place, written beside the snapshot (`reference_path`).
+    pub reference: Option<Arc<[u8]>>,
     /// The file to write, and the topic to publish the JPEG on (retained).
     pub path: Option<PathBuf>,
     pub mqtt: Option<(Sender, String)>,
@@ -116,14 +114,15 @@ impl Drop for SnapshotWriter {
 }
 
 fn write(job: &Job, max_width: u32) -> Result<(), String> {
-    let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(job.buffer.as_ref(), &job.info)
-        .map_err(|_| "the frame cannot be mapped".to_string())?;
-    let core = core_frame(&frame, job.format, job.yuv).map_err(|e| e.to_string())?;
-    let mut image = RgbImage::from_frame(&core, max_width);
-    image.outline(&job.regions, job.info.width());
+    let mut image = job.video.rgb(job.buffer.as_ref(), max_width)?;
+    image.outline(&job.regions, job.video.info.width());
     let jpeg = image.to_jpeg()?;
     if let Some(path) = &job.path {
         write_atomically(path, &jpeg).map_err(|e| e.to_string())?;
+        if let Some(reference) = &job.reference {
+            write_atomically(&super::messages::reference_path(path), reference)
+                .map_err(|e| e.to_string())?;
+        }
     }
     if let Some((mqtt, topic)) = &job.mqtt {
         mqtt.send(Message {

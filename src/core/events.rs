@@ -87,6 +87,8 @@ pub struct Observation<'a> {
     pub unit: u32,
     pub pose: Option<Pose>,
     pub regions: &'a [Rect],
+    /// The frame carries the memory's picture of the place (a reference image).
+    pub reference: bool,
 }
 
 /// An event: an incident from the alarm's rise to its end.
@@ -101,6 +103,8 @@ pub struct Event {
     pub peak_score: f64,
     pub peak_unit: u32,
     pub peak_pose: Option<Pose>,
+    /// The peak frame came with a reference image.
+    pub peak_reference: bool,
     /// The regions of the peak frame, and of every frame in alarm: their union, their largest.
     pub peak_regions: Vec<Rect>,
     pub union: Option<Rect>,
@@ -205,6 +209,7 @@ impl EventTracker {
                         peak_score: o.score,
                         peak_unit: o.unit,
                         peak_pose: o.pose,
+                        peak_reference: o.reference,
                         peak_regions: o.regions.to_vec(),
                         union: None,
                         largest: None,
@@ -274,6 +279,7 @@ impl Open {
             e.peak = o.times;
             e.peak_unit = o.unit;
             e.peak_pose = o.pose;
+            e.peak_reference = o.reference;
             e.peak_regions = o.regions.to_vec();
             self.peak_moved = true;
             self.changed_since_notice = true;
@@ -338,6 +344,7 @@ mod tests {
                 unit: (k % 3) as u32,
                 pose: None,
                 regions: if alarm(k) { &region } else { &[] },
+                reference: false,
             };
             for n in tracker.observe(&o, || {
                 ids += 1;
@@ -464,6 +471,7 @@ mod tests {
                     unit: 0,
                     pose: None,
                     regions,
+                    reference: false,
                 },
                 || "x".into(),
             );

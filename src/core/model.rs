@@ -19,7 +19,10 @@
 //      and bytes (per strip entries u16, per strip step f32, the entries' bins u16, their
 //      levels u8), calibration count u64, mean f64, m2 f64, scores kept u16 and f32 each
 //      edges × (a u32, b u32, age u32), a < b < units
+//      version 4 only: per unit a thumbnail, moved f32, length u32 (0: none) and JPEG bytes
 // end  crc32 (IEEE) u32 of every byte before it
+// A model without thumbnails is written as version 3, so that builds before thumbnails read
+// it; one with them as version 4.
 // Versions 1 and 2 stored the units dense (and no learning state or calibration scores); they
 // still load, their units encoded as version 3 keeps them.
 
@@ -33,10 +36,15 @@ use crate::core::memory::Memory;
 use crate::core::memory::calibration::{UnitCalibration, UnitStats};
 use crate::core::memory::features::{FeatureLayout, LOG_EPSILON, POSE_DIMS};
 use crate::core::memory::growth::Growth;
+use crate::core::memory::thumbnails::{Thumbnail, Thumbnails};
 use crate::core::memory::units::{LEVELS, Units};
 
 pub const MAGIC: [u8; 8] = *b"NOVGNG\r\n";
-pub const VERSION: u32 = 3;
+pub const VERSION: u32 = 4;
+/// The version of a model without thumbnails.
+const VERSION_WITHOUT_THUMBNAILS: u32 = 3;
+/// A thumbnail is a few KB; a larger one is no thumbnail of ours.
+const MAX_THUMBNAIL_BYTES: usize = 1 << 20;
 const HEADER_LEN: usize = 124;
 const LEGACY_HEADER_LEN: usize = 104;
 // Far above any real model (a million units of 4 KB): a header claiming more is corrupt, and
@@ -118,8 +126,14 @@ pub fn encode(memory: &Memory) -> Vec<u8> {
     let edges = g.edges();
     let mut out = Vec::with_capacity(HEADER_LEN + units.heap_bytes() + g.len() * 64);
     out.extend_from_slice(&MAGIC);
+    let thumbnails = memory.thumbnails();
+    let version = if thumbnails.is_empty() {
+        VERSION_WITHOUT_THUMBNAILS
+    } else {
+        VERSION
+    };
     for v in [
-        VERSION,
+        version,
         h.normalize.code(),
         h.bins,
         h.blur,
@@ -177,6 +191,21 @@ pub fn encode(memory: &Memory) -> Vec<u8> {
     for e in &edges {
         for v in [e.a, e.b, e.age] {
             put_u32(&mut out, v);
+        }
+    }
+    if version == VERSION {
+        for u in 0..g.len() {
+            match thumbnails.get(u) {
+                Some(t) => {
+                    put_f32(&mut out, t.moved);
+                    put_u32(&mut out, t.jpeg.len() as u32);
+                    out.extend_from_slice(&t.jpeg);
+                }
+                None => {
+                    put_f32(&mut out, 0.0);
+                    put_u32(&mut out, 0);
+                }
+            }
         }
     }
     let length = out.len() as u64 + 4;
@@ -400,8 +429,31 @@ pub fn decode(data: &[u8]) -> Result<Memory, ModelError> {
     match version {
         0 => Err(invalid("format version 0")),
         1 | 2 => decode_dense(data),
-        _ => decode_compact(data),
+        _ => decode_compact(data, version),
     }
+}
+
+/// The thumbnails section of version 4: a JPEG (or none) a unit.
+fn read_thumbnails(r: &mut Reader, units: usize) -> Result<Thumbnails, ModelError> {
+    let mut slots = Vec::new();
+    for u in 0..units {
+        let moved = r.f32()?;
+        let len = r.u32()? as usize;
+        if !moved.is_finite() || moved < 0.0 || len > MAX_THUMBNAIL_BYTES {
+            return Err(invalid(format!(
+                "unit {u}'s thumbnail ({len} bytes, moved {moved})"
+            )));
+        }
+        let jpeg = r.bytes(len)?;
+        if len > 0 && !jpeg.starts_with(&[0xFF, 0xD8, 0xFF]) {
+            return Err(invalid(format!("unit {u}'s thumbnail is not a JPEG")));
+        }
+        slots.push((len > 0).then(|| Thumbnail {
+            jpeg: jpeg.into(),
+            moved,
+        }));
+    }
+    Ok(Thumbnails::from_slots(slots))
 }
 
 /// Checks the length a header states and the checksum.
@@ -430,7 +482,7 @@ fn check_whole(data: &[u8], needed: u128) -> Result<(), ModelError> {
     Ok(())
 }
 
-fn decode_compact(data: &[u8]) -> Result<Memory, ModelError> {
+fn decode_compact(data: &[u8], version: u32) -> Result<Memory, ModelError> {
     if data.len() < HEADER_LEN + 4 {
         return Err(ModelError::Truncated {
             needed: (HEADER_LEN + 4) as u64,
@@ -514,17 +566,20 @@ fn decode_compact(data: &[u8]) -> Result<Memory, ModelError> {
         calibration.push(UnitCalibration { stats, scores });
     }
     let edge_list = read_edges(&mut r, edges, units)?;
+    let thumbnails = if version >= VERSION {
+        Some(read_thumbnails(&mut r, units)?)
+    } else {
+        None
+    };
     if r.pos != data.len() - 4 {
         return Err(invalid("bytes after the last edge"));
     }
     let gng = Gng::from_parts(store, header.params, state, &edge_list, inputs, rng_state);
-    Ok(Memory::from_parts(
-        header.histogram,
-        header.layout,
-        gng,
-        growth,
-        calibration,
-    ))
+    let mut memory = Memory::from_parts(header.histogram, header.layout, gng, growth, calibration);
+    if let Some(t) = thumbnails {
+        memory.set_thumbnails(t);
+    }
+    Ok(memory)
 }
 
 /// Versions 1 and 2: dense units, Welford statistics, no learning state.

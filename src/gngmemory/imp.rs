@@ -15,9 +15,11 @@ use crate::core::gng::GngParams;
 use crate::core::histogram::Normalize;
 use crate::core::memory::features::FeatureLayout;
 use crate::core::memory::light::LightMode;
+use crate::core::memory::thumbnails::THUMBNAIL_WIDTH;
 use crate::core::memory::{FrameError, Memory};
 use crate::core::model::{self, ModelError};
-use crate::meta::{HistogramMeta, PoseMeta, ScoreMeta, StripScore, light_event};
+use crate::meta::{HistogramMeta, PoseMeta, ReferenceMeta, ScoreMeta, StripScore, light_event};
+use crate::video::RawVideo;
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
     gst::DebugCategory::new(
@@ -42,6 +44,8 @@ struct State {
     warned_pose: bool,
     // The writer's lock on the model, in the modes that write it; released at stop.
     _writer_lock: Option<model::WriterLock>,
+    // Raw video as negotiated, for thumbnails; None for other caps (no thumbnails then).
+    video: Option<RawVideo>,
 }
 
 #[derive(Default)]
@@ -52,6 +56,7 @@ pub struct GngMemory {
     units: std::sync::atomic::AtomicU32,
     frames_learned: std::sync::atomic::AtomicU64,
     model_bytes: std::sync::atomic::AtomicU64,
+    thumbnail_bytes: std::sync::atomic::AtomicU64,
 }
 
 fn model_error(path: &Path, err: ModelError) -> gst::ErrorMessage {
@@ -207,6 +212,7 @@ impl ObjectImpl for GngMemory {
             "units" => self.units.load(Relaxed).to_value(),
             "frames-learned" => self.frames_learned.load(Relaxed).to_value(),
             "model-bytes" => self.model_bytes.load(Relaxed).to_value(),
+            "thumbnail-bytes" => self.thumbnail_bytes.load(Relaxed).to_value(),
             name => self
                 .settings
                 .lock()
@@ -385,7 +391,15 @@ impl BaseTransformImpl for GngMemory {
             warned_full: false,
             warned_pose: false,
             _writer_lock: writer_lock,
+            video: None,
         });
+        Ok(())
+    }
+
+    fn set_caps(&self, incaps: &gst::Caps, _outcaps: &gst::Caps) -> Result<(), gst::LoggableError> {
+        if let Some(state) = self.state.lock().unwrap().as_mut() {
+            state.video = RawVideo::from_caps(incaps);
+        }
         Ok(())
     }
 
@@ -526,9 +540,14 @@ impl BaseTransformImpl for GngMemory {
                 }
             }
         };
+        let mut thumbnail_due = None;
+        memory.set_thumbnails_enabled(s.thumbnails && state.video.is_some());
         if state.mode == Mode::Learn {
             match learn(memory, s.gng) {
-                Ok(r) => merged += r.merged,
+                Ok(r) => {
+                    merged += r.merged;
+                    thumbnail_due = r.thumbnail_due;
+                }
                 Err(e) => {
                     drop(guard);
                     return Err(self.frame_error("learn", buf.pts(), e));
@@ -562,7 +581,10 @@ impl BaseTransformImpl for GngMemory {
             }
             if d.learn {
                 match learn(memory, detector::adapt_params(s.gng)) {
-                    Ok(r) => merged += r.merged,
+                    Ok(r) => {
+                        merged += r.merged;
+                        thumbnail_due = r.thumbnail_due;
+                    }
                     Err(e) => {
                         drop(guard);
                         return Err(self.frame_error("adapt to", buf.pts(), e));
@@ -594,6 +616,23 @@ impl BaseTransformImpl for GngMemory {
                 threshold_rule: d.source,
             });
         }
+        // The thumbnail of the unit this frame now stands for, when it moved it the most.
+        if let (Some((unit, moved)), Some(video)) = (thumbnail_due, &state.video)
+            && let Ok(image) = video.rgb(buf, THUMBNAIL_WIDTH)
+            && let Ok(jpeg) = image.to_jpeg()
+        {
+            memory.set_thumbnail(unit, jpeg, moved);
+        }
+        // What the memory saw there, on a frame judged changed: an event's reference.
+        let reference = score.as_ref().filter(|sc| sc.changed).and_then(|sc| {
+            let t = memory.thumbnails().get(sc.unit as usize)?;
+            Some(ReferenceMeta {
+                unit: sc.unit,
+                jpeg: t.jpeg.to_vec(),
+            })
+        });
+        self.thumbnail_bytes
+            .store(memory.thumbnails().bytes() as u64, Relaxed);
         let full = merged > 0 && !state.warned_full;
         state.warned_full |= full;
         let pose_error = pose_error.filter(|_| !state.warned_pose);
@@ -684,6 +723,17 @@ impl BaseTransformImpl for GngMemory {
                     self,
                     gst::CoreError::Failed,
                     ("Failed to attach the score meta"),
+                    ["{e}"]
+                );
+                gst::FlowError::Error
+            })?;
+        }
+        if let Some(reference) = reference {
+            reference.add(buf).map_err(|e| {
+                gst::element_imp_error!(
+                    self,
+                    gst::CoreError::Failed,
+                    ("Failed to attach the reference meta"),
                     ["{e}"]
                 );
                 gst::FlowError::Error

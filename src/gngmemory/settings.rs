@@ -46,6 +46,8 @@ const DEFAULT_MIN_FRAMES: u32 = 4;
 // brighter or darker than the learning are not changes (plugin-docs/colorhist.md).
 const DEFAULT_LIGHT_TOLERANCE: f64 = 0.15;
 const MAX_LIGHT_TOLERANCE: f64 = 0.5;
+// A few KB a unit, for an event's picture of what was there before.
+const DEFAULT_THUMBNAILS: bool = true;
 
 #[derive(Debug, Clone)]
 pub(super) struct Settings {
@@ -67,6 +69,7 @@ pub(super) struct Settings {
     pub(super) light_tolerance: f64,
     pub(super) window: u32,
     pub(super) min_frames: u32,
+    pub(super) thumbnails: bool,
 }
 
 impl Default for Settings {
@@ -102,6 +105,7 @@ impl Default for Settings {
             light_tolerance: DEFAULT_LIGHT_TOLERANCE,
             window: DEFAULT_WINDOW,
             min_frames: DEFAULT_MIN_FRAMES,
+            thumbnails: DEFAULT_THUMBNAILS,
         }
     }
 }
@@ -121,6 +125,7 @@ pub(super) struct FrameSettings {
     pub(super) scoring: Scoring,
     pub(super) window: u32,
     pub(super) min_frames: u32,
+    pub(super) thumbnails: bool,
 }
 
 impl From<&Settings> for FrameSettings {
@@ -150,6 +155,7 @@ impl From<&Settings> for FrameSettings {
             message: s.message,
             checkpoint_interval: s.checkpoint_interval,
             seed: s.seed,
+            thumbnails: s.thumbnails,
         }
     }
 }
@@ -204,6 +210,7 @@ impl Settings {
             "light-tolerance" => self.light_tolerance = value.get().expect("type checked upstream"),
             "window" => self.window = value.get().expect("type checked upstream"),
             "min-frames" => self.min_frames = value.get().expect("type checked upstream"),
+            "thumbnails" => self.thumbnails = value.get().expect("type checked upstream"),
             _ => unimplemented!(),
         }
     }
@@ -236,6 +243,7 @@ impl Settings {
             "shift" => self.shift.to_value(),
             "light-tolerance" => self.light_tolerance.to_value(),
             "window" => self.window.to_value(),
+            "thumbnails" => self.thumbnails.to_value(),
             "min-frames" => self.min_frames.to_value(),
             _ => return None,
         })
@@ -434,6 +442,17 @@ pub(super) fn properties() -> &'static [glib::ParamSpec] {
             .blurb("Seed of a new model: the same frames and seed give the same model")
             .default_value(DEFAULT_SEED)
             .mutable_ready()
+            .build(),
+        glib::ParamSpecBoolean::builder("thumbnails")
+            .nick("Thumbnails")
+            .blurb("Keep a small picture (160 px wide JPEG) of what each unit saw, in the model, for events' reference images (raw video in a format colorhist reads)")
+            .default_value(DEFAULT_THUMBNAILS)
+            .mutable_ready()
+            .build(),
+        glib::ParamSpecUInt64::builder("thumbnail-bytes")
+            .nick("Thumbnail bytes")
+            .blurb("Bytes the units' thumbnails take, apart from model-bytes")
+            .read_only()
             .build(),
         glib::ParamSpecUInt::builder("units")
             .nick("Units")

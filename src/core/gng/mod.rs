@@ -368,6 +368,11 @@ pub struct StepReport {
     pub moved: Vec<usize>,
     /// Units removed, in order, each by swap-remove: unit `removed` took the last unit's place.
     pub removed: Vec<usize>,
+    /// The unit that stands for the input after the step (index after the removals): the
+    /// winner, or a unit inserted at the input; and how far it moved towards the input (all
+    /// the way from the winner for one inserted there).
+    pub input_unit: usize,
+    pub input_unit_moved: f32,
 }
 
 /// Why a learning step could not use an input. The input is left unlearnt and the network
@@ -629,6 +634,8 @@ impl<W: Weights> Gng<W> {
             winner: s1,
             distance2: d1,
             moved: vec![s1],
+            input_unit: s1,
+            input_unit_moved: self.params.eps_b * d1.sqrt(),
             ..StepReport::default()
         };
         self.weights.move_towards(s1, x, &mask, self.params.eps_b);
@@ -683,8 +690,12 @@ impl<W: Weights> Gng<W> {
             self.connect(r, s1);
             self.connect(r, s2);
             report.inserted = true;
+            report.input_unit = r;
+            report.input_unit_moved = d1.sqrt();
         } else {
             let h = self.habituation[s1];
+            report.input_unit = s1;
+            report.input_unit_moved = self.params.eps_b * h * d1.sqrt();
             self.weights
                 .move_towards(s1, x, &mask, self.params.eps_b * h);
             report.moved.push(s1);
@@ -787,6 +798,9 @@ impl<W: Weights> Gng<W> {
                 self.swap_remove(unit);
                 if report.winner == self.len() {
                     report.winner = unit;
+                }
+                if report.input_unit == self.len() {
+                    report.input_unit = unit;
                 }
                 report.removed.push(unit);
             } else {

@@ -14,6 +14,7 @@ pub mod growth;
 pub mod light;
 pub mod pose_index;
 pub mod strips;
+pub mod thumbnails;
 pub mod units;
 
 use std::ops::Range;
@@ -35,6 +36,7 @@ use pose_index::PoseIndex;
 use strips::{
     FrameStrip, RelitCache, StripCache, StripMatch, StripScale, match_strips, strip_distribution,
 };
+use thumbnails::Thumbnails;
 use units::Units;
 
 /// Units blended into the expected histogram when querying by pose (the paper's scoring).
@@ -109,6 +111,9 @@ pub struct LearnReport {
     pub inserted: bool,
     /// Pairs of units merged to stay within the budget.
     pub merged: usize,
+    /// With thumbnails on: the unit whose thumbnail this frame should become, and how far
+    /// the frame moved it (`set_thumbnail`). None when the budget merged units after it.
+    pub thumbnail_due: Option<(usize, f32)>,
 }
 
 /// The memory: a network over (histogram, pose) features, compact units, their calibration.
@@ -135,6 +140,8 @@ pub struct Memory {
     budget: Option<usize>,
     merges: u64,
     rng: SplitMix,
+    thumbnails: Thumbnails,
+    thumbnails_on: bool,
 }
 
 impl Memory {
@@ -165,6 +172,8 @@ impl Memory {
         mut calibration: Vec<UnitCalibration>,
     ) -> Self {
         calibration.resize(gng.len(), UnitCalibration::default());
+        let mut thumbnails = Thumbnails::default();
+        thumbnails.resize(gng.len());
         Memory {
             histogram,
             layout,
@@ -184,6 +193,8 @@ impl Memory {
             budget: None,
             merges: 0,
             rng: SplitMix(0x006e_6f76_656c_7479),
+            thumbnails,
+            thumbnails_on: false,
         }
     }
 
@@ -300,6 +311,12 @@ impl Memory {
         let mut report = LearnReport {
             inserted: step.inserted || before < 2,
             merged: 0,
+            thumbnail_due: (self.thumbnails_on
+                && step.input_unit < self.gng.len()
+                && self
+                    .thumbnails
+                    .wanted(step.input_unit, step.input_unit_moved))
+            .then_some((step.input_unit, step.input_unit_moved)),
         };
         match &mut self.previous {
             Some((prev, prev_mask)) => {
@@ -310,6 +327,9 @@ impl Memory {
         }
         self.scratch = x;
         report.merged = self.keep_within_budget();
+        if report.merged > 0 {
+            report.thumbnail_due = None;
+        }
         Ok(report)
     }
 
@@ -324,6 +344,7 @@ impl Memory {
         for _ in 0..appended {
             self.calibration.push(UnitCalibration::default());
             self.thresholds.push(f32::NAN);
+            self.thumbnails.push_empty();
         }
         if step.removed.is_empty() {
             self.unindexed.extend(before..before + appended);
@@ -332,6 +353,7 @@ impl Memory {
             let units_before = self.calibration.len();
             self.calibration.swap_remove(removed);
             self.thresholds.swap_remove(removed);
+            self.thumbnails.swap_remove(removed);
             self.strip_cache.swap_remove(removed, units_before);
         }
         if !step.removed.is_empty() {
@@ -362,6 +384,7 @@ impl Memory {
                 break;
             };
             let before = self.gng.len();
+            self.thumbnails.merge(a, b);
             let step = self.gng.merge(a, b);
             let cb = std::mem::take(&mut self.calibration[b]);
             self.calibration[a].absorb(cb);

@@ -374,3 +374,37 @@ fn what_the_model_fuzzer_found_is_refused_or_saturates() {
     again.record(0, 0.5);
     assert_eq!(again.calibration()[0].stats.count, u64::MAX);
 }
+
+#[test]
+fn thumbnails_make_a_version_4_model_and_their_absence_a_version_3_one() {
+    let plain = trained();
+    let v3 = encode(&plain);
+    assert_eq!(u32::from_le_bytes(v3[8..12].try_into().unwrap()), 3);
+    assert!(decode(&v3).unwrap().thumbnails().is_empty());
+
+    let mut m = trained();
+    let jpeg = |b: u8| vec![0xFF, 0xD8, 0xFF, 0xE0, b, b, b];
+    m.set_thumbnail(0, jpeg(1), 0.25);
+    m.set_thumbnail(m.units() - 1, jpeg(2), 1.5);
+    let v4 = encode(&m);
+    assert_eq!(u32::from_le_bytes(v4[8..12].try_into().unwrap()), VERSION);
+    let again = decode(&v4).unwrap();
+    assert_eq!(again.thumbnails(), m.thumbnails());
+    assert_eq!(encode(&again), v4);
+    assert_eq!(again.thumbnails().count(), 2);
+    // Damage is refused as anywhere else, and so is a thumbnail that is not a JPEG.
+    for len in (0..v4.len()).step_by(3) {
+        assert!(decode(&v4[..len]).is_err(), "{len} bytes accepted");
+    }
+    let at = v4
+        .windows(4)
+        .position(|w| w == [0xFF, 0xD8, 0xFF, 0xE0])
+        .unwrap();
+    let mut not_jpeg = v4.clone();
+    not_jpeg[at] = 0x89;
+    let n = not_jpeg.len() - 4;
+    let crc = crc32(&not_jpeg[..n]);
+    not_jpeg[n..].copy_from_slice(&crc.to_le_bytes());
+    let err = decode(&not_jpeg).unwrap_err();
+    assert!(err.to_string().contains("not a JPEG"), "{err}");
+}

@@ -1,0 +1,187 @@
+// SPDX-License-Identifier: MPL-2.0
+// Before and after: gngmemory keeps a thumbnail of what each unit saw (in the model), puts the
+// matched unit's on frames judged changed (GstNoveltyReferenceMeta), and changeevents writes
+// it beside each event's snapshot. A model without thumbnails (thumbnails=false, or a model
+// of an earlier build) still detects, and its events simply have no reference.
+
+mod common;
+
+use std::path::Path;
+
+use gst::prelude::*;
+use gstnovelty::meta::{ReferenceMeta, ScoreMeta};
+
+fn dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("novelty-ref-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs `videotestsrc pattern=PATTERN` (RGB 160×120) through `elements` to EOS; the buffers
+/// out, with their metas.
+fn run(pattern: &str, frames: u32, elements: &str) -> Vec<gst::Buffer> {
+    common::init();
+    let pipeline = common::launch(&format!(
+        "videotestsrc pattern={pattern} num-buffers={frames} \
+         ! video/x-raw,format=RGB,width=160,height=120,framerate=10/1 ! {elements} \
+         ! appsink name=sink sync=false"
+    ));
+    let sink = common::app_sink(&pipeline, "sink");
+    pipeline.set_state(gst::State::Playing).unwrap();
+    let mut out = Vec::new();
+    while let Ok(sample) = sink.pull_sample() {
+        out.push(sample.buffer_owned().unwrap());
+    }
+    let bus = pipeline.bus().unwrap();
+    while let Some(msg) = bus.pop() {
+        if let gst::MessageView::Error(e) = msg.view() {
+            panic!("{}: {:?}", e.error(), e.debug());
+        }
+    }
+    pipeline.set_state(gst::State::Null).unwrap();
+    out
+}
+
+fn learn(model: &Path, props: &str) {
+    for (mode, pattern) in [("learn", "smpte"), ("calibrate", "smpte")] {
+        run(
+            pattern,
+            40,
+            &format!(
+                "colorhist ! gngmemory mode={mode} model-location=\"{}\" {props}",
+                model.display()
+            ),
+        );
+    }
+}
+
+fn version(model: &Path) -> u32 {
+    let b = std::fs::read(model).unwrap();
+    u32::from_le_bytes(b[8..12].try_into().unwrap())
+}
+
+#[test]
+fn units_keep_a_thumbnail_in_the_model_and_changed_frames_carry_their_units() {
+    let d = dir("thumbs");
+    let model = d.join("m.gng");
+    learn(&model, "");
+    assert_eq!(version(&model), 4, "a model with thumbnails is version 4");
+    let memory = gstnovelty::core::model::load(&model).unwrap();
+    let thumbs = memory.thumbnails();
+    assert!(thumbs.count() > 0 && thumbs.count() <= memory.units());
+    for t in thumbs.slots().iter().flatten() {
+        let img = image::load_from_memory(&t.jpeg).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), (160, 120));
+    }
+    // A frame judged changed carries the thumbnail of the unit it matched; others none.
+    let out = run(
+        "ball",
+        20,
+        &format!(
+            "colorhist ! gngmemory mode=detect model-location=\"{}\"",
+            model.display()
+        ),
+    );
+    let mut references = 0;
+    for b in &out {
+        let score = ScoreMeta::read(b).unwrap().unwrap();
+        let reference = ReferenceMeta::read(b).unwrap();
+        match reference {
+            Some(r) => {
+                assert!(score.changed);
+                assert_eq!(r.unit, score.unit);
+                let t = thumbs.get(r.unit as usize).expect("the unit's thumbnail");
+                assert_eq!(&r.jpeg[..], &t.jpeg[..]);
+                references += 1;
+            }
+            None => assert!(
+                !score.changed || thumbs.get(score.unit as usize).is_none(),
+                "a changed frame whose unit has a thumbnail carries it"
+            ),
+        }
+    }
+    assert!(
+        references > 0,
+        "the ball is no SMPTE bars: frames judged changed"
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn an_event_has_its_snapshot_and_the_memory_s_reference_beside_it() {
+    let d = dir("event");
+    let model = d.join("m.gng");
+    learn(&model, "");
+    let snaps = d.join("snaps");
+    let journal = d.join("events.jsonl");
+    run(
+        "ball",
+        30,
+        &format!(
+            "colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay \
+             ! changeevents location=\"{}\" snapshot-dir=\"{}\"",
+            model.display(),
+            journal.display(),
+            snaps.display()
+        ),
+    );
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let end: serde_json::Value =
+        serde_json::from_str(text.lines().last().expect("an event")).unwrap();
+    assert_eq!(end["type"], "end");
+    let snapshot = image::open(end["snapshot"].as_str().unwrap()).unwrap();
+    assert_eq!((snapshot.width(), snapshot.height()), (160, 120));
+    let reference_path = end["reference"].as_str().expect("a reference");
+    assert!(reference_path.ends_with("-reference.jpg"));
+    // The reference is the thumbnail of the unit matched at the peak, as the model has it.
+    let memory = gstnovelty::core::model::load(&model).unwrap();
+    let unit = end["peak_unit"].as_u64().unwrap() as usize;
+    let bytes = std::fs::read(reference_path).unwrap();
+    assert_eq!(&bytes[..], &memory.thumbnails().get(unit).unwrap().jpeg[..]);
+    image::load_from_memory(&bytes).unwrap();
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn a_model_without_thumbnails_still_works_and_its_events_have_no_reference() {
+    let d = dir("none");
+    let model = d.join("m.gng");
+    learn(&model, "thumbnails=false");
+    assert_eq!(
+        version(&model),
+        3,
+        "no thumbnails: the format earlier builds read"
+    );
+    let memory = gstnovelty::core::model::load(&model).unwrap();
+    assert!(memory.thumbnails().is_empty());
+    let snaps = d.join("snaps");
+    let journal = d.join("events.jsonl");
+    let out = run(
+        "ball",
+        30,
+        &format!(
+            "colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay \
+             ! changeevents location=\"{}\" snapshot-dir=\"{}\"",
+            model.display(),
+            journal.display(),
+            snaps.display()
+        ),
+    );
+    assert!(
+        out.iter()
+            .all(|b| ReferenceMeta::read(b).unwrap().is_none())
+    );
+    assert!(
+        out.iter()
+            .any(|b| ScoreMeta::read(b).unwrap().unwrap().changed)
+    );
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let end: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_eq!(end["type"], "end");
+    assert!(end["reference"].is_null());
+    assert!(Path::new(end["snapshot"].as_str().unwrap()).exists());
+    let files: Vec<_> = std::fs::read_dir(&snaps).unwrap().flatten().collect();
+    assert_eq!(files.len(), 1, "the snapshot alone");
+    std::fs::remove_dir_all(&d).unwrap();
+}
