@@ -17,6 +17,7 @@
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 
+use clap::Parser;
 use gst::prelude::*;
 use gstnovelty::meta::ScoreMeta;
 
@@ -28,55 +29,42 @@ const W: usize = 160;
 const H: usize = 120;
 const FPS: u64 = 10;
 
+/// The whole product on a built-in default: walks through a room papered with photographs,
+/// learnt, calibrated and detected with a new picture hung up; or, with --video, your own
+/// footage (learnt and calibrated into --model when it does not exist yet, else detected).
+#[derive(Parser, Debug)]
+#[command(name = "demo")]
 struct Args {
+    /// Frames a pass of the built-in walk (at least 20)
+    #[arg(long, default_value_t = 300, value_parser = parse_frames)]
     frames: usize,
+    /// Where everything is written
+    #[arg(long, default_value = "demo-output")]
     out: PathBuf,
+    /// Also write the three walks as video files with their sidecars
+    #[arg(long)]
     save_walks: bool,
+    /// Your own footage instead of the built-in walk
+    #[arg(long)]
     video: Option<PathBuf>,
+    /// Its trajectory (TUM or CSV)
+    #[arg(long, requires = "video")]
     pose: Option<PathBuf>,
+    /// Its model (default OUT/model.gng)
+    #[arg(long, requires = "video")]
     model: Option<PathBuf>,
 }
 
-const USAGE: &str = "usage: demo [--frames N (default 300)] [--out DIR (default demo-output)] \
-                     [--save-walks]\n       demo --video FILE [--pose FILE] [--model FILE \
-                     (default DIR/model.gng)] [--out DIR]";
+fn parse_frames(v: &str) -> Result<usize, String> {
+    match v.parse::<usize>() {
+        Ok(n) if n >= 20 => Ok(n),
+        Ok(_) => Err("must be at least 20".into()),
+        Err(_) => Err("takes a whole number".into()),
+    }
+}
 
 fn parse_args() -> Result<Args, String> {
-    let mut args = Args {
-        frames: 300,
-        out: PathBuf::from("demo-output"),
-        save_walks: false,
-        video: None,
-        pose: None,
-        model: None,
-    };
-    let mut it = std::env::args().skip(1);
-    while let Some(a) = it.next() {
-        let mut value = || it.next().ok_or(format!("{a} needs a value"));
-        match a.as_str() {
-            "--frames" => {
-                args.frames = value()?
-                    .parse()
-                    .map_err(|_| "--frames takes a whole number".to_string())?;
-                if args.frames < 20 {
-                    return Err("--frames must be at least 20".into());
-                }
-            }
-            "--out" => args.out = PathBuf::from(value()?),
-            "--save-walks" => args.save_walks = true,
-            "--video" => args.video = Some(PathBuf::from(value()?)),
-            "--pose" => args.pose = Some(PathBuf::from(value()?)),
-            "--model" => args.model = Some(PathBuf::from(value()?)),
-            "--help" | "-h" => {
-                println!("{USAGE}");
-                std::process::exit(0);
-            }
-            other => return Err(format!("unknown argument {other} (try --help)")),
-        }
-    }
-    if args.video.is_none() && (args.pose.is_some() || args.model.is_some()) {
-        return Err("--pose and --model go with --video FILE".into());
-    }
+    let args = Args::parse();
     for (flag, file) in [("--video", &args.video), ("--pose", &args.pose)] {
         if let Some(f) = file
             && !f.is_file()

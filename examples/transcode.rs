@@ -10,70 +10,39 @@
 
 use std::io::{IsTerminal, Write};
 
+use clap::Parser;
 use gst::prelude::*;
 
 mod common;
 use common::{describe, first_error};
 
+/// Decodes a file, scores every frame against a learnt model, paints where the change is, and
+/// encodes the result (H.264 MP4 with x264enc, else Motion JPEG AVI), with a progress bar.
+#[derive(Parser, Debug)]
+#[command(name = "transcode")]
 struct Args {
+    /// The video to score
+    #[arg(long)]
     input: String,
+    /// The model, learnt (and calibrated) with gngmemory
+    #[arg(long)]
     model: String,
+    /// The camera's trajectory beside the video (TUM or CSV)
+    #[arg(long)]
     pose: Option<String>,
+    /// The file to write (changes.mp4, or changes.avi without x264enc)
+    #[arg(long)]
     output: Option<String>,
+    /// What to paint: changeoverlay's mode
+    #[arg(long, default_value = "overlay", value_parser = ["overlay", "heatmap", "mask"])]
     mode: String,
+    /// A fixed threshold instead of the calibrated one
+    #[arg(long)]
     threshold: Option<f64>,
 }
 
-fn parse_args() -> Result<Args, String> {
-    let (mut input, mut model, mut pose, mut output) = (None, None, None, None);
-    let (mut mode, mut threshold) = ("overlay".to_string(), None);
-    let mut it = std::env::args().skip(1);
-    while let Some(a) = it.next() {
-        let mut value = || it.next().ok_or(format!("{a} needs a value"));
-        match a.as_str() {
-            "--input" => input = Some(value()?),
-            "--model" => model = Some(value()?),
-            "--pose" => pose = Some(value()?),
-            "--output" => output = Some(value()?),
-            "--mode" => mode = value()?,
-            "--threshold" => {
-                threshold = Some(
-                    value()?
-                        .parse()
-                        .map_err(|_| "--threshold takes a number".to_string())?,
-                )
-            }
-            "--help" | "-h" => {
-                println!(
-                    "usage: transcode --input FILE --model FILE [--pose FILE] [--output FILE] \
-                     [--mode overlay|heatmap|mask] [--threshold T]"
-                );
-                std::process::exit(0);
-            }
-            other => return Err(format!("unknown argument {other} (try --help)")),
-        }
-    }
-    if !["overlay", "heatmap", "mask"].contains(&mode.as_str()) {
-        return Err(format!("--mode {mode}: use overlay, heatmap or mask"));
-    }
-    Ok(Args {
-        input: input.ok_or("--input FILE is required")?,
-        model: model.ok_or("--model FILE is required (learn one with gngmemory mode=learn)")?,
-        pose,
-        output,
-        mode,
-        threshold,
-    })
-}
-
 fn main() {
-    let args = match parse_args() {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("transcode: {e}");
-            std::process::exit(2);
-        }
-    };
+    let args = Args::parse();
     if let Err(e) = transcode(&args) {
         eprintln!("transcode: {e}");
         std::process::exit(1);

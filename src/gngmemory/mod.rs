@@ -30,6 +30,10 @@
  * `sensitivity`·σ); `threshold` fixes one instead. `alarm` (meta and message) is raised while
  * `min-frames` of the last `window` frames were judged changed.
  *
+ * With `thumbnails` (the default) and raw video, each unit keeps a 160 px JPEG of what it saw,
+ * in the model; a frame judged changed carries its unit's as a `GstNoveltyReferenceMeta`, the
+ * "before" that `changeevents` writes beside an event's snapshot.
+ *
  * ## Example pipelines
  * |[
  * gst-launch-1.0 filesrc location=walk1.mp4 ! decodebin ! posesidecar location=walk1.tum \
