@@ -480,9 +480,13 @@ fn h264(out: &Path) -> Option<(String, PathBuf)> {
         && gst::ElementFactory::find("mp4mux").is_some();
     has.then(|| {
         let path = out.join("detection.mp4");
+        // Behind a tee, as on footage from a file, x264enc holds its first frames until it
+        // has seen more (lookahead): a filesink waiting for its first buffer to preroll would
+        // stall the tee's other branch, itself prerolled. Not waiting (async=false) lets the
+        // pipeline play.
         (
             format!(
-                "x264enc ! mp4mux ! filesink location=\"{}\"",
+                "x264enc ! mp4mux ! filesink async=false location=\"{}\"",
                 path.display()
             ),
             path,
