@@ -116,7 +116,7 @@ impl Drop for SnapshotWriter {
 fn write(job: &Job, max_width: u32) -> Result<(), String> {
     let mut image = job.video.rgb(job.buffer.as_ref(), max_width)?;
     image.outline(&job.regions, job.video.info.width());
-    let jpeg = image.to_jpeg()?;
+    let jpeg = image.to_jpeg(crate::core::snapshot::JPEG_QUALITY)?;
     if let Some(path) = &job.path {
         write_atomically(path, &jpeg).map_err(|e| e.to_string())?;
         if let Some(reference) = &job.reference {

@@ -79,9 +79,10 @@ impl RgbImage {
         }
     }
 
-    pub fn to_jpeg(&self) -> Result<Vec<u8>, String> {
+    /// The image as a JPEG of `quality` (1–100).
+    pub fn to_jpeg(&self, quality: u8) -> Result<Vec<u8>, String> {
         let mut out = Vec::new();
-        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, JPEG_QUALITY)
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality)
             .encode(
                 &self.pixels,
                 self.width,
@@ -148,7 +149,7 @@ mod tests {
         assert_eq!(px(4, 4), &OUTLINE, "the box's corner");
         assert_eq!(px(10, 8), &[20, 40, 200], "inside the box");
         assert_eq!(px(2, 2), &[20, 40, 200], "outside it");
-        let jpeg = image.to_jpeg().unwrap();
+        let jpeg = image.to_jpeg(JPEG_QUALITY).unwrap();
         let decoded = image::load_from_memory(&jpeg).unwrap().to_rgb8();
         assert_eq!(decoded.dimensions(), (32, 16));
         let p = decoded.get_pixel(10, 9).0;

@@ -15,7 +15,7 @@ use crate::core::gng::GngParams;
 use crate::core::histogram::Normalize;
 use crate::core::memory::features::FeatureLayout;
 use crate::core::memory::light::LightMode;
-use crate::core::memory::thumbnails::THUMBNAIL_WIDTH;
+use crate::core::memory::thumbnails::{THUMBNAIL_QUALITY, THUMBNAIL_WIDTH};
 use crate::core::memory::{FrameError, Memory};
 use crate::core::model::{self, ModelError};
 use crate::meta::{HistogramMeta, PoseMeta, ReferenceMeta, ScoreMeta, StripScore, light_event};
@@ -619,7 +619,7 @@ impl BaseTransformImpl for GngMemory {
         // The thumbnail of the unit this frame now stands for, when it moved it the most.
         if let (Some((unit, moved)), Some(video)) = (thumbnail_due, &state.video)
             && let Ok(image) = video.rgb(buf, THUMBNAIL_WIDTH)
-            && let Ok(jpeg) = image.to_jpeg()
+            && let Ok(jpeg) = image.to_jpeg(THUMBNAIL_QUALITY)
         {
             memory.set_thumbnail(unit, jpeg, moved);
         }

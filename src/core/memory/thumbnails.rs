@@ -9,8 +9,10 @@ use std::sync::Arc;
 
 use super::Memory;
 
-/// Thumbnails are this wide, their aspect kept: a few KB each.
+/// Thumbnails are this wide, their aspect kept, and JPEGs of this quality: a few KB each, for
+/// a person to recognise the place, not to measure it.
 pub const THUMBNAIL_WIDTH: u32 = 160;
+pub const THUMBNAIL_QUALITY: u8 = 70;
 
 /// One unit's thumbnail: JPEG bytes, and how far the frame it shows moved the unit.
 #[derive(Clone, Debug, PartialEq)]
