@@ -30,7 +30,7 @@ struct Args {
     #[arg(long)]
     model: String,
     /// A V4L2 camera (the default source)
-    #[arg(long, default_value = "/dev/video0", conflicts_with_all = ["file", "test"])]
+    #[arg(long, default_value = "/dev/video0", conflicts_with_all = ["file", "test", "test_frames"])]
     device: String,
     /// A video file instead of a camera
     #[arg(long, conflicts_with = "test")]
@@ -38,8 +38,8 @@ struct Args {
     /// videotestsrc instead of a camera (live, until Ctrl-C)
     #[arg(long)]
     test: bool,
-    /// With --test: stop after this many frames
-    #[arg(long, requires = "test")]
+    /// videotestsrc for this many frames, then stop (implies --test)
+    #[arg(long, conflicts_with = "file")]
     test_frames: Option<u32>,
     /// The camera's trajectory beside the video (TUM or CSV), for posesidecar
     #[arg(long)]
@@ -77,7 +77,7 @@ fn record(args: &Args) -> Result<(), String> {
     gstnovelty::plugin_register_static().map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
-    let source = if args.test {
+    let source = if args.test || args.test_frames.is_some() {
         format!(
             "videotestsrc is-live=true pattern=ball {} ! video/x-raw,width=320,height=240,framerate=10/1",
             args.test_frames
