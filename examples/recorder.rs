@@ -19,7 +19,7 @@ use clap::Parser;
 use gst::prelude::*;
 
 mod common;
-use common::{describe, first_error};
+use common::{describe, describe_warning, first_error};
 
 /// A security-camera recorder on the novelty plugin: segments with the changes painted, an
 /// event per incident (JSON lines, snapshots, MQTT).
@@ -198,12 +198,4 @@ fn record(args: &Args) -> Result<(), String> {
     result?;
     println!("{events} events written to {}", alerts.display());
     Ok(())
-}
-
-fn describe_warning(w: &gst::message::Warning) -> String {
-    format!(
-        "{}{}",
-        w.error(),
-        w.debug().map(|d| format!(" ({d})")).unwrap_or_default()
-    )
 }

@@ -13,6 +13,7 @@ use gst::meta::CustomMeta;
 use crate::core::detector::ThresholdSource;
 use crate::core::histogram::{self, Gain, HistogramParams, Normalize};
 use crate::core::memory::strips::worst_strip;
+use crate::core::memory::thumbnails::is_thumbnail_jpeg;
 use crate::core::pose::Pose;
 
 pub const POSE_META_NAME: &str = "GstNoveltyPoseMeta";
@@ -558,9 +559,6 @@ pub struct ReferenceMeta {
     pub jpeg: Vec<u8>,
 }
 
-/// A reference larger than this is no thumbnail of ours.
-const MAX_REFERENCE_BYTES: usize = 1 << 20;
-
 impl ReferenceMeta {
     /// Attaches the reference to `buffer`, replacing any it had.
     pub fn add(&self, buffer: &mut gst::BufferRef) -> Result<(), glib::BoolError> {
@@ -579,7 +577,7 @@ impl ReferenceMeta {
         let m = REFERENCE_META_NAME;
         let unit = get_u32(m, s, "unit")?;
         let jpeg = get_bytes(m, s, "jpeg")?;
-        if jpeg.len() > MAX_REFERENCE_BYTES || !jpeg.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        if !is_thumbnail_jpeg(&jpeg) {
             return Err(meta_error(
                 m,
                 format!("`jpeg` ({} bytes) is not a JPEG thumbnail", jpeg.len()),

@@ -157,28 +157,40 @@ fn the_journal_has_a_json_line_per_message_and_an_unwritable_one_is_refused_at_s
     let again = std::fs::read_to_string(&journal).unwrap().lines().count();
     assert_eq!(again, 2 * lines.len());
 
-    common::init();
     let bad = dir.join("no-such-dir").join("events.jsonl");
-    let pipeline = common::launch(&format!(
+    let text = common::start_error(&format!(
         "videotestsrc num-buffers=1 ! changeevents location=\"{}\" ! fakesink",
         bad.display()
     ));
-    let _ = pipeline.set_state(gst::State::Playing);
-    let msg = pipeline
-        .bus()
-        .unwrap()
-        .timed_pop_filtered(gst::ClockTime::from_seconds(10), &[gst::MessageType::Error])
-        .expect("an error at start");
-    let gst::MessageView::Error(e) = msg.view() else {
-        unreachable!()
-    };
-    let text = e.error().to_string();
     assert!(
         text.contains("Cannot append events to") && text.contains("no-such-dir"),
         "{text}"
     );
-    pipeline.set_state(gst::State::Null).unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_camera_or_prefix_that_cannot_name_files_and_topics_is_refused_at_start() {
+    for (props, says) in [
+        ("camera=hall/left", "'/'"),
+        ("camera=\"\"", "it is empty"),
+        ("camera=door+1", "'+'"),
+        ("mqtt-broker=mqtt://127.0.0.1:1 mqtt-prefix=site/#", "'#'"),
+    ] {
+        let text = common::start_error(&format!(
+            "videotestsrc num-buffers=1 ! changeevents {props} ! fakesink"
+        ));
+        assert!(
+            text.contains("cannot name events, files and MQTT topics") && text.contains(says),
+            "{props}: {text}"
+        );
+    }
+    // A prefix with levels is a topic like any other.
+    let ev = events(
+        "mqtt-broker=mqtt://127.0.0.1:1 mqtt-prefix=site/novelty",
+        &incident(),
+    );
+    assert_eq!(ev.first().unwrap().get::<String>("type").unwrap(), "new");
 }
 
 #[test]
@@ -252,4 +264,40 @@ fn snapshots_need_raw_video() {
     let f = alarm(1.0, 0, (0, 0, 2, 2));
     assert_eq!(h.push(buffer(0, &f)), Err(gst::FlowError::NotNegotiated));
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_malformed_reference_meta_is_warned_about_once_and_the_event_goes_on() {
+    common::init();
+    let mut h = gst_check::Harness::new("changeevents");
+    let bus = gst::Bus::new();
+    h.element().unwrap().set_bus(Some(&bus));
+    h.set_src_caps_str("video/x-raw,format=RGB,width=64,height=48,framerate=10/1");
+    for k in 0..3 {
+        let mut b = buffer(k, &alarm(2.0, 1, (1, 1, 4, 4)));
+        let mut m =
+            gst::meta::CustomMeta::add(b.get_mut().unwrap(), "GstNoveltyReferenceMeta").unwrap();
+        m.mut_structure().set("unit", 1u32);
+        m.mut_structure()
+            .set("jpeg", glib::Bytes::from(&b"not a jpeg"[..]));
+        h.push_and_pull(b).unwrap();
+    }
+    let (mut warnings, mut events) = (Vec::new(), 0);
+    while let Some(m) = bus.pop() {
+        match m.view() {
+            gst::MessageView::Warning(w) => warnings.push(w.error().to_string()),
+            gst::MessageView::Element(e)
+                if e.structure().is_some_and(|s| s.name() == "novelty-event") =>
+            {
+                events += 1
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("GstNoveltyReferenceMeta") && warnings[0].contains("not a JPEG"),
+        "{warnings:?}"
+    );
+    assert_eq!(events, 1, "the event began without its reference");
 }

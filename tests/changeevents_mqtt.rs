@@ -363,29 +363,17 @@ fn a_broker_that_never_answers_blocks_nothing_and_drops_are_counted() {
 
 #[test]
 fn a_wrong_broker_url_is_an_error_at_start() {
-    common::init();
     for (url, says) in [
         ("http://127.0.0.1:1883", "does not start with mqtt://"),
         ("mqtt://host:70000", "port"),
         ("mqtts://host", "TLS"),
     ] {
-        let pipeline = common::launch(&format!(
+        let text = common::start_error(&format!(
             "videotestsrc num-buffers=1 ! changeevents mqtt-broker={url} ! fakesink"
         ));
-        let _ = pipeline.set_state(gst::State::Playing);
-        let msg = pipeline
-            .bus()
-            .unwrap()
-            .timed_pop_filtered(gst::ClockTime::from_seconds(10), &[gst::MessageType::Error])
-            .expect("an error at start");
-        let gst::MessageView::Error(e) = msg.view() else {
-            unreachable!()
-        };
-        let text = e.error().to_string();
         assert!(
             text.contains(url) && text.contains(says) && text.contains("mqtt://HOST[:PORT]"),
             "{url}: {text}"
         );
-        pipeline.set_state(gst::State::Null).unwrap();
     }
 }

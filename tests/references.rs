@@ -6,7 +6,7 @@
 
 mod common;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use gst::prelude::*;
 use gstnovelty::meta::{ReferenceMeta, ScoreMeta};
@@ -54,6 +54,27 @@ fn learn(model: &Path, props: &str) {
             ),
         );
     }
+}
+
+/// Detects the ball against `model` with changeoverlay and changeevents (journal and
+/// snapshots in `d`): the buffers out, the journal's last line, the snapshot directory.
+fn detect_events(d: &Path, model: &Path) -> (Vec<gst::Buffer>, serde_json::Value, PathBuf) {
+    let snaps = d.join("snaps");
+    let journal = d.join("events.jsonl");
+    let out = run(
+        "ball",
+        30,
+        &format!(
+            "colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay \
+             ! changeevents location=\"{}\" snapshot-dir=\"{}\"",
+            model.display(),
+            journal.display(),
+            snaps.display()
+        ),
+    );
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let end = serde_json::from_str(text.lines().last().expect("an event")).unwrap();
+    (out, end, snaps)
 }
 
 fn version(model: &Path) -> u32 {
@@ -113,22 +134,7 @@ fn an_event_has_its_snapshot_and_the_memory_s_reference_beside_it() {
     let d = dir("event");
     let model = d.join("m.gng");
     learn(&model, "");
-    let snaps = d.join("snaps");
-    let journal = d.join("events.jsonl");
-    run(
-        "ball",
-        30,
-        &format!(
-            "colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay \
-             ! changeevents location=\"{}\" snapshot-dir=\"{}\"",
-            model.display(),
-            journal.display(),
-            snaps.display()
-        ),
-    );
-    let text = std::fs::read_to_string(&journal).unwrap();
-    let end: serde_json::Value =
-        serde_json::from_str(text.lines().last().expect("an event")).unwrap();
+    let (_, end, _) = detect_events(&d, &model);
     assert_eq!(end["type"], "end");
     let snapshot = image::open(end["snapshot"].as_str().unwrap()).unwrap();
     assert_eq!((snapshot.width(), snapshot.height()), (160, 120));
@@ -155,19 +161,7 @@ fn a_model_without_thumbnails_still_works_and_its_events_have_no_reference() {
     );
     let memory = gstnovelty::core::model::load(&model).unwrap();
     assert!(memory.thumbnails().is_empty());
-    let snaps = d.join("snaps");
-    let journal = d.join("events.jsonl");
-    let out = run(
-        "ball",
-        30,
-        &format!(
-            "colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay \
-             ! changeevents location=\"{}\" snapshot-dir=\"{}\"",
-            model.display(),
-            journal.display(),
-            snaps.display()
-        ),
-    );
+    let (out, end, snaps) = detect_events(&d, &model);
     assert!(
         out.iter()
             .all(|b| ReferenceMeta::read(b).unwrap().is_none())
@@ -176,8 +170,6 @@ fn a_model_without_thumbnails_still_works_and_its_events_have_no_reference() {
         out.iter()
             .any(|b| ScoreMeta::read(b).unwrap().unwrap().changed)
     );
-    let text = std::fs::read_to_string(&journal).unwrap();
-    let end: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
     assert_eq!(end["type"], "end");
     assert!(end["reference"].is_null());
     assert!(Path::new(end["snapshot"].as_str().unwrap()).exists());

@@ -3,10 +3,19 @@
 
 /// An error message as one line: the error and, when there is one, its debug detail.
 pub fn describe(e: &gst::message::Error) -> String {
+    one_line(e.error(), e.debug())
+}
+
+/// A warning message as one line, as `describe` does errors.
+#[allow(dead_code)]
+pub fn describe_warning(w: &gst::message::Warning) -> String {
+    one_line(w.error(), w.debug())
+}
+
+fn one_line(error: gst::glib::Error, debug: Option<gst::glib::GString>) -> String {
     format!(
-        "{}{}",
-        e.error(),
-        e.debug().map(|d| format!(" ({d})")).unwrap_or_default()
+        "{error}{}",
+        debug.map(|d| format!(" ({d})")).unwrap_or_default()
     )
 }
 

@@ -115,6 +115,8 @@ pub struct ChangeEvents {
     state: Mutex<Option<State>>,
     /// Events begun since the element was made: the sequence number in their ids.
     started: AtomicU64,
+    /// A malformed pose or reference meta was warned about (once a stream).
+    warned_meta: std::sync::atomic::AtomicBool,
 }
 
 #[glib::object_subclass]
@@ -318,6 +320,14 @@ impl BaseTransformImpl for ChangeEvents {
 
     fn start(&self) -> Result<(), gst::ErrorMessage> {
         let s = self.settings.lock().unwrap().clone();
+        self.warned_meta.store(false, Ordering::Relaxed);
+        // The camera names ids, files and topics; the prefix, topics. A `/` in the camera
+        // would make a snapshot's name a path, and MQTT refuses `+` and `#` in topics it
+        // publishes to: the client would retry such a message for ever.
+        check_name("camera", &s.camera, false)?;
+        if s.mqtt_broker.as_deref().is_some_and(|b| !b.is_empty()) {
+            check_name("mqtt-prefix", &s.mqtt_prefix, true)?;
+        }
         let journal = match s.location.as_deref() {
             None | Some("") => None,
             Some(l) => {
@@ -457,8 +467,15 @@ impl BaseTransformImpl for ChangeEvents {
     fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
         let events = self.settings.lock().unwrap().events;
         let score = ScoreMeta::read(buf);
-        let pose = PoseMeta::read(buf).ok().flatten().map(|p| p.pose());
+        // A malformed pose or reference meta leaves the event without it, said once.
+        let mut malformed = None;
+        let pose = PoseMeta::read(buf)
+            .map_err(|e| malformed = Some(e))
+            .ok()
+            .flatten()
+            .map(|p| p.pose());
         let reference = ReferenceMeta::read(buf)
+            .map_err(|e| malformed = Some(e))
             .ok()
             .flatten()
             .map(|r| std::sync::Arc::<[u8]>::from(r.jpeg));
@@ -477,6 +494,19 @@ impl BaseTransformImpl for ChangeEvents {
             .collect();
         let times = self.times_of(buf);
 
+        // Posted before the state is locked: a bus handler may read a property that locks it.
+        if let Some(e) = malformed
+            && !self.warned_meta.swap(true, Ordering::Relaxed)
+        {
+            gst::element_imp_warning!(
+                self,
+                gst::StreamError::Format,
+                (
+                    "Ignoring a meta: {}; events go on without it (said once)",
+                    e
+                )
+            );
+        }
         let mut guard = self.state.lock().unwrap();
         let state = guard.as_mut().ok_or(gst::FlowError::Flushing)?;
         state.tracker.set_settings(events);
@@ -513,15 +543,19 @@ impl BaseTransformImpl for ChangeEvents {
             regions: &regions,
             reference: reference.is_some(),
         };
-        let camera = state.camera.clone();
-        let notices = state.tracker.observe(&observation, || self.new_id(&camera));
+        let camera = &state.camera;
+        let notices = state.tracker.observe(&observation, || self.new_id(camera));
         // The ends first, with the peak of the event they end; then this frame, if it is the
         // peak of the event now open; then the new event's and the updates' snapshots.
         let (ends, rest): (Vec<&Notice>, Vec<&Notice>) =
             notices.iter().partition(|n| n.kind == NoticeKind::End);
         ends.iter().for_each(|n| snapshot(state, n));
-        if let (Some(snapshots), Some(open)) = (state.snapshots.as_mut(), state.tracker.open())
-            && open.peak.timestamp == observation.times.timestamp
+        // Copied only when a snapshot can be made of it (raw video).
+        if let (Some(snapshots), Some(open), true) = (
+            state.snapshots.as_mut(),
+            state.tracker.open(),
+            state.video.is_some(),
+        ) && open.peak.timestamp == observation.times.timestamp
             && open.last.timestamp == observation.times.timestamp
             && let Ok(copy) = buf.copy_deep()
         {
@@ -533,8 +567,11 @@ impl BaseTransformImpl for ChangeEvents {
             snapshots.handed = false;
         }
         rest.iter().for_each(|n| snapshot(state, n));
+        if notices.is_empty() {
+            return Ok(gst::FlowSuccess::Ok);
+        }
         self.publish(state, &notices);
-        let dir = state.snapshot_dir();
+        let (camera, dir) = (state.camera.clone(), state.snapshot_dir());
         drop(guard);
         for notice in &notices {
             self.post(notice, &camera, dir.as_deref());
@@ -636,6 +673,30 @@ impl ChangeEvents {
             .obj()
             .post_message(gst::message::Element::builder(s).src(&*self.obj()).build());
     }
+}
+
+/// Refuses a name that cannot stand in an id, a file name (`/` unless `slashes`) or an MQTT
+/// topic: empty, with a control character, `+` or `#`.
+fn check_name(property: &str, value: &str, slashes: bool) -> Result<(), gst::ErrorMessage> {
+    let bad = value
+        .chars()
+        .find(|&c| c.is_control() || c == '+' || c == '#' || (!slashes && c == '/'));
+    if value.is_empty() || bad.is_some() {
+        return Err(gst::error_msg!(
+            gst::ResourceError::Settings,
+            (
+                "{} \"{}\" cannot name events, files and MQTT topics{}: use letters, digits, \
+                 '-', '_' or '.'",
+                property,
+                value.escape_debug(),
+                bad.map_or(" (it is empty)".to_string(), |c| format!(
+                    " (it holds {:?})",
+                    c
+                ))
+            )
+        ));
+    }
+    Ok(())
 }
 
 /// Queues the snapshot of `notice`'s event when its peak moved since the last snapshot handed

@@ -225,6 +225,13 @@ impl Publisher {
                         }
                     };
                     let Some(m) = message else { break };
+                    // The client refuses an invalid topic as it refuses a full queue: retried,
+                    // it would hold every message behind it. The element checks its names at
+                    // start; this keeps the queue moving whatever gets here.
+                    if !rumqttc::valid_topic(&m.topic) {
+                        s.dropped.fetch_add(1, Ordering::Relaxed);
+                        continue;
+                    }
                     // The client's own queue is small; while it is full (the broker slow or
                     // away) wait, unless the stop's time is up.
                     let mut m = Some(m);

@@ -36,15 +36,15 @@ use crate::core::memory::Memory;
 use crate::core::memory::calibration::{UnitCalibration, UnitStats};
 use crate::core::memory::features::{FeatureLayout, LOG_EPSILON, POSE_DIMS};
 use crate::core::memory::growth::Growth;
-use crate::core::memory::thumbnails::{Thumbnail, Thumbnails};
+use crate::core::memory::thumbnails::{
+    MAX_THUMBNAIL_BYTES, Thumbnail, Thumbnails, is_thumbnail_jpeg,
+};
 use crate::core::memory::units::{LEVELS, Units};
 
 pub const MAGIC: [u8; 8] = *b"NOVGNG\r\n";
 pub const VERSION: u32 = 4;
 /// The version of a model without thumbnails.
 const VERSION_WITHOUT_THUMBNAILS: u32 = 3;
-/// A thumbnail is a few KB; a larger one is no thumbnail of ours.
-const MAX_THUMBNAIL_BYTES: usize = 1 << 20;
 const HEADER_LEN: usize = 124;
 const LEGACY_HEADER_LEN: usize = 104;
 // Far above any real model (a million units of 4 KB): a header claiming more is corrupt, and
@@ -445,7 +445,7 @@ fn read_thumbnails(r: &mut Reader, units: usize) -> Result<Thumbnails, ModelErro
             )));
         }
         let jpeg = r.bytes(len)?;
-        if len > 0 && !jpeg.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        if len > 0 && !is_thumbnail_jpeg(jpeg) {
             return Err(invalid(format!("unit {u}'s thumbnail is not a JPEG")));
         }
         slots.push((len > 0).then(|| Thumbnail {

@@ -211,3 +211,23 @@ pub fn quantile_threshold(baseline: &[f64], rate: f64) -> f64 {
     let k = ((1.0 - rate) * s.len() as f64).floor() as usize;
     s[k.min(s.len() - 1)]
 }
+
+/// The text of the error a pipeline posts when it is started, and it set back to NULL; fails
+/// when none comes within ten seconds.
+pub fn start_error(description: &str) -> String {
+    use gst::prelude::*;
+    init();
+    let pipeline = launch(description);
+    let _ = pipeline.set_state(gst::State::Playing);
+    let msg = pipeline
+        .bus()
+        .unwrap()
+        .timed_pop_filtered(gst::ClockTime::from_seconds(10), &[gst::MessageType::Error])
+        .unwrap_or_else(|| panic!("no error at start of {description}"));
+    let text = match msg.view() {
+        gst::MessageView::Error(e) => e.error().to_string(),
+        _ => unreachable!("filtered for errors"),
+    };
+    pipeline.set_state(gst::State::Null).unwrap();
+    text
+}

@@ -21,18 +21,40 @@ pub struct Thumbnail {
     pub moved: f32,
 }
 
-/// The units' thumbnails, one slot a unit.
+/// Bytes a thumbnail takes on the heap besides its JPEG.
+const THUMBNAIL_OVERHEAD: usize = 24;
+
+/// The largest thumbnail a model file or a meta may hold: ours are a few KB.
+pub const MAX_THUMBNAIL_BYTES: usize = 1 << 20;
+
+/// Whether `bytes` can be a thumbnail: a JPEG (its start-of-image marker) of at most
+/// `MAX_THUMBNAIL_BYTES`. What the model decoder and the reference meta's reader accept.
+pub fn is_thumbnail_jpeg(bytes: &[u8]) -> bool {
+    bytes.len() <= MAX_THUMBNAIL_BYTES && bytes.starts_with(&[0xFF, 0xD8, 0xFF])
+}
+
+/// The units' thumbnails, one slot a unit, and the bytes they take (kept as they change:
+/// asked for every frame, it must not walk every unit).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Thumbnails {
     slots: Vec<Option<Thumbnail>>,
+    bytes: usize,
+}
+
+fn size(t: &Option<Thumbnail>) -> usize {
+    t.as_ref().map_or(0, |t| t.jpeg.len() + THUMBNAIL_OVERHEAD)
 }
 
 impl Thumbnails {
     pub fn from_slots(slots: Vec<Option<Thumbnail>>) -> Self {
-        Thumbnails { slots }
+        let bytes = slots.iter().map(size).sum();
+        Thumbnails { slots, bytes }
     }
 
     pub fn resize(&mut self, units: usize) {
+        for t in self.slots.iter().skip(units) {
+            self.bytes -= size(t);
+        }
         self.slots.resize(units, None);
     }
 
@@ -53,6 +75,8 @@ impl Thumbnails {
         if unit >= self.slots.len() {
             self.slots.resize(unit + 1, None);
         }
+        self.bytes -= size(&self.slots[unit]);
+        self.bytes += thumbnail.jpeg.len() + THUMBNAIL_OVERHEAD;
         self.slots[unit] = Some(thumbnail);
     }
 
@@ -63,7 +87,7 @@ impl Thumbnails {
     /// Unit `unit` removed, the last unit taking its place.
     pub fn swap_remove(&mut self, unit: usize) {
         if unit < self.slots.len() {
-            self.slots.swap_remove(unit);
+            self.bytes -= size(&self.slots.swap_remove(unit));
         }
     }
 
@@ -72,6 +96,7 @@ impl Thumbnails {
         if self.get(into).is_none()
             && let Some(t) = self.slots.get_mut(from).and_then(Option::take)
         {
+            self.bytes -= t.jpeg.len() + THUMBNAIL_OVERHEAD;
             self.set(into, t);
         }
     }
@@ -82,7 +107,7 @@ impl Thumbnails {
 
     /// Bytes the thumbnails take, apart from the memory's own.
     pub fn bytes(&self) -> usize {
-        self.slots.iter().flatten().map(|t| t.jpeg.len() + 24).sum()
+        self.bytes
     }
 
     pub fn is_empty(&self) -> bool {
@@ -157,6 +182,15 @@ mod tests {
         t.merge(1, 2);
         assert_eq!(t.get(1).map(|x| x.jpeg[0]), Some(1), "its own kept");
         assert_eq!(t.count(), 2);
-        assert_eq!(t.bytes(), 2 * (4 + 24));
+        assert_eq!(t.bytes(), 2 * (4 + THUMBNAIL_OVERHEAD));
+        let counted: usize = t.slots().iter().map(size).sum();
+        assert_eq!(counted, t.bytes(), "the running count is the sum");
+        t.set(1, thumb(9, 2.0));
+        t.resize(1);
+        assert_eq!(t.bytes(), 0);
+        assert_eq!(
+            Thumbnails::from_slots(vec![Some(thumb(1, 0.0)), None]).bytes(),
+            28
+        );
     }
 }
