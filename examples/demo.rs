@@ -2,10 +2,11 @@
 // The whole product on a built-in default: walks through a room papered with photographs,
 // with a pose sidecar; learn, calibrate, then detect with a new picture hung on the wall,
 // all through real GStreamer pipelines of the plugin's elements. Writes to demo-output/:
-// scores.csv, score.png (the score over the frames with the threshold and the frames judged
-// changed, like the paper's Fig. 4), stills of changed frames, the events (changeevents:
-// events.jsonl, and events/ with a snapshot of each one's peak), and the detection video
-// (H.264 MP4 when x264enc is installed, else numbered PNG frames).
+// scores.csv, score.png (drawn with plotters: the score over time with the threshold, the
+// alarm spans and the frames with the new picture in view, like the paper's Fig. 4), stills of
+// changed frames, the events (changeevents: events.jsonl, and events/ with a snapshot of each
+// one's peak), and the detection video (H.264 MP4 when x264enc is installed, else numbered PNG
+// frames).
 //
 // On a user's own footage, `--video FILE [--pose FILE] [--model FILE]`: when the model does not
 // exist yet, the video is learnt and calibrated into it; when it does, the video is detected
@@ -23,6 +24,8 @@ use gstnovelty::meta::ScoreMeta;
 
 #[allow(dead_code)]
 mod common;
+#[path = "common/plot.rs"]
+mod plot;
 use novelty_testkit::site::{self, PhotoSite, Recording};
 
 const W: usize = 160;
@@ -168,55 +171,6 @@ fn write_pngs(frames: &[&[u8]], pattern: &Path, width: usize, height: usize) -> 
     .map(|_| ())
 }
 
-/// The score over the frames (the paper's Fig. 4): scores in blue, the threshold in red,
-/// changed frames marked by a red tick, frames where the new picture is visible shaded.
-fn plot(scores: &[(f64, f64, bool)], visible: &[bool]) -> (Vec<u8>, usize, usize) {
-    let (pw, ph) = (800usize, 300usize);
-    let mut img = vec![255u8; pw * ph * 3];
-    let max = scores
-        .iter()
-        .map(|s| s.0.max(s.1))
-        .fold(f64::MIN_POSITIVE, f64::max)
-        * 1.1;
-    let n = scores.len().max(2);
-    let x_of = |i: usize| i * (pw - 1) / (n - 1);
-    let y_of = |v: f64| ph - 1 - ((v / max).clamp(0.0, 1.0) * (ph - 20) as f64) as usize;
-    let mut put = |x: usize, y: usize, c: [u8; 3]| {
-        if x < pw && y < ph {
-            img[(y * pw + x) * 3..(y * pw + x) * 3 + 3].copy_from_slice(&c);
-        }
-    };
-    for (i, &v) in visible.iter().enumerate() {
-        if v {
-            for x in x_of(i)..=x_of(i + 1).min(pw - 1) {
-                for y in 0..ph {
-                    put(x, y, [225, 235, 250]);
-                }
-            }
-        }
-    }
-    for (i, &(score, threshold, changed)) in scores.iter().enumerate() {
-        put(x_of(i), y_of(threshold), [220, 0, 0]);
-        if changed {
-            for y in 0..8 {
-                put(x_of(i), y, [220, 0, 0]);
-            }
-        }
-        if i + 1 < scores.len() {
-            // A line to the next score.
-            let (x0, y0, x1, y1) = (x_of(i), y_of(score), x_of(i + 1), y_of(scores[i + 1].0));
-            let steps = (x1 - x0).max(y0.abs_diff(y1)).max(1);
-            for s in 0..=steps {
-                let x = x0 + (x1 - x0) * s / steps;
-                let y = (y0 as i64 + (y1 as i64 - y0 as i64) * s as i64 / steps as i64) as usize;
-                put(x, y, [0, 60, 200]);
-                put(x, y + 1, [0, 60, 200]);
-            }
-        }
-    }
-    (img, pw, ph)
-}
-
 fn main() {
     let args = match parse_args() {
         Ok(a) => a,
@@ -355,6 +309,7 @@ impl Detection {
 /// frame the added object covers, when known), score.png and the stills; then the summary.
 fn report(
     out: &Path,
+    title: &str,
     det: &Detection,
     truth: Option<&[f64]>,
     video_path: &Path,
@@ -382,7 +337,19 @@ fn report(
         || vec![false; det.scores.len()],
         |t| t.iter().map(|&s| s > 0.01).collect(),
     );
-    let (img, pw, ph) = plot(&det.scores, &visible);
+    let frames: Vec<plot::Frame> = det
+        .scores
+        .iter()
+        .enumerate()
+        .map(|(i, &(score, threshold, _))| plot::Frame {
+            time: det.times[i],
+            score,
+            threshold,
+            alarm: det.alarms[i],
+            in_view: truth.map(|_| visible[i]),
+        })
+        .collect();
+    let (img, pw, ph) = plot::score_plot(title, &frames)?;
     write_pngs(&[&img], &out.join("score.png"), pw, ph)?;
     // Stills of an earlier run in the same folder would pass for this one's.
     if let Ok(entries) = std::fs::read_dir(out) {
@@ -655,7 +622,11 @@ fn footage(args: &Args, video: &Path) -> Result<(), String> {
         }
     })?;
     det.take_messages(&messages);
-    report(out, &det, None, &video_path)
+    let title = format!(
+        "Novelty score of {}",
+        video.file_name().unwrap_or_default().to_string_lossy()
+    );
+    report(out, &title, &det, None, &video_path)
 }
 
 fn demo(args: &Args) -> Result<(), String> {
@@ -781,7 +752,13 @@ fn demo(args: &Args) -> Result<(), String> {
             out.display()
         );
     }
-    report(out, &det, Some(&truth), &video_path)?;
+    report(
+        out,
+        "Detect walk with a new picture hung up (cf. the paper's Fig. 4)",
+        &det,
+        Some(&truth),
+        &video_path,
+    )?;
     println!("  model: {}", model.display());
     Ok(())
 }
