@@ -9,7 +9,7 @@ use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use crate::core::frame::{Frame, PixelFormat};
 
 /// The formats the video elements read, and the core layout of each.
-pub(crate) const FORMATS: [(VideoFormat, PixelFormat); 13] = [
+pub(crate) const FORMATS: [(VideoFormat, PixelFormat); 18] = [
     (VideoFormat::Rgb, PixelFormat::Rgb),
     (VideoFormat::Bgr, PixelFormat::Bgr),
     (VideoFormat::Rgbx, PixelFormat::Rgbx),
@@ -23,6 +23,11 @@ pub(crate) const FORMATS: [(VideoFormat, PixelFormat); 13] = [
     (VideoFormat::I420, PixelFormat::I420),
     (VideoFormat::Nv12, PixelFormat::Nv12),
     (VideoFormat::Yuy2, PixelFormat::Yuy2),
+    (VideoFormat::Nv21, PixelFormat::Nv21),
+    (VideoFormat::Y42b, PixelFormat::Y42b),
+    (VideoFormat::Y444, PixelFormat::Y444),
+    (VideoFormat::I42010le, PixelFormat::I420_10le),
+    (VideoFormat::P01010le, PixelFormat::P010),
 ];
 
 /// The YUV matrix and range the caps' colorimetry asks for.

@@ -31,7 +31,37 @@ fn layout(format: &str) -> PixelFormat {
         "RGB" => PixelFormat::Rgb,
         "BGRx" => PixelFormat::Bgrx,
         "I420" => PixelFormat::I420,
+        "NV12" => PixelFormat::Nv12,
+        "NV21" => PixelFormat::Nv21,
+        "YUY2" => PixelFormat::Yuy2,
+        "Y42B" => PixelFormat::Y42b,
+        "Y444" => PixelFormat::Y444,
+        "I420_10LE" => PixelFormat::I420_10le,
+        "P010_10LE" => PixelFormat::P010,
         other => panic!("{other}"),
+    }
+}
+
+/// Every layout the element reads that differs in where it keeps its samples.
+const LAYOUTS: [&str; 10] = [
+    "RGB",
+    "BGRx",
+    "I420",
+    "NV12",
+    "NV21",
+    "YUY2",
+    "Y42B",
+    "Y444",
+    "I420_10LE",
+    "P010_10LE",
+];
+
+/// The pixels that share one chroma sample, horizontally and vertically.
+fn chroma_block(format: &str) -> (u32, u32) {
+    match format {
+        "I420" | "NV12" | "NV21" | "I420_10LE" | "P010_10LE" => (2, 2),
+        "YUY2" | "Y42B" => (2, 1),
+        _ => (1, 1),
     }
 }
 
@@ -170,10 +200,11 @@ fn rgb_at(buffer: &gst::Buffer, format: &str, x: u32, y: u32) -> [u8; 3] {
     })
 }
 
+/// The 8-bit luma of a YUV pixel.
 fn luma_at(buffer: &gst::Buffer, format: &str, x: u32, y: u32) -> u8 {
-    let info = info(format);
-    let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer.as_ref(), &info).unwrap();
-    frame.plane_data(0).unwrap()[y as usize * frame.plane_stride()[0] as usize + x as usize]
+    common::with_core_frame(buffer, &info(format), layout(format), yuv(), |core| {
+        core.yuv_at(x as usize, y as usize).0
+    })
 }
 
 fn in_patch(x: u32, y: u32, p: [u32; 4]) -> bool {
@@ -252,7 +283,8 @@ fn the_mask_follows_the_histograms_gain_under_other_light() {
 
 #[test]
 fn mask_mode_marks_exactly_the_patch_in_every_layout() {
-    for format in ["RGB", "BGRx", "I420"] {
+    for format in LAYOUTS {
+        let (bx, by) = chroma_block(format);
         let mut h = harness(format, "mode=mask");
         let out = h
             .push_and_pull(frame_with_metas(format, &[PATCH], true, 0))
@@ -262,9 +294,9 @@ fn mask_mode_marks_exactly_the_patch_in_every_layout() {
                 let px = rgb_at(&out, format, x, y);
                 let white = px.iter().all(|&c| c > 240);
                 let black = px.iter().all(|&c| c < 15);
-                if format == "I420" && (x % 2 == 1 || y % 2 == 1) {
-                    // Chroma is shared by 2×2 pixels and painted from the top-left one: judge
-                    // these by their luma.
+                if x % bx != 0 || y % by != 0 {
+                    // Chroma is shared by a block of pixels and painted from the top-left one:
+                    // judge the others by their luma.
                     let luma = luma_at(&out, format, x, y);
                     assert_eq!(
                         luma == 235,
@@ -287,7 +319,7 @@ fn mask_mode_marks_exactly_the_patch_in_every_layout() {
 
 #[test]
 fn overlay_mode_paints_the_patch_green_and_leaves_the_rest() {
-    for format in ["RGB", "BGRx", "I420"] {
+    for format in LAYOUTS {
         let mut h = harness(format, "mode=overlay");
         let input = frame_with_metas(format, &[PATCH], true, 0);
         let before = input.copy_deep().unwrap();
@@ -310,7 +342,7 @@ fn overlay_mode_paints_the_patch_green_and_leaves_the_rest() {
 
 #[test]
 fn heatmap_mode_is_dark_where_the_excess_is_large() {
-    for format in ["RGB", "I420"] {
+    for format in ["RGB", "I420", "Y444", "P010_10LE"] {
         let mut h = harness(format, "mode=heatmap");
         let out = h
             .push_and_pull(frame_with_metas(format, &[PATCH], true, 0))

@@ -93,6 +93,11 @@ fn histogrammer_is_reusable_across_sizes_and_formats() {
         (PixelFormat::I420, 16, 12),
         (PixelFormat::Yuy2, 41, 3),
         (PixelFormat::Nv12, 40, 30),
+        (PixelFormat::P010, 21, 7),
+        (PixelFormat::Y444, 40, 30),
+        (PixelFormat::Nv21, 40, 30),
+        (PixelFormat::I420_10le, 13, 11),
+        (PixelFormat::Y42b, 40, 30),
     ]
     .into_iter()
     .enumerate()
@@ -101,6 +106,86 @@ fn histogrammer_is_reusable_across_sizes_and_formats() {
         let frame = owned.frame(yuv);
         assert_eq!(h.compute(&frame), reference_histogram(&frame, params));
     }
+}
+
+/// Each YUV layout's samples where GStreamer puts them, read back by `Frame::yuv_at`: a 4×2
+/// frame whose pixel (x, y) has Y = 10·(x + 1) + y, and chroma sample (cx, cy) U = 100 + cx +
+/// 10·cy, V = 200 + cx + 10·cy (over the pixels it covers).
+#[test]
+fn every_yuv_layout_is_read_where_its_samples_are() {
+    let luma = |x: usize, y: usize| (10 * (x + 1) + y) as u8;
+    let (u_of, v_of) = (
+        |cx: usize, cy: usize| (100 + cx + 10 * cy) as u8,
+        |cx: usize, cy: usize| (200 + cx + 10 * cy) as u8,
+    );
+    let wide_low = |v: u8| (u16::from(v) << 2 | 3).to_le_bytes();
+    let wide_high = |v: u8| ((u16::from(v) << 8) | 0x3F).to_le_bytes();
+    let (w, h) = (4usize, 2usize);
+    let y_plane: Vec<u8> = (0..h)
+        .flat_map(|y| (0..w).map(move |x| luma(x, y)))
+        .collect();
+    let half: Vec<u8> = (0..2).map(|cx| u_of(cx, 0)).collect();
+    let half_v: Vec<u8> = (0..2).map(|cx| v_of(cx, 0)).collect();
+    let uv: Vec<u8> = (0..2).flat_map(|cx| [u_of(cx, 0), v_of(cx, 0)]).collect();
+    let vu: Vec<u8> = (0..2).flat_map(|cx| [v_of(cx, 0), u_of(cx, 0)]).collect();
+    let u422: Vec<u8> = (0..h)
+        .flat_map(|cy| (0..2).map(move |cx| u_of(cx, cy)))
+        .collect();
+    let v422: Vec<u8> = (0..h)
+        .flat_map(|cy| (0..2).map(move |cx| v_of(cx, cy)))
+        .collect();
+    let u444: Vec<u8> = (0..h)
+        .flat_map(|cy| (0..w).map(move |cx| u_of(cx, cy)))
+        .collect();
+    let v444: Vec<u8> = (0..h)
+        .flat_map(|cy| (0..w).map(move |cx| v_of(cx, cy)))
+        .collect();
+    let widen = |p: &[u8], f: &dyn Fn(u8) -> [u8; 2]| p.iter().flat_map(|&v| f(v)).collect();
+    // (format, its planes, the pixels a chroma sample covers across and down)
+    type Case = (PixelFormat, Vec<Vec<u8>>, (usize, usize));
+    let cases: Vec<Case> = vec![
+        (
+            PixelFormat::I420,
+            vec![y_plane.clone(), half.clone(), half_v.clone()],
+            (2, 2),
+        ),
+        (PixelFormat::Nv12, vec![y_plane.clone(), uv.clone()], (2, 2)),
+        (PixelFormat::Nv21, vec![y_plane.clone(), vu], (2, 2)),
+        (PixelFormat::Y42b, vec![y_plane.clone(), u422, v422], (2, 1)),
+        (PixelFormat::Y444, vec![y_plane.clone(), u444, v444], (1, 1)),
+        (
+            PixelFormat::I420_10le,
+            vec![
+                widen(&y_plane, &wide_low),
+                widen(&half, &wide_low),
+                widen(&half_v, &wide_low),
+            ],
+            (2, 2),
+        ),
+        (
+            PixelFormat::P010,
+            vec![widen(&y_plane, &wide_high), widen(&uv, &wide_high)],
+            (2, 2),
+        ),
+    ];
+    for (format, planes, (sx, sy)) in cases {
+        let strides: Vec<usize> = (0..planes.len())
+            .map(|p| format.plane_extent(p, w, h).1)
+            .collect();
+        let refs: Vec<&[u8]> = planes.iter().map(Vec::as_slice).collect();
+        let frame = Frame::new(format, w, h, &refs, &strides, YuvToRgb::default()).unwrap();
+        for y in 0..h {
+            for x in 0..w {
+                let want = (luma(x, y), u_of(x / sx, y / sy), v_of(x / sx, y / sy));
+                assert_eq!(frame.yuv_at(x, y), want, "{format:?} ({x},{y})");
+            }
+        }
+    }
+    // Beyond 10 bits, I420_10LE saturates; P010's low 6 bits are not read.
+    assert_eq!(gstnovelty::core::frame::sample_10le(0xFF, 0xFF), 255);
+    assert_eq!(gstnovelty::core::frame::sample_10le(0xFF, 0x03), 255);
+    assert_eq!(gstnovelty::core::frame::sample_10le(0xFC, 0x02), 191);
+    assert_eq!(gstnovelty::core::frame::sample_p010(0xFF, 0x80), 128);
 }
 
 #[test]
@@ -205,6 +290,11 @@ fn layout(format: gst_video::VideoFormat) -> PixelFormat {
         F::I420 => PixelFormat::I420,
         F::Nv12 => PixelFormat::Nv12,
         F::Yuy2 => PixelFormat::Yuy2,
+        F::Nv21 => PixelFormat::Nv21,
+        F::Y42b => PixelFormat::Y42b,
+        F::Y444 => PixelFormat::Y444,
+        F::I42010le => PixelFormat::I420_10le,
+        F::P01010le => PixelFormat::P010,
         other => panic!("no layout for {other:?}"),
     }
 }
@@ -258,6 +348,31 @@ fn element_attaches_the_reference_histogram_and_leaves_pixels_alone() {
             "YUY2",
             Some("bt709"),
             YuvToRgb::new(YuvMatrix::Bt709, YuvRange::Limited),
+        ),
+        (
+            "NV21",
+            Some("bt601"),
+            YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Limited),
+        ),
+        (
+            "Y42B",
+            Some("bt709"),
+            YuvToRgb::new(YuvMatrix::Bt709, YuvRange::Limited),
+        ),
+        (
+            "Y444",
+            Some("1:4:0:0"),
+            YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Full),
+        ),
+        (
+            "I420_10LE",
+            Some("bt709"),
+            YuvToRgb::new(YuvMatrix::Bt709, YuvRange::Limited),
+        ),
+        (
+            "P010_10LE",
+            Some("bt2020"),
+            YuvToRgb::new(YuvMatrix::Bt2020, YuvRange::Limited),
         ),
     ];
     for &(format, colorimetry, yuv) in cases {
@@ -362,6 +477,73 @@ fn settings_and_resolution_can_change_mid_stream() {
 }
 
 #[test]
+fn the_decimation_follows_the_frame_size_unless_set() {
+    // (format, width, height, max-samples, subsample set) and the decimation it must give.
+    let cases = [
+        ("I420", 1920, 1080, None, 0, 3),
+        ("NV12", 1280, 720, None, 0, 2),
+        ("RGB", 640, 480, None, 0, 1),
+        ("RGB", 642, 480, None, 0, 2),
+        ("I420", 3840, 2160, None, 0, 6),
+        ("RGB", 1920, 1080, Some(100_000u64), 0, 5),
+        ("RGB", 1920, 1080, Some(1000), 0, 8),
+        // An explicit value wins, whatever the size.
+        ("RGB", 1920, 1080, None, 1, 1),
+        ("RGB", 64, 48, None, 4, 4),
+    ];
+    for (format, width, height, max_samples, subsample, expected) in cases {
+        let mut h = harness_with(&[("subsample", subsample)]);
+        if let Some(m) = max_samples {
+            h.element().unwrap().set_property("max-samples", m);
+        }
+        let yuv = format != "RGB";
+        let caps = caps_for(format, width, height, yuv.then_some("bt709"));
+        let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
+        h.set_src_caps(caps);
+        let input = pattern_buffer(&info, 5);
+        let params = HistogramParams {
+            columns: 12,
+            normalize: Normalize::Memory,
+            subsample: expected,
+            ..HistogramParams::default()
+        };
+        let yuv = if yuv {
+            YuvToRgb::new(YuvMatrix::Bt709, YuvRange::Limited)
+        } else {
+            YuvToRgb::default()
+        };
+        let want = expected_histogram(&input, &info, params, yuv);
+        let meta = HistogramMeta::read(&h.push_and_pull(input).unwrap())
+            .unwrap()
+            .unwrap();
+        let case =
+            format!("{format} {width}×{height} max-samples {max_samples:?} subsample {subsample}");
+        assert_eq!(meta.params.subsample, expected, "{case}");
+        assert_eq!(
+            meta.pixels,
+            u64::from(width.div_ceil(expected) * height.div_ceil(expected)),
+            "{case}"
+        );
+        assert!(meta == want, "{case}: not the reference's histogram");
+    }
+
+    // max-samples changed while playing: the next frame is decimated to it.
+    let mut h = harness_with(&[]);
+    let caps = caps_for("RGB", 1280, 720, None);
+    let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
+    h.set_src_caps(caps);
+    let pixels = |h: &mut gst_check::Harness| {
+        let out = h.push_and_pull(pattern_buffer(&info, 6)).unwrap();
+        HistogramMeta::read(&out).unwrap().unwrap().pixels
+    };
+    assert_eq!(pixels(&mut h), 640 * 360);
+    h.element()
+        .unwrap()
+        .set_property("max-samples", 2_000_000u64);
+    assert_eq!(pixels(&mut h), 1280 * 720);
+}
+
+#[test]
 fn a_second_colorhist_replaces_the_meta_instead_of_adding_one() {
     common::init();
     let mut h = gst_check::Harness::new_parse("colorhist bins=4 ! colorhist bins=6");
@@ -387,7 +569,8 @@ fn unsupported_caps_are_refused_at_negotiation() {
     let sink = colorhist.static_pad("sink").unwrap();
     for bad in [
         "video/x-raw,format=GRAY8,width=16,height=16,framerate=30/1",
-        "video/x-raw,format=NV21,width=16,height=16,framerate=30/1",
+        "video/x-raw,format=Y41B,width=16,height=16,framerate=30/1",
+        "video/x-raw,format=I420_12LE,width=16,height=16,framerate=30/1",
         "audio/x-raw,format=S16LE,rate=48000,channels=2,layout=interleaved",
     ] {
         let caps: gst::Caps = bad.parse().unwrap();
@@ -406,7 +589,7 @@ fn properties_have_documented_ranges_and_defaults() {
     for (name, min, max, default) in [
         ("bins", 2, 32, 10),
         ("blur", 0, 3, 1),
-        ("subsample", 1, 8, 1),
+        ("subsample", 0, 8, 0),
         ("columns", 1, 32, 12),
     ] {
         let pspec = colorhist.find_property(name).unwrap();
@@ -422,6 +605,14 @@ fn properties_have_documented_ranges_and_defaults() {
         );
         assert_eq!(colorhist.property::<u32>(name), default);
     }
+    let pspec = colorhist.find_property("max-samples").unwrap();
+    let pspec = pspec.downcast_ref::<glib::ParamSpecUInt64>().unwrap();
+    assert_eq!(
+        (pspec.minimum(), pspec.default_value()),
+        (1000, 640 * 480),
+        "max-samples"
+    );
+    assert!(pspec.flags().contains(gst::PARAM_FLAG_MUTABLE_PLAYING));
     let pspec = colorhist.find_property("normalize").unwrap();
     assert!(pspec.flags().contains(gst::PARAM_FLAG_MUTABLE_PLAYING));
     let normalize = colorhist.property_value("normalize");

@@ -1111,6 +1111,11 @@ fn a_model_learnt_with_other_bins_is_refused() {
     let r = run_pass_with(&frames[..2], None, "normalize=none", &props);
     assert!(r.error.is_none(), "{:?}", r.error);
     assert_eq!(r.scores.len(), 2);
+    // The decimation is not: a model learnt on every pixel detects on every 2nd, as it does
+    // on a smaller frame.
+    let r = run_pass_with(&frames[..2], None, "subsample=2", &props);
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert_eq!(r.scores.len(), 2);
 }
 
 #[test]

@@ -43,6 +43,8 @@ struct Config {
     colorhist: String,
     memory: String,
     pose: bool,
+    /// The walks scaled to this size (`videoscale`, bilinear) before the chain.
+    scale: Option<(u32, u32)>,
 }
 
 impl Config {
@@ -52,6 +54,14 @@ impl Config {
             colorhist: colorhist.into(),
             memory: memory.into(),
             pose,
+            scale: None,
+        }
+    }
+
+    fn scaled(self, width: u32, height: u32) -> Self {
+        Config {
+            scale: Some((width, height)),
+            ..self
         }
     }
 }
@@ -63,13 +73,16 @@ impl Config {
         } else {
             String::new()
         };
+        let scale = self.scale.map_or_else(String::new, |(w, h)| {
+            format!("videoscale ! video/x-raw,width={w},height={h} ! ")
+        });
         let r = common::run_frames(
             &walk.pass.frames,
             walk.pass.width,
             walk.pass.height,
             10.0,
             &format!(
-                "{pose}colorhist {} ! gngmemory name=memory mode={mode} model-location=\"{}\" {} {extra}",
+                "{scale}{pose}colorhist {} ! gngmemory name=memory mode={mode} model-location=\"{}\" {} {extra}",
                 self.colorhist,
                 model.display(),
                 self.memory
@@ -463,6 +476,76 @@ fn insertion_threshold_sweep() {
             100.0 * f.recall_5,
             100.0 * f.unchanged_flagged,
             100.0 * f.changed_flagged
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The figures of colorhist.md's "Resolution": the defaults on the same walks scaled up to 720
+/// and 1080 lines (4:3, as rendered), where the automatic `subsample` counts every 2nd and
+/// every 3rd pixel, beside the native 320×240 (every pixel) and 1080 lines with every pixel.
+///
+///     cargo test --release --test photographs resolution -- --ignored --nocapture
+#[test]
+#[ignore = "a measurement for the documents, about ten minutes"]
+fn resolution_sweep() {
+    let dir = scratch_dir("resolution");
+    let w = walks(&dir);
+    println!(
+        "| resolution | colorhist | recall at 1 % / 5 % FA | changed flagged | unchanged flagged \
+         (in alarm) | objects alarmed | events per incident | units |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    let configs = [
+        Config::new("native", "", "", true),
+        Config::new("720", "", "", true).scaled(960, 720),
+        Config::new("1080", "", "", true).scaled(1440, 1080),
+        Config::new("1080-every-pixel", "subsample=1", "", true).scaled(1440, 1080),
+    ];
+    let mut native_recall = None;
+    for config in configs {
+        let f = measure(
+            &config,
+            &dir,
+            &w.learn,
+            &w.calibration,
+            &w.unchanged,
+            &w.objects,
+            &w.moved,
+        );
+        let native = *native_recall.get_or_insert(f.recall_1);
+        let (width, height) = config.scale.unwrap_or((320, 240));
+        println!(
+            "| {width}×{height} | {} | {:.1} / {:.1} % | {:.1} % | {:.2} % ({}) | {} of {} | {:?} (unchanged: {}) | {} |",
+            if config.colorhist.is_empty() {
+                "defaults"
+            } else {
+                &config.colorhist
+            },
+            100.0 * f.recall_1,
+            100.0 * f.recall_5,
+            100.0 * f.changed_flagged,
+            100.0 * f.unchanged_flagged,
+            f.unchanged_alarm_frames,
+            f.objects_alarmed,
+            w.objects.len(),
+            f.events,
+            f.unchanged_events,
+            f.units
+        );
+        assert!(
+            f.recall_1 >= native - 0.03,
+            "{}: recall at 1 % FA {} against {native} at 320×240",
+            config.name,
+            f.recall_1
+        );
+        assert_eq!(f.unchanged_alarm_frames, 0, "{}", config.name);
+        assert_eq!(f.objects_alarmed, w.objects.len(), "{}", config.name);
+        assert!(
+            f.events.iter().all(|&(i, e)| i == e) && f.unchanged_events == 0,
+            "{}: events {:?}",
+            config.name,
+            f.events
         );
     }
     std::fs::remove_dir_all(&dir).unwrap();

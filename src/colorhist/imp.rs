@@ -24,7 +24,14 @@ static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
 
 const DEFAULT_BINS: u32 = 10;
 const DEFAULT_BLUR: u32 = 1;
-const DEFAULT_SUBSAMPLE: u32 = 1;
+// 0: chosen from the frame's size, within `max-samples`.
+const DEFAULT_SUBSAMPLE: u32 = 0;
+// Every pixel up to VGA (640×480); above, the least decimation that keeps within it (every
+// 3rd pixel of 1080p, every 6th of 4K). The memory needs a fixed amount of colour evidence a
+// frame, not every pixel: plugin-docs/colorhist.md has the detection figures at 720 and 1080
+// lines that chose it.
+const DEFAULT_MAX_SAMPLES: u64 = 640 * 480;
+const MIN_MAX_SAMPLES: u64 = 1000;
 // Twelve strips: what `gngmemory scoring=strips` (its default) measured best with; 1 is the
 // paper's whole frame.
 const DEFAULT_COLUMNS: u32 = 12;
@@ -35,7 +42,9 @@ const DEFAULT_NORMALIZE: NoveltyNormalize = NoveltyNormalize::Memory;
 
 #[derive(Debug, Clone, Copy)]
 struct Settings {
+    /// The histogram's parameters, `subsample` as set: 0 for automatic.
     params: HistogramParams,
+    max_samples: u64,
 }
 
 impl Default for Settings {
@@ -48,6 +57,26 @@ impl Default for Settings {
                 columns: DEFAULT_COLUMNS,
                 normalize: DEFAULT_NORMALIZE.into(),
             },
+            max_samples: DEFAULT_MAX_SAMPLES,
+        }
+    }
+}
+
+impl Settings {
+    /// The parameters a frame of `info`'s size is measured with: an explicit `subsample` as
+    /// set, an automatic one the least that keeps within `max-samples`.
+    fn params_for(&self, info: &gst_video::VideoInfo) -> HistogramParams {
+        let subsample = match self.params.subsample {
+            0 => histogram::subsample_for(
+                info.width() as usize,
+                info.height() as usize,
+                self.max_samples,
+            ),
+            k => k,
+        };
+        HistogramParams {
+            subsample,
+            ..self.params
         }
     }
 }
@@ -106,10 +135,24 @@ impl ObjectImpl for ColorHist {
                     .build(),
                 glib::ParamSpecUInt::builder("subsample")
                     .nick("Subsample")
-                    .blurb("Count every Nth pixel in each direction: the frame is decimated before the blur")
-                    .minimum(histogram::MIN_SUBSAMPLE)
+                    .blurb(
+                        "Count every Nth pixel in each direction: the frame is decimated before \
+                         the blur (0 = automatic: the least N that leaves at most max-samples \
+                         pixels)",
+                    )
+                    .minimum(0)
                     .maximum(histogram::MAX_SUBSAMPLE)
                     .default_value(DEFAULT_SUBSAMPLE)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt64::builder("max-samples")
+                    .nick("Max samples")
+                    .blurb(
+                        "With subsample=0: the most pixels of a frame to count; larger frames \
+                         are decimated to within it (at most every 8th pixel)",
+                    )
+                    .minimum(MIN_MAX_SAMPLES)
+                    .default_value(DEFAULT_MAX_SAMPLES)
                     .mutable_playing()
                     .build(),
                 glib::ParamSpecUInt::builder("columns")
@@ -150,6 +193,16 @@ impl ObjectImpl for ColorHist {
             );
             return;
         }
+        if pspec.name() == "max-samples" {
+            settings.max_samples = value.get::<u64>().expect("type checked upstream");
+            gst::info!(
+                CAT,
+                imp = self,
+                "Set max-samples to {}",
+                settings.max_samples
+            );
+            return;
+        }
         let v = value.get::<u32>().expect("type checked upstream");
         match pspec.name() {
             "bins" => settings.params.bins = v,
@@ -168,6 +221,7 @@ impl ObjectImpl for ColorHist {
             "blur" => settings.params.blur.to_value(),
             "subsample" => settings.params.subsample.to_value(),
             "columns" => settings.params.columns.to_value(),
+            "max-samples" => settings.max_samples.to_value(),
             "normalize" => NoveltyNormalize::from(settings.params.normalize).to_value(),
             _ => unimplemented!(),
         }
@@ -231,15 +285,20 @@ impl BaseTransformImpl for ColorHist {
             .map_err(|_| gst::loggable_error!(CAT, "Invalid video caps {incaps}"))?;
         let format = pixel_format(info.format())
             .ok_or_else(|| gst::loggable_error!(CAT, "Unsupported format {:?}", info.format()))?;
-        let params = self.settings.lock().unwrap().params;
+        let params = self.settings.lock().unwrap().params_for(&info);
         let histogrammer = Histogrammer::new(params)
             .map_err(|e| gst::loggable_error!(CAT, "Invalid settings: {e}"))?;
         let yuv = yuv_conversion(&info);
         gst::debug!(
             CAT,
             imp = self,
-            "Configured for {incaps} -> {outcaps}, colorimetry {}",
-            info.colorimetry()
+            "Configured for {incaps} -> {outcaps}, colorimetry {}, subsample {}: {} pixels \
+             counted of {}×{}",
+            info.colorimetry(),
+            params.subsample,
+            params.pixels_counted(info.width() as usize, info.height() as usize),
+            info.width(),
+            info.height()
         );
         *self.state.lock().unwrap() = Some(State {
             info,
@@ -251,7 +310,7 @@ impl BaseTransformImpl for ColorHist {
     }
 
     fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
-        let params = self.settings.lock().unwrap().params;
+        let settings = *self.settings.lock().unwrap();
         let mut state_guard = self.state.lock().unwrap();
         let state = state_guard.as_mut().ok_or_else(|| {
             gst::element_imp_error!(
@@ -261,6 +320,7 @@ impl BaseTransformImpl for ColorHist {
             );
             gst::FlowError::NotNegotiated
         })?;
+        let params = settings.params_for(&state.info);
         if *state.histogrammer.params() != params {
             // Properties are mutable while playing: the next frame uses the new settings.
             state.histogrammer = Histogrammer::new(params).map_err(|e| {

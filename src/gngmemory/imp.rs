@@ -492,7 +492,7 @@ impl BaseTransformImpl for GngMemory {
             Memory::new(histogram.params, layout, s.gng, s.growth, s.seed)
         });
         if !memory.histogram.bins_alike(&histogram.params) {
-            let (m, h) = (memory.histogram, histogram.params);
+            let (m, h) = (memory.histogram.layout(), histogram.params.layout());
             drop(guard);
             gst::element_imp_error!(
                 self,

@@ -114,11 +114,21 @@ impl OwnedFrame {
 }
 
 impl OwnedFrame {
-    /// Every byte (padding too) multiplied by `factor`, clipped: a darker or brighter scene.
+    /// Every sample (padding too) multiplied by `factor`, clipped: a darker or brighter scene.
+    /// Samples are bytes, or little-endian u16 in the 10-bit layouts.
     pub fn scaled(mut self, factor: f64) -> Self {
+        let wide = matches!(self.format, PixelFormat::I420_10le | PixelFormat::P010);
         for plane in &mut self.planes {
-            for v in plane.iter_mut() {
-                *v = (f64::from(*v) * factor).round().min(255.0) as u8;
+            if wide {
+                for v in plane.chunks_exact_mut(2) {
+                    let x = f64::from(u16::from_le_bytes([v[0], v[1]]));
+                    let x = (x * factor).round().min(f64::from(u16::MAX)) as u16;
+                    v.copy_from_slice(&x.to_le_bytes());
+                }
+            } else {
+                for v in plane.iter_mut() {
+                    *v = (f64::from(*v) * factor).round().min(255.0) as u8;
+                }
             }
         }
         self
@@ -186,9 +196,31 @@ pub fn scene_frame(
         let stride = row_bytes + padding;
         let mut data = vec![0xAAu8; rows * stride];
         for y in 0..rows {
-            for i in 0..row_bytes {
+            let row = &mut data[y * stride..y * stride + row_bytes];
+            match format {
+                // 10-bit samples: the 8-bit value with 2 more bits; in I420_10LE now and then
+                // one beyond 10 bits, in P010 the low 6 bits not zero, both of which the
+                // definitions must handle.
+                PixelFormat::I420_10le | PixelFormat::P010 => {
+                    for (i, sample) in row.chunks_exact_mut(2).enumerate() {
+                        let v = value(i % width.max(1), y, i % 3, &mut rng);
+                        let v10 = u16::from(v) << 2 | rng.below(4) as u16;
+                        let stored = if format == PixelFormat::P010 {
+                            v10 << 6 | rng.below(64) as u16
+                        } else if rng.below(50) == 0 {
+                            1024 + rng.below(64512) as u16
+                        } else {
+                            v10
+                        };
+                        sample.copy_from_slice(&stored.to_le_bytes());
+                    }
+                }
                 // Each byte gets a plausible value for its component; padding keeps 0xAA.
-                data[y * stride + i] = value(i % width.max(1), y, i % 3, &mut rng);
+                _ => {
+                    for (i, b) in row.iter_mut().enumerate() {
+                        *b = value(i % width.max(1), y, i % 3, &mut rng);
+                    }
+                }
             }
         }
         planes.push(data);

@@ -172,13 +172,25 @@ impl HistogramParams {
     }
 
     /// Whether histograms taken with `self` and `other` can be compared: the same layout and
-    /// compatible normalisations (`Normalize::compatible`).
+    /// compatible normalisations (`Normalize::compatible`). The decimation is not part of it:
+    /// like the frame's size, it changes how many pixels are counted, not what a bin means, and
+    /// `colorhist` picks it from each stream's size.
     pub fn bins_alike(&self, other: &HistogramParams) -> bool {
         self.normalize.compatible(other.normalize)
             && HistogramParams {
                 normalize: other.normalize,
+                subsample: other.subsample,
                 ..*self
             } == *other
+    }
+
+    /// What `bins_alike` compares, as `colorhist` properties: `bins=10 blur=1 columns=1
+    /// normalize=none`.
+    pub fn layout(&self) -> String {
+        format!(
+            "bins={} blur={} columns={} normalize={}",
+            self.bins, self.blur, self.columns, self.normalize
+        )
     }
 
     /// Pixels counted in a `width`×`height` frame: those of the decimated frame.
@@ -186,6 +198,17 @@ impl HistogramParams {
         let s = self.subsample as usize;
         (width.div_ceil(s) * height.div_ceil(s)) as u64
     }
+}
+
+/// The smallest decimation k (1 to `MAX_SUBSAMPLE`) that leaves at most `max_samples` pixels of
+/// a `width`×`height` frame, ⌈width/k⌉·⌈height/k⌉; `MAX_SUBSAMPLE` when none does.
+pub fn subsample_for(width: usize, height: usize, max_samples: u64) -> u32 {
+    (MIN_SUBSAMPLE..=MAX_SUBSAMPLE)
+        .find(|&k| {
+            let k = k as usize;
+            (width.div_ceil(k) as u64) * (height.div_ceil(k) as u64) <= max_samples
+        })
+        .unwrap_or(MAX_SUBSAMPLE)
 }
 
 /// A colour histogram of one frame: `columns` strips of bins³ counts each.
@@ -519,5 +542,34 @@ impl Histogrammer {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_automatic_decimation_is_the_least_that_fits_the_budget() {
+        // 1080p within VGA's 307 200: k = 3 (640×360 = 230 400; k = 2 leaves 518 400).
+        assert_eq!(subsample_for(1920, 1080, 307_200), 3);
+        assert_eq!(subsample_for(1280, 720, 307_200), 2);
+        assert_eq!(subsample_for(3840, 2160, 307_200), 6);
+        assert_eq!(subsample_for(640, 480, 307_200), 1);
+        assert_eq!(subsample_for(641, 480, 307_200), 2);
+        // The budget is inclusive, and the grid rounds up: 7×5 at k = 2 is 4×3.
+        assert_eq!(subsample_for(7, 5, 12), 2);
+        assert_eq!(subsample_for(7, 5, 11), 3);
+        // Nothing fits: the largest decimation.
+        assert_eq!(subsample_for(7680, 4320, 1000), MAX_SUBSAMPLE);
+    }
+
+    #[test]
+    fn histograms_of_other_decimations_compare() {
+        let a = HistogramParams::default();
+        let b = HistogramParams { subsample: 3, ..a };
+        assert!(a.bins_alike(&b) && b.bins_alike(&a));
+        let c = HistogramParams { columns: 2, ..b };
+        assert!(!a.bins_alike(&c));
     }
 }

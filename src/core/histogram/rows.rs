@@ -4,7 +4,8 @@
 // the box blur itself, a vertical then a horizontal sum, clamped at the frame's edges.
 
 use super::simd::{Chroma420, Kernels};
-use crate::core::frame::{Frame, PixelFormat};
+use crate::core::colour::YuvToRgb;
+use crate::core::frame::{Frame, PixelFormat, sample_10le, sample_p010};
 
 // Sums of up to 7 rows of bytes fit in u16 (7·255), and of 7×7 windows too (49·255).
 pub(super) type Sum = u16;
@@ -20,6 +21,8 @@ pub(super) struct RowCache {
     pub(super) samples: [Vec<u8>; 3],
     // A whole source row as planar R, G, B, to decimate.
     full: Vec<u8>,
+    // The luma and chroma rows of a 10-bit frame as 8-bit samples.
+    narrow: [Vec<u8>; 3],
 }
 
 impl RowCache {
@@ -30,6 +33,7 @@ impl RowCache {
             rows: vec![usize::MAX; window_rows],
             samples: Default::default(),
             full: Vec::new(),
+            narrow: Default::default(),
         }
     }
 
@@ -80,7 +84,9 @@ impl RowCache {
             Bgrx | Bgra => deinterleave4::<2, 1, 0>(row, r, g, b),
             Xrgb | Argb => deinterleave4::<1, 2, 3>(row, r, g, b),
             Xbgr | Abgr => deinterleave4::<3, 2, 1>(row, r, g, b),
-            I420 | Nv12 | Yuy2 => self.convert(frame, y, [r, g, b]),
+            I420 | Nv12 | Yuy2 | Nv21 | Y42b | Y444 | I420_10le | P010 => {
+                self.convert(frame, y, [r, g, b])
+            }
         }
     }
 
@@ -103,64 +109,117 @@ impl RowCache {
         self.full = full;
     }
 
-    /// Converts row `y` of a YUV frame into planar R, G, B: the samples are first spread to
-    /// one Y, U, V per pixel, then converted in one elementwise (vectorisable) pass.
+    /// Converts row `y` of a YUV frame into planar R, G, B. 4:2:0 and 4:2:2 rows go to the
+    /// kernel that forms each chroma term once for the two pixels that share it (10-bit rows
+    /// narrowed to 8-bit samples first); without one, and for YUY2, the samples are first
+    /// spread to one Y, U, V per pixel, then converted in one elementwise (vectorisable) pass.
     #[inline(always)]
     fn convert(&mut self, frame: &Frame, y: usize, [r, g, b]: [&mut [u8]; 3]) {
+        use PixelFormat::*;
         let k = *frame.yuv();
         let w = frame.width();
         let row = frame.row(0, y);
-        if frame.format() != PixelFormat::Yuy2 {
-            // Chroma straight from its half-width row, no spreading pass, where a kernel does
-            // that.
-            let chroma = match frame.format() {
-                PixelFormat::I420 => Chroma420::Planar(frame.row(1, y / 2), frame.row(2, y / 2)),
-                _ => Chroma420::Interleaved(frame.row(1, y / 2)),
-            };
-            let out = [&mut *r, &mut *g, &mut *b];
-            if self.kernels.yuv420_to_rgb(&k, row, chroma, out).is_some() {
+        let mut narrow = std::mem::take(&mut self.narrow);
+        let (luma, chroma): (&[u8], Chroma420) = match frame.format() {
+            I420 => (
+                row,
+                Chroma420::Planar(frame.row(1, y / 2), frame.row(2, y / 2)),
+            ),
+            Nv12 => (row, Chroma420::Interleaved(frame.row(1, y / 2))),
+            Nv21 => (row, Chroma420::InterleavedVu(frame.row(1, y / 2))),
+            Y42b => (row, Chroma420::Planar(frame.row(1, y), frame.row(2, y))),
+            I420_10le => {
+                let [n0, n1, n2] = &mut narrow;
+                narrow_row(row, sample_10le, n0);
+                narrow_row(frame.row(1, y / 2), sample_10le, n1);
+                narrow_row(frame.row(2, y / 2), sample_10le, n2);
+                (&narrow[0], Chroma420::Planar(&narrow[1], &narrow[2]))
+            }
+            P010 => {
+                let [n0, n1, _] = &mut narrow;
+                narrow_row(row, sample_p010, n0);
+                narrow_row(frame.row(1, y / 2), sample_p010, n1);
+                (&narrow[0], Chroma420::Interleaved(&narrow[1]))
+            }
+            Y444 => {
+                let planes = [row, frame.row(1, y), frame.row(2, y)];
+                self.kernels.yuv_to_rgb(&k, planes, [r, g, b]);
+                self.narrow = narrow;
                 return;
             }
+            _ => {
+                self.convert_yuy2(&k, row, w, [r, g, b]);
+                self.narrow = narrow;
+                return;
+            }
+        };
+        let out = [&mut *r, &mut *g, &mut *b];
+        if self.kernels.yuv420_to_rgb(&k, luma, chroma, out).is_none() {
+            let [_, u_px, v_px] = &mut self.samples;
+            for buf in [&mut *u_px, &mut *v_px] {
+                buf.resize(w.next_multiple_of(2), 0);
+            }
+            spread(chroma, u_px, v_px);
+            let (u_px, v_px): (&[u8], &[u8]) = (u_px, v_px);
+            self.kernels
+                .yuv_to_rgb(&k, [&luma[..w], &u_px[..w], &v_px[..w]], [r, g, b]);
         }
+        self.narrow = narrow;
+    }
+
+    /// A YUY2 row (Y0 U Y1 V) spread to one Y, U, V per pixel and converted.
+    #[inline(always)]
+    fn convert_yuy2(&mut self, k: &YuvToRgb, row: &[u8], w: usize, out: [&mut [u8]; 3]) {
         let [luma, u_px, v_px] = &mut self.samples;
         for buf in [&mut *luma, &mut *u_px, &mut *v_px] {
             buf.resize(w.next_multiple_of(2), 0);
         }
         let spread = u_px.chunks_exact_mut(2).zip(v_px.chunks_exact_mut(2));
-        // A byte twice, as the two bytes of a u16: a form the vectoriser handles.
-        let twice = |d: &mut [u8], s: u8| d.copy_from_slice(&(u16::from(s) * 0x0101).to_le_bytes());
-        let luma: &[u8] = match frame.format() {
-            PixelFormat::I420 => {
-                let (u_row, v_row) = (frame.row(1, y / 2), frame.row(2, y / 2));
-                for (d, &s) in u_px.chunks_exact_mut(2).zip(u_row) {
-                    twice(d, s);
-                }
-                for (d, &s) in v_px.chunks_exact_mut(2).zip(v_row) {
-                    twice(d, s);
-                }
-                row
-            }
-            PixelFormat::Nv12 => {
-                for ((u2, v2), uv) in spread.zip(frame.row(1, y / 2).chunks_exact(2)) {
-                    twice(u2, uv[0]);
-                    twice(v2, uv[1]);
-                }
-                row
-            }
-            _ => {
-                let src = luma.chunks_exact_mut(2).zip(row.chunks_exact(4));
-                for ((u2, v2), (y2, mp)) in spread.zip(src) {
-                    u2.fill(mp[1]);
-                    v2.fill(mp[3]);
-                    y2[0] = mp[0];
-                    y2[1] = mp[2];
-                }
-                luma
-            }
-        };
-        let (u_px, v_px): (&[u8], &[u8]) = (u_px, v_px);
+        let src = luma.chunks_exact_mut(2).zip(row.chunks_exact(4));
+        for ((u2, v2), (y2, mp)) in spread.zip(src) {
+            u2.fill(mp[1]);
+            v2.fill(mp[3]);
+            y2[0] = mp[0];
+            y2[1] = mp[2];
+        }
+        let (luma, u_px, v_px): (&[u8], &[u8], &[u8]) = (luma, u_px, v_px);
         self.kernels
-            .yuv_to_rgb(&k, [&luma[..w], &u_px[..w], &v_px[..w]], [r, g, b]);
+            .yuv_to_rgb(k, [&luma[..w], &u_px[..w], &v_px[..w]], out);
+    }
+}
+
+/// Each 2-byte sample of `src` as the 8-bit one `sample` makes of it.
+#[inline(always)]
+fn narrow_row(src: &[u8], sample: impl Fn(u8, u8) -> u8, out: &mut Vec<u8>) {
+    out.clear();
+    out.extend(src.chunks_exact(2).map(|p| sample(p[0], p[1])));
+}
+
+/// A row's chroma, one U and V for two pixels, spread to one each pixel.
+#[inline(always)]
+fn spread(chroma: Chroma420, u_px: &mut [u8], v_px: &mut [u8]) {
+    // A byte twice, as the two bytes of a u16: a form the vectoriser handles.
+    let twice = |d: &mut [u8], s: u8| d.copy_from_slice(&(u16::from(s) * 0x0101).to_le_bytes());
+    let pairs = u_px.chunks_exact_mut(2).zip(v_px.chunks_exact_mut(2));
+    match chroma {
+        Chroma420::Planar(u_row, v_row) => {
+            for ((u2, v2), (&u, &v)) in pairs.zip(u_row.iter().zip(v_row)) {
+                twice(u2, u);
+                twice(v2, v);
+            }
+        }
+        Chroma420::Interleaved(uv) => {
+            for ((u2, v2), c) in pairs.zip(uv.chunks_exact(2)) {
+                twice(u2, c[0]);
+                twice(v2, c[1]);
+            }
+        }
+        Chroma420::InterleavedVu(vu) => {
+            for ((u2, v2), c) in pairs.zip(vu.chunks_exact(2)) {
+                twice(u2, c[1]);
+                twice(v2, c[0]);
+            }
+        }
     }
 }
 
@@ -181,7 +240,7 @@ pub(super) fn fill_decimated(frame: &Frame, y: usize, step: usize, out: &mut [u8
         Bgrx | Bgra => return decimate::<4, 2, 1, 0>(row, step, planes),
         Xrgb | Argb => return decimate::<4, 1, 2, 3>(row, step, planes),
         Xbgr | Abgr => return decimate::<4, 3, 2, 1>(row, step, planes),
-        I420 | Nv12 | Yuy2 => {}
+        I420 | Nv12 | Yuy2 | Nv21 | Y42b | Y444 | I420_10le | P010 => {}
     }
     let put = |(r, (g, b)): (&mut u8, (&mut u8, &mut u8)), rgb: [u8; 3]| {
         (*r, *g, *b) = (rgb[0], rgb[1], rgb[2]);
@@ -201,11 +260,17 @@ pub(super) fn fill_decimated(frame: &Frame, y: usize, step: usize, out: &mut [u8
                 put(o, k.convert(row[x], uv[x / 2 * 2], uv[x / 2 * 2 + 1]));
             }
         }
-        _ => {
+        PixelFormat::Yuy2 => {
             for (i, o) in planes.enumerate() {
                 let x = i * step;
                 let mp = &row[x / 2 * 4..x / 2 * 4 + 4];
                 put(o, k.convert(row[2 * x], mp[1], mp[3]));
+            }
+        }
+        _ => {
+            for (i, o) in planes.enumerate() {
+                let (luma, u, v) = frame.yuv_at(i * step, y);
+                put(o, k.convert(luma, u, v));
             }
         }
     }

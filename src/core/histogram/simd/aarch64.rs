@@ -180,7 +180,7 @@ pub fn yuv_to_rgb(k: &YuvToRgb, [y, u, v]: [&[u8]; 3], mut out: [&mut [u8]; 3]) 
 pub fn yuv420_to_rgb(k: &YuvToRgb, y: &[u8], chroma: Chroma420, mut out: [&mut [u8]; 3]) -> usize {
     let chroma_pixels = match chroma {
         Chroma420::Planar(u, v) => 2 * u.len().min(v.len()),
-        Chroma420::Interleaved(uv) => uv.len(),
+        Chroma420::Interleaved(uv) | Chroma420::InterleavedVu(uv) => uv.len(),
     };
     let blocks = blocks_of([y.len(), chroma_pixels], &out, 16);
     let k = Yuv::new(k);
@@ -197,6 +197,11 @@ pub fn yuv420_to_rgb(k: &YuvToRgb, y: &[u8], chroma: Chroma420, mut out: [&mut [
                 // SAFETY: `uv[at..]` holds 16 bytes, split into U and V.
                 let w = unsafe { vld2_u8(uv[at..at + 16].as_ptr()) };
                 (widen8(w.0), widen8(w.1))
+            }
+            Chroma420::InterleavedVu(vu) => {
+                // SAFETY: `vu[at..]` holds 16 bytes, split into V and U.
+                let w = unsafe { vld2_u8(vu[at..at + 16].as_ptr()) };
+                (widen8(w.1), widen8(w.0))
             }
         };
         // Each term twice, in pixel order.

@@ -34,6 +34,8 @@ pub enum Chroma420<'a> {
     Planar(&'a [u8], &'a [u8]),
     /// U, V pairs (NV12).
     Interleaved(&'a [u8]),
+    /// V, U pairs (NV21).
+    InterleavedVu(&'a [u8]),
 }
 
 /// How many whole blocks of `width` pixels the input rows (`lens`) and the three output planes
@@ -226,7 +228,12 @@ mod tests {
                     let expected: Vec<[u8; 3]> = (0..96)
                         .map(|x| k.convert(y[x], u[x / 2], v[x / 2]))
                         .collect();
-                    for chroma in [Chroma420::Planar(&u, &v), Chroma420::Interleaved(&uv)] {
+                    let vu: Vec<u8> = u.iter().zip(&v).flat_map(|(&a, &b)| [b, a]).collect();
+                    for chroma in [
+                        Chroma420::Planar(&u, &v),
+                        Chroma420::Interleaved(&uv),
+                        Chroma420::InterleavedVu(&vu),
+                    ] {
                         let mut out = [[0u8; 96]; 3];
                         let [r, g, b] = &mut out;
                         if kernels.yuv420_to_rgb(&k, &y, chroma, [r, g, b]).is_none() {

@@ -44,6 +44,7 @@ pub fn yuv420_to_rgb(
         let (u, v) = match chroma {
             Chroma420::Planar(u_row, v_row) => (u_row[x / 2], v_row[x / 2]),
             Chroma420::Interleaved(uv) => (uv[x / 2 * 2], uv[x / 2 * 2 + 1]),
+            Chroma420::InterleavedVu(vu) => (vu[x / 2 * 2 + 1], vu[x / 2 * 2]),
         };
         [r[x], g[x], b[x]] = k.convert(y[x], u, v);
     }

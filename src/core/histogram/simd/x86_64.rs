@@ -236,7 +236,7 @@ pub fn yuv_to_rgb(k: &YuvToRgb, [y, u, v]: [&[u8]; 3], mut out: [&mut [u8]; 3]) 
 pub fn yuv420_to_rgb(k: &YuvToRgb, y: &[u8], chroma: Chroma420, mut out: [&mut [u8]; 3]) -> usize {
     let chroma_pixels = match chroma {
         Chroma420::Planar(u, v) => 2 * u.len().min(v.len()),
-        Chroma420::Interleaved(uv) => uv.len(),
+        Chroma420::Interleaved(uv) | Chroma420::InterleavedVu(uv) => uv.len(),
     };
     let blocks = blocks_of([y.len(), chroma_pixels], &out, 32);
     let k = Yuv::new(k);
@@ -254,6 +254,11 @@ pub fn yuv420_to_rgb(k: &YuvToRgb, y: &[u8], chroma: Chroma420, mut out: [&mut [
                 // SAFETY: `uv[at..]` holds 32 bytes, read unaligned.
                 let w = unsafe { _mm256_loadu_si256(uv[at..at + 32].as_ptr().cast()) };
                 (_mm256_and_si256(w, low_byte), _mm256_srli_epi16::<8>(w))
+            }
+            Chroma420::InterleavedVu(vu) => {
+                // SAFETY: `vu[at..]` holds 32 bytes, read unaligned.
+                let w = unsafe { _mm256_loadu_si256(vu[at..at + 32].as_ptr().cast()) };
+                (_mm256_srli_epi16::<8>(w), _mm256_and_si256(w, low_byte))
             }
         };
         // Each term twice, in pixel order: words 0–7 doubled for the first 16 pixels,
