@@ -1,0 +1,275 @@
+// SPDX-License-Identifier: MPL-2.0
+// What the chain costs on top of decoding, which a recorder pays anyway: the process's CPU time
+// for an H.264 clip decoded alone (`avdec_h264 max-threads=1 ! fakesink`) and decoded through
+// `colorhist ! gngmemory mode=detect ! changeoverlay`, each element at its defaults, at 720p,
+// 1080p and 4K, in one run. The clip is built here: a real photograph (opencv-doc's
+// building.jpg) scaled to half again the frame's width, panned across it 6 px a frame with
+// sensor noise (σ about 2 levels), coded by x264enc at a camera's bitrate, so that decoding
+// costs what real footage costs; the model is learnt and calibrated on the same clip.
+//
+// Criterion reports CPU time (not wall time) per clip; the summary printed at the end gives,
+// per resolution, the best of five interleaved runs of each, per frame, and their ratio.
+//
+//     cargo bench --bench chain
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use gst::prelude::*;
+
+const PHOTO: &str = "/usr/share/doc/opencv-doc/examples/data/building.jpg";
+const FPS: u32 = 25;
+
+/// A resolution, its clip's frames and bitrate (kbit/s, as cameras stream it).
+struct Size {
+    name: &'static str,
+    width: usize,
+    height: usize,
+    frames: usize,
+    kbps: u32,
+}
+
+const SIZES: [Size; 3] = [
+    Size {
+        name: "720p",
+        width: 1280,
+        height: 720,
+        frames: 75,
+        kbps: 3000,
+    },
+    Size {
+        name: "1080p",
+        width: 1920,
+        height: 1080,
+        frames: 50,
+        kbps: 6000,
+    },
+    Size {
+        name: "4K",
+        width: 3840,
+        height: 2160,
+        frames: 25,
+        kbps: 16000,
+    },
+];
+
+/// The process's CPU time so far (every thread: the pipeline's streaming threads).
+fn cpu_time() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid timespec for the call to fill.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_PROCESS_CPUTIME_ID)");
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+/// Runs `description` to EOS; panics with the bus's error otherwise.
+fn run(description: &str) {
+    let pipeline = gst::parse::launch(description)
+        .unwrap_or_else(|e| panic!("{description}: {e}"))
+        .downcast::<gst::Pipeline>()
+        .unwrap();
+    pipeline.set_state(gst::State::Playing).unwrap();
+    let bus = pipeline.bus().unwrap();
+    let msg = bus
+        .timed_pop_filtered(
+            gst::ClockTime::from_seconds(600),
+            &[gst::MessageType::Eos, gst::MessageType::Error],
+        )
+        .expect("the pipeline ends");
+    if let gst::MessageView::Error(e) = msg.view() {
+        panic!("{description}: {} ({:?})", e.error(), e.debug());
+    }
+    pipeline.set_state(gst::State::Null).unwrap();
+}
+
+/// The photograph as RGB, scaled (bilinear) to `w`×`h`.
+fn photo(w: usize, h: usize) -> Vec<u8> {
+    let img = image::open(PHOTO)
+        .unwrap_or_else(|e| panic!("{PHOTO}: {e} (Debian: apt-get install opencv-doc)"))
+        .to_rgb8();
+    let (sw, sh) = (img.width() as usize, img.height() as usize);
+    let src = img.as_raw();
+    let mut out = vec![0u8; w * h * 3];
+    for y in 0..h {
+        let fy = (y as f64 + 0.5) * sh as f64 / h as f64 - 0.5;
+        let (y0, ty) = (fy.floor().max(0.0) as usize, fy - fy.floor());
+        let y1 = (y0 + 1).min(sh - 1);
+        for x in 0..w {
+            let fx = (x as f64 + 0.5) * sw as f64 / w as f64 - 0.5;
+            let (x0, tx) = (fx.floor().max(0.0) as usize, fx - fx.floor());
+            let x1 = (x0 + 1).min(sw - 1);
+            for c in 0..3 {
+                let p = |xx: usize, yy: usize| f64::from(src[(yy * sw + xx) * 3 + c]);
+                let top = p(x0, y0) * (1.0 - tx) + p(x1, y0) * tx;
+                let bottom = p(x0, y1) * (1.0 - tx) + p(x1, y1) * tx;
+                out[(y * w + x) * 3 + c] = (top * (1.0 - ty) + bottom * ty).round() as u8;
+            }
+        }
+    }
+    out
+}
+
+/// The clip of `size`, made once into the temporary directory.
+fn clip(size: &Size) -> PathBuf {
+    let path = std::env::temp_dir().join(format!(
+        "novelty-bench-chain-{}x{}-{}.mp4",
+        size.width, size.height, size.frames
+    ));
+    if path.exists() {
+        return path;
+    }
+    let (w, h) = (size.width, size.height);
+    let wide = w * 3 / 2;
+    let scene = photo(wide, h);
+    let partial = path.with_extension("partial.mp4");
+    let pipeline = gst::parse::launch(&format!(
+        "appsrc name=src format=time caps=video/x-raw,format=RGB,width={w},height={h},framerate={FPS}/1 \
+         ! videoconvert ! video/x-raw,format=I420 ! x264enc bitrate={} speed-preset=faster \
+         key-int-max={} ! mp4mux ! filesink location=\"{}\"",
+        size.kbps,
+        2 * FPS,
+        partial.display()
+    ))
+    .unwrap()
+    .downcast::<gst::Pipeline>()
+    .unwrap();
+    let src = pipeline
+        .by_name("src")
+        .unwrap()
+        .downcast::<gst_app::AppSrc>()
+        .unwrap();
+    pipeline.set_state(gst::State::Playing).unwrap();
+    // A small generator for the sensor noise: the sum of two uniform draws in −2..2.
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut noise = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        ((state >> 40) % 5) as i16 + ((state >> 20) % 5) as i16 - 4
+    };
+    for i in 0..size.frames {
+        let x0 = (i * 6) % (wide - w);
+        let mut frame = vec![0u8; w * h * 3];
+        for y in 0..h {
+            let src_row = &scene[(y * wide + x0) * 3..(y * wide + x0 + w) * 3];
+            for (d, &s) in frame[y * w * 3..(y + 1) * w * 3].iter_mut().zip(src_row) {
+                *d = (i16::from(s) + noise()).clamp(0, 255) as u8;
+            }
+        }
+        let mut buffer = gst::Buffer::from_mut_slice(frame);
+        let b = buffer.get_mut().unwrap();
+        b.set_pts(gst::ClockTime::SECOND * i as u64 / u64::from(FPS));
+        b.set_duration(gst::ClockTime::SECOND / u64::from(FPS));
+        src.push_buffer(buffer).unwrap();
+    }
+    src.end_of_stream().unwrap();
+    let msg = pipeline
+        .bus()
+        .unwrap()
+        .timed_pop_filtered(
+            gst::ClockTime::from_seconds(600),
+            &[gst::MessageType::Eos, gst::MessageType::Error],
+        )
+        .unwrap();
+    if let gst::MessageView::Error(e) = msg.view() {
+        panic!("encoding the clip: {} ({:?})", e.error(), e.debug());
+    }
+    pipeline.set_state(gst::State::Null).unwrap();
+    std::fs::rename(&partial, &path).unwrap();
+    path
+}
+
+fn decode(clip: &Path) -> String {
+    format!(
+        "filesrc location=\"{}\" ! qtdemux ! avdec_h264 max-threads=1",
+        clip.display()
+    )
+}
+
+/// The model of `clip`: learnt on it, then calibrated on it.
+fn model(clip: &Path) -> PathBuf {
+    let model = clip.with_extension("gng");
+    let _ = std::fs::remove_file(&model);
+    for mode in ["learn", "calibrate"] {
+        run(&format!(
+            "{} ! colorhist ! gngmemory mode={mode} model-location=\"{}\" ! fakesink",
+            decode(clip),
+            model.display()
+        ));
+    }
+    model
+}
+
+/// CPU time of `iters` runs of `description`.
+fn timed(description: &str, iters: u64) -> Duration {
+    let start = cpu_time();
+    for _ in 0..iters {
+        run(description);
+    }
+    cpu_time() - start
+}
+
+fn bench(c: &mut Criterion) {
+    gst::init().unwrap();
+    gstnovelty::plugin_register_static().unwrap();
+    for element in ["x264enc", "avdec_h264", "mp4mux", "qtdemux"] {
+        if gst::ElementFactory::find(element).is_none() {
+            eprintln!(
+                "chain: skipped, no {element} (Debian: gstreamer1.0-plugins-ugly, \
+                 gstreamer1.0-libav, gstreamer1.0-plugins-good; scripts/setup installs them)"
+            );
+            return;
+        }
+    }
+    let mut summary = Vec::new();
+    let mut group = c.benchmark_group("chain");
+    group.sample_size(10);
+    group.measurement_time(Duration::from_secs(8));
+    for size in &SIZES {
+        let clip = clip(size);
+        let model = model(&clip);
+        let alone = format!("{} ! fakesink", decode(&clip));
+        let chain = format!(
+            "{} ! colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay \
+             ! fakesink",
+            decode(&clip),
+            model.display()
+        );
+        for (name, description) in [("decode", &alone), ("decode+chain", &chain)] {
+            group.bench_function(BenchmarkId::new(name, size.name), |b| {
+                b.iter_custom(|iters| timed(description, iters))
+            });
+        }
+        // Best of five, interleaved, so that the host's load falls on both alike.
+        let (mut best_alone, mut best_chain) = (Duration::MAX, Duration::MAX);
+        for _ in 0..5 {
+            best_alone = best_alone.min(timed(&alone, 1));
+            best_chain = best_chain.min(timed(&chain, 1));
+        }
+        let per_frame = |d: Duration| d.as_secs_f64() * 1e3 / size.frames as f64;
+        let bytes = std::fs::metadata(&clip).map_or(0, |m| m.len());
+        summary.push(format!(
+            "| {} | {:.2} Mbit/s | {:.2} ms | {:.2} ms | +{:.2} ms | {:.1} % |",
+            size.name,
+            bytes as f64 * 8.0 / (size.frames as f64 / f64::from(FPS)) / 1e6,
+            per_frame(best_alone),
+            per_frame(best_chain),
+            per_frame(best_chain.saturating_sub(best_alone)),
+            100.0 * (per_frame(best_chain) / per_frame(best_alone) - 1.0)
+        ));
+    }
+    group.finish();
+    println!("\nCPU time a frame, best of five runs each (one decoder thread):");
+    println!("| resolution | clip | decode | decode + chain | the chain | chain / decode |");
+    println!("|---|---|---|---|---|---|");
+    for line in summary {
+        println!("{line}");
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
