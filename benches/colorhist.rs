@@ -75,7 +75,18 @@ fn bench(c: &mut Criterion) {
         ("I420", PixelFormat::I420, 1, Normalize::None),
         ("NV12", PixelFormat::Nv12, 1, Normalize::None),
         ("YUY2", PixelFormat::Yuy2, 1, Normalize::None),
+        ("NV21", PixelFormat::Nv21, 1, Normalize::None),
+        ("Y42B", PixelFormat::Y42b, 1, Normalize::None),
+        ("Y444", PixelFormat::Y444, 1, Normalize::None),
+        ("I420_10LE", PixelFormat::I420_10le, 1, Normalize::None),
+        ("P010", PixelFormat::P010, 1, Normalize::None),
         ("RGB-subsample2", PixelFormat::Rgb, 2, Normalize::None),
+        // The default on 1080p (subsample=0 within max-samples picks 5), and the most (the
+        // default on 4K), with 3 for the denser path of the rows' decimation.
+        ("I420-subsample3", PixelFormat::I420, 3, Normalize::None),
+        ("I420-subsample5", PixelFormat::I420, 5, Normalize::None),
+        ("NV12-subsample5", PixelFormat::Nv12, 5, Normalize::None),
+        ("I420-subsample8", PixelFormat::I420, 8, Normalize::None),
         ("RGB-gain", PixelFormat::Rgb, 1, Normalize::Gain),
         ("I420-gain", PixelFormat::I420, 1, Normalize::Gain),
         ("RGB-memory-1/1.1", PixelFormat::Rgb, 1, Normalize::Memory),

@@ -480,12 +480,15 @@ fn settings_and_resolution_can_change_mid_stream() {
 fn the_decimation_follows_the_frame_size_unless_set() {
     // (format, width, height, max-samples, subsample set) and the decimation it must give.
     let cases = [
-        ("I420", 1920, 1080, None, 0, 3),
-        ("NV12", 1280, 720, None, 0, 2),
-        ("RGB", 640, 480, None, 0, 1),
-        ("RGB", 642, 480, None, 0, 2),
-        ("I420", 3840, 2160, None, 0, 6),
-        ("RGB", 1920, 1080, Some(100_000u64), 0, 5),
+        ("I420", 1920, 1080, None, 0, 5),
+        ("NV12", 1280, 720, None, 0, 4),
+        ("RGB", 640, 480, None, 0, 2),
+        ("RGB", 320, 240, None, 0, 1),
+        // The budget holds exactly 400×250; one column more does not fit.
+        ("RGB", 400, 250, None, 0, 1),
+        ("RGB", 401, 250, None, 0, 2),
+        ("I420", 3840, 2160, None, 0, 8),
+        ("RGB", 1920, 1080, Some(307_200u64), 0, 3),
         ("RGB", 1920, 1080, Some(1000), 0, 8),
         // An explicit value wins, whatever the size.
         ("RGB", 1920, 1080, None, 1, 1),
@@ -536,7 +539,7 @@ fn the_decimation_follows_the_frame_size_unless_set() {
         let out = h.push_and_pull(pattern_buffer(&info, 6)).unwrap();
         HistogramMeta::read(&out).unwrap().unwrap().pixels
     };
-    assert_eq!(pixels(&mut h), 640 * 360);
+    assert_eq!(pixels(&mut h), 320 * 180);
     h.element()
         .unwrap()
         .set_property("max-samples", 2_000_000u64);
@@ -609,7 +612,7 @@ fn properties_have_documented_ranges_and_defaults() {
     let pspec = pspec.downcast_ref::<glib::ParamSpecUInt64>().unwrap();
     assert_eq!(
         (pspec.minimum(), pspec.default_value()),
-        (1000, 640 * 480),
+        (1000, 100_000),
         "max-samples"
     );
     assert!(pspec.flags().contains(gst::PARAM_FLAG_MUTABLE_PLAYING));

@@ -482,8 +482,8 @@ fn insertion_threshold_sweep() {
 }
 
 /// The figures of colorhist.md's "Resolution": the defaults on the same walks scaled up to 720
-/// and 1080 lines (4:3, as rendered), where the automatic `subsample` counts every 2nd and
-/// every 3rd pixel, beside the native 320×240 (every pixel) and 1080 lines with every pixel.
+/// and 1080 lines (4:3, as rendered), where the automatic `subsample` counts every 3rd and
+/// every 4th pixel, beside the native 320×240 (every pixel) and 1080 lines with every pixel.
 ///
 ///     cargo test --release --test photographs resolution -- --ignored --nocapture
 #[test]

@@ -551,11 +551,15 @@ mod tests {
 
     #[test]
     fn the_automatic_decimation_is_the_least_that_fits_the_budget() {
-        // 1080p within VGA's 307 200: k = 3 (640×360 = 230 400; k = 2 leaves 518 400).
+        // 1080p within 100 000: k = 5 (384×216 = 82 944; k = 4 leaves 129 600).
+        assert_eq!(subsample_for(1920, 1080, 100_000), 5);
+        assert_eq!(subsample_for(1280, 720, 100_000), 4);
+        assert_eq!(subsample_for(640, 480, 100_000), 2);
+        assert_eq!(subsample_for(320, 240, 100_000), 1);
+        // 4K needs 9: the most is 8.
+        assert_eq!(subsample_for(3840, 2160, 100_000), MAX_SUBSAMPLE);
+        // Within VGA's 307 200, 1080p takes k = 3 (640×360; k = 2 leaves 518 400).
         assert_eq!(subsample_for(1920, 1080, 307_200), 3);
-        assert_eq!(subsample_for(1280, 720, 307_200), 2);
-        assert_eq!(subsample_for(3840, 2160, 307_200), 6);
-        assert_eq!(subsample_for(640, 480, 307_200), 1);
         assert_eq!(subsample_for(641, 480, 307_200), 2);
         // The budget is inclusive, and the grid rounds up: 7×5 at k = 2 is 4×3.
         assert_eq!(subsample_for(7, 5, 12), 2);

@@ -51,8 +51,15 @@ impl RowCache {
             buf.resize(frame.width().div_ceil(step) * 3, 0);
             match step {
                 1 => self.fill(frame, y, &mut buf),
-                // Dense enough that the whole row, made by the vectorised code, then every
-                // `step`-th pixel of it, is faster than per-pixel code.
+                // YUV from every 5th pixel on: the samples of every `step`-th pixel picked,
+                // then converted by the vectorised code. Denser, converting the whole row and
+                // picking after costs less than the picking loop does (benches/colorhist.rs,
+                // subsample 3, 4 and 6).
+                _ if frame.format().is_yuv() && step > 4 => {
+                    self.fill_yuv_picked(frame, y * step, step, &mut buf)
+                }
+                // RGB: dense enough that the whole row, split into planes by the vectorised
+                // code, then every `step`-th pixel of it, is faster than per-pixel code.
                 2 => self.fill_picked::<2>(frame, y * 2, &mut buf),
                 3 => self.fill_picked::<3>(frame, y * 3, &mut buf),
                 4 => self.fill_picked::<4>(frame, y * 4, &mut buf),
@@ -107,6 +114,73 @@ impl RowCache {
             }
         }
         self.full = full;
+    }
+
+    /// Every `step`-th pixel of source row `y` of a YUV frame as planar R, G, B (as
+    /// `fill_decimated`): its Y, U and V picked into one sample each a pixel, then converted.
+    #[inline(always)]
+    fn fill_yuv_picked(&mut self, frame: &Frame, y: usize, step: usize, out: &mut [u8]) {
+        use PixelFormat::*;
+        let picked = frame.width().div_ceil(step);
+        let [ys, us, vs] = &mut self.samples;
+        for buf in [&mut *ys, &mut *us, &mut *vs] {
+            buf.resize(picked, 0);
+        }
+        let samples = ys.iter_mut().zip(us.iter_mut().zip(vs.iter_mut()));
+        let xs = (0..).step_by(step);
+        let row = frame.row(0, y);
+        let wide = |row: &[u8], i: usize, f: fn(u8, u8) -> u8| f(row[2 * i], row[2 * i + 1]);
+        match frame.format() {
+            I420 | Y42b | Y444 => {
+                let cy = if frame.format() == I420 { y / 2 } else { y };
+                let (u_row, v_row) = (frame.row(1, cy), frame.row(2, cy));
+                let half = usize::from(frame.format() != Y444);
+                for ((yo, (uo, vo)), x) in samples.zip(xs) {
+                    (*yo, *uo, *vo) = (row[x], u_row[x >> half], v_row[x >> half]);
+                }
+            }
+            Nv12 | Nv21 => {
+                let uv = frame.row(1, y / 2);
+                let (u_at, v_at) = if frame.format() == Nv12 {
+                    (0, 1)
+                } else {
+                    (1, 0)
+                };
+                for ((yo, (uo, vo)), x) in samples.zip(xs) {
+                    let pair = x / 2 * 2;
+                    (*yo, *uo, *vo) = (row[x], uv[pair + u_at], uv[pair + v_at]);
+                }
+            }
+            Yuy2 => {
+                for ((yo, (uo, vo)), x) in samples.zip(xs) {
+                    let m = x / 2 * 4;
+                    (*yo, *uo, *vo) = (row[2 * x], row[m + 1], row[m + 3]);
+                }
+            }
+            I420_10le => {
+                let (u_row, v_row) = (frame.row(1, y / 2), frame.row(2, y / 2));
+                for ((yo, (uo, vo)), x) in samples.zip(xs) {
+                    *yo = wide(row, x, sample_10le);
+                    *uo = wide(u_row, x / 2, sample_10le);
+                    *vo = wide(v_row, x / 2, sample_10le);
+                }
+            }
+            P010 => {
+                let uv = frame.row(1, y / 2);
+                for ((yo, (uo, vo)), x) in samples.zip(xs) {
+                    *yo = wide(row, x, sample_p010);
+                    *uo = wide(uv, x / 2 * 2, sample_p010);
+                    *vo = wide(uv, x / 2 * 2 + 1, sample_p010);
+                }
+            }
+            // Packed RGB (`load` sends it elsewhere): per pixel.
+            _ => return fill_decimated(frame, y, step, out),
+        }
+        let (r, rest) = out.split_at_mut(picked);
+        let (g, b) = rest.split_at_mut(picked);
+        let (ys, us, vs): (&[u8], &[u8], &[u8]) = (ys, us, vs);
+        self.kernels
+            .yuv_to_rgb(frame.yuv(), [ys, us, vs], [r, g, b]);
     }
 
     /// Converts row `y` of a YUV frame into planar R, G, B. 4:2:0 and 4:2:2 rows go to the

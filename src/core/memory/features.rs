@@ -44,8 +44,14 @@ impl FeatureLayout {
 /// ln(1 + p/ε) of each bin's share of `pixels`.
 pub fn histogram_features(counts: &[u32], pixels: u64, out: &mut [f32]) {
     let scale = 1.0 / (pixels.max(1) as f32 * LOG_EPSILON);
+    // Most bins of a view are empty, and ln(1 + 0) is exactly 0: the logarithm only for the
+    // others.
     for (o, &c) in out.iter_mut().zip(counts) {
-        *o = (c as f32 * scale).ln_1p();
+        *o = if c == 0 {
+            0.0
+        } else {
+            (c as f32 * scale).ln_1p()
+        };
     }
 }
 
