@@ -7,8 +7,10 @@
 // sensor noise (σ about 2 levels), coded by x264enc at a camera's bitrate, so that decoding
 // costs what real footage costs; the model is learnt and calibrated on the same clip.
 //
-// Criterion reports CPU time (not wall time) per clip; the summary printed at the end gives,
-// per resolution, the best of five interleaved runs of each, per frame, and their ratio.
+// Criterion reports CPU time (not wall time) per clip, start-up included; the summary printed at
+// the end gives, per resolution, a frame's CPU time as the difference between the whole clip
+// and its first fifth (`fakesink num-buffers`), so that start-up and the model's load cancel
+// out, from the best of seven interleaved runs of each, and the chain's share.
 //
 //     cargo bench --bench chain
 
@@ -244,26 +246,38 @@ fn bench(c: &mut Criterion) {
                 b.iter_custom(|iters| timed(description, iters))
             });
         }
-        // Best of five, interleaved, so that the host's load falls on both alike.
-        let (mut best_alone, mut best_chain) = (Duration::MAX, Duration::MAX);
-        for _ in 0..5 {
-            best_alone = best_alone.min(timed(&alone, 1));
-            best_chain = best_chain.min(timed(&chain, 1));
+        // A frame's CPU time: the difference between the whole clip and its first fifth, so
+        // that start-up (the pipeline, the model's load) cancels out; the best of seven of
+        // each, interleaved, so that the host's load falls on all four alike.
+        let short = size.frames / 5;
+        let cut = |description: &str| format!("{description} num-buffers={short}");
+        let runs = [alone.clone(), cut(&alone), chain.clone(), cut(&chain)];
+        let mut best = [Duration::MAX; 4];
+        for _ in 0..7 {
+            for (b, description) in best.iter_mut().zip(&runs) {
+                *b = (*b).min(timed(description, 1));
+            }
         }
-        let per_frame = |d: Duration| d.as_secs_f64() * 1e3 / size.frames as f64;
+        let per_frame = |long: Duration, short_run: Duration| {
+            long.saturating_sub(short_run).as_secs_f64() * 1e3 / (size.frames - short) as f64
+        };
+        let (decode_ms, chain_ms) = (per_frame(best[0], best[1]), per_frame(best[2], best[3]));
         let bytes = std::fs::metadata(&clip).map_or(0, |m| m.len());
         summary.push(format!(
             "| {} | {:.2} Mbit/s | {:.2} ms | {:.2} ms | +{:.2} ms | {:.1} % |",
             size.name,
             bytes as f64 * 8.0 / (size.frames as f64 / f64::from(FPS)) / 1e6,
-            per_frame(best_alone),
-            per_frame(best_chain),
-            per_frame(best_chain.saturating_sub(best_alone)),
-            100.0 * (per_frame(best_chain) / per_frame(best_alone) - 1.0)
+            decode_ms,
+            chain_ms,
+            chain_ms - decode_ms,
+            100.0 * (chain_ms / decode_ms - 1.0)
         ));
     }
     group.finish();
-    println!("\nCPU time a frame, best of five runs each (one decoder thread):");
+    println!(
+        "\nCPU time a frame, the clip less its first fifth, best of seven runs each (one \
+         decoder thread):"
+    );
     println!("| resolution | clip | decode | decode + chain | the chain | chain / decode |");
     println!("|---|---|---|---|---|---|");
     for line in summary {

@@ -460,6 +460,15 @@ impl ScoreMeta {
         })
     }
 
+    /// Whether the frame on `buffer` was judged changed, without reading the rest of its
+    /// score (the expected histogram is most of it): `Ok(None)` when it has no score meta.
+    pub fn read_changed(buffer: &gst::BufferRef) -> Result<Option<bool>, MetaError> {
+        let Ok(meta) = CustomMeta::from_buffer(buffer, SCORE_META_NAME) else {
+            return Ok(None);
+        };
+        get_bool(SCORE_META_NAME, meta.structure(), "changed").map(Some)
+    }
+
     /// The score on `buffer`: `Ok(None)` when it has none.
     pub fn read(buffer: &gst::BufferRef) -> Result<Option<ScoreMeta>, MetaError> {
         let Ok(meta) = CustomMeta::from_buffer(buffer, SCORE_META_NAME) else {

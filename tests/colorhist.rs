@@ -15,9 +15,10 @@ fn all_params() -> Vec<HistogramParams> {
     let mut out = Vec::new();
     for bins in [2, 10, 32] {
         for blur in 0..=3 {
-            for subsample in [1, 2, 3, 4, 8] {
+            // 5 and 7: odd steps over half-width chroma, picked in pairs of pixels.
+            for subsample in [1, 2, 3, 4, 5, 7, 8] {
                 for columns in [1, 3, 32] {
-                    if subsample == 8 && columns == 3 {
+                    if subsample >= 7 && columns == 3 {
                         continue;
                     }
                     for normalize in Normalize::ALL {

@@ -225,6 +225,13 @@ impl BaseTransformImpl for ChangeOverlay {
         let mut guard = self.state.lock().unwrap();
         let state = guard.as_mut().ok_or(gst::FlowError::NotNegotiated)?;
 
+        // An unchanged frame is left as it is: its score is not read further than that.
+        if !settings.always && ScoreMeta::read_changed(buf) == Ok(Some(false)) {
+            if let Some(p) = state.projector.as_mut() {
+                p.reset_runs();
+            }
+            return Ok(gst::FlowSuccess::Ok);
+        }
         let score = match ScoreMeta::read(buf) {
             Ok(Some(s)) => s,
             other => {

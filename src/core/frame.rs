@@ -89,31 +89,114 @@ impl PixelFormat {
         self.packed_rgb().is_none()
     }
 
-    pub fn n_planes(self) -> usize {
+    /// Where a YUV layout keeps its samples; `None` for packed RGB.
+    pub fn yuv_layout(self) -> Option<YuvLayout> {
         use PixelFormat::*;
+        use SampleDepth::*;
+        let l = |sx, sy, chroma, depth| {
+            Some(YuvLayout {
+                sx,
+                sy,
+                chroma,
+                depth,
+            })
+        };
+        let (uv, vu) = (
+            ChromaPlacement::Pairs { u_first: true },
+            ChromaPlacement::Pairs { u_first: false },
+        );
         match self {
-            I420 | Y42b | Y444 | I420_10le => 3,
-            Nv12 | Nv21 | P010 => 2,
+            I420 => l(1, 1, ChromaPlacement::Planar, Eight),
+            Nv12 => l(1, 1, uv, Eight),
+            Nv21 => l(1, 1, vu, Eight),
+            Y42b => l(1, 0, ChromaPlacement::Planar, Eight),
+            Y444 => l(0, 0, ChromaPlacement::Planar, Eight),
+            I420_10le => l(1, 1, ChromaPlacement::Planar, Low10),
+            P010 => l(1, 1, uv, High10),
+            Yuy2 => l(1, 0, ChromaPlacement::Packed, Eight),
+            _ => None,
+        }
+    }
+
+    pub fn n_planes(self) -> usize {
+        match self.yuv_layout().map(|l| l.chroma) {
+            Some(ChromaPlacement::Planar) => 3,
+            Some(ChromaPlacement::Pairs { .. }) => 2,
             _ => 1,
         }
     }
 
     /// Rows and bytes per row that plane `plane` needs for a `width`×`height` frame.
     pub fn plane_extent(self, plane: usize, width: usize, height: usize) -> (usize, usize) {
-        use PixelFormat::*;
-        let half_w = width.div_ceil(2);
-        let half_h = height.div_ceil(2);
-        match (self, plane) {
-            (I420 | Nv12 | Nv21 | Y42b | Y444, 0) => (height, width),
-            (I420_10le | P010, 0) => (height, 2 * width),
-            (I420, _) => (half_h, half_w),
-            (Nv12 | Nv21, _) => (half_h, 2 * half_w),
-            (Y42b, _) => (height, half_w),
-            (Y444, _) => (height, width),
-            (I420_10le, _) => (half_h, 2 * half_w),
-            (P010, _) => (half_h, 4 * half_w),
-            (Yuy2, _) => (height, 4 * half_w),
-            (f, _) => (height, width * f.packed_rgb().map_or(0, |(bpp, _)| bpp)),
+        let Some(l) = self.yuv_layout() else {
+            return (height, width * self.packed_rgb().map_or(0, |(bpp, _)| bpp));
+        };
+        let bytes = l.depth.bytes();
+        let chroma_w = width.div_ceil(1 << l.sx);
+        match (l.chroma, plane) {
+            // Y0 U Y1 V: four bytes for every two pixels.
+            (ChromaPlacement::Packed, _) => (height, 4 * chroma_w),
+            (_, 0) => (height, width * bytes),
+            (chroma, _) => {
+                let pairs = if chroma == ChromaPlacement::Planar {
+                    1
+                } else {
+                    2
+                };
+                (height.div_ceil(1 << l.sy), chroma_w * bytes * pairs)
+            }
+        }
+    }
+}
+
+/// Where a YUV layout keeps its samples: the one definition that the histogram's readers, the
+/// references and the painter share.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct YuvLayout {
+    /// Chroma subsampling, log2, horizontally (1 for 4:2:x) and vertically (1 for 4:2:0):
+    /// pixel (x, y) takes the chroma sample (x >> sx, y >> sy).
+    pub sx: u32,
+    pub sy: u32,
+    pub chroma: ChromaPlacement,
+    pub depth: SampleDepth,
+}
+
+/// Where a YUV layout's chroma is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ChromaPlacement {
+    /// U in plane 1, V in plane 2.
+    Planar,
+    /// U, V pairs in plane 1 (V, U without `u_first`).
+    Pairs { u_first: bool },
+    /// YUY2: Y0 U Y1 V in plane 0, luma every other sample.
+    Packed,
+}
+
+/// How wide a YUV layout's samples are.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SampleDepth {
+    Eight,
+    /// 10 bits in the low bits of a little-endian u16 (I420_10LE).
+    Low10,
+    /// 10 bits in the high bits of a little-endian u16 (P010).
+    High10,
+}
+
+impl SampleDepth {
+    pub fn bytes(self) -> usize {
+        match self {
+            SampleDepth::Eight => 1,
+            SampleDepth::Low10 | SampleDepth::High10 => 2,
+        }
+    }
+
+    /// The 8-bit sample the histogram reads of the one `s` starts with.
+    #[inline(always)]
+    pub fn read(self, s: &[u8]) -> u8 {
+        match self {
+            SampleDepth::Eight => s[0],
+            SampleDepth::Low10 => sample_10le(s[0], s[1]),
+            SampleDepth::High10 => sample_p010(s[0], s[1]),
         }
     }
 }
@@ -253,42 +336,22 @@ impl<'a> Frame<'a> {
     /// The Y, U and V of pixel (x, y) of a YUV frame, as 8-bit samples (10-bit ones by
     /// `sample_10le` and `sample_p010`). Slow; for references, tests and sparse reads.
     pub fn yuv_at(&self, x: usize, y: usize) -> (u8, u8, u8) {
-        use PixelFormat::*;
-        let wide = |row: &[u8], i: usize, f: fn(u8, u8) -> u8| f(row[2 * i], row[2 * i + 1]);
-        match self.format {
-            I420 => (
-                self.row(0, y)[x],
-                self.row(1, y / 2)[x / 2],
-                self.row(2, y / 2)[x / 2],
+        let l = self.format.yuv_layout().expect("yuv_at of a YUV frame");
+        let (bytes, row) = (l.depth.bytes(), self.row(0, y));
+        let read = |row: &[u8], i: usize| l.depth.read(&row[i * bytes..]);
+        let (cx, cy) = (x >> l.sx, y >> l.sy);
+        match l.chroma {
+            ChromaPlacement::Packed => (row[2 * x], row[4 * cx + 1], row[4 * cx + 3]),
+            ChromaPlacement::Planar => (
+                read(row, x),
+                read(self.row(1, cy), cx),
+                read(self.row(2, cy), cx),
             ),
-            Nv12 | Nv21 => {
-                let uv = self.row(1, y / 2);
-                let (a, b) = (uv[x / 2 * 2], uv[x / 2 * 2 + 1]);
-                let (u, v) = if self.format == Nv12 { (a, b) } else { (b, a) };
-                (self.row(0, y)[x], u, v)
-            }
-            Y42b => (
-                self.row(0, y)[x],
-                self.row(1, y)[x / 2],
-                self.row(2, y)[x / 2],
-            ),
-            Y444 => (self.row(0, y)[x], self.row(1, y)[x], self.row(2, y)[x]),
-            I420_10le => (
-                wide(self.row(0, y), x, sample_10le),
-                wide(self.row(1, y / 2), x / 2, sample_10le),
-                wide(self.row(2, y / 2), x / 2, sample_10le),
-            ),
-            P010 => {
-                let uv = self.row(1, y / 2);
-                (
-                    wide(self.row(0, y), x, sample_p010),
-                    wide(uv, x / 2 * 2, sample_p010),
-                    wide(uv, x / 2 * 2 + 1, sample_p010),
-                )
-            }
-            _ => {
-                let row = self.row(0, y);
-                (row[2 * x], row[x / 2 * 4 + 1], row[x / 2 * 4 + 3])
+            ChromaPlacement::Pairs { u_first } => {
+                let pairs = self.row(1, cy);
+                let (a, b) = (read(pairs, 2 * cx), read(pairs, 2 * cx + 1));
+                let (u, v) = if u_first { (a, b) } else { (b, a) };
+                (read(row, x), u, v)
             }
         }
     }

@@ -5,7 +5,7 @@
 // top-left of each chroma sample's block.
 
 use crate::core::colour::{YuvMatrix, YuvRange, rgb_to_yuv};
-use crate::core::frame::PixelFormat;
+use crate::core::frame::{ChromaPlacement, PixelFormat, SampleDepth};
 
 /// A frame's planes, writable.
 pub struct FrameMut<'a> {
@@ -130,143 +130,76 @@ pub fn paint_area(
         .map(|&c| rgb_to_yuv(matrix, range, c))
         .collect();
     let pick = |i: usize| choose(i).and_then(|k| yuv.get(k));
-    if let Some(layout) = YuvLayout::of(frame.format) {
-        let bytes = layout.depth.bytes();
+    let layout = frame.format.yuv_layout().expect("not packed RGB, so YUV");
+    if layout.chroma == ChromaPlacement::Packed {
+        // YUY2: Y0 U Y1 V.
         let s0 = frame.strides[0];
         for y in y0..y1 {
-            let row = &mut frame.planes[0][y * s0..];
+            let row = &mut frame.planes[0][y * s0..y * s0 + 4 * w.div_ceil(2)];
             for x in x0..x1 {
                 if let Some(c) = pick(y * w + x) {
-                    layout.depth.blend_at(row, x * bytes, c[0], a);
-                }
-            }
-        }
-        let (sx, sy) = (layout.sx, layout.sy);
-        for cy in y0 >> sy..y1.div_ceil(1 << sy) {
-            for cx in x0 >> sx..x1.div_ceil(1 << sx) {
-                let Some(c) = pick((cy << sy) * w + (cx << sx)) else {
-                    continue;
-                };
-                let (s1, s2) = (frame.strides[1], frame.strides.get(2).copied().unwrap_or(0));
-                match layout.chroma {
-                    Chroma::Planar => {
-                        let u = &mut frame.planes[1][cy * s1..];
-                        layout.depth.blend_at(u, cx * bytes, c[1], a);
-                        let v = &mut frame.planes[2][cy * s2..];
-                        layout.depth.blend_at(v, cx * bytes, c[2], a);
-                    }
-                    Chroma::Pairs { u_first } => {
-                        let pair = &mut frame.planes[1][cy * s1..];
-                        let (first, second) = if u_first { (c[1], c[2]) } else { (c[2], c[1]) };
-                        layout.depth.blend_at(pair, 2 * cx * bytes, first, a);
-                        layout.depth.blend_at(pair, (2 * cx + 1) * bytes, second, a);
+                    row[2 * x] = blend(row[2 * x], c[0], a);
+                    if x % 2 == 0 {
+                        let m = x / 2 * 4;
+                        row[m + 1] = blend(row[m + 1], c[1], a);
+                        row[m + 3] = blend(row[m + 3], c[2], a);
                     }
                 }
             }
         }
         return Ok(());
     }
-    // YUY2: Y0 U Y1 V.
+    let depth = layout.depth;
+    let bytes = depth.bytes();
     let s0 = frame.strides[0];
     for y in y0..y1 {
-        let row = &mut frame.planes[0][y * s0..y * s0 + 4 * w.div_ceil(2)];
+        let row = &mut frame.planes[0][y * s0..];
         for x in x0..x1 {
             if let Some(c) = pick(y * w + x) {
-                row[2 * x] = blend(row[2 * x], c[0], a);
-                if x % 2 == 0 {
-                    let m = x / 2 * 4;
-                    row[m + 1] = blend(row[m + 1], c[1], a);
-                    row[m + 3] = blend(row[m + 3], c[2], a);
-                }
+                blend_sample(depth, row, x * bytes, c[0], a);
+            }
+        }
+    }
+    let (sx, sy) = (layout.sx, layout.sy);
+    for cy in y0 >> sy..y1.div_ceil(1 << sy) {
+        for cx in x0 >> sx..x1.div_ceil(1 << sx) {
+            let Some(c) = pick((cy << sy) * w + (cx << sx)) else {
+                continue;
+            };
+            let (s1, s2) = (frame.strides[1], frame.strides.get(2).copied().unwrap_or(0));
+            if let ChromaPlacement::Pairs { u_first } = layout.chroma {
+                let pair = &mut frame.planes[1][cy * s1..];
+                let (first, second) = if u_first { (c[1], c[2]) } else { (c[2], c[1]) };
+                blend_sample(depth, pair, 2 * cx * bytes, first, a);
+                blend_sample(depth, pair, (2 * cx + 1) * bytes, second, a);
+            } else {
+                let u = &mut frame.planes[1][cy * s1..];
+                blend_sample(depth, u, cx * bytes, c[1], a);
+                let v = &mut frame.planes[2][cy * s2..];
+                blend_sample(depth, v, cx * bytes, c[2], a);
             }
         }
     }
     Ok(())
 }
 
-/// How a planar or semi-planar YUV layout keeps its chroma.
-#[derive(Clone, Copy)]
-enum Chroma {
-    /// U in plane 1, V in plane 2.
-    Planar,
-    /// Pairs in plane 1, U first (NV12, P010) or V first (NV21).
-    Pairs { u_first: bool },
-}
-
-/// How a sample is stored.
-#[derive(Clone, Copy)]
-enum Depth {
-    Eight,
-    /// 10 bits in the low bits of a little-endian u16 (I420_10LE).
-    Low10,
-    /// 10 bits in the high bits of a little-endian u16 (P010).
-    High10,
-}
-
-impl Depth {
-    fn bytes(self) -> usize {
-        match self {
-            Depth::Eight => 1,
-            Depth::Low10 | Depth::High10 => 2,
-        }
+/// Blends the sample at byte `at` of `row` towards the 8-bit value `new`, at its own depth
+/// (`new` widened to 10 bits by repeating its top bits, so 255 is 1023).
+#[inline]
+fn blend_sample(depth: SampleDepth, row: &mut [u8], at: usize, new: u8, alpha: u16) {
+    if let SampleDepth::Eight = depth {
+        row[at] = blend(row[at], new, alpha);
+        return;
     }
-
-    /// Blends the sample at byte `at` of `row` towards the 8-bit value `new`, at its own depth
-    /// (`new` widened to 10 bits by repeating its top bits, so 255 is 1023).
-    #[inline]
-    fn blend_at(self, row: &mut [u8], at: usize, new: u8, alpha: u16) {
-        if let Depth::Eight = self {
-            row[at] = blend(row[at], new, alpha);
-            return;
-        }
-        let old = u16::from_le_bytes([row[at], row[at + 1]]);
-        let (old, shift) = match self {
-            Depth::Low10 => (old.min(1023), 0),
-            _ => (old >> 6, 6),
-        };
-        let new = (u32::from(new) << 2) | (u32::from(new) >> 6);
-        let a = u32::from(alpha);
-        let v = ((new * a + u32::from(old) * (256 - a) + 128) >> 8) as u16;
-        row[at..at + 2].copy_from_slice(&(v << shift).to_le_bytes());
-    }
-}
-
-/// A planar or semi-planar YUV layout: its chroma subsampling (log2, horizontal and vertical),
-/// where its chroma is, and its samples' depth.
-#[derive(Clone, Copy)]
-struct YuvLayout {
-    sx: u32,
-    sy: u32,
-    chroma: Chroma,
-    depth: Depth,
-}
-
-impl YuvLayout {
-    fn of(format: PixelFormat) -> Option<YuvLayout> {
-        use PixelFormat::*;
-        let l = |sx, sy, chroma, depth| {
-            Some(YuvLayout {
-                sx,
-                sy,
-                chroma,
-                depth,
-            })
-        };
-        let (u_first, v_first) = (
-            Chroma::Pairs { u_first: true },
-            Chroma::Pairs { u_first: false },
-        );
-        match format {
-            I420 => l(1, 1, Chroma::Planar, Depth::Eight),
-            Nv12 => l(1, 1, u_first, Depth::Eight),
-            Nv21 => l(1, 1, v_first, Depth::Eight),
-            Y42b => l(1, 0, Chroma::Planar, Depth::Eight),
-            Y444 => l(0, 0, Chroma::Planar, Depth::Eight),
-            I420_10le => l(1, 1, Chroma::Planar, Depth::Low10),
-            P010 => l(1, 1, u_first, Depth::High10),
-            _ => None,
-        }
-    }
+    let old = u16::from_le_bytes([row[at], row[at + 1]]);
+    let (old, shift) = match depth {
+        SampleDepth::Low10 => (old.min(1023), 0),
+        _ => (old >> 6, 6),
+    };
+    let new = (u32::from(new) << 2) | (u32::from(new) >> 6);
+    let a = u32::from(alpha);
+    let v = ((new * a + u32::from(old) * (256 - a) + 128) >> 8) as u16;
+    row[at..at + 2].copy_from_slice(&(v << shift).to_le_bytes());
 }
 
 #[cfg(test)]

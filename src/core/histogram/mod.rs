@@ -48,7 +48,7 @@ use gain::{GAIN_ONE, MAX_GAIN, MIN_GAIN};
 pub use gain::{
     GAIN_SAMPLES, GAIN_TARGET, Gain, Normalize, gain_for_sum, gain_grid, interquartile,
 };
-use rows::{RowCache, Sum, box_sum_row, fill_decimated, vertical_sum};
+use rows::{RowCache, Sum, box_sum_row, vertical_sum};
 use simd::{Bin16, Kernels};
 
 use crate::core::frame::Frame;
@@ -323,19 +323,15 @@ impl Histogrammer {
     fn brightness(&mut self, frame: &Frame) -> (u64, u64) {
         let g = gain_grid(frame.width(), frame.height());
         let w = frame.width().div_ceil(g);
-        // Borrow a row buffer of the cache: it is invalidated before every use anyway.
-        let mut buf = std::mem::take(&mut self.cache.samples[0]);
-        buf.resize(3 * w, 0);
         let mut levels = [0u32; 766];
         for y in (0..frame.height()).step_by(g) {
-            fill_decimated(frame, y, g, &mut buf);
-            let (r, rest) = buf.split_at(w);
+            let row = self.cache.sparse_row(frame, y, g);
+            let (r, rest) = row.split_at(w);
             let (gr, b) = rest.split_at(w);
             for ((&r, &g), &b) in r.iter().zip(gr).zip(b) {
                 levels[usize::from(r) + usize::from(g) + usize::from(b)] += 1;
             }
         }
-        self.cache.samples[0] = buf;
         interquartile(&levels)
     }
 

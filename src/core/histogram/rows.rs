@@ -5,7 +5,9 @@
 
 use super::simd::{Chroma420, Kernels};
 use crate::core::colour::YuvToRgb;
-use crate::core::frame::{Frame, PixelFormat, sample_10le, sample_p010};
+use crate::core::frame::{
+    ChromaPlacement, Frame, PixelFormat, SampleDepth, YuvLayout, sample_10le, sample_p010,
+};
 
 // Sums of up to 7 rows of bytes fit in u16 (7·255), and of 7×7 windows too (49·255).
 pub(super) type Sum = u16;
@@ -70,6 +72,21 @@ impl RowCache {
         }
     }
 
+    /// Every `step`-th pixel of source row `y` as planar R, G, B (`width.div_ceil(step)`
+    /// bytes each), for sparse reads such as the gain's grid. It is kept in the scratch of
+    /// `fill_picked`, apart from the blur's rows.
+    pub(super) fn sparse_row(&mut self, frame: &Frame, y: usize, step: usize) -> &[u8] {
+        let mut buf = std::mem::take(&mut self.full);
+        buf.resize(frame.width().div_ceil(step) * 3, 0);
+        if frame.format().is_yuv() {
+            self.fill_yuv_picked(frame, y, step, &mut buf);
+        } else {
+            fill_decimated(frame, y, step, &mut buf);
+        }
+        self.full = buf;
+        &self.full
+    }
+
     /// Row `y`, which `load` made ready.
     #[inline(always)]
     pub(super) fn get(&self, y: usize) -> &[u8] {
@@ -120,62 +137,12 @@ impl RowCache {
     /// `fill_decimated`): its Y, U and V picked into one sample each a pixel, then converted.
     #[inline(always)]
     fn fill_yuv_picked(&mut self, frame: &Frame, y: usize, step: usize, out: &mut [u8]) {
-        use PixelFormat::*;
         let picked = frame.width().div_ceil(step);
         let [ys, us, vs] = &mut self.samples;
         for buf in [&mut *ys, &mut *us, &mut *vs] {
             buf.resize(picked, 0);
         }
-        let samples = ys.iter_mut().zip(us.iter_mut().zip(vs.iter_mut()));
-        let xs = (0..).step_by(step);
-        let row = frame.row(0, y);
-        let wide = |row: &[u8], i: usize, f: fn(u8, u8) -> u8| f(row[2 * i], row[2 * i + 1]);
-        match frame.format() {
-            I420 | Y42b | Y444 => {
-                let cy = if frame.format() == I420 { y / 2 } else { y };
-                let (u_row, v_row) = (frame.row(1, cy), frame.row(2, cy));
-                let half = usize::from(frame.format() != Y444);
-                for ((yo, (uo, vo)), x) in samples.zip(xs) {
-                    (*yo, *uo, *vo) = (row[x], u_row[x >> half], v_row[x >> half]);
-                }
-            }
-            Nv12 | Nv21 => {
-                let uv = frame.row(1, y / 2);
-                let (u_at, v_at) = if frame.format() == Nv12 {
-                    (0, 1)
-                } else {
-                    (1, 0)
-                };
-                for ((yo, (uo, vo)), x) in samples.zip(xs) {
-                    let pair = x / 2 * 2;
-                    (*yo, *uo, *vo) = (row[x], uv[pair + u_at], uv[pair + v_at]);
-                }
-            }
-            Yuy2 => {
-                for ((yo, (uo, vo)), x) in samples.zip(xs) {
-                    let m = x / 2 * 4;
-                    (*yo, *uo, *vo) = (row[2 * x], row[m + 1], row[m + 3]);
-                }
-            }
-            I420_10le => {
-                let (u_row, v_row) = (frame.row(1, y / 2), frame.row(2, y / 2));
-                for ((yo, (uo, vo)), x) in samples.zip(xs) {
-                    *yo = wide(row, x, sample_10le);
-                    *uo = wide(u_row, x / 2, sample_10le);
-                    *vo = wide(v_row, x / 2, sample_10le);
-                }
-            }
-            P010 => {
-                let uv = frame.row(1, y / 2);
-                for ((yo, (uo, vo)), x) in samples.zip(xs) {
-                    *yo = wide(row, x, sample_p010);
-                    *uo = wide(uv, x / 2 * 2, sample_p010);
-                    *vo = wide(uv, x / 2 * 2 + 1, sample_p010);
-                }
-            }
-            // Packed RGB (`load` sends it elsewhere): per pixel.
-            _ => return fill_decimated(frame, y, step, out),
-        }
+        pick_yuv(frame, y, step, [ys, us, vs]);
         let (r, rest) = out.split_at_mut(picked);
         let (g, b) = rest.split_at_mut(picked);
         let (ys, us, vs): (&[u8], &[u8], &[u8]) = (ys, us, vs);
@@ -269,6 +236,105 @@ fn narrow_row(src: &[u8], sample: impl Fn(u8, u8) -> u8, out: &mut Vec<u8>) {
     out.extend(src.chunks_exact(2).map(|p| sample(p[0], p[1])));
 }
 
+/// The Y, U and V samples of every `step`-th pixel of source row `y` of a YUV frame, as
+/// `Frame::yuv_at` reads them, into `ys`, `us` and `vs` (of `width.div_ceil(step)` each).
+pub(super) fn pick_yuv(frame: &Frame, y: usize, step: usize, [ys, us, vs]: [&mut [u8]; 3]) {
+    let layout = frame
+        .format()
+        .yuv_layout()
+        .expect("pick_yuv of a YUV frame");
+    let row = frame.row(0, y);
+    if layout.chroma == ChromaPlacement::Packed {
+        // YUY2: Y0 U Y1 V.
+        pick(
+            row.as_chunks::<2>().0,
+            step,
+            false,
+            ys.iter_mut(),
+            |o, p| *o = p[0],
+        );
+        let chroma = us.iter_mut().zip(vs.iter_mut());
+        pick(row.as_chunks::<4>().0, step, true, chroma, |(u, v), m| {
+            (*u, *v) = (m[1], m[3]);
+        });
+        return;
+    }
+    match layout.depth {
+        SampleDepth::Eight => pick_planes::<1>(frame, layout, y, step, [ys, us, vs]),
+        _ => pick_planes::<2>(frame, layout, y, step, [ys, us, vs]),
+    }
+}
+
+/// `pick_yuv` for a planar or semi-planar layout of `B`-byte samples.
+#[inline(always)]
+fn pick_planes<const B: usize>(
+    frame: &Frame,
+    layout: YuvLayout,
+    y: usize,
+    step: usize,
+    [ys, us, vs]: [&mut [u8]; 3],
+) {
+    let read = |s: &[u8; B]| layout.depth.read(s);
+    let (half, cy) = (layout.sx == 1, y >> layout.sy);
+    let luma = frame.row(0, y).as_chunks::<B>().0;
+    pick(luma, step, false, ys.iter_mut(), |o, s| *o = read(s));
+    match layout.chroma {
+        ChromaPlacement::Pairs { u_first } => {
+            let (a, b) = if u_first { (0, 1) } else { (1, 0) };
+            let pairs = frame.row(1, cy).as_chunks::<B>().0.as_chunks::<2>().0;
+            let chroma = us.iter_mut().zip(vs.iter_mut());
+            pick(pairs, step, half, chroma, |(u, v), p| {
+                (*u, *v) = (read(&p[a]), read(&p[b]));
+            });
+        }
+        _ => {
+            let (u_row, v_row) = (frame.row(1, cy), frame.row(2, cy));
+            pick(
+                u_row.as_chunks::<B>().0,
+                step,
+                half,
+                us.iter_mut(),
+                |o, s| *o = read(s),
+            );
+            pick(
+                v_row.as_chunks::<B>().0,
+                step,
+                half,
+                vs.iter_mut(),
+                |o, s| *o = read(s),
+            );
+        }
+    }
+}
+
+/// For each pixel `i` of `out`, `put(out_i, &src[(i · step) >> half])`: the sample at every
+/// `step`-th pixel of a row of samples, each covering one pixel or (`half`) two. Strided
+/// iterators rather than indices, so that no sample is bounds-checked.
+#[inline(always)]
+fn pick<T, O>(
+    src: &[T],
+    step: usize,
+    half: bool,
+    mut out: impl Iterator<Item = O>,
+    mut put: impl FnMut(O, &T),
+) {
+    if !half {
+        out.zip(src.iter().step_by(step))
+            .for_each(|(o, s)| put(o, s));
+    } else if step.is_multiple_of(2) {
+        out.zip(src.iter().step_by(step / 2))
+            .for_each(|(o, s)| put(o, s));
+    } else {
+        // Pixels 2j and 2j + 1 are at source samples j · step and j · step + step / 2.
+        for c in src.chunks(step) {
+            let Some(o) = out.next() else { return };
+            put(o, &c[0]);
+            let Some(o) = out.next() else { return };
+            put(o, &c[step / 2]);
+        }
+    }
+}
+
 /// A row's chroma, one U and V for two pixels, spread to one each pixel.
 #[inline(always)]
 fn spread(chroma: Chroma420, u_px: &mut [u8], v_px: &mut [u8]) {
@@ -297,56 +363,23 @@ fn spread(chroma: Chroma420, u_px: &mut [u8], v_px: &mut [u8]) {
     }
 }
 
-/// Every `step`-th pixel of source row `y` as planar R, G, B: a quarter of the pixels or fewer,
-/// so plain per-pixel code.
-pub(super) fn fill_decimated(frame: &Frame, y: usize, step: usize, out: &mut [u8]) {
+/// Every `step`-th pixel of source row `y` of a packed RGB frame as planar R, G, B: a quarter
+/// of the pixels or fewer, so plain per-pixel code.
+fn fill_decimated(frame: &Frame, y: usize, step: usize, out: &mut [u8]) {
     let w = frame.width().div_ceil(step);
     let (r, rest) = out.split_at_mut(w);
     let (g, b) = rest.split_at_mut(w);
     let planes = r.iter_mut().zip(g.iter_mut().zip(b.iter_mut()));
     let row = frame.row(0, y);
-    let k = *frame.yuv();
-    use PixelFormat::*;
-    match frame.format() {
-        Rgb => return decimate::<3, 0, 1, 2>(row, step, planes),
-        Bgr => return decimate::<3, 2, 1, 0>(row, step, planes),
-        Rgbx | Rgba => return decimate::<4, 0, 1, 2>(row, step, planes),
-        Bgrx | Bgra => return decimate::<4, 2, 1, 0>(row, step, planes),
-        Xrgb | Argb => return decimate::<4, 1, 2, 3>(row, step, planes),
-        Xbgr | Abgr => return decimate::<4, 3, 2, 1>(row, step, planes),
-        I420 | Nv12 | Yuy2 | Nv21 | Y42b | Y444 | I420_10le | P010 => {}
-    }
-    let put = |(r, (g, b)): (&mut u8, (&mut u8, &mut u8)), rgb: [u8; 3]| {
-        (*r, *g, *b) = (rgb[0], rgb[1], rgb[2]);
-    };
-    match frame.format() {
-        PixelFormat::I420 => {
-            let (u_row, v_row) = (frame.row(1, y / 2), frame.row(2, y / 2));
-            for (i, o) in planes.enumerate() {
-                let x = i * step;
-                put(o, k.convert(row[x], u_row[x / 2], v_row[x / 2]));
-            }
-        }
-        PixelFormat::Nv12 => {
-            let uv = frame.row(1, y / 2);
-            for (i, o) in planes.enumerate() {
-                let x = i * step;
-                put(o, k.convert(row[x], uv[x / 2 * 2], uv[x / 2 * 2 + 1]));
-            }
-        }
-        PixelFormat::Yuy2 => {
-            for (i, o) in planes.enumerate() {
-                let x = i * step;
-                let mp = &row[x / 2 * 4..x / 2 * 4 + 4];
-                put(o, k.convert(row[2 * x], mp[1], mp[3]));
-            }
-        }
-        _ => {
-            for (i, o) in planes.enumerate() {
-                let (luma, u, v) = frame.yuv_at(i * step, y);
-                put(o, k.convert(luma, u, v));
-            }
-        }
+    match frame.format().packed_rgb() {
+        Some((3, [0, 1, 2])) => decimate::<3, 0, 1, 2>(row, step, planes),
+        Some((3, [2, 1, 0])) => decimate::<3, 2, 1, 0>(row, step, planes),
+        Some((4, [0, 1, 2])) => decimate::<4, 0, 1, 2>(row, step, planes),
+        Some((4, [2, 1, 0])) => decimate::<4, 2, 1, 0>(row, step, planes),
+        Some((4, [1, 2, 3])) => decimate::<4, 1, 2, 3>(row, step, planes),
+        Some((4, [3, 2, 1])) => decimate::<4, 3, 2, 1>(row, step, planes),
+        // No other packed layout exists; YUV rows are picked by `pick_yuv`.
+        _ => {}
     }
 }
 

@@ -45,13 +45,25 @@ impl FeatureLayout {
 pub fn histogram_features(counts: &[u32], pixels: u64, out: &mut [f32]) {
     let scale = 1.0 / (pixels.max(1) as f32 * LOG_EPSILON);
     // Most bins of a view are empty, and ln(1 + 0) is exactly 0: the logarithm only for the
-    // others.
-    for (o, &c) in out.iter_mut().zip(counts) {
-        *o = if c == 0 {
-            0.0
-        } else {
-            (c as f32 * scale).ln_1p()
-        };
+    // others, and runs of empty bins passed over a block at a time.
+    out.fill(0.0);
+    for_nonzero(counts, |i, c| out[i] = (c as f32 * scale).ln_1p());
+}
+
+/// `f(i, counts[i])` for every bin `i` that holds something, in order. Blocks of empty bins
+/// (most of a view's) are passed over by one vectorised test each.
+#[inline(always)]
+pub fn for_nonzero(counts: &[u32], mut f: impl FnMut(usize, u32)) {
+    const BLOCK: usize = 16;
+    for (b, block) in counts.chunks(BLOCK).enumerate() {
+        if block.iter().fold(0, |any, &c| any | c) == 0 {
+            continue;
+        }
+        for (i, &c) in block.iter().enumerate() {
+            if c != 0 {
+                f(b * BLOCK + i, c);
+            }
+        }
     }
 }
 

@@ -102,13 +102,13 @@ pub fn probe_offset([down, here, up]: [f64; 3]) -> f64 {
 /// The light of a frame relative to its strips' best matches (`matched`, one distribution a
 /// strip): the mean brightness of its strips (from the bins' centres) over theirs, within
 /// 1 ± `tolerance`.
-pub fn light_ratio(counts: &[u32], matched: &[Vec<f64>], bins: usize, tolerance: f64) -> f64 {
+pub fn light_ratio(counts: &[u32], matched: &[f64], bins: usize, tolerance: f64) -> f64 {
     let n = bins * bins * bins;
     let bright: Vec<f64> = (0..n)
         .map(|i| (((i / (bins * bins)) + (i / bins) % bins + i % bins) as f64 + 1.5) / bins as f64)
         .collect();
     let (mut frame, mut memory, mut total) = (0.0, 0.0, 0.0);
-    for (strip, e) in counts.chunks_exact(n).zip(matched) {
+    for (strip, e) in counts.chunks_exact(n).zip(matched.chunks_exact(n)) {
         let c: f64 = strip.iter().map(|&c| f64::from(c)).sum();
         frame += strip
             .iter()

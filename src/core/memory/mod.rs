@@ -132,6 +132,8 @@ pub struct Memory {
     unindexed: Vec<usize>,
     stale_steps: u32,
     scratch: Vec<f32>,
+    // The distributions of a frame's strips' matches, strip after strip (reused).
+    matched: Vec<f64>,
     // The last frame learnt: its features and the dimensions it has.
     previous: Option<(Vec<f32>, Range<usize>)>,
     strip_cache: StripCache,
@@ -178,6 +180,7 @@ impl Memory {
             histogram,
             layout,
             scratch: vec![0.0; layout.dim()],
+            matched: Vec::new(),
             thresholds: vec![f32::NAN; gng.len()],
             gng,
             growth,
@@ -597,9 +600,9 @@ impl Memory {
             .collect();
         let mut strips = match_strips(&frame, &candidates, &self.strip_cache, shift);
         let mut light = 1.0;
-        let mut matched = None;
+        let mut matched = std::mem::take(&mut self.matched);
         match light_mode {
-            LightMode::Off => {}
+            LightMode::Off => self.match_distributions(&strips, &mut matched),
             LightMode::Upstream { gain } => {
                 // The frame was scaled by `gain` upstream: the light it shows over the memory,
                 // over that gain, is the scene's; the gain to ask for next is its inverse.
@@ -607,33 +610,28 @@ impl Memory {
                 light = self
                     .light
                     .follow((shown / gain.to_f64()).clamp(1.0 - tolerance, 1.0 + tolerance));
+                self.match_distributions(&strips, &mut matched);
             }
             LightMode::Relight => {
+                self.match_distributions(&strips, &mut matched);
                 // When the frame's light differs from the memory's by a step or more, each
                 // strip is also matched against the strips relit to it, and keeps the better
                 // match.
-                let mut m = self.match_distributions(&strips);
-                let ratio = light_ratio(counts, &m, self.histogram.bins as usize, tolerance);
+                let ratio = light_ratio(counts, &matched, self.histogram.bins as usize, tolerance);
                 light = self.light.update(ratio);
                 if light != 1.0 {
                     let before: Vec<(usize, usize)> =
                         strips.iter().map(|m| (m.unit, m.strip)).collect();
                     self.match_relit(&frame, &mut strips, shift, step_of(light), &scale);
-                    for ((s, e), was) in strips.iter().zip(&mut m).zip(before) {
-                        if (s.unit, s.strip) != was {
-                            strip_distribution(self.gng.weights(), s.unit, s.strip, e);
-                        }
-                    }
+                    self.rematch_distributions(&strips, &before, &mut matched);
                 }
-                matched = Some(m);
             }
         }
-        let matched = matched.unwrap_or_else(|| self.match_distributions(&strips));
         // Each strip's expectation is its best match (relit when matched so), with the strip's
         // share of the pixels.
         let mut expected = vec![0.0f64; self.layout.hist_dims];
         let mut relit = Vec::with_capacity(n);
-        for (k, (m, e)) in strips.iter().zip(&matched).enumerate() {
+        for (k, (m, e)) in strips.iter().zip(matched.chunks_exact(n)).enumerate() {
             let share = counts[k * n..(k + 1) * n]
                 .iter()
                 .map(|&c| f64::from(c))
@@ -644,6 +642,7 @@ impl Memory {
                 *o = p * share;
             }
         }
+        self.matched = matched;
         let score = strips.iter().map(|m| m.score).fold(0.0, f64::max);
         Ok(Assessment {
             unit: candidates[0],
@@ -654,17 +653,30 @@ impl Memory {
         })
     }
 
-    /// The distributions of the strips' matches, as learnt: for the light and the expectation.
-    fn match_distributions(&self, strips: &[StripMatch]) -> Vec<Vec<f64>> {
+    /// The distributions of the strips' matches, as learnt, strip after strip into `out`: for
+    /// the light and the expectation.
+    fn match_distributions(&self, strips: &[StripMatch], out: &mut Vec<f64>) {
         let n = self.histogram.bins_per_strip();
-        strips
-            .iter()
-            .map(|m| {
-                let mut e = vec![0.0; n];
-                strip_distribution(self.gng.weights(), m.unit, m.strip, &mut e);
-                e
-            })
-            .collect()
+        out.resize(strips.len() * n, 0.0);
+        for (m, e) in strips.iter().zip(out.chunks_exact_mut(n)) {
+            strip_distribution(self.gng.weights(), m.unit, m.strip, e);
+        }
+    }
+
+    /// `match_distributions` again for the strips whose match is no longer the one `before`
+    /// holds.
+    fn rematch_distributions(
+        &self,
+        strips: &[StripMatch],
+        before: &[(usize, usize)],
+        out: &mut [f64],
+    ) {
+        let n = self.histogram.bins_per_strip();
+        for ((m, &was), e) in strips.iter().zip(before).zip(out.chunks_exact_mut(n)) {
+            if (m.unit, m.strip) != was {
+                strip_distribution(self.gng.weights(), m.unit, m.strip, e);
+            }
+        }
     }
 
     /// Each strip of the frame against strips k − shift … k + shift of the unit it matched,

@@ -14,7 +14,7 @@
 
 use std::collections::HashMap;
 
-use super::features::{feature_mass, normalise};
+use super::features::{feature_mass, for_nonzero, normalise};
 use super::light::{light_of, relight};
 use super::units::Units;
 
@@ -87,18 +87,17 @@ pub struct FrameStrip<'a> {
 impl<'a> FrameStrip<'a> {
     pub fn new(counts: &'a [u32], scale: &StripScale) -> Self {
         let alpha = scale.alpha;
-        let total = counts.iter().map(|&c| f64::from(c)).sum::<f64>() + counts.len() as f64 * alpha;
+        let sum: u64 = counts.iter().map(|&c| u64::from(c)).sum();
+        let total = sum as f64 + counts.len() as f64 * alpha;
         let p0 = alpha / total;
         let mut plogp = 0.0;
-        let mut empty = 0usize;
-        for &c in counts {
-            if c == 0 {
-                empty += 1;
-            } else {
-                let p = (f64::from(c) + alpha) / total;
-                plogp += p * p.ln();
-            }
-        }
+        let mut held = 0usize;
+        for_nonzero(counts, |_, c| {
+            let p = (f64::from(c) + alpha) / total;
+            plogp += p * p.ln();
+            held += 1;
+        });
+        let empty = counts.len() - held;
         plogp += empty as f64 * p0 * p0.ln();
         FrameStrip {
             counts,
@@ -123,7 +122,12 @@ impl<'a> FrameStrip<'a> {
             .zip(&deltas[deltas.len() / 4 * 4..])
             .map(|(&b, &d)| self.counts[usize::from(b)] as f32 * d)
             .sum();
-        let cross = f64::from(cross.iter().sum::<f32>() + tail);
+        self.kl_of_cross(f64::from(cross.iter().sum::<f32>() + tail), sum)
+    }
+
+    /// D(strip ‖ q) from Σ count · δ over q's bins and Σ δ.
+    #[inline]
+    fn kl_of_cross(&self, cross: f64, sum: f64) -> f64 {
         self.plogp - self.empty_log - (cross + self.alpha * sum) / self.total
     }
 }
@@ -181,6 +185,23 @@ impl CachedUnit {
     fn kl(&self, frame: &FrameStrip, k: usize) -> f64 {
         let (a, b) = (self.starts[k] as usize, self.starts[k + 1] as usize);
         frame.kl(&self.bins[a..b], &self.deltas[a..b], self.sums[k])
+    }
+
+    /// Σ count · δ over the bins of strip `j`, for each of the frame's strips j − shift …
+    /// j − shift + SIDE_BY_SIDE − 1 at once (`FrameStrip::kl`'s cross term).
+    fn cross_side_by_side(&self, side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
+        let (a, b) = (self.starts[j] as usize, self.starts[j + 1] as usize);
+        let mut cross = [0.0f32; SIDE_BY_SIDE];
+        for (&bin, &d) in self.bins[a..b].iter().zip(&self.deltas[a..b]) {
+            let at = usize::from(bin) * side.width + j;
+            let counts: &[f32; SIDE_BY_SIDE] = side.counts[at..at + SIDE_BY_SIDE]
+                .try_into()
+                .expect("SIDE_BY_SIDE counts");
+            for (c, &n) in cross.iter_mut().zip(counts) {
+                *c += n * d;
+            }
+        }
+        cross
     }
 
     fn heap_bytes(&self) -> usize {
@@ -246,10 +267,13 @@ impl StripCache {
     /// D(frame strip ‖ strip `k` of `unit`), for a unit `fill` cached: `match_strips` only
     /// compares the candidates it was given after `fill` cached them.
     pub fn kl(&self, frame: &FrameStrip, unit: usize, k: usize) -> f64 {
+        self.unit(unit).kl(frame, k)
+    }
+
+    fn unit(&self, unit: usize) -> &CachedUnit {
         self.units[unit]
             .as_ref()
             .expect("a candidate filled before it is compared")
-            .kl(frame, k)
     }
 
     /// Forgets `unit` (it learnt).
@@ -396,35 +420,79 @@ pub fn match_strips(
     shift: usize,
 ) -> Vec<StripMatch> {
     let columns = frame.len();
-    let mut strips = Vec::with_capacity(columns);
-    for (k, frame_strip) in frame.iter().enumerate() {
-        let mut best = StripMatch {
+    let mut strips: Vec<StripMatch> = (0..columns)
+        .map(|k| StripMatch {
             score: f64::INFINITY,
             unit: candidates[0],
             strip: k,
             light: 1.0,
-        };
-        let lo = k.saturating_sub(shift);
-        let hi = (k + shift).min(columns - 1);
+        })
+        .collect();
+    let mut offer = |k: usize, kl: f64, u: usize, j: usize| {
+        if kl < strips[k].score {
+            strips[k] = StripMatch {
+                score: kl,
+                unit: u,
+                strip: j,
+                light: 1.0,
+            };
+        }
+    };
+    if 2 * shift < SIDE_BY_SIDE {
+        // Each of a unit's strips read once for the 2·shift + 1 strips of the frame it is
+        // compared with. Offered in the order below, so that ties go the same way.
+        let side = SideBySide::new(frame, shift);
         for &u in candidates {
-            for j in lo..=hi {
-                let kl = cache.kl(frame_strip, u, j);
-                if kl < best.score {
-                    best = StripMatch {
-                        score: kl,
-                        unit: u,
-                        strip: j,
-                        light: 1.0,
-                    };
+            let unit = cache.unit(u);
+            for j in 0..columns {
+                let cross = unit.cross_side_by_side(&side, j);
+                let lo = j.saturating_sub(shift);
+                for (k, &c) in (lo..=(j + shift).min(columns - 1)).zip(&cross[lo + shift - j..]) {
+                    offer(k, frame[k].kl_of_cross(f64::from(c), unit.sums[j]), u, j);
                 }
             }
         }
-        best.score = best.score.max(0.0);
-        strips.push(best);
+    } else {
+        for (k, frame_strip) in frame.iter().enumerate() {
+            let lo = k.saturating_sub(shift);
+            let hi = (k + shift).min(columns - 1);
+            for &u in candidates {
+                for j in lo..=hi {
+                    offer(k, cache.kl(frame_strip, u, j), u, j);
+                }
+            }
+        }
+    }
+    for m in &mut strips {
+        m.score = m.score.max(0.0);
     }
     strips
 }
 
+/// Frame strips compared with one strip of the memory at once: up to this many.
+const SIDE_BY_SIDE: usize = 8;
+
+/// A frame's strips side by side: for each bin, its count in every strip (as f32), with
+/// `shift` empty strips before the first and enough after the last that `SIDE_BY_SIDE` strips
+/// from any strip j − shift can be read at once.
+struct SideBySide {
+    counts: Vec<f32>,
+    width: usize,
+}
+
+impl SideBySide {
+    fn new(frame: &[FrameStrip], shift: usize) -> Self {
+        let width = frame.len() + SIDE_BY_SIDE - 1;
+        let bins = frame.first().map_or(0, |f| f.counts.len());
+        let mut counts = vec![0.0f32; bins * width];
+        for (k, strip) in frame.iter().enumerate() {
+            for_nonzero(strip.counts, |i, c| {
+                counts[i * width + k + shift] = c as f32
+            });
+        }
+        SideBySide { counts, width }
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;
