@@ -190,6 +190,24 @@ impl CachedUnit {
     /// Σ count · δ over the bins of strip `j`, for each of the frame's strips j − shift …
     /// j − shift + SIDE_BY_SIDE − 1 at once (`FrameStrip::kl`'s cross term).
     fn cross_side_by_side(&self, side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { self.cross_avx2(side, j) };
+        }
+        self.cross_generic(side, j)
+    }
+
+    /// `cross_generic` with eight lanes to a vector. The same sums in the same order (no
+    /// fused multiply-add), so the same result.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn cross_avx2(&self, side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
+        self.cross_generic(side, j)
+    }
+
+    #[inline(always)]
+    fn cross_generic(&self, side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
         let (a, b) = (self.starts[j] as usize, self.starts[j + 1] as usize);
         let mut cross = [0.0f32; SIDE_BY_SIDE];
         for (&bin, &d) in self.bins[a..b].iter().zip(&self.deltas[a..b]) {
