@@ -243,6 +243,16 @@ pub(super) fn pick_yuv(frame: &Frame, y: usize, step: usize, [ys, us, vs]: [&mut
         .format()
         .yuv_layout()
         .expect("pick_yuv of a YUV frame");
+    // The next row read is `step` rows down: every cache line of it is read (the samples are
+    // closer than a line) but the hardware prefetcher does not foresee the jump, and a frame
+    // just decoded is mostly out of the cache.
+    let next = y + step;
+    if next < frame.height() {
+        for plane in 0..frame.format().n_planes() {
+            let row = if plane == 0 { next } else { next >> layout.sy };
+            prefetch(frame.row(plane, row));
+        }
+    }
     let row = frame.row(0, y);
     if layout.chroma == ChromaPlacement::Packed {
         // YUY2: Y0 U Y1 V.
@@ -263,6 +273,21 @@ pub(super) fn pick_yuv(frame: &Frame, y: usize, step: usize, [ys, us, vs]: [&mut
         SampleDepth::Eight => pick_planes::<1>(frame, layout, y, step, [ys, us, vs]),
         _ => pick_planes::<2>(frame, layout, y, step, [ys, us, vs]),
     }
+}
+
+/// Asks the CPU to bring `bytes` into the cache ahead of their use (no effect on what is
+/// read).
+#[inline(always)]
+fn prefetch(bytes: &[u8]) {
+    #[cfg(target_arch = "x86_64")]
+    for line in bytes.chunks(64) {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        // SAFETY: a prefetch reads nothing architecturally and cannot fault; SSE is part of
+        // every x86_64 CPU.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(line.as_ptr().cast()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = bytes;
 }
 
 /// `pick_yuv` for a planar or semi-planar layout of `B`-byte samples.
