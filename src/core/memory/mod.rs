@@ -33,9 +33,7 @@ use light::{
     LightMode, LightTracker, PROBE_STEPS, light_of, light_ratio, probe_offset, relight, step_of,
 };
 use pose_index::PoseIndex;
-use strips::{
-    FrameStrip, RelitCache, StripCache, StripMatch, StripScale, match_strips, strip_distribution,
-};
+use strips::{FrameStrip, RelitCache, StripCache, StripMatch, StripScale, match_strips};
 use thumbnails::Thumbnails;
 use units::Units;
 
@@ -651,32 +649,6 @@ impl Memory {
             strips,
             light,
         })
-    }
-
-    /// The distributions of the strips' matches, as learnt, strip after strip into `out`: for
-    /// the light and the expectation.
-    fn match_distributions(&self, strips: &[StripMatch], out: &mut Vec<f64>) {
-        let n = self.histogram.bins_per_strip();
-        out.resize(strips.len() * n, 0.0);
-        for (m, e) in strips.iter().zip(out.chunks_exact_mut(n)) {
-            strip_distribution(self.gng.weights(), m.unit, m.strip, e);
-        }
-    }
-
-    /// `match_distributions` again for the strips whose match is no longer the one `before`
-    /// holds.
-    fn rematch_distributions(
-        &self,
-        strips: &[StripMatch],
-        before: &[(usize, usize)],
-        out: &mut [f64],
-    ) {
-        let n = self.histogram.bins_per_strip();
-        for ((m, &was), e) in strips.iter().zip(before).zip(out.chunks_exact_mut(n)) {
-            if (m.unit, m.strip) != was {
-                strip_distribution(self.gng.weights(), m.unit, m.strip, e);
-            }
-        }
     }
 
     /// Each strip of the frame against strips k − shift … k + shift of the unit it matched,

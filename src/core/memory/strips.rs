@@ -14,6 +14,7 @@
 
 use std::collections::HashMap;
 
+use super::Memory;
 use super::features::{feature_mass, for_nonzero, normalise};
 use super::light::{light_of, relight};
 use super::units::Units;
@@ -511,6 +512,34 @@ impl SideBySide {
         SideBySide { counts, width }
     }
 }
+impl Memory {
+    /// The distributions of the strips' matches, as learnt, strip after strip into `out`: for
+    /// the light and the expectation.
+    pub(super) fn match_distributions(&self, strips: &[StripMatch], out: &mut Vec<f64>) {
+        let n = self.histogram.bins_per_strip();
+        out.resize(strips.len() * n, 0.0);
+        for (m, e) in strips.iter().zip(out.chunks_exact_mut(n)) {
+            strip_distribution(self.gng.weights(), m.unit, m.strip, e);
+        }
+    }
+
+    /// `match_distributions` again for the strips whose match is no longer the one `before`
+    /// holds.
+    pub(super) fn rematch_distributions(
+        &self,
+        strips: &[StripMatch],
+        before: &[(usize, usize)],
+        out: &mut [f64],
+    ) {
+        let n = self.histogram.bins_per_strip();
+        for ((m, &was), e) in strips.iter().zip(before).zip(out.chunks_exact_mut(n)) {
+            if (m.unit, m.strip) != was {
+                strip_distribution(self.gng.weights(), m.unit, m.strip, e);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
