@@ -334,7 +334,8 @@ fn pick_planes<const B: usize>(
 
 /// For each pixel `i` of `out`, `put(out_i, &src[(i · step) >> half])`: the sample at every
 /// `step`-th pixel of a row of samples, each covering one pixel or (`half`) two. Strided
-/// iterators rather than indices, so that no sample is bounds-checked.
+/// iterators rather than computed indices: only an odd step over half-width samples checks an
+/// index, one a pair of pixels.
 #[inline(always)]
 fn pick<T, O>(
     src: &[T],
