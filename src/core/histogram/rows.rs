@@ -313,21 +313,10 @@ fn pick_planes<const B: usize>(
             });
         }
         _ => {
-            let (u_row, v_row) = (frame.row(1, cy), frame.row(2, cy));
-            pick(
-                u_row.as_chunks::<B>().0,
-                step,
-                half,
-                us.iter_mut(),
-                |o, s| *o = read(s),
-            );
-            pick(
-                v_row.as_chunks::<B>().0,
-                step,
-                half,
-                vs.iter_mut(),
-                |o, s| *o = read(s),
-            );
+            for (plane, out) in [(1, us), (2, vs)] {
+                let samples = frame.row(plane, cy).as_chunks::<B>().0;
+                pick(samples, step, half, out.iter_mut(), |o, s| *o = read(s));
+            }
         }
     }
 }

@@ -546,6 +546,70 @@ mod tests {
     use crate::core::memory::features::{POSE_DIMS, histogram_features, kl_divergence};
 
     #[test]
+    fn the_side_by_side_match_finds_what_comparing_pair_by_pair_finds() {
+        // Units of 5 strips of 27 bins, sparse, and a frame of 5 strips; every shift that
+        // runs side by side (0 … 3), against D(frame strip ‖ unit strip) taken pair by pair.
+        let (columns, bins) = (5usize, 27usize);
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) as u32
+        };
+        let mut units = Units::new(columns, bins);
+        for _ in 0..4 {
+            let counts: Vec<u32> = (0..columns * bins)
+                .map(|_| if next() % 3 == 0 { 10 + next() % 90 } else { 0 })
+                .collect();
+            let mut x = vec![0.0f32; columns * bins + POSE_DIMS];
+            let pixels: u32 = counts.iter().sum();
+            histogram_features(&counts, u64::from(pixels), &mut x[..columns * bins]);
+            units.push(&x);
+        }
+        let counts: Vec<u32> = (0..columns * bins)
+            .map(|_| if next() % 2 == 0 { next() % 60 } else { 0 })
+            .collect();
+        let scale = StripScale {
+            alpha: 0.5,
+            strip_pixels: f64::from(counts.iter().sum::<u32>()) / columns as f64,
+            bins,
+        };
+        let candidates = [2, 0, 3, 1];
+        let mut cache = StripCache::default();
+        cache.fill(&units, &candidates, &scale);
+        let frame: Vec<FrameStrip> = counts
+            .chunks_exact(bins)
+            .map(|s| FrameStrip::new(s, &scale))
+            .collect();
+        for shift in 0..=3 {
+            let matched = match_strips(&frame, &candidates, &cache, shift);
+            for (k, m) in matched.iter().enumerate() {
+                let mut best = (f64::INFINITY, 0, 0);
+                for &u in &candidates {
+                    for j in k.saturating_sub(shift)..=(k + shift).min(columns - 1) {
+                        let kl = cache.kl(&frame[k], u, j);
+                        if kl < best.0 {
+                            best = (kl, u, j);
+                        }
+                    }
+                }
+                assert_eq!(
+                    (m.unit, m.strip),
+                    (best.1, best.2),
+                    "shift {shift} strip {k}"
+                );
+                assert!(
+                    (m.score - best.0.max(0.0)).abs() < 1e-4 * best.0.abs().max(1.0),
+                    "shift {shift} strip {k}: {} against {}",
+                    m.score,
+                    best.0
+                );
+            }
+        }
+    }
+
+    #[test]
     fn the_sparse_divergence_is_the_dense_one() {
         // A unit strip of 27 bins learnt from one histogram, and a frame strip of another.
         let learnt: Vec<u32> = (0..27)
