@@ -250,6 +250,8 @@ pub struct Histogrammer {
     hsum: Vec<Sum>,
     indices: Vec<u16>,
     lanes: Vec<u32>,
+    // Whether `lanes` may hold counts: a frame's counting was cut short (by a panic).
+    lanes_dirty: bool,
     cache: RowCache,
     // The kernels, chosen when the histogrammer is made.
     kernels: Kernels,
@@ -278,6 +280,7 @@ impl Histogrammer {
             hsum: Vec::new(),
             indices: Vec::new(),
             lanes: Vec::new(),
+            lanes_dirty: false,
             cache: RowCache::new(2 * params.blur as usize + 1, kernels),
             kernels,
         })
@@ -391,8 +394,14 @@ impl Histogrammer {
             1
         };
         let mask = span * lanes - 1;
-        self.lanes.clear();
-        self.lanes.resize(columns * span * lanes, 0);
+        // The counters are zero between frames (the merge below clears what it reads), so a
+        // frame touches them once, not once more to zero them: at a decimated frame there are
+        // more counters than pixels.
+        if self.lanes_dirty || self.lanes.len() != columns * span * lanes {
+            self.lanes.clear();
+            self.lanes.resize(columns * span * lanes, 0);
+        }
+        self.lanes_dirty = true;
         // Rows are binned a block at a time and then counted strip by strip, so that one
         // strip's counters stay in the L1 cache for a whole block.
         let block = if columns == 1 { 1 } else { ROW_BLOCK };
@@ -427,11 +436,19 @@ impl Histogrammer {
         }
         self.indices = indices;
         for (k, strip) in counts.chunks_exact_mut(n).enumerate() {
-            let lanes_of = &self.lanes[k * (mask + 1)..];
-            for (c, l) in strip.iter_mut().zip(lanes_of.chunks_exact(lanes)) {
-                *c += l.iter().sum::<u32>();
+            let lanes_of = &mut self.lanes[k * (mask + 1)..];
+            if lanes == LANES {
+                for (c, l) in strip.iter_mut().zip(lanes_of.as_chunks_mut::<LANES>().0) {
+                    *c += l.iter().sum::<u32>();
+                    *l = [0; LANES];
+                }
+            } else {
+                for (c, l) in strip.iter_mut().zip(lanes_of) {
+                    *c += std::mem::take(l);
+                }
             }
         }
+        self.lanes_dirty = false;
         (width * height) as u64
     }
 

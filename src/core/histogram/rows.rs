@@ -3,7 +3,7 @@
 // converted from YUV, and decimated by `subsample`), kept while the blur's window needs it; and
 // the box blur itself, a vertical then a horizontal sum, clamped at the frame's edges.
 
-use super::simd::{Chroma420, Kernels};
+use super::simd::{Chroma420, Gather, Kernels};
 use crate::core::colour::YuvToRgb;
 use crate::core::frame::{
     ChromaPlacement, Frame, PixelFormat, SampleDepth, YuvLayout, sample_10le, sample_p010,
@@ -11,6 +11,9 @@ use crate::core::frame::{
 
 // Sums of up to 7 rows of bytes fit in u16 (7·255), and of 7×7 windows too (49·255).
 pub(super) type Sum = u16;
+
+/// For Y, U and V: the plane it is read from, and where in the plane's row.
+type YuvGathers = [(usize, Gather); 3];
 
 /// Planar R, G, B rows of the frame (deinterleaved or converted from YUV), each made once
 /// although the blur reads it 2·blur+1 times. Slot = y mod window rows, so the rows of one
@@ -25,6 +28,8 @@ pub(super) struct RowCache {
     full: Vec<u8>,
     // The luma and chroma rows of a 10-bit frame as 8-bit samples.
     narrow: [Vec<u8>; 3],
+    // The gathers of `gathers` for the layout and step last picked.
+    plan: Option<(PixelFormat, usize, Option<YuvGathers>)>,
 }
 
 impl RowCache {
@@ -36,6 +41,7 @@ impl RowCache {
             samples: Default::default(),
             full: Vec::new(),
             narrow: Default::default(),
+            plan: None,
         }
     }
 
@@ -135,14 +141,36 @@ impl RowCache {
 
     /// Every `step`-th pixel of source row `y` of a YUV frame as planar R, G, B (as
     /// `fill_decimated`): its Y, U and V picked into one sample each a pixel, then converted.
+    /// 8-bit samples are gathered by the vector kernels, 10-bit ones picked one by one.
     #[inline(always)]
     fn fill_yuv_picked(&mut self, frame: &Frame, y: usize, step: usize, out: &mut [u8]) {
         let picked = frame.width().div_ceil(step);
+        let layout = frame
+            .format()
+            .yuv_layout()
+            .expect("fill_yuv_picked of a YUV frame");
+        prefetch_rows(frame, layout, y + step);
+        let plan = match self.plan {
+            Some((format, s, plan)) if format == frame.format() && s == step => plan,
+            _ => {
+                let plan = gathers(layout, step);
+                self.plan = Some((frame.format(), step, plan));
+                plan
+            }
+        };
         let [ys, us, vs] = &mut self.samples;
         for buf in [&mut *ys, &mut *us, &mut *vs] {
             buf.resize(picked, 0);
         }
-        pick_yuv(frame, y, step, [ys, us, vs]);
+        match plan {
+            Some(plan) => {
+                for ((plane, gather), samples) in plan.iter().zip([&mut *ys, &mut *us, &mut *vs]) {
+                    let row = if *plane == 0 { y } else { y >> layout.sy };
+                    self.kernels.gather(gather, frame.row(*plane, row), samples);
+                }
+            }
+            None => pick_yuv(frame, layout, y, step, [ys, us, vs]),
+        }
         let (r, rest) = out.split_at_mut(picked);
         let (g, b) = rest.split_at_mut(picked);
         let (ys, us, vs): (&[u8], &[u8], &[u8]) = (ys, us, vs);
@@ -236,23 +264,44 @@ fn narrow_row(src: &[u8], sample: impl Fn(u8, u8) -> u8, out: &mut Vec<u8>) {
     out.extend(src.chunks_exact(2).map(|p| sample(p[0], p[1])));
 }
 
-/// The Y, U and V samples of every `step`-th pixel of source row `y` of a YUV frame, as
-/// `Frame::yuv_at` reads them, into `ys`, `us` and `vs` (of `width.div_ceil(step)` each).
-pub(super) fn pick_yuv(frame: &Frame, y: usize, step: usize, [ys, us, vs]: [&mut [u8]; 3]) {
-    let layout = frame
-        .format()
-        .yuv_layout()
-        .expect("pick_yuv of a YUV frame");
-    // The next row read is `step` rows down: every cache line of it is read (the samples are
-    // closer than a line) but the hardware prefetcher does not foresee the jump, and a frame
-    // just decoded is mostly out of the cache.
-    let next = y + step;
+/// Where the Y, U and V samples of every `step`-th pixel of a row of an 8-bit YUV layout are
+/// (the plane of each and its gather within the plane's row), as `Frame::yuv_at` reads them;
+/// `None` for 10-bit samples and for steps too wide for a gather.
+fn gathers(layout: YuvLayout, step: usize) -> Option<YuvGathers> {
+    if layout.depth != SampleDepth::Eight {
+        return None;
+    }
+    let luma = |scale| Gather::strided(step, 0, scale, 0);
+    let chroma = |scale, offset| Gather::strided(step, layout.sx, scale, offset);
+    Some(match layout.chroma {
+        ChromaPlacement::Planar => [(0, luma(1)?), (1, chroma(1, 0)?), (2, chroma(1, 0)?)],
+        ChromaPlacement::Pairs { u_first } => {
+            let (u, v) = if u_first { (0, 1) } else { (1, 0) };
+            [(0, luma(1)?), (1, chroma(2, u)?), (1, chroma(2, v)?)]
+        }
+        // YUY2: Y0 U Y1 V, one U and V in each 4 bytes of two pixels.
+        ChromaPlacement::Packed => [(0, luma(2)?), (0, chroma(4, 1)?), (0, chroma(4, 3)?)],
+    })
+}
+
+/// Prefetches the rows of every plane that source row `next` reads. The next row read is
+/// `step` rows down: every cache line of it is read (the samples are closer than a line) but
+/// the hardware prefetcher does not foresee the jump, and a frame just decoded is mostly out
+/// of the cache.
+#[inline(always)]
+fn prefetch_rows(frame: &Frame, layout: YuvLayout, next: usize) {
     if next < frame.height() {
         for plane in 0..frame.format().n_planes() {
             let row = if plane == 0 { next } else { next >> layout.sy };
             prefetch(frame.row(plane, row));
         }
     }
+}
+
+/// The Y, U and V samples of every `step`-th pixel of source row `y` of a YUV frame of
+/// `layout`, as `Frame::yuv_at` reads them, into `ys`, `us` and `vs` (of
+/// `width.div_ceil(step)` each), one by one.
+fn pick_yuv(frame: &Frame, layout: YuvLayout, y: usize, step: usize, [ys, us, vs]: [&mut [u8]; 3]) {
     let row = frame.row(0, y);
     if layout.chroma == ChromaPlacement::Packed {
         // YUY2: Y0 U Y1 V.

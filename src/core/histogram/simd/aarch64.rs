@@ -10,7 +10,7 @@
 
 use std::arch::aarch64::*;
 
-use super::{Bin16, Chroma420, blocks_of};
+use super::{Bin16, Chroma420, Gather, blocks_of};
 use crate::core::colour::{YUV_SHIFT, YuvToRgb};
 
 /// Splits 3-byte pixels into three planes, 16 pixels at a time; `offsets` gives the byte of
@@ -28,6 +28,29 @@ pub fn deinterleave3(row: &[u8], offsets: [usize; 3], mut out: [&mut [u8]; 3]) -
             // SAFETY: `dst` holds 16 bytes.
             unsafe { vst1q_u8(dst.as_mut_ptr(), bytes[k]) };
         }
+    }
+    blocks * 16
+}
+
+/// `Kernels::gather` a block of 16 outputs at a time: each of the block's 16-byte loads
+/// looked up (`tbl`, which clears a lane whose index is −128, as `pshufb` does) into the
+/// lanes it holds, the lookups OR-ed. Returns how many outputs it wrote.
+#[target_feature(enable = "neon")]
+pub fn gather(gather: &Gather, src: &[u8], out: &mut [u8]) -> usize {
+    let blocks = gather.blocks(src, out);
+    // SAFETY: each mask is 16 bytes.
+    let masks = gather.masks.map(|m| unsafe { vld1q_u8(m.as_ptr().cast()) });
+    for blk in 0..blocks {
+        let block = &src[blk * gather.advance..blk * gather.advance + 16 * gather.loads];
+        let mut x = vdupq_n_u8(0);
+        for (load, &mask) in block.chunks_exact(16).zip(&masks) {
+            // SAFETY: `load` holds 16 bytes.
+            let v = unsafe { vld1q_u8(load.as_ptr()) };
+            x = vorrq_u8(x, vqtbl1q_u8(v, mask));
+        }
+        let dst = &mut out[blk * 16..blk * 16 + 16];
+        // SAFETY: `dst` holds 16 bytes.
+        unsafe { vst1q_u8(dst.as_mut_ptr(), x) };
     }
     blocks * 16
 }

@@ -38,6 +38,64 @@ pub enum Chroma420<'a> {
     InterleavedVu(&'a [u8]),
 }
 
+/// Bytes at positions that repeat every 16 outputs, as the samples of every `step`-th pixel of
+/// a row lie: output i reads `src[(i / 16) · advance + offsets[i % 16]]`. A block of 16 outputs
+/// reads at most 256 bytes, so a vector kernel makes it by shuffles of 16-byte loads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Gather {
+    offsets: [u8; 16],
+    advance: usize,
+    // 16-byte loads a block reads, and for load l the shuffle that puts its bytes in their
+    // lanes (−128 clears a lane, as `pshufb` and `tbl` both read it).
+    loads: usize,
+    masks: [[i8; 16]; 16],
+}
+
+impl Gather {
+    /// Output i reads byte `scale · ((i · step) >> shift) + offset`: every `step`-th pixel of
+    /// a row whose samples cover 2^shift pixels each and lie `scale` bytes apart from byte
+    /// `offset` on. `None` when a block of 16 would span more than 256 bytes, or `step` or
+    /// `scale` is 0, or `shift` above 1 (the positions would not repeat every 16 outputs).
+    pub fn strided(step: usize, shift: u32, scale: usize, offset: usize) -> Option<Self> {
+        if step == 0 || scale == 0 || shift > 1 {
+            return None;
+        }
+        let pos = |i: usize| scale * ((i * step) >> shift) + offset;
+        let last = u8::try_from(pos(15)).ok()?;
+        let offsets: [u8; 16] = std::array::from_fn(|i| pos(i) as u8);
+        let loads = usize::from(last) / 16 + 1;
+        let mut masks = [[-128i8; 16]; 16];
+        for (lane, &o) in offsets.iter().enumerate() {
+            masks[usize::from(o) / 16][lane] = (o % 16) as i8;
+        }
+        Some(Gather {
+            offsets,
+            advance: pos(16) - pos(0),
+            loads,
+            masks,
+        })
+    }
+
+    /// Where output `i` reads.
+    #[inline(always)]
+    pub fn position(&self, i: usize) -> usize {
+        i / 16 * self.advance + usize::from(self.offsets[i % 16])
+    }
+
+    /// Whole blocks of 16 outputs that `src` holds every load of and `out` has room for.
+    #[cfg_attr(
+        not(any(target_arch = "x86_64", target_arch = "aarch64")),
+        allow(dead_code)
+    )]
+    fn blocks(&self, src: &[u8], out: &[u8]) -> usize {
+        let span = 16 * self.loads;
+        if src.len() < span {
+            return 0;
+        }
+        ((src.len() - span) / self.advance + 1).min(out.len() / 16)
+    }
+}
+
 /// How many whole blocks of `width` pixels the input rows (`lens`) and the three output planes
 /// all hold.
 #[cfg_attr(
@@ -153,6 +211,26 @@ impl Kernels {
         }
         let _ = (k, y, chroma, r, g, b);
         None
+    }
+
+    /// `out[i] = src[gather.position(i)]` for every output.
+    ///
+    /// # Panics
+    /// When a position is outside `src`.
+    pub fn gather(&self, gather: &Gather, src: &[u8], out: &mut [u8]) {
+        #[allow(unused_mut)]
+        let mut done = 0;
+        #[cfg(target_arch = "x86_64")]
+        if self.ssse3 {
+            // SAFETY: `ssse3` is set only when the CPU has SSSE3.
+            done = unsafe { x86_64::gather(gather, src, out) };
+        }
+        #[cfg(target_arch = "aarch64")]
+        if self.neon {
+            // SAFETY: `neon` is set only when the CPU has NEON.
+            done = unsafe { aarch64::gather(gather, src, out) };
+        }
+        scalar::gather(gather, src, out, done);
     }
 
     /// The bin indices of blurred channel sums, as `Binner::Multiply16` bins them.
@@ -295,6 +373,36 @@ mod tests {
                 assert_eq!(bins[0], bins[1], "width {width}");
             }
         }
+    }
+
+    #[test]
+    fn a_gather_reads_every_strided_sample_and_refuses_what_it_cannot_span() {
+        let src: Vec<u8> = (0..1000u32).map(|i| (i * 7 + i / 256) as u8).collect();
+        for kernels in [Kernels::detect(), Kernels::scalar()] {
+            for step in 1..=16 {
+                for shift in 0..=1 {
+                    for scale in 1..=4 {
+                        for offset in 0..4 {
+                            let pos = |i: usize| scale * ((i * step) >> shift) + offset;
+                            let Some(gather) = Gather::strided(step, shift, scale, offset) else {
+                                assert!(pos(15) > 255, "{step} {shift} {scale} {offset}");
+                                continue;
+                            };
+                            // Row lengths that end inside a block and on its last load.
+                            for len in [1, 40, 255, 256, 700, 1000] {
+                                let n = (0..).take_while(|&i| pos(i) < len).count();
+                                let mut out = vec![0u8; n];
+                                kernels.gather(&gather, &src[..len], &mut out);
+                                let want: Vec<u8> = (0..n).map(|i| src[pos(i)]).collect();
+                                assert_eq!(out, want, "{step} {shift} {scale} {offset} {len}");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(Gather::strided(0, 0, 1, 0).is_none());
+        assert!(Gather::strided(3, 2, 1, 0).is_none());
     }
 
     #[test]

@@ -2,7 +2,7 @@
 // The histogram's portable kernels, which define what every vector kernel must give: each
 // works on the pixels from `from` on (a vector kernel did those before).
 
-use super::{Bin16, Chroma420};
+use super::{Bin16, Chroma420, Gather};
 use crate::core::colour::YuvToRgb;
 use crate::core::histogram::binning::multiply16_bin;
 
@@ -60,5 +60,12 @@ pub fn bin16(k: Bin16, [r, g, b]: [&[u16]; 3], out: &mut [u16], from: usize) {
     let bin = |s: u16| multiply16_bin(s.into(), k.mul, k.shift, k.top, k.saturated);
     for (((idx, &sr), &sg), &sb) in px {
         *idx = bin(sr) * k.gr + bin(sg) * k.gg + bin(sb);
+    }
+}
+
+/// `out[i] = src[gather.position(i)]`, from output `from`.
+pub fn gather(gather: &Gather, src: &[u8], out: &mut [u8], from: usize) {
+    for (i, o) in out.iter_mut().enumerate().skip(from) {
+        *o = src[gather.position(i)];
     }
 }

@@ -5,7 +5,7 @@
 
 use std::arch::x86_64::*;
 
-use super::{Bin16, Chroma420, blocks_of};
+use super::{Bin16, Chroma420, Gather, blocks_of};
 use crate::core::colour::{YUV_SHIFT, YuvToRgb};
 use crate::core::histogram::binning::NOT_SATURATED;
 
@@ -52,6 +52,48 @@ pub fn deinterleave3(row: &[u8], offsets: [usize; 3], mut out: [&mut [u8]; 3]) -
             // SAFETY: `dst` holds 16 bytes, written unaligned.
             unsafe { _mm_storeu_si128(dst.as_mut_ptr().cast(), x) };
         }
+    }
+    blocks * 16
+}
+
+/// `Kernels::gather` a block of 16 outputs at a time: each of the block's 16-byte loads
+/// shuffled into the lanes it holds, the shuffles OR-ed. Returns how many outputs it wrote.
+#[target_feature(enable = "ssse3")]
+pub fn gather(gather: &Gather, src: &[u8], out: &mut [u8]) -> usize {
+    // The loads of a block unrolled: a loop over them costs as much as they do.
+    match gather.loads {
+        1 => gather_loads::<1>(gather, src, out),
+        2 => gather_loads::<2>(gather, src, out),
+        3 => gather_loads::<3>(gather, src, out),
+        4 => gather_loads::<4>(gather, src, out),
+        5 => gather_loads::<5>(gather, src, out),
+        6 => gather_loads::<6>(gather, src, out),
+        7 => gather_loads::<7>(gather, src, out),
+        8 => gather_loads::<8>(gather, src, out),
+        _ => gather_loads::<16>(gather, src, out),
+    }
+}
+
+/// `gather` of blocks of `L` loads (or, with `L` = 16, up to 16).
+#[inline]
+#[target_feature(enable = "ssse3")]
+fn gather_loads<const L: usize>(gather: &Gather, src: &[u8], out: &mut [u8]) -> usize {
+    let blocks = gather.blocks(src, out);
+    let loads = gather.loads.min(L);
+    // SAFETY: each mask is 16 bytes, read unaligned.
+    let masks: [__m128i; L] =
+        std::array::from_fn(|l| unsafe { _mm_loadu_si128(gather.masks[l].as_ptr().cast()) });
+    for blk in 0..blocks {
+        let block = &src[blk * gather.advance..blk * gather.advance + 16 * loads];
+        let mut x = _mm_setzero_si128();
+        for (load, mask) in block.as_chunks::<16>().0.iter().zip(&masks) {
+            // SAFETY: `load` holds 16 bytes, read unaligned.
+            let v = unsafe { _mm_loadu_si128(load.as_ptr().cast()) };
+            x = _mm_or_si128(x, _mm_shuffle_epi8(v, *mask));
+        }
+        let dst = &mut out[blk * 16..blk * 16 + 16];
+        // SAFETY: `dst` holds 16 bytes, written unaligned.
+        unsafe { _mm_storeu_si128(dst.as_mut_ptr().cast(), x) };
     }
     blocks * 16
 }
