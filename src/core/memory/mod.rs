@@ -29,11 +29,11 @@ use features::{
     pose_features,
 };
 use growth::Growth;
-use light::{
-    LightMode, LightTracker, PROBE_STEPS, light_of, light_ratio, probe_offset, relight, step_of,
-};
+use light::{LightMode, LightTracker, PROBE_STEPS, light_ratio, probe_offset, relight, step_of};
 use pose_index::PoseIndex;
-use strips::{FrameStrip, RelitCache, StripCache, StripMatch, StripScale, match_strips};
+use strips::{
+    FrameStrip, RelitCache, SideBySide, StripCache, StripMatch, StripScale, match_strips,
+};
 use thumbnails::Thumbnails;
 use units::Units;
 
@@ -132,6 +132,8 @@ pub struct Memory {
     scratch: Vec<f32>,
     // The distributions of a frame's strips' matches, strip after strip (reused).
     matched: Vec<f64>,
+    // The frame's strips side by side, for the strip match.
+    side: SideBySide,
     // The last frame learnt: its features and the dimensions it has.
     previous: Option<(Vec<f32>, Range<usize>)>,
     strip_cache: StripCache,
@@ -179,6 +181,7 @@ impl Memory {
             layout,
             scratch: vec![0.0; layout.dim()],
             matched: Vec::new(),
+            side: SideBySide::default(),
             thresholds: vec![f32::NAN; gng.len()],
             gng,
             growth,
@@ -596,7 +599,10 @@ impl Memory {
             .chunks_exact(n)
             .map(|s| FrameStrip::new(s, &scale))
             .collect();
-        let mut strips = match_strips(&frame, &candidates, &self.strip_cache, shift);
+        if strips::side_by_side(shift) {
+            self.side.fill(&frame, shift);
+        }
+        let mut strips = match_strips(&frame, &self.side, &candidates, &self.strip_cache, shift);
         let mut light = 1.0;
         let mut matched = std::mem::take(&mut self.matched);
         match light_mode {
@@ -661,27 +667,17 @@ impl Memory {
         step: i32,
         scale: &StripScale,
     ) {
-        let columns = self.histogram.columns as usize;
-        let bins = self.histogram.bins as usize;
-        let light = light_of(step);
-        for (k, (m, frame_strip)) in strips.iter_mut().zip(frame).enumerate() {
-            let unit = m.unit;
-            for j in k.saturating_sub(shift)..=(k + shift).min(columns - 1) {
-                let kl = self
-                    .relit
-                    .get(self.gng.weights(), unit, j, step, bins, scale)
-                    .kl(frame_strip)
-                    .max(0.0);
-                if kl < m.score {
-                    *m = StripMatch {
-                        score: kl,
-                        unit,
-                        strip: j,
-                        light,
-                    };
-                }
-            }
-        }
+        strips::match_relit(
+            frame,
+            &self.side,
+            strips,
+            shift,
+            step,
+            &mut self.relit,
+            self.gng.weights(),
+            scale,
+            self.histogram.bins as usize,
+        );
     }
 
     /// The light the frame shows relative to the memory, within 1 ± `PROBE_STEPS` %: each

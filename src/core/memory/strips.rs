@@ -191,36 +191,8 @@ impl CachedUnit {
     /// Σ count · δ over the bins of strip `j`, for each of the frame's strips j − shift …
     /// j − shift + SIDE_BY_SIDE − 1 at once (`FrameStrip::kl`'s cross term).
     fn cross_side_by_side(&self, side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2.
-            return unsafe { self.cross_avx2(side, j) };
-        }
-        self.cross_generic(side, j)
-    }
-
-    /// `cross_generic` with eight lanes to a vector. The same sums in the same order (no
-    /// fused multiply-add), so the same result.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn cross_avx2(&self, side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
-        self.cross_generic(side, j)
-    }
-
-    #[inline(always)]
-    fn cross_generic(&self, side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
         let (a, b) = (self.starts[j] as usize, self.starts[j + 1] as usize);
-        let mut cross = [0.0f32; SIDE_BY_SIDE];
-        for (&bin, &d) in self.bins[a..b].iter().zip(&self.deltas[a..b]) {
-            let at = usize::from(bin) * side.width + j;
-            let counts: &[f32; SIDE_BY_SIDE] = side.counts[at..at + SIDE_BY_SIDE]
-                .try_into()
-                .expect("SIDE_BY_SIDE counts");
-            for (c, &n) in cross.iter_mut().zip(counts) {
-                *c += n * d;
-            }
-        }
-        cross
+        cross_side_by_side(&self.bins[a..b], &self.deltas[a..b], side, j)
     }
 
     fn heap_bytes(&self) -> usize {
@@ -380,6 +352,50 @@ impl RelitStrip {
     pub fn kl(&self, frame: &FrameStrip) -> f64 {
         frame.kl(&self.bins, &self.deltas, self.sum)
     }
+
+    fn cross_side_by_side(&self, side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
+        cross_side_by_side(&self.bins, &self.deltas, side, j)
+    }
+}
+
+/// Σ count · δ over a strip of the memory held as `bins` with their δ, for each of the
+/// frame's strips j − shift … j − shift + SIDE_BY_SIDE − 1 at once (`FrameStrip::kl`'s cross
+/// term).
+fn cross_side_by_side(
+    bins: &[u16],
+    deltas: &[f32],
+    side: &SideBySide,
+    j: usize,
+) -> [f32; SIDE_BY_SIDE] {
+    #[cfg(target_arch = "x86_64")]
+    if crate::core::simd::has_avx2() {
+        // SAFETY: `has_avx2` is true only when the CPU has AVX2.
+        return unsafe { cross_avx2(bins, deltas, side, j) };
+    }
+    cross_generic(bins, deltas, side, j)
+}
+
+/// `cross_generic` with eight lanes to a vector. The same sums in the same order (no fused
+/// multiply-add), so the same result.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn cross_avx2(bins: &[u16], deltas: &[f32], side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
+    cross_generic(bins, deltas, side, j)
+}
+
+#[inline(always)]
+fn cross_generic(bins: &[u16], deltas: &[f32], side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
+    let mut cross = [0.0f32; SIDE_BY_SIDE];
+    for (&bin, &d) in bins.iter().zip(deltas) {
+        let at = usize::from(bin) * side.width + j;
+        let counts: &[f32; SIDE_BY_SIDE] = side.counts[at..at + SIDE_BY_SIDE]
+            .try_into()
+            .expect("SIDE_BY_SIDE counts");
+        for (c, &n) in cross.iter_mut().zip(counts) {
+            *c += n * d;
+        }
+    }
+    cross
 }
 
 /// A relit strip: unit, strip, light step.
@@ -431,9 +447,11 @@ impl RelitCache {
 }
 
 /// Each strip of the frame against strips k − shift … k + shift of every candidate unit (as
-/// learnt, all cached): the best match of each.
+/// learnt, all cached): the best match of each. `side` holds the frame's strips side by side
+/// (`SideBySide::fill`) when `side_by_side(shift)`.
 pub fn match_strips(
     frame: &[FrameStrip],
+    side: &SideBySide,
     candidates: &[usize],
     cache: &StripCache,
     shift: usize,
@@ -457,14 +475,13 @@ pub fn match_strips(
             };
         }
     };
-    if 2 * shift < SIDE_BY_SIDE {
+    if side_by_side(shift) {
         // Each of a unit's strips read once for the 2·shift + 1 strips of the frame it is
         // compared with. Offered in the order below, so that ties go the same way.
-        let side = SideBySide::new(frame, shift);
         for &u in candidates {
             let unit = cache.unit(u);
             for j in 0..columns {
-                let cross = unit.cross_side_by_side(&side, j);
+                let cross = unit.cross_side_by_side(side, j);
                 let lo = j.saturating_sub(shift);
                 for (k, &c) in (lo..=(j + shift).min(columns - 1)).zip(&cross[lo + shift - j..]) {
                     offer(k, frame[k].kl_of_cross(f64::from(c), unit.sums[j]), u, j);
@@ -488,28 +505,104 @@ pub fn match_strips(
     strips
 }
 
+/// Each strip k of the frame against strips k − shift … k + shift of the unit it matched,
+/// relit to light step `step` (`relit`); a better match replaces the strip's. `side` as for
+/// `match_strips`.
+#[allow(clippy::too_many_arguments)]
+pub fn match_relit(
+    frame: &[FrameStrip],
+    side: &SideBySide,
+    strips: &mut [StripMatch],
+    shift: usize,
+    step: i32,
+    relit: &mut RelitCache,
+    units: &Units,
+    scale: &StripScale,
+    bins_per_channel: usize,
+) {
+    let columns = frame.len();
+    let light = light_of(step);
+    let offer = |m: &mut StripMatch, kl: f64, unit: usize, j: usize| {
+        if kl < m.score {
+            *m = StripMatch {
+                score: kl,
+                unit,
+                strip: j,
+                light,
+            };
+        }
+    };
+    if !side_by_side(shift) {
+        for (k, (m, frame_strip)) in strips.iter_mut().zip(frame).enumerate() {
+            let unit = m.unit;
+            for j in k.saturating_sub(shift)..=(k + shift).min(columns - 1) {
+                let strip = relit.get(units, unit, j, step, bins_per_channel, scale);
+                offer(m, strip.kl(frame_strip).max(0.0), unit, j);
+            }
+        }
+        return;
+    }
+    // Each relit strip j of a unit read once for the strips of the frame within `shift` of
+    // it that matched that unit; strip k is still offered j in ascending order.
+    let matched: Vec<usize> = strips.iter().map(|m| m.unit).collect();
+    let mut seen = Vec::with_capacity(columns);
+    for &unit in &matched {
+        if seen.contains(&unit) {
+            continue;
+        }
+        seen.push(unit);
+        for j in 0..columns {
+            let lo = j.saturating_sub(shift);
+            let hi = (j + shift).min(columns - 1);
+            if !matched[lo..=hi].contains(&unit) {
+                continue;
+            }
+            let strip = relit.get(units, unit, j, step, bins_per_channel, scale);
+            let cross = strip.cross_side_by_side(side, j);
+            for k in (lo..=hi).filter(|&k| matched[k] == unit) {
+                let c = f64::from(cross[k + shift - j]);
+                offer(
+                    &mut strips[k],
+                    frame[k].kl_of_cross(c, strip.sum).max(0.0),
+                    unit,
+                    j,
+                );
+            }
+        }
+    }
+}
+
 /// Frame strips compared with one strip of the memory at once: up to this many.
 const SIDE_BY_SIDE: usize = 8;
 
+/// Whether strips are compared side by side at `shift`: the 2·shift + 1 frame strips a strip
+/// of the memory meets fit in `SIDE_BY_SIDE` lanes.
+pub fn side_by_side(shift: usize) -> bool {
+    2 * shift < SIDE_BY_SIDE
+}
+
 /// A frame's strips side by side: for each bin, its count in every strip (as f32), with
 /// `shift` empty strips before the first and enough after the last that `SIDE_BY_SIDE` strips
-/// from any strip j − shift can be read at once.
-struct SideBySide {
+/// from any strip j − shift can be read at once. Kept from frame to frame.
+#[derive(Clone, Debug, Default)]
+pub struct SideBySide {
     counts: Vec<f32>,
     width: usize,
 }
 
 impl SideBySide {
-    fn new(frame: &[FrameStrip], shift: usize) -> Self {
-        let width = frame.len() + SIDE_BY_SIDE - 1;
+    /// Lays out `frame`'s strips, `shift` empty strips first.
+    pub fn fill(&mut self, frame: &[FrameStrip], shift: usize) {
+        self.width = frame.len() + SIDE_BY_SIDE - 1;
         let bins = frame.first().map_or(0, |f| f.counts.len());
-        let mut counts = vec![0.0f32; bins * width];
+        self.counts.clear();
+        self.counts.resize(bins * self.width, 0.0);
+        let (counts, width) = (&mut self.counts, self.width);
         for (k, strip) in frame.iter().enumerate() {
             for_nonzero(strip.counts, |i, c| {
                 counts[i * width + k + shift] = c as f32
             });
         }
-        SideBySide { counts, width }
     }
 }
 impl Memory {
@@ -548,7 +641,8 @@ mod tests {
     #[test]
     fn the_side_by_side_match_finds_what_comparing_pair_by_pair_finds() {
         // Units of 5 strips of 27 bins, sparse, and a frame of 5 strips; every shift that
-        // runs side by side (0 … 3), against D(frame strip ‖ unit strip) taken pair by pair.
+        // runs side by side (0 … 3), against D(frame strip ‖ unit strip) taken pair by pair,
+        // as learnt and relit.
         let (columns, bins) = (5usize, 27usize);
         let mut seed = 7u64;
         let mut next = || {
@@ -583,7 +677,9 @@ mod tests {
             .map(|s| FrameStrip::new(s, &scale))
             .collect();
         for shift in 0..=3 {
-            let matched = match_strips(&frame, &candidates, &cache, shift);
+            let mut side = SideBySide::default();
+            side.fill(&frame, shift);
+            let matched = match_strips(&frame, &side, &candidates, &cache, shift);
             for (k, m) in matched.iter().enumerate() {
                 let mut best = (f64::INFINITY, 0, 0);
                 for &u in &candidates {
@@ -602,6 +698,38 @@ mod tests {
                 assert!(
                     (m.score - best.0.max(0.0)).abs() < 1e-4 * best.0.abs().max(1.0),
                     "shift {shift} strip {k}: {} against {}",
+                    m.score,
+                    best.0
+                );
+            }
+            // Relit a step brighter: each strip against the strips of the unit it matched,
+            // relit, pair by pair.
+            let mut relit = RelitCache::default();
+            let mut relit_matched = matched.clone();
+            match_relit(
+                &frame,
+                &side,
+                &mut relit_matched,
+                shift,
+                1,
+                &mut relit,
+                &units,
+                &scale,
+                3,
+            );
+            for (k, (m, was)) in relit_matched.iter().zip(&matched).enumerate() {
+                let mut best = (was.score, was.strip, was.light);
+                for j in k.saturating_sub(shift)..=(k + shift).min(columns - 1) {
+                    let kl = relit.get(&units, was.unit, j, 1, 3, &scale).kl(&frame[k]);
+                    if kl.max(0.0) < best.0 {
+                        best = (kl.max(0.0), j, light_of(1));
+                    }
+                }
+                assert_eq!(m.unit, was.unit, "shift {shift} strip {k}");
+                assert_eq!((m.strip, m.light), (best.1, best.2), "shift {shift} strip {k}");
+                assert!(
+                    (m.score - best.0).abs() < 1e-4 * best.0.abs().max(1.0),
+                    "shift {shift} strip {k} relit: {} against {}",
                     m.score,
                     best.0
                 );
