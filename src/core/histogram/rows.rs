@@ -59,10 +59,11 @@ impl RowCache {
             buf.resize(frame.width().div_ceil(step) * 3, 0);
             match step {
                 1 => self.fill(frame, y, &mut buf),
-                // YUV from every 5th pixel on: the samples of every `step`-th pixel picked,
+                // YUV from every 5th pixel on: the samples of every `step`-th pixel gathered,
                 // then converted by the vectorised code. Denser, converting the whole row and
-                // picking after costs less than the picking loop does (benches/colorhist.rs,
-                // subsample 3, 4 and 6).
+                // picking after cost less than picking sample by sample did
+                // (benches/colorhist.rs, subsample 3, 4 and 6); against the vector gather that
+                // replaced it, it has not been measured again.
                 _ if frame.format().is_yuv() && step > 4 => {
                     self.fill_yuv_picked(frame, y * step, step, &mut buf)
                 }
