@@ -726,7 +726,11 @@ mod tests {
                     }
                 }
                 assert_eq!(m.unit, was.unit, "shift {shift} strip {k}");
-                assert_eq!((m.strip, m.light), (best.1, best.2), "shift {shift} strip {k}");
+                assert_eq!(
+                    (m.strip, m.light),
+                    (best.1, best.2),
+                    "shift {shift} strip {k}"
+                );
                 assert!(
                     (m.score - best.0).abs() < 1e-4 * best.0.abs().max(1.0),
                     "shift {shift} strip {k} relit: {} against {}",
