@@ -107,6 +107,35 @@ fn histogrammer_is_reusable_across_sizes_and_formats() {
         let frame = owned.frame(yuv);
         assert_eq!(h.compute(&frame), reference_histogram(&frame, params));
     }
+    // Decimated and in strips: each layout's gathers (kept from row to row) and the lane
+    // counters (cleared as they are merged) must follow the frames too. Rows wide enough that
+    // the vector gathers run.
+    let params = HistogramParams {
+        subsample: 5,
+        columns: 3,
+        ..HistogramParams::default()
+    };
+    let mut h = Histogrammer::new(params).unwrap();
+    for (i, format) in [
+        PixelFormat::I420,
+        PixelFormat::Nv12,
+        PixelFormat::I420,
+        PixelFormat::Yuy2,
+        PixelFormat::Nv21,
+        PixelFormat::Y444,
+        PixelFormat::Y444,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let owned = scene_frame(format, 400, 24, 2, i as u64);
+        let frame = owned.frame(yuv);
+        assert_eq!(
+            h.compute(&frame),
+            reference_histogram(&frame, params),
+            "{format:?}"
+        );
+    }
 }
 
 /// Each YUV layout's samples where GStreamer puts them, read back by `Frame::yuv_at`: a 4×2
