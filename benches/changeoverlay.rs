@@ -1,19 +1,23 @@
 // SPDX-License-Identifier: MPL-2.0
-// changeoverlay on 1920×1080: a changed frame in overlay mode (bin map, mask, regions, paint;
-// target ≤ 4 ms) and a frame judged unchanged through the element (target ≤ 0.05 ms), with
-// colorhist's histogram of the same frame as the reference cost in the same run.
+// changeoverlay on 1920×1080 (target: a changed frame ≤ 1.5 ms; a frame judged unchanged ≤
+// 0.05 ms), with colorhist's histogram of the same frame as the reference cost in the same run:
+// - a changed frame in overlay mode (bins of the flagged strips, mask, regions, paint), its
+//   object in 2 of the 12 strips, only those strips flagged as gngmemory's default strip
+//   scoring makes them; and the worst case, a new colour in every strip (as with
+//   `scoring=whole` or `always=true`), where every pixel is binned;
+// - the same through the element, and a frame judged unchanged.
 //
 //     cargo bench --bench changeoverlay
 
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use gstnovelty::core::backprojection::{BackProjector, bin_excess};
+use gstnovelty::core::backprojection::{BackProjector, bin_excess, keep_changed_strips};
 use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use gstnovelty::core::frame::PixelFormat;
-use gstnovelty::core::histogram::{HistogramParams, Histogrammer};
+use gstnovelty::core::histogram::{HistogramParams, Histogrammer, strip_of};
 use gstnovelty::core::paint::{Area, FrameMut, paint_area};
-use gstnovelty::meta::{HistogramMeta, ScoreMeta};
+use gstnovelty::meta::{HistogramMeta, ScoreMeta, StripScore};
 
 // Shared with the tests; only its scene generator is used here.
 use novelty_testkit::reference;
@@ -22,14 +26,29 @@ const W: usize = 1920;
 const H: usize = 1080;
 
 fn bench(c: &mut Criterion) {
-    let params = HistogramParams::default();
+    // colorhist's defaults: 12 strips (`subsample` is not applied to the back-projection).
+    let params = HistogramParams {
+        columns: 12,
+        ..HistogramParams::default()
+    };
     let unchanged = reference::scene_frame(PixelFormat::Rgb, W, H, 0, 7);
+    let paint_object =
+        |frame: &mut reference::OwnedFrame, x0: usize, y0: usize, w: usize, h: usize| {
+            for y in y0..y0 + h {
+                for x in x0..x0 + w {
+                    frame.planes[0][(y * W + x) * 3..(y * W + x) * 3 + 3]
+                        .copy_from_slice(&[250, 0, 250]);
+                }
+            }
+        };
+    // A 300×200 object of a colour the scene lacks, in strips 5 and 6 (of 160 columns each).
     let mut changed = reference::scene_frame(PixelFormat::Rgb, W, H, 0, 7);
-    // A 300×200 object of a colour the scene lacks.
-    for y in 400..600 {
-        for x in 800..1100 {
-            changed.planes[0][(y * W + x) * 3..(y * W + x) * 3 + 3].copy_from_slice(&[250, 0, 250]);
-        }
+    paint_object(&mut changed, 800, 400, 300, 200);
+    // That colour in every strip: 40×40 at the middle of each.
+    let mut everywhere = reference::scene_frame(PixelFormat::Rgb, W, H, 0, 7);
+    let columns = params.columns as usize;
+    for k in 0..columns {
+        paint_object(&mut everywhere, k * W / columns + 60, 500, 40, 40);
     }
     let mut hg = Histogrammer::new(params).unwrap();
     let expected: Vec<f32> = hg
@@ -39,8 +58,27 @@ fn bench(c: &mut Criterion) {
         .map(|&c| c as f32)
         .collect();
     let actual = hg.compute(&changed.frame(YuvToRgb::default()));
+    // As the element flags a frame scored by strips: only the strips over the threshold.
+    let strip_scores: Vec<f32> = (0..columns)
+        .map(|k| {
+            if (strip_of(800, W, 12)..=strip_of(1099, W, 12)).contains(&k) {
+                2.0
+            } else {
+                0.1
+            }
+        })
+        .collect();
     let mut excess = Vec::new();
     bin_excess(&actual.counts, &expected, &mut excess);
+    assert!(keep_changed_strips(
+        &mut excess,
+        strip_scores.iter().copied(),
+        0.5,
+        params.bins_per_strip()
+    ));
+    let mut excess_everywhere = Vec::new();
+    let actual_everywhere = hg.compute(&everywhere.frame(YuvToRgb::default()));
+    bin_excess(&actual_everywhere.counts, &expected, &mut excess_everywhere);
 
     let mut group = c.benchmark_group("changeoverlay-1080p");
     group
@@ -48,35 +86,53 @@ fn bench(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(5));
     let mut projector = BackProjector::new(params).unwrap();
     let mut pixels = changed.planes[0].clone();
-    group.bench_function("changed frame, overlay (find + paint)", |b| {
-        b.iter(|| {
-            let frame = changed.frame(YuvToRgb::default());
-            let found = projector.find(&frame, &excess, 0.75, 20, 1);
-            let mut target = FrameMut {
-                format: PixelFormat::Rgb,
-                width: W,
-                height: H,
-                planes: vec![&mut pixels],
-                strides: vec![W * 3],
-            };
-            // As the element does: only inside the regions' boxes.
-            for reg in &found.regions {
-                let area = Area {
-                    x0: reg.x as usize,
-                    y0: reg.y as usize,
-                    x1: (reg.x + reg.width) as usize,
-                    y1: (reg.y + reg.height) as usize,
+    // The object is found; so are the 12 squares, so every strip was binned.
+    let regions = |frame: &reference::OwnedFrame, excess: &[f32], projector: &mut BackProjector| {
+        let found = projector.find(&frame.frame(YuvToRgb::default()), excess, 0.75, 20, 1);
+        found.regions
+    };
+    let found = regions(&changed, &excess, &mut projector);
+    assert!(found.iter().any(|r| r.area >= 300 * 200), "{found:?}");
+    let found = regions(&everywhere, &excess_everywhere, &mut projector);
+    assert!(found.len() >= columns, "{found:?}");
+    for (name, source, excess) in [
+        ("changed frame, overlay (find + paint)", &changed, &excess),
+        (
+            "changed frame, a new colour in every strip, overlay (find + paint)",
+            &everywhere,
+            &excess_everywhere,
+        ),
+    ] {
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let frame = source.frame(YuvToRgb::default());
+                let found = projector.find(&frame, excess, 0.75, 20, 1);
+                let mut target = FrameMut {
+                    format: PixelFormat::Rgb,
+                    width: W,
+                    height: H,
+                    planes: vec![&mut pixels],
+                    strides: vec![W * 3],
                 };
-                let green = [[0, 255, 0]];
-                let (m, r) = (YuvMatrix::Bt601, YuvRange::Limited);
-                paint_area(&mut target, area, &green, 1.0, m, r, |i| {
-                    projector.is_changed(i).then_some(0)
-                })
-                .unwrap();
-            }
-            found
-        })
-    });
+                // As the element does: only inside the regions' boxes.
+                for reg in &found.regions {
+                    let area = Area {
+                        x0: reg.x as usize,
+                        y0: reg.y as usize,
+                        x1: (reg.x + reg.width) as usize,
+                        y1: (reg.y + reg.height) as usize,
+                    };
+                    let green = [[0, 255, 0]];
+                    let (m, r) = (YuvMatrix::Bt601, YuvRange::Limited);
+                    paint_area(&mut target, area, &green, 1.0, m, r, |i| {
+                        projector.is_changed(i).then_some(0)
+                    })
+                    .unwrap();
+                }
+                found
+            })
+        });
+    }
     group.bench_function("reference: colorhist histogram of the same frame", |b| {
         b.iter(|| hg.compute(&changed.frame(YuvToRgb::default())))
     });
@@ -105,7 +161,15 @@ fn bench(c: &mut Criterion) {
             unit: 0,
             expected: expected.clone(),
             alarm: changed,
-            strips: Vec::new(),
+            strips: strip_scores
+                .iter()
+                .enumerate()
+                .map(|(k, &score)| StripScore {
+                    score,
+                    unit: 0,
+                    strip: k as u32,
+                })
+                .collect(),
             light: 1.0,
             threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
         }
@@ -121,10 +185,15 @@ fn bench(c: &mut Criterion) {
     let changed_buffer = with_metas(&changed.planes[0], true);
     let mut changed_h = harness();
     let out = changed_h.push_and_pull(changed_buffer.clone()).unwrap();
-    let rois = out
+    let rois: Vec<_> = out
         .iter_meta::<gst_video::VideoRegionOfInterestMeta>()
-        .count();
-    assert_eq!(rois, 1, "the changed frame's object is found");
+        .map(|m| m.rect())
+        .collect();
+    assert!(
+        rois.iter()
+            .any(|&(x, y, w, h)| x <= 800 && y <= 400 && w >= 300 && h >= 200),
+        "the changed frame's object is found: {rois:?}"
+    );
 
     let mut group = c.benchmark_group("changeoverlay-element");
     group.bench_function("changed frame, overlay (harness push and pull)", |b| {

@@ -316,13 +316,18 @@ impl BaseTransformImpl for ChangeOverlay {
                 gst::element_imp_error!(self, gst::StreamError::Format, ("Bad frame: {}", e));
                 gst::FlowError::Error
             })?;
-            projector.find(
+            let changes = projector.find(
                 &core,
                 &state.excess,
                 settings.ratio_threshold as f32,
                 settings.min_area,
                 settings.persistence,
-            )
+            );
+            // `find` bins only the strips with flagged bins; the heat map greys every pixel.
+            if settings.mode == ChangeOverlayMode::Heatmap {
+                projector.bin_map(&core);
+            }
+            changes
         };
 
         let needs_paint =

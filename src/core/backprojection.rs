@@ -5,6 +5,8 @@
 // least λ pixels are kept. A per-pixel counter adds the temporal filter the paper asks for:
 // a pixel counts only once it has been in the mask that many consecutive frames.
 
+use std::ops::Range;
+
 use crate::core::frame::Frame;
 use crate::core::histogram::{Gain, HistogramError, HistogramParams, Histogrammer, strip_of};
 use crate::core::paint::Area;
@@ -93,6 +95,21 @@ pub struct BackProjector {
     stats: Vec<Region>,
     // Per strip, a power of two of flags (1 = the bin's excess is over the ratio threshold).
     flags: Vec<u8>,
+    // Per strip, the run of `runs` it lies in: None for a strip with no flagged bin, whose
+    // pixels cannot be in the mask and are not binned.
+    strip_run: Vec<Option<usize>>,
+    // Consecutive strips with flagged bins, each binned on its own (`run_bins`, reused).
+    runs: Vec<Run>,
+    run_bins: Vec<Vec<u16>>,
+}
+
+/// Strips `strips` of the frame, whose pixels are columns `x0..x1`, binned as columns
+/// `first..first + width` (the blur's margin either side, within the frame).
+#[derive(Clone, Debug)]
+struct Run {
+    strips: Range<usize>,
+    first: usize,
+    width: usize,
 }
 
 /// A run of mask pixels `x0..x1` of row `y`.
@@ -132,6 +149,9 @@ impl BackProjector {
             parent: Vec::new(),
             stats: Vec::new(),
             flags: Vec::new(),
+            strip_run: Vec::new(),
+            runs: Vec::new(),
+            run_bins: Vec::new(),
         })
     }
 
@@ -144,17 +164,14 @@ impl BackProjector {
         self.gain = gain;
     }
 
-    fn map_bins(&mut self, frame: &Frame) {
-        self.histogrammer.bin_map(frame, self.gain, &mut self.bins);
-    }
-
-    /// Each pixel's bin (within its strip), as `colorhist` bins it.
+    /// Each pixel's bin (within its strip), as `colorhist` bins it. `find` does not make
+    /// this map: it bins only the strips that can hold changed pixels.
     pub fn bin_map(&mut self, frame: &Frame) -> &[u16] {
-        self.map_bins(frame);
+        self.histogrammer.bin_map(frame, self.gain, &mut self.bins);
         &self.bins
     }
 
-    /// The global bin index (strip · bins³ + bin) of pixel `i` of the last bin map, for a
+    /// The global bin index (strip · bins³ + bin) of pixel `i` of the last `bin_map`, for a
     /// frame `width` pixels wide.
     #[inline]
     pub fn global_bin(&self, i: usize, width: usize) -> usize {
@@ -174,27 +191,73 @@ impl BackProjector {
         persistence: u32,
     ) -> Changes {
         let (w, h) = (frame.width(), frame.height());
-        self.map_bins(frame);
-        self.mark(w, h, excess, tau, persistence);
+        self.flag_bins(excess, tau);
+        self.map_runs(frame);
+        self.mark(w, h, persistence);
         let regions = self.label_regions(w, h, min_area);
         Changes { regions }
     }
 
-    /// The change mask, as its runs into `spans`: pixels of flagged bins, held for
-    /// `persistence` frames.
-    fn mark(&mut self, w: usize, h: usize, excess: &[f32], tau: f32, persistence: u32) {
+    /// Flags the bins whose excess is over `tau`, and groups the strips that have any into
+    /// runs of consecutive strips.
+    fn flag_bins(&mut self, excess: &[f32], tau: f32) {
         let n = self.params.bins_per_strip();
         let columns = self.params.columns as usize;
         // A power of two of flags per strip, so that masking a pixel's bin proves it in range.
         let span = n.next_power_of_two();
         self.flags.clear();
         self.flags.resize(columns * span, 0);
+        self.strip_run.clear();
+        self.runs.clear();
         for (k, flags) in self.flags.chunks_exact_mut(span).enumerate() {
             let strip = excess.get(k * n..).unwrap_or_default();
+            let mut any = false;
             for (f, &e) in flags.iter_mut().zip(strip.iter().take(n)) {
                 *f = u8::from(e > tau);
+                any |= e > tau;
             }
+            if !any {
+                self.strip_run.push(None);
+                continue;
+            }
+            match self.runs.last_mut() {
+                Some(run) if run.strips.end == k => run.strips.end += 1,
+                _ => self.runs.push(Run {
+                    strips: k..k + 1,
+                    first: 0,
+                    width: 0,
+                }),
+            }
+            self.strip_run.push(Some(self.runs.len() - 1));
         }
+    }
+
+    /// Bins the columns of each run, with the `blur` columns either side that its edge pixels'
+    /// windows read, so that each pixel's bin is the one a map of the whole frame gives it.
+    fn map_runs(&mut self, frame: &Frame) {
+        let (w, r) = (frame.width(), self.params.blur as usize);
+        let columns = self.params.columns as usize;
+        if self.run_bins.len() < self.runs.len() {
+            self.run_bins.resize_with(self.runs.len(), Vec::new);
+        }
+        for (run, bins) in self.runs.iter_mut().zip(&mut self.run_bins) {
+            let (x0, x1) = (
+                strip_columns(run.strips.start, w, columns).start,
+                strip_columns(run.strips.end - 1, w, columns).end,
+            );
+            let (first, crop) = frame.columns(x0.saturating_sub(r), (x1 + r).min(w));
+            run.first = first;
+            run.width = crop.width();
+            self.histogrammer.bin_map(&crop, self.gain, bins);
+        }
+    }
+
+    /// The change mask, as its runs into `spans`: pixels of flagged bins, held for
+    /// `persistence` frames.
+    fn mark(&mut self, w: usize, h: usize, persistence: u32) {
+        let n = self.params.bins_per_strip();
+        let columns = self.params.columns as usize;
+        let span = n.next_power_of_two();
         self.row_mask.resize(w, 0);
         self.spans.clear();
         let hold = persistence.max(1) as u16;
@@ -206,13 +269,28 @@ impl BackProjector {
             // Nothing to hold: counting starts afresh when persistence is raised.
             self.held_size = (0, 0);
         }
+        if self.runs.is_empty() {
+            // Nothing flagged: no pixel is in the mask, and none is held.
+            if hold > 1 {
+                self.held.fill(0);
+            }
+            return;
+        }
         for y in 0..h {
             for k in 0..columns {
-                // The columns of strip k: x with x · columns / w == k.
-                let (x0, x1) = ((k * w).div_ceil(columns), ((k + 1) * w).div_ceil(columns));
+                let Range { start: x0, end: x1 } = strip_columns(k, w, columns);
                 let range = y * w + x0..y * w + x1;
+                let Some(run) = self.strip_run[k] else {
+                    self.row_mask[x0..x1].fill(0);
+                    if hold > 1 {
+                        self.held[range].fill(0);
+                    }
+                    continue;
+                };
+                let Run { first, width, .. } = self.runs[run];
+                let at = y * width + x0 - first;
                 let flags = &self.flags[k * span..(k + 1) * span];
-                let cells = self.bins[range.clone()]
+                let cells = self.run_bins[run][at..at + (x1 - x0)]
                     .iter()
                     .zip(&mut self.row_mask[x0..x1]);
                 if hold == 1 {
@@ -241,11 +319,6 @@ impl BackProjector {
     #[inline]
     pub fn is_changed(&self, i: usize) -> bool {
         self.labels.get(i).is_some_and(|&l| l == KEPT)
-    }
-
-    /// The last bin map (after `find` or `bin_map`).
-    pub fn bins(&self) -> &[u16] {
-        &self.bins
     }
 
     // 8-connected regions of the mask, from its horizontal runs: a run joins every run of the
@@ -336,6 +409,12 @@ impl BackProjector {
         }
         regions
     }
+}
+
+/// The columns of strip `k` of `columns` in a frame `w` wide: x with x · columns / w == k
+/// (`strip_of`).
+fn strip_columns(k: usize, w: usize, columns: usize) -> Range<usize> {
+    (k * w).div_ceil(columns)..((k + 1) * w).div_ceil(columns)
 }
 
 /// Appends the runs of 1s of one mask row (bytes 0 or 1), skipping 8 bytes at a time.
@@ -707,5 +786,103 @@ mod tests {
             2
         ));
         assert!(excess.iter().all(|&e| e == 5.0));
+    }
+
+    #[test]
+    fn binning_only_the_flagged_strips_finds_what_binning_the_whole_frame_finds() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        // Odd sizes: strips of unequal widths, and chroma rounding up at the right edge.
+        let (w, h) = (53, 19);
+        let tau = 0.75;
+        let mut cases = 0;
+        for format in PixelFormat::ALL {
+            // Blocks of one value with some noise, so that regions are more than specks.
+            let planes: Vec<Vec<u8>> = (0..format.n_planes())
+                .map(|p| {
+                    let (rows, bytes) = format.plane_extent(p, w, h);
+                    (0..rows * bytes)
+                        .map(|i| {
+                            let (y, x) = (i / bytes, i % bytes);
+                            let block = ((x / 6) * 7 + (y / 4) * 13 + p * 5) as u8;
+                            block.wrapping_mul(41).wrapping_add((next() % 24) as u8)
+                        })
+                        .collect()
+                })
+                .collect();
+            let strides: Vec<usize> = (0..format.n_planes())
+                .map(|p| format.plane_extent(p, w, h).1)
+                .collect();
+            let views: Vec<&[u8]> = planes.iter().map(Vec::as_slice).collect();
+            let frame = Frame::new(format, w, h, &views, &strides, YuvToRgb::default()).unwrap();
+            for blur in 0..=3 {
+                for columns in [1, 4, 7] {
+                    let params = HistogramParams {
+                        bins: 4,
+                        blur,
+                        subsample: 1,
+                        columns,
+                        normalize: Normalize::None,
+                    };
+                    let n = params.bins_per_strip();
+                    let mut bp = BackProjector::new(params).unwrap();
+                    // Which strips have flagged bins: none, all, and patterns of runs.
+                    for pattern in [0u32, u32::MAX, 0b1, 0b0101_1010, 0b1100_0110, 0b100_0001] {
+                        let excess: Vec<f32> = (0..columns as usize * n)
+                            .map(|i| {
+                                let flagged = pattern >> (i / n) & 1 == 1;
+                                if flagged && next() % 3 != 0 { 2.0 } else { 0.1 }
+                            })
+                            .collect();
+                        let changes = bp.find(&frame, &excess, tau, 3, 1);
+                        let map = bp.bin_map(&frame).to_vec();
+                        let mask: Vec<u8> = (0..w * h)
+                            .map(|i| {
+                                let k = strip_of(i % w, w, columns);
+                                u8::from(excess[k * n + map[i] as usize] > tau)
+                            })
+                            .collect();
+                        let (want, kept) = flood_regions(&mask, w, h, 3);
+                        let what = format!("{format:?} blur {blur} columns {columns} {pattern:b}");
+                        assert_eq!(changes.regions, want, "{what}");
+                        for (i, &k) in kept.iter().enumerate() {
+                            assert_eq!(bp.is_changed(i), k, "{what}: pixel {i}");
+                        }
+                        cases += usize::from(!want.is_empty());
+
+                        // Held for two frames: after B, A, B, the pixels in both A's and B's
+                        // masks, although the strips A leaves unflagged are not binned in A.
+                        let other: Vec<f32> = excess
+                            .iter()
+                            .enumerate()
+                            .map(|(i, &e)| if (i / n).is_multiple_of(2) { e } else { 0.1 })
+                            .collect();
+                        bp.reset_runs();
+                        for e in [&excess, &other] {
+                            bp.find(&frame, e, tau, 3, 2);
+                        }
+                        let changes = bp.find(&frame, &excess, tau, 3, 2);
+                        let both: Vec<u8> = (0..w * h)
+                            .map(|i| {
+                                let k = strip_of(i % w, w, columns);
+                                mask[i] & u8::from(other[k * n + map[i] as usize] > tau)
+                            })
+                            .collect();
+                        let (want, kept) = flood_regions(&both, w, h, 3);
+                        assert_eq!(changes.regions, want, "{what}, held");
+                        for (i, &k) in kept.iter().enumerate() {
+                            assert_eq!(bp.is_changed(i), k, "{what}: pixel {i}, held");
+                        }
+                    }
+                }
+            }
+        }
+        // Most cases found regions: the comparison is not between empty masks.
+        assert!(cases > PixelFormat::ALL.len() * 4 * 3 * 3, "{cases}");
     }
 }

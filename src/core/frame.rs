@@ -322,6 +322,49 @@ impl<'a> Frame<'a> {
         &self.planes[plane][start..start + row_bytes]
     }
 
+    /// Columns `x0..x1` (within the frame) as a frame of their own, the first column moved
+    /// left to where a chroma sample starts (an even x in 4:2:x); returns that column too.
+    /// Pixel (x, y) of the result is pixel (first + x, y) of the frame, the same samples.
+    pub fn columns(&self, x0: usize, x1: usize) -> (usize, Frame<'a>) {
+        let x1 = x1.clamp(1, self.width);
+        let layout = self.format.yuv_layout();
+        let align = layout.map_or(1, |l| 1 << l.sx);
+        let first = x0.min(x1 - 1) / align * align;
+        let offset = |plane: usize| match (self.format.packed_rgb(), layout) {
+            (Some((bpp, _)), _) => first * bpp,
+            (None, Some(l)) => match (l.chroma, plane) {
+                // Y0 U Y1 V: two bytes a pixel.
+                (ChromaPlacement::Packed, _) => 2 * first,
+                (_, 0) => first * l.depth.bytes(),
+                (ChromaPlacement::Planar, _) => (first >> l.sx) * l.depth.bytes(),
+                (ChromaPlacement::Pairs { .. }, _) => 2 * (first >> l.sx) * l.depth.bytes(),
+            },
+            (None, None) => 0,
+        };
+        let mut planes = self.planes;
+        for (plane, data) in planes.iter_mut().enumerate().take(self.format.n_planes()) {
+            *data = &data[offset(plane)..];
+        }
+        let crop = Frame {
+            width: x1 - first,
+            planes,
+            ..*self
+        };
+        // Each plane's rows end where the frame's end, or before: every row still fits.
+        debug_assert!(
+            Frame::new(
+                crop.format,
+                crop.width,
+                crop.height,
+                &crop.planes,
+                &crop.strides,
+                crop.yuv
+            )
+            .is_ok()
+        );
+        (first, crop)
+    }
+
     /// The RGB value of pixel (x, y), unblurred. Slow; for references and tests.
     pub fn rgb_at(&self, x: usize, y: usize) -> [u8; 3] {
         if let Some((bpp, [r, g, b])) = self.format.packed_rgb() {
@@ -352,6 +395,49 @@ impl<'a> Frame<'a> {
                 let (a, b) = (read(pairs, 2 * cx), read(pairs, 2 * cx + 1));
                 let (u, v) = if u_first { (a, b) } else { (b, a) };
                 (read(row, x), u, v)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn columns_of_a_frame_read_its_samples() {
+        // Odd sizes, so that chroma rounds up at the right edge, and padded strides.
+        let (w, h) = (13, 5);
+        for format in PixelFormat::ALL {
+            let planes: Vec<Vec<u8>> = (0..format.n_planes())
+                .map(|p| {
+                    let (rows, bytes) = format.plane_extent(p, w, h);
+                    (0..rows * (bytes + 3))
+                        .map(|i| (i * 37 + p * 101) as u8)
+                        .collect()
+                })
+                .collect();
+            let strides: Vec<usize> = (0..format.n_planes())
+                .map(|p| format.plane_extent(p, w, h).1 + 3)
+                .collect();
+            let views: Vec<&[u8]> = planes.iter().map(Vec::as_slice).collect();
+            let frame = Frame::new(format, w, h, &views, &strides, YuvToRgb::default()).unwrap();
+            for x0 in 0..w {
+                for x1 in x0 + 1..=w {
+                    let (first, crop) = frame.columns(x0, x1);
+                    let align = format.yuv_layout().map_or(1, |l| 1 << l.sx);
+                    assert!(first <= x0 && x0 - first < align && first.is_multiple_of(align));
+                    assert_eq!(crop.width(), x1 - first, "{format:?} {x0}..{x1}");
+                    for y in 0..h {
+                        for x in 0..crop.width() {
+                            assert_eq!(
+                                crop.rgb_at(x, y),
+                                frame.rgb_at(first + x, y),
+                                "{format:?} columns {x0}..{x1}, pixel ({x}, {y})"
+                            );
+                        }
+                    }
+                }
             }
         }
     }
