@@ -385,8 +385,7 @@ fn cross_avx2(bins: &[u16], deltas: &[f32], side: &SideBySide, j: usize) -> [f32
 
 #[inline(always)]
 fn cross_generic(bins: &[u16], deltas: &[f32], side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
-    let mut cross = [0.0f32; SIDE_BY_SIDE];
-    for (&bin, &d) in bins.iter().zip(deltas) {
+    let add = |cross: &mut [f32; SIDE_BY_SIDE], bin: u16, d: f32| {
         let at = usize::from(bin) * side.width + j;
         let counts: &[f32; SIDE_BY_SIDE] = side.counts[at..at + SIDE_BY_SIDE]
             .try_into()
@@ -394,8 +393,22 @@ fn cross_generic(bins: &[u16], deltas: &[f32], side: &SideBySide, j: usize) -> [
         for (c, &n) in cross.iter_mut().zip(counts) {
             *c += n * d;
         }
+    };
+    // Four sums taken in turn, so that each addition need not wait for the one before (one
+    // sum made the adder's latency, not the loads, the limit).
+    let mut sums = [[0.0f32; SIDE_BY_SIDE]; 4];
+    let mut quads = bins.chunks_exact(4).zip(deltas.chunks_exact(4));
+    for (b, d) in &mut quads {
+        for (sum, (&bin, &d)) in sums.iter_mut().zip(b.iter().zip(d)) {
+            add(sum, bin, d);
+        }
     }
-    cross
+    let tail = bins.len() / 4 * 4;
+    for (&bin, &d) in bins[tail..].iter().zip(&deltas[tail..]) {
+        add(&mut sums[0], bin, d);
+    }
+    let [a, b, c, d] = sums;
+    std::array::from_fn(|i| (a[i] + b[i]) + (c[i] + d[i]))
 }
 
 /// A relit strip: unit, strip, light step.
