@@ -174,6 +174,17 @@ mod tests {
     }
 
     #[test]
+    fn histogram_features_are_finite_whatever_the_counts() {
+        // `Memory::assess` checks only a pose's features for this reason.
+        let counts = [u32::MAX, 1, 0, u32::MAX, 7, 0, 0, u32::MAX];
+        for pixels in [0, 1, 2, u64::MAX] {
+            let mut f = [f32::NAN; 8];
+            histogram_features(&counts, pixels, &mut f);
+            assert!(f.iter().all(|v| v.is_finite()), "{pixels} pixels: {f:?}");
+        }
+    }
+
+    #[test]
     fn headings_359_and_1_degrees_are_close() {
         let yaw = |deg: f64| {
             let a = deg.to_radians() / 2.0;

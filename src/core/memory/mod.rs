@@ -448,9 +448,15 @@ impl Memory {
         if self.gng.is_empty() {
             return Ok(None);
         }
-        let mask = self.features(counts, pixels, pose);
-        if !self.scratch[mask].iter().all(|v| v.is_finite()) {
-            return Err(FrameError::FeaturesNotFinite);
+        // Only a pose's features can be other than finite: a histogram's are ln(1 + c·s), with
+        // c·s at most 2³² · 1000. So only they are checked here; scoring by strips with a pose
+        // never needs the histogram's, which cost more than the check (12 strips' bins).
+        if let Some(pose) = pose {
+            let mut q = [0.0f32; POSE_DIMS];
+            pose_features(pose, &self.layout, &mut q);
+            if !q.iter().all(|v| v.is_finite()) {
+                return Err(FrameError::FeaturesNotFinite);
+            }
         }
         let assessment = match scoring {
             Scoring::Paper => self.assess_paper(counts, pixels, pose),
