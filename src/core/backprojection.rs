@@ -8,7 +8,9 @@
 use std::ops::Range;
 
 use crate::core::frame::Frame;
-use crate::core::histogram::{Gain, HistogramError, HistogramParams, Histogrammer, strip_of};
+use crate::core::histogram::{
+    Gain, HistogramError, HistogramParams, Histogrammer, strip_columns, strip_of,
+};
 use crate::core::paint::Area;
 
 /// A kept region: its bounding box and its number of pixels.
@@ -409,12 +411,6 @@ impl BackProjector {
         }
         regions
     }
-}
-
-/// The columns of strip `k` of `columns` in a frame `w` wide: x with x · columns / w == k
-/// (`strip_of`).
-fn strip_columns(k: usize, w: usize, columns: usize) -> Range<usize> {
-    (k * w).div_ceil(columns)..((k + 1) * w).div_ceil(columns)
 }
 
 /// Appends the runs of 1s of one mask row (bytes 0 or 1), skipping 8 bytes at a time.

@@ -330,20 +330,11 @@ impl<'a> Frame<'a> {
         let layout = self.format.yuv_layout();
         let align = layout.map_or(1, |l| 1 << l.sx);
         let first = x0.min(x1 - 1) / align * align;
-        let offset = |plane: usize| match (self.format.packed_rgb(), layout) {
-            (Some((bpp, _)), _) => first * bpp,
-            (None, Some(l)) => match (l.chroma, plane) {
-                // Y0 U Y1 V: two bytes a pixel.
-                (ChromaPlacement::Packed, _) => 2 * first,
-                (_, 0) => first * l.depth.bytes(),
-                (ChromaPlacement::Planar, _) => (first >> l.sx) * l.depth.bytes(),
-                (ChromaPlacement::Pairs { .. }, _) => 2 * (first >> l.sx) * l.depth.bytes(),
-            },
-            (None, None) => 0,
-        };
         let mut planes = self.planes;
         for (plane, data) in planes.iter_mut().enumerate().take(self.format.n_planes()) {
-            *data = &data[offset(plane)..];
+            // The bytes of a row of `first` pixels in this plane: `first` starts a chroma
+            // sample, so none is shared with the crop.
+            *data = &data[self.format.plane_extent(plane, first, self.height).1..];
         }
         let crop = Frame {
             width: x1 - first,

@@ -68,6 +68,13 @@ pub fn strip_of(x: usize, width: usize, columns: u32) -> usize {
     x * columns as usize / width
 }
 
+/// The columns of strip `k` of `columns` in a frame `width` wide: the x with
+/// `strip_of(x) == k`. Strip `columns` starts at `width`.
+#[inline]
+pub fn strip_columns(k: usize, width: usize, columns: usize) -> std::ops::Range<usize> {
+    (k * width).div_ceil(columns)..((k + 1) * width).div_ceil(columns)
+}
+
 /// Blurred channel sum → bin (with a gain), as `min((sum · mul) >> shift, top)` when such a
 /// pair reproduces `channel_bin_gain` exactly for every possible sum: in 16-bit lanes (the high
 /// half of a 16×16-bit product, shifted further) when one fits, as twice the pixels go through

@@ -42,7 +42,8 @@ use std::fmt;
 
 use binning::Binner;
 pub use binning::{
-    bin_index, channel_bin, channel_bin_gain, channel_bin_normalized, gain_multiplier, strip_of,
+    bin_index, channel_bin, channel_bin_gain, channel_bin_normalized, gain_multiplier,
+    strip_columns, strip_of,
 };
 use gain::{GAIN_ONE, MAX_GAIN, MIN_GAIN};
 pub use gain::{
@@ -383,7 +384,9 @@ impl Histogrammer {
         // Decimated column i is source column i · step; where each strip starts, and the end.
         let mut bounds = [0usize; MAX_COLUMNS as usize + 1];
         for (k, bound) in bounds.iter_mut().enumerate().take(columns + 1) {
-            *bound = (k * frame.width()).div_ceil(columns).div_ceil(step);
+            *bound = strip_columns(k, frame.width(), columns)
+                .start
+                .div_ceil(step);
         }
         // Each strip's counters span a power of two, so that masking the index proves it in
         // bounds and the counting loop needs no checks.
