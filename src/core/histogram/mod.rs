@@ -420,14 +420,16 @@ impl Histogrammer {
                 for row in indices.chunks_exact(width).take(rows) {
                     let indices = &row[bounds[k]..bounds[k + 1]];
                     if lanes == LANES {
+                        // Copy `lane` of bin b is counter lane · span + b: the copies of a bin
+                        // are a span apart, so that the merge adds whole vectors of bins.
                         let mut groups = indices.chunks_exact(LANES);
                         for g in &mut groups {
                             for (lane, &idx) in g.iter().enumerate() {
-                                strip[(idx as usize * LANES + lane) & mask] += 1;
+                                strip[(idx as usize + lane * span) & mask] += 1;
                             }
                         }
                         for &idx in groups.remainder() {
-                            strip[(idx as usize * LANES) & mask] += 1;
+                            strip[idx as usize & mask] += 1;
                         }
                     } else {
                         for &idx in indices {
@@ -439,11 +441,12 @@ impl Histogrammer {
         }
         self.indices = indices;
         for (k, strip) in counts.chunks_exact_mut(n).enumerate() {
-            let lanes_of = &mut self.lanes[k * (mask + 1)..];
+            let lanes_of = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
             if lanes == LANES {
-                for (c, l) in strip.iter_mut().zip(lanes_of.as_chunks_mut::<LANES>().0) {
-                    *c += l.iter().sum::<u32>();
-                    *l = [0; LANES];
+                for copy in lanes_of.chunks_exact_mut(span) {
+                    for (c, l) in strip.iter_mut().zip(copy) {
+                        *c += std::mem::take(l);
+                    }
                 }
             } else {
                 for (c, l) in strip.iter_mut().zip(lanes_of) {

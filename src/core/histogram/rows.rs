@@ -151,14 +151,11 @@ impl RowCache {
             .yuv_layout()
             .expect("fill_yuv_picked of a YUV frame");
         prefetch_rows(frame, layout, y + step);
-        let plan = match self.plan {
-            Some((format, s, plan)) if format == frame.format() && s == step => plan,
-            _ => {
-                let plan = gathers(layout, step);
-                self.plan = Some((frame.format(), step, plan));
-                plan
-            }
-        };
+        if !matches!(self.plan, Some((format, s, _)) if format == frame.format() && s == step) {
+            self.plan = Some((frame.format(), step, gathers(layout, step)));
+        }
+        // Borrowed, not copied: the three gathers' masks are most of a kilobyte.
+        let plan = self.plan.as_ref().and_then(|(_, _, plan)| plan.as_ref());
         let [ys, us, vs] = &mut self.samples;
         for buf in [&mut *ys, &mut *us, &mut *vs] {
             buf.resize(picked, 0);
@@ -330,11 +327,11 @@ fn pick_yuv(frame: &Frame, layout: YuvLayout, y: usize, step: usize, [ys, us, vs
 #[inline(always)]
 fn prefetch(bytes: &[u8]) {
     #[cfg(target_arch = "x86_64")]
-    for line in bytes.chunks(64) {
+    for offset in (0..bytes.len()).step_by(64) {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        // SAFETY: a prefetch reads nothing architecturally and cannot fault; SSE is part of
-        // every x86_64 CPU.
-        unsafe { _mm_prefetch::<_MM_HINT_T0>(line.as_ptr().cast()) };
+        // SAFETY: a prefetch reads nothing architecturally and cannot fault (the address is
+        // within `bytes` anyway); SSE is part of every x86_64 CPU.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(bytes.as_ptr().add(offset).cast()) };
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = bytes;
