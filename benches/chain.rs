@@ -7,10 +7,18 @@
 // sensor noise (σ about 2 levels), coded by x264enc at a camera's bitrate, so that decoding
 // costs what real footage costs; the model is learnt and calibrated on the same clip.
 //
-// Criterion reports CPU time (not wall time) per clip, start-up included; the summary printed at
-// the end gives, per resolution, a frame's CPU time as the difference between the whole clip
-// and its first fifth (`fakesink num-buffers`), so that start-up and the model's load cancel
-// out, from the best of seven interleaved runs of each, and the chain's share.
+// Criterion reports CPU time (not wall time) per clip, start-up included. The summary printed
+// at the end gives, per resolution, a frame's CPU time two ways:
+// - split within one run: demuxing, decoding and the chain run in one streaming thread, whose
+//   CPU time is read when the decoder pushes a frame and when the frame reaches the sink, so
+//   that the chain and the decode are timed on the same frames at the same moment, and the
+//   host's load, which moves a whole run's CPU time by more than the chain costs, falls on both
+//   alike;
+// - whole process: the difference between the whole clip and its first fifth (`fakesink
+//   num-buffers`), so that start-up and the model's load cancel out, from the best of seven
+//   interleaved runs of each, decode alone against decode + chain. This one also holds what
+//   the chain costs the decoder (the caches it takes), but on a shared host it is within noise
+//   of the chain's whole cost.
 //
 //     cargo bench --bench chain
 
@@ -187,7 +195,7 @@ fn clip(size: &Size) -> PathBuf {
 
 fn decode(clip: &Path) -> String {
     format!(
-        "filesrc location=\"{}\" ! qtdemux ! avdec_h264 max-threads=1",
+        "filesrc location=\"{}\" ! qtdemux ! avdec_h264 max-threads=1 name=dec",
         clip.display()
     )
 }
@@ -204,6 +212,97 @@ fn model(clip: &Path) -> PathBuf {
         ));
     }
     model
+}
+
+/// The calling thread's CPU time so far.
+fn thread_cpu_time() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid timespec for the call to fill.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+/// A frame's CPU time, split within one run.
+#[derive(Clone, Copy, Default)]
+struct Split {
+    /// From one frame reaching the sink to the next: demuxing, decoding and the chain.
+    whole: Duration,
+    /// From the decoder pushing a frame to the frame reaching the sink: the chain alone.
+    chain: Duration,
+    frames: u32,
+}
+
+impl Split {
+    fn decode_ms(&self) -> f64 {
+        (self.whole - self.chain).as_secs_f64() * 1e3 / f64::from(self.frames)
+    }
+
+    fn chain_ms(&self) -> f64 {
+        self.chain.as_secs_f64() * 1e3 / f64::from(self.frames)
+    }
+}
+
+/// Runs `description` (whose decoder is named `dec` and sink `sink`, with no queue between,
+/// so that demuxing, decoding and the chain run in one streaming thread) and times that
+/// thread's CPU at two points of every frame: when the decoder pushes it and when it reaches
+/// the sink. The chain's time is the sum of the spans between the two; the whole, the sum of
+/// the spans between frames reaching the sink. The first `skip` frames (the decoder's and the
+/// memory's start) are left out.
+fn split(description: &str, skip: u32) -> Split {
+    use std::sync::{Arc, Mutex};
+    let pipeline = gst::parse::launch(description)
+        .unwrap_or_else(|e| panic!("{description}: {e}"))
+        .downcast::<gst::Pipeline>()
+        .unwrap();
+    // (the last push's time, the last arrival's time, frames arrived, the split)
+    let state = Arc::new(Mutex::new((None, None, 0u32, Split::default())));
+    let pad = |element: &str, pad: &str| {
+        pipeline
+            .by_name(element)
+            .unwrap_or_else(|| panic!("{description}: no element {element}"))
+            .static_pad(pad)
+            .unwrap()
+    };
+    let pushed = state.clone();
+    pad("dec", "src").add_probe(gst::PadProbeType::BUFFER, move |_, _| {
+        pushed.lock().unwrap().0 = Some(thread_cpu_time());
+        gst::PadProbeReturn::Ok
+    });
+    let arrived = state.clone();
+    pad("sink", "sink").add_probe(gst::PadProbeType::BUFFER, move |_, _| {
+        let now = thread_cpu_time();
+        let mut guard = arrived.lock().unwrap();
+        let (pushed, last, count, split) = &mut *guard;
+        *count += 1;
+        if *count > skip + 1 {
+            let pushed = pushed.expect("the decoder pushed the frame");
+            split.chain += now - pushed;
+            split.whole += now - last.expect("an earlier frame arrived");
+            split.frames += 1;
+        }
+        *last = Some(now);
+        gst::PadProbeReturn::Ok
+    });
+    pipeline.set_state(gst::State::Playing).unwrap();
+    let msg = pipeline
+        .bus()
+        .unwrap()
+        .timed_pop_filtered(
+            gst::ClockTime::from_seconds(600),
+            &[gst::MessageType::Eos, gst::MessageType::Error],
+        )
+        .expect("the pipeline ends");
+    if let gst::MessageView::Error(e) = msg.view() {
+        panic!("{description}: {} ({:?})", e.error(), e.debug());
+    }
+    pipeline.set_state(gst::State::Null).unwrap();
+    let split = state.lock().unwrap().3;
+    assert!(split.frames > 0, "{description}: no frame timed");
+    split
 }
 
 /// CPU time of `iters` runs of `description`.
@@ -234,10 +333,10 @@ fn bench(c: &mut Criterion) {
     for size in &SIZES {
         let clip = clip(size);
         let model = model(&clip);
-        let alone = format!("{} ! fakesink", decode(&clip));
+        let alone = format!("{} ! fakesink name=sink", decode(&clip));
         let chain = format!(
             "{} ! colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay \
-             ! fakesink",
+             ! fakesink name=sink",
             decode(&clip),
             model.display()
         );
@@ -262,24 +361,45 @@ fn bench(c: &mut Criterion) {
             long.saturating_sub(short_run).as_secs_f64() * 1e3 / (size.frames - short) as f64
         };
         let (decode_ms, chain_ms) = (per_frame(best[0], best[1]), per_frame(best[2], best[3]));
+        // Within one run: the streaming thread's CPU time split at the decoder's output, five
+        // interleaved runs of each pipeline summed.
+        let mut splits = [Split::default(); 2];
+        for _ in 0..5 {
+            for (total, description) in splits.iter_mut().zip([&alone, &chain]) {
+                let s = split(description, short as u32);
+                total.whole += s.whole;
+                total.chain += s.chain;
+                total.frames += s.frames;
+            }
+        }
+        let [alone_split, chain_split] = splits;
         let bytes = std::fs::metadata(&clip).map_or(0, |m| m.len());
         summary.push(format!(
-            "| {} | {:.2} Mbit/s | {:.2} ms | {:.2} ms | +{:.2} ms | {:.1} % |",
+            "| {} | {:.2} Mbit/s | {:.2} ms | {:.2} ms | {:.3} ms | {:.1} % | {:.2} / {:.2} ms: {:.1} % |",
             size.name,
             bytes as f64 * 8.0 / (size.frames as f64 / f64::from(FPS)) / 1e6,
+            alone_split.decode_ms(),
+            chain_split.decode_ms(),
+            chain_split.chain_ms(),
+            100.0 * chain_split.chain_ms() / chain_split.decode_ms(),
             decode_ms,
             chain_ms,
-            chain_ms - decode_ms,
             100.0 * (chain_ms / decode_ms - 1.0)
         ));
     }
     group.finish();
     println!(
-        "\nCPU time a frame, the clip less its first fifth, best of seven runs each (one \
-         decoder thread):"
+        "\nCPU time a frame (one decoder thread). Split within each run: the streaming thread's \
+         time from the decoder's output to the sink (the chain) and the rest (demuxing and \
+         decoding), the first fifth of the frames left out, five runs of each summed. Whole \
+         process: the clip less its first fifth, best of seven runs each, decode alone and \
+         decode + chain:"
     );
-    println!("| resolution | clip | decode | decode + chain | the chain | chain / decode |");
-    println!("|---|---|---|---|---|---|");
+    println!(
+        "| resolution | clip | decode alone | decode, with the chain | the chain | chain / \
+         decode, same run | whole process: decode / + chain |"
+    );
+    println!("|---|---|---|---|---|---|---|");
     for line in summary {
         println!("{line}");
     }
