@@ -5,7 +5,10 @@
 // 1080p and 4K, in one run. The clip is built here: a real photograph (opencv-doc's
 // building.jpg) scaled to half again the frame's width, panned across it 6 px a frame with
 // sensor noise (σ about 2 levels), coded by x264enc at a camera's bitrate, so that decoding
-// costs what real footage costs; the model is learnt and calibrated on the same clip.
+// costs what real footage costs; the model is learnt and calibrated on the same clip. The sink
+// keeps no last sample, as README advises after a decoder that keeps its reference frames:
+// `colorhist` adds its meta to a light copy of the buffer the decoder still shares, and a sink
+// holding that copy keeps its memory from the decoder's pool, which then allocates new frames.
 //
 // Criterion reports CPU time (not wall time) per clip, start-up included. The summary printed
 // at the end gives, per resolution, a frame's CPU time two ways:
@@ -333,10 +336,13 @@ fn bench(c: &mut Criterion) {
     for size in &SIZES {
         let clip = clip(size);
         let model = model(&clip);
-        let alone = format!("{} ! fakesink name=sink", decode(&clip));
+        let alone = format!(
+            "{} ! fakesink enable-last-sample=false name=sink",
+            decode(&clip)
+        );
         let chain = format!(
             "{} ! colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay \
-             ! fakesink name=sink",
+             ! fakesink enable-last-sample=false name=sink",
             decode(&clip),
             model.display()
         );
