@@ -165,13 +165,13 @@ fn get_bytes(
         .map_err(|_| meta_error(meta, format!("field `{field}` is missing or not a GBytes")))
 }
 
-/// A GBytes field as little-endian 4-byte values (u32 or f32), refusing a length that is not a
-/// whole number of them.
+/// A GBytes field of little-endian 4-byte values (u32 or f32), refusing a length that is not a
+/// whole number of them; `words` reads them in place.
 fn get_words(
     meta: &'static str,
     s: &gst::StructureRef,
     field: &str,
-) -> Result<Vec<[u8; 4]>, MetaError> {
+) -> Result<glib::Bytes, MetaError> {
     let b = get_bytes(meta, s, field)?;
     if b.len() % 4 != 0 {
         return Err(meta_error(
@@ -179,9 +179,12 @@ fn get_words(
             format!("`{field}` holds {} bytes, not whole 4-byte values", b.len()),
         ));
     }
-    Ok(b.chunks_exact(4)
-        .map(|c| [c[0], c[1], c[2], c[3]])
-        .collect())
+    Ok(b)
+}
+
+/// The 4-byte values of a field that `get_words` checked.
+fn words(bytes: &[u8]) -> &[[u8; 4]] {
+    bytes.as_chunks::<4>().0
 }
 
 fn u32_bytes(values: &[u32]) -> glib::Bytes {
@@ -369,7 +372,8 @@ impl HistogramMeta {
             return Err(meta_error(m, "a gain other than 1 with `normalize` none"));
         }
         let pixels = get_u64(m, s, "pixels")?;
-        let words = get_words(m, s, "counts")?;
+        let bytes = get_words(m, s, "counts")?;
+        let words = words(&bytes);
         if words.len() != params.len() {
             return Err(meta_error(
                 m,
@@ -382,7 +386,7 @@ impl HistogramMeta {
                 ),
             ));
         }
-        let counts: Vec<u32> = words.into_iter().map(u32::from_le_bytes).collect();
+        let counts: Vec<u32> = words.iter().map(|&w| u32::from_le_bytes(w)).collect();
         let total: u64 = counts.iter().map(|&c| u64::from(c)).sum();
         if total != pixels {
             return Err(meta_error(
@@ -478,17 +482,17 @@ impl ScoreMeta {
         let m = SCORE_META_NAME;
         let expected = get_words(m, s, "expected")?;
         // The strip fields are written with `scoring=strips` only.
-        let words = |field: &str| {
+        let strip_words = |field: &str| {
             if s.has_field(field) {
-                get_words(m, s, field)
+                get_words(m, s, field).map(|b| words(&b).to_vec())
             } else {
                 Ok(Vec::new())
             }
         };
         let (scores, units, matches) = (
-            words("strip-scores")?,
-            words("strip-units")?,
-            words("strip-matches")?,
+            strip_words("strip-scores")?,
+            strip_words("strip-units")?,
+            strip_words("strip-matches")?,
         );
         if units.len() != scores.len() || matches.len() != scores.len() {
             return Err(meta_error(
@@ -516,7 +520,10 @@ impl ScoreMeta {
             threshold: get_f64(m, s, "threshold")?,
             changed: get_bool(m, s, "changed")?,
             unit: get_u32(m, s, "unit")?,
-            expected: expected.into_iter().map(f32::from_le_bytes).collect(),
+            expected: words(&expected)
+                .iter()
+                .map(|&w| f32::from_le_bytes(w))
+                .collect(),
             alarm: if s.has_field("alarm") {
                 get_bool(m, s, "alarm")?
             } else {

@@ -417,26 +417,14 @@ impl Histogrammer {
             }
             for k in 0..columns {
                 let strip = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
-                for row in indices.chunks_exact(width).take(rows) {
-                    let indices = &row[bounds[k]..bounds[k + 1]];
-                    if lanes == LANES {
-                        // Copy `lane` of bin b is counter lane · span + b: the copies of a bin
-                        // are a span apart, so that the merge adds whole vectors of bins.
-                        let mut groups = indices.chunks_exact(LANES);
-                        for g in &mut groups {
-                            for (lane, &idx) in g.iter().enumerate() {
-                                strip[(idx as usize + lane * span) & mask] += 1;
-                            }
-                        }
-                        for &idx in groups.remainder() {
-                            strip[idx as usize & mask] += 1;
-                        }
-                    } else {
-                        for &idx in indices {
-                            strip[idx as usize & mask] += 1;
-                        }
-                    }
-                }
+                let block_rows = indices.chunks_exact(width).take(rows);
+                count_strip(
+                    strip,
+                    block_rows,
+                    bounds[k]..bounds[k + 1],
+                    span,
+                    lanes == LANES,
+                );
             }
         }
         self.indices = indices;
@@ -559,6 +547,42 @@ impl Histogrammer {
                 for (((idx, &sr), &sg), &sb) in px {
                     *idx = (bin(sr) * gr + bin(sg) * gg + bin(sb)) as u16;
                 }
+            }
+        }
+    }
+}
+
+/// Counts the bin indices in `columns` of each of `rows` into `strip`: `LANES` copies of the
+/// strip's histogram when `lanes` (copy `lane` of bin b is counter lane · span + b, so that
+/// the copies of a bin are a span apart and the merge adds whole vectors of bins), else one.
+/// `strip`'s length is a power of two, so that masking an index proves it in bounds.
+/// Not inlined: within the frame's loop, each row's few pixels of a strip began with a dozen
+/// registers reloaded from the stack.
+#[inline(never)]
+fn count_strip<'a>(
+    strip: &mut [u32],
+    rows: impl Iterator<Item = &'a [u16]>,
+    columns: std::ops::Range<usize>,
+    span: usize,
+    lanes: bool,
+) {
+    let mask = strip.len() - 1;
+    debug_assert!(strip.len().is_power_of_two());
+    for row in rows {
+        let indices = &row[columns.clone()];
+        if lanes {
+            let mut groups = indices.chunks_exact(LANES);
+            for g in &mut groups {
+                for (lane, &idx) in g.iter().enumerate() {
+                    strip[(idx as usize + lane * span) & mask] += 1;
+                }
+            }
+            for &idx in groups.remainder() {
+                strip[idx as usize & mask] += 1;
+            }
+        } else {
+            for &idx in indices {
+                strip[idx as usize & mask] += 1;
             }
         }
     }
