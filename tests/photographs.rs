@@ -68,6 +68,23 @@ impl Config {
 
 impl Config {
     fn run(&self, walk: &Walk, model: &Path, mode: &str, extra: &str) -> common::PassOutput {
+        self.run_with(walk, model, mode, extra, false)
+    }
+
+    /// A detection pass keeping each output frame's bytes (in a format without row padding:
+    /// the walks' RGB at 320 pixels).
+    fn run_keeping(&self, walk: &Walk, model: &Path, extra: &str) -> common::PassOutput {
+        self.run_with(walk, model, "detect", extra, true)
+    }
+
+    fn run_with(
+        &self,
+        walk: &Walk,
+        model: &Path,
+        mode: &str,
+        extra: &str,
+        keep: bool,
+    ) -> common::PassOutput {
         let pose = if self.pose {
             format!("posesidecar location=\"{}\" ! ", walk.sidecar.display())
         } else {
@@ -76,7 +93,7 @@ impl Config {
         let scale = self.scale.map_or_else(String::new, |(w, h)| {
             format!("videoscale ! video/x-raw,width={w},height={h} ! ")
         });
-        let r = common::run_frames(
+        let r = common::run_frames_keeping(
             &walk.pass.frames,
             walk.pass.width,
             walk.pass.height,
@@ -87,6 +104,7 @@ impl Config {
                 model.display(),
                 self.memory
             ),
+            keep,
         );
         assert!(r.error.is_none(), "{} {mode}: {:?}", self.name, r.error);
         r
@@ -547,6 +565,237 @@ fn resolution_sweep() {
             config.name,
             f.events
         );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Pixels of masks against the objects' true pixels, summed over frames.
+#[derive(Clone, Copy, Debug, Default)]
+struct MaskFigures {
+    on_object: u64,
+    off_object: u64,
+    missed: u64,
+    /// Frames with a mask, and of them those with at least 70 % of their pixels on the object;
+    /// frames with a mask that show the object, and of them those covering at least 10 % of it.
+    frames: usize,
+    precise: usize,
+    showing: usize,
+    covering: usize,
+}
+
+impl MaskFigures {
+    /// Adds one frame: `mask` a white-on-black mask of `bpp`-byte pixels (its first byte above
+    /// half is in it) against `truth`, the object's pixels.
+    fn add(&mut self, mask: &[u8], bpp: usize, truth: &[bool]) {
+        let (mut on, mut off, mut missed) = (0u64, 0u64, 0u64);
+        for (i, &t) in truth.iter().enumerate() {
+            match (mask[i * bpp] > 127, t) {
+                (true, true) => on += 1,
+                (true, false) => off += 1,
+                (false, true) => missed += 1,
+                (false, false) => {}
+            }
+        }
+        self.on_object += on;
+        self.off_object += off;
+        self.missed += missed;
+        if on + off > 0 {
+            self.frames += 1;
+            self.precise += usize::from(on * 10 >= 7 * (on + off));
+            if on + missed > 0 {
+                self.showing += 1;
+                self.covering += usize::from(on * 10 >= on + missed);
+            }
+        }
+    }
+
+    fn merge(&mut self, other: &MaskFigures) {
+        self.on_object += other.on_object;
+        self.off_object += other.off_object;
+        self.missed += other.missed;
+        self.frames += other.frames;
+        self.precise += other.precise;
+        self.showing += other.showing;
+        self.covering += other.covering;
+    }
+
+    /// Of the frames with a mask, the percentage with most of it on the object.
+    fn precise_share(&self) -> f64 {
+        100.0 * self.precise as f64 / self.frames.max(1) as f64
+    }
+
+    /// Of the frames with a mask that show the object, the percentage whose mask covers 10 %.
+    fn covering_share(&self) -> f64 {
+        100.0 * self.covering as f64 / self.showing.max(1) as f64
+    }
+
+    /// 2·TP / (2·TP + FP + FN) over the pixels added.
+    fn f1(&self) -> f64 {
+        let tp = 2 * self.on_object;
+        tp as f64 / (tp + self.off_object + self.missed).max(1) as f64
+    }
+}
+
+/// Frame `i` of `pass` with its object's outline in red, then each of `masks` (white-on-black,
+/// of so many bytes a pixel) as green over the frame darkened, side by side.
+fn side_by_side(
+    pass: &Pass,
+    i: usize,
+    masks: &[(&[u8], usize)],
+) -> novelty_testkit::photos::Picture {
+    let (w, h) = (pass.width, pass.height);
+    let panels = 1 + masks.len();
+    let mut rgb = vec![0u8; panels * w * h * 3];
+    let truth = &pass.masks[i];
+    let on = |x: usize, y: usize| truth[y * w + x];
+    for y in 0..h {
+        for x in 0..w {
+            let src: [u8; 3] = pass.frames[i][(y * w + x) * 3..][..3].try_into().unwrap();
+            let edge = on(x, y)
+                && (x == 0
+                    || y == 0
+                    || x == w - 1
+                    || y == h - 1
+                    || !on(x - 1, y)
+                    || !on(x + 1, y)
+                    || !on(x, y - 1)
+                    || !on(x, y + 1));
+            for p in 0..panels {
+                let out = &mut rgb[(y * panels * w + p * w + x) * 3..][..3];
+                if p == 0 {
+                    out.copy_from_slice(if edge { &[255, 0, 0] } else { &src });
+                } else {
+                    let (mask, bpp) = masks[p - 1];
+                    let dim = src.map(|v| v / 3);
+                    out.copy_from_slice(&if mask[(y * w + x) * bpp] > 127 {
+                        [dim[0], 255, dim[2]]
+                    } else if edge {
+                        [255, 0, 0]
+                    } else {
+                        dim
+                    });
+                }
+            }
+        }
+    }
+    novelty_testkit::photos::Picture {
+        width: panels * w,
+        height: h,
+        rgb,
+    }
+}
+
+/// `changeoverlay mode=mask` against OpenCV's MOG2 (`segmentation`, on the same frames) on
+/// the new objects' walks: the pixels of the masks against the objects' true pixels. Every
+/// property at its default, and (as a diagnosis of where the paint goes) with the strips'
+/// matches unshifted, `gngmemory shift=0`, learnt, calibrated and detected so.
+#[test]
+#[ignore = "a measurement for the documents, a few minutes"]
+fn masks_against_the_objects_and_mog2() {
+    common::init();
+    assert!(
+        gst::ElementFactory::find("segmentation").is_some(),
+        "MOG2 is OpenCV's `segmentation` element (Debian: apt-get install gstreamer1.0-opencv)"
+    );
+    let dir = scratch_dir("masks");
+    let w = walks(&dir);
+    let mog2: Vec<Vec<Vec<u8>>> = w
+        .objects
+        .iter()
+        .map(|walk| {
+            let p = &walk.pass;
+            let r = common::run_frames_keeping(
+                &p.frames,
+                p.width,
+                p.height,
+                10.0,
+                "videoconvert ! video/x-raw,format=RGBA ! segmentation test-mode=true",
+                true,
+            );
+            assert!(r.error.is_none(), "MOG2: {:?}", r.error);
+            assert_eq!(r.pixels.len(), p.frames.len());
+            r.pixels
+        })
+        .collect();
+    println!(
+        "| gngmemory | object | frames showing it | flagged (of them showing it) | mask F1, \
+         flagged frames | covering ≥ 10 % (of those showing it) / ≥ 70 % on it | MOG2 F1, the \
+         same frames | MOG2 F1, frames showing it |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for config in [
+        Config::new("defaults", "", "", true),
+        Config::new("shift=0", "", "shift=0", true),
+    ] {
+        let model = dir.join(format!("{}.gng", config.name));
+        config.run(&w.learn, &model, "learn", "");
+        config.run(&w.calibration, &model, "calibrate", "");
+        let [mut ours, mut mog2_same, mut mog2_shown] = [MaskFigures::default(); 3];
+        for (k, (walk, mog2)) in w.objects.iter().zip(&mog2).enumerate() {
+            let pass = &walk.pass;
+            let masks = config.run_keeping(walk, &model, "! changeoverlay mode=mask");
+            assert_eq!(masks.pixels.len(), pass.frames.len());
+            let changed = masks.changed();
+            let shown = pass.showing(SHOWN);
+            let [mut o, mut same, mut m_shown] = [MaskFigures::default(); 3];
+            // A frame left unchanged keeps its picture: it has no mask, and its missed object
+            // pixels are not counted here (how many frames are flagged is `measure`'s recall).
+            for (i, truth) in pass.masks.iter().enumerate() {
+                if changed[i] {
+                    o.add(&masks.pixels[i], 3, truth);
+                    same.add(&mog2[i][3..], 4, truth);
+                }
+            }
+            // MOG2's foreground is the alpha channel (`segmentation` writes it there in every
+            // mode; `test-mode` also paints it over the picture).
+            for &i in &shown {
+                m_shown.add(&mog2[i][3..], 4, &pass.masks[i]);
+            }
+            if let Some(dir) = std::env::var_os("NOVELTY_MASK_STILLS") {
+                // The flagged frame that shows most of the object: the frame with the object's
+                // outline, the mask, MOG2's mask, side by side.
+                if let Some(&i) = shown
+                    .iter()
+                    .filter(|&&i| changed[i])
+                    .max_by(|&&a, &&b| pass.shares[a].total_cmp(&pass.shares[b]))
+                {
+                    let still = side_by_side(pass, i, &[(&masks.pixels[i], 3), (&mog2[i][3..], 4)]);
+                    let path = Path::new(&dir).join(format!("{}-new{k}.png", config.name));
+                    still.save_png(&path).unwrap();
+                }
+            }
+            println!(
+                "| {} | new{k} | {} | {} ({}) | {:.2} | {:.0} / {:.0} % | {:.2} | {:.2} |",
+                config.name,
+                shown.len(),
+                changed.iter().filter(|&&c| c).count(),
+                shown.iter().filter(|&&i| changed[i]).count(),
+                o.f1(),
+                o.covering_share(),
+                o.precise_share(),
+                same.f1(),
+                m_shown.f1()
+            );
+            ours.merge(&o);
+            mog2_same.merge(&same);
+            mog2_shown.merge(&m_shown);
+        }
+        println!(
+            "| {} | all | | | {:.2} | {:.0} / {:.0} % | {:.2} | {:.2} |",
+            config.name,
+            ours.f1(),
+            ours.covering_share(),
+            ours.precise_share(),
+            mog2_same.f1(),
+            mog2_shown.f1()
+        );
+        // What can fail here: no mask at all, or MOG2 giving none.
+        assert!(
+            ours.frames > 0,
+            "{}: no flagged frame had a mask",
+            config.name
+        );
+        assert!(mog2_shown.on_object > 0, "MOG2 found none of the objects");
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

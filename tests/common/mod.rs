@@ -84,6 +84,8 @@ pub fn with_core_frame<R>(
 /// messages, the first error, and the memory's read-only properties at the end.
 pub struct PassOutput {
     pub scores: Vec<Option<gstnovelty::meta::ScoreMeta>>,
+    /// Each output buffer's bytes, with `run_frames_keeping`.
+    pub pixels: Vec<Vec<u8>>,
     pub messages: Vec<gst::Structure>,
     /// The `novelty-event` messages, where `changeevents` is in the pipeline.
     pub events: Vec<gst::Structure>,
@@ -131,6 +133,20 @@ pub fn run_frames(
     fps: f64,
     elements: &str,
 ) -> PassOutput {
+    run_frames_keeping(frames, width, height, fps, elements, false)
+}
+
+/// `run_frames`, also keeping each output buffer's bytes (`PassOutput::pixels`) when `keep`:
+/// for `elements` that end in a format whose rows have no padding (RGB or RGBA at a width whose
+/// row is a multiple of 4 bytes).
+pub fn run_frames_keeping(
+    frames: &[Vec<u8>],
+    width: usize,
+    height: usize,
+    fps: f64,
+    elements: &str,
+    keep: bool,
+) -> PassOutput {
     use gst::prelude::*;
     init();
     let pipeline = launch(&format!(
@@ -143,6 +159,7 @@ pub fn run_frames(
     let bus = pipeline.bus().unwrap();
     let mut out = PassOutput {
         scores: Vec::new(),
+        pixels: Vec::new(),
         messages: Vec::new(),
         events: Vec::new(),
         error: None,
@@ -163,11 +180,15 @@ pub fn run_frames(
     }
     // The sink is drained on its own thread, so that the source never waits for it.
     let drain = std::thread::spawn(move || {
-        let mut scores = Vec::new();
+        let (mut scores, mut pixels) = (Vec::new(), Vec::new());
         while let Ok(sample) = sink.pull_sample() {
-            scores.push(gstnovelty::meta::ScoreMeta::read(sample.buffer().unwrap()).unwrap());
+            let buffer = sample.buffer().unwrap();
+            scores.push(gstnovelty::meta::ScoreMeta::read(buffer).unwrap());
+            if keep {
+                pixels.push(buffer.map_readable().unwrap().to_vec());
+            }
         }
-        scores
+        (scores, pixels)
     });
     for (i, rgb) in frames.iter().enumerate() {
         let mut buffer = gst::Buffer::from_slice(rgb.clone());
@@ -200,7 +221,7 @@ pub fn run_frames(
         out.model_bytes = memory.property::<u64>("model-bytes");
     }
     pipeline.set_state(gst::State::Null).unwrap();
-    out.scores = drain.join().expect("the sink's thread");
+    (out.scores, out.pixels) = drain.join().expect("the sink's thread");
     out
 }
 
