@@ -67,27 +67,33 @@ const SIZES: [Size; 3] = [
     },
 ];
 
-/// The process's CPU time so far (every thread: the pipeline's streaming threads).
-fn cpu_time() -> Duration {
+/// CPU time so far by `clock` (`CLOCK_PROCESS_CPUTIME_ID`: every thread's, the pipeline's
+/// streaming threads; `CLOCK_THREAD_CPUTIME_ID`: the calling thread's).
+fn cpu_clock(clock: libc::clockid_t) -> Duration {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
     // SAFETY: `ts` is a valid timespec for the call to fill.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_PROCESS_CPUTIME_ID)");
+    let rc = unsafe { libc::clock_gettime(clock, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime({clock})");
     Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
 }
 
-/// Runs `description` to EOS; panics with the bus's error otherwise.
-fn run(description: &str) {
-    let pipeline = gst::parse::launch(description)
+/// The pipeline `description`.
+fn parse(description: &str) -> gst::Pipeline {
+    gst::parse::launch(description)
         .unwrap_or_else(|e| panic!("{description}: {e}"))
         .downcast::<gst::Pipeline>()
-        .unwrap();
+        .unwrap()
+}
+
+/// Plays `pipeline` (made from `description`) to EOS; panics with the bus's error otherwise.
+fn play(pipeline: &gst::Pipeline, description: &str) {
     pipeline.set_state(gst::State::Playing).unwrap();
-    let bus = pipeline.bus().unwrap();
-    let msg = bus
+    let msg = pipeline
+        .bus()
+        .unwrap()
         .timed_pop_filtered(
             gst::ClockTime::from_seconds(600),
             &[gst::MessageType::Eos, gst::MessageType::Error],
@@ -97,6 +103,11 @@ fn run(description: &str) {
         panic!("{description}: {} ({:?})", e.error(), e.debug());
     }
     pipeline.set_state(gst::State::Null).unwrap();
+}
+
+/// Runs `description` to EOS.
+fn run(description: &str) {
+    play(&parse(description), description);
 }
 
 /// The photograph as RGB, scaled (bilinear) to `w`×`h`.
@@ -217,18 +228,6 @@ fn model(clip: &Path) -> PathBuf {
     model
 }
 
-/// The calling thread's CPU time so far.
-fn thread_cpu_time() -> Duration {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid timespec for the call to fill.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
-    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
-}
-
 /// A frame's CPU time, split within one run.
 #[derive(Clone, Copy, Default)]
 struct Split {
@@ -257,10 +256,7 @@ impl Split {
 /// memory's start) are left out.
 fn split(description: &str, skip: u32) -> Split {
     use std::sync::{Arc, Mutex};
-    let pipeline = gst::parse::launch(description)
-        .unwrap_or_else(|e| panic!("{description}: {e}"))
-        .downcast::<gst::Pipeline>()
-        .unwrap();
+    let pipeline = parse(description);
     // (the last push's time, the last arrival's time, frames arrived, the split)
     let state = Arc::new(Mutex::new((None, None, 0u32, Split::default())));
     let pad = |element: &str, pad: &str| {
@@ -272,12 +268,12 @@ fn split(description: &str, skip: u32) -> Split {
     };
     let pushed = state.clone();
     pad("dec", "src").add_probe(gst::PadProbeType::BUFFER, move |_, _| {
-        pushed.lock().unwrap().0 = Some(thread_cpu_time());
+        pushed.lock().unwrap().0 = Some(cpu_clock(libc::CLOCK_THREAD_CPUTIME_ID));
         gst::PadProbeReturn::Ok
     });
     let arrived = state.clone();
     pad("sink", "sink").add_probe(gst::PadProbeType::BUFFER, move |_, _| {
-        let now = thread_cpu_time();
+        let now = cpu_clock(libc::CLOCK_THREAD_CPUTIME_ID);
         let mut guard = arrived.lock().unwrap();
         let (pushed, last, count, split) = &mut *guard;
         *count += 1;
@@ -290,19 +286,7 @@ fn split(description: &str, skip: u32) -> Split {
         *last = Some(now);
         gst::PadProbeReturn::Ok
     });
-    pipeline.set_state(gst::State::Playing).unwrap();
-    let msg = pipeline
-        .bus()
-        .unwrap()
-        .timed_pop_filtered(
-            gst::ClockTime::from_seconds(600),
-            &[gst::MessageType::Eos, gst::MessageType::Error],
-        )
-        .expect("the pipeline ends");
-    if let gst::MessageView::Error(e) = msg.view() {
-        panic!("{description}: {} ({:?})", e.error(), e.debug());
-    }
-    pipeline.set_state(gst::State::Null).unwrap();
+    play(&pipeline, description);
     let split = state.lock().unwrap().3;
     assert!(split.frames > 0, "{description}: no frame timed");
     split
@@ -310,11 +294,11 @@ fn split(description: &str, skip: u32) -> Split {
 
 /// CPU time of `iters` runs of `description`.
 fn timed(description: &str, iters: u64) -> Duration {
-    let start = cpu_time();
+    let start = cpu_clock(libc::CLOCK_PROCESS_CPUTIME_ID);
     for _ in 0..iters {
         run(description);
     }
-    cpu_time() - start
+    cpu_clock(libc::CLOCK_PROCESS_CPUTIME_ID) - start
 }
 
 fn bench(c: &mut Criterion) {
