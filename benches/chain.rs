@@ -16,7 +16,8 @@
 //   CPU time is read when the decoder pushes a frame and when the frame reaches the sink, so
 //   that the chain and the decode are timed on the same frames at the same moment, and the
 //   host's load, which moves a whole run's CPU time by more than the chain costs, falls on both
-//   alike;
+//   alike (and the process's CPU time read with it tells what other threads spent
+//   meanwhile);
 // - whole process: the difference between the whole clip and its first fifth (`fakesink
 //   num-buffers`), so that start-up and the model's load cancel out, from the best of seven
 //   interleaved runs of each, decode alone against decode + chain. This one also holds what
@@ -235,6 +236,8 @@ struct Split {
     whole: Duration,
     /// From the decoder pushing a frame to the frame reaching the sink: the chain alone.
     chain: Duration,
+    /// The process's CPU time (every thread's) from one frame reaching the sink to the next.
+    process: Duration,
     frames: u32,
 }
 
@@ -245,6 +248,11 @@ impl Split {
 
     fn chain_ms(&self) -> f64 {
         self.chain.as_secs_f64() * 1e3 / f64::from(self.frames)
+    }
+
+    /// What the process's other threads spent a frame meanwhile.
+    fn others_ms(&self) -> f64 {
+        self.process.saturating_sub(self.whole).as_secs_f64() * 1e3 / f64::from(self.frames)
     }
 }
 
@@ -274,16 +282,19 @@ fn split(description: &str, skip: u32) -> Split {
     let arrived = state.clone();
     pad("sink", "sink").add_probe(gst::PadProbeType::BUFFER, move |_, _| {
         let now = cpu_clock(libc::CLOCK_THREAD_CPUTIME_ID);
+        let process = cpu_clock(libc::CLOCK_PROCESS_CPUTIME_ID);
         let mut guard = arrived.lock().unwrap();
         let (pushed, last, count, split) = &mut *guard;
         *count += 1;
         if *count > skip + 1 {
             let pushed = pushed.expect("the decoder pushed the frame");
+            let (last, last_process) = last.expect("an earlier frame arrived");
             split.chain += now - pushed;
-            split.whole += now - last.expect("an earlier frame arrived");
+            split.whole += now - last;
+            split.process += process - last_process;
             split.frames += 1;
         }
-        *last = Some(now);
+        *last = Some((now, process));
         gst::PadProbeReturn::Ok
     });
     play(&pipeline, description);
@@ -359,19 +370,22 @@ fn bench(c: &mut Criterion) {
                 let s = split(description, short as u32);
                 total.whole += s.whole;
                 total.chain += s.chain;
+                total.process += s.process;
                 total.frames += s.frames;
             }
         }
         let [alone_split, chain_split] = splits;
         let bytes = std::fs::metadata(&clip).map_or(0, |m| m.len());
         summary.push(format!(
-            "| {} | {:.2} Mbit/s | {:.2} ms | {:.2} ms | {:.3} ms | {:.1} % | {:.2} / {:.2} ms: {:.1} % |",
+            "| {} | {:.2} Mbit/s | {:.2} ms | {:.2} ms | {:.3} ms | {:.1} % | {:.3} / {:.3} ms | {:.2} / {:.2} ms: {:.1} % |",
             size.name,
             bytes as f64 * 8.0 / (size.frames as f64 / f64::from(FPS)) / 1e6,
             alone_split.decode_ms(),
             chain_split.decode_ms(),
             chain_split.chain_ms(),
             100.0 * chain_split.chain_ms() / chain_split.decode_ms(),
+            alone_split.others_ms(),
+            chain_split.others_ms(),
             decode_ms,
             chain_ms,
             100.0 * (chain_ms / decode_ms - 1.0)
@@ -381,15 +395,16 @@ fn bench(c: &mut Criterion) {
     println!(
         "\nCPU time a frame (one decoder thread). Split within each run: the streaming thread's \
          time from the decoder's output to the sink (the chain) and the rest (demuxing and \
-         decoding), the first fifth of the frames left out, five runs of each summed. Whole \
-         process: the clip less its first fifth, best of seven runs each, decode alone and \
-         decode + chain:"
+         decoding), the first fifth of the frames left out, five runs of each summed, and what \
+         the process's other threads spent meanwhile. Whole process: the clip less its first \
+         fifth, best of seven runs each, decode alone and decode + chain:"
     );
     println!(
         "| resolution | clip | decode alone | decode, with the chain | the chain | chain / \
-         decode, same run | whole process: decode / + chain |"
+         decode, same run | other threads meanwhile: alone / with the chain | whole process: \
+         decode / + chain |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for line in summary {
         println!("{line}");
     }
