@@ -352,16 +352,27 @@ fn bench(c: &mut Criterion) {
         let short = size.frames / 5;
         let cut = |description: &str| format!("{description} num-buffers={short}");
         let runs = [alone.clone(), cut(&alone), chain.clone(), cut(&chain)];
-        let mut best = [Duration::MAX; 4];
+        let mut times: [Vec<Duration>; 4] = Default::default();
         for _ in 0..7 {
-            for (b, description) in best.iter_mut().zip(&runs) {
-                *b = (*b).min(timed(description, 1));
+            for (t, description) in times.iter_mut().zip(&runs) {
+                t.push(timed(description, 1));
             }
+        }
+        for t in &mut times {
+            t.sort();
         }
         let per_frame = |long: Duration, short_run: Duration| {
             long.saturating_sub(short_run).as_secs_f64() * 1e3 / (size.frames - short) as f64
         };
-        let (decode_ms, chain_ms) = (per_frame(best[0], best[1]), per_frame(best[2], best[3]));
+        // The best of seven, and the median (a check on the best's falling one way).
+        let (decode_ms, chain_ms) = (
+            per_frame(times[0][0], times[1][0]),
+            per_frame(times[2][0], times[3][0]),
+        );
+        let (decode_median, chain_median) = (
+            per_frame(times[0][3], times[1][3]),
+            per_frame(times[2][3], times[3][3]),
+        );
         // Within one run: the streaming thread's CPU time split at the decoder's output, five
         // interleaved runs of each pipeline summed.
         let mut splits = [Split::default(); 2];
@@ -377,7 +388,7 @@ fn bench(c: &mut Criterion) {
         let [alone_split, chain_split] = splits;
         let bytes = std::fs::metadata(&clip).map_or(0, |m| m.len());
         summary.push(format!(
-            "| {} | {:.2} Mbit/s | {:.2} ms | {:.2} ms | {:.3} ms | {:.1} % | {:.3} / {:.3} ms | {:.2} / {:.2} ms: {:.1} % |",
+            "| {} | {:.2} Mbit/s | {:.2} ms | {:.2} ms | {:.3} ms | {:.1} % | {:.3} / {:.3} ms | {:.2} / {:.2} ms: {:.1} % | {:.2} / {:.2} ms: {:.1} % |",
             size.name,
             bytes as f64 * 8.0 / (size.frames as f64 / f64::from(FPS)) / 1e6,
             alone_split.decode_ms(),
@@ -388,7 +399,10 @@ fn bench(c: &mut Criterion) {
             chain_split.others_ms(),
             decode_ms,
             chain_ms,
-            100.0 * (chain_ms / decode_ms - 1.0)
+            100.0 * (chain_ms / decode_ms - 1.0),
+            decode_median,
+            chain_median,
+            100.0 * (chain_median / decode_median - 1.0)
         ));
     }
     group.finish();
@@ -397,14 +411,14 @@ fn bench(c: &mut Criterion) {
          time from the decoder's output to the sink (the chain) and the rest (demuxing and \
          decoding), the first fifth of the frames left out, five runs of each summed, and what \
          the process's other threads spent meanwhile. Whole process: the clip less its first \
-         fifth, best of seven runs each, decode alone and decode + chain:"
+         fifth, the best and the median of seven runs each, decode alone and decode + chain:"
     );
     println!(
         "| resolution | clip | decode alone | decode, with the chain | the chain | chain / \
-         decode, same run | other threads meanwhile: alone / with the chain | whole process: \
-         decode / + chain |"
+         decode, same run | other threads meanwhile: alone / with the chain | whole process, \
+         best: decode / + chain | whole process, median |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for line in summary {
         println!("{line}");
     }
