@@ -34,6 +34,8 @@ use gst::prelude::*;
 
 const PHOTO: &str = "/usr/share/doc/opencv-doc/examples/data/building.jpg";
 const FPS: u32 = 25;
+/// Interleaved runs of each pipeline for the whole-process figures.
+const ROUNDS: usize = 7;
 
 /// A resolution, its clip's frames and bitrate (kbit/s, as cameras stream it).
 struct Size {
@@ -265,7 +267,8 @@ impl Split {
 fn split(description: &str, skip: u32) -> Split {
     use std::sync::{Arc, Mutex};
     let pipeline = parse(description);
-    // (the last push's time, the last arrival's time, frames arrived, the split)
+    // (the thread's time at the last push, the thread's and the process's at the last
+    // arrival, frames arrived, the split)
     let state = Arc::new(Mutex::new((None, None, 0u32, Split::default())));
     let pad = |element: &str, pad: &str| {
         pipeline
@@ -353,7 +356,7 @@ fn bench(c: &mut Criterion) {
         let cut = |description: &str| format!("{description} num-buffers={short}");
         let runs = [alone.clone(), cut(&alone), chain.clone(), cut(&chain)];
         let mut times: [Vec<Duration>; 4] = Default::default();
-        for _ in 0..7 {
+        for _ in 0..ROUNDS {
             for (t, description) in times.iter_mut().zip(&runs) {
                 t.push(timed(description, 1));
             }
@@ -364,15 +367,14 @@ fn bench(c: &mut Criterion) {
         let per_frame = |long: Duration, short_run: Duration| {
             long.saturating_sub(short_run).as_secs_f64() * 1e3 / (size.frames - short) as f64
         };
-        // The best of seven, and the median (a check on the best's falling one way).
-        let (decode_ms, chain_ms) = (
-            per_frame(times[0][0], times[1][0]),
-            per_frame(times[2][0], times[3][0]),
-        );
-        let (decode_median, chain_median) = (
-            per_frame(times[0][3], times[1][3]),
-            per_frame(times[2][3], times[3][3]),
-        );
+        // The best of the rounds, and the median (a check on the best's falling one way).
+        let at = |k: usize| {
+            (
+                per_frame(times[0][k], times[1][k]),
+                per_frame(times[2][k], times[3][k]),
+            )
+        };
+        let ((decode_ms, chain_ms), (decode_median, chain_median)) = (at(0), at(ROUNDS / 2));
         // Within one run: the streaming thread's CPU time split at the decoder's output, five
         // interleaved runs of each pipeline summed.
         let mut splits = [Split::default(); 2];

@@ -587,6 +587,13 @@ impl MaskFigures {
     /// Adds one frame: `mask` a white-on-black mask of `bpp`-byte pixels (its first byte above
     /// half is in it) against `truth`, the object's pixels.
     fn add(&mut self, mask: &[u8], bpp: usize, truth: &[bool]) {
+        // A frame of another size or with padded rows would be read wrongly, not refused.
+        assert!(
+            mask.len().abs_diff(truth.len() * bpp) < bpp,
+            "a mask of {} bytes for {} pixels of {bpp} bytes",
+            mask.len(),
+            truth.len()
+        );
         let (mut on, mut off, mut missed) = (0u64, 0u64, 0u64);
         for (i, &t) in truth.iter().enumerate() {
             match (mask[i * bpp] > 127, t) {
@@ -789,13 +796,22 @@ fn masks_against_the_objects_and_mog2() {
             mog2_same.f1(),
             mog2_shown.f1()
         );
-        // What can fail here: no mask at all, or MOG2 giving none.
+        // What can fail here: no mask at all, MOG2 giving none, or the mask (at the defaults)
+        // no better than MOG2's on the same frames, as the issue found it.
         assert!(
             ours.frames > 0,
             "{}: no flagged frame had a mask",
             config.name
         );
         assert!(mog2_shown.on_object > 0, "MOG2 found none of the objects");
+        if config.name == "defaults" {
+            assert!(
+                ours.f1() > mog2_same.f1(),
+                "the mask's F1 {:.2} is not above MOG2's {:.2} on the same frames",
+                ours.f1(),
+                mog2_same.f1()
+            );
+        }
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
