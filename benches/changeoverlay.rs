@@ -4,7 +4,8 @@
 // - a changed frame in overlay mode (bins of the flagged strips, mask, regions, paint), its
 //   object in 2 of the 12 strips, only those strips flagged as gngmemory's default strip
 //   scoring makes them; and the worst case, a new colour in every strip (as with
-//   `scoring=whole` or `always=true`), where every pixel is binned;
+//   `scoring=whole` or `always=true`), where every pixel is binned; each with the paper's
+//   mask (`method=paper`) and the default's (`method=density`);
 // - the same through the element, and a frame judged unchanged.
 //
 //     cargo bench --bench changeoverlay
@@ -12,7 +13,7 @@
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use gstnovelty::core::backprojection::{BackProjector, bin_excess, keep_changed_strips};
+use gstnovelty::core::backprojection::{BackProjector, Method, bin_excess, keep_changed_strips};
 use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use gstnovelty::core::frame::PixelFormat;
 use gstnovelty::core::histogram::{HistogramParams, Histogrammer, strip_of};
@@ -95,14 +96,33 @@ fn bench(c: &mut Criterion) {
     assert!(found.iter().any(|r| r.area >= 300 * 200), "{found:?}");
     let found = regions(&everywhere, &excess_everywhere, &mut projector);
     assert!(found.len() >= columns, "{found:?}");
-    for (name, source, excess) in [
-        ("changed frame, overlay (find + paint)", &changed, &excess),
+    for (name, source, excess, method) in [
         (
-            "changed frame, a new colour in every strip, overlay (find + paint)",
+            "changed frame, method=paper, overlay (find + paint)",
+            &changed,
+            &excess,
+            Method::Paper,
+        ),
+        (
+            "changed frame, method=density (the default), overlay (find + paint)",
+            &changed,
+            &excess,
+            Method::Density,
+        ),
+        (
+            "changed frame, a new colour in every strip, method=paper, overlay (find + paint)",
             &everywhere,
             &excess_everywhere,
+            Method::Paper,
+        ),
+        (
+            "changed frame, a new colour in every strip, method=density, overlay (find + paint)",
+            &everywhere,
+            &excess_everywhere,
+            Method::Density,
         ),
     ] {
+        projector.set_method(method);
         group.bench_function(name, |b| {
             b.iter(|| {
                 let frame = source.frame(YuvToRgb::default());

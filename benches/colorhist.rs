@@ -11,6 +11,9 @@
 //
 // Every case alternates between two frames of slightly different brightness, so that with
 // `normalize=gain` each frame has a new gain (as in a video) and its binning is set up anew.
+// The cases of one histogram (`columns=1`) measure the layouts; those named `cells-12xR` are
+// the element's defaults (12 strips, the 1080p decimation of 5 that `max-samples` picks, the
+// gain of `normalize=memory`) with the strips cut into R rows, and then at every pixel.
 
 use std::time::{Duration, Instant};
 
@@ -29,6 +32,15 @@ fn params(subsample: u32, normalize: Normalize) -> HistogramParams {
         subsample,
         normalize,
         ..HistogramParams::default()
+    }
+}
+
+/// The element's defaults on a 1080p frame, its strips cut into `rows`, at `subsample`.
+fn cells(rows: u32, subsample: u32) -> HistogramParams {
+    HistogramParams {
+        columns: 12,
+        rows,
+        ..params(subsample, Normalize::Memory)
     }
 }
 
@@ -69,7 +81,7 @@ fn bench(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(4));
     // The default, normalize=memory, as none until gngmemory asks for a gain, and with the
     // gain that undoes 10 % more light (saturated windows kept in the top bin).
-    let cases = [
+    let layouts = [
         ("RGB", PixelFormat::Rgb, 1, Normalize::None),
         ("BGRx", PixelFormat::Bgrx, 1, Normalize::None),
         ("I420", PixelFormat::I420, 1, Normalize::None),
@@ -92,13 +104,25 @@ fn bench(c: &mut Criterion) {
         ("RGB-memory-1/1.1", PixelFormat::Rgb, 1, Normalize::Memory),
         ("I420-memory-1/1.1", PixelFormat::I420, 1, Normalize::Memory),
     ];
+    let mut cases: Vec<(String, PixelFormat, HistogramParams)> = layouts
+        .into_iter()
+        .map(|(name, format, subsample, normalize)| {
+            (name.to_string(), format, params(subsample, normalize))
+        })
+        .collect();
+    for subsample in [5, 1] {
+        for rows in 1..=5 {
+            let name = format!("I420-cells-12x{rows}-subsample{subsample}");
+            cases.push((name, PixelFormat::I420, cells(rows, subsample)));
+        }
+    }
     let mut fast_times = Vec::new();
-    for (name, format, subsample, normalize) in cases {
+    for (name, format, p) in cases {
         let frames = frames(format);
         let views = frames.each_ref().map(|f| f.frame(YuvToRgb::default()));
-        let mut h = histogrammer(params(subsample, normalize));
+        let mut h = histogrammer(p);
         let mut i = 0;
-        group.bench_function(name, |b| {
+        group.bench_function(&name, |b| {
             b.iter(|| {
                 i += 1;
                 h.compute(&views[i % 2])
@@ -106,7 +130,7 @@ fn bench(c: &mut Criterion) {
         });
         // The best of many runs: this shared machine's neighbours inflate the mean.
         let best = best_of(&mut h, &frames, 100);
-        fast_times.push((name, format, subsample, normalize, best));
+        fast_times.push((name, format, p, best));
     }
     // The part of the gain's cost that does not depend on the noise of a whole frame's timing:
     // the mean brightness over the gain grid.
@@ -123,14 +147,13 @@ fn bench(c: &mut Criterion) {
 
     // The plain loop is slow: time a few frames of it directly rather than under criterion.
     println!("\nbest of 100 runs of the fast path against the plain per-pixel loop, same frame:");
-    for (name, format, subsample, normalize, fast) in fast_times {
+    for (name, format, p, fast) in fast_times {
         let owned = reference::scene_frame(format, W, H, 0, 7);
         let frame = owned.frame(YuvToRgb::default());
-        let p = params(subsample, normalize);
         let plain = (0..3)
             .map(|_| {
                 let t = Instant::now();
-                std::hint::black_box(if normalize == Normalize::Memory {
+                std::hint::black_box(if p.normalize == Normalize::Memory {
                     reference::reference_histogram_with(&frame, p, memory_gain())
                 } else {
                     reference::reference_histogram(&frame, p)
@@ -140,7 +163,7 @@ fn bench(c: &mut Criterion) {
             .min()
             .unwrap();
         println!(
-            "  {name:16} fast {:8.3} ms   plain {:8.3} ms   ratio {:5.1}x",
+            "  {name:32} fast {:8.3} ms   plain {:8.3} ms   ratio {:5.1}x",
             fast.as_secs_f64() * 1e3,
             plain.as_secs_f64() * 1e3,
             plain.as_secs_f64() / fast.as_secs_f64()

@@ -5,6 +5,9 @@
 // - a `detect` frame (the strip match and the frame's threshold from its place's calibration)
 //   at 500 and at 100,000 units, against the plain reference of finding the units nearest in
 //   pose by scanning every unit, in the same run; with the light followed upstream too;
+// - a `detect` frame at 500 units with the strips cut into 1 to 5 rows of cells (colorhist
+//   `rows`), each cell holding as many bins as a whole strip does (more than a real cell of a
+//   fraction of the pixels would: a bound on the cost), with the light followed;
 // - a `learn` frame into 10,000 units;
 // - loading a model of 100,000 units, against reading its file, and the heap it holds (counted
 //   by this benchmark's allocator).
@@ -64,27 +67,29 @@ const BINS: usize = 1000;
 /// Pixels a strip holds: a 320×240 frame's twelfth.
 const STRIP_PIXELS: u32 = 6400;
 
-fn params() -> HistogramParams {
+fn params(rows: usize) -> HistogramParams {
     HistogramParams {
         columns: STRIPS as u32,
+        rows: rows as u32,
         ..HistogramParams::default()
     }
 }
 
-fn layout() -> FeatureLayout {
+fn layout(rows: usize) -> FeatureLayout {
     FeatureLayout {
-        hist_dims: STRIPS * BINS,
+        hist_dims: STRIPS * rows * BINS,
         pose_weight: 10.0,
         orientation_weight: 10.0,
     }
 }
 
-/// Strip `index` of the panorama the walk sees: a dozen dominant colours and a tail of rare
-/// ones, about 100 bins in all, the same every time it is asked for.
-fn panorama_strip(index: usize) -> Vec<u32> {
-    let mut rng = SplitMix(index as u64 ^ 0x5eed_0000);
+/// Row `row` of `rows` of strip `index` of the panorama the walk sees: a dozen dominant colours
+/// and a tail of rare ones, about 100 bins in all, the same every time it is asked for.
+fn panorama_cell(index: usize, row: usize, rows: usize) -> Vec<u32> {
+    let mut rng = SplitMix(index as u64 ^ 0x5eed_0000 ^ ((row as u64) << 40));
     let mut h = vec![0u32; BINS];
-    let mut left = STRIP_PIXELS;
+    let pixels = STRIP_PIXELS / rows as u32;
+    let mut left = pixels;
     for _ in 0..90 {
         let bin = (rng.next_u64() % BINS as u64) as usize;
         let n = ((rng.next_u64() % 8) as u32 + 1).min(left);
@@ -93,7 +98,7 @@ fn panorama_strip(index: usize) -> Vec<u32> {
     }
     for _ in 0..11 {
         let bin = (rng.next_u64() % BINS as u64) as usize;
-        let n = ((rng.next_u64() % 1200) as u32).min(left);
+        let n = ((rng.next_u64() % (1200 / rows as u64)) as u32).min(left);
         h[bin] += n;
         left -= n;
     }
@@ -102,10 +107,13 @@ fn panorama_strip(index: usize) -> Vec<u32> {
 }
 
 /// The view `i` steps along the walk: strips i … i + 11 of the panorama (the camera pans a
-/// strip a step), each bin's count off by up to ±10 % (a frame, `noise`) and each strip still
-/// holding its pixels, as the histogram.
-fn view(i: usize, noise: Option<&mut SplitMix>) -> (Vec<u32>, u64) {
-    let mut h: Vec<u32> = (0..STRIPS).flat_map(|k| panorama_strip(i + k)).collect();
+/// strip a step) in `rows` rows, each bin's count off by up to ±10 % (a frame, `noise`) and
+/// each cell still holding its pixels, as the histogram.
+fn view(i: usize, rows: usize, noise: Option<&mut SplitMix>) -> (Vec<u32>, u64) {
+    let mut h: Vec<u32> = (0..rows)
+        .flat_map(|r| (0..STRIPS).flat_map(move |k| panorama_cell(i + k, r, rows)))
+        .collect();
+    let pixels = STRIP_PIXELS / rows as u32;
     if let Some(rng) = noise {
         for strip in h.chunks_exact_mut(BINS) {
             for c in strip.iter_mut().filter(|c| **c > 0) {
@@ -114,7 +122,7 @@ fn view(i: usize, noise: Option<&mut SplitMix>) -> (Vec<u32>, u64) {
             }
             let total: u32 = strip.iter().sum();
             let largest = strip.iter_mut().max().expect("a strip");
-            *largest = (*largest + STRIP_PIXELS).saturating_sub(total);
+            *largest = (*largest + pixels).saturating_sub(total);
         }
     }
     let total = h.iter().map(|&c| u64::from(c)).sum();
@@ -142,17 +150,19 @@ fn walk_pose(i: usize, units: usize, side: f64) -> Pose {
 /// A memory of `units` views along a walk over a site that grows with it (a bigger site needs
 /// more views: 10 cm between them), each joined to the next and calibrated with 10 scores.
 fn memory(units: usize, rng: &mut SplitMix) -> Memory {
+    memory_of_cells(units, 1, rng)
+}
+
+/// `memory` with the strips in `rows` rows of cells.
+fn memory_of_cells(units: usize, rows: usize, rng: &mut SplitMix) -> Memory {
     let side = (units as f64).sqrt() * 0.1;
-    let mut store = Units::new(STRIPS, BINS);
-    let mut x = vec![0.0f32; layout().dim()];
+    let dims = STRIPS * rows * BINS;
+    let mut store = Units::new(STRIPS * rows, BINS);
+    let mut x = vec![0.0f32; layout(rows).dim()];
     for i in 0..units {
-        let (h, total) = view(i, None);
-        histogram_features(&h, total, &mut x[..STRIPS * BINS]);
-        pose_features(
-            &walk_pose(i, units, side),
-            &layout(),
-            &mut x[STRIPS * BINS..],
-        );
+        let (h, total) = view(i, rows, None);
+        histogram_features(&h, total, &mut x[..dims]);
+        pose_features(&walk_pose(i, units, side), &layout(rows), &mut x[dims..]);
         store.push(&x);
     }
     let edges: Vec<Edge> = (1..units as u32)
@@ -181,8 +191,8 @@ fn memory(units: usize, rng: &mut SplitMix) -> Memory {
         })
         .collect();
     let mut m = Memory::from_parts(
-        params(),
-        layout(),
+        params(rows),
+        layout(rows),
         gng,
         Growth::Gwr { fraction: 0.5 },
         calibration,
@@ -195,12 +205,22 @@ fn memory(units: usize, rng: &mut SplitMix) -> Memory {
 /// 3 cm beside the poses it was learnt at: consecutive frames meet much the same units, as a
 /// camera's do. `jump` steps apart instead, each frame is at a place the last did not see.
 fn frames_along(units: usize, jump: usize, rng: &mut SplitMix) -> Vec<(Vec<u32>, u64, Pose)> {
+    frames_of_cells(units, 1, jump, rng)
+}
+
+/// `frames_along` with the strips in `rows` rows of cells.
+fn frames_of_cells(
+    units: usize,
+    rows: usize,
+    jump: usize,
+    rng: &mut SplitMix,
+) -> Vec<(Vec<u32>, u64, Pose)> {
     let side = (units as f64).sqrt() * 0.1;
     let start = units / 3;
     (0..64)
         .map(|k| {
             let i = (start + k * jump) % (units - STRIPS);
-            let (h, total) = view(i, Some(rng));
+            let (h, total) = view(i, rows, Some(rng));
             let mut p = walk_pose(i, units, side);
             p.position[0] += 0.03;
             (h, total, p)
@@ -211,6 +231,7 @@ fn frames_along(units: usize, jump: usize, rng: &mut SplitMix) -> Vec<(Vec<u32>,
 const SCORING: Scoring = Scoring::Strips {
     neighbors: 48,
     shift: 2,
+    vertical_shift: 1,
     light_tolerance: 0.15,
 };
 const RULE: ThresholdRule = ThresholdRule::FalseAlarmRate(0.01);
@@ -295,6 +316,36 @@ fn bench_detect(c: &mut Criterion) {
     group.finish();
 }
 
+fn bench_detect_cells(c: &mut Criterion) {
+    let mut rng = SplitMix(13);
+    let mut group = c.benchmark_group("gngmemory-detect-cells");
+    group.measurement_time(Duration::from_secs(5));
+    let units = 500;
+    for rows in 1..=5 {
+        let mut m = memory_of_cells(units, rows, &mut rng);
+        let frames = frames_of_cells(units, rows, 1, &mut rng);
+        let light = LightMode::Upstream { gain: Gain::ONE };
+        for f in &frames {
+            detect(&mut m, f, light);
+        }
+        let mut i = 0;
+        group.bench_with_input(
+            BenchmarkId::new(
+                format!("detect frame, 12 strips x {rows} rows, light followed"),
+                units,
+            ),
+            &units,
+            |b, _| {
+                b.iter(|| {
+                    i = (i + 1) % frames.len();
+                    detect(&mut m, &frames[i], light)
+                })
+            },
+        );
+    }
+    group.finish();
+}
+
 fn bench_learn(c: &mut Criterion) {
     let mut rng = SplitMix(7);
     let units = 10_000;
@@ -356,5 +407,11 @@ fn bench_load(c: &mut Criterion) {
     let _ = std::fs::remove_file(&path);
 }
 
-criterion_group!(benches, bench_detect, bench_learn, bench_load);
+criterion_group!(
+    benches,
+    bench_detect,
+    bench_detect_cells,
+    bench_learn,
+    bench_load
+);
 criterion_main!(benches);

@@ -290,7 +290,8 @@ pub struct HistogramMeta {
     pub params: HistogramParams,
     /// Pixels counted, over all strips.
     pub pixels: u64,
-    /// `columns` strips of bins³ counts, bin `(r·bins + g)·bins + b` within a strip.
+    /// `columns` · `rows` cells of bins³ counts, row after row of strips, bin
+    /// `(r·bins + g)·bins + b` within a cell.
     pub counts: Vec<u32>,
     /// The gain the values were scaled by before binning (1 without normalisation); in the
     /// structure, `gain` as a double.
@@ -316,6 +317,7 @@ impl HistogramMeta {
             s.set("blur", self.params.blur);
             s.set("subsample", self.params.subsample);
             s.set("columns", self.params.columns);
+            s.set("rows", self.params.rows);
             s.set("normalize", self.params.normalize.nick());
             s.set("gain", self.gain.to_f64());
             s.set("pixels", self.pixels);
@@ -338,6 +340,12 @@ impl HistogramMeta {
             // Written by every version of colorhist; absent means the paper's one histogram.
             columns: if s.has_field("columns") {
                 get_u32(m, s, "columns")?
+            } else {
+                1
+            },
+            // Absent (before cells) means whole strips.
+            rows: if s.has_field("rows") {
+                get_u32(m, s, "rows")?
             } else {
                 1
             },
@@ -378,9 +386,10 @@ impl HistogramMeta {
             return Err(meta_error(
                 m,
                 format!(
-                    "`counts` holds {} bytes, {} strips of {}³ u32 bins need {}",
+                    "`counts` holds {} bytes, {}×{} cells of {}³ u32 bins need {}",
                     words.len() * 4,
                     params.columns,
+                    params.rows,
                     params.bins,
                     params.len() * 4
                 ),

@@ -22,6 +22,7 @@ fn params() -> HistogramParams {
         blur: 0,
         subsample: 1,
         columns: 1,
+        rows: 1,
         normalize: Normalize::None,
     }
 }

@@ -17,8 +17,9 @@ fn all_params() -> Vec<HistogramParams> {
         for blur in 0..=3 {
             // 5 and 7: odd steps over half-width chroma, picked in pairs of pixels.
             for subsample in [1, 2, 3, 4, 5, 7, 8] {
-                for columns in [1, 3, 32] {
-                    if subsample >= 7 && columns == 3 {
+                // Strips of 1, 3 and 32 columns, and at 10 bins cells of 3 and 8 rows.
+                for (columns, rows) in [(1, 1), (3, 1), (32, 1), (1, 3), (12, 8)] {
+                    if (subsample >= 7 && columns == 3) || (rows > 1 && bins != 10) {
                         continue;
                     }
                     for normalize in Normalize::ALL {
@@ -27,6 +28,7 @@ fn all_params() -> Vec<HistogramParams> {
                             blur,
                             subsample,
                             columns,
+                            rows,
                             normalize,
                         });
                     }
@@ -52,7 +54,7 @@ fn fast_histogram_matches_reference_for_every_format_and_setting() {
             let owned = owned.scaled(factor);
             let frame = owned.frame(yuv);
             for params in all_params() {
-                if (w, h) == (1, 1) && params.columns > 1 {
+                if (w, h) == (1, 1) && params.cells() > 1 {
                     continue;
                 }
                 // normalize=memory with gains asked for below and above 1 (a bright scene's
@@ -409,13 +411,14 @@ fn element_attaches_the_reference_histogram_and_leaves_pixels_alone() {
         // Odd sizes give padded strides in GStreamer's default layout.
         let caps = caps_for(format, 37, 21, colorimetry);
         let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
-        let mut h = harness_with(&[("bins", 8), ("blur", 1), ("columns", 3)]);
+        let mut h = harness_with(&[("bins", 8), ("blur", 1), ("columns", 3), ("rows", 2)]);
         h.set_src_caps(caps.clone());
         let params = HistogramParams {
             bins: 8,
             blur: 1,
             subsample: 1,
             columns: 3,
+            rows: 2,
             // The element's default: as none while no gngmemory asks for a gain.
             normalize: Normalize::Memory,
         };
@@ -461,15 +464,16 @@ fn settings_and_resolution_can_change_mid_stream() {
     h.set_src_caps(caps);
     let out = h.push_and_pull(pattern_buffer(&info, 1)).unwrap();
     let meta = HistogramMeta::read(&out).unwrap().unwrap();
-    // The element's defaults: the paper's bins and blur, in twelve strips, following the light
-    // a gngmemory downstream measures.
+    // The element's defaults: the paper's bins and blur, in twelve strips of five cells,
+    // following the light a gngmemory downstream measures.
     let defaults = HistogramParams {
         columns: 12,
+        rows: 5,
         normalize: Normalize::Memory,
         ..HistogramParams::default()
     };
     assert_eq!(meta.params, defaults);
-    assert_eq!(meta.counts.len(), 12 * 1000);
+    assert_eq!(meta.counts.len(), 12 * 5 * 1000);
     assert_eq!(meta.pixels, 32 * 24);
 
     // Properties are mutable while playing.
@@ -483,6 +487,7 @@ fn settings_and_resolution_can_change_mid_stream() {
         blur: 1,
         subsample: 2,
         columns: 2,
+        rows: 5,
         normalize: Normalize::Memory,
     };
     let expected = expected_histogram(&input, &info, params, YuvToRgb::default());
@@ -536,6 +541,7 @@ fn the_decimation_follows_the_frame_size_unless_set() {
         let input = pattern_buffer(&info, 5);
         let params = HistogramParams {
             columns: 12,
+            rows: 5,
             normalize: Normalize::Memory,
             subsample: expected,
             ..HistogramParams::default()
@@ -672,6 +678,7 @@ fn normalize_gain_brings_a_darker_frame_back_and_records_its_gain() {
     let params = HistogramParams {
         normalize: Normalize::Gain,
         columns: 12,
+        rows: 5,
         ..HistogramParams::default()
     };
     let bright = pattern_buffer(&info, 3);
@@ -749,6 +756,7 @@ fn normalize_memory_bins_with_the_gain_asked_from_downstream() {
     let params = HistogramParams {
         normalize: Normalize::Memory,
         columns: 12,
+        rows: 5,
         ..HistogramParams::default()
     };
     // A frame 12 % brighter than `pattern_buffer`'s, with its highlights clipped.

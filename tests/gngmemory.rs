@@ -41,9 +41,9 @@ fn run_pass(frames: &[Vec<u8>], sidecar: Option<&Path>, props: &str) -> PassResu
 }
 
 /// As `run_pass`, with the paper's configuration: one whole-frame histogram
-/// (`colorhist columns=1`); `props` should say `scoring=paper`.
+/// (`colorhist columns=1 rows=1`); `props` should say `scoring=paper`.
 fn run_paper(frames: &[Vec<u8>], sidecar: Option<&Path>, props: &str) -> PassResult {
-    run_pass_with(frames, sidecar, "columns=1", props)
+    run_pass_with(frames, sidecar, "columns=1 rows=1", props)
 }
 
 /// As `run_pass`, with properties for colorhist too.
@@ -599,11 +599,12 @@ fn light_changes_are_not_changes() {
         &site,
         &dir,
         &[
-            ("paper", "columns=1", paper, "none"),
-            ("paper", "columns=1", paper, "gain"),
-            ("strips", "columns=12", "", "none"),
-            ("strips", "columns=12", "", "gain"),
-            ("strips", "columns=12", "", "memory"),
+            ("paper", "columns=1 rows=1", paper, "none"),
+            ("paper", "columns=1 rows=1", paper, "gain"),
+            ("strips", "columns=12 rows=1", "", "none"),
+            ("strips", "columns=12 rows=1", "", "gain"),
+            ("strips", "columns=12 rows=1", "", "memory"),
+            ("cells", "", "", "memory"),
         ],
     );
     let [
@@ -612,10 +613,22 @@ fn light_changes_are_not_changes() {
         (strips_none_bright, _, _, strips_none_recall, _),
         (strips_bright, strips_dark, _, _, _),
         (memory_bright, memory_dark, memory_large, memory_recall, _),
+        (cells_bright, cells_dark, cells_large, cells_recall, _),
     ] = figures[..]
     else {
         unreachable!()
     };
+    // The defaults, strips cut into cells, as strips with `memory`: a 12 % brighter light
+    // flags a few more frames in cells (a flat picture moved across a bin edge is a larger
+    // share of a cell than of a strip), still a fraction of what no normalisation flags.
+    assert!(
+        cells_bright <= 0.2 * strips_none_bright && cells_dark <= 0.05,
+        "cells memory: {cells_bright} / {cells_dark}"
+    );
+    assert!(
+        cells_recall >= strips_none_recall && cells_large >= 0.5,
+        "cells memory recall {cells_recall}, large {cells_large}"
+    );
     // The default (strips, colorhist normalize=memory): the light is measured against the
     // memory and undone upstream, so the light-changed passes are mostly not changes, and the
     // changed pass is found as well as with no normalisation at all. In this room of flat,
@@ -749,7 +762,7 @@ fn parameter_sweep() {
         // The paper's configuration, one setting changed.
         let memory = site.train(
             model,
-            &format!("columns=1 normalize=none {colorhist}"),
+            &format!("columns=1 rows=1 normalize=none {colorhist}"),
             &format!("{PAPER_MEMORY} {memory}"),
         );
         let base = memory.detect(&unchanged);
@@ -1089,7 +1102,7 @@ fn a_model_learnt_with_other_bins_is_refused() {
         &["bins=10", "bins=8", "learn a new model"],
     );
     // So is the strip layout: a model of 12 strips (the default) against whole frames.
-    let r = run_pass_with(&frames[..2], None, "columns=1", &props);
+    let r = run_pass_with(&frames[..2], None, "columns=1 rows=1", &props);
     expect_error(
         &r,
         gst::StreamError::Format,
@@ -1169,9 +1182,9 @@ fn detect_without_calibration_needs_a_threshold() {
             rule.nick()
         );
     }
-    // The defaults: twelve strips, scored by strips, each strip's match reported.
-    assert_eq!(s.expected.len(), 12 * 1000);
-    assert_eq!(s.strips.len(), 12);
+    // The defaults: twelve strips of five cells, scored by cells, each cell's match reported.
+    assert_eq!(s.expected.len(), 12 * 5 * 1000);
+    assert_eq!(s.strips.len(), 12 * 5);
     assert_eq!(
         s.worst_strip().map(|k| f64::from(s.strips[k].score)),
         Some(s.score).map(|v| f64::from(v as f32))
@@ -1621,7 +1634,7 @@ type OverlaidFrame = (Vec<u8>, Vec<(u32, u32, u32, u32)>);
 fn overlay_pass(pass: &Pass, model: &Path, overlay: &str) -> Vec<OverlaidFrame> {
     let pipeline = common::launch(&format!(
         "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
-         ! posesidecar location=\"{}\" ! colorhist columns=1 ! gngmemory mode=detect \
+         ! posesidecar location=\"{}\" ! colorhist columns=1 rows=1 ! gngmemory mode=detect \
          scoring=paper model-location=\"{}\" ! changeoverlay {overlay} ! appsink name=sink sync=false",
         pass.sidecar.display(),
         model.display()

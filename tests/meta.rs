@@ -28,6 +28,7 @@ fn sample_histogram() -> HistogramMeta {
         blur: 1,
         subsample: 1,
         columns: 2,
+        rows: 1,
         normalize: Normalize::Gain,
     };
     let counts: Vec<u32> = (0..16).collect();
@@ -65,6 +66,50 @@ fn histogram_meta_as_a_plain_structure() {
 }
 
 #[test]
+fn a_histogram_meta_of_cells_carries_its_rows() {
+    common::init();
+    let mut buffer = gst::Buffer::with_size(16).unwrap();
+    // 3 strips × 2 rows of 2³ bins, cell after cell.
+    let counts: Vec<u32> = (0..48).collect();
+    let h = HistogramMeta {
+        params: HistogramParams {
+            bins: 2,
+            blur: 1,
+            subsample: 1,
+            columns: 3,
+            rows: 2,
+            normalize: Normalize::None,
+        },
+        pixels: counts.iter().map(|&c| u64::from(c)).sum(),
+        counts,
+        gain: Gain::ONE,
+    };
+    h.add(buffer.get_mut().unwrap()).unwrap();
+    let meta = CustomMeta::from_buffer(&buffer, HISTOGRAM_META_NAME).unwrap();
+    assert_eq!(meta.structure().get::<u32>("rows").unwrap(), 2);
+    assert_eq!(HistogramMeta::read(&buffer).unwrap().unwrap(), h);
+
+    // Rows the counts do not have, and rows out of range, are refused with what is wrong.
+    for (rows, why) in [
+        (
+            1u32,
+            "`counts` holds 192 bytes, 3×1 cells of 2³ u32 bins need 96",
+        ),
+        (9, "rows = 9 is outside 1..=8"),
+    ] {
+        let mut buffer = gst::Buffer::with_size(16).unwrap();
+        h.add(buffer.get_mut().unwrap()).unwrap();
+        {
+            let b = buffer.get_mut().unwrap();
+            let mut meta = CustomMeta::from_mut_buffer(b, HISTOGRAM_META_NAME).unwrap();
+            meta.mut_structure().set("rows", rows);
+        }
+        let err = HistogramMeta::read(&buffer).unwrap_err().to_string();
+        assert!(err.contains(why), "rows {rows}: {err}");
+    }
+}
+
+#[test]
 fn histogram_meta_written_by_another_application_is_read() {
     common::init();
     let mut buffer = gst::Buffer::with_size(16).unwrap();
@@ -79,7 +124,7 @@ fn histogram_meta_written_by_another_application_is_read() {
         s.set("counts", le_u32(&[0, 1, 0, 0, 2, 0, 0, 0]));
     }
     let h = HistogramMeta::read(&buffer).unwrap().unwrap();
-    assert_eq!(h.params.columns, 1);
+    assert_eq!((h.params.columns, h.params.rows), (1, 1));
     assert_eq!((h.params.normalize, h.gain), (Normalize::None, Gain::ONE));
     assert_eq!(h.counts, vec![0, 1, 0, 0, 2, 0, 0, 0]);
 }

@@ -14,6 +14,7 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use common::quantile_threshold;
+use novelty_testkit::masks::{MaskFigures, side_by_side};
 use novelty_testkit::site::{Pass, PhotoSite, Recording};
 use novelty_testkit::world::{PhotoRoom, WallObject};
 
@@ -305,7 +306,7 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
         Config::new("defaults-without-pose", "", "", false),
         Config::new(
             "paper",
-            "columns=1 normalize=none",
+            "columns=1 rows=1 normalize=none",
             "scoring=paper growth=gng max-units=500",
             true,
         ),
@@ -448,8 +449,11 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
     );
     let ratio = f64::from(units_whole) / f64::from(units_half.max(1));
     assert!((1.6..=2.4).contains(&ratio), "twice the ground: {ratio}×");
+    // Sparse cells: 12 strips of 5 cells hold about twice the entries 12 whole strips do
+    // (a colour met in several cells of a strip is stored in each), far from the 240 KB of
+    // 60 dense cells.
     assert!(
-        d.file_bytes as f64 / f64::from(d.units) <= 4096.0,
+        d.file_bytes as f64 / f64::from(d.units) <= 8192.0,
         "{} bytes a unit on disk",
         d.file_bytes as f64 / f64::from(d.units)
     );
@@ -569,127 +573,34 @@ fn resolution_sweep() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// Pixels of masks against the objects' true pixels, summed over frames.
-#[derive(Clone, Copy, Debug, Default)]
-struct MaskFigures {
-    on_object: u64,
-    off_object: u64,
-    missed: u64,
-    /// Frames with a mask, and of them those with at least 70 % of their pixels on the object;
-    /// frames with a mask that show the object, and of them those covering at least 10 % of it.
-    frames: usize,
-    precise: usize,
-    showing: usize,
-    covering: usize,
-}
-
-impl MaskFigures {
-    /// Adds one frame: `mask` a white-on-black mask of `bpp`-byte pixels (its first byte above
-    /// half is in it) against `truth`, the object's pixels.
-    fn add(&mut self, mask: &[u8], bpp: usize, truth: &[bool]) {
-        // A frame of another size or with padded rows would be read wrongly, not refused.
-        assert!(
-            mask.len().abs_diff(truth.len() * bpp) < bpp,
-            "a mask of {} bytes for {} pixels of {bpp} bytes",
-            mask.len(),
-            truth.len()
-        );
-        let (mut on, mut off, mut missed) = (0u64, 0u64, 0u64);
-        for (i, &t) in truth.iter().enumerate() {
-            match (mask[i * bpp] > 127, t) {
-                (true, true) => on += 1,
-                (true, false) => off += 1,
-                (false, true) => missed += 1,
-                (false, false) => {}
-            }
-        }
-        self.on_object += on;
-        self.off_object += off;
-        self.missed += missed;
-        if on + off > 0 {
-            self.frames += 1;
-            self.precise += usize::from(on * 10 >= 7 * (on + off));
-            if on + missed > 0 {
-                self.showing += 1;
-                self.covering += usize::from(on * 10 >= on + missed);
-            }
-        }
-    }
-
-    fn merge(&mut self, other: &MaskFigures) {
-        self.on_object += other.on_object;
-        self.off_object += other.off_object;
-        self.missed += other.missed;
-        self.frames += other.frames;
-        self.precise += other.precise;
-        self.showing += other.showing;
-        self.covering += other.covering;
-    }
-
-    /// Of the frames with a mask, the percentage with most of it on the object.
-    fn precise_share(&self) -> f64 {
-        100.0 * self.precise as f64 / self.frames.max(1) as f64
-    }
-
-    /// Of the frames with a mask that show the object, the percentage whose mask covers 10 %.
-    fn covering_share(&self) -> f64 {
-        100.0 * self.covering as f64 / self.showing.max(1) as f64
-    }
-
-    /// 2·TP / (2·TP + FP + FN) over the pixels added.
-    fn f1(&self) -> f64 {
-        let tp = 2 * self.on_object;
-        tp as f64 / (tp + self.off_object + self.missed).max(1) as f64
-    }
-}
-
-/// Frame `i` of `pass` with its object's outline in red, then each of `masks` (white-on-black,
-/// of so many bytes a pixel) as green over the frame darkened, side by side.
-fn side_by_side(
-    pass: &Pass,
-    i: usize,
-    masks: &[(&[u8], usize)],
-) -> novelty_testkit::photos::Picture {
-    let (w, h) = (pass.width, pass.height);
-    let panels = 1 + masks.len();
-    let mut rgb = vec![0u8; panels * w * h * 3];
-    let truth = &pass.masks[i];
-    let on = |x: usize, y: usize| truth[y * w + x];
-    for y in 0..h {
-        for x in 0..w {
-            let src: [u8; 3] = pass.frames[i][(y * w + x) * 3..][..3].try_into().unwrap();
-            let edge = on(x, y)
-                && (x == 0
-                    || y == 0
-                    || x == w - 1
-                    || y == h - 1
-                    || !on(x - 1, y)
-                    || !on(x + 1, y)
-                    || !on(x, y - 1)
-                    || !on(x, y + 1));
-            for p in 0..panels {
-                let out = &mut rgb[(y * panels * w + p * w + x) * 3..][..3];
-                if p == 0 {
-                    out.copy_from_slice(if edge { &[255, 0, 0] } else { &src });
-                } else {
-                    let (mask, bpp) = masks[p - 1];
-                    let dim = src.map(|v| v / 3);
-                    out.copy_from_slice(&if mask[(y * w + x) * bpp] > 127 {
-                        [dim[0], 255, dim[2]]
-                    } else if edge {
-                        [255, 0, 0]
-                    } else {
-                        dim
-                    });
+/// `changeoverlay mode=mask` (and `overlay`'s properties) on each walk of `objects` with the
+/// model `model`: the figures of
+/// the masks of the frames judged changed against the object's pixels, and the pass (its
+/// frames kept). A frame left unchanged keeps its picture: it has no mask, and its missed object
+/// pixels are not counted here (how many frames are flagged is `measure`'s recall).
+fn object_masks(
+    config: &Config,
+    model: &Path,
+    objects: &[Walk],
+    overlay: &str,
+) -> Vec<(MaskFigures, common::PassOutput)> {
+    objects
+        .iter()
+        .map(|walk| {
+            let pass = &walk.pass;
+            let masks =
+                config.run_keeping(walk, model, &format!("! changeoverlay mode=mask {overlay}"));
+            assert_eq!(masks.pixels.len(), pass.frames.len());
+            let changed = masks.changed();
+            let mut figures = MaskFigures::default();
+            for (i, truth) in pass.masks.iter().enumerate() {
+                if changed[i] {
+                    figures.add(&masks.pixels[i], 3, truth);
                 }
             }
-        }
-    }
-    novelty_testkit::photos::Picture {
-        width: panels * w,
-        height: h,
-        rgb,
-    }
+            (figures, masks)
+        })
+        .collect()
 }
 
 /// `changeoverlay mode=mask` against OpenCV's MOG2 (`segmentation`, on the same frames) on
@@ -738,18 +649,16 @@ fn masks_against_the_objects_and_mog2() {
         config.run(&w.learn, &model, "learn", "");
         config.run(&w.calibration, &model, "calibrate", "");
         let [mut ours, mut mog2_same, mut mog2_shown] = [MaskFigures::default(); 3];
-        for (k, (walk, mog2)) in w.objects.iter().zip(&mog2).enumerate() {
+        let detected = object_masks(&config, &model, &w.objects, "");
+        for (k, ((walk, mog2), (o, masks))) in
+            w.objects.iter().zip(&mog2).zip(&detected).enumerate()
+        {
             let pass = &walk.pass;
-            let masks = config.run_keeping(walk, &model, "! changeoverlay mode=mask");
-            assert_eq!(masks.pixels.len(), pass.frames.len());
             let changed = masks.changed();
             let shown = pass.showing(SHOWN);
-            let [mut o, mut same, mut m_shown] = [MaskFigures::default(); 3];
-            // A frame left unchanged keeps its picture: it has no mask, and its missed object
-            // pixels are not counted here (how many frames are flagged is `measure`'s recall).
+            let [mut same, mut m_shown] = [MaskFigures::default(); 2];
             for (i, truth) in pass.masks.iter().enumerate() {
                 if changed[i] {
-                    o.add(&masks.pixels[i], 3, truth);
                     same.add(&mog2[i][3..], 4, truth);
                 }
             }
@@ -783,7 +692,7 @@ fn masks_against_the_objects_and_mog2() {
                 same.f1(),
                 m_shown.f1()
             );
-            ours.merge(&o);
+            ours.merge(o);
             mog2_same.merge(&same);
             mog2_shown.merge(&m_shown);
         }
@@ -796,8 +705,9 @@ fn masks_against_the_objects_and_mog2() {
             mog2_same.f1(),
             mog2_shown.f1()
         );
-        // What can fail here: no mask at all, MOG2 giving none, or the mask (at the defaults)
-        // no better than MOG2's on the same frames, as the issue found it.
+        // What can fail here: no mask at all, MOG2 giving none, or (at the defaults) issue
+        // 18's acceptance: F1 ≥ 0.6 and 2.5 times MOG2's on the same frames, and on ≥ 90 % of
+        // the flagged frames the mask covering 10 % of the object, and 70 % of it on the object.
         assert!(
             ours.frames > 0,
             "{}: no flagged frame had a mask",
@@ -806,12 +716,89 @@ fn masks_against_the_objects_and_mog2() {
         assert!(mog2_shown.on_object > 0, "MOG2 found none of the objects");
         if config.name == "defaults" {
             assert!(
-                ours.f1() > mog2_same.f1(),
-                "the mask's F1 {:.2} is not above MOG2's {:.2} on the same frames",
+                ours.f1() >= 0.6 && ours.f1() >= 2.5 * mog2_same.f1(),
+                "the mask's F1 {:.2} against MOG2's {:.2} on the same frames",
                 ours.f1(),
                 mog2_same.f1()
             );
+            assert!(
+                ours.covering_share() >= 90.0 && ours.precise_share() >= 90.0,
+                "covering on {:.0} %, on the object on {:.0} % of the flagged frames",
+                ours.covering_share(),
+                ours.precise_share()
+            );
         }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The figures of gngmemory.md's "Cells": the defaults with colorhist `rows` and gngmemory
+/// `vertical-shift` changed, on the new objects (recall, the masks) and the moved pictures.
+///
+///     cargo test --release --test photographs cells_sweep -- --ignored --nocapture
+#[test]
+#[ignore = "a measurement for the documents, about twenty minutes"]
+fn cells_sweep() {
+    common::init();
+    let dir = scratch_dir("cells");
+    let w = walks(&dir);
+    println!(
+        "| rows | vertical-shift | recall at 1 % / 5 % FA | changed flagged | unchanged flagged \
+         (in alarm) | moved: flagged | mask F1 | covering ≥ 10 % / ≥ 70 % on it | units |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let settings: Vec<(u32, u32)> = match std::env::var("NOVELTY_CELLS") {
+        // As `rows:vertical-shift,...`, for a narrower run.
+        Ok(list) => list
+            .split(',')
+            .map(|p| {
+                let (r, v) = p.split_once(':').expect("rows:vertical-shift");
+                (r.parse().unwrap(), v.parse().unwrap())
+            })
+            .collect(),
+        Err(_) => vec![(1, 0), (2, 0), (2, 1), (3, 0), (3, 1), (4, 0), (4, 1)],
+    };
+    for (rows, vertical) in settings {
+        let config = Config::new(
+            &format!("rows-{rows}-v{vertical}"),
+            &format!("rows={rows}"),
+            &format!("vertical-shift={vertical}"),
+            true,
+        );
+        let f = measure(
+            &config,
+            &dir,
+            &w.learn,
+            &w.calibration,
+            &w.unchanged,
+            &w.objects,
+            &w.moved,
+        );
+        let model = dir.join(format!("{}.gng", config.name));
+        let [mut paper, mut masks] = [MaskFigures::default(); 2];
+        for (m, _) in object_masks(&config, &model, &w.objects, "method=paper") {
+            paper.merge(&m);
+        }
+        for (m, _) in object_masks(&config, &model, &w.objects, "") {
+            masks.merge(&m);
+        }
+        println!(
+            "| {rows} | {vertical} | {:.1} / {:.1} % | {:.1} % | {:.2} % ({}) | {:.0} %, {:.0} % | {:.2}, paper {:.2} | {:.0} / {:.0} %, paper {:.0} / {:.0} % | {} |",
+            100.0 * f.recall_1,
+            100.0 * f.recall_5,
+            100.0 * f.changed_flagged,
+            100.0 * f.unchanged_flagged,
+            f.unchanged_alarm_frames,
+            100.0 * f.moved_flagged[0],
+            100.0 * f.moved_flagged[1],
+            masks.f1(),
+            paper.f1(),
+            masks.covering_share(),
+            masks.precise_share(),
+            paper.covering_share(),
+            paper.precise_share(),
+            f.units,
+        );
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -41,6 +41,7 @@ fuzz_target!(|data: &[u8]| {
     let strips = Scoring::Strips {
         neighbors: 1 + data.len() % 8,
         shift: data.len() % 3,
+        vertical_shift: data.len() % 2,
         light_tolerance: 0.1,
     };
     for pose in [Some(&pose), None] {

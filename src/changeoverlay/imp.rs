@@ -9,7 +9,7 @@ use gst_base::subclass::prelude::*;
 use gst_video::prelude::*;
 use gst_video::subclass::prelude::*;
 
-use super::ChangeOverlayMode;
+use super::{ChangeOverlayMethod, ChangeOverlayMode};
 use crate::core::backprojection::{
     BackProjector, Region, bin_excess, heat_level, keep_changed_strips,
 };
@@ -30,6 +30,7 @@ static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
 const DEFAULT_RATIO_THRESHOLD: f64 = 0.75;
 const DEFAULT_MIN_AREA: u32 = 20;
 const DEFAULT_MODE: ChangeOverlayMode = ChangeOverlayMode::Overlay;
+const DEFAULT_METHOD: ChangeOverlayMethod = ChangeOverlayMethod::Density;
 const DEFAULT_COLOR: u32 = 0xff00_ff00;
 const DEFAULT_ALPHA: f64 = 1.0;
 const DEFAULT_DRAW_BOXES: bool = false;
@@ -42,6 +43,7 @@ struct Settings {
     ratio_threshold: f64,
     min_area: u32,
     mode: ChangeOverlayMode,
+    method: ChangeOverlayMethod,
     color: u32,
     alpha: f64,
     draw_boxes: bool,
@@ -55,6 +57,7 @@ impl Default for Settings {
             ratio_threshold: DEFAULT_RATIO_THRESHOLD,
             min_area: DEFAULT_MIN_AREA,
             mode: DEFAULT_MODE,
+            method: DEFAULT_METHOD,
             color: DEFAULT_COLOR,
             alpha: DEFAULT_ALPHA,
             draw_boxes: DEFAULT_DRAW_BOXES,
@@ -115,6 +118,11 @@ impl ObjectImpl for ChangeOverlay {
                     .blurb("What to paint: overlay, heatmap or mask")
                     .mutable_playing()
                     .build(),
+                glib::ParamSpecEnum::builder_with_default("method", DEFAULT_METHOD)
+                    .nick("Method")
+                    .blurb("Which pixels of a changed cell are the change: paper (every pixel of a bin over ratio-threshold, Algorithm 2) or density (the pixels whose neighbourhood is mostly of such bins' unexpected share)")
+                    .mutable_playing()
+                    .build(),
                 glib::ParamSpecUInt::builder("color")
                     .nick("Color")
                     .blurb("Colour of the regions and boxes, as ARGB (0xAARRGGBB)")
@@ -160,6 +168,7 @@ impl ObjectImpl for ChangeOverlay {
             "ratio-threshold" => s.ratio_threshold = value.get().expect("type checked upstream"),
             "min-area" => s.min_area = value.get().expect("type checked upstream"),
             "mode" => s.mode = value.get().expect("type checked upstream"),
+            "method" => s.method = value.get().expect("type checked upstream"),
             "color" => s.color = value.get().expect("type checked upstream"),
             "alpha" => s.alpha = value.get().expect("type checked upstream"),
             "draw-boxes" => s.draw_boxes = value.get().expect("type checked upstream"),
@@ -176,6 +185,7 @@ impl ObjectImpl for ChangeOverlay {
             "ratio-threshold" => s.ratio_threshold.to_value(),
             "min-area" => s.min_area.to_value(),
             "mode" => s.mode.to_value(),
+            "method" => s.method.to_value(),
             "color" => s.color.to_value(),
             "alpha" => s.alpha.to_value(),
             "draw-boxes" => s.draw_boxes.to_value(),
@@ -293,10 +303,10 @@ impl BaseTransformImpl for ChangeOverlay {
             gst::warning!(
                 CAT,
                 imp = self,
-                "The score meta has {} strip scores for a histogram of {} strips: every strip \
+                "The score meta has {} strip scores for a histogram of {} cells: every strip \
                  is back-projected",
                 score.strips.len(),
-                histogram.params.columns
+                histogram.params.cells()
             );
             state.warned_strips = true;
         }
@@ -316,6 +326,7 @@ impl BaseTransformImpl for ChangeOverlay {
                 gst::element_imp_error!(self, gst::StreamError::Format, ("Bad frame: {}", e));
                 gst::FlowError::Error
             })?;
+            projector.set_method(settings.method.into());
             let changes = projector.find(
                 &core,
                 &state.excess,
@@ -376,7 +387,7 @@ impl BaseTransformImpl for ChangeOverlay {
                     let level: Vec<u8> = state.excess.iter().map(|&e| heat_level(e)).collect();
                     paint(&mut target, &greys, 1.0, m, r, |i| {
                         level
-                            .get(projector.global_bin(i, w))
+                            .get(projector.global_bin(i, w, h))
                             .map(|&g| usize::from(g))
                     })
                 }

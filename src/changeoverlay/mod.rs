@@ -49,6 +49,31 @@ pub enum ChangeOverlayMode {
     Mask = 2,
 }
 
+#[derive(Debug, Eq, PartialEq, Ord, PartialOrd, Hash, Clone, Copy, glib::Enum)]
+#[repr(u32)]
+#[enum_type(name = "GstChangeOverlayMethod")]
+pub enum ChangeOverlayMethod {
+    #[enum_value(
+        name = "The paper's Algorithm 2: every pixel of a flagged bin in a changed cell",
+        nick = "paper"
+    )]
+    Paper = 0,
+    #[enum_value(
+        name = "The pixels whose neighbourhood is mostly of colours the memory did not expect there, each weighed by its bin's excess",
+        nick = "density"
+    )]
+    Density = 1,
+}
+
+impl From<ChangeOverlayMethod> for crate::core::backprojection::Method {
+    fn from(m: ChangeOverlayMethod) -> Self {
+        match m {
+            ChangeOverlayMethod::Paper => Self::Paper,
+            ChangeOverlayMethod::Density => Self::Density,
+        }
+    }
+}
+
 pub fn register(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {
     gst::Element::register(
         Some(plugin),

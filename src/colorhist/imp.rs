@@ -35,6 +35,7 @@ const MIN_MAX_SAMPLES: u64 = 1000;
 // Twelve strips: what `gngmemory scoring=strips` (its default) measured best with; 1 is the
 // paper's whole frame.
 const DEFAULT_COLUMNS: u32 = 12;
+const DEFAULT_ROWS: u32 = 5;
 // Following the light gngmemory measures: with it the light-changed passes of the test world
 // are not changes and changed frames are found as without it (plugin-docs/colorhist.md); with
 // no gngmemory downstream it bins as `none`.
@@ -55,6 +56,7 @@ impl Default for Settings {
                 blur: DEFAULT_BLUR,
                 subsample: DEFAULT_SUBSAMPLE,
                 columns: DEFAULT_COLUMNS,
+                rows: DEFAULT_ROWS,
                 normalize: DEFAULT_NORMALIZE.into(),
             },
             max_samples: DEFAULT_MAX_SAMPLES,
@@ -163,6 +165,14 @@ impl ObjectImpl for ColorHist {
                     .default_value(DEFAULT_COLUMNS)
                     .mutable_playing()
                     .build(),
+                glib::ParamSpecUInt::builder("rows")
+                    .nick("Rows")
+                    .blurb("Rows each strip is cut into, one histogram a cell, for gngmemory scoring=strips (1 = strips of the whole height)")
+                    .minimum(histogram::MIN_ROWS)
+                    .maximum(histogram::MAX_ROWS)
+                    .default_value(DEFAULT_ROWS)
+                    .mutable_playing()
+                    .build(),
                 glib::ParamSpecEnum::builder_with_default("normalize", DEFAULT_NORMALIZE)
                     .nick("Normalize")
                     .blurb(
@@ -209,6 +219,7 @@ impl ObjectImpl for ColorHist {
             "blur" => settings.params.blur = v,
             "subsample" => settings.params.subsample = v,
             "columns" => settings.params.columns = v,
+            "rows" => settings.params.rows = v,
             _ => unimplemented!(),
         }
         gst::info!(CAT, imp = self, "Set {} to {v}", pspec.name());
@@ -221,6 +232,7 @@ impl ObjectImpl for ColorHist {
             "blur" => settings.params.blur.to_value(),
             "subsample" => settings.params.subsample.to_value(),
             "columns" => settings.params.columns.to_value(),
+            "rows" => settings.params.rows.to_value(),
             "max-samples" => settings.max_samples.to_value(),
             "normalize" => NoveltyNormalize::from(settings.params.normalize).to_value(),
             _ => unimplemented!(),

@@ -13,6 +13,30 @@ use crate::core::histogram::{
 };
 use crate::core::paint::Area;
 
+/// How the mask is made from the bins flagged in the changed cells.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Method {
+    /// The paper's Algorithm 2: every pixel of a flagged bin.
+    #[default]
+    Paper,
+    /// Each pixel of a flagged bin weighs the share of its bin's pixels the memory did not
+    /// expect (its excess); the mask is the pixels whose neighbourhood (`density_radius`) has
+    /// a mean weight of at least `DENSITY`: the object's pixels, which are unexpected together,
+    /// and not the scattered pixels elsewhere in the cell that share its colours.
+    Density,
+}
+
+/// With `Method::Density`: the mean weight (0 … 1) a pixel's neighbourhood needs. Of 0.25,
+/// 0.35 and 0.5 (and radii of a 48th and a 96th of the frame), 0.35 and a 48th gave the
+/// photographic room's masks their best F1 (changeoverlay.md).
+pub const DENSITY: f64 = 0.35;
+
+/// With `Method::Density`: the radius of a pixel's neighbourhood in a `w`×`h` frame, a 48th of
+/// its smaller side (at least 1), so that the mask is the same at any resolution.
+pub fn density_radius(w: usize, h: usize) -> usize {
+    (w.min(h) / 48).clamp(1, 127)
+}
+
 /// A kept region: its bounding box and its number of pixels.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Region {
@@ -95,8 +119,13 @@ pub struct BackProjector {
     spans: Vec<Span>,
     parent: Vec<u32>,
     stats: Vec<Region>,
-    // Per strip, a power of two of flags (1 = the bin's excess is over the ratio threshold).
+    // Per cell, a power of two of flags (with `Method::Paper` 1 where the bin's excess is over
+    // the ratio threshold, with `Method::Density` its weight, else 0).
     flags: Vec<u8>,
+    method: Method,
+    // With `Method::Density`: each pixel's weight, and its row's sums over the neighbourhood.
+    weight: Vec<u8>,
+    row_sums: Vec<u16>,
     // Per strip, the run of `runs` it lies in: None for a strip with no flagged bin, whose
     // pixels cannot be in the mask and are not binned.
     strip_run: Vec<Option<usize>>,
@@ -151,6 +180,9 @@ impl BackProjector {
             parent: Vec::new(),
             stats: Vec::new(),
             flags: Vec::new(),
+            method: Method::Paper,
+            weight: Vec::new(),
+            row_sums: Vec::new(),
             strip_run: Vec::new(),
             runs: Vec::new(),
             run_bins: Vec::new(),
@@ -159,6 +191,11 @@ impl BackProjector {
 
     pub fn params(&self) -> &HistogramParams {
         &self.params
+    }
+
+    /// How the mask is made from the flagged bins, from the next `find` on.
+    pub fn set_method(&mut self, method: Method) {
+        self.method = method;
     }
 
     /// Bins the pixels with `gain`, the gain the histogram meta records, until told otherwise.
@@ -173,12 +210,14 @@ impl BackProjector {
         &self.bins
     }
 
-    /// The global bin index (strip · bins³ + bin) of pixel `i` of the last `bin_map`, for a
-    /// frame `width` pixels wide.
+    /// The global bin index (cell · bins³ + bin) of pixel `i` of the last `bin_map`, for a
+    /// frame `width`×`height`.
     #[inline]
-    pub fn global_bin(&self, i: usize, width: usize) -> usize {
+    pub fn global_bin(&self, i: usize, width: usize, height: usize) -> usize {
         let n = self.params.bins_per_strip();
-        strip_of(i % width, width, self.params.columns) * n + self.bins[i] as usize
+        let cell = strip_of(i / width, height, self.params.rows) * self.params.columns as usize
+            + strip_of(i % width, width, self.params.columns);
+        cell * n + self.bins[i] as usize
     }
 
     /// Finds the changed regions of `frame`: pixels of bins whose excess is over `tau`, held
@@ -200,24 +239,32 @@ impl BackProjector {
         Changes { regions }
     }
 
-    /// Flags the bins whose excess is over `tau`, and groups the strips that have any into
-    /// runs of consecutive strips.
+    /// Flags the bins whose excess is over `tau`, and groups the strips that have any (in any
+    /// of their cells) into runs of consecutive strips.
     fn flag_bins(&mut self, excess: &[f32], tau: f32) {
         let n = self.params.bins_per_strip();
         let columns = self.params.columns as usize;
-        // A power of two of flags per strip, so that masking a pixel's bin proves it in range.
+        // A power of two of flags per cell, so that masking a pixel's bin proves it in range.
         let span = n.next_power_of_two();
         self.flags.clear();
-        self.flags.resize(columns * span, 0);
+        self.flags.resize(self.params.cells() * span, 0);
+        let mut flagged = vec![false; columns];
+        for (k, flags) in self.flags.chunks_exact_mut(span).enumerate() {
+            let cell = excess.get(k * n..).unwrap_or_default();
+            for (f, &e) in flags.iter_mut().zip(cell.iter().take(n)) {
+                *f = match self.method {
+                    _ if e <= tau => 0,
+                    Method::Paper => 1,
+                    // The share of the bin's pixels that the memory did not expect: with an
+                    // excess of (a − e) / (e + 1), about (a − e) / a.
+                    Method::Density => ((255.0 * e / (1.0 + e)).round() as u8).max(1),
+                };
+                flagged[k % columns] |= e > tau;
+            }
+        }
         self.strip_run.clear();
         self.runs.clear();
-        for (k, flags) in self.flags.chunks_exact_mut(span).enumerate() {
-            let strip = excess.get(k * n..).unwrap_or_default();
-            let mut any = false;
-            for (f, &e) in flags.iter_mut().zip(strip.iter().take(n)) {
-                *f = u8::from(e > tau);
-                any |= e > tau;
-            }
+        for (k, &any) in flagged.iter().enumerate() {
             if !any {
                 self.strip_run.push(None);
                 continue;
@@ -254,8 +301,9 @@ impl BackProjector {
         }
     }
 
-    /// The change mask, as its runs into `spans`: pixels of flagged bins, held for
-    /// `persistence` frames.
+    /// The change mask, as its runs into `spans`: pixels of flagged bins (with
+    /// `Method::Density`, pixels whose neighbourhood is mostly the excess of flagged bins), held
+    /// for `persistence` frames.
     fn mark(&mut self, w: usize, h: usize, persistence: u32) {
         let n = self.params.bins_per_strip();
         let columns = self.params.columns as usize;
@@ -278,37 +326,121 @@ impl BackProjector {
             }
             return;
         }
+        let density = self.method == Method::Density;
+        if density {
+            // Every row is written below.
+            self.weight.resize(w * h, 0);
+        }
+        let rows = self.params.rows;
         for y in 0..h {
+            let row = strip_of(y, h, rows);
             for k in 0..columns {
                 let Range { start: x0, end: x1 } = strip_columns(k, w, columns);
-                let range = y * w + x0..y * w + x1;
                 let Some(run) = self.strip_run[k] else {
                     self.row_mask[x0..x1].fill(0);
-                    if hold > 1 {
-                        self.held[range].fill(0);
-                    }
                     continue;
                 };
                 let Run { first, width, .. } = self.runs[run];
                 let at = y * width + x0 - first;
-                let flags = &self.flags[k * span..(k + 1) * span];
-                let cells = self.run_bins[run][at..at + (x1 - x0)]
+                let cell = row * columns + k;
+                let flags = &self.flags[cell * span..(cell + 1) * span];
+                let pixels = self.run_bins[run][at..at + (x1 - x0)]
                     .iter()
                     .zip(&mut self.row_mask[x0..x1]);
-                if hold == 1 {
-                    for (&bin, m) in cells {
-                        *m = flags[bin as usize & (span - 1)];
-                    }
-                } else {
-                    for ((&bin, m), run) in cells.zip(&mut self.held[range]) {
-                        let flagged = flags[bin as usize & (span - 1)];
-                        *run = run.saturating_add(1) * u16::from(flagged);
-                        *m = u8::from(*run >= hold);
-                    }
+                for (&bin, m) in pixels {
+                    *m = flags[bin as usize & (span - 1)];
                 }
             }
-            push_runs(&self.row_mask, y as u32, &mut self.spans);
+            if density {
+                self.weight[y * w..(y + 1) * w].copy_from_slice(&self.row_mask);
+            } else {
+                self.hold_row(y, w, hold);
+            }
         }
+        if density {
+            self.dense_rows(w, h, hold);
+        }
+    }
+
+    /// With `Method::Density`, from the weights of every pixel (`weight`): each row of the mask,
+    /// the pixels whose (2r + 1)² neighbourhood, clipped to the frame, has a mean weight of at
+    /// least `DENSITY`, held and into `spans`.
+    fn dense_rows(&mut self, w: usize, h: usize, hold: u16) {
+        let r = density_radius(w, h);
+        // Weights are 0 outside the runs of flagged strips, and so is the mask further than r
+        // from them: only columns xa..xb are summed.
+        let columns = self.params.columns as usize;
+        let (first, last) = (&self.runs[0], &self.runs[self.runs.len() - 1]);
+        let xa = strip_columns(first.strips.start, w, columns)
+            .start
+            .saturating_sub(r);
+        let xb = (strip_columns(last.strips.end - 1, w, columns).end + r).min(w);
+        let span = xb - xa;
+        // Each row's sums over 2r + 1 columns, then a running sum of those down the columns.
+        self.row_sums.clear();
+        self.row_sums.resize(span * h, 0);
+        for (weights, sums) in self
+            .weight
+            .chunks_exact(w)
+            .zip(self.row_sums.chunks_exact_mut(span))
+        {
+            let weights = &weights[xa..xb];
+            let mut sum: u32 = weights[..r.min(span)].iter().map(|&v| u32::from(v)).sum();
+            for x in 0..span {
+                if x + r < span {
+                    sum += u32::from(weights[x + r]);
+                }
+                if x > r {
+                    sum -= u32::from(weights[x - r - 1]);
+                }
+                sums[x] = sum as u16;
+            }
+        }
+        let mut column = vec![0u32; span];
+        for sums in self.row_sums.chunks_exact(span).take(r) {
+            for (c, &s) in column.iter_mut().zip(sums) {
+                *c += u32::from(s);
+            }
+        }
+        // The window's pixels within the frame, across.
+        let wide = |x: usize| ((x + r).min(w - 1) + 1 - x.saturating_sub(r)) as u32;
+        let threshold = (DENSITY * 255.0) as u32;
+        self.row_mask.fill(0);
+        for y in 0..h {
+            if y + r < h {
+                let added = &self.row_sums[(y + r) * span..(y + r + 1) * span];
+                for (c, &s) in column.iter_mut().zip(added) {
+                    *c += u32::from(s);
+                }
+            }
+            if y > r {
+                let gone = &self.row_sums[(y - r - 1) * span..(y - r) * span];
+                for (c, &s) in column.iter_mut().zip(gone) {
+                    *c -= u32::from(s);
+                }
+            }
+            let tall = ((y + r).min(h - 1) + 1 - y.saturating_sub(r)) as u32;
+            for (x, (m, &c)) in self.row_mask[xa..xb].iter_mut().zip(&column).enumerate() {
+                *m = u8::from(c >= threshold * tall * wide(xa + x));
+            }
+            self.hold_row(y, w, hold);
+        }
+    }
+
+    /// Holds row `y` of the mask (`row_mask`, 0 or 1 a pixel) for `hold` frames and adds its
+    /// runs to `spans`.
+    fn hold_row(&mut self, y: usize, w: usize, hold: u16) {
+        if hold > 1 {
+            for (m, run) in self
+                .row_mask
+                .iter_mut()
+                .zip(&mut self.held[y * w..(y + 1) * w])
+            {
+                *run = run.saturating_add(1) * u16::from(*m);
+                *m = u8::from(*run >= hold);
+            }
+        }
+        push_runs(&self.row_mask, y as u32, &mut self.spans);
     }
 
     /// Marks the pixels of one more frame as unchanged for the temporal filter (a frame that
@@ -480,405 +612,4 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
 const KEPT: u8 = 1;
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::core::colour::YuvToRgb;
-    use crate::core::frame::PixelFormat;
-    use crate::core::histogram::Normalize;
-
-    const W: usize = 40;
-    const H: usize = 30;
-
-    fn params() -> HistogramParams {
-        HistogramParams {
-            bins: 4,
-            blur: 0,
-            subsample: 1,
-            columns: 1,
-            normalize: Normalize::None,
-        }
-    }
-
-    fn scene(patches: &[([usize; 4], [u8; 3])]) -> Vec<u8> {
-        let mut rgb = vec![0u8; W * H * 3];
-        for y in 0..H {
-            for x in 0..W {
-                let c = if x < W / 2 {
-                    [200, 200, 200]
-                } else {
-                    [30, 30, 160]
-                };
-                rgb[(y * W + x) * 3..(y * W + x) * 3 + 3].copy_from_slice(&c);
-            }
-        }
-        for &([x0, y0, x1, y1], c) in patches {
-            for y in y0..y1 {
-                for x in x0..x1 {
-                    rgb[(y * W + x) * 3..(y * W + x) * 3 + 3].copy_from_slice(&c);
-                }
-            }
-        }
-        rgb
-    }
-
-    fn run(bp: &mut BackProjector, rgb: &[u8], min_area: u32, persistence: u32) -> Changes {
-        let frame = Frame::new(
-            PixelFormat::Rgb,
-            W,
-            H,
-            &[rgb],
-            &[W * 3],
-            YuvToRgb::default(),
-        )
-        .unwrap();
-        let expected_scene = scene(&[]);
-        let ef = Frame::new(
-            PixelFormat::Rgb,
-            W,
-            H,
-            &[&expected_scene],
-            &[W * 3],
-            YuvToRgb::default(),
-        )
-        .unwrap();
-        let mut hg = Histogrammer::new(params()).unwrap();
-        let expected: Vec<f32> = hg.compute(&ef).counts.iter().map(|&c| c as f32).collect();
-        let actual = hg.compute(&frame).counts;
-        let mut excess = Vec::new();
-        bin_excess(&actual, &expected, &mut excess);
-        bp.find(&frame, &excess, 0.75, min_area, persistence)
-    }
-
-    /// The obvious 8-connected flood fill, regions in the raster order of their first pixel.
-    fn flood_regions(mask: &[u8], w: usize, h: usize, min_area: u32) -> (Vec<Region>, Vec<bool>) {
-        let mut seen = vec![false; w * h];
-        let mut kept = vec![false; w * h];
-        let mut regions = Vec::new();
-        for start in 0..w * h {
-            if mask[start] == 0 || seen[start] {
-                continue;
-            }
-            let (mut members, mut stack) = (Vec::new(), vec![start]);
-            seen[start] = true;
-            while let Some(p) = stack.pop() {
-                members.push(p);
-                let (x, y) = ((p % w) as i64, (p / w) as i64);
-                for (nx, ny) in (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (x + dx, y + dy))) {
-                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
-                        continue;
-                    }
-                    let q = ny as usize * w + nx as usize;
-                    if mask[q] != 0 && !seen[q] {
-                        seen[q] = true;
-                        stack.push(q);
-                    }
-                }
-            }
-            if members.len() as u32 >= min_area {
-                let xs = members.iter().map(|&p| (p % w) as u32);
-                let ys = members.iter().map(|&p| (p / w) as u32);
-                let (x0, x1) = (xs.clone().min().unwrap(), xs.max().unwrap());
-                let (y0, y1) = (ys.clone().min().unwrap(), ys.max().unwrap());
-                regions.push(Region {
-                    x: x0,
-                    y: y0,
-                    width: x1 - x0 + 1,
-                    height: y1 - y0 + 1,
-                    area: members.len() as u32,
-                });
-                members.iter().for_each(|&p| kept[p] = true);
-            }
-        }
-        (regions, kept)
-    }
-
-    #[test]
-    fn regions_from_runs_are_those_of_a_flood_fill() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
-        let mut bp = BackProjector::new(params()).unwrap();
-        let mut cases = 0;
-        for &(w, h) in &[(1, 1), (1, 9), (9, 1), (7, 5), (17, 13), (64, 40), (33, 70)] {
-            for density in [5, 30, 50, 70, 95] {
-                for min_area in [1, 3, 20] {
-                    // Random masks, and blobs grown from seeds: diagonal touches, U shapes that
-                    // join two earlier runs, runs reaching the edges and 8-byte words.
-                    let mut mask: Vec<u8> = (0..w * h)
-                        .map(|_| u8::from(next() % 100 < density))
-                        .collect();
-                    if density == 50 {
-                        mask.iter_mut().for_each(|m| *m = 0);
-                        for _ in 0..4 {
-                            let (cx, cy) = ((next() as usize) % w, (next() as usize) % h);
-                            let r = (next() % 12) as i64;
-                            for y in 0..h {
-                                for x in 0..w {
-                                    let (dx, dy) = (x as i64 - cx as i64, y as i64 - cy as i64);
-                                    if dx * dx + dy * dy <= r * r && (dx + dy) % 3 != 0 {
-                                        mask[y * w + x] = 1;
-                                    }
-                                }
-                            }
-                        }
-                    }
-                    bp.spans.clear();
-                    for (y, row) in mask.chunks_exact(w).enumerate() {
-                        push_runs(row, y as u32, &mut bp.spans);
-                    }
-                    let regions = bp.label_regions(w, h, min_area);
-                    let (want, kept) = flood_regions(&mask, w, h, min_area);
-                    assert_eq!(
-                        regions, want,
-                        "{w}x{h} density {density} min_area {min_area}"
-                    );
-                    for (i, &k) in kept.iter().enumerate() {
-                        assert_eq!(bp.is_changed(i), k, "{w}x{h} pixel {i}");
-                    }
-                    cases += 1;
-                }
-            }
-        }
-        assert_eq!(cases, 7 * 5 * 3);
-    }
-
-    #[test]
-    fn heat_levels_darken_with_the_excess() {
-        assert_eq!(heat_level(-3.0), 255);
-        assert_eq!(heat_level(0.0), 255);
-        assert_eq!(heat_level(1.0), 128);
-        assert_eq!(heat_level(100.0), 3);
-        assert_eq!(heat_level(1000.0), 0);
-    }
-
-    #[test]
-    fn the_mask_is_the_patch_of_a_new_colour() {
-        let mut bp = BackProjector::new(params()).unwrap();
-        let rgb = scene(&[([5, 4, 15, 12], [250, 20, 20])]);
-        let changes = run(&mut bp, &rgb, 20, 1);
-        assert_eq!(
-            changes.regions,
-            vec![Region {
-                x: 5,
-                y: 4,
-                width: 10,
-                height: 8,
-                area: 80
-            }]
-        );
-        for y in 0..H {
-            for x in 0..W {
-                let inside = (5..15).contains(&x) && (4..12).contains(&y);
-                assert_eq!(bp.is_changed(y * W + x), inside, "({x}, {y})");
-            }
-        }
-    }
-
-    #[test]
-    fn specks_under_min_area_are_dropped() {
-        let mut bp = BackProjector::new(params()).unwrap();
-        // A 4×4 patch (16 pixels) and a diagonal pair touching at a corner (8-connected).
-        let rgb = scene(&[
-            ([2, 2, 6, 6], [250, 20, 20]),
-            ([30, 20, 35, 25], [250, 20, 20]),
-            ([35, 25, 40, 30], [250, 20, 20]),
-        ]);
-        let changes = run(&mut bp, &rgb, 20, 1);
-        assert_eq!(changes.regions.len(), 1, "{changes:?}");
-        assert_eq!(
-            changes.regions[0].area, 50,
-            "two 5×5 squares joined at a corner"
-        );
-        assert!(!bp.is_changed(3 * W + 3));
-    }
-
-    #[test]
-    fn a_frame_of_another_shape_with_as_many_pixels_keeps_no_old_label() {
-        let mut bp = BackProjector::new(params()).unwrap();
-        let changed = scene(&[([5, 4, 15, 12], [250, 20, 20])]);
-        assert_eq!(run(&mut bp, &changed, 20, 1).regions.len(), 1);
-        // The same pixels turned on their side, nothing changed in them.
-        let tall = vec![100u8; W * H * 3];
-        let frame = Frame::new(
-            PixelFormat::Rgb,
-            H,
-            W,
-            &[&tall],
-            &[H * 3],
-            YuvToRgb::default(),
-        )
-        .unwrap();
-        let excess = vec![0.0f32; params().len()];
-        assert!(bp.find(&frame, &excess, 0.75, 1, 1).regions.is_empty());
-        assert!((0..W * H).all(|i| !bp.is_changed(i)));
-    }
-
-    #[test]
-    fn a_one_frame_flicker_is_dropped_with_persistence() {
-        let mut bp = BackProjector::new(params()).unwrap();
-        let changed = scene(&[([5, 4, 15, 12], [250, 20, 20])]);
-        let plain = scene(&[]);
-        assert!(
-            run(&mut bp, &changed, 20, 2).regions.is_empty(),
-            "first frame"
-        );
-        assert!(run(&mut bp, &plain, 20, 2).regions.is_empty());
-        assert!(
-            run(&mut bp, &changed, 20, 2).regions.is_empty(),
-            "a flicker"
-        );
-        assert_eq!(
-            run(&mut bp, &changed, 20, 2).regions.len(),
-            1,
-            "held two frames"
-        );
-        // Frames at persistence 1 hold no count: raising it starts afresh, so the patch
-        // seen at 1 is not yet held at 3 on the next frame; then it is, after three.
-        assert_eq!(run(&mut bp, &changed, 20, 1).regions.len(), 1);
-        assert!(
-            run(&mut bp, &changed, 20, 3).regions.is_empty(),
-            "count restarted"
-        );
-        assert!(run(&mut bp, &changed, 20, 3).regions.is_empty());
-        assert_eq!(
-            run(&mut bp, &changed, 20, 3).regions.len(),
-            1,
-            "held three frames"
-        );
-        // reset_runs forgets a count on the way.
-        bp.reset_runs();
-        assert!(
-            run(&mut bp, &changed, 20, 3).regions.is_empty(),
-            "after a reset"
-        );
-    }
-
-    #[test]
-    fn only_the_changed_strips_keep_their_excess() {
-        let mut excess = vec![5.0f32; 6];
-        assert!(keep_changed_strips(
-            &mut excess,
-            [0.2f32, 0.9, 0.5].into_iter(),
-            0.5,
-            2
-        ));
-        assert_eq!(&excess[2..4], &[5.0, 5.0]);
-        assert!(
-            excess[..2]
-                .iter()
-                .chain(&excess[4..])
-                .all(|&e| e == f32::MIN)
-        );
-        // Scores that do not match the strips change nothing.
-        let mut excess = vec![5.0f32; 6];
-        assert!(!keep_changed_strips(
-            &mut excess,
-            [0.0f32; 2].into_iter(),
-            0.5,
-            2
-        ));
-        assert!(excess.iter().all(|&e| e == 5.0));
-    }
-
-    #[test]
-    fn binning_only_the_flagged_strips_finds_what_binning_the_whole_frame_finds() {
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
-        // Odd sizes: strips of unequal widths, and chroma rounding up at the right edge.
-        let (w, h) = (53, 19);
-        let tau = 0.75;
-        let mut cases = 0;
-        for format in PixelFormat::ALL {
-            // Blocks of one value with some noise, so that regions are more than specks.
-            let planes: Vec<Vec<u8>> = (0..format.n_planes())
-                .map(|p| {
-                    let (rows, bytes) = format.plane_extent(p, w, h);
-                    (0..rows * bytes)
-                        .map(|i| {
-                            let (y, x) = (i / bytes, i % bytes);
-                            let block = ((x / 6) * 7 + (y / 4) * 13 + p * 5) as u8;
-                            block.wrapping_mul(41).wrapping_add((next() % 24) as u8)
-                        })
-                        .collect()
-                })
-                .collect();
-            let strides: Vec<usize> = (0..format.n_planes())
-                .map(|p| format.plane_extent(p, w, h).1)
-                .collect();
-            let views: Vec<&[u8]> = planes.iter().map(Vec::as_slice).collect();
-            let frame = Frame::new(format, w, h, &views, &strides, YuvToRgb::default()).unwrap();
-            for blur in 0..=3 {
-                for columns in [1, 4, 7] {
-                    let params = HistogramParams {
-                        bins: 4,
-                        blur,
-                        subsample: 1,
-                        columns,
-                        normalize: Normalize::None,
-                    };
-                    let n = params.bins_per_strip();
-                    let mut bp = BackProjector::new(params).unwrap();
-                    // Which strips have flagged bins: none, all, and patterns of runs.
-                    for pattern in [0u32, u32::MAX, 0b1, 0b0101_1010, 0b1100_0110, 0b100_0001] {
-                        let excess: Vec<f32> = (0..columns as usize * n)
-                            .map(|i| {
-                                let flagged = pattern >> (i / n) & 1 == 1;
-                                if flagged && next() % 3 != 0 { 2.0 } else { 0.1 }
-                            })
-                            .collect();
-                        let changes = bp.find(&frame, &excess, tau, 3, 1);
-                        let map = bp.bin_map(&frame).to_vec();
-                        let mask: Vec<u8> = (0..w * h)
-                            .map(|i| {
-                                let k = strip_of(i % w, w, columns);
-                                u8::from(excess[k * n + map[i] as usize] > tau)
-                            })
-                            .collect();
-                        let (want, kept) = flood_regions(&mask, w, h, 3);
-                        let what = format!("{format:?} blur {blur} columns {columns} {pattern:b}");
-                        assert_eq!(changes.regions, want, "{what}");
-                        for (i, &k) in kept.iter().enumerate() {
-                            assert_eq!(bp.is_changed(i), k, "{what}: pixel {i}");
-                        }
-                        cases += usize::from(!want.is_empty());
-
-                        // Held for two frames: after B, A, B, the pixels in both A's and B's
-                        // masks, although the strips A leaves unflagged are not binned in A.
-                        let other: Vec<f32> = excess
-                            .iter()
-                            .enumerate()
-                            .map(|(i, &e)| if (i / n).is_multiple_of(2) { e } else { 0.1 })
-                            .collect();
-                        bp.reset_runs();
-                        for e in [&excess, &other] {
-                            bp.find(&frame, e, tau, 3, 2);
-                        }
-                        let changes = bp.find(&frame, &excess, tau, 3, 2);
-                        let both: Vec<u8> = (0..w * h)
-                            .map(|i| {
-                                let k = strip_of(i % w, w, columns);
-                                mask[i] & u8::from(other[k * n + map[i] as usize] > tau)
-                            })
-                            .collect();
-                        let (want, kept) = flood_regions(&both, w, h, 3);
-                        assert_eq!(changes.regions, want, "{what}, held");
-                        for (i, &k) in kept.iter().enumerate() {
-                            assert_eq!(bp.is_changed(i), k, "{what}: pixel {i}, held");
-                        }
-                    }
-                }
-            }
-        }
-        // Most cases found regions: the comparison is not between empty masks.
-        assert!(cases > PixelFormat::ALL.len() * 4 * 3 * 3, "{cases}");
-    }
-}
+mod tests;

@@ -19,10 +19,12 @@
 //      and bytes (per strip entries u16, per strip step f32, the entries' bins u16, their
 //      levels u8), calibration count u64, mean f64, m2 f64, scores kept u16 and f32 each
 //      edges × (a u32, b u32, age u32), a < b < units
-//      version 4 only: per unit a thumbnail, moved f32, length u32 (0: none) and JPEG bytes
+//      versions 4 and 5: per unit a thumbnail, moved f32, length u32 (0: none) and JPEG bytes
 // end  crc32 (IEEE) u32 of every byte before it
-// A model without thumbnails is written as version 3, so that builds before thumbnails read
-// it; one with them as version 4.
+// Version 5 is version 4 with the histogram's `rows` u32 at 124, so that its units start at
+// 128 (their histograms a cell after another, as strips are in versions 3 and 4).
+// A model of strips (rows = 1) is written as version 3 without thumbnails and 4 with them, so
+// that builds before thumbnails or before cells read it; one of cells as version 5.
 // Versions 1 and 2 stored the units dense (and no learning state or calibration scores); they
 // still load, their units encoded as version 3 keeps them.
 
@@ -42,9 +44,12 @@ use crate::core::memory::thumbnails::{
 use crate::core::memory::units::{LEVELS, Units};
 
 pub const MAGIC: [u8; 8] = *b"NOVGNG\r\n";
-pub const VERSION: u32 = 4;
-/// The version of a model without thumbnails.
+pub const VERSION: u32 = 5;
+/// The version of a model of strips with thumbnails.
+const VERSION_WITH_THUMBNAILS: u32 = 4;
+/// The version of a model of strips without thumbnails.
 const VERSION_WITHOUT_THUMBNAILS: u32 = 3;
+/// The header's length up to version 4; version 5 adds the rows.
 const HEADER_LEN: usize = 124;
 const LEGACY_HEADER_LEN: usize = 104;
 // Far above any real model (a million units of 4 KB): a header claiming more is corrupt, and
@@ -127,10 +132,12 @@ pub fn encode(memory: &Memory) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_LEN + units.heap_bytes() + g.len() * 64);
     out.extend_from_slice(&MAGIC);
     let thumbnails = memory.thumbnails();
-    let version = if thumbnails.is_empty() {
+    let version = if h.rows > 1 {
+        VERSION
+    } else if thumbnails.is_empty() {
         VERSION_WITHOUT_THUMBNAILS
     } else {
-        VERSION
+        VERSION_WITH_THUMBNAILS
     };
     for v in [
         version,
@@ -169,6 +176,9 @@ pub fn encode(memory: &Memory) -> Vec<u8> {
     let length_at = out.len();
     out.extend_from_slice(&0u64.to_le_bytes());
     debug_assert_eq!(out.len(), HEADER_LEN);
+    if version == VERSION {
+        put_u32(&mut out, h.rows);
+    }
     for (u, c) in memory.calibration().iter().enumerate() {
         for &v in units.pose(u) {
             put_f32(&mut out, v);
@@ -193,7 +203,7 @@ pub fn encode(memory: &Memory) -> Vec<u8> {
             put_u32(&mut out, v);
         }
     }
-    if version == VERSION {
+    if version >= VERSION_WITH_THUMBNAILS {
         for u in 0..g.len() {
             match thumbnails.get(u) {
                 Some(t) => {
@@ -284,9 +294,10 @@ impl Header {
         }
         if self.hist_dims != self.histogram.len() as u64 {
             return Err(invalid(format!(
-                "{} histogram dimensions, {} strips of {}³ bins need {}",
+                "{} histogram dimensions, {}×{} cells of {}³ bins need {}",
                 self.hist_dims,
                 self.histogram.columns,
+                self.histogram.rows,
                 self.histogram.bins,
                 self.histogram.len()
             )));
@@ -338,6 +349,8 @@ fn read_header(r: &mut Reader, with_levels: bool) -> Result<Header, ModelError> 
         blur: r.u32()?,
         subsample: r.u32()?,
         columns: r.u32()?,
+        // Read after the fixed header, in version 5.
+        rows: 1,
         normalize: Normalize::from_code(normalize_code).unwrap_or_default(),
     };
     let hist_dims = u64::from(r.u32()?);
@@ -502,12 +515,16 @@ fn decode_compact(data: &[u8], version: u32) -> Result<Memory, ModelError> {
     let edges = u64::from(r.u32()?);
     let length = r.u64()?;
     check_whole(data, u128::from(length))?;
+    let mut header = header;
+    if version >= VERSION {
+        header.histogram.rows = r.u32()?;
+    }
     header.check()?;
     if units == 1 {
         return Err(invalid("a network of one unit"));
     }
     let h = header.histogram;
-    let mut store = Units::new(h.columns as usize, h.bins_per_strip());
+    let mut store = Units::new(h.cells(), h.bins_per_strip());
     // Each unit takes at least its fixed part: a count claiming more units is refused before
     // anything is allocated for them.
     let min_record = 4 * POSE_DIMS + 8 + 4 + 4 + 4 + 24 + 2;
@@ -566,7 +583,7 @@ fn decode_compact(data: &[u8], version: u32) -> Result<Memory, ModelError> {
         calibration.push(UnitCalibration { stats, scores });
     }
     let edge_list = read_edges(&mut r, edges, units)?;
-    let thumbnails = if version >= VERSION {
+    let thumbnails = if version >= VERSION_WITH_THUMBNAILS {
         Some(read_thumbnails(&mut r, units)?)
     } else {
         None
@@ -610,7 +627,7 @@ fn decode_dense(data: &[u8]) -> Result<Memory, ModelError> {
     let units = units as usize;
     let dim = dim as usize;
     let h = header.histogram;
-    let mut store = Units::new(h.columns as usize, h.bins_per_strip());
+    let mut store = Units::new(h.cells(), h.bins_per_strip());
     let mut w = vec![0f32; dim];
     for _ in 0..units {
         for v in &mut w {

@@ -146,7 +146,13 @@ impl GngMemory {
         gst::FlowError::Error
     }
 
-    fn post_novelty(&self, buf: &gst::BufferRef, score: &ScoreMeta, pose: Option<&PoseMeta>) {
+    fn post_novelty(
+        &self,
+        buf: &gst::BufferRef,
+        score: &ScoreMeta,
+        pose: Option<&PoseMeta>,
+        columns: u32,
+    ) {
         let pts = buf.pts();
         let segment = self.obj().segment();
         let segment = segment.downcast_ref::<gst::ClockTime>();
@@ -176,7 +182,11 @@ impl GngMemory {
             s.set("strip-score", f64::from(m.score));
             s.set("match-unit", m.unit);
             s.set("match-strip", m.strip);
-            s.set("shift", m.strip as i32 - k as i32);
+            // Cells are numbered row after row of strips.
+            let columns = columns.max(1) as i32;
+            let (k, j) = (k as i32, m.strip as i32);
+            s.set("shift", j % columns - k % columns);
+            s.set("vertical-shift", j / columns - k / columns);
         }
         if let Some(p) = pose {
             s.set("x", p.x);
@@ -706,7 +716,7 @@ impl BaseTransformImpl for GngMemory {
                 GngMemoryMessage::Alarms => score.alarm,
             };
             if post {
-                self.post_novelty(buf, &score, pose_meta.as_ref());
+                self.post_novelty(buf, &score, pose_meta.as_ref(), histogram.params.columns);
             }
             gst::log!(
                 CAT,

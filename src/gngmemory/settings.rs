@@ -40,6 +40,7 @@ const DEFAULT_SEED: u64 = 0;
 const DEFAULT_SCORING: GngMemoryScoring = GngMemoryScoring::Strips;
 const DEFAULT_NEIGHBORS: u32 = 48;
 const DEFAULT_SHIFT: u32 = 2;
+const DEFAULT_VERTICAL_SHIFT: u32 = 1;
 const DEFAULT_WINDOW: u32 = 6;
 const DEFAULT_MIN_FRAMES: u32 = 4;
 // The light measured within ±15 %: with colorhist normalize=memory (its default), passes 12 %
@@ -66,6 +67,7 @@ pub(super) struct Settings {
     pub(super) scoring: GngMemoryScoring,
     pub(super) neighbors: u32,
     pub(super) shift: u32,
+    pub(super) vertical_shift: u32,
     pub(super) light_tolerance: f64,
     pub(super) window: u32,
     pub(super) min_frames: u32,
@@ -102,6 +104,7 @@ impl Default for Settings {
             scoring: DEFAULT_SCORING,
             neighbors: DEFAULT_NEIGHBORS,
             shift: DEFAULT_SHIFT,
+            vertical_shift: DEFAULT_VERTICAL_SHIFT,
             light_tolerance: DEFAULT_LIGHT_TOLERANCE,
             window: DEFAULT_WINDOW,
             min_frames: DEFAULT_MIN_FRAMES,
@@ -136,6 +139,7 @@ impl From<&Settings> for FrameSettings {
                 GngMemoryScoring::Strips => Scoring::Strips {
                     neighbors: s.neighbors as usize,
                     shift: s.shift as usize,
+                    vertical_shift: s.vertical_shift as usize,
                     light_tolerance: s.light_tolerance,
                 },
             },
@@ -207,6 +211,7 @@ impl Settings {
             "scoring" => self.scoring = value.get().expect("type checked upstream"),
             "neighbors" => self.neighbors = value.get().expect("type checked upstream"),
             "shift" => self.shift = value.get().expect("type checked upstream"),
+            "vertical-shift" => self.vertical_shift = value.get().expect("type checked upstream"),
             "light-tolerance" => self.light_tolerance = value.get().expect("type checked upstream"),
             "window" => self.window = value.get().expect("type checked upstream"),
             "min-frames" => self.min_frames = value.get().expect("type checked upstream"),
@@ -241,6 +246,7 @@ impl Settings {
             "scoring" => self.scoring.to_value(),
             "neighbors" => self.neighbors.to_value(),
             "shift" => self.shift.to_value(),
+            "vertical-shift" => self.vertical_shift.to_value(),
             "light-tolerance" => self.light_tolerance.to_value(),
             "window" => self.window.to_value(),
             "thumbnails" => self.thumbnails.to_value(),
@@ -400,6 +406,14 @@ pub(super) fn properties() -> &'static [glib::ParamSpec] {
             .minimum(0)
             .maximum(31)
             .default_value(DEFAULT_SHIFT)
+            .mutable_playing()
+            .build(),
+        glib::ParamSpecUInt::builder("vertical-shift")
+            .nick("Vertical shift")
+            .blurb("With scoring=strips and colorhist rows > 1: how many rows up or down a cell may match (a tilt of the head)")
+            .minimum(0)
+            .maximum(7)
+            .default_value(DEFAULT_VERTICAL_SHIFT)
             .mutable_playing()
             .build(),
         glib::ParamSpecDouble::builder("light-tolerance")

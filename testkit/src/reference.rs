@@ -76,8 +76,9 @@ pub fn reference_histogram_with(
             }
             let [br, bg, bb] =
                 sum.map(|s| channel_bin_normalized(s, window, params.bins, gain, params.normalize));
-            let strip = strip_of(x * step, frame.width(), params.columns);
-            counts[strip * n + bin_index(br, bg, bb, params.bins)] += 1;
+            let cell = strip_of(y * step, frame.height(), params.rows) * params.columns as usize
+                + strip_of(x * step, frame.width(), params.columns);
+            counts[cell * n + bin_index(br, bg, bb, params.bins)] += 1;
             pixels += 1;
         }
     }

@@ -15,6 +15,9 @@
 // - the pixel at column x belongs to strip `x · columns / width`;
 // - chroma is taken from the sample that covers the pixel (x/2 for 4:2:2 and 4:2:0, y/2 for
 //   4:2:0), and YUV → RGB uses `YuvToRgb::convert`;
+// - with `rows` > 1 each strip is cut into cells by the same rule in y: the pixel at row y
+//   belongs to cell row `y · rows / height`, and the histogram holds one bins³ block a cell,
+//   cell (row r, strip k) at block `r · columns + k` (with `rows = 1`, the strips);
 // - with `normalize = gain`, the frame's brightness is the mean of R + G + B over the middle
 //   half (`interquartile`) of the pixels at x, y multiples of `gain_grid(width, height)` of the
 //   source frame (before any subsampling), ranked by R + G + B; over those m pixels the gain is
@@ -61,6 +64,8 @@ pub const MIN_SUBSAMPLE: u32 = 1;
 pub const MAX_SUBSAMPLE: u32 = 8;
 pub const MIN_COLUMNS: u32 = 1;
 pub const MAX_COLUMNS: u32 = 32;
+pub const MIN_ROWS: u32 = 1;
+pub const MAX_ROWS: u32 = 8;
 
 /// How a histogram is taken.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -71,8 +76,10 @@ pub struct HistogramParams {
     pub blur: u32,
     /// Count every `subsample`-th pixel in each direction.
     pub subsample: u32,
-    /// Vertical strips, one histogram each.
+    /// Vertical strips.
     pub columns: u32,
+    /// Rows each strip is cut into: one histogram a cell (strip × row).
+    pub rows: u32,
     /// How the values are scaled before binning.
     pub normalize: Normalize,
 }
@@ -84,6 +91,7 @@ impl Default for HistogramParams {
             blur: 1,
             subsample: 1,
             columns: 1,
+            rows: 1,
             normalize: Normalize::None,
         }
     }
@@ -123,12 +131,13 @@ impl fmt::Display for HistogramError {
 impl std::error::Error for HistogramError {}
 
 impl fmt::Display for HistogramParams {
-    /// As `colorhist` properties: `bins=10 blur=1 subsample=1 columns=1 normalize=none`.
+    /// As `colorhist` properties: `bins=10 blur=1 subsample=1 columns=1 rows=1
+    /// normalize=none`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "bins={} blur={} subsample={} columns={} normalize={}",
-            self.bins, self.blur, self.subsample, self.columns, self.normalize
+            "bins={} blur={} subsample={} columns={} rows={} normalize={}",
+            self.bins, self.blur, self.subsample, self.columns, self.rows, self.normalize
         )
     }
 }
@@ -150,17 +159,23 @@ impl HistogramParams {
         check("bins", self.bins, MIN_BINS, MAX_BINS)?;
         check("blur", self.blur, 0, MAX_BLUR)?;
         check("subsample", self.subsample, MIN_SUBSAMPLE, MAX_SUBSAMPLE)?;
-        check("columns", self.columns, MIN_COLUMNS, MAX_COLUMNS)
+        check("columns", self.columns, MIN_COLUMNS, MAX_COLUMNS)?;
+        check("rows", self.rows, MIN_ROWS, MAX_ROWS)
     }
 
-    /// Bins in one strip's histogram: bins³.
+    /// Bins in one cell's (or strip's) histogram: bins³.
     pub fn bins_per_strip(&self) -> usize {
         (self.bins as usize).pow(3)
     }
 
-    /// Length of the whole histogram: columns · bins³.
+    /// Cells: columns · rows.
+    pub fn cells(&self) -> usize {
+        self.columns as usize * self.rows as usize
+    }
+
+    /// Length of the whole histogram: columns · rows · bins³.
     pub fn len(&self) -> usize {
-        self.columns as usize * self.bins_per_strip()
+        self.cells() * self.bins_per_strip()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -186,11 +201,11 @@ impl HistogramParams {
     }
 
     /// What `bins_alike` compares, as `colorhist` properties: `bins=10 blur=1 columns=1
-    /// normalize=none`.
+    /// rows=1 normalize=none`.
     pub fn layout(&self) -> String {
         format!(
-            "bins={} blur={} columns={} normalize={}",
-            self.bins, self.blur, self.columns, self.normalize
+            "bins={} blur={} columns={} rows={} normalize={}",
+            self.bins, self.blur, self.columns, self.rows, self.normalize
         )
     }
 
@@ -212,19 +227,20 @@ pub fn subsample_for(width: usize, height: usize, max_samples: u64) -> u32 {
         .unwrap_or(MAX_SUBSAMPLE)
 }
 
-/// A colour histogram of one frame: `columns` strips of bins³ counts each.
+/// A colour histogram of one frame: `columns` · `rows` cells of bins³ counts each.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Histogram {
     pub params: HistogramParams,
     /// Pixels counted, over all strips.
     pub pixels: u64,
-    /// Strip after strip, bin `(r·bins + g)·bins + b` within a strip.
+    /// Cell after cell (row after row of strips), bin `(r·bins + g)·bins + b` within a cell.
     pub counts: Vec<u32>,
     /// The gain the values were scaled by before binning (1 with `Normalize::None`).
     pub gain: Gain,
 }
 
 impl Histogram {
+    /// The counts of cell `strip` (row · columns + strip of the row; with one row, the strip).
     pub fn strip(&self, strip: usize) -> &[u32] {
         let n = self.params.bins_per_strip();
         &self.counts[strip * n..(strip + 1) * n]
@@ -379,17 +395,26 @@ impl Histogrammer {
         let step = self.params.subsample as usize;
         let n = self.params.bins_per_strip();
         let columns = self.params.columns as usize;
+        let cell_rows = self.params.rows as usize;
         // The decimated frame: every `step`-th pixel of every `step`-th row.
         let (width, height) = (frame.width().div_ceil(step), frame.height().div_ceil(step));
-        // Decimated column i is source column i · step; where each strip starts, and the end.
+        // Decimated column i is source column i · step; where each strip starts, and the end;
+        // the same for the rows of cells.
         let mut bounds = [0usize; MAX_COLUMNS as usize + 1];
         for (k, bound) in bounds.iter_mut().enumerate().take(columns + 1) {
             *bound = strip_columns(k, frame.width(), columns)
                 .start
                 .div_ceil(step);
         }
+        let mut row_bounds = [0usize; MAX_ROWS as usize + 1];
+        for (k, bound) in row_bounds.iter_mut().enumerate().take(cell_rows + 1) {
+            *bound = strip_columns(k, frame.height(), cell_rows)
+                .start
+                .div_ceil(step);
+        }
         // Each strip's counters span a power of two, so that masking the index proves it in
-        // bounds and the counting loop needs no checks.
+        // bounds and the counting loop needs no checks. One row of cells is counted at a time,
+        // in the counters of its strips.
         let span = n.next_power_of_two();
         let lanes = if columns * span * LANES <= MAX_LANE_COUNTERS {
             LANES
@@ -410,38 +435,41 @@ impl Histogrammer {
         let block = if columns == 1 { 1 } else { ROW_BLOCK };
         let mut indices = std::mem::take(&mut self.indices);
         indices.resize(block * width, 0);
-        for y0 in (0..height).step_by(block) {
-            let rows = block.min(height - y0);
-            for (dy, out) in indices.chunks_exact_mut(width).take(rows).enumerate() {
-                self.bin_row(frame, y0 + dy, width, height, out);
+        for (cell_row, row_counts) in counts.chunks_exact_mut(columns * n).enumerate() {
+            let (first, end) = (row_bounds[cell_row], row_bounds[cell_row + 1]);
+            for y0 in (first..end).step_by(block) {
+                let rows = block.min(end - y0);
+                for (dy, out) in indices.chunks_exact_mut(width).take(rows).enumerate() {
+                    self.bin_row(frame, y0 + dy, width, height, out);
+                }
+                for k in 0..columns {
+                    let strip = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
+                    let block_rows = indices.chunks_exact(width).take(rows);
+                    count_strip(
+                        strip,
+                        block_rows,
+                        bounds[k]..bounds[k + 1],
+                        span,
+                        lanes == LANES,
+                    );
+                }
             }
-            for k in 0..columns {
-                let strip = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
-                let block_rows = indices.chunks_exact(width).take(rows);
-                count_strip(
-                    strip,
-                    block_rows,
-                    bounds[k]..bounds[k + 1],
-                    span,
-                    lanes == LANES,
-                );
-            }
-        }
-        self.indices = indices;
-        for (k, strip) in counts.chunks_exact_mut(n).enumerate() {
-            let lanes_of = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
-            if lanes == LANES {
-                for copy in lanes_of.chunks_exact_mut(span) {
-                    for (c, l) in strip.iter_mut().zip(copy) {
+            for (k, strip) in row_counts.chunks_exact_mut(n).enumerate() {
+                let lanes_of = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
+                if lanes == LANES {
+                    for copy in lanes_of.chunks_exact_mut(span) {
+                        for (c, l) in strip.iter_mut().zip(copy) {
+                            *c += std::mem::take(l);
+                        }
+                    }
+                } else {
+                    for (c, l) in strip.iter_mut().zip(lanes_of) {
                         *c += std::mem::take(l);
                     }
                 }
-            } else {
-                for (c, l) in strip.iter_mut().zip(lanes_of) {
-                    *c += std::mem::take(l);
-                }
             }
         }
+        self.indices = indices;
         self.lanes_dirty = false;
         (width * height) as u64
     }

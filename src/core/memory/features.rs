@@ -140,11 +140,11 @@ pub fn kl_divergence(actual: &[u32], pixels: u64, expected: &[f64]) -> f64 {
     kl.max(0.0)
 }
 
-/// The additive smoothing of a strip's histograms, per bin: `KL_SMOOTHING` shared among the
-/// strips, so that a strip's histogram is smoothed as much, relative to its pixels, as a
-/// whole frame's.
-pub fn strip_smoothing(columns: u32) -> f64 {
-    KL_SMOOTHING / f64::from(columns.max(1))
+/// The additive smoothing of a strip's (or cell's) histograms, per bin: `KL_SMOOTHING` shared
+/// among the `cells`, so that a cell's histogram is smoothed as much, relative to its pixels,
+/// as a whole frame's.
+pub fn strip_smoothing(cells: usize) -> f64 {
+    KL_SMOOTHING / cells.max(1) as f64
 }
 
 #[cfg(test)]

@@ -32,7 +32,7 @@ use growth::Growth;
 use light::{LightMode, LightTracker, PROBE_STEPS, light_ratio, probe_offset, relight, step_of};
 use pose_index::PoseIndex;
 use strips::{
-    FrameStrip, RelitCache, SideBySide, StripCache, StripMatch, StripScale, match_strips,
+    FrameStrip, Grid, RelitCache, SideBySide, StripCache, StripMatch, StripScale, match_strips,
 };
 use thumbnails::Thumbnails;
 use units::Units;
@@ -60,14 +60,16 @@ pub enum Scoring {
     /// The paper: the whole histogram against the blend of the units nearest in pose (or the
     /// best match in histogram without a pose).
     Paper,
-    /// Each vertical strip against the strips of the `neighbors` units nearest in pose (or in
-    /// histogram without a pose), shifted by up to `shift` strips either way; a strip keeps its
-    /// best match, and the frame scores as its worst strip. With `light_tolerance` > 0 the
+    /// Each vertical strip (each cell, with rows) against the strips of the `neighbors` units
+    /// nearest in pose (or in histogram without a pose), shifted by up to `shift` strips and
+    /// `vertical_shift` rows either way; a strip keeps its best match, and the frame scores as
+    /// its worst strip. With `light_tolerance` > 0 the
     /// frame's light relative to its matches is measured within 1 ± `light_tolerance` and
     /// undone (`light`).
     Strips {
         neighbors: usize,
         shift: usize,
+        vertical_shift: usize,
         light_tolerance: f64,
     },
 }
@@ -154,7 +156,7 @@ impl Memory {
         growth: Growth,
         seed: u64,
     ) -> Self {
-        let units = Units::new(histogram.columns as usize, histogram.bins_per_strip());
+        let units = Units::new(histogram.cells(), histogram.bins_per_strip());
         Self::from_parts(
             histogram,
             layout,
@@ -463,6 +465,7 @@ impl Memory {
             Scoring::Strips {
                 neighbors,
                 shift,
+                vertical_shift,
                 light_tolerance,
             } => {
                 let light = if light_tolerance > 0.0 {
@@ -475,7 +478,12 @@ impl Memory {
                     pixels,
                     pose,
                     neighbors.max(1),
-                    shift,
+                    Grid {
+                        columns: self.histogram.columns as usize,
+                        rows: self.histogram.rows as usize,
+                        shift,
+                        vertical_shift,
+                    },
                     light_tolerance,
                     light,
                 )
@@ -569,12 +577,12 @@ impl Memory {
         pixels: u64,
         pose: Option<&Pose>,
         neighbors: usize,
-        shift: usize,
+        grid: Grid,
         tolerance: f64,
         light_mode: LightMode,
     ) -> Result<Assessment, FrameError> {
         let n = self.histogram.bins_per_strip();
-        let columns = self.histogram.columns as usize;
+        let cells = grid.cells();
         let candidates: Vec<usize> = match pose {
             Some(pose) => {
                 let mut q = [0.0f32; POSE_DIMS];
@@ -594,8 +602,8 @@ impl Memory {
             return Err(FrameError::NoFiniteDistance);
         }
         let scale = StripScale {
-            alpha: features::strip_smoothing(self.histogram.columns),
-            strip_pixels: pixels as f64 / columns as f64,
+            alpha: features::strip_smoothing(cells),
+            strip_pixels: pixels as f64 / cells as f64,
             bins: n,
         };
         self.strip_cache
@@ -605,10 +613,10 @@ impl Memory {
             .chunks_exact(n)
             .map(|s| FrameStrip::new(s, &scale))
             .collect();
-        if strips::side_by_side(shift) {
-            self.side.fill(&frame, shift);
+        if strips::side_by_side(grid.shift) {
+            self.side.fill(&frame, &grid);
         }
-        let mut strips = match_strips(&frame, &self.side, &candidates, &self.strip_cache, shift);
+        let mut strips = match_strips(&frame, &self.side, &candidates, &self.strip_cache, &grid);
         let mut light = 1.0;
         let mut matched = std::mem::take(&mut self.matched);
         match light_mode {
@@ -616,7 +624,7 @@ impl Memory {
             LightMode::Upstream { gain } => {
                 // The frame was scaled by `gain` upstream: the light it shows over the memory,
                 // over that gain, is the scene's; the gain to ask for next is its inverse.
-                let shown = self.probe_light(&frame, &mut strips, shift, &scale);
+                let shown = self.probe_light(&frame, &mut strips, &grid, &scale);
                 light = self
                     .light
                     .follow((shown / gain.to_f64()).clamp(1.0 - tolerance, 1.0 + tolerance));
@@ -632,7 +640,7 @@ impl Memory {
                 if light != 1.0 {
                     let before: Vec<(usize, usize)> =
                         strips.iter().map(|m| (m.unit, m.strip)).collect();
-                    self.match_relit(&frame, &mut strips, shift, step_of(light), &scale);
+                    self.match_relit(&frame, &mut strips, &grid, step_of(light), &scale);
                     self.rematch_distributions(&strips, &before, &mut matched);
                 }
             }
@@ -663,13 +671,13 @@ impl Memory {
         })
     }
 
-    /// Each strip of the frame against strips k − shift … k + shift of the unit it matched,
-    /// relit to light step `step`; a better match replaces the strip's.
+    /// Each strip of the frame against the strips near it (`Grid::near`) of the unit it
+    /// matched, relit to light step `step`; a better match replaces the strip's.
     fn match_relit(
         &mut self,
         frame: &[FrameStrip],
         strips: &mut [StripMatch],
-        shift: usize,
+        grid: &Grid,
         step: i32,
         scale: &StripScale,
     ) {
@@ -677,7 +685,7 @@ impl Memory {
             frame,
             &self.side,
             strips,
-            shift,
+            grid,
             step,
             &mut self.relit,
             self.gng.weights(),
@@ -687,7 +695,7 @@ impl Memory {
     }
 
     /// The light the frame shows relative to the memory, within 1 ± `PROBE_STEPS` %: each
-    /// strip's match (its unit, strips k − shift … k + shift) is tried relit `PROBE_STEPS`
+    /// strip's match (its unit, the strips near it) is tried relit `PROBE_STEPS`
     /// steps darker and brighter, and a parabola through the three sums of the strips' scores
     /// (the lowest three quarters of them, so that a changed strip does not pull) has its
     /// lowest point there. Relighting spreads a strip's colours over the neighbouring bins,
@@ -698,7 +706,7 @@ impl Memory {
         &mut self,
         frame: &[FrameStrip],
         strips: &mut [StripMatch],
-        shift: usize,
+        grid: &Grid,
         scale: &StripScale,
     ) -> f64 {
         let kept = (strips.len() * 3).div_ceil(4);
@@ -718,7 +726,7 @@ impl Memory {
                     ..*m
                 })
                 .collect();
-            self.match_relit(frame, &mut probed, shift, step, scale);
+            self.match_relit(frame, &mut probed, grid, step, scale);
             let mut scores: Vec<f64> = probed
                 .iter()
                 .map(|m| {

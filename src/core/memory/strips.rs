@@ -1,7 +1,9 @@
 // SPDX-License-Identifier: MPL-2.0
-// Strip scoring (`scoring=strips`): each vertical strip of a frame against strips k − shift …
-// k + shift of the candidate units, by the KL divergence with the smoothing shared among the
-// strips; a strip keeps its best match.
+// Strip scoring (`scoring=strips`): each cell of a frame (a vertical strip, or with rows one
+// row of a strip) against the cells of the candidate units up to `shift` strips and
+// `vertical_shift` rows away, by the KL divergence with the smoothing shared among the cells; a
+// cell keeps its best match. "Strip" below is a cell when there are rows: cell (row r, strip c)
+// is strip r · columns + c.
 //
 // A unit's strips are sparse, so a comparison runs over the unit strip's stored bins only. With
 // q_i = (e_i·N + α)/(N + nα) for the unit's distribution e (N the pixels a strip is assumed to
@@ -30,6 +32,50 @@ pub struct StripMatch {
     pub strip: usize,
     /// The light the unit's strip was relit to for the match (1 = as learnt).
     pub light: f64,
+}
+
+/// The cells of a frame, and how far a cell's match may lie from it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Grid {
+    pub columns: usize,
+    pub rows: usize,
+    /// Strips either way.
+    pub shift: usize,
+    /// Rows either way.
+    pub vertical_shift: usize,
+}
+
+impl Grid {
+    /// One row of `columns` strips, matched up to `shift` strips away.
+    pub fn strips(columns: usize, shift: usize) -> Self {
+        Grid {
+            columns,
+            rows: 1,
+            shift,
+            vertical_shift: 0,
+        }
+    }
+
+    pub fn cells(&self) -> usize {
+        self.columns * self.rows
+    }
+
+    /// The strips within `shift` of strip `c`.
+    fn near_columns(&self, c: usize) -> std::ops::RangeInclusive<usize> {
+        c.saturating_sub(self.shift)..=(c + self.shift).min(self.columns - 1)
+    }
+
+    /// The rows within `vertical_shift` of row `r`.
+    fn near_rows(&self, r: usize) -> std::ops::RangeInclusive<usize> {
+        r.saturating_sub(self.vertical_shift)..=(r + self.vertical_shift).min(self.rows - 1)
+    }
+
+    /// The cells cell `k` is matched against, in ascending order (so are ties settled).
+    pub fn near(&self, k: usize) -> impl Iterator<Item = usize> + '_ {
+        let (r, c) = (k / self.columns, k % self.columns);
+        self.near_rows(r)
+            .flat_map(move |r| self.near_columns(c).map(move |c| r * self.columns + c))
+    }
 }
 
 /// The frame's strip whose match scores worst, when there are strips.
@@ -188,11 +234,11 @@ impl CachedUnit {
         frame.kl(&self.bins[a..b], &self.deltas[a..b], self.sums[k])
     }
 
-    /// Σ count · δ over the bins of strip `j`, for each of the frame's strips j − shift …
-    /// j − shift + SIDE_BY_SIDE − 1 at once (`FrameStrip::kl`'s cross term).
-    fn cross_side_by_side(&self, side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
+    /// Σ count · δ over the bins of strip `j`, for each of the frame's strips (in one row)
+    /// from `at` on, `SIDE_BY_SIDE` at once (`FrameStrip::kl`'s cross term; `SideBySide::at`).
+    fn cross_side_by_side(&self, side: &SideBySide, j: usize, at: usize) -> [f32; SIDE_BY_SIDE] {
         let (a, b) = (self.starts[j] as usize, self.starts[j + 1] as usize);
-        cross_side_by_side(&self.bins[a..b], &self.deltas[a..b], side, j)
+        cross_side_by_side(&self.bins[a..b], &self.deltas[a..b], side, at)
     }
 
     fn heap_bytes(&self) -> usize {
@@ -353,40 +399,45 @@ impl RelitStrip {
         frame.kl(&self.bins, &self.deltas, self.sum)
     }
 
-    fn cross_side_by_side(&self, side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
-        cross_side_by_side(&self.bins, &self.deltas, side, j)
+    fn cross_side_by_side(&self, side: &SideBySide, at: usize) -> [f32; SIDE_BY_SIDE] {
+        cross_side_by_side(&self.bins, &self.deltas, side, at)
     }
 }
 
 /// Σ count · δ over a strip of the memory held as `bins` with their δ, for each of the
-/// frame's strips j − shift … j − shift + SIDE_BY_SIDE − 1 at once (`FrameStrip::kl`'s cross
-/// term).
+/// frame's strips laid side by side from `at` on (`SideBySide::at`), `SIDE_BY_SIDE` at once
+/// (`FrameStrip::kl`'s cross term).
 fn cross_side_by_side(
     bins: &[u16],
     deltas: &[f32],
     side: &SideBySide,
-    j: usize,
+    at: usize,
 ) -> [f32; SIDE_BY_SIDE] {
     #[cfg(target_arch = "x86_64")]
     if crate::core::simd::has_avx2() {
         // SAFETY: `has_avx2` is true only when the CPU has AVX2.
-        return unsafe { cross_avx2(bins, deltas, side, j) };
+        return unsafe { cross_avx2(bins, deltas, side, at) };
     }
-    cross_generic(bins, deltas, side, j)
+    cross_generic(bins, deltas, side, at)
 }
 
 /// `cross_generic` with eight lanes to a vector. The same sums in the same order (no fused
 /// multiply-add), so the same result.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn cross_avx2(bins: &[u16], deltas: &[f32], side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
-    cross_generic(bins, deltas, side, j)
+fn cross_avx2(bins: &[u16], deltas: &[f32], side: &SideBySide, at: usize) -> [f32; SIDE_BY_SIDE] {
+    cross_generic(bins, deltas, side, at)
 }
 
 #[inline(always)]
-fn cross_generic(bins: &[u16], deltas: &[f32], side: &SideBySide, j: usize) -> [f32; SIDE_BY_SIDE] {
+fn cross_generic(
+    bins: &[u16],
+    deltas: &[f32],
+    side: &SideBySide,
+    at: usize,
+) -> [f32; SIDE_BY_SIDE] {
     let add = |cross: &mut [f32; SIDE_BY_SIDE], bin: u16, d: f32| {
-        let at = usize::from(bin) * side.width + j;
+        let at = usize::from(bin) * side.width + at;
         let counts: &[f32; SIDE_BY_SIDE] = side.counts[at..at + SIDE_BY_SIDE]
             .try_into()
             .expect("SIDE_BY_SIDE counts");
@@ -459,18 +510,18 @@ impl RelitCache {
     }
 }
 
-/// Each strip of the frame against strips k − shift … k + shift of every candidate unit (as
-/// learnt, all cached): the best match of each. `side` holds the frame's strips side by side
-/// (`SideBySide::fill`) when `side_by_side(shift)`.
+/// Each strip of the frame against the strips near it (`Grid::near`) of every candidate unit
+/// (as learnt, all cached): the best match of each. `side` holds the frame's strips side by
+/// side (`SideBySide::fill`) when `side_by_side(grid.shift)`.
 pub fn match_strips(
     frame: &[FrameStrip],
     side: &SideBySide,
     candidates: &[usize],
     cache: &StripCache,
-    shift: usize,
+    grid: &Grid,
 ) -> Vec<StripMatch> {
-    let columns = frame.len();
-    let mut strips: Vec<StripMatch> = (0..columns)
+    let (columns, shift) = (grid.columns, grid.shift);
+    let mut strips: Vec<StripMatch> = (0..frame.len())
         .map(|k| StripMatch {
             score: f64::INFINITY,
             unit: candidates[0],
@@ -489,24 +540,27 @@ pub fn match_strips(
         }
     };
     if side_by_side(shift) {
-        // Each of a unit's strips read once for the 2·shift + 1 strips of the frame it is
-        // compared with. Offered in the order below, so that ties go the same way.
+        // Each of a unit's strips read once for the 2·shift + 1 strips of each row of the frame
+        // it is compared with. Offered in the order below, so that ties go the same way.
         for &u in candidates {
             let unit = cache.unit(u);
-            for j in 0..columns {
-                let cross = unit.cross_side_by_side(side, j);
-                let lo = j.saturating_sub(shift);
-                for (k, &c) in (lo..=(j + shift).min(columns - 1)).zip(&cross[lo + shift - j..]) {
-                    offer(k, frame[k].kl_of_cross(f64::from(c), unit.sums[j]), u, j);
+            for j in 0..frame.len() {
+                let (row, c) = (j / columns, j % columns);
+                for r in grid.near_rows(row) {
+                    let cross = unit.cross_side_by_side(side, j, side.at(r, c));
+                    let near = grid.near_columns(c);
+                    let first = *near.start();
+                    for (kc, &x) in near.zip(&cross[first + shift - c..]) {
+                        let k = r * columns + kc;
+                        offer(k, frame[k].kl_of_cross(f64::from(x), unit.sums[j]), u, j);
+                    }
                 }
             }
         }
     } else {
         for (k, frame_strip) in frame.iter().enumerate() {
-            let lo = k.saturating_sub(shift);
-            let hi = (k + shift).min(columns - 1);
             for &u in candidates {
-                for j in lo..=hi {
+                for j in grid.near(k) {
                     offer(k, cache.kl(frame_strip, u, j), u, j);
                 }
             }
@@ -518,7 +572,7 @@ pub fn match_strips(
     strips
 }
 
-/// Each strip k of the frame against strips k − shift … k + shift of the unit it matched,
+/// Each strip k of the frame against the strips near it (`Grid::near`) of the unit it matched,
 /// relit to light step `step` (`relit`); a better match replaces the strip's. `side` as for
 /// `match_strips`.
 #[allow(clippy::too_many_arguments)]
@@ -526,14 +580,14 @@ pub fn match_relit(
     frame: &[FrameStrip],
     side: &SideBySide,
     strips: &mut [StripMatch],
-    shift: usize,
+    grid: &Grid,
     step: i32,
     relit: &mut RelitCache,
     units: &Units,
     scale: &StripScale,
     bins_per_channel: usize,
 ) {
-    let columns = frame.len();
+    let (columns, shift) = (grid.columns, grid.shift);
     let light = light_of(step);
     let offer = |m: &mut StripMatch, kl: f64, unit: usize, j: usize| {
         if kl < m.score {
@@ -548,38 +602,47 @@ pub fn match_relit(
     if !side_by_side(shift) {
         for (k, (m, frame_strip)) in strips.iter_mut().zip(frame).enumerate() {
             let unit = m.unit;
-            for j in k.saturating_sub(shift)..=(k + shift).min(columns - 1) {
+            for j in grid.near(k) {
                 let strip = relit.get(units, unit, j, step, bins_per_channel, scale);
                 offer(m, strip.kl(frame_strip).max(0.0), unit, j);
             }
         }
         return;
     }
-    // Each relit strip j of a unit read once for the strips of the frame within `shift` of
-    // it that matched that unit; strip k is still offered j in ascending order.
+    // Each relit strip j of a unit read once for each row of the frame's strips near it that
+    // matched that unit; strip k is still offered j in ascending order.
     let matched: Vec<usize> = strips.iter().map(|m| m.unit).collect();
-    let mut seen = Vec::with_capacity(columns);
+    let mut seen = Vec::with_capacity(frame.len());
     for &unit in &matched {
         if seen.contains(&unit) {
             continue;
         }
         seen.push(unit);
-        for j in 0..columns {
-            let lo = j.saturating_sub(shift);
-            let hi = (j + shift).min(columns - 1);
-            if !matched[lo..=hi].contains(&unit) {
+        for j in 0..frame.len() {
+            let (row, c) = (j / columns, j % columns);
+            let near = grid.near_columns(c);
+            let row_matched = |r: usize| {
+                matched[r * columns + near.start()..=r * columns + near.end()].contains(&unit)
+            };
+            if !grid.near_rows(row).any(row_matched) {
                 continue;
             }
             let strip = relit.get(units, unit, j, step, bins_per_channel, scale);
-            let cross = strip.cross_side_by_side(side, j);
-            for k in (lo..=hi).filter(|&k| matched[k] == unit) {
-                let c = f64::from(cross[k + shift - j]);
-                offer(
-                    &mut strips[k],
-                    frame[k].kl_of_cross(c, strip.sum).max(0.0),
-                    unit,
-                    j,
-                );
+            for r in grid.near_rows(row).filter(|&r| row_matched(r)) {
+                let cross = strip.cross_side_by_side(side, side.at(r, c));
+                for kc in near.clone() {
+                    let k = r * columns + kc;
+                    if matched[k] != unit {
+                        continue;
+                    }
+                    let x = f64::from(cross[kc + shift - c]);
+                    offer(
+                        &mut strips[k],
+                        frame[k].kl_of_cross(x, strip.sum).max(0.0),
+                        unit,
+                        j,
+                    );
+                }
             }
         }
     }
@@ -588,34 +651,43 @@ pub fn match_relit(
 /// Frame strips compared with one strip of the memory at once: up to this many.
 const SIDE_BY_SIDE: usize = 8;
 
-/// Whether strips are compared side by side at `shift`: the 2·shift + 1 frame strips a strip
-/// of the memory meets fit in `SIDE_BY_SIDE` lanes.
+/// Whether strips are compared side by side at `shift`: the 2·shift + 1 frame strips of a row
+/// that a strip of the memory meets fit in `SIDE_BY_SIDE` lanes.
 pub fn side_by_side(shift: usize) -> bool {
     2 * shift < SIDE_BY_SIDE
 }
 
-/// A frame's strips side by side: for each bin, its count in every strip (as f32), with
-/// `shift` empty strips before the first and enough after the last that `SIDE_BY_SIDE` strips
-/// from any strip j − shift can be read at once. Kept from frame to frame.
+/// A frame's strips side by side: for each bin, its count in every strip (as f32), a row of
+/// cells after another, each row with `shift` empty strips before its first and enough after
+/// its last that `SIDE_BY_SIDE` strips from any strip j − shift of the row can be read at once.
+/// Kept from frame to frame.
 #[derive(Clone, Debug, Default)]
 pub struct SideBySide {
     counts: Vec<f32>,
     width: usize,
+    // One row of cells with its padding.
+    stride: usize,
 }
 
 impl SideBySide {
-    /// Lays out `frame`'s strips, `shift` empty strips first.
-    pub fn fill(&mut self, frame: &[FrameStrip], shift: usize) {
-        self.width = frame.len() + SIDE_BY_SIDE - 1;
+    /// Lays out `frame`'s strips as `grid` arranges them.
+    pub fn fill(&mut self, frame: &[FrameStrip], grid: &Grid) {
+        self.stride = grid.columns + SIDE_BY_SIDE - 1;
+        self.width = grid.rows * self.stride;
         let bins = frame.first().map_or(0, |f| f.counts.len());
         self.counts.clear();
         self.counts.resize(bins * self.width, 0.0);
         let (counts, width) = (&mut self.counts, self.width);
         for (k, strip) in frame.iter().enumerate() {
-            for_nonzero(strip.counts, |i, c| {
-                counts[i * width + k + shift] = c as f32
-            });
+            let at = (k / grid.columns) * self.stride + k % grid.columns + grid.shift;
+            for_nonzero(strip.counts, |i, c| counts[i * width + at] = c as f32);
         }
+    }
+
+    /// Where the frame's strips of row `r` compared with a memory strip of column `c` start:
+    /// strip c − shift of the row (an empty one before the first).
+    fn at(&self, r: usize, c: usize) -> usize {
+        r * self.stride + c
     }
 }
 impl Memory {
@@ -651,11 +723,18 @@ mod tests {
     use super::*;
     use crate::core::memory::features::{POSE_DIMS, histogram_features, kl_divergence};
 
+    /// Whether cell `j` is within `shift` strips and `vertical` rows of cell `k`, in a grid of
+    /// `columns` strips: the neighbourhood written out, apart from `Grid::near`.
+    fn within(k: usize, j: usize, columns: usize, shift: usize, vertical: usize) -> bool {
+        (k % columns).abs_diff(j % columns) <= shift
+            && (k / columns).abs_diff(j / columns) <= vertical
+    }
+
     #[test]
     fn the_side_by_side_match_finds_what_comparing_pair_by_pair_finds() {
-        // Units of 5 strips of 27 bins, sparse, and a frame of 5 strips; every shift that
-        // runs side by side (0 … 3), against D(frame strip ‖ unit strip) taken pair by pair,
-        // as learnt and relit.
+        // Units of 5 strips (and of 5 × 3 cells) of 27 bins, sparse, and a frame alike; every
+        // shift that runs side by side (0 … 3) and one that does not (4), with vertical shifts
+        // 0 … 2, against D(frame strip ‖ unit strip) taken pair by pair, as learnt and relit.
         let (columns, bins) = (5usize, 27usize);
         let mut seed = 7u64;
         let mut next = || {
@@ -664,92 +743,100 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             (seed >> 33) as u32
         };
-        let mut units = Units::new(columns, bins);
-        for _ in 0..4 {
-            let counts: Vec<u32> = (0..columns * bins)
-                .map(|_| if next() % 3 == 0 { 10 + next() % 90 } else { 0 })
+        for rows in [1usize, 3] {
+            let cells = columns * rows;
+            let mut units = Units::new(cells, bins);
+            for _ in 0..4 {
+                let counts: Vec<u32> = (0..cells * bins)
+                    .map(|_| if next() % 3 == 0 { 10 + next() % 90 } else { 0 })
+                    .collect();
+                let mut x = vec![0.0f32; cells * bins + POSE_DIMS];
+                let pixels: u32 = counts.iter().sum();
+                histogram_features(&counts, u64::from(pixels), &mut x[..cells * bins]);
+                units.push(&x);
+            }
+            let counts: Vec<u32> = (0..cells * bins)
+                .map(|_| if next() % 2 == 0 { next() % 60 } else { 0 })
                 .collect();
-            let mut x = vec![0.0f32; columns * bins + POSE_DIMS];
-            let pixels: u32 = counts.iter().sum();
-            histogram_features(&counts, u64::from(pixels), &mut x[..columns * bins]);
-            units.push(&x);
-        }
-        let counts: Vec<u32> = (0..columns * bins)
-            .map(|_| if next() % 2 == 0 { next() % 60 } else { 0 })
-            .collect();
-        let scale = StripScale {
-            alpha: 0.5,
-            strip_pixels: f64::from(counts.iter().sum::<u32>()) / columns as f64,
-            bins,
-        };
-        let candidates = [2, 0, 3, 1];
-        let mut cache = StripCache::default();
-        cache.fill(&units, &candidates, &scale);
-        let frame: Vec<FrameStrip> = counts
-            .chunks_exact(bins)
-            .map(|s| FrameStrip::new(s, &scale))
-            .collect();
-        for shift in 0..=3 {
-            let mut side = SideBySide::default();
-            side.fill(&frame, shift);
-            let matched = match_strips(&frame, &side, &candidates, &cache, shift);
-            for (k, m) in matched.iter().enumerate() {
-                let mut best = (f64::INFINITY, 0, 0);
-                for &u in &candidates {
-                    for j in k.saturating_sub(shift)..=(k + shift).min(columns - 1) {
-                        let kl = cache.kl(&frame[k], u, j);
-                        if kl < best.0 {
-                            best = (kl, u, j);
+            let scale = StripScale {
+                alpha: 0.5,
+                strip_pixels: f64::from(counts.iter().sum::<u32>()) / cells as f64,
+                bins,
+            };
+            let candidates = [2, 0, 3, 1];
+            let mut cache = StripCache::default();
+            cache.fill(&units, &candidates, &scale);
+            let frame: Vec<FrameStrip> = counts
+                .chunks_exact(bins)
+                .map(|s| FrameStrip::new(s, &scale))
+                .collect();
+            for (shift, vertical_shift) in
+                (0..=4).flat_map(|s| (0..rows.min(3)).map(move |v| (s, v)))
+            {
+                let grid = Grid {
+                    columns,
+                    rows,
+                    shift,
+                    vertical_shift,
+                };
+                let what = format!("rows {rows} shift {shift} vertical {vertical_shift}");
+                let near = |k: usize| {
+                    (0..cells).filter(move |&j| within(k, j, columns, shift, vertical_shift))
+                };
+                assert!(grid.near(0).eq(near(0)) && grid.near(cells - 1).eq(near(cells - 1)));
+                let mut side = SideBySide::default();
+                side.fill(&frame, &grid);
+                let matched = match_strips(&frame, &side, &candidates, &cache, &grid);
+                for (k, m) in matched.iter().enumerate() {
+                    let mut best = (f64::INFINITY, 0, 0);
+                    for &u in &candidates {
+                        for j in near(k) {
+                            let kl = cache.kl(&frame[k], u, j);
+                            if kl < best.0 {
+                                best = (kl, u, j);
+                            }
                         }
                     }
+                    assert_eq!((m.unit, m.strip), (best.1, best.2), "{what} strip {k}");
+                    assert!(
+                        (m.score - best.0.max(0.0)).abs() < 1e-4 * best.0.abs().max(1.0),
+                        "{what} strip {k}: {} against {}",
+                        m.score,
+                        best.0
+                    );
                 }
-                assert_eq!(
-                    (m.unit, m.strip),
-                    (best.1, best.2),
-                    "shift {shift} strip {k}"
+                // Relit a step brighter: each strip against the strips of the unit it matched,
+                // relit, pair by pair.
+                let mut relit = RelitCache::default();
+                let mut relit_matched = matched.clone();
+                match_relit(
+                    &frame,
+                    &side,
+                    &mut relit_matched,
+                    &grid,
+                    1,
+                    &mut relit,
+                    &units,
+                    &scale,
+                    3,
                 );
-                assert!(
-                    (m.score - best.0.max(0.0)).abs() < 1e-4 * best.0.abs().max(1.0),
-                    "shift {shift} strip {k}: {} against {}",
-                    m.score,
-                    best.0
-                );
-            }
-            // Relit a step brighter: each strip against the strips of the unit it matched,
-            // relit, pair by pair.
-            let mut relit = RelitCache::default();
-            let mut relit_matched = matched.clone();
-            match_relit(
-                &frame,
-                &side,
-                &mut relit_matched,
-                shift,
-                1,
-                &mut relit,
-                &units,
-                &scale,
-                3,
-            );
-            for (k, (m, was)) in relit_matched.iter().zip(&matched).enumerate() {
-                let mut best = (was.score, was.strip, was.light);
-                for j in k.saturating_sub(shift)..=(k + shift).min(columns - 1) {
-                    let kl = relit.get(&units, was.unit, j, 1, 3, &scale).kl(&frame[k]);
-                    if kl.max(0.0) < best.0 {
-                        best = (kl.max(0.0), j, light_of(1));
+                for (k, (m, was)) in relit_matched.iter().zip(&matched).enumerate() {
+                    let mut best = (was.score, was.strip, was.light);
+                    for j in near(k) {
+                        let kl = relit.get(&units, was.unit, j, 1, 3, &scale).kl(&frame[k]);
+                        if kl.max(0.0) < best.0 {
+                            best = (kl.max(0.0), j, light_of(1));
+                        }
                     }
+                    assert_eq!(m.unit, was.unit, "{what} strip {k}");
+                    assert_eq!((m.strip, m.light), (best.1, best.2), "{what} strip {k}");
+                    assert!(
+                        (m.score - best.0).abs() < 1e-4 * best.0.abs().max(1.0),
+                        "{what} strip {k} relit: {} against {}",
+                        m.score,
+                        best.0
+                    );
                 }
-                assert_eq!(m.unit, was.unit, "shift {shift} strip {k}");
-                assert_eq!(
-                    (m.strip, m.light),
-                    (best.1, best.2),
-                    "shift {shift} strip {k}"
-                );
-                assert!(
-                    (m.score - best.0).abs() < 1e-4 * best.0.abs().max(1.0),
-                    "shift {shift} strip {k} relit: {} against {}",
-                    m.score,
-                    best.0
-                );
             }
         }
     }

@@ -113,6 +113,7 @@ fn strips_match_a_shifted_view_and_point_at_the_new_strip() {
     let strips = Scoring::Strips {
         neighbors: 4,
         shift: 1,
+        vertical_shift: 0,
         light_tolerance: 0.0,
     };
     // The camera turned by one strip: each strip finds its match one to the right.
@@ -139,6 +140,7 @@ fn strips_match_a_shifted_view_and_point_at_the_new_strip() {
     let rigid = Scoring::Strips {
         neighbors: 4,
         shift: 0,
+        vertical_shift: 0,
         light_tolerance: 0.0,
     };
     assert!(
@@ -221,6 +223,7 @@ fn strips_relit_to_the_frames_light_match_it() {
     let scoring = |light_tolerance| Scoring::Strips {
         neighbors: 4,
         shift: 0,
+        vertical_shift: 0,
         light_tolerance,
     };
     let rigid = m
@@ -263,6 +266,7 @@ fn the_probed_light_is_the_frames_over_the_gain_it_was_binned_with() {
     let scoring = Scoring::Strips {
         neighbors: 4,
         shift: 1,
+        vertical_shift: 0,
         light_tolerance: 0.15,
     };
     // As in a pipeline: each frame is binned with the gain that undoes the light measured
@@ -309,6 +313,7 @@ fn the_probed_light_is_the_frames_over_the_gain_it_was_binned_with() {
             Scoring::Strips {
                 neighbors: 4,
                 shift: 1,
+                vertical_shift: 0,
                 light_tolerance: 0.0,
             },
             LightMode::Relight,
@@ -449,6 +454,7 @@ fn a_full_memory_merges_the_closest_units_and_stays_within_its_budget() {
                 Scoring::Strips {
                     neighbors: 8,
                     shift: 0,
+                    vertical_shift: 0,
                     light_tolerance: 0.0,
                 },
                 LightMode::Off,
@@ -473,7 +479,7 @@ fn dense_strip_score(
     n: usize,
     shift: usize,
 ) -> f64 {
-    let alpha = features::strip_smoothing(columns as u32);
+    let alpha = features::strip_smoothing(columns);
     let strip_pixels = pixels as f64 / columns as f64;
     let mut worst: f64 = 0.0;
     for k in 0..columns {
@@ -560,6 +566,7 @@ fn compact_units_score_as_dense_ones_within_the_quantisation() {
     let scoring = Scoring::Strips {
         neighbors: 6,
         shift: 1,
+        vertical_shift: 0,
         light_tolerance: 0.0,
     };
     let mut largest: f64 = 0.0;
@@ -690,6 +697,7 @@ fn a_pose_too_far_out_is_an_error_for_learning_and_scoring_and_changes_nothing()
     let strips = Scoring::Strips {
         neighbors: 4,
         shift: 1,
+        vertical_shift: 0,
         light_tolerance: 0.0,
     };
     let units = m.units();

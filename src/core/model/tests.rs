@@ -5,13 +5,20 @@ use super::*;
 use crate::core::gng::SplitMix;
 
 fn trained_with(growth: Growth) -> Memory {
+    trained_cells(growth, 1)
+}
+
+/// Trained on histograms of 2 strips of 2³ bins, each cut into `rows`.
+fn trained_cells(growth: Growth, rows: u32) -> Memory {
     let hist = HistogramParams {
         bins: 2,
         columns: 2,
+        rows,
         ..HistogramParams::default()
     };
+    let dims = hist.len();
     let layout = FeatureLayout {
-        hist_dims: 16,
+        hist_dims: dims,
         pose_weight: 2.0,
         orientation_weight: 0.5,
     };
@@ -28,7 +35,7 @@ fn trained_with(growth: Growth) -> Memory {
     );
     let mut rng = SplitMix(2);
     for i in 0..2000 {
-        let counts: Vec<u32> = (0..16).map(|_| (rng.next_u64() % 50) as u32).collect();
+        let counts: Vec<u32> = (0..dims).map(|_| (rng.next_u64() % 50) as u32).collect();
         let total = counts.iter().map(|&c| u64::from(c)).sum();
         let pose = crate::core::pose::Pose {
             position: [rng.signed_unit() as f64, 0.0, 1.0],
@@ -387,7 +394,7 @@ fn thumbnails_make_a_version_4_model_and_their_absence_a_version_3_one() {
     m.set_thumbnail(0, jpeg(1), 0.25);
     m.set_thumbnail(m.units() - 1, jpeg(2), 1.5);
     let v4 = encode(&m);
-    assert_eq!(u32::from_le_bytes(v4[8..12].try_into().unwrap()), VERSION);
+    assert_eq!(u32::from_le_bytes(v4[8..12].try_into().unwrap()), 4);
     let again = decode(&v4).unwrap();
     assert_eq!(again.thumbnails(), m.thumbnails());
     assert_eq!(encode(&again), v4);
@@ -407,4 +414,37 @@ fn thumbnails_make_a_version_4_model_and_their_absence_a_version_3_one() {
     not_jpeg[n..].copy_from_slice(&crc.to_le_bytes());
     let err = decode(&not_jpeg).unwrap_err();
     assert!(err.to_string().contains("not a JPEG"), "{err}");
+}
+
+#[test]
+fn a_model_of_cells_is_version_5_and_round_trips() {
+    for with_thumbnails in [false, true] {
+        let mut m = trained_cells(Growth::Gwr { fraction: 0.5 }, 3);
+        if with_thumbnails {
+            m.set_thumbnail(1, vec![0xFF, 0xD8, 0xFF, 0xE0, 7], 0.5);
+        }
+        let bytes = encode(&m);
+        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 5);
+        assert_eq!(u32::from_le_bytes(bytes[124..128].try_into().unwrap()), 3);
+        let back = decode(&bytes).unwrap();
+        assert_eq!(back.histogram.rows, 3);
+        assert!(
+            back.gng() == m.gng(),
+            "the network differs after a round trip"
+        );
+        assert_eq!(back.thumbnails(), m.thumbnails());
+        assert_eq!(encode(&back), bytes);
+        for len in (0..bytes.len()).step_by(5) {
+            assert!(decode(&bytes[..len]).is_err(), "{len} bytes accepted");
+        }
+        // Rows that do not fit the units' dimensions, or out of range, are refused by name,
+        // with a valid checksum.
+        for (rows, why) in [
+            (2, "cells of 2³ bins need"),
+            (9, "rows = 9 is outside 1..=8"),
+        ] {
+            let err = decode(&patched(&bytes, 124, rows)).unwrap_err().to_string();
+            assert!(err.contains(why), "rows {rows}: {err}");
+        }
+    }
 }
