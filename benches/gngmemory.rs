@@ -7,7 +7,8 @@
 //   pose by scanning every unit, in the same run; with the light followed upstream too;
 // - a `detect` frame at 500 units with the strips cut into 1 to 5 rows of cells (colorhist
 //   `rows`), each cell holding as many bins as a whole strip does (more than a real cell of a
-//   fraction of the pixels would: a bound on the cost), with the light followed;
+//   fraction of the pixels would: a bound on the cost), and at 5 rows with each cell holding
+//   2/5 of them, as the photographic room's do (plugin-docs/gngmemory.md), the light followed;
 // - a `learn` frame into 10,000 units;
 // - loading a model of 100,000 units, against reading its file, and the heap it holds (counted
 //   by this benchmark's allocator).
@@ -83,20 +84,38 @@ fn layout(rows: usize) -> FeatureLayout {
     }
 }
 
-/// Row `row` of `rows` of strip `index` of the panorama the walk sees: a dozen dominant colours
-/// and a tail of rare ones, about 100 bins in all, the same every time it is asked for.
-fn panorama_cell(index: usize, row: usize, rows: usize) -> Vec<u32> {
+/// How the strips are cut: into `rows` cells, each holding `share` of the bins a whole strip
+/// holds.
+#[derive(Clone, Copy)]
+struct Cells {
+    rows: usize,
+    share: f64,
+}
+
+/// Whole strips.
+const STRIP: Cells = Cells {
+    rows: 1,
+    share: 1.0,
+};
+
+/// Row `row` of strip `index` of the panorama the walk sees, cut as `cells` says: a dozen
+/// dominant colours and a tail of rare ones, about 100 bins in all for a whole strip, the same
+/// every time it is asked for.
+fn panorama_cell(index: usize, row: usize, cells: Cells) -> Vec<u32> {
+    let rows = cells.rows;
     let mut rng = SplitMix(index as u64 ^ 0x5eed_0000 ^ ((row as u64) << 40));
     let mut h = vec![0u32; BINS];
     let pixels = STRIP_PIXELS / rows as u32;
     let mut left = pixels;
-    for _ in 0..90 {
+    let rare = (90.0 * cells.share).round() as usize;
+    let dominant = ((11.0 * cells.share).round() as usize).max(2);
+    for _ in 0..rare {
         let bin = (rng.next_u64() % BINS as u64) as usize;
         let n = ((rng.next_u64() % 8) as u32 + 1).min(left);
         h[bin] += n;
         left -= n;
     }
-    for _ in 0..11 {
+    for _ in 0..dominant {
         let bin = (rng.next_u64() % BINS as u64) as usize;
         let n = ((rng.next_u64() % (1200 / rows as u64)) as u32).min(left);
         h[bin] += n;
@@ -109,11 +128,11 @@ fn panorama_cell(index: usize, row: usize, rows: usize) -> Vec<u32> {
 /// The view `i` steps along the walk: strips i … i + 11 of the panorama (the camera pans a
 /// strip a step) in `rows` rows, each bin's count off by up to ±10 % (a frame, `noise`) and
 /// each cell still holding its pixels, as the histogram.
-fn view(i: usize, rows: usize, noise: Option<&mut SplitMix>) -> (Vec<u32>, u64) {
-    let mut h: Vec<u32> = (0..rows)
-        .flat_map(|r| (0..STRIPS).flat_map(move |k| panorama_cell(i + k, r, rows)))
+fn view(i: usize, cells: Cells, noise: Option<&mut SplitMix>) -> (Vec<u32>, u64) {
+    let mut h: Vec<u32> = (0..cells.rows)
+        .flat_map(|r| (0..STRIPS).flat_map(move |k| panorama_cell(i + k, r, cells)))
         .collect();
-    let pixels = STRIP_PIXELS / rows as u32;
+    let pixels = STRIP_PIXELS / cells.rows as u32;
     if let Some(rng) = noise {
         for strip in h.chunks_exact_mut(BINS) {
             for c in strip.iter_mut().filter(|c| **c > 0) {
@@ -150,17 +169,18 @@ fn walk_pose(i: usize, units: usize, side: f64) -> Pose {
 /// A memory of `units` views along a walk over a site that grows with it (a bigger site needs
 /// more views: 10 cm between them), each joined to the next and calibrated with 10 scores.
 fn memory(units: usize, rng: &mut SplitMix) -> Memory {
-    memory_of_cells(units, 1, rng)
+    memory_of_cells(units, STRIP, rng)
 }
 
-/// `memory` with the strips in `rows` rows of cells.
-fn memory_of_cells(units: usize, rows: usize, rng: &mut SplitMix) -> Memory {
+/// `memory` with the strips cut into `cells`.
+fn memory_of_cells(units: usize, cells: Cells, rng: &mut SplitMix) -> Memory {
+    let rows = cells.rows;
     let side = (units as f64).sqrt() * 0.1;
     let dims = STRIPS * rows * BINS;
     let mut store = Units::new(STRIPS * rows, BINS);
     let mut x = vec![0.0f32; layout(rows).dim()];
     for i in 0..units {
-        let (h, total) = view(i, rows, None);
+        let (h, total) = view(i, cells, None);
         histogram_features(&h, total, &mut x[..dims]);
         pose_features(&walk_pose(i, units, side), &layout(rows), &mut x[dims..]);
         store.push(&x);
@@ -205,13 +225,13 @@ fn memory_of_cells(units: usize, rows: usize, rng: &mut SplitMix) -> Memory {
 /// 3 cm beside the poses it was learnt at: consecutive frames meet much the same units, as a
 /// camera's do. `jump` steps apart instead, each frame is at a place the last did not see.
 fn frames_along(units: usize, jump: usize, rng: &mut SplitMix) -> Vec<(Vec<u32>, u64, Pose)> {
-    frames_of_cells(units, 1, jump, rng)
+    frames_of_cells(units, STRIP, jump, rng)
 }
 
-/// `frames_along` with the strips in `rows` rows of cells.
+/// `frames_along` with the strips cut into `cells`.
 fn frames_of_cells(
     units: usize,
-    rows: usize,
+    cells: Cells,
     jump: usize,
     rng: &mut SplitMix,
 ) -> Vec<(Vec<u32>, u64, Pose)> {
@@ -220,7 +240,7 @@ fn frames_of_cells(
     (0..64)
         .map(|k| {
             let i = (start + k * jump) % (units - STRIPS);
-            let (h, total) = view(i, rows, Some(rng));
+            let (h, total) = view(i, cells, Some(rng));
             let mut p = walk_pose(i, units, side);
             p.position[0] += 0.03;
             (h, total, p)
@@ -321,9 +341,16 @@ fn bench_detect_cells(c: &mut Criterion) {
     let mut group = c.benchmark_group("gngmemory-detect-cells");
     group.measurement_time(Duration::from_secs(5));
     let units = 500;
-    for rows in 1..=5 {
-        let mut m = memory_of_cells(units, rows, &mut rng);
-        let frames = frames_of_cells(units, rows, 1, &mut rng);
+    let cases = (1..=5)
+        .map(|rows| Cells { rows, share: 1.0 })
+        .chain([Cells {
+            rows: 5,
+            share: 0.4,
+        }]);
+    for cells in cases {
+        let Cells { rows, share } = cells;
+        let mut m = memory_of_cells(units, cells, &mut rng);
+        let frames = frames_of_cells(units, cells, 1, &mut rng);
         let light = LightMode::Upstream { gain: Gain::ONE };
         for f in &frames {
             detect(&mut m, f, light);
@@ -331,7 +358,9 @@ fn bench_detect_cells(c: &mut Criterion) {
         let mut i = 0;
         group.bench_with_input(
             BenchmarkId::new(
-                format!("detect frame, 12 strips x {rows} rows, light followed"),
+                format!(
+                    "detect frame, 12 strips x {rows} rows, cells of {share} of a strip's bins, light followed"
+                ),
                 units,
             ),
             &units,

@@ -327,9 +327,11 @@ impl BackProjector {
             return;
         }
         let density = self.method == Method::Density;
+        // With density: the columns whose weights are kept (the runs' and r either side).
+        let (xa, xb) = self.density_columns(w, h);
         if density {
             // Every row is written below.
-            self.weight.resize(w * h, 0);
+            self.weight.resize((xb - xa) * h, 0);
         }
         let rows = self.params.rows;
         for y in 0..h {
@@ -352,39 +354,47 @@ impl BackProjector {
                 }
             }
             if density {
-                self.weight[y * w..(y + 1) * w].copy_from_slice(&self.row_mask);
+                let span = xb - xa;
+                self.weight[y * span..(y + 1) * span].copy_from_slice(&self.row_mask[xa..xb]);
             } else {
                 self.hold_row(y, w, hold);
             }
         }
         if density {
-            self.dense_rows(w, h, hold);
+            self.dense_rows(w, h, (xa, xb), hold);
         }
     }
 
-    /// With `Method::Density`, from the weights of every pixel (`weight`): each row of the mask,
-    /// the pixels whose (2r + 1)² neighbourhood, clipped to the frame, has a mean weight of at
-    /// least `DENSITY`, held and into `spans`.
-    fn dense_rows(&mut self, w: usize, h: usize, hold: u16) {
+    /// The columns the density mask can reach: those of the runs of flagged strips, and r
+    /// (`density_radius`) either side, within the frame. Outside them every weight is 0, and
+    /// so is the mask further than r from them.
+    fn density_columns(&self, w: usize, h: usize) -> (usize, usize) {
+        let (r, columns) = (density_radius(w, h), self.params.columns as usize);
+        match (self.runs.first(), self.runs.last()) {
+            (Some(first), Some(last)) => (
+                strip_columns(first.strips.start, w, columns)
+                    .start
+                    .saturating_sub(r),
+                (strip_columns(last.strips.end - 1, w, columns).end + r).min(w),
+            ),
+            _ => (0, 0),
+        }
+    }
+
+    /// With `Method::Density`, from the weights of columns `xa..xb` of every row (`weight`,
+    /// `density_columns`): each row of the mask, the pixels whose (2r + 1)² neighbourhood,
+    /// clipped to the frame, has a mean weight of at least `DENSITY`, held and into `spans`.
+    fn dense_rows(&mut self, w: usize, h: usize, (xa, xb): (usize, usize), hold: u16) {
         let r = density_radius(w, h);
-        // Weights are 0 outside the runs of flagged strips, and so is the mask further than r
-        // from them: only columns xa..xb are summed.
-        let columns = self.params.columns as usize;
-        let (first, last) = (&self.runs[0], &self.runs[self.runs.len() - 1]);
-        let xa = strip_columns(first.strips.start, w, columns)
-            .start
-            .saturating_sub(r);
-        let xb = (strip_columns(last.strips.end - 1, w, columns).end + r).min(w);
         let span = xb - xa;
         // Each row's sums over 2r + 1 columns, then a running sum of those down the columns.
         self.row_sums.clear();
         self.row_sums.resize(span * h, 0);
         for (weights, sums) in self
             .weight
-            .chunks_exact(w)
+            .chunks_exact(span)
             .zip(self.row_sums.chunks_exact_mut(span))
         {
-            let weights = &weights[xa..xb];
             let mut sum: u32 = weights[..r.min(span)].iter().map(|&v| u32::from(v)).sum();
             for x in 0..span {
                 if x + r < span {

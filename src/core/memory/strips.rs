@@ -465,16 +465,19 @@ fn cross_generic(
 /// A relit strip: unit, strip, light step.
 type RelitKey = (u32, u32, i32);
 
-/// Strips of units relit to a light, filled as frames need them; at most `MAX_RELIT_STRIPS`.
+/// Strips of units relit to a light, filled as frames need them; at most the strips of
+/// `MAX_RELIT_UNITS` units.
 #[derive(Clone, Debug, Default)]
 pub struct RelitCache {
     scale: Option<StripScale>,
     strips: HashMap<RelitKey, RelitStrip>,
 }
 
-/// Relit strips kept, at most: light drifts slowly, so the strips of the units in view at the
-/// current step, and a few steps around it.
-pub const MAX_RELIT_STRIPS: usize = 4096;
+/// Units whose relit strips are kept, at most: light drifts slowly, so the strips of the units
+/// in view at the current step, and a few steps around it (the light's probe alone relights
+/// the 48 neighbours' strips at three steps). Counted in units, not strips: a bound in strips
+/// that fits 12 strips a unit was overrun by 60 cells at every frame, and refilled.
+pub const MAX_RELIT_UNITS: usize = 340;
 
 impl RelitCache {
     /// Strip `k` of `unit` relit to light step `step`.
@@ -487,7 +490,9 @@ impl RelitCache {
         bins_per_channel: usize,
         scale: &StripScale,
     ) -> &RelitStrip {
-        if self.scale.as_ref() != Some(scale) || self.strips.len() > MAX_RELIT_STRIPS {
+        if self.scale.as_ref() != Some(scale)
+            || self.strips.len() > MAX_RELIT_UNITS * units.columns()
+        {
             self.strips.clear();
             self.scale = Some(*scale);
         }
