@@ -156,7 +156,11 @@ fn a_model_without_thumbnails_still_works_and_its_events_have_no_reference() {
     let d = dir("none");
     let model = d.join("m.gng");
     learn(&model, "thumbnails=false");
-    assert_eq!(version(&model), 5, "cells without thumbnails: still format 5");
+    assert_eq!(
+        version(&model),
+        5,
+        "cells without thumbnails: still format 5"
+    );
     let memory = gstnovelty::core::model::load(&model).unwrap();
     assert!(memory.thumbnails().is_empty());
     let (out, end, snaps) = detect_events(&d, &model);
