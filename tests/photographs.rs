@@ -250,6 +250,21 @@ struct Walks {
     moved: Vec<Walk>,
 }
 
+impl Walks {
+    /// `measure` of `config` on these walks.
+    fn measure(&self, config: &Config, dir: &Path) -> Figures {
+        measure(
+            config,
+            dir,
+            &self.learn,
+            &self.calibration,
+            &self.unchanged,
+            &self.objects,
+            &self.moved,
+        )
+    }
+}
+
 fn walks(dir: &Path) -> Walks {
     let site = PhotoSite::new(Recording::default()).unwrap_or_else(|e| panic!("{e}"));
     let learn = walk(dir, "learn", site.learn_walk());
@@ -481,15 +496,7 @@ fn insertion_threshold_sweep() {
             &format!("insertion-threshold={fraction}"),
             true,
         );
-        let f = measure(
-            &config,
-            &dir,
-            &w.learn,
-            &w.calibration,
-            &w.unchanged,
-            &w.objects,
-            &w.moved,
-        );
+        let f = w.measure(&config, &dir);
         println!(
             "| {fraction} | {} | {:.2} MiB | {:.1} / {:.1} % | {:.2} % | {:.1} % |",
             f.units,
@@ -526,15 +533,7 @@ fn resolution_sweep() {
     ];
     let mut native_recall = None;
     for config in configs {
-        let f = measure(
-            &config,
-            &dir,
-            &w.learn,
-            &w.calibration,
-            &w.unchanged,
-            &w.objects,
-            &w.moved,
-        );
+        let f = w.measure(&config, &dir);
         let native = *native_recall.get_or_insert(f.recall_1);
         let (width, height) = config.scale.unwrap_or((320, 240));
         println!(
@@ -765,15 +764,7 @@ fn cells_sweep() {
             &format!("vertical-shift={vertical}"),
             true,
         );
-        let f = measure(
-            &config,
-            &dir,
-            &w.learn,
-            &w.calibration,
-            &w.unchanged,
-            &w.objects,
-            &w.moved,
-        );
+        let f = w.measure(&config, &dir);
         let model = dir.join(format!("{}.gng", config.name));
         let [mut paper, mut masks] = [MaskFigures::default(); 2];
         for (m, _) in object_masks(&config, &model, &w.objects, "method=paper") {
