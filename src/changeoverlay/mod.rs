@@ -5,8 +5,11 @@
  * Shows where in the image the change is: the paper's Algorithm 2. For a frame that
  * `gngmemory` judged changed, it compares, bin by bin, the frame's histogram
  * (`GstNoveltyHistogramMeta`) with the one the memory expected (`GstNoveltyScoreMeta`);
- * the pixels whose colour falls in a bin with a relative excess above `ratio-threshold` form
- * the change mask, and its 8-connected regions of at least `min-area` pixels are painted,
+ * the bins with a relative excess above `ratio-threshold`, in the cells `gngmemory` found
+ * changed, are flagged. With `method=paper` every pixel of a flagged bin is in the change
+ * mask; with `method=density` (the default) the pixels whose neighbourhood is mostly the
+ * unexpected share of flagged bins are. The mask's 8-connected regions of at least
+ * `min-area` pixels are painted,
  * reported as `GstVideoRegionOfInterestMeta`s (roi type `novelty-change`) and in a
  * `novelty-regions` element message.
  *

@@ -6,7 +6,9 @@
  * buffer as a `GstNoveltyHistogramMeta`; the pixels pass through untouched.
  *
  * Each frame is blurred with a (2·blur+1)² box, each of R, G and B is quantised into `bins`
- * equal bins and the pixels are counted, one histogram per vertical strip (`columns`). YUV
+ * equal bins and the pixels are counted, one histogram per cell: `columns` vertical strips,
+ * each cut into `rows` (by default 12 strips of 5 cells; `columns=1 rows=1` is the paper's
+ * whole frame). YUV
  * input (I420, NV12, YUY2) is converted to RGB per pixel with the stream's colorimetry, so no
  * `videoconvert` is needed in front and a model learnt from RGB works on YUV.
  *

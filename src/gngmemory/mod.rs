@@ -19,9 +19,10 @@
  * paper's, a unit every `lambda` frames. Units are kept sparse and quantised, and the memory
  * stays within `memory-budget` by merging its closest units.
  *
- * `scoring=strips` (with `colorhist columns=12`) scores each vertical strip against the strips
- * of the `neighbors` units nearest in pose, shifted by up to `shift` strips, and the frame as
- * its worst strip: tolerant of the view shifts of a moving camera. With `light-tolerance`, the
+ * `scoring=strips` (with `colorhist columns=12 rows=5`) scores each cell against the cells
+ * of the `neighbors` units nearest in pose, shifted by up to `shift` strips and
+ * `vertical-shift` rows, and the frame as its worst cell: tolerant of the view shifts of a
+ * moving camera. With `light-tolerance`, the
  * frame's light relative to the memory is measured and, for `colorhist normalize=memory`, sent
  * upstream as a `novelty-light` event whose `gain` colorhist bins the next frames with.
  *
