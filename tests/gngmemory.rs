@@ -1194,6 +1194,29 @@ fn detect_without_calibration_needs_a_threshold() {
         (total - (W * H) as f32).abs() < 1.0,
         "expected counts sum to {total}"
     );
+    // The message names the worst cell and its match, and the match's shift across and down
+    // (cells are numbered row after row of the 12 strips), as the meta has them.
+    let r = run_pass(
+        &frames[..3],
+        None,
+        &format!(
+            "mode=detect model-location=\"{}\" message=all",
+            model.display()
+        ),
+    );
+    assert!(r.error.is_none(), "{:?}", r.error);
+    let (m, s) = (&r.messages[1], r.scores[1].as_ref().unwrap());
+    let k = m.get::<u32>("strip").unwrap();
+    assert_eq!(Some(k as usize), s.worst_strip());
+    let j = m.get::<u32>("match-strip").unwrap();
+    assert_eq!(j, s.strips[k as usize].strip);
+    assert_eq!(
+        m.get::<u32>("match-unit").unwrap(),
+        s.strips[k as usize].unit
+    );
+    let (k, j) = (k as i32, j as i32);
+    assert_eq!(m.get::<i32>("shift").unwrap(), j % 12 - k % 12);
+    assert_eq!(m.get::<i32>("vertical-shift").unwrap(), j / 12 - k / 12);
 }
 
 #[test]

@@ -9,7 +9,7 @@ use std::ops::Range;
 
 use crate::core::frame::Frame;
 use crate::core::histogram::{
-    Gain, HistogramError, HistogramParams, Histogrammer, strip_columns, strip_of,
+    Gain, HistogramError, HistogramParams, Histogrammer, MAX_COLUMNS, strip_columns, strip_of,
 };
 use crate::core::paint::Area;
 
@@ -126,6 +126,7 @@ pub struct BackProjector {
     // With `Method::Density`: each pixel's weight, and its row's sums over the neighbourhood.
     weight: Vec<u8>,
     row_sums: Vec<u16>,
+    column_sums: Vec<u32>,
     // Per strip, the run of `runs` it lies in: None for a strip with no flagged bin, whose
     // pixels cannot be in the mask and are not binned.
     strip_run: Vec<Option<usize>>,
@@ -183,6 +184,7 @@ impl BackProjector {
             method: Method::Paper,
             weight: Vec::new(),
             row_sums: Vec::new(),
+            column_sums: Vec::new(),
             strip_run: Vec::new(),
             runs: Vec::new(),
             run_bins: Vec::new(),
@@ -248,23 +250,27 @@ impl BackProjector {
         let span = n.next_power_of_two();
         self.flags.clear();
         self.flags.resize(self.params.cells() * span, 0);
-        let mut flagged = vec![false; columns];
+        let mut flagged = [false; MAX_COLUMNS as usize];
         for (k, flags) in self.flags.chunks_exact_mut(span).enumerate() {
             let cell = excess.get(k * n..).unwrap_or_default();
             for (f, &e) in flags.iter_mut().zip(cell.iter().take(n)) {
-                *f = match self.method {
-                    _ if e <= tau => 0,
-                    Method::Paper => 1,
-                    // The share of the bin's pixels that the memory did not expect: with an
-                    // excess of (a − e) / (e + 1), about (a − e) / a.
-                    Method::Density => ((255.0 * e / (1.0 + e)).round() as u8).max(1),
+                // Not flagged unless over τ (a NaN excess included).
+                *f = if e > tau {
+                    match self.method {
+                        Method::Paper => 1,
+                        // The share of the bin's pixels that the memory did not expect: with
+                        // an excess of (a − e) / (e + 1), about (a − e) / a.
+                        Method::Density => ((255.0 * e / (1.0 + e)).round() as u8).max(1),
+                    }
+                } else {
+                    0
                 };
                 flagged[k % columns] |= e > tau;
             }
         }
         self.strip_run.clear();
         self.runs.clear();
-        for (k, &any) in flagged.iter().enumerate() {
+        for (k, &any) in flagged[..columns].iter().enumerate() {
             if !any {
                 self.strip_run.push(None);
                 continue;
@@ -388,7 +394,7 @@ impl BackProjector {
         let r = density_radius(w, h);
         let span = xb - xa;
         // Each row's sums over 2r + 1 columns, then a running sum of those down the columns.
-        self.row_sums.clear();
+        // Every sum is written below.
         self.row_sums.resize(span * h, 0);
         for (weights, sums) in self
             .weight
@@ -406,7 +412,9 @@ impl BackProjector {
                 sums[x] = sum as u16;
             }
         }
-        let mut column = vec![0u32; span];
+        let mut column = std::mem::take(&mut self.column_sums);
+        column.clear();
+        column.resize(span, 0);
         for sums in self.row_sums.chunks_exact(span).take(r) {
             for (c, &s) in column.iter_mut().zip(sums) {
                 *c += u32::from(s);
@@ -435,6 +443,7 @@ impl BackProjector {
             }
             self.hold_row(y, w, hold);
         }
+        self.column_sums = column;
     }
 
     /// Holds row `y` of the mask (`row_mask`, 0 or 1 a pixel) for `hold` frames and adds its

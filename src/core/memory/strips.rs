@@ -46,16 +46,6 @@ pub struct Grid {
 }
 
 impl Grid {
-    /// One row of `columns` strips, matched up to `shift` strips away.
-    pub fn strips(columns: usize, shift: usize) -> Self {
-        Grid {
-            columns,
-            rows: 1,
-            shift,
-            vertical_shift: 0,
-        }
-    }
-
     pub fn cells(&self) -> usize {
         self.columns * self.rows
     }
