@@ -32,7 +32,8 @@ use growth::Growth;
 use light::{LightMode, LightTracker, PROBE_STEPS, light_ratio, probe_offset, relight, step_of};
 use pose_index::PoseIndex;
 use strips::{
-    FrameStrip, Grid, RelitCache, SideBySide, StripCache, StripMatch, StripScale, match_strips,
+    FrameStrip, Grid, Relighting, RelitCache, SideBySide, StripCache, StripMatch, StripScale,
+    match_strips,
 };
 use thumbnails::Thumbnails;
 use units::Units;
@@ -650,11 +651,7 @@ impl Memory {
         let mut expected = vec![0.0f64; self.layout.hist_dims];
         let mut relit = Vec::with_capacity(n);
         for (k, (m, e)) in strips.iter().zip(matched.chunks_exact(n)).enumerate() {
-            let share = counts[k * n..(k + 1) * n]
-                .iter()
-                .map(|&c| f64::from(c))
-                .sum::<f64>()
-                / pixels.max(1) as f64;
+            let share = frame[k].pixels as f64 / pixels.max(1) as f64;
             relight(e, self.histogram.bins as usize, m.light, &mut relit);
             for (o, &p) in expected[k * n..(k + 1) * n].iter_mut().zip(&relit) {
                 *o = p * share;
@@ -681,17 +678,14 @@ impl Memory {
         step: i32,
         scale: &StripScale,
     ) {
-        strips::match_relit(
-            frame,
-            &self.side,
-            strips,
-            grid,
-            step,
-            &mut self.relit,
-            self.gng.weights(),
+        let mut relit = Relighting {
+            cache: &mut self.relit,
+            units: self.gng.weights(),
             scale,
-            self.histogram.bins as usize,
-        );
+            bins_per_channel: self.histogram.bins as usize,
+            step,
+        };
+        strips::match_relit(frame, &self.side, strips, grid, &mut relit);
     }
 
     /// The light the frame shows relative to the memory, within 1 ± `PROBE_STEPS` %: each

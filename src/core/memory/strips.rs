@@ -21,6 +21,10 @@ use super::features::{feature_mass, for_nonzero, normalise};
 use super::light::{light_of, relight};
 use super::units::Units;
 
+mod side;
+
+pub use side::{SideBySide, side_by_side};
+
 /// The best match of one strip of a frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StripMatch {
@@ -115,6 +119,8 @@ impl StripScale {
 /// smoothed total, Σ p ln p and L0.
 pub struct FrameStrip<'a> {
     counts: &'a [u32],
+    /// Σ counts: the pixels in the strip.
+    pub pixels: u64,
     total: f64,
     plogp: f64,
     empty_log: f64,
@@ -138,6 +144,7 @@ impl<'a> FrameStrip<'a> {
         plogp += empty as f64 * p0 * p0.ln();
         FrameStrip {
             counts,
+            pixels: sum,
             total,
             plogp,
             empty_log: scale.empty_log(),
@@ -222,13 +229,6 @@ impl CachedUnit {
     fn kl(&self, frame: &FrameStrip, k: usize) -> f64 {
         let (a, b) = (self.starts[k] as usize, self.starts[k + 1] as usize);
         frame.kl(&self.bins[a..b], &self.deltas[a..b], self.sums[k])
-    }
-
-    /// Σ count · δ over the bins of strip `j`, for each of the frame's strips (in one row)
-    /// from `at` on, `SIDE_BY_SIDE` at once (`FrameStrip::kl`'s cross term; `SideBySide::at`).
-    fn cross_side_by_side(&self, side: &SideBySide, j: usize, at: usize) -> [f32; SIDE_BY_SIDE] {
-        let (a, b) = (self.starts[j] as usize, self.starts[j + 1] as usize);
-        cross_side_by_side(&self.bins[a..b], &self.deltas[a..b], side, at)
     }
 
     fn heap_bytes(&self) -> usize {
@@ -388,68 +388,6 @@ impl RelitStrip {
     pub fn kl(&self, frame: &FrameStrip) -> f64 {
         frame.kl(&self.bins, &self.deltas, self.sum)
     }
-
-    fn cross_side_by_side(&self, side: &SideBySide, at: usize) -> [f32; SIDE_BY_SIDE] {
-        cross_side_by_side(&self.bins, &self.deltas, side, at)
-    }
-}
-
-/// Σ count · δ over a strip of the memory held as `bins` with their δ, for each of the
-/// frame's strips laid side by side from `at` on (`SideBySide::at`), `SIDE_BY_SIDE` at once
-/// (`FrameStrip::kl`'s cross term).
-fn cross_side_by_side(
-    bins: &[u16],
-    deltas: &[f32],
-    side: &SideBySide,
-    at: usize,
-) -> [f32; SIDE_BY_SIDE] {
-    #[cfg(target_arch = "x86_64")]
-    if crate::core::simd::has_avx2() {
-        // SAFETY: `has_avx2` is true only when the CPU has AVX2.
-        return unsafe { cross_avx2(bins, deltas, side, at) };
-    }
-    cross_generic(bins, deltas, side, at)
-}
-
-/// `cross_generic` with eight lanes to a vector. The same sums in the same order (no fused
-/// multiply-add), so the same result.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn cross_avx2(bins: &[u16], deltas: &[f32], side: &SideBySide, at: usize) -> [f32; SIDE_BY_SIDE] {
-    cross_generic(bins, deltas, side, at)
-}
-
-#[inline(always)]
-fn cross_generic(
-    bins: &[u16],
-    deltas: &[f32],
-    side: &SideBySide,
-    at: usize,
-) -> [f32; SIDE_BY_SIDE] {
-    let add = |cross: &mut [f32; SIDE_BY_SIDE], bin: u16, d: f32| {
-        let at = usize::from(bin) * side.width + at;
-        let counts: &[f32; SIDE_BY_SIDE] = side.counts[at..at + SIDE_BY_SIDE]
-            .try_into()
-            .expect("SIDE_BY_SIDE counts");
-        for (c, &n) in cross.iter_mut().zip(counts) {
-            *c += n * d;
-        }
-    };
-    // Four sums taken in turn, so that each addition need not wait for the one before (one
-    // sum made the adder's latency, not the loads, the limit).
-    let mut sums = [[0.0f32; SIDE_BY_SIDE]; 4];
-    let mut quads = bins.chunks_exact(4).zip(deltas.chunks_exact(4));
-    for (b, d) in &mut quads {
-        for (sum, (&bin, &d)) in sums.iter_mut().zip(b.iter().zip(d)) {
-            add(sum, bin, d);
-        }
-    }
-    let tail = bins.len() / 4 * 4;
-    for (&bin, &d) in bins[tail..].iter().zip(&deltas[tail..]) {
-        add(&mut sums[0], bin, d);
-    }
-    let [a, b, c, d] = sums;
-    std::array::from_fn(|i| (a[i] + b[i]) + (c[i] + d[i]))
 }
 
 /// A relit strip: unit, strip, light step.
@@ -515,7 +453,6 @@ pub fn match_strips(
     cache: &StripCache,
     grid: &Grid,
 ) -> Vec<StripMatch> {
-    let (columns, shift) = (grid.columns, grid.shift);
     let mut strips: Vec<StripMatch> = (0..frame.len())
         .map(|k| StripMatch {
             score: f64::INFINITY,
@@ -524,39 +461,22 @@ pub fn match_strips(
             light: 1.0,
         })
         .collect();
-    let mut offer = |k: usize, kl: f64, u: usize, j: usize| {
-        if kl < strips[k].score {
-            strips[k] = StripMatch {
-                score: kl,
-                unit: u,
-                strip: j,
-                light: 1.0,
-            };
-        }
-    };
-    if side_by_side(shift) {
-        // Each of a unit's strips read once for the 2·shift + 1 strips of each row of the frame
-        // it is compared with. Offered in the order below, so that ties go the same way.
-        for &u in candidates {
-            let unit = cache.unit(u);
-            for j in 0..frame.len() {
-                let (row, c) = (j / columns, j % columns);
-                for r in grid.near_rows(row) {
-                    let cross = unit.cross_side_by_side(side, j, side.at(r, c));
-                    let near = grid.near_columns(c);
-                    let first = *near.start();
-                    for (kc, &x) in near.zip(&cross[first + shift - c..]) {
-                        let k = r * columns + kc;
-                        offer(k, frame[k].kl_of_cross(f64::from(x), unit.sums[j]), u, j);
-                    }
-                }
-            }
-        }
+    if side_by_side(grid.shift) {
+        let units: Vec<&CachedUnit> = candidates.iter().map(|&u| cache.unit(u)).collect();
+        side::match_side_by_side(side, candidates, &units, grid, &mut strips);
     } else {
-        for (k, frame_strip) in frame.iter().enumerate() {
+        for (k, (m, frame_strip)) in strips.iter_mut().zip(frame).enumerate() {
             for &u in candidates {
                 for j in grid.near(k) {
-                    offer(k, cache.kl(frame_strip, u, j), u, j);
+                    let kl = cache.kl(frame_strip, u, j);
+                    if kl < m.score {
+                        *m = StripMatch {
+                            score: kl,
+                            unit: u,
+                            strip: j,
+                            light: 1.0,
+                        };
+                    }
                 }
             }
         }
@@ -567,124 +487,60 @@ pub fn match_strips(
     strips
 }
 
+/// What relighting the units' strips to one light step takes: the cache of relit strips and
+/// what it fills itself from.
+pub struct Relighting<'a> {
+    pub cache: &'a mut RelitCache,
+    pub units: &'a Units,
+    pub scale: &'a StripScale,
+    pub bins_per_channel: usize,
+    pub step: i32,
+}
+
+impl Relighting<'_> {
+    /// Strip `k` of `unit` relit.
+    pub fn get(&mut self, unit: usize, k: usize) -> &RelitStrip {
+        self.cache.get(
+            self.units,
+            unit,
+            k,
+            self.step,
+            self.bins_per_channel,
+            self.scale,
+        )
+    }
+}
+
 /// Each strip k of the frame against the strips near it (`Grid::near`) of the unit it matched,
-/// relit to light step `step` (`relit`); a better match replaces the strip's. `side` as for
-/// `match_strips`.
-#[allow(clippy::too_many_arguments)]
+/// relit (`relit`); a better match replaces the strip's. `side` as for `match_strips`.
 pub fn match_relit(
     frame: &[FrameStrip],
     side: &SideBySide,
     strips: &mut [StripMatch],
     grid: &Grid,
-    step: i32,
-    relit: &mut RelitCache,
-    units: &Units,
-    scale: &StripScale,
-    bins_per_channel: usize,
+    relit: &mut Relighting,
 ) {
-    let (columns, shift) = (grid.columns, grid.shift);
-    let light = light_of(step);
-    let offer = |m: &mut StripMatch, kl: f64, unit: usize, j: usize| {
-        if kl < m.score {
-            *m = StripMatch {
-                score: kl,
-                unit,
-                strip: j,
-                light,
-            };
-        }
-    };
-    if !side_by_side(shift) {
-        for (k, (m, frame_strip)) in strips.iter_mut().zip(frame).enumerate() {
-            let unit = m.unit;
-            for j in grid.near(k) {
-                let strip = relit.get(units, unit, j, step, bins_per_channel, scale);
-                offer(m, strip.kl(frame_strip).max(0.0), unit, j);
-            }
-        }
+    if side_by_side(grid.shift) {
+        side::relit_side_by_side(side, strips, grid, relit);
         return;
     }
-    // Each relit strip j of a unit read once for each row of the frame's strips near it that
-    // matched that unit; strip k is still offered j in ascending order.
-    let matched: Vec<usize> = strips.iter().map(|m| m.unit).collect();
-    let mut seen = Vec::with_capacity(frame.len());
-    for &unit in &matched {
-        if seen.contains(&unit) {
-            continue;
-        }
-        seen.push(unit);
-        for j in 0..frame.len() {
-            let (row, c) = (j / columns, j % columns);
-            let near = grid.near_columns(c);
-            let row_matched = |r: usize| {
-                matched[r * columns + near.start()..=r * columns + near.end()].contains(&unit)
-            };
-            if !grid.near_rows(row).any(row_matched) {
-                continue;
-            }
-            let strip = relit.get(units, unit, j, step, bins_per_channel, scale);
-            for r in grid.near_rows(row).filter(|&r| row_matched(r)) {
-                let cross = strip.cross_side_by_side(side, side.at(r, c));
-                for kc in near.clone() {
-                    let k = r * columns + kc;
-                    if matched[k] != unit {
-                        continue;
-                    }
-                    let x = f64::from(cross[kc + shift - c]);
-                    offer(
-                        &mut strips[k],
-                        frame[k].kl_of_cross(x, strip.sum).max(0.0),
-                        unit,
-                        j,
-                    );
-                }
+    let light = light_of(relit.step);
+    for (k, (m, frame_strip)) in strips.iter_mut().zip(frame).enumerate() {
+        let unit = m.unit;
+        for j in grid.near(k) {
+            let kl = relit.get(unit, j).kl(frame_strip).max(0.0);
+            if kl < m.score {
+                *m = StripMatch {
+                    score: kl,
+                    unit,
+                    strip: j,
+                    light,
+                };
             }
         }
     }
 }
 
-/// Frame strips compared with one strip of the memory at once: up to this many.
-const SIDE_BY_SIDE: usize = 8;
-
-/// Whether strips are compared side by side at `shift`: the 2·shift + 1 frame strips of a row
-/// that a strip of the memory meets fit in `SIDE_BY_SIDE` lanes.
-pub fn side_by_side(shift: usize) -> bool {
-    2 * shift < SIDE_BY_SIDE
-}
-
-/// A frame's strips side by side: for each bin, its count in every strip (as f32), a row of
-/// cells after another, each row with `shift` empty strips before its first and enough after
-/// its last that `SIDE_BY_SIDE` strips from any strip j − shift of the row can be read at once.
-/// Kept from frame to frame.
-#[derive(Clone, Debug, Default)]
-pub struct SideBySide {
-    counts: Vec<f32>,
-    width: usize,
-    // One row of cells with its padding.
-    stride: usize,
-}
-
-impl SideBySide {
-    /// Lays out `frame`'s strips as `grid` arranges them.
-    pub fn fill(&mut self, frame: &[FrameStrip], grid: &Grid) {
-        self.stride = grid.columns + SIDE_BY_SIDE - 1;
-        self.width = grid.rows * self.stride;
-        let bins = frame.first().map_or(0, |f| f.counts.len());
-        self.counts.clear();
-        self.counts.resize(bins * self.width, 0.0);
-        let (counts, width) = (&mut self.counts, self.width);
-        for (k, strip) in frame.iter().enumerate() {
-            let at = (k / grid.columns) * self.stride + k % grid.columns + grid.shift;
-            for_nonzero(strip.counts, |i, c| counts[i * width + at] = c as f32);
-        }
-    }
-
-    /// Where the frame's strips of row `r` compared with a memory strip of column `c` start:
-    /// strip c − shift of the row (an empty one before the first).
-    fn at(&self, r: usize, c: usize) -> usize {
-        r * self.stride + c
-    }
-}
 impl Memory {
     /// The distributions of the strips' matches, as learnt, strip after strip into `out`: for
     /// the light and the expectation.
@@ -714,165 +570,4 @@ impl Memory {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::core::memory::features::{POSE_DIMS, histogram_features, kl_divergence};
-
-    /// Whether cell `j` is within `shift` strips and `vertical` rows of cell `k`, in a grid of
-    /// `columns` strips: the neighbourhood written out, apart from `Grid::near`.
-    fn within(k: usize, j: usize, columns: usize, shift: usize, vertical: usize) -> bool {
-        (k % columns).abs_diff(j % columns) <= shift
-            && (k / columns).abs_diff(j / columns) <= vertical
-    }
-
-    #[test]
-    fn the_side_by_side_match_finds_what_comparing_pair_by_pair_finds() {
-        // Units of 5 strips (and of 5 × 3 cells) of 27 bins, sparse, and a frame alike; every
-        // shift that runs side by side (0 … 3) and one that does not (4), with vertical shifts
-        // 0 … 2, against D(frame strip ‖ unit strip) taken pair by pair, as learnt and relit.
-        let (columns, bins) = (5usize, 27usize);
-        let mut seed = 7u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 33) as u32
-        };
-        for rows in [1usize, 3] {
-            let cells = columns * rows;
-            let mut units = Units::new(cells, bins);
-            for _ in 0..4 {
-                let counts: Vec<u32> = (0..cells * bins)
-                    .map(|_| if next() % 3 == 0 { 10 + next() % 90 } else { 0 })
-                    .collect();
-                let mut x = vec![0.0f32; cells * bins + POSE_DIMS];
-                let pixels: u32 = counts.iter().sum();
-                histogram_features(&counts, u64::from(pixels), &mut x[..cells * bins]);
-                units.push(&x);
-            }
-            let counts: Vec<u32> = (0..cells * bins)
-                .map(|_| if next() % 2 == 0 { next() % 60 } else { 0 })
-                .collect();
-            let scale = StripScale {
-                alpha: 0.5,
-                strip_pixels: f64::from(counts.iter().sum::<u32>()) / cells as f64,
-                bins,
-            };
-            let candidates = [2, 0, 3, 1];
-            let mut cache = StripCache::default();
-            cache.fill(&units, &candidates, &scale);
-            let frame: Vec<FrameStrip> = counts
-                .chunks_exact(bins)
-                .map(|s| FrameStrip::new(s, &scale))
-                .collect();
-            for (shift, vertical_shift) in
-                (0..=4).flat_map(|s| (0..rows.min(3)).map(move |v| (s, v)))
-            {
-                let grid = Grid {
-                    columns,
-                    rows,
-                    shift,
-                    vertical_shift,
-                };
-                let what = format!("rows {rows} shift {shift} vertical {vertical_shift}");
-                let near = |k: usize| {
-                    (0..cells).filter(move |&j| within(k, j, columns, shift, vertical_shift))
-                };
-                assert!(grid.near(0).eq(near(0)) && grid.near(cells - 1).eq(near(cells - 1)));
-                let mut side = SideBySide::default();
-                side.fill(&frame, &grid);
-                let matched = match_strips(&frame, &side, &candidates, &cache, &grid);
-                for (k, m) in matched.iter().enumerate() {
-                    let mut best = (f64::INFINITY, 0, 0);
-                    for &u in &candidates {
-                        for j in near(k) {
-                            let kl = cache.kl(&frame[k], u, j);
-                            if kl < best.0 {
-                                best = (kl, u, j);
-                            }
-                        }
-                    }
-                    assert_eq!((m.unit, m.strip), (best.1, best.2), "{what} strip {k}");
-                    assert!(
-                        (m.score - best.0.max(0.0)).abs() < 1e-4 * best.0.abs().max(1.0),
-                        "{what} strip {k}: {} against {}",
-                        m.score,
-                        best.0
-                    );
-                }
-                // Relit a step brighter: each strip against the strips of the unit it matched,
-                // relit, pair by pair.
-                let mut relit = RelitCache::default();
-                let mut relit_matched = matched.clone();
-                match_relit(
-                    &frame,
-                    &side,
-                    &mut relit_matched,
-                    &grid,
-                    1,
-                    &mut relit,
-                    &units,
-                    &scale,
-                    3,
-                );
-                for (k, (m, was)) in relit_matched.iter().zip(&matched).enumerate() {
-                    let mut best = (was.score, was.strip, was.light);
-                    for j in near(k) {
-                        let kl = relit.get(&units, was.unit, j, 1, 3, &scale).kl(&frame[k]);
-                        if kl.max(0.0) < best.0 {
-                            best = (kl.max(0.0), j, light_of(1));
-                        }
-                    }
-                    assert_eq!(m.unit, was.unit, "{what} strip {k}");
-                    assert_eq!((m.strip, m.light), (best.1, best.2), "{what} strip {k}");
-                    assert!(
-                        (m.score - best.0).abs() < 1e-4 * best.0.abs().max(1.0),
-                        "{what} strip {k} relit: {} against {}",
-                        m.score,
-                        best.0
-                    );
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn the_sparse_divergence_is_the_dense_one() {
-        // A unit strip of 27 bins learnt from one histogram, and a frame strip of another.
-        let learnt: Vec<u32> = (0..27)
-            .map(|i| if i % 3 == 0 { 40 + i * 5 } else { 0 })
-            .collect();
-        let frame: Vec<u32> = (0..27)
-            .map(|i| if i % 2 == 0 { 30 + i } else { 0 })
-            .collect();
-        let pixels: u32 = learnt.iter().sum();
-        let mut x = vec![0.0f32; 27 + POSE_DIMS];
-        histogram_features(&learnt, u64::from(pixels), &mut x[..27]);
-        let mut units = Units::new(1, 27);
-        units.push(&x);
-        let frame_pixels: u32 = frame.iter().sum();
-        let scale = StripScale {
-            alpha: 0.5,
-            strip_pixels: f64::from(frame_pixels),
-            bins: 27,
-        };
-        let mut cache = StripCache::default();
-        cache.fill(&units, &[0], &scale);
-        let strip = FrameStrip::new(&frame, &scale);
-        let sparse = cache.kl(&strip, 0, 0);
-        let mut e = vec![0.0; 27];
-        strip_distribution(&units, 0, 0, &mut e);
-        let dense = kl_divergence(&frame, u64::from(frame_pixels), &e);
-        assert!((sparse - dense).abs() < 1e-4, "{sparse} {dense}");
-        // Relit to 1: the same.
-        let mut relit = RelitCache::default();
-        let r = relit.get(&units, 0, 0, 0, 3, &scale).kl(&strip);
-        assert!((r - dense).abs() < 1e-4, "{r} {dense}");
-    }
-
-    #[test]
-    fn the_worst_strip_is_the_highest_score() {
-        assert_eq!(worst_strip([0.1, 0.7, 0.3]), Some(1));
-        assert_eq!(worst_strip(std::iter::empty::<f64>()), None);
-    }
-}
+mod tests;
