@@ -29,11 +29,11 @@ use features::{
     pose_features,
 };
 use growth::Growth;
-use light::{LightMode, LightTracker, PROBE_STEPS, light_ratio, probe_offset, relight, step_of};
+use light::{LightMode, LightTracker, PROBE_STEPS, light_ratio, probe_offset, step_of};
 use pose_index::PoseIndex;
 use strips::{
     FrameStrip, Grid, Relighting, RelitCache, SideBySide, StripCache, StripMatch, StripScale,
-    match_strips,
+    match_strips, strip_expectation,
 };
 use thumbnails::Thumbnails;
 use units::Units;
@@ -619,9 +619,8 @@ impl Memory {
         }
         let mut strips = match_strips(&frame, &self.side, &candidates, &self.strip_cache, &grid);
         let mut light = 1.0;
-        let mut matched = std::mem::take(&mut self.matched);
         match light_mode {
-            LightMode::Off => self.match_distributions(&strips, &mut matched),
+            LightMode::Off => {}
             LightMode::Upstream { gain } => {
                 // The frame was scaled by `gain` upstream: the light it shows over the memory,
                 // over that gain, is the scene's; the gain to ask for next is its inverse.
@@ -629,35 +628,37 @@ impl Memory {
                 light = self
                     .light
                     .follow((shown / gain.to_f64()).clamp(1.0 - tolerance, 1.0 + tolerance));
-                self.match_distributions(&strips, &mut matched);
             }
             LightMode::Relight => {
+                let mut matched = std::mem::take(&mut self.matched);
                 self.match_distributions(&strips, &mut matched);
                 // When the frame's light differs from the memory's by a step or more, each
                 // strip is also matched against the strips relit to it, and keeps the better
                 // match.
                 let ratio = light_ratio(counts, &matched, self.histogram.bins as usize, tolerance);
+                self.matched = matched;
                 light = self.light.update(ratio);
                 if light != 1.0 {
-                    let before: Vec<(usize, usize)> =
-                        strips.iter().map(|m| (m.unit, m.strip)).collect();
                     self.match_relit(&frame, &mut strips, &grid, step_of(light), &scale);
-                    self.rematch_distributions(&strips, &before, &mut matched);
                 }
             }
         }
         // Each strip's expectation is its best match (relit when matched so), with the strip's
         // share of the pixels.
         let mut expected = vec![0.0f64; self.layout.hist_dims];
-        let mut relit = Vec::with_capacity(n);
-        for (k, (m, e)) in strips.iter().zip(matched.chunks_exact(n)).enumerate() {
+        let mut scratch = Vec::new();
+        for (k, (m, out)) in strips.iter().zip(expected.chunks_exact_mut(n)).enumerate() {
             let share = frame[k].pixels as f64 / pixels.max(1) as f64;
-            relight(e, self.histogram.bins as usize, m.light, &mut relit);
-            for (o, &p) in expected[k * n..(k + 1) * n].iter_mut().zip(&relit) {
-                *o = p * share;
-            }
+            strip_expectation(
+                self.gng.weights(),
+                m.unit,
+                m.strip,
+                (share, m.light),
+                self.histogram.bins as usize,
+                out,
+                &mut scratch,
+            );
         }
-        self.matched = matched;
         let score = strips.iter().map(|m| m.score).fold(0.0, f64::max);
         Ok(Assessment {
             unit: candidates[0],

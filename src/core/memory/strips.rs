@@ -94,6 +94,39 @@ pub fn strip_distribution(units: &Units, unit: usize, k: usize, out: &mut [f64])
     normalise(out, total);
 }
 
+/// `strip_distribution` times `share`, relit to `light`, into `out` (bins³ long, zero on entry
+/// when `light` is 1: the strip's bins alone are written then), of `bins_per_channel`³ bins.
+/// `scratch` is for relighting.
+pub fn strip_expectation(
+    units: &Units,
+    unit: usize,
+    k: usize,
+    (share, light): (f64, f64),
+    bins_per_channel: usize,
+    out: &mut [f64],
+    scratch: &mut Vec<f64>,
+) {
+    if light != 1.0 {
+        let mut e = std::mem::take(scratch);
+        e.resize(out.len(), 0.0);
+        strip_distribution(units, unit, k, &mut e);
+        relight(&e, bins_per_channel, light, scratch);
+        for (o, &p) in out.iter_mut().zip(scratch.iter()) {
+            *o = p * share;
+        }
+        return;
+    }
+    let strip = units.strip(unit, k);
+    let total: f64 = strip.entries().map(|(_, f)| feature_mass(f)).sum();
+    if total > 0.0 {
+        for (i, f) in strip.entries() {
+            out[i] = feature_mass(f) / total * share;
+        }
+    } else {
+        out.fill(1.0 / out.len() as f64 * share);
+    }
+}
+
 /// How the strips of a frame are compared: the smoothing α and the pixels N a strip of the
 /// memory is assumed to hold (the frame's pixels over its strips).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -543,28 +576,12 @@ pub fn match_relit(
 
 impl Memory {
     /// The distributions of the strips' matches, as learnt, strip after strip into `out`: for
-    /// the light and the expectation.
+    /// the light (`LightMode::Relight`).
     pub(super) fn match_distributions(&self, strips: &[StripMatch], out: &mut Vec<f64>) {
         let n = self.histogram.bins_per_strip();
         out.resize(strips.len() * n, 0.0);
         for (m, e) in strips.iter().zip(out.chunks_exact_mut(n)) {
             strip_distribution(self.gng.weights(), m.unit, m.strip, e);
-        }
-    }
-
-    /// `match_distributions` again for the strips whose match is no longer the one `before`
-    /// holds.
-    pub(super) fn rematch_distributions(
-        &self,
-        strips: &[StripMatch],
-        before: &[(usize, usize)],
-        out: &mut [f64],
-    ) {
-        let n = self.histogram.bins_per_strip();
-        for ((m, &was), e) in strips.iter().zip(before).zip(out.chunks_exact_mut(n)) {
-            if (m.unit, m.strip) != was {
-                strip_distribution(self.gng.weights(), m.unit, m.strip, e);
-            }
         }
     }
 }

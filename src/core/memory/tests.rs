@@ -6,6 +6,7 @@ use super::*;
 use crate::core::gng::SplitMix;
 use crate::core::histogram::Gain;
 use calibration::tail_quantile;
+use light::relight;
 
 fn layout() -> FeatureLayout {
     FeatureLayout {

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MPL-2.0
 use super::*;
 use crate::core::memory::features::{POSE_DIMS, histogram_features, kl_divergence};
+use crate::core::memory::light::relight;
 
 /// Whether cell `j` is within `shift` strips and `vertical` rows of cell `k`, in a grid of
 /// `columns` strips: the neighbourhood written out, apart from `Grid::near`.
@@ -157,4 +158,27 @@ fn the_sparse_divergence_is_the_dense_one() {
 fn the_worst_strip_is_the_highest_score() {
     assert_eq!(worst_strip([0.1, 0.7, 0.3]), Some(1));
     assert_eq!(worst_strip(std::iter::empty::<f64>()), None);
+}
+
+#[test]
+fn a_strips_expectation_is_its_distribution_times_its_share_relit() {
+    // Strip 0 of a unit holds a third of the bins, strip 1 none (the uniform distribution).
+    let learnt: Vec<u32> = (0..54)
+        .map(|i| if i < 27 && i % 3 == 0 { 40 + i * 5 } else { 0 })
+        .collect();
+    let mut x = vec![0.0f32; 54 + POSE_DIMS];
+    histogram_features(&learnt, 1000, &mut x[..54]);
+    let mut units = Units::new(2, 27);
+    units.push(&x);
+    let mut scratch = Vec::new();
+    for (k, light) in [(0, 1.0), (0, 1.1), (1, 1.0), (1, 0.9)] {
+        let mut e = vec![0.0; 27];
+        strip_distribution(&units, 0, k, &mut e);
+        let mut relit = Vec::new();
+        relight(&e, 3, light, &mut relit);
+        let mut out = vec![0.0; 27];
+        strip_expectation(&units, 0, k, (0.25, light), 3, &mut out, &mut scratch);
+        let want: Vec<f64> = relit.iter().map(|p| p * 0.25).collect();
+        assert_eq!(out, want, "strip {k} at light {light}");
+    }
 }
