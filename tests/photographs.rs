@@ -731,10 +731,13 @@ fn masks_against_the_objects_and_mog2() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// The figures of gngmemory.md's "Cells": the defaults with colorhist `rows` and gngmemory
-/// `vertical-shift` changed, on the new objects (recall, the masks) and the moved pictures.
+/// The figures of gngmemory.md's "Cells": the defaults with colorhist `rows`, gngmemory
+/// `vertical-shift` and `neighbors` changed, on the new objects (recall, the masks) and the
+/// moved pictures.
 ///
 ///     cargo test --release --test photographs cells_sweep -- --ignored --nocapture
+///
+/// `NOVELTY_CELLS=rows:vertical-shift[:neighbors],...` runs only those.
 #[test]
 #[ignore = "a measurement for the documents, about twenty minutes"]
 fn cells_sweep() {
@@ -742,26 +745,31 @@ fn cells_sweep() {
     let dir = scratch_dir("cells");
     let w = walks(&dir);
     println!(
-        "| rows | vertical-shift | recall at 1 % / 5 % FA | changed flagged | unchanged flagged \
-         (in alarm) | moved: flagged | mask F1 | covering ≥ 10 % / ≥ 70 % on it | units |"
+        "| rows | vertical-shift | neighbors | recall at 1 % / 5 % FA | changed flagged | \
+         unchanged flagged (in alarm) | moved: flagged | mask F1 | covering ≥ 10 % / ≥ 70 % on \
+         it | units |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
-    let settings: Vec<(u32, u32)> = match std::env::var("NOVELTY_CELLS") {
-        // As `rows:vertical-shift,...`, for a narrower run.
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let settings: Vec<(u32, u32, u32)> = match std::env::var("NOVELTY_CELLS") {
         Ok(list) => list
             .split(',')
             .map(|p| {
-                let (r, v) = p.split_once(':').expect("rows:vertical-shift");
-                (r.parse().unwrap(), v.parse().unwrap())
+                let mut v = p
+                    .split(':')
+                    .map(|v| v.parse().expect("rows:vertical-shift"));
+                let (r, v, n) = (v.next(), v.next(), v.next());
+                (r.unwrap(), v.expect("rows:vertical-shift"), n.unwrap_or(48))
             })
             .collect(),
-        Err(_) => vec![(1, 0), (2, 0), (2, 1), (3, 0), (3, 1), (4, 0), (4, 1)],
+        Err(_) => [(1, 0), (2, 0), (2, 1), (3, 0), (3, 1), (4, 0), (4, 1)]
+            .map(|(r, v)| (r, v, 48))
+            .into(),
     };
-    for (rows, vertical) in settings {
+    for (rows, vertical, neighbors) in settings {
         let config = Config::new(
-            &format!("rows-{rows}-v{vertical}"),
+            &format!("rows-{rows}-v{vertical}-n{neighbors}"),
             &format!("rows={rows}"),
-            &format!("vertical-shift={vertical}"),
+            &format!("vertical-shift={vertical} neighbors={neighbors}"),
             true,
         );
         let f = w.measure(&config, &dir);
@@ -774,7 +782,7 @@ fn cells_sweep() {
             masks.merge(&m);
         }
         println!(
-            "| {rows} | {vertical} | {:.1} / {:.1} % | {:.1} % | {:.2} % ({}) | {:.0} %, {:.0} % | {:.2}, paper {:.2} | {:.0} / {:.0} %, paper {:.0} / {:.0} % | {} |",
+            "| {rows} | {vertical} | {neighbors} | {:.1} / {:.1} % | {:.1} % | {:.2} % ({}) | {:.0} %, {:.0} % | {:.2}, paper {:.2} | {:.0} / {:.0} %, paper {:.0} / {:.0} % | {} |",
             100.0 * f.recall_1,
             100.0 * f.recall_5,
             100.0 * f.changed_flagged,
