@@ -452,6 +452,10 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
         "alarm frames on the unchanged walk"
     );
     assert_eq!(d.objects_alarmed, objects.len(), "objects alarmed");
+    // Issue 18: a familiar picture hung elsewhere, flagged on most of the frames showing it.
+    for (k, &flagged) in d.moved_flagged.iter().enumerate() {
+        assert!(flagged >= 0.7, "moved picture {k} flagged on {flagged}");
+    }
     assert_eq!(d.unchanged_events, 0, "events on the unchanged walk");
     for (k, &(incidents, events)) in d.events.iter().enumerate() {
         assert_eq!(events, incidents, "object {k}: one event an incident");
