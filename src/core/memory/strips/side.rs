@@ -88,14 +88,25 @@ impl SideBySide {
     /// cross terms and the memory strip's Σ δ, as `FrameStrip::kl_of_cross` makes it.
     #[inline(always)]
     fn kl(&self, at: usize, cross: &[f32; SIDE_BY_SIDE], sum: f64) -> [f64; SIDE_BY_SIDE] {
-        let base: &[f64; SIDE_BY_SIDE] = self.base[at..at + SIDE_BY_SIDE]
-            .try_into()
-            .expect("SIDE_BY_SIDE lanes");
-        let total: &[f64; SIDE_BY_SIDE] = self.total[at..at + SIDE_BY_SIDE]
-            .try_into()
-            .expect("SIDE_BY_SIDE lanes");
+        let (base, total) = (lanes(&self.base, at), lanes(&self.total, at));
         std::array::from_fn(|i| base[i] - (f64::from(cross[i]) + self.alpha * sum) / total[i])
     }
+}
+
+/// The `SIDE_BY_SIDE` lanes of `v` from `at` on.
+#[inline(always)]
+fn lanes<T>(v: &[T], at: usize) -> &[T; SIDE_BY_SIDE] {
+    v[at..at + SIDE_BY_SIDE]
+        .try_into()
+        .expect("SIDE_BY_SIDE lanes")
+}
+
+/// `lanes`, to write.
+#[inline(always)]
+fn lanes_mut<T>(v: &mut [T], at: usize) -> &mut [T; SIDE_BY_SIDE] {
+    (&mut v[at..at + SIDE_BY_SIDE])
+        .try_into()
+        .expect("SIDE_BY_SIDE lanes")
 }
 
 /// The best match of each of the frame's cells so far, in the lanes of `SideBySide`.
@@ -141,18 +152,10 @@ impl Lanes {
         light: f64,
         only: bool,
     ) {
-        let score: &mut [f64; SIDE_BY_SIDE] = (&mut self.score[at..at + SIDE_BY_SIDE])
-            .try_into()
-            .expect("SIDE_BY_SIDE lanes");
-        let units: &mut [u32; SIDE_BY_SIDE] = (&mut self.unit[at..at + SIDE_BY_SIDE])
-            .try_into()
-            .expect("SIDE_BY_SIDE lanes");
-        let strips: &mut [u32; SIDE_BY_SIDE] = (&mut self.strip[at..at + SIDE_BY_SIDE])
-            .try_into()
-            .expect("SIDE_BY_SIDE lanes");
-        let lights: &mut [f64; SIDE_BY_SIDE] = (&mut self.light[at..at + SIDE_BY_SIDE])
-            .try_into()
-            .expect("SIDE_BY_SIDE lanes");
+        let score = lanes_mut(&mut self.score, at);
+        let units = lanes_mut(&mut self.unit, at);
+        let strips = lanes_mut(&mut self.strip, at);
+        let lights = lanes_mut(&mut self.light, at);
         for i in 0..SIDE_BY_SIDE {
             let better = self.near[i] && kl[i] < score[i] && (!only || units[i] == unit);
             score[i] = if better { kl[i] } else { score[i] };
