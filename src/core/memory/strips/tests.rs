@@ -49,6 +49,14 @@ fn the_side_by_side_match_finds_what_comparing_pair_by_pair_finds() {
             .chunks_exact(bins)
             .map(|s| FrameStrip::new(s, &scale))
             .collect();
+        // One layout for every grid below, kept from one to the next as from frame to frame, and
+        // first filled with another frame: what a frame leaves in it must not reach the next.
+        let mut side = SideBySide::default();
+        let other: Vec<u32> = counts.iter().rev().map(|&c| c + 1).collect();
+        let other: Vec<FrameStrip> = other
+            .chunks_exact(bins)
+            .map(|s| FrameStrip::new(s, &scale))
+            .collect();
         for (shift, vertical_shift) in (0..=4).flat_map(|s| (0..rows.min(3)).map(move |v| (s, v))) {
             let grid = Grid {
                 columns,
@@ -61,7 +69,7 @@ fn the_side_by_side_match_finds_what_comparing_pair_by_pair_finds() {
                 (0..cells).filter(move |&j| within(k, j, columns, shift, vertical_shift))
             };
             assert!(grid.near(0).eq(near(0)) && grid.near(cells - 1).eq(near(cells - 1)));
-            let mut side = SideBySide::default();
+            side.fill(&other, &grid);
             side.fill(&frame, &grid);
             let matched = match_strips(&frame, &side, &candidates, &cache, &grid);
             for (k, m) in matched.iter().enumerate() {
