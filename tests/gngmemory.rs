@@ -1108,6 +1108,13 @@ fn a_model_learnt_with_other_bins_is_refused() {
         gst::StreamError::Format,
         &["columns=12", "columns=1 ", "learn a new model"],
     );
+    // And the cells: the same strips cut into 3 rows instead of the model's 5.
+    let r = run_pass_with(&frames[..2], None, "rows=3", &props);
+    expect_error(
+        &r,
+        gst::StreamError::Format,
+        &["rows=5", "rows=3", "learn a new model"],
+    );
     // The normalisation is part of what the model was learnt with ...
     let r = run_pass_with(&frames[..2], None, "normalize=gain", &props);
     expect_error(
