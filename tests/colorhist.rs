@@ -140,6 +140,41 @@ fn histogrammer_is_reusable_across_sizes_and_formats() {
     }
 }
 
+#[test]
+fn every_number_of_counter_copies_counts_what_the_reference_counts() {
+    // A cell's copies of its counters follow its pixels over its bins: 8, 4 and 2 below
+    // (96 × 64, 24 × 16 and 16 × 16 pixels over 4³ bins), and one where all copies would be
+    // too many counters (32³ bins in 12 strips); the default's cells last.
+    let yuv = YuvToRgb::default();
+    for (i, (bins, columns, rows, w, hgt)) in [
+        (4, 1, 1, 96, 64),
+        (4, 1, 1, 24, 16),
+        (4, 1, 1, 16, 16),
+        (32, 12, 1, 96, 8),
+        (10, 12, 5, 400, 60),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let params = HistogramParams {
+            bins,
+            columns,
+            rows,
+            ..HistogramParams::default()
+        };
+        let mut h = Histogrammer::new(params).unwrap();
+        for seed in 0..2 {
+            let owned = scene_frame(PixelFormat::Rgb, w, hgt, 2, (10 * i + seed) as u64);
+            let frame = owned.frame(yuv);
+            assert_eq!(
+                h.compute(&frame),
+                reference_histogram(&frame, params),
+                "{bins} bins, {columns} × {rows} cells, {w} × {hgt}"
+            );
+        }
+    }
+}
+
 /// Each YUV layout's samples where GStreamer puts them, read back by `Frame::yuv_at`: a 4×2
 /// frame whose pixel (x, y) has Y = 10·(x + 1) + y, and chroma sample (cx, cy) U = 100 + cx +
 /// 10·cy, V = 200 + cx + 10·cy (over the pixels it covers).

@@ -248,10 +248,26 @@ impl Histogram {
 }
 
 // Copies of the histogram that consecutive pixels count into in turn: flat regions put runs of
-// pixels in one bin, and a single copy would make each count wait for the previous one.
-const LANES: usize = 8;
+// pixels in one bin, and a single copy would make each count wait for the previous one. Every
+// copy is merged (read and cleared) at each frame, so a cell gets no more copies than its
+// pixels fill (`lanes_for`): small cells of a decimated frame have more counters than pixels.
+const MAX_LANES: usize = 8;
+const MIN_LANES: usize = 2;
 // Above this many counters (all copies), one copy is used so the scratch stays small.
 const MAX_LANE_COUNTERS: usize = 1 << 19;
+
+/// The copies of the counters for cells of `cell_pixels` pixels, `columns` strips of `span`
+/// counters each: a power of two from `MIN_LANES` to `MAX_LANES`, about as many as the pixels
+/// fill, and one when that many would pass `MAX_LANE_COUNTERS`.
+fn lanes_for(cell_pixels: usize, span: usize, columns: usize) -> usize {
+    let fill = (cell_pixels / span).max(1);
+    let lanes = (1usize << fill.ilog2()).clamp(MIN_LANES, MAX_LANES);
+    if columns * span * lanes <= MAX_LANE_COUNTERS {
+        lanes
+    } else {
+        1
+    }
+}
 // Rows binned before they are counted, strip by strip, when there are several strips.
 const ROW_BLOCK: usize = 16;
 
@@ -416,10 +432,12 @@ impl Histogrammer {
         // bounds and the counting loop needs no checks. One row of cells is counted at a time,
         // in the counters of its strips.
         let span = n.next_power_of_two();
-        let lanes = if columns * span * LANES <= MAX_LANE_COUNTERS {
-            LANES
-        } else {
-            1
+        let lanes = lanes_for(width * height / (columns * cell_rows), span, columns);
+        let count = match lanes {
+            8 => count_strip::<8>,
+            4 => count_strip::<4>,
+            2 => count_strip::<2>,
+            _ => count_strip::<1>,
         };
         let mask = span * lanes - 1;
         // The counters are zero between frames (the merge below clears what it reads), so a
@@ -445,25 +463,13 @@ impl Histogrammer {
                 for k in 0..columns {
                     let strip = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
                     let block_rows = indices.chunks_exact(width).take(rows);
-                    count_strip(
-                        strip,
-                        block_rows,
-                        bounds[k]..bounds[k + 1],
-                        span,
-                        lanes == LANES,
-                    );
+                    count(strip, block_rows, bounds[k]..bounds[k + 1], span);
                 }
             }
             for (k, strip) in row_counts.chunks_exact_mut(n).enumerate() {
                 let lanes_of = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
-                if lanes == LANES {
-                    for copy in lanes_of.chunks_exact_mut(span) {
-                        for (c, l) in strip.iter_mut().zip(copy) {
-                            *c += std::mem::take(l);
-                        }
-                    }
-                } else {
-                    for (c, l) in strip.iter_mut().zip(lanes_of) {
+                for copy in lanes_of.chunks_exact_mut(span) {
+                    for (c, l) in strip.iter_mut().zip(copy) {
                         *c += std::mem::take(l);
                     }
                 }
@@ -580,38 +586,31 @@ impl Histogrammer {
     }
 }
 
-/// Counts the bin indices in `columns` of each of `rows` into `strip`: `LANES` copies of the
-/// strip's histogram when `lanes` (copy `lane` of bin b is counter lane · span + b, so that
-/// the copies of a bin are a span apart and the merge adds whole vectors of bins), else one.
-/// `strip`'s length is a power of two, so that masking an index proves it in bounds.
+/// Counts the bin indices in `columns` of each of `rows` into `strip`: `L` copies of the
+/// strip's histogram (copy `lane` of bin b is counter lane · span + b, so that the copies of a
+/// bin are a span apart and the merge adds whole vectors of bins). `strip`'s length is a power
+/// of two, so that masking an index proves it in bounds.
 /// Not inlined: within the frame's loop, each row's few pixels of a strip began with a dozen
 /// registers reloaded from the stack.
 #[inline(never)]
-fn count_strip<'a>(
+fn count_strip<'a, const L: usize>(
     strip: &mut [u32],
-    rows: impl Iterator<Item = &'a [u16]>,
+    rows: std::iter::Take<std::slice::ChunksExact<'a, u16>>,
     columns: std::ops::Range<usize>,
     span: usize,
-    lanes: bool,
 ) {
     let mask = strip.len() - 1;
     debug_assert!(strip.len().is_power_of_two());
     for row in rows {
         let indices = &row[columns.clone()];
-        if lanes {
-            let mut groups = indices.chunks_exact(LANES);
-            for g in &mut groups {
-                for (lane, &idx) in g.iter().enumerate() {
-                    strip[(idx as usize + lane * span) & mask] += 1;
-                }
+        let mut groups = indices.chunks_exact(L);
+        for g in &mut groups {
+            for (lane, &idx) in g.iter().enumerate() {
+                strip[(idx as usize + lane * span) & mask] += 1;
             }
-            for &idx in groups.remainder() {
-                strip[idx as usize & mask] += 1;
-            }
-        } else {
-            for &idx in indices {
-                strip[idx as usize & mask] += 1;
-            }
+        }
+        for &idx in groups.remainder() {
+            strip[idx as usize & mask] += 1;
         }
     }
 }
@@ -637,6 +636,17 @@ mod tests {
         assert_eq!(subsample_for(7, 5, 11), 3);
         // Nothing fits: the largest decimation.
         assert_eq!(subsample_for(7680, 4320, 1000), MAX_SUBSAMPLE);
+    }
+
+    #[test]
+    fn a_cell_gets_the_counter_copies_its_pixels_fill() {
+        // tests/colorhist.rs counts with each of these against the reference.
+        assert_eq!(lanes_for(96 * 64, 64, 1), 8);
+        assert_eq!(lanes_for(24 * 16, 64, 1), 4);
+        assert_eq!(lanes_for(16 * 16, 64, 1), 2);
+        assert_eq!(lanes_for(96 * 8 / 12, 32 * 32 * 32, 12), 1);
+        // The default at 1080p (every 5th pixel, 12 × 5 cells of 10³ bins): two copies.
+        assert_eq!(lanes_for(384 * 216 / 60, 1024, 12), 2);
     }
 
     #[test]
