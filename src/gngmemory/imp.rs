@@ -611,7 +611,7 @@ impl BaseTransformImpl for GngMemory {
                 threshold: d.threshold.unwrap_or(0.0),
                 changed: d.changed,
                 unit: a.unit as u32,
-                expected: a.expected_counts(histogram.pixels),
+                expected: a.expected,
                 alarm: d.alarm,
                 strips: a
                     .strips

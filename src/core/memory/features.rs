@@ -43,11 +43,52 @@ impl FeatureLayout {
 
 /// ln(1 + p/ε) of each bin's share of `pixels`.
 pub fn histogram_features(counts: &[u32], pixels: u64, out: &mut [f32]) {
-    let scale = 1.0 / (pixels.max(1) as f32 * LOG_EPSILON);
+    let scale = feature_scale(pixels);
     // Most bins of a view are empty, and ln(1 + 0) is exactly 0: the logarithm only for the
     // others, and runs of empty bins passed over a block at a time.
     out.fill(0.0);
-    for_nonzero(counts, |i, c| out[i] = (c as f32 * scale).ln_1p());
+    for_nonzero(counts, |i, c| out[i] = feature(c, scale));
+}
+
+fn feature_scale(pixels: u64) -> f32 {
+    1.0 / (pixels.max(1) as f32 * LOG_EPSILON)
+}
+
+#[inline]
+fn feature(count: u32, scale: f32) -> f32 {
+    (count as f32 * scale).ln_1p()
+}
+
+/// Counts below this are looked up in a `FeatureTable`: a cell holds a few thousand pixels.
+const FEATURE_TABLE: usize = 4096;
+
+/// `histogram_features` with the features of the small counts taken from a table, kept while
+/// the frames' pixels stay the same (a stream's resolution and sampling): the same values,
+/// without a logarithm for each of the tens of thousands of bins a frame's cells hold.
+#[derive(Clone, Debug, Default)]
+pub struct FeatureTable {
+    pixels: u64,
+    values: Vec<f32>,
+}
+
+impl FeatureTable {
+    pub fn features(&mut self, counts: &[u32], pixels: u64, out: &mut [f32]) {
+        let scale = feature_scale(pixels);
+        if self.values.is_empty() || self.pixels != pixels {
+            self.values.clear();
+            self.values
+                .extend((0..FEATURE_TABLE as u32).map(|c| feature(c, scale)));
+            self.pixels = pixels;
+        }
+        let table = &self.values;
+        out.fill(0.0);
+        for_nonzero(counts, |i, c| {
+            out[i] = match table.get(c as usize) {
+                Some(&f) => f,
+                None => feature(c, scale),
+            }
+        });
+    }
 }
 
 /// `f(i, counts[i])` for every bin `i` that holds something, in order. Blocks of empty bins
@@ -181,6 +222,18 @@ mod tests {
             let mut f = [f32::NAN; 8];
             histogram_features(&counts, pixels, &mut f);
             assert!(f.iter().all(|v| v.is_finite()), "{pixels} pixels: {f:?}");
+        }
+    }
+
+    #[test]
+    fn the_feature_table_gives_the_features_computed_one_by_one() {
+        let counts: Vec<u32> = (0..9000u32).map(|i| (i * 7919) % 9000 * (i % 3)).collect();
+        let mut table = FeatureTable::default();
+        for pixels in [40_000u64, 83_000, 40_000] {
+            let (mut want, mut got) = (vec![0.0; counts.len()], vec![f32::NAN; counts.len()]);
+            histogram_features(&counts, pixels, &mut want);
+            table.features(&counts, pixels, &mut got);
+            assert_eq!(got, want, "{pixels} pixels");
         }
     }
 

@@ -124,20 +124,21 @@ pub fn light_ratio(counts: &[u32], matched: &[f64], bins: usize, tolerance: f64)
     (frame / memory).clamp(1.0 - tolerance, 1.0 + tolerance)
 }
 
-/// The distribution over bins³ colour bins that `e` becomes when every channel value is
-/// multiplied by `light`, assuming the values spread evenly within each bin; what passes the
-/// top is kept in the top bin.
-pub fn relight(e: &[f64], bins: usize, light: f64, out: &mut Vec<f64>) {
-    out.clear();
-    out.extend_from_slice(e);
-    if light == 1.0 {
-        return;
-    }
-    // Per source bin, the shares of its scaled interval [i·light, (i+1)·light) in each bin.
-    let transfer: Vec<Vec<(usize, f64)>> = (0..bins)
-        .map(|i| {
+/// How light moves one channel's values between its bins: per source bin i, the bins its
+/// scaled interval [i·light, (i+1)·light) falls in and the share of it in each, assuming the
+/// values spread evenly within a bin; what passes the top is kept in the top bin.
+struct Transfer {
+    shares: Vec<(usize, f64)>,
+    starts: Vec<usize>,
+}
+
+impl Transfer {
+    fn new(bins: usize, light: f64) -> Self {
+        let mut shares = Vec::with_capacity(3 * bins);
+        let mut starts = Vec::with_capacity(bins + 1);
+        for i in 0..bins {
+            starts.push(shares.len());
             let (lo, hi) = (i as f64 * light, (i + 1) as f64 * light);
-            let mut shares = Vec::new();
             let mut j = lo.floor() as usize;
             while (j as f64) < hi && j < bins {
                 let overlap = hi.min((j + 1) as f64) - lo.max(j as f64);
@@ -148,14 +149,30 @@ pub fn relight(e: &[f64], bins: usize, light: f64, out: &mut Vec<f64>) {
             }
             if hi > bins as f64 {
                 let past = (hi - lo.max(bins as f64)) / (hi - lo);
-                match shares.last_mut() {
+                match shares[starts[i]..].last_mut() {
                     Some((j, f)) if *j == bins - 1 => *f += past,
                     _ => shares.push((bins - 1, past)),
                 }
             }
-            shares
-        })
-        .collect();
+        }
+        starts.push(shares.len());
+        Transfer { shares, starts }
+    }
+
+    fn of(&self, i: usize) -> &[(usize, f64)] {
+        &self.shares[self.starts[i]..self.starts[i + 1]]
+    }
+}
+
+/// The distribution over bins³ colour bins that `e` becomes when every channel value is
+/// multiplied by `light` (`Transfer`).
+pub fn relight(e: &[f64], bins: usize, light: f64, out: &mut Vec<f64>) {
+    out.clear();
+    out.extend_from_slice(e);
+    if light == 1.0 {
+        return;
+    }
+    let transfer = Transfer::new(bins, light);
     let mut from = out.clone();
     for stride in [bins * bins, bins, 1] {
         out.iter_mut().for_each(|o| *o = 0.0);
@@ -165,13 +182,50 @@ pub fn relight(e: &[f64], bins: usize, light: f64, out: &mut Vec<f64>) {
             }
             let c = (i / stride) % bins;
             let base = i - c * stride;
-            for &(j, f) in &transfer[c] {
+            for &(j, f) in transfer.of(c) {
                 out[base + j * stride] += f * m;
             }
         }
         std::mem::swap(&mut from, out);
     }
     std::mem::swap(&mut from, out);
+}
+
+/// `relight` of a distribution held sparse, as (bin, mass) pairs, added into `acc` (bins³
+/// long): each bin it adds to that held zero is pushed on `touched`. A colour moves to at most
+/// a few bins a channel, so this costs in the bins held, not in bins³; the masses are the
+/// dense `relight`'s, summed in another order.
+pub fn relight_sparse(
+    entries: impl Iterator<Item = (usize, f64)>,
+    bins: usize,
+    light: f64,
+    acc: &mut [f64],
+    touched: &mut Vec<usize>,
+) {
+    let mut add = |i: usize, m: f64| {
+        if acc[i] == 0.0 {
+            touched.push(i);
+        }
+        acc[i] += m;
+    };
+    if light == 1.0 {
+        entries
+            .filter(|&(_, m)| m > 0.0)
+            .for_each(|(i, m)| add(i, m));
+        return;
+    }
+    let transfer = Transfer::new(bins, light);
+    for (i, m) in entries.filter(|&(_, m)| m > 0.0) {
+        let (r, g, b) = (i / (bins * bins), (i / bins) % bins, i % bins);
+        for &(jr, fr) in transfer.of(r) {
+            for &(jg, fg) in transfer.of(g) {
+                let (at, mrg) = ((jr * bins + jg) * bins, m * fr * fg);
+                for &(jb, fb) in transfer.of(b) {
+                    add(at + jb, mrg * fb);
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -198,6 +252,42 @@ mod tests {
         relight(&e, bins, 0.8, &mut out);
         assert!(out[(bins + 1) * bins + 2] > 0.0);
         assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_sparse_relighting_is_the_dense_one() {
+        let bins = 5;
+        let n = bins * bins * bins;
+        // A few colours, two at the top of a channel, one at the bottom.
+        let held = [
+            (0, 0.1),
+            (7, 0.25),
+            (31, 0.05),
+            (62, 0.3),
+            (124, 0.2),
+            (99, 0.1),
+        ];
+        let mut e = vec![0.0; n];
+        held.iter().for_each(|&(i, m)| e[i] = m);
+        for light in [1.0, 1.03, 1.2, 0.97, 0.8] {
+            let mut dense = Vec::new();
+            relight(&e, bins, light, &mut dense);
+            let mut acc = vec![0.0; n];
+            let mut touched = Vec::new();
+            relight_sparse(held.iter().copied(), bins, light, &mut acc, &mut touched);
+            for i in 0..n {
+                assert!((acc[i] - dense[i]).abs() < 1e-15, "light {light} bin {i}");
+                assert_eq!(
+                    touched.contains(&i),
+                    dense[i] > 0.0,
+                    "light {light} bin {i}"
+                );
+            }
+            let mut sorted = touched.clone();
+            sorted.sort_unstable();
+            sorted.dedup();
+            assert_eq!(sorted.len(), touched.len(), "each bin pushed once");
+        }
     }
 
     #[test]

@@ -25,8 +25,7 @@ use crate::core::pose::Pose;
 use calibration::{POOL_SCORES, ThresholdRule, UnitCalibration, UnitStats, pool_threshold};
 pub use error::FrameError;
 use features::{
-    FeatureLayout, POSE_DIMS, feature_distribution, histogram_features, kl_divergence,
-    pose_features,
+    FeatureLayout, FeatureTable, POSE_DIMS, feature_distribution, kl_divergence, pose_features,
 };
 use growth::Growth;
 use light::{LightMode, LightTracker, PROBE_STEPS, light_ratio, probe_offset, step_of};
@@ -80,9 +79,10 @@ pub enum Scoring {
 pub struct Assessment {
     /// The unit the frame is attributed to (nearest in pose, or best match in histogram).
     pub unit: usize,
-    /// The expected distribution over the histogram's bins (sums to 1): with strips, each
-    /// strip's best match, holding that strip's share of the frame's pixels.
-    pub expected: Vec<f64>,
+    /// The expected counts, laid out as the frame's histogram and summing to its pixels (as
+    /// the score meta carries them): with strips, each strip's best match, holding that
+    /// strip's pixels.
+    pub expected: Vec<f32>,
     /// D(actual ‖ expected), or with strips the worst strip's.
     pub score: f64,
     /// With strips: each strip's best match, in order; empty for the paper's scoring.
@@ -93,12 +93,6 @@ pub struct Assessment {
 }
 
 impl Assessment {
-    /// The expected counts for a frame of `pixels` pixels, laid out as its histogram.
-    pub fn expected_counts(&self, pixels: u64) -> Vec<f32> {
-        let pixels = pixels as f64;
-        self.expected.iter().map(|&p| (p * pixels) as f32).collect()
-    }
-
     /// The strip that gave the frame's score (with strips).
     pub fn worst_strip(&self) -> Option<usize> {
         strips::worst_strip(self.strips.iter().map(|m| m.score))
@@ -133,6 +127,7 @@ pub struct Memory {
     unindexed: Vec<usize>,
     stale_steps: u32,
     scratch: Vec<f32>,
+    feature_table: FeatureTable,
     // The distributions of a frame's strips' matches, strip after strip (reused).
     matched: Vec<f64>,
     // The frame's strips side by side, for the strip match.
@@ -183,6 +178,7 @@ impl Memory {
             histogram,
             layout,
             scratch: vec![0.0; layout.dim()],
+            feature_table: FeatureTable::default(),
             matched: Vec::new(),
             side: SideBySide::default(),
             thresholds: vec![f32::NAN; gng.len()],
@@ -262,7 +258,8 @@ impl Memory {
     /// The feature vector of a frame into the scratch buffer; returns the dimensions it fills.
     fn features(&mut self, counts: &[u32], pixels: u64, pose: Option<&Pose>) -> Range<usize> {
         let layout = self.layout;
-        histogram_features(counts, pixels, &mut self.scratch[layout.hist_range()]);
+        self.feature_table
+            .features(counts, pixels, &mut self.scratch[layout.hist_range()]);
         match pose {
             Some(pose) => {
                 pose_features(pose, &layout, &mut self.scratch[layout.pose_range()]);
@@ -544,9 +541,10 @@ impl Memory {
             }
         }
         let score = kl_divergence(counts, pixels, &expected);
+        let scale = pixels as f64;
         Ok(Assessment {
             unit,
-            expected,
+            expected: expected.iter().map(|&p| (p * scale) as f32).collect(),
             score,
             light: 1.0,
             strips: Vec::new(),
@@ -643,20 +641,18 @@ impl Memory {
                 }
             }
         }
-        // Each strip's expectation is its best match (relit when matched so), with the strip's
-        // share of the pixels.
-        let mut expected = vec![0.0f64; self.layout.hist_dims];
-        let mut scratch = Vec::new();
+        // Each strip's expectation is its best match (relit when matched so), holding the
+        // strip's pixels.
+        let mut expected = vec![0.0f32; self.layout.hist_dims];
         for (k, (m, out)) in strips.iter().zip(expected.chunks_exact_mut(n)).enumerate() {
-            let share = frame[k].pixels as f64 / pixels.max(1) as f64;
             strip_expectation(
                 self.gng.weights(),
                 m.unit,
                 m.strip,
-                (share, m.light),
+                (frame[k].pixels as f64, m.light),
                 self.histogram.bins as usize,
                 out,
-                &mut scratch,
+                &mut self.relit.scratch,
             );
         }
         let score = strips.iter().map(|m| m.score).fold(0.0, f64::max);

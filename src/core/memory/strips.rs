@@ -18,7 +18,7 @@ use std::collections::HashMap;
 
 use super::Memory;
 use super::features::{feature_mass, for_nonzero, normalise};
-use super::light::{light_of, relight};
+use super::light::{light_of, relight_sparse};
 use super::units::Units;
 
 mod side;
@@ -94,36 +94,76 @@ pub fn strip_distribution(units: &Units, unit: usize, k: usize, out: &mut [f64])
     normalise(out, total);
 }
 
-/// `strip_distribution` times `share`, relit to `light`, into `out` (bins³ long, zero on entry
-/// when `light` is 1: the strip's bins alone are written then), of `bins_per_channel`³ bins.
-/// `scratch` is for relighting.
+/// `strip_distribution` times `pixels`, relit to `light`, into `out` (bins³ long, zero on
+/// entry: the bins the relit strip holds alone are written), of `bins_per_channel`³ bins.
 pub fn strip_expectation(
     units: &Units,
     unit: usize,
     k: usize,
-    (share, light): (f64, f64),
+    (pixels, light): (f64, f64),
     bins_per_channel: usize,
-    out: &mut [f64],
-    scratch: &mut Vec<f64>,
+    out: &mut [f32],
+    scratch: &mut RelightScratch,
 ) {
-    if light != 1.0 {
-        let mut e = std::mem::take(scratch);
-        e.resize(out.len(), 0.0);
-        strip_distribution(units, unit, k, &mut e);
-        relight(&e, bins_per_channel, light, scratch);
-        for (o, &p) in out.iter_mut().zip(scratch.iter()) {
-            *o = p * share;
-        }
-        return;
+    scratch.relight(units, (unit, k), bins_per_channel, light, out.len());
+    for &i in &scratch.touched {
+        out[i] = (scratch.acc[i] * pixels) as f32;
     }
-    let strip = units.strip(unit, k);
-    let total: f64 = strip.entries().map(|(_, f)| feature_mass(f)).sum();
-    if total > 0.0 {
-        for (i, f) in strip.entries() {
-            out[i] = feature_mass(f) / total * share;
+    scratch.clear();
+}
+
+/// Room to relight a strip sparse (`relight_sparse`): bins³ sums, zero between uses, the bins
+/// set in them, and the strip's distribution as (bin, share) pairs.
+#[derive(Clone, Debug, Default)]
+pub struct RelightScratch {
+    acc: Vec<f64>,
+    touched: Vec<usize>,
+    entries: Vec<(usize, f64)>,
+}
+
+impl RelightScratch {
+    /// Strip `k` of `unit`, its distribution in `entries` (uniform over `n` bins for an empty
+    /// strip, as `strip_distribution`), relit to `light` in `acc` at the bins `touched`, in
+    /// increasing order.
+    fn relight(
+        &mut self,
+        units: &Units,
+        (unit, k): (usize, usize),
+        bins_per_channel: usize,
+        light: f64,
+        n: usize,
+    ) {
+        self.entries.clear();
+        self.entries.extend(
+            units
+                .strip(unit, k)
+                .entries()
+                .map(|(i, f)| (i, feature_mass(f))),
+        );
+        let total: f64 = self.entries.iter().map(|e| e.1).sum();
+        if total > 0.0 {
+            self.entries.iter_mut().for_each(|e| e.1 /= total);
+        } else {
+            self.entries.clear();
+            self.entries.extend((0..n).map(|i| (i, 1.0 / n as f64)));
         }
-    } else {
-        out.fill(1.0 / out.len() as f64 * share);
+        self.acc.resize(n, 0.0);
+        self.touched.clear();
+        relight_sparse(
+            self.entries.iter().copied(),
+            bins_per_channel,
+            light,
+            &mut self.acc,
+            &mut self.touched,
+        );
+        self.touched.sort_unstable();
+    }
+
+    /// `acc` zero again.
+    fn clear(&mut self) {
+        for &i in &self.touched {
+            self.acc[i] = 0.0;
+        }
     }
 }
 
@@ -383,21 +423,38 @@ pub struct RelitStrip {
 impl RelitStrip {
     fn new(
         units: &Units,
-        unit: usize,
-        k: usize,
+        (unit, k): (usize, usize),
         bins_per_channel: usize,
         light: f64,
         scale: &StripScale,
+        scratch: &mut RelightScratch,
     ) -> Self {
-        let n = scale.bins;
-        let mut e = vec![0.0; n];
-        strip_distribution(units, unit, k, &mut e);
-        let mut r = Vec::with_capacity(n);
-        relight(&e, bins_per_channel, light, &mut r);
-        let denominator = scale.strip_pixels + n as f64 * scale.alpha;
+        scratch.relight(units, (unit, k), bins_per_channel, light, scale.bins);
+        let denominator = scale.strip_pixels + scale.bins as f64 * scale.alpha;
         let (mut bins, mut deltas, mut sum, mut spread) = (Vec::new(), Vec::new(), 0.0, 0.0);
-        for i in 0..n {
-            let (p, q) = (e[i], r[i]);
+        // The bins held as learnt or relit, in increasing order: both lists are.
+        let (held, relit) = (&scratch.entries, &scratch.touched);
+        let (mut a, mut b) = (0, 0);
+        while a < held.len() || b < relit.len() {
+            let i = match (held.get(a), relit.get(b)) {
+                (Some(&(x, _)), Some(&y)) => x.min(y),
+                (Some(&(x, _)), None) => x,
+                (None, Some(&y)) => y,
+                (None, None) => unreachable!("the loop's condition"),
+            };
+            let p = match held.get(a) {
+                Some(&(x, p)) if x == i => {
+                    a += 1;
+                    p
+                }
+                _ => 0.0,
+            };
+            let q = if relit.get(b) == Some(&i) {
+                b += 1;
+                scratch.acc[i]
+            } else {
+                0.0
+            };
             if q > 0.0 {
                 let d = scale.delta(q);
                 bins.push(i as u16);
@@ -410,6 +467,7 @@ impl RelitStrip {
                 spread += ps * (ps / qs).ln();
             }
         }
+        scratch.clear();
         RelitStrip {
             bins: bins.into(),
             deltas: deltas.into(),
@@ -426,12 +484,17 @@ impl RelitStrip {
 /// A relit strip: unit, strip, light step.
 type RelitKey = (u32, u32, i32);
 
+/// A fast fixed hash for the keys: SipHash's resistance to chosen keys buys nothing for three
+/// small integers of our own, and took longer than the lookup it was for.
+type RelitHash = foldhash::fast::FixedState;
+
 /// Strips of units relit to a light, filled as frames need them; at most the strips of
 /// `MAX_RELIT_UNITS` units.
 #[derive(Clone, Debug, Default)]
 pub struct RelitCache {
     scale: Option<StripScale>,
-    strips: HashMap<RelitKey, RelitStrip>,
+    strips: HashMap<RelitKey, RelitStrip, RelitHash>,
+    pub scratch: RelightScratch,
 }
 
 /// Units whose relit strips are kept, at most: light drifts slowly, so the strips of the units
@@ -460,7 +523,14 @@ impl RelitCache {
         self.strips
             .entry((unit as u32, k as u32, step))
             .or_insert_with(|| {
-                RelitStrip::new(units, unit, k, bins_per_channel, light_of(step), scale)
+                RelitStrip::new(
+                    units,
+                    (unit, k),
+                    bins_per_channel,
+                    light_of(step),
+                    scale,
+                    &mut self.scratch,
+                )
             })
     }
 

@@ -6,6 +6,7 @@ use super::*;
 use crate::core::gng::SplitMix;
 use crate::core::histogram::Gain;
 use calibration::tail_quantile;
+use features::histogram_features;
 use light::relight;
 
 fn layout() -> FeatureLayout {
@@ -56,8 +57,9 @@ fn a_masked_query_returns_the_unit_nearest_in_pose() {
         .assess(&red, 100, Some(&place(9.8)), Scoring::Paper, LightMode::Off)
         .expect("a finite frame")
         .unwrap();
-    assert!(at_red.expected[0] > 0.9, "{:?}", at_red.expected);
-    assert!(at_blue.expected[7] > 0.9, "{:?}", at_blue.expected);
+    // Expected counts, of the frame's 100 pixels.
+    assert!(at_red.expected[0] > 90.0, "{:?}", at_red.expected);
+    assert!(at_blue.expected[7] > 90.0, "{:?}", at_blue.expected);
     assert!(
         at_blue.score > 10.0 * at_red.score.max(1e-3),
         "{} {}",
@@ -133,7 +135,7 @@ fn strips_match_a_shifted_view_and_point_at_the_new_strip() {
     assert_eq!(a.strips[2].strip, 3);
     // Expected counts per strip are the matched strips', with the strip's pixels.
     assert!(
-        (a.expected[1] * 400.0 - 100.0).abs() < 5.0,
+        (a.expected[1] - 100.0).abs() < 5.0,
         "{:?}",
         &a.expected[..8]
     );

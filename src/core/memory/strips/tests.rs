@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: MPL-2.0
 use super::*;
 use crate::core::memory::features::{POSE_DIMS, histogram_features, kl_divergence};
-use crate::core::memory::light::relight;
+use crate::core::memory::light::{light_of, relight};
 
 /// Whether cell `j` is within `shift` strips and `vertical` rows of cell `k`, in a grid of
 /// `columns` strips: the neighbourhood written out, apart from `Grid::near`.
@@ -160,6 +160,34 @@ fn the_sparse_divergence_is_the_dense_one() {
     let mut relit = RelitCache::default();
     let r = relit.get(&units, 0, 0, 0, 3, &scale).kl(&strip);
     assert!((r - dense).abs() < 1e-4, "{r} {dense}");
+    // Relit darker and brighter (relit sparse): against the dense relighting, and the spread
+    // against D(strip ‖ itself relit), both smoothed alike.
+    for step in [-12, -3, 4, 15] {
+        let mut q = Vec::new();
+        relight(&e, 3, light_of(step), &mut q);
+        let dense = kl_divergence(&frame, u64::from(frame_pixels), &q);
+        let got = relit.get(&units, 0, 0, step, 3, &scale);
+        let r = got.kl(&strip);
+        assert!((r - dense).abs() < 1e-4, "step {step}: {r} {dense}");
+        let n = scale.strip_pixels + 27.0 * scale.alpha;
+        let spread: f64 = e
+            .iter()
+            .zip(&q)
+            .map(|(p, q)| {
+                let (ps, qs) = (
+                    (p * scale.strip_pixels + scale.alpha) / n,
+                    (q * scale.strip_pixels + scale.alpha) / n,
+                );
+                ps * (ps / qs).ln()
+            })
+            .sum();
+        assert!(spread > 0.0, "step {step}");
+        assert!(
+            (got.spread - spread).abs() < 1e-12,
+            "step {step}: {} {spread}",
+            got.spread
+        );
+    }
 }
 
 #[test]
@@ -178,15 +206,20 @@ fn a_strips_expectation_is_its_distribution_times_its_share_relit() {
     histogram_features(&learnt, 1000, &mut x[..54]);
     let mut units = Units::new(2, 27);
     units.push(&x);
-    let mut scratch = Vec::new();
+    let mut scratch = RelightScratch::default();
     for (k, light) in [(0, 1.0), (0, 1.1), (1, 1.0), (1, 0.9)] {
         let mut e = vec![0.0; 27];
         strip_distribution(&units, 0, k, &mut e);
         let mut relit = Vec::new();
         relight(&e, 3, light, &mut relit);
-        let mut out = vec![0.0; 27];
-        strip_expectation(&units, 0, k, (0.25, light), 3, &mut out, &mut scratch);
-        let want: Vec<f64> = relit.iter().map(|p| p * 0.25).collect();
-        assert_eq!(out, want, "strip {k} at light {light}");
+        let mut out = vec![0.0f32; 27];
+        strip_expectation(&units, 0, k, (250.0, light), 3, &mut out, &mut scratch);
+        for (&o, p) in out.iter().zip(&relit) {
+            let want = p * 250.0;
+            assert!(
+                (f64::from(o) - want).abs() <= want * 1e-6,
+                "strip {k} at light {light}: {o} {want}"
+            );
+        }
     }
 }
