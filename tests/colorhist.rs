@@ -143,13 +143,13 @@ fn histogrammer_is_reusable_across_sizes_and_formats() {
 #[test]
 fn every_number_of_counter_copies_counts_what_the_reference_counts() {
     // A cell's copies of its counters follow its pixels over its bins: 8, 4 and 2 below
-    // (96 × 64, 24 × 16 and 16 × 16 pixels over 4³ bins), and one where all copies would be
+    // (96 × 64, 24 × 16 and 8 × 16 pixels over 4³ bins), and one where all copies would be
     // too many counters (32³ bins in 12 strips); the default's cells last.
     let yuv = YuvToRgb::default();
     for (i, (bins, columns, rows, w, hgt)) in [
         (4, 1, 1, 96, 64),
         (4, 1, 1, 24, 16),
-        (4, 1, 1, 16, 16),
+        (4, 1, 1, 8, 16),
         (32, 12, 1, 96, 8),
         (10, 12, 5, 400, 60),
     ]

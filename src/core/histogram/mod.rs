@@ -643,7 +643,7 @@ mod tests {
         // tests/colorhist.rs counts with each of these against the reference.
         assert_eq!(lanes_for(96 * 64, 64, 1), 8);
         assert_eq!(lanes_for(24 * 16, 64, 1), 4);
-        assert_eq!(lanes_for(16 * 16, 64, 1), 2);
+        assert_eq!(lanes_for(8 * 16, 64, 1), 2);
         assert_eq!(lanes_for(96 * 8 / 12, 32 * 32 * 32, 12), 1);
         // The default at 1080p (every 5th pixel, 12 × 5 cells of 10³ bins): two copies.
         assert_eq!(lanes_for(384 * 216 / 60, 1024, 12), 2);

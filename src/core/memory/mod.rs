@@ -31,8 +31,8 @@ use growth::Growth;
 use light::{LightMode, LightTracker, PROBE_STEPS, light_ratio, probe_offset, step_of};
 use pose_index::PoseIndex;
 use strips::{
-    FrameStrip, Grid, Relighting, RelitCache, SideBySide, StripCache, StripMatch, StripScale,
-    match_strips, strip_expectation,
+    FrameStrip, Grid, PlogpTable, Relighting, RelitCache, SideBySide, StripCache, StripMatch,
+    StripScale, match_strips, strip_expectation,
 };
 use thumbnails::Thumbnails;
 use units::Units;
@@ -128,6 +128,7 @@ pub struct Memory {
     stale_steps: u32,
     scratch: Vec<f32>,
     feature_table: FeatureTable,
+    plogp: PlogpTable,
     // The distributions of a frame's strips' matches, strip after strip (reused).
     matched: Vec<f64>,
     // The frame's strips side by side, for the strip match.
@@ -179,6 +180,7 @@ impl Memory {
             layout,
             scratch: vec![0.0; layout.dim()],
             feature_table: FeatureTable::default(),
+            plogp: PlogpTable::default(),
             matched: Vec::new(),
             side: SideBySide::default(),
             thresholds: vec![f32::NAN; gng.len()],
@@ -608,9 +610,10 @@ impl Memory {
         self.strip_cache
             .fill(self.gng.weights(), &candidates, &scale);
         // Each strip of the frame, made once for every comparison below.
+        let table = self.plogp.for_alpha(scale.alpha);
         let frame: Vec<FrameStrip> = counts
             .chunks_exact(n)
-            .map(|s| FrameStrip::new(s, &scale))
+            .map(|s| FrameStrip::new(s, &scale, table))
             .collect();
         if strips::side_by_side(grid.shift) {
             self.side.fill(&frame, &grid);

@@ -200,21 +200,59 @@ pub struct FrameStrip<'a> {
     alpha: f64,
 }
 
+/// (c + α) ln(c + α) for the counts c below `PLOGP_TABLE`, for one α: with T = Σ (c + α),
+/// Σ p ln p = Σ (c + α) ln(c + α) / T − ln T, so a frame's cells take no logarithm for each of
+/// the thousands of bins they hold.
+#[derive(Clone, Debug, Default)]
+pub struct PlogpTable {
+    alpha: f64,
+    values: Vec<f64>,
+}
+
+/// Counts below this are looked up: a cell holds a few thousand pixels.
+const PLOGP_TABLE: u32 = 4096;
+
+impl PlogpTable {
+    fn term(count: u32, alpha: f64) -> f64 {
+        let x = f64::from(count) + alpha;
+        x * x.ln()
+    }
+
+    /// The table for `alpha`, made anew when α changed.
+    pub fn for_alpha(&mut self, alpha: f64) -> &PlogpTable {
+        if self.values.is_empty() || self.alpha != alpha {
+            self.values.clear();
+            self.values
+                .extend((0..PLOGP_TABLE).map(|c| Self::term(c, alpha)));
+            self.alpha = alpha;
+        }
+        self
+    }
+
+    fn get(&self, count: u32) -> f64 {
+        match self.values.get(count as usize) {
+            Some(&v) => v,
+            None => Self::term(count, self.alpha),
+        }
+    }
+}
+
 impl<'a> FrameStrip<'a> {
-    pub fn new(counts: &'a [u32], scale: &StripScale) -> Self {
+    /// `table` is `PlogpTable::for_alpha(scale.alpha)`.
+    pub fn new(counts: &'a [u32], scale: &StripScale, table: &PlogpTable) -> Self {
+        debug_assert_eq!(table.alpha, scale.alpha, "the table of the scale's α");
         let alpha = scale.alpha;
         let sum: u64 = counts.iter().map(|&c| u64::from(c)).sum();
         let total = sum as f64 + counts.len() as f64 * alpha;
-        let p0 = alpha / total;
-        let mut plogp = 0.0;
+        let mut terms = 0.0;
         let mut held = 0usize;
         for_nonzero(counts, |_, c| {
-            let p = (f64::from(c) + alpha) / total;
-            plogp += p * p.ln();
+            terms += table.get(c);
             held += 1;
         });
         let empty = counts.len() - held;
-        plogp += empty as f64 * p0 * p0.ln();
+        terms += empty as f64 * table.get(0);
+        let plogp = terms / total - total.ln();
         FrameStrip {
             counts,
             pixels: sum,

@@ -43,11 +43,13 @@ fn the_side_by_side_match_finds_what_comparing_pair_by_pair_finds() {
             bins,
         };
         let candidates = [2, 0, 3, 1];
+        let mut table = PlogpTable::default();
+        let table = table.for_alpha(scale.alpha);
         let mut cache = StripCache::default();
         cache.fill(&units, &candidates, &scale);
         let frame: Vec<FrameStrip> = counts
             .chunks_exact(bins)
-            .map(|s| FrameStrip::new(s, &scale))
+            .map(|s| FrameStrip::new(s, &scale, table))
             .collect();
         // One layout for every grid below, kept from one to the next as from frame to frame, and
         // first filled with another frame: what a frame leaves in it must not reach the next.
@@ -55,7 +57,7 @@ fn the_side_by_side_match_finds_what_comparing_pair_by_pair_finds() {
         let other: Vec<u32> = counts.iter().rev().map(|&c| c + 1).collect();
         let other: Vec<FrameStrip> = other
             .chunks_exact(bins)
-            .map(|s| FrameStrip::new(s, &scale))
+            .map(|s| FrameStrip::new(s, &scale, table))
             .collect();
         for (shift, vertical_shift) in (0..=4).flat_map(|s| (0..rows.min(3)).map(move |v| (s, v))) {
             let grid = Grid {
@@ -150,7 +152,7 @@ fn the_sparse_divergence_is_the_dense_one() {
     };
     let mut cache = StripCache::default();
     cache.fill(&units, &[0], &scale);
-    let strip = FrameStrip::new(&frame, &scale);
+    let strip = FrameStrip::new(&frame, &scale, PlogpTable::default().for_alpha(scale.alpha));
     let sparse = cache.kl(&strip, 0, 0);
     let mut e = vec![0.0; 27];
     strip_distribution(&units, 0, 0, &mut e);
