@@ -517,6 +517,8 @@ fn insertion_threshold_sweep() {
 /// The figures of colorhist.md's "Resolution": the defaults on the same walks scaled up to 720
 /// and 1080 lines (4:3, as rendered), where the automatic `subsample` counts every 3rd and
 /// every 4th pixel, beside the native 320×240 (every pixel) and 1080 lines with every pixel.
+/// The defaults' rows are held to the native one's (recall within 3 points, no alarm on the
+/// unchanged walk, every object alarmed, one event an incident); every pixel is a reference.
 ///
 ///     cargo test --release --test photographs resolution -- --ignored --nocapture
 #[test]
@@ -536,6 +538,7 @@ fn resolution_sweep() {
         Config::new("1080-every-pixel", "subsample=1", "", true).scaled(1440, 1080),
     ];
     let mut native_recall = None;
+    let mut failures = Vec::new();
     for config in configs {
         let f = w.measure(&config, &dir);
         let native = *native_recall.get_or_insert(f.recall_1);
@@ -558,22 +561,39 @@ fn resolution_sweep() {
             f.unchanged_events,
             f.units
         );
-        assert!(
-            f.recall_1 >= native - 0.03,
-            "{}: recall at 1 % FA {} against {native} at 320×240",
-            config.name,
-            f.recall_1
-        );
-        assert_eq!(f.unchanged_alarm_frames, 0, "{}", config.name);
-        assert_eq!(f.objects_alarmed, w.objects.len(), "{}", config.name);
-        assert!(
-            f.events.iter().all(|&(i, e)| i == e) && f.unchanged_events == 0,
-            "{}: events {:?}",
-            config.name,
-            f.events
-        );
+        // Checked after the table is whole, so that a failing row does not hide the others.
+        if !config.colorhist.is_empty() {
+            continue;
+        }
+        if f.recall_1 < native - 0.03 {
+            failures.push(format!(
+                "{}: recall at 1 % FA {} against {native} at 320×240",
+                config.name, f.recall_1
+            ));
+        }
+        if f.unchanged_alarm_frames != 0 {
+            failures.push(format!(
+                "{}: {} alarm frames on the unchanged walk",
+                config.name, f.unchanged_alarm_frames
+            ));
+        }
+        if f.objects_alarmed != w.objects.len() {
+            failures.push(format!(
+                "{}: {} of {} objects alarmed",
+                config.name,
+                f.objects_alarmed,
+                w.objects.len()
+            ));
+        }
+        if !(f.events.iter().all(|&(i, e)| i == e) && f.unchanged_events == 0) {
+            failures.push(format!(
+                "{}: events {:?}, unchanged {}",
+                config.name, f.events, f.unchanged_events
+            ));
+        }
     }
     std::fs::remove_dir_all(&dir).unwrap();
+    assert!(failures.is_empty(), "{failures:#?}");
 }
 
 /// `changeoverlay mode=mask` (and `overlay`'s properties) on each walk of `objects` with the
