@@ -72,7 +72,9 @@ pub struct FeatureTable {
 }
 
 impl FeatureTable {
-    pub fn features(&mut self, counts: &[u32], pixels: u64, out: &mut [f32]) {
+    /// The features into `out`; returns Σ f², the same sum as over `out` whole (the bins
+    /// left empty add nothing, and the others come in the same order).
+    pub fn features(&mut self, counts: &[u32], pixels: u64, out: &mut [f32]) -> f32 {
         let scale = feature_scale(pixels);
         if self.values.is_empty() || self.pixels != pixels {
             self.values.clear();
@@ -82,12 +84,16 @@ impl FeatureTable {
         }
         let table = &self.values;
         out.fill(0.0);
+        let mut norm2 = 0.0f32;
         for_nonzero(counts, |i, c| {
-            out[i] = match table.get(c as usize) {
+            let f = match table.get(c as usize) {
                 Some(&f) => f,
                 None => feature(c, scale),
-            }
+            };
+            out[i] = f;
+            norm2 += f * f;
         });
+        norm2
     }
 }
 
@@ -232,8 +238,10 @@ mod tests {
         for pixels in [40_000u64, 83_000, 40_000] {
             let (mut want, mut got) = (vec![0.0; counts.len()], vec![f32::NAN; counts.len()]);
             histogram_features(&counts, pixels, &mut want);
-            table.features(&counts, pixels, &mut got);
+            let norm2 = table.features(&counts, pixels, &mut got);
             assert_eq!(got, want, "{pixels} pixels");
+            let dense: f32 = want.iter().map(|v| v * v).sum();
+            assert_eq!(norm2.to_bits(), dense.to_bits(), "{pixels} pixels");
         }
     }
 

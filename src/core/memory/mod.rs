@@ -128,6 +128,8 @@ pub struct Memory {
     stale_steps: u32,
     scratch: Vec<f32>,
     feature_table: FeatureTable,
+    /// Σ f² of the histogram features in `scratch`, as `features` left them.
+    hist_norm2: f32,
     plogp: PlogpTable,
     // The distributions of a frame's strips' matches, strip after strip (reused).
     matched: Vec<f64>,
@@ -180,6 +182,7 @@ impl Memory {
             layout,
             scratch: vec![0.0; layout.dim()],
             feature_table: FeatureTable::default(),
+            hist_norm2: 0.0,
             plogp: PlogpTable::default(),
             matched: Vec::new(),
             side: SideBySide::default(),
@@ -260,8 +263,9 @@ impl Memory {
     /// The feature vector of a frame into the scratch buffer; returns the dimensions it fills.
     fn features(&mut self, counts: &[u32], pixels: u64, pose: Option<&Pose>) -> Range<usize> {
         let layout = self.layout;
-        self.feature_table
-            .features(counts, pixels, &mut self.scratch[layout.hist_range()]);
+        self.hist_norm2 =
+            self.feature_table
+                .features(counts, pixels, &mut self.scratch[layout.hist_range()]);
         match pose {
             Some(pose) => {
                 pose_features(pose, &layout, &mut self.scratch[layout.pose_range()]);
@@ -413,7 +417,9 @@ impl Memory {
                 .collect()
         } else {
             self.scratch.copy_from_slice(&x);
-            self.nearest_in_histogram(MERGE_CANDIDATES)
+            let hist = self.layout.hist_range();
+            let norm2 = self.scratch[hist].iter().map(|v| v * v).sum();
+            self.nearest_in_histogram(MERGE_CANDIDATES, norm2)
         };
         let units = self.gng.weights();
         let dim = units.dim();
@@ -553,11 +559,10 @@ impl Memory {
         })
     }
 
-    /// The `k` units nearest to the frame's histogram features (scratch), nearest first.
-    fn nearest_in_histogram(&self, k: usize) -> Vec<usize> {
+    /// The `k` units nearest to the frame's histogram features (scratch, whose Σ f² is
+    /// `xn`), nearest first.
+    fn nearest_in_histogram(&self, k: usize, xn: f32) -> Vec<usize> {
         let hist = self.layout.hist_range();
-        let x = &self.scratch[hist.clone()];
-        let xn: f32 = x.iter().map(|v| v * v).sum();
         let units = self.gng.weights();
         let mut d: Vec<(f32, usize)> = (0..units.len())
             .map(|u| (units.distance2(u, &self.scratch, &hist, xn), u))
@@ -596,7 +601,7 @@ impl Memory {
             }
             None => {
                 self.features(counts, pixels, None);
-                self.nearest_in_histogram(neighbors)
+                self.nearest_in_histogram(neighbors, self.hist_norm2)
             }
         };
         if candidates.is_empty() {

@@ -156,7 +156,11 @@ impl RelightScratch {
             &mut self.acc,
             &mut self.touched,
         );
-        self.touched.sort_unstable();
+        // As learnt, the bins come in the strip's order, which is increasing.
+        if light != 1.0 {
+            self.touched.sort_unstable();
+        }
+        debug_assert!(self.touched.is_sorted());
     }
 
     /// `acc` zero again.
