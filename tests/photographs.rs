@@ -514,15 +514,16 @@ fn insertion_threshold_sweep() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// The figures of colorhist.md's "Resolution": the defaults on the same walks scaled up to 720
-/// and 1080 lines (4:3, as rendered), where the automatic `subsample` counts every 3rd and
-/// every 4th pixel, beside the native 320×240 (every pixel) and 1080 lines with every pixel.
-/// The defaults' rows are held to the native one's (recall within 3 points, no alarm on the
-/// unchanged walk, every object alarmed, one event an incident); every pixel is a reference.
+/// The figures of colorhist.md's "Resolution": the defaults on the same walks scaled up to
+/// 480, 720, 960 and 1080 lines (4:3, as rendered), where the automatic `subsample` counts
+/// every 2nd, 3rd, 4th and 4th pixel, beside the native 320×240 (every pixel), and as
+/// references 720 lines at every 2nd and 4th pixel and 1080 lines at every pixel. The
+/// defaults' rows are held to the native one's (recall within 3 points, no alarm on the
+/// unchanged walk, every object alarmed, one event an incident).
 ///
 ///     cargo test --release --test photographs resolution -- --ignored --nocapture
 #[test]
-#[ignore = "a measurement for the documents, about ten minutes"]
+#[ignore = "a measurement for the documents, about five minutes"]
 fn resolution_sweep() {
     let dir = scratch_dir("resolution");
     let w = walks(&dir);
@@ -533,8 +534,13 @@ fn resolution_sweep() {
     println!("|---|---|---|---|---|---|---|---|");
     let configs = [
         Config::new("native", "", "", true),
+        Config::new("480", "", "", true).scaled(640, 480),
         Config::new("720", "", "", true).scaled(960, 720),
+        Config::new("960", "", "", true).scaled(1280, 960),
         Config::new("1080", "", "", true).scaled(1440, 1080),
+        // References: 720 lines decimated otherwise than the default does, 1080 undecimated.
+        Config::new("720-every-2nd", "subsample=2", "", true).scaled(960, 720),
+        Config::new("720-every-4th", "subsample=4", "", true).scaled(960, 720),
         Config::new("1080-every-pixel", "subsample=1", "", true).scaled(1440, 1080),
     ];
     let mut native_recall = None;
