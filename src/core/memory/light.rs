@@ -202,16 +202,18 @@ pub fn relight_sparse(
     acc: &mut [f64],
     touched: &mut Vec<usize>,
 ) {
+    // A share that underflows to nothing adds nothing: pushed, its bin would be pushed again
+    // by the next share to reach it.
     let mut add = |i: usize, m: f64| {
-        if acc[i] == 0.0 {
-            touched.push(i);
+        if m > 0.0 {
+            if acc[i] == 0.0 {
+                touched.push(i);
+            }
+            acc[i] += m;
         }
-        acc[i] += m;
     };
     if light == 1.0 {
-        entries
-            .filter(|&(_, m)| m > 0.0)
-            .for_each(|(i, m)| add(i, m));
+        entries.for_each(|(i, m)| add(i, m));
         return;
     }
     let transfer = Transfer::new(bins, light);

@@ -536,6 +536,7 @@ type RelitHash = foldhash::fast::FixedState;
 pub struct RelitCache {
     scale: Option<StripScale>,
     strips: HashMap<RelitKey, RelitStrip, RelitHash>,
+    /// Room to relight a strip, which the frame's expectations borrow too.
     pub scratch: RelightScratch,
 }
 

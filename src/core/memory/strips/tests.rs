@@ -199,7 +199,7 @@ fn the_worst_strip_is_the_highest_score() {
 }
 
 #[test]
-fn a_strips_expectation_is_its_distribution_times_its_share_relit() {
+fn a_strips_expectation_is_its_distribution_times_its_pixels_relit() {
     // Strip 0 of a unit holds a third of the bins, strip 1 none (the uniform distribution).
     let learnt: Vec<u32> = (0..54)
         .map(|i| if i < 27 && i % 3 == 0 { 40 + i * 5 } else { 0 })
