@@ -187,22 +187,26 @@ fn words(bytes: &[u8]) -> &[[u8; 4]] {
     bytes.as_chunks::<4>().0
 }
 
-fn u32_bytes(values: &[u32]) -> glib::Bytes {
-    glib::Bytes::from_owned(
-        values
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect::<Vec<u8>>(),
-    )
+/// Values held by a `glib::Bytes` as their little-endian bytes, without a copy: a histogram is
+/// 60,000 values a frame, and converting them one by one into a new buffer cost more than any
+/// of gngmemory's sums over them.
+struct LeBytes<T>(Vec<T>);
+
+/// `values` (of four bytes each) as a `glib::Bytes` of their little-endian bytes, which holds
+/// them.
+fn le_bytes<T: bytemuck::Pod + Send>(mut values: Vec<T>) -> glib::Bytes {
+    if cfg!(target_endian = "big") {
+        for word in bytemuck::cast_slice_mut::<T, [u8; 4]>(&mut values) {
+            word.reverse();
+        }
+    }
+    glib::Bytes::from_owned(LeBytes(values))
 }
 
-fn f32_bytes(values: &[f32]) -> glib::Bytes {
-    glib::Bytes::from_owned(
-        values
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect::<Vec<u8>>(),
-    )
+impl<T: bytemuck::Pod> AsRef<[u8]> for LeBytes<T> {
+    fn as_ref(&self) -> &[u8] {
+        bytemuck::cast_slice(&self.0)
+    }
 }
 
 /// The camera's pose at a frame: position in metres and orientation as a unit quaternion.
@@ -310,8 +314,13 @@ impl From<histogram::Histogram> for HistogramMeta {
 }
 
 impl HistogramMeta {
-    /// Attaches the histogram to `buffer`, replacing any histogram meta it had.
-    pub fn add(&self, buffer: &mut gst::BufferRef) -> Result<(), glib::BoolError> {
+    /// Attaches the histogram to `buffer`, replacing any histogram meta it had. Taken by value:
+    /// the meta then holds the counts without a copy.
+    #[allow(
+        clippy::should_implement_trait,
+        reason = "named as the other metas' `add`"
+    )]
+    pub fn add(self, buffer: &mut gst::BufferRef) -> Result<(), glib::BoolError> {
         add_structure(buffer, HISTOGRAM_META_NAME, |s| {
             s.set("bins", self.params.bins);
             s.set("blur", self.params.blur);
@@ -321,7 +330,7 @@ impl HistogramMeta {
             s.set("normalize", self.params.normalize.nick());
             s.set("gain", self.gain.to_f64());
             s.set("pixels", self.pixels);
-            s.set("counts", u32_bytes(&self.counts));
+            s.set("counts", le_bytes(self.counts));
         })
     }
 
@@ -451,14 +460,19 @@ impl ScoreMeta {
 }
 
 impl ScoreMeta {
-    /// Attaches the score to `buffer`, replacing any score meta it had.
-    pub fn add(&self, buffer: &mut gst::BufferRef) -> Result<(), glib::BoolError> {
+    /// Attaches the score to `buffer`, replacing any score meta it had. Taken by value: the
+    /// meta then holds the expected counts without a copy.
+    #[allow(
+        clippy::should_implement_trait,
+        reason = "named as the other metas' `add`"
+    )]
+    pub fn add(self, buffer: &mut gst::BufferRef) -> Result<(), glib::BoolError> {
         add_structure(buffer, SCORE_META_NAME, |s| {
             s.set("score", self.score);
             s.set("threshold", self.threshold);
             s.set("changed", self.changed);
             s.set("unit", self.unit);
-            s.set("expected", f32_bytes(&self.expected));
+            s.set("expected", le_bytes(self.expected));
             s.set("alarm", self.alarm);
             s.set("light", self.light);
             s.set("threshold-rule", self.threshold_rule.nick());
@@ -466,9 +480,9 @@ impl ScoreMeta {
                 let scores: Vec<f32> = self.strips.iter().map(|m| m.score).collect();
                 let units: Vec<u32> = self.strips.iter().map(|m| m.unit).collect();
                 let matches: Vec<u32> = self.strips.iter().map(|m| m.strip).collect();
-                s.set("strip-scores", f32_bytes(&scores));
-                s.set("strip-units", u32_bytes(&units));
-                s.set("strip-matches", u32_bytes(&matches));
+                s.set("strip-scores", le_bytes(scores));
+                s.set("strip-units", le_bytes(units));
+                s.set("strip-matches", le_bytes(matches));
             }
         })
     }

@@ -45,7 +45,7 @@ fn histogram_meta_as_a_plain_structure() {
     common::init();
     let mut buffer = gst::Buffer::with_size(16).unwrap();
     let h = sample_histogram();
-    h.add(buffer.get_mut().unwrap()).unwrap();
+    h.clone().add(buffer.get_mut().unwrap()).unwrap();
 
     // What a C or Python reader sees.
     let meta = CustomMeta::from_buffer(&buffer, HISTOGRAM_META_NAME).unwrap();
@@ -84,7 +84,7 @@ fn a_histogram_meta_of_cells_carries_its_rows() {
         counts,
         gain: Gain::ONE,
     };
-    h.add(buffer.get_mut().unwrap()).unwrap();
+    h.clone().add(buffer.get_mut().unwrap()).unwrap();
     let meta = CustomMeta::from_buffer(&buffer, HISTOGRAM_META_NAME).unwrap();
     assert_eq!(meta.structure().get::<u32>("rows").unwrap(), 2);
     assert_eq!(HistogramMeta::read(&buffer).unwrap().unwrap(), h);
@@ -98,7 +98,7 @@ fn a_histogram_meta_of_cells_carries_its_rows() {
         (9, "rows = 9 is outside 1..=8"),
     ] {
         let mut buffer = gst::Buffer::with_size(16).unwrap();
-        h.add(buffer.get_mut().unwrap()).unwrap();
+        h.clone().add(buffer.get_mut().unwrap()).unwrap();
         {
             let b = buffer.get_mut().unwrap();
             let mut meta = CustomMeta::from_mut_buffer(b, HISTOGRAM_META_NAME).unwrap();
@@ -343,7 +343,7 @@ fn score_meta_as_a_plain_structure() {
         light: 0.97,
         threshold_rule: ThresholdSource::FalseAlarmRate,
     };
-    score.add(buffer.get_mut().unwrap()).unwrap();
+    score.clone().add(buffer.get_mut().unwrap()).unwrap();
     let meta = CustomMeta::from_buffer(&buffer, SCORE_META_NAME).unwrap();
     let s = meta.structure();
     assert_eq!(s.get::<f64>("score").unwrap(), 0.75);

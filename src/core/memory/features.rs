@@ -72,9 +72,10 @@ pub struct FeatureTable {
 }
 
 impl FeatureTable {
-    /// The features into `out`; returns Σ f², the same sum as over `out` whole (the bins
-    /// left empty add nothing, and the others come in the same order).
-    pub fn features(&mut self, counts: &[u32], pixels: u64, out: &mut [f32]) -> f32 {
+    /// The features of a histogram whose bins `held` holds into `out`; returns Σ f², the same
+    /// sum as over `out` whole (the bins left empty add nothing, and the others come in the
+    /// same order).
+    pub fn features(&mut self, held: &NonZero, pixels: u64, out: &mut [f32]) -> f32 {
         let scale = feature_scale(pixels);
         if self.values.is_empty() || self.pixels != pixels {
             self.values.clear();
@@ -85,15 +86,99 @@ impl FeatureTable {
         let table = &self.values;
         out.fill(0.0);
         let mut norm2 = 0.0f32;
-        for_nonzero(counts, |i, c| {
+        for (i, c) in held.iter() {
             let f = match table.get(c as usize) {
                 Some(&f) => f,
                 None => feature(c, scale),
             };
             out[i] = f;
             norm2 += f * f;
-        });
+        }
         norm2
+    }
+}
+
+/// The bins of a histogram that hold something, in increasing order, with their counts: found
+/// in one pass over a frame's tens of thousands of bins (most of them empty), for the sums
+/// that need only these (the frame's features, each cell's own terms, the cells laid side by
+/// side), each of which made that pass itself before.
+#[derive(Clone, Debug, Default)]
+pub struct NonZero {
+    bins: Vec<u32>,
+    counts: Vec<u32>,
+}
+
+impl NonZero {
+    pub fn of(counts: &[u32]) -> Self {
+        let mut held = NonZero::default();
+        held.fill(counts);
+        held
+    }
+
+    /// Those of `counts`, in place of the last ones.
+    pub fn fill(&mut self, counts: &[u32]) {
+        self.bins.clear();
+        self.counts.clear();
+        for_nonzero(counts, |i, c| {
+            self.bins.push(i as u32);
+            self.counts.push(c);
+        });
+    }
+
+    /// (bin, count), in order.
+    pub fn iter(&self) -> impl Iterator<Item = (usize, u32)> + '_ {
+        self.bins
+            .iter()
+            .zip(&self.counts)
+            .map(|(&i, &c)| (i as usize, c))
+    }
+
+    /// Those of each block of `n` bins of a histogram of `blocks` · n (a frame's cells), with
+    /// their bins counted from the block's start.
+    pub fn blocks(&self, n: usize, blocks: usize) -> impl Iterator<Item = Held<'_>> + '_ {
+        let mut at = 0;
+        (0..blocks).map(move |k| {
+            let end = (k + 1) * n;
+            let len = self.bins[at..].partition_point(|&i| (i as usize) < end);
+            let held = Held {
+                bins: &self.bins[at..at + len],
+                counts: &self.counts[at..at + len],
+                start: k * n,
+            };
+            at += len;
+            held
+        })
+    }
+}
+
+/// The bins of one block of a histogram that hold something (`NonZero::blocks`).
+#[derive(Clone, Copy, Debug)]
+pub struct Held<'a> {
+    bins: &'a [u32],
+    counts: &'a [u32],
+    start: usize,
+}
+
+impl Held<'_> {
+    /// (bin within the block, count), in order.
+    pub fn iter(&self) -> impl Iterator<Item = (usize, u32)> + '_ {
+        self.bins
+            .iter()
+            .zip(self.counts)
+            .map(|(&i, &c)| (i as usize - self.start, c))
+    }
+
+    pub fn len(&self) -> usize {
+        self.bins.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.bins.is_empty()
+    }
+
+    /// Σ counts.
+    pub fn total(&self) -> u64 {
+        self.counts.iter().map(|&c| u64::from(c)).sum()
     }
 }
 
@@ -238,7 +323,7 @@ mod tests {
         for pixels in [40_000u64, 83_000, 40_000] {
             let (mut want, mut got) = (vec![0.0; counts.len()], vec![f32::NAN; counts.len()]);
             histogram_features(&counts, pixels, &mut want);
-            let norm2 = table.features(&counts, pixels, &mut got);
+            let norm2 = table.features(&NonZero::of(&counts), pixels, &mut got);
             assert_eq!(got, want, "{pixels} pixels");
             let dense: f32 = want.iter().map(|v| v * v).sum();
             assert_eq!(norm2.to_bits(), dense.to_bits(), "{pixels} pixels");

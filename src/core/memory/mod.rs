@@ -25,14 +25,15 @@ use crate::core::pose::Pose;
 use calibration::{POOL_SCORES, ThresholdRule, UnitCalibration, UnitStats, pool_threshold};
 pub use error::FrameError;
 use features::{
-    FeatureLayout, FeatureTable, POSE_DIMS, feature_distribution, kl_divergence, pose_features,
+    FeatureLayout, FeatureTable, NonZero, POSE_DIMS, feature_distribution, kl_divergence,
+    pose_features,
 };
 use growth::Growth;
 use light::{LightMode, LightTracker, PROBE_STEPS, light_ratio, probe_offset, step_of};
 use pose_index::PoseIndex;
 use strips::{
     FrameStrip, Grid, PlogpTable, Relighting, RelitCache, SideBySide, StripCache, StripMatch,
-    StripScale, match_strips, strip_expectation,
+    StripScale, match_strips,
 };
 use thumbnails::Thumbnails;
 use units::Units;
@@ -127,6 +128,8 @@ pub struct Memory {
     unindexed: Vec<usize>,
     stale_steps: u32,
     scratch: Vec<f32>,
+    // The bins of the last frame that hold something.
+    held: NonZero,
     feature_table: FeatureTable,
     /// Σ f² of the histogram features in `scratch`, as `features` left them.
     hist_norm2: f32,
@@ -181,6 +184,7 @@ impl Memory {
             histogram,
             layout,
             scratch: vec![0.0; layout.dim()],
+            held: NonZero::default(),
             feature_table: FeatureTable::default(),
             hist_norm2: 0.0,
             plogp: PlogpTable::default(),
@@ -262,10 +266,16 @@ impl Memory {
 
     /// The feature vector of a frame into the scratch buffer; returns the dimensions it fills.
     fn features(&mut self, counts: &[u32], pixels: u64, pose: Option<&Pose>) -> Range<usize> {
+        self.held.fill(counts);
+        self.held_features(pixels, pose)
+    }
+
+    /// `features` of the frame whose bins `held` holds.
+    fn held_features(&mut self, pixels: u64, pose: Option<&Pose>) -> Range<usize> {
         let layout = self.layout;
         self.hist_norm2 =
             self.feature_table
-                .features(counts, pixels, &mut self.scratch[layout.hist_range()]);
+                .features(&self.held, pixels, &mut self.scratch[layout.hist_range()]);
         match pose {
             Some(pose) => {
                 pose_features(pose, &layout, &mut self.scratch[layout.pose_range()]);
@@ -589,6 +599,7 @@ impl Memory {
     ) -> Result<Assessment, FrameError> {
         let n = self.histogram.bins_per_strip();
         let cells = grid.cells();
+        self.held.fill(counts);
         let candidates: Vec<usize> = match pose {
             Some(pose) => {
                 let mut q = [0.0f32; POSE_DIMS];
@@ -600,7 +611,7 @@ impl Memory {
                 nearest.into_iter().map(|(u, _)| u).collect()
             }
             None => {
-                self.features(counts, pixels, None);
+                self.held_features(pixels, None);
                 self.nearest_in_histogram(neighbors, self.hist_norm2)
             }
         };
@@ -615,11 +626,11 @@ impl Memory {
         self.strip_cache
             .fill(self.gng.weights(), &candidates, &scale);
         // Each strip of the frame, made once for every comparison below.
+        // Taken for the frame's strips to borrow while the memory's methods below borrow the
+        // memory; put back at the end.
+        let held = std::mem::take(&mut self.held);
         let table = self.plogp.for_alpha(scale.alpha);
-        let frame: Vec<FrameStrip> = counts
-            .chunks_exact(n)
-            .map(|s| FrameStrip::new(s, &scale, table))
-            .collect();
+        let frame = FrameStrip::cells(counts, &held, &scale, table);
         if strips::side_by_side(grid.shift) {
             self.side.fill(&frame, &grid);
         }
@@ -653,16 +664,19 @@ impl Memory {
         // strip's pixels.
         let mut expected = vec![0.0f32; self.layout.hist_dims];
         for (k, (m, out)) in strips.iter().zip(expected.chunks_exact_mut(n)).enumerate() {
-            strip_expectation(
-                self.gng.weights(),
-                m.unit,
-                m.strip,
-                (frame[k].pixels as f64, m.light),
-                self.histogram.bins as usize,
-                out,
-                &mut self.relit.scratch,
-            );
+            self.relit
+                .get(
+                    self.gng.weights(),
+                    m.unit,
+                    m.strip,
+                    step_of(m.light),
+                    self.histogram.bins as usize,
+                    &scale,
+                )
+                .expectation(frame[k].pixels as f64, out);
         }
+        drop(frame);
+        self.held = held;
         let score = strips.iter().map(|m| m.score).fold(0.0, f64::max);
         Ok(Assessment {
             unit: candidates[0],

@@ -17,7 +17,7 @@
 use std::collections::HashMap;
 
 use super::Memory;
-use super::features::{feature_mass, for_nonzero, normalise};
+use super::features::{Held, NonZero, feature_mass, normalise};
 use super::light::{light_of, relight_sparse};
 use super::units::Units;
 
@@ -92,24 +92,6 @@ pub fn strip_distribution(units: &Units, unit: usize, k: usize, out: &mut [f64])
         total += m;
     }
     normalise(out, total);
-}
-
-/// `strip_distribution` times `pixels`, relit to `light`, into `out` (bins³ long, zero on
-/// entry: the bins the relit strip holds alone are written), of `bins_per_channel`³ bins.
-pub fn strip_expectation(
-    units: &Units,
-    unit: usize,
-    k: usize,
-    (pixels, light): (f64, f64),
-    bins_per_channel: usize,
-    out: &mut [f32],
-    scratch: &mut RelightScratch,
-) {
-    scratch.relight(units, (unit, k), bins_per_channel, light, out.len());
-    for &i in &scratch.touched {
-        out[i] = (scratch.acc[i] * pixels) as f32;
-    }
-    scratch.clear();
 }
 
 /// Room to relight a strip sparse (`relight_sparse`): bins³ sums, zero between uses, the bins
@@ -196,6 +178,8 @@ impl StripScale {
 /// smoothed total, Σ p ln p and L0.
 pub struct FrameStrip<'a> {
     counts: &'a [u32],
+    /// The bins of `counts` that hold something.
+    held: Held<'a>,
     /// Σ counts: the pixels in the strip.
     pub pixels: u64,
     total: f64,
@@ -242,23 +226,37 @@ impl PlogpTable {
 }
 
 impl<'a> FrameStrip<'a> {
-    /// `table` is `PlogpTable::for_alpha(scale.alpha)`.
-    pub fn new(counts: &'a [u32], scale: &StripScale, table: &PlogpTable) -> Self {
+    /// The cells of `counts` (of `scale.bins` bins each), whose bins that hold something
+    /// `held` found; `table` is `PlogpTable::for_alpha(scale.alpha)`.
+    pub fn cells(
+        counts: &'a [u32],
+        held: &'a NonZero,
+        scale: &StripScale,
+        table: &PlogpTable,
+    ) -> Vec<FrameStrip<'a>> {
+        let n = scale.bins;
+        counts
+            .chunks_exact(n)
+            .zip(held.blocks(n, counts.len() / n))
+            .map(|(cell, held)| FrameStrip::new(cell, held, scale, table))
+            .collect()
+    }
+
+    fn new(counts: &'a [u32], held: Held<'a>, scale: &StripScale, table: &PlogpTable) -> Self {
         debug_assert_eq!(table.alpha, scale.alpha, "the table of the scale's α");
         let alpha = scale.alpha;
-        let sum: u64 = counts.iter().map(|&c| u64::from(c)).sum();
+        let sum = held.total();
         let total = sum as f64 + counts.len() as f64 * alpha;
         let mut terms = 0.0;
-        let mut held = 0usize;
-        for_nonzero(counts, |_, c| {
+        for (_, c) in held.iter() {
             terms += table.get(c);
-            held += 1;
-        });
-        let empty = counts.len() - held;
+        }
+        let empty = counts.len() - held.len();
         terms += empty as f64 * table.get(0);
         let plogp = terms / total - total.ln();
         FrameStrip {
             counts,
+            held,
             pixels: sum,
             total,
             plogp,
@@ -452,11 +450,13 @@ impl StripCache {
     }
 }
 
-/// A strip of a unit relit to a light: its bins with their δ, Σ δ, and the divergence of the
-/// strip as learnt from itself relit (what the relighting alone costs a match).
+/// A strip of a unit relit to a light (at step 0, as learnt): its bins with their share of the
+/// relit distribution and their δ, Σ δ, and the divergence of the strip as learnt from itself
+/// relit (what the relighting alone costs a match).
 #[derive(Clone, Debug)]
 pub struct RelitStrip {
     bins: Box<[u16]>,
+    shares: Box<[f64]>,
     deltas: Box<[f32]>,
     sum: f64,
     pub spread: f64,
@@ -473,7 +473,8 @@ impl RelitStrip {
     ) -> Self {
         scratch.relight(units, (unit, k), bins_per_channel, light, scale.bins);
         let denominator = scale.strip_pixels + scale.bins as f64 * scale.alpha;
-        let (mut bins, mut deltas, mut sum, mut spread) = (Vec::new(), Vec::new(), 0.0, 0.0);
+        let (mut bins, mut shares, mut deltas) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut sum, mut spread) = (0.0, 0.0);
         // The bins held as learnt or relit, in increasing order: both lists are.
         let (held, relit) = (&scratch.entries, &scratch.touched);
         let (mut a, mut b) = (0, 0);
@@ -500,6 +501,7 @@ impl RelitStrip {
             if q > 0.0 {
                 let d = scale.delta(q);
                 bins.push(i as u16);
+                shares.push(q);
                 deltas.push(d as f32);
                 sum += d;
             }
@@ -512,6 +514,7 @@ impl RelitStrip {
         scratch.clear();
         RelitStrip {
             bins: bins.into(),
+            shares: shares.into(),
             deltas: deltas.into(),
             sum,
             spread,
@@ -520,6 +523,16 @@ impl RelitStrip {
 
     pub fn kl(&self, frame: &FrameStrip) -> f64 {
         frame.kl(&self.bins, &self.deltas, self.sum)
+    }
+
+    /// The relit distribution times `pixels`, into `out` (bins³ long, zero on entry: the bins
+    /// the strip holds are written). A frame's expectation is made of its cells' matches, which
+    /// stay the same from frame to frame, so each is kept here rather than decoded and relit
+    /// again at every frame.
+    pub fn expectation(&self, pixels: f64, out: &mut [f32]) {
+        for (&i, &q) in self.bins.iter().zip(&self.shares) {
+            out[usize::from(i)] = (q * pixels) as f32;
+        }
     }
 }
 
@@ -536,13 +549,13 @@ type RelitHash = foldhash::fast::FixedState;
 pub struct RelitCache {
     scale: Option<StripScale>,
     strips: HashMap<RelitKey, RelitStrip, RelitHash>,
-    /// Room to relight a strip, which the frame's expectations borrow too.
-    pub scratch: RelightScratch,
+    scratch: RelightScratch,
 }
 
 /// Units whose relit strips are kept, at most: light drifts slowly, so the strips of the units
 /// in view at the current step, and a few steps around it (the light's probe alone relights
-/// the 48 neighbours' strips at three steps). Counted in units, not strips: a bound in strips
+/// the 48 neighbours' strips at three steps), and the strips matched as learnt (step 0), whose
+/// expectations the frames give. Counted in units, not strips: a bound in strips
 /// that fits 12 strips a unit was overrun by 60 cells at every frame, and refilled.
 pub const MAX_RELIT_UNITS: usize = 340;
 

@@ -6,7 +6,6 @@
 
 use std::ops::RangeInclusive;
 
-use super::super::features::for_nonzero;
 use super::super::light::light_of;
 use super::{CachedUnit, FrameStrip, Grid, Relighting, StripMatch};
 
@@ -63,11 +62,11 @@ impl SideBySide {
         for (k, strip) in frame.iter().enumerate() {
             let at = self.lane(grid, k);
             let (counts, written) = (&mut self.counts, &mut self.written);
-            for_nonzero(strip.counts, |i, c| {
+            for (i, c) in strip.held.iter() {
                 let i = i * width + at;
                 counts[i] = c as f32;
                 written.push(i);
-            });
+            }
             self.base[at] = strip.plogp - strip.empty_log;
             self.total[at] = strip.total;
         }

@@ -47,18 +47,14 @@ fn the_side_by_side_match_finds_what_comparing_pair_by_pair_finds() {
         let table = table.for_alpha(scale.alpha);
         let mut cache = StripCache::default();
         cache.fill(&units, &candidates, &scale);
-        let frame: Vec<FrameStrip> = counts
-            .chunks_exact(bins)
-            .map(|s| FrameStrip::new(s, &scale, table))
-            .collect();
+        let held = NonZero::of(&counts);
+        let frame = FrameStrip::cells(&counts, &held, &scale, table);
         // One layout for every grid below, kept from one to the next as from frame to frame, and
         // first filled with another frame: what a frame leaves in it must not reach the next.
         let mut side = SideBySide::default();
         let other: Vec<u32> = counts.iter().rev().map(|&c| c + 1).collect();
-        let other: Vec<FrameStrip> = other
-            .chunks_exact(bins)
-            .map(|s| FrameStrip::new(s, &scale, table))
-            .collect();
+        let other_held = NonZero::of(&other);
+        let other = FrameStrip::cells(&other, &other_held, &scale, table);
         for (shift, vertical_shift) in (0..=4).flat_map(|s| (0..rows.min(3)).map(move |v| (s, v))) {
             let grid = Grid {
                 columns,
@@ -152,7 +148,14 @@ fn the_sparse_divergence_is_the_dense_one() {
     };
     let mut cache = StripCache::default();
     cache.fill(&units, &[0], &scale);
-    let strip = FrameStrip::new(&frame, &scale, PlogpTable::default().for_alpha(scale.alpha));
+    let held = NonZero::of(&frame);
+    let strip = FrameStrip::cells(
+        &frame,
+        &held,
+        &scale,
+        PlogpTable::default().for_alpha(scale.alpha),
+    )
+    .remove(0);
     let sparse = cache.kl(&strip, 0, 0);
     let mut e = vec![0.0; 27];
     strip_distribution(&units, 0, 0, &mut e);
@@ -208,14 +211,22 @@ fn a_strips_expectation_is_its_distribution_times_its_pixels_relit() {
     histogram_features(&learnt, 1000, &mut x[..54]);
     let mut units = Units::new(2, 27);
     units.push(&x);
-    let mut scratch = RelightScratch::default();
-    for (k, light) in [(0, 1.0), (0, 1.1), (1, 1.0), (1, 0.9)] {
+    let scale = StripScale {
+        alpha: 0.5,
+        strip_pixels: 250.0,
+        bins: 27,
+    };
+    let mut cache = RelitCache::default();
+    for (k, step) in [(0, 0), (0, 5), (1, 0), (1, -5), (0, 0)] {
+        let light = light_of(step);
         let mut e = vec![0.0; 27];
         strip_distribution(&units, 0, k, &mut e);
         let mut relit = Vec::new();
         relight(&e, 3, light, &mut relit);
         let mut out = vec![0.0f32; 27];
-        strip_expectation(&units, 0, k, (250.0, light), 3, &mut out, &mut scratch);
+        cache
+            .get(&units, 0, k, step, 3, &scale)
+            .expectation(250.0, &mut out);
         for (&o, p) in out.iter().zip(&relit) {
             let want = p * 250.0;
             assert!(
