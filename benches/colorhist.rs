@@ -93,12 +93,15 @@ fn bench(c: &mut Criterion) {
         ("I420_10LE", PixelFormat::I420_10le, 1, Normalize::None),
         ("P010", PixelFormat::P010, 1, Normalize::None),
         ("RGB-subsample2", PixelFormat::Rgb, 2, Normalize::None),
-        // The default on 1080p (subsample=0 within max-samples picks 5), and the most (the
-        // default on 4K), with 3 for the denser path of the rows' decimation.
+        // The defaults' picks on 1080p and 4K (subsample=0 within max-samples: 6 and 11) and
+        // those of the budget before (5 and 8), with 3 for the denser path of the rows'
+        // decimation.
         ("I420-subsample3", PixelFormat::I420, 3, Normalize::None),
         ("I420-subsample5", PixelFormat::I420, 5, Normalize::None),
-        ("NV12-subsample5", PixelFormat::Nv12, 5, Normalize::None),
+        ("I420-subsample6", PixelFormat::I420, 6, Normalize::None),
+        ("NV12-subsample6", PixelFormat::Nv12, 6, Normalize::None),
         ("I420-subsample8", PixelFormat::I420, 8, Normalize::None),
+        ("I420-subsample11", PixelFormat::I420, 11, Normalize::None),
         ("RGB-gain", PixelFormat::Rgb, 1, Normalize::Gain),
         ("I420-gain", PixelFormat::I420, 1, Normalize::Gain),
         ("RGB-memory-1/1.1", PixelFormat::Rgb, 1, Normalize::Memory),
@@ -110,7 +113,7 @@ fn bench(c: &mut Criterion) {
             (name.to_string(), format, params(subsample, normalize))
         })
         .collect();
-    for subsample in [5, 1] {
+    for subsample in [6, 5, 1] {
         for rows in 1..=5 {
             let name = format!("I420-cells-12x{rows}-subsample{subsample}");
             cases.push((name, PixelFormat::I420, cells(rows, subsample)));

@@ -16,7 +16,7 @@ fn all_params() -> Vec<HistogramParams> {
     for bins in [2, 10, 32] {
         for blur in 0..=3 {
             // 5 and 7: odd steps over half-width chroma, picked in pairs of pixels.
-            for subsample in [1, 2, 3, 4, 5, 7, 8] {
+            for subsample in [1, 2, 3, 4, 5, 7, 8, 11, 16] {
                 // Strips of 1, 3 and 32 columns, and at 10 bins cells of 3 and 8 rows.
                 for (columns, rows) in [(1, 1), (3, 1), (32, 1), (1, 3), (12, 8)] {
                     if (subsample >= 7 && columns == 3) || (rows > 1 && bins != 10) {
@@ -550,16 +550,16 @@ fn settings_and_resolution_can_change_mid_stream() {
 fn the_decimation_follows_the_frame_size_unless_set() {
     // (format, width, height, max-samples, subsample set) and the decimation it must give.
     let cases = [
-        ("I420", 1920, 1080, None, 0, 5),
+        ("I420", 1920, 1080, None, 0, 6),
         ("NV12", 1280, 720, None, 0, 4),
         ("RGB", 640, 480, None, 0, 2),
         ("RGB", 320, 240, None, 0, 1),
-        // The budget holds exactly 400×250; one column more does not fit.
-        ("RGB", 400, 250, None, 0, 1),
-        ("RGB", 401, 250, None, 0, 2),
-        ("I420", 3840, 2160, None, 0, 8),
+        // The budget holds exactly 320×240; one column more does not fit.
+        ("RGB", 320, 240, None, 0, 1),
+        ("RGB", 321, 240, None, 0, 2),
+        ("I420", 3840, 2160, None, 0, 11),
         ("RGB", 1920, 1080, Some(307_200u64), 0, 3),
-        ("RGB", 1920, 1080, Some(1000), 0, 8),
+        ("RGB", 1920, 1080, Some(1000), 0, 16),
         // An explicit value wins, whatever the size.
         ("RGB", 1920, 1080, None, 1, 1),
         ("RGB", 64, 48, None, 4, 4),
@@ -663,7 +663,7 @@ fn properties_have_documented_ranges_and_defaults() {
     for (name, min, max, default) in [
         ("bins", 2, 32, 10),
         ("blur", 0, 3, 1),
-        ("subsample", 0, 8, 0),
+        ("subsample", 0, 16, 0),
         ("columns", 1, 32, 12),
     ] {
         let pspec = colorhist.find_property(name).unwrap();
@@ -683,7 +683,7 @@ fn properties_have_documented_ranges_and_defaults() {
     let pspec = pspec.downcast_ref::<glib::ParamSpecUInt64>().unwrap();
     assert_eq!(
         (pspec.minimum(), pspec.default_value()),
-        (1000, 100_000),
+        (1000, 76_800),
         "max-samples"
     );
     assert!(pspec.flags().contains(gst::PARAM_FLAG_MUTABLE_PLAYING));

@@ -26,11 +26,11 @@ const DEFAULT_BINS: u32 = 10;
 const DEFAULT_BLUR: u32 = 1;
 // 0: chosen from the frame's size, within `max-samples`.
 const DEFAULT_SUBSAMPLE: u32 = 0;
-// About as many pixels as the 320×240 frames the detection figures were measured on (every
-// 2nd pixel of VGA, every 5th of 1080p, every 8th of 4K): the memory needs a fixed amount of
-// colour evidence a frame, not every pixel, and a recorder pays for every pixel counted.
+// The pixels of the 320×240 frames the detection figures were measured on (every 2nd pixel of
+// VGA, every 4th of 720p, every 6th of 1080p, every 11th of 4K): the memory needs a fixed amount
+// of colour evidence a frame, not every pixel, and a recorder pays for every pixel counted.
 // plugin-docs/colorhist.md has the detection figures at 720 and 1080 lines.
-const DEFAULT_MAX_SAMPLES: u64 = 100_000;
+const DEFAULT_MAX_SAMPLES: u64 = 76_800;
 const MIN_MAX_SAMPLES: u64 = 1000;
 // Twelve strips: what `gngmemory scoring=strips` (its default) measured best with; 1 is the
 // paper's whole frame.
@@ -151,7 +151,7 @@ impl ObjectImpl for ColorHist {
                     .nick("Max samples")
                     .blurb(
                         "With subsample=0: the most pixels of a frame to count; larger frames \
-                         are decimated to within it (at most every 8th pixel)",
+                         are decimated to within it (at most every 16th pixel)",
                     )
                     .minimum(MIN_MAX_SAMPLES)
                     .default_value(DEFAULT_MAX_SAMPLES)

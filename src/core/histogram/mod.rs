@@ -61,7 +61,7 @@ pub const MIN_BINS: u32 = 2;
 pub const MAX_BINS: u32 = 32;
 pub const MAX_BLUR: u32 = 3;
 pub const MIN_SUBSAMPLE: u32 = 1;
-pub const MAX_SUBSAMPLE: u32 = 8;
+pub const MAX_SUBSAMPLE: u32 = 16;
 pub const MIN_COLUMNS: u32 = 1;
 pub const MAX_COLUMNS: u32 = 32;
 pub const MIN_ROWS: u32 = 1;
@@ -621,13 +621,15 @@ mod tests {
 
     #[test]
     fn the_automatic_decimation_is_the_least_that_fits_the_budget() {
-        // 1080p within 100 000: k = 5 (384×216 = 82 944; k = 4 leaves 129 600).
-        assert_eq!(subsample_for(1920, 1080, 100_000), 5);
-        assert_eq!(subsample_for(1280, 720, 100_000), 4);
-        assert_eq!(subsample_for(640, 480, 100_000), 2);
-        assert_eq!(subsample_for(320, 240, 100_000), 1);
-        // 4K needs 9: the most is 8.
-        assert_eq!(subsample_for(3840, 2160, 100_000), MAX_SUBSAMPLE);
+        // 1080p within 320×240 = 76 800: k = 6 (320×180 = 57 600; k = 5 leaves 82 944).
+        assert_eq!(subsample_for(1920, 1080, 76_800), 6);
+        assert_eq!(subsample_for(1280, 720, 76_800), 4);
+        assert_eq!(subsample_for(640, 480, 76_800), 2);
+        assert_eq!(subsample_for(320, 240, 76_800), 1);
+        // 4K: k = 11 (350×197 = 68 950; k = 10 leaves 82 944).
+        assert_eq!(subsample_for(3840, 2160, 76_800), 11);
+        // 8K needs 17: the most is 16.
+        assert_eq!(subsample_for(7680, 4320, 76_800), MAX_SUBSAMPLE);
         // Within VGA's 307 200, 1080p takes k = 3 (640×360; k = 2 leaves 518 400).
         assert_eq!(subsample_for(1920, 1080, 307_200), 3);
         assert_eq!(subsample_for(641, 480, 307_200), 2);

@@ -69,6 +69,9 @@ const FEATURE_TABLE: usize = 4096;
 pub struct FeatureTable {
     pixels: u64,
     values: Vec<f32>,
+    // `frame_features`' vector, and its bins that are not zero.
+    frame: Vec<f32>,
+    written: Vec<usize>,
 }
 
 impl FeatureTable {
@@ -76,6 +79,39 @@ impl FeatureTable {
     /// sum as over `out` whole (the bins left empty add nothing, and the others come in the
     /// same order).
     pub fn features(&mut self, held: &NonZero, pixels: u64, out: &mut [f32]) -> f32 {
+        out.fill(0.0);
+        self.write(held, pixels, out, |_| {})
+    }
+
+    /// `features` into a vector of `len` kept here, of which only the bins the last frame set
+    /// are cleared (a dense vector of 60,000 features is mostly zeros, and clearing it whole
+    /// at every frame cost more than writing the features); with Σ f².
+    pub fn frame_features(&mut self, held: &NonZero, pixels: u64, len: usize) -> (&[f32], f32) {
+        let mut frame = std::mem::take(&mut self.frame);
+        let mut written = std::mem::take(&mut self.written);
+        if frame.len() == len {
+            for &i in &written {
+                frame[i] = 0.0;
+            }
+        } else {
+            frame.clear();
+            frame.resize(len, 0.0);
+        }
+        written.clear();
+        let norm2 = self.write(held, pixels, &mut frame, |i| written.push(i));
+        (self.frame, self.written) = (frame, written);
+        (&self.frame, norm2)
+    }
+
+    /// The features of the bins `held` holds into `out` (zero there on entry), each bin
+    /// written told to `wrote`; Σ f².
+    fn write(
+        &mut self,
+        held: &NonZero,
+        pixels: u64,
+        out: &mut [f32],
+        mut wrote: impl FnMut(usize),
+    ) -> f32 {
         let scale = feature_scale(pixels);
         if self.values.is_empty() || self.pixels != pixels {
             self.values.clear();
@@ -84,7 +120,6 @@ impl FeatureTable {
             self.pixels = pixels;
         }
         let table = &self.values;
-        out.fill(0.0);
         let mut norm2 = 0.0f32;
         for (i, c) in held.iter() {
             let f = match table.get(c as usize) {
@@ -92,6 +127,7 @@ impl FeatureTable {
                 None => feature(c, scale),
             };
             out[i] = f;
+            wrote(i);
             norm2 += f * f;
         }
         norm2
@@ -327,6 +363,12 @@ mod tests {
             assert_eq!(got, want, "{pixels} pixels");
             let dense: f32 = want.iter().map(|v| v * v).sum();
             assert_eq!(norm2.to_bits(), dense.to_bits(), "{pixels} pixels");
+            // The table's own vector, cleared only where the last frame (another) wrote.
+            let (frame, norm2) = table.frame_features(&NonZero::of(&counts), pixels, counts.len());
+            assert_eq!(frame, &want[..], "{pixels} pixels");
+            assert_eq!(norm2.to_bits(), dense.to_bits(), "{pixels} pixels");
+            let other: Vec<u32> = counts.iter().map(|&c| (c + 1) % 5).collect();
+            table.frame_features(&NonZero::of(&other), pixels, counts.len());
         }
     }
 

@@ -131,8 +131,6 @@ pub struct Memory {
     // The bins of the last frame that hold something.
     held: NonZero,
     feature_table: FeatureTable,
-    /// Σ f² of the histogram features in `scratch`, as `features` left them.
-    hist_norm2: f32,
     plogp: PlogpTable,
     // The distributions of a frame's strips' matches, strip after strip (reused).
     matched: Vec<f64>,
@@ -186,7 +184,6 @@ impl Memory {
             scratch: vec![0.0; layout.dim()],
             held: NonZero::default(),
             feature_table: FeatureTable::default(),
-            hist_norm2: 0.0,
             plogp: PlogpTable::default(),
             matched: Vec::new(),
             side: SideBySide::default(),
@@ -267,15 +264,9 @@ impl Memory {
     /// The feature vector of a frame into the scratch buffer; returns the dimensions it fills.
     fn features(&mut self, counts: &[u32], pixels: u64, pose: Option<&Pose>) -> Range<usize> {
         self.held.fill(counts);
-        self.held_features(pixels, pose)
-    }
-
-    /// `features` of the frame whose bins `held` holds.
-    fn held_features(&mut self, pixels: u64, pose: Option<&Pose>) -> Range<usize> {
         let layout = self.layout;
-        self.hist_norm2 =
-            self.feature_table
-                .features(&self.held, pixels, &mut self.scratch[layout.hist_range()]);
+        self.feature_table
+            .features(&self.held, pixels, &mut self.scratch[layout.hist_range()]);
         match pose {
             Some(pose) => {
                 pose_features(pose, &layout, &mut self.scratch[layout.pose_range()]);
@@ -428,8 +419,13 @@ impl Memory {
         } else {
             self.scratch.copy_from_slice(&x);
             let hist = self.layout.hist_range();
-            let norm2 = self.scratch[hist].iter().map(|v| v * v).sum();
-            self.nearest_in_histogram(MERGE_CANDIDATES, norm2)
+            let norm2 = self.scratch[hist.clone()].iter().map(|v| v * v).sum();
+            nearest_in_histogram(
+                self.gng.weights(),
+                &self.scratch[hist],
+                norm2,
+                MERGE_CANDIDATES,
+            )
         };
         let units = self.gng.weights();
         let dim = units.dim();
@@ -569,23 +565,6 @@ impl Memory {
         })
     }
 
-    /// The `k` units nearest to the frame's histogram features (scratch, whose Σ f² is
-    /// `xn`), nearest first.
-    fn nearest_in_histogram(&self, k: usize, xn: f32) -> Vec<usize> {
-        let hist = self.layout.hist_range();
-        let units = self.gng.weights();
-        let mut d: Vec<(f32, usize)> = (0..units.len())
-            .map(|u| (units.distance2(u, &self.scratch, &hist, xn), u))
-            .collect();
-        let k = k.min(d.len());
-        if k < d.len() {
-            d.select_nth_unstable_by(k, |a, b| a.0.total_cmp(&b.0));
-            d.truncate(k);
-        }
-        d.sort_by(|a, b| a.0.total_cmp(&b.0));
-        d.into_iter().map(|(_, u)| u).collect()
-    }
-
     #[allow(clippy::too_many_arguments)]
     fn assess_strips(
         &mut self,
@@ -611,8 +590,11 @@ impl Memory {
                 nearest.into_iter().map(|(u, _)| u).collect()
             }
             None => {
-                self.held_features(pixels, None);
-                self.nearest_in_histogram(neighbors, self.hist_norm2)
+                let hist_dims = self.layout.hist_dims;
+                let (x, xn) = self
+                    .feature_table
+                    .frame_features(&self.held, pixels, hist_dims);
+                nearest_in_histogram(self.gng.weights(), x, xn, neighbors)
             }
         };
         if candidates.is_empty() {
@@ -897,6 +879,21 @@ impl Memory {
             wins: self.gng.wins().to_vec(),
         }
     }
+}
+
+/// The `k` units nearest to histogram features `x` (Σ f² = `xn`), nearest first.
+fn nearest_in_histogram(units: &Units, x: &[f32], xn: f32, k: usize) -> Vec<usize> {
+    let hist = 0..x.len();
+    let mut d: Vec<(f32, usize)> = (0..units.len())
+        .map(|u| (units.distance2(u, x, &hist, xn), u))
+        .collect();
+    let k = k.min(d.len());
+    if k < d.len() {
+        d.select_nth_unstable_by(k, |a, b| a.0.total_cmp(&b.0));
+        d.truncate(k);
+    }
+    d.sort_by(|a, b| a.0.total_cmp(&b.0));
+    d.into_iter().map(|(_, u)| u).collect()
 }
 
 #[cfg(test)]
