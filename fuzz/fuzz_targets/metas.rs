@@ -61,12 +61,12 @@ fuzz_target!(|data: &[u8]| {
     }
     if let Ok(Some(h)) = HistogramMeta::read(&with_meta(HISTOGRAM_META_NAME, &fields)) {
         let mut b = gst::Buffer::with_size(1).unwrap();
-        h.add(b.get_mut().unwrap()).unwrap();
+        h.clone().add(b.get_mut().unwrap()).unwrap();
         assert_eq!(HistogramMeta::read(&b).unwrap().unwrap(), h);
     }
     if let Ok(Some(s)) = ScoreMeta::read(&with_meta(SCORE_META_NAME, &fields)) {
         let mut b = gst::Buffer::with_size(1).unwrap();
-        s.add(b.get_mut().unwrap()).unwrap();
+        s.clone().add(b.get_mut().unwrap()).unwrap();
         assert_eq!(ScoreMeta::read(&b).unwrap().unwrap(), s);
     }
     if let Ok(Some(r)) = ReferenceMeta::read(&with_meta(REFERENCE_META_NAME, &fields)) {
