@@ -195,6 +195,9 @@ struct LeBytes<T>(Vec<T>);
 /// `values` (of four bytes each) as a `glib::Bytes` of their little-endian bytes, which holds
 /// them.
 fn le_bytes<T: bytemuck::Pod + Send>(mut values: Vec<T>) -> glib::Bytes {
+    // The metas' fields are words of four bytes; another size would be a wrong field on a
+    // little-endian machine, not an error.
+    const { assert!(std::mem::size_of::<T>() == 4) };
     if cfg!(target_endian = "big") {
         for word in bytemuck::cast_slice_mut::<T, [u8; 4]>(&mut values) {
             word.reverse();

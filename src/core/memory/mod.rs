@@ -607,9 +607,9 @@ impl Memory {
         };
         self.strip_cache
             .fill(self.gng.weights(), &candidates, &scale);
-        // Each strip of the frame, made once for every comparison below.
-        // Taken for the frame's strips to borrow while the memory's methods below borrow the
-        // memory; put back at the end.
+        // Each strip of the frame, made once for every comparison below. They borrow the
+        // frame's held bins, taken out of the memory (whose methods below borrow it whole) and
+        // put back at the end.
         let held = std::mem::take(&mut self.held);
         let table = self.plogp.for_alpha(scale.alpha);
         let frame = FrameStrip::cells(counts, &held, &scale, table);
