@@ -31,6 +31,15 @@ struct Mosquitto {
 
 mod tempdir {
     pub struct Dir(pub std::path::PathBuf);
+    impl Dir {
+        pub fn new(name: &str) -> Dir {
+            static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+            let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let dir = std::env::temp_dir().join(format!("{name}-{}-{n}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            Dir(dir)
+        }
+    }
     impl Drop for Dir {
         fn drop(&mut self) {
             let _ = std::fs::remove_dir_all(&self.0);
@@ -40,12 +49,24 @@ mod tempdir {
 
 impl Mosquitto {
     fn start(port: u16) -> Mosquitto {
-        let dir = std::env::temp_dir().join(format!("novelty-mqtt-{}-{port}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let conf = dir.join("mosquitto.conf");
+        Mosquitto::start_with(port, "persistence false\n")
+    }
+
+    /// One that keeps its sessions and their queued messages in `db` across a restart (saved
+    /// when it is stopped with `stop`).
+    fn start_keeping(port: u16, db: &std::path::Path) -> Mosquitto {
+        Mosquitto::start_with(
+            port,
+            &format!("persistence true\npersistence_location {}/\n", db.display()),
+        )
+    }
+
+    fn start_with(port: u16, persistence: &str) -> Mosquitto {
+        let dir = tempdir::Dir::new(&format!("novelty-mqtt-{port}"));
+        let conf = dir.0.join("mosquitto.conf");
         std::fs::write(
             &conf,
-            format!("listener {port} 127.0.0.1\nallow_anonymous true\npersistence false\n"),
+            format!("listener {port} 127.0.0.1\nallow_anonymous true\n{persistence}"),
         )
         .unwrap();
         let child = Command::new("mosquitto")
@@ -65,10 +86,19 @@ impl Mosquitto {
             );
             std::thread::sleep(Duration::from_millis(20));
         }
-        Mosquitto {
-            child,
-            _dir: tempdir::Dir(dir),
-        }
+        Mosquitto { child, _dir: dir }
+    }
+
+    /// Stopped as a service is stopped (SIGTERM): it closes its connections and saves what it
+    /// keeps.
+    fn stop(mut self) {
+        let status = Command::new("kill")
+            .arg("-TERM")
+            .arg(self.child.id().to_string())
+            .status()
+            .unwrap();
+        assert!(status.success());
+        self.child.wait().unwrap();
     }
 }
 
@@ -87,6 +117,7 @@ struct Received {
 }
 
 /// Records every message on `novelty/#`, subscribing again after each reconnection.
+/// Persistent, its session outlives a disconnection: the broker keeps its messages meanwhile.
 struct Subscriber {
     received: Arc<Mutex<Vec<Received>>>,
     subscribed: Arc<Mutex<u32>>,
@@ -94,10 +125,20 @@ struct Subscriber {
 
 impl Subscriber {
     fn start(port: u16) -> Subscriber {
+        Subscriber::start_with(port, "test-sub", true)
+    }
+
+    fn start_persistent(port: u16) -> Subscriber {
+        Subscriber::start_with(port, "test-persistent-sub", false)
+    }
+
+    fn start_with(port: u16, name: &str, clean_session: bool) -> Subscriber {
         let received = Arc::new(Mutex::new(Vec::new()));
         let subscribed = Arc::new(Mutex::new(0));
-        let mut options = MqttOptions::new(format!("test-sub-{port}"), "127.0.0.1", port);
-        options.set_max_packet_size(16 << 20, 16 << 20);
+        let mut options = MqttOptions::new(format!("{name}-{port}"), "127.0.0.1", port);
+        options
+            .set_max_packet_size(16 << 20, 16 << 20)
+            .set_clean_session(clean_session);
         let (client, mut connection) = Client::new(options, 16);
         let (r, s) = (received.clone(), subscribed.clone());
         std::thread::spawn(move || {
@@ -165,10 +206,13 @@ impl Subscriber {
             .collect()
     }
 
-    /// The events received: (type, after.id) in order.
+    /// The events received: (type, after.id) in order, each once. QoS 1 is at least once: a
+    /// message whose acknowledgement was lost with a connection comes again after it.
     fn events(&self) -> Vec<(String, String)> {
+        let mut seen = std::collections::HashSet::new();
         self.on("novelty/door/events")
             .iter()
+            .filter(|r| seen.insert(r.payload.clone()))
             .map(|r| {
                 let v: serde_json::Value = serde_json::from_slice(&r.payload).unwrap();
                 assert_eq!(v["type"], v["after"]["type"]);
@@ -232,6 +276,8 @@ fn events_state_availability_and_snapshots_reach_the_broker_in_order() {
     sub.wait_for("two ends and offline", |s| {
         s.ends() == 2 && s.on("novelty/available").len() >= 2
     });
+    // Nothing is handed to the client before it is connected: `online` comes first.
+    assert_eq!(sub.topics()[0], "novelty/available=online");
     let events = sub.events();
     assert_each_in_order(&events);
     let mut ids: Vec<&String> = events.iter().map(|e| &e.1).collect();
@@ -271,16 +317,27 @@ fn events_state_availability_and_snapshots_reach_the_broker_in_order() {
 
 #[test]
 fn a_broker_stopped_mid_stream_and_restarted_gets_the_events_after_it() {
+    // The broker keeps the subscriber's session across its restart, so that what the element
+    // publishes before the subscriber is back still reaches it: each event that does not
+    // arrive was lost by the element.
+    let db = tempdir::Dir::new("novelty-mqtt-db");
     let port = free_port();
-    let broker = Mosquitto::start(port);
-    let sub = Subscriber::start(port);
+    let broker = Mosquitto::start_keeping(port, &db.0);
+    let sub = Subscriber::start_persistent(port);
     let mut h = harness(port);
     let bus = gst::Bus::new();
     h.element().unwrap().set_bus(Some(&bus));
     // (a bin from new_parse: its element's messages reach this bus)
+    let element = h
+        .element()
+        .unwrap()
+        .downcast::<gst::Bin>()
+        .unwrap()
+        .by_name("events")
+        .unwrap();
     let mut k = push(&mut h, 0, &incident());
     sub.wait_for("the first event's end", |s| s.ends() == 1);
-    drop(broker);
+    broker.stop();
     // While the broker is away: an incident, and a warning on the bus.
     k = push(&mut h, k, &incident());
     let warning = bus
@@ -299,24 +356,32 @@ fn a_broker_stopped_mid_stream_and_restarted_gets_the_events_after_it() {
         "{}",
         w.error()
     );
-    let _broker = Mosquitto::start(port);
-    sub.wait_for("the subscriber back", |s| {
-        *s.subscribed.lock().unwrap() >= 2
-    });
-    sub.wait_for("the element back online", |s| {
-        s.on("novelty/available")
-            .iter()
-            .any(|r| r.payload == b"online")
+    let _broker = Mosquitto::start_keeping(port, &db.0);
+    sub.wait_for("the second event's end, queued through the outage", |s| {
+        s.ends() == 2
     });
     push(&mut h, k, &incident());
     assert!(h.push_event(gst::event::Eos::new()));
+    assert_eq!(element.property::<u64>("mqtt-dropped"), 0);
+    drop(element);
     drop(h);
-    sub.wait_for("the third event's end", |s| {
-        let ids: std::collections::BTreeSet<String> = s.events().into_iter().map(|e| e.1).collect();
-        ids.len() >= 2 && s.events().last().is_some_and(|e| e.0 == "end")
-    });
+    sub.wait_for("the third event's end", |s| s.ends() == 3);
     let events = sub.events();
     assert_each_in_order(&events);
+    let mut ids: Vec<&String> = events.iter().map(|e| &e.1).collect();
+    ids.dedup();
+    assert_eq!(ids.len(), 3, "{events:?}");
+    // Published on each connection (a retained one replayed to a subscription does not count).
+    let onlines = sub
+        .on("novelty/available")
+        .iter()
+        .filter(|r| r.payload == b"online" && !r.retain)
+        .count();
+    assert!(
+        onlines >= 2,
+        "online on each connection: {:?}",
+        sub.topics()
+    );
     println!("events received across the outage: {events:?}");
 }
 

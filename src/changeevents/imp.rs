@@ -14,7 +14,7 @@ use gst_base::subclass::prelude::*;
 use serde_json::{Value, json};
 
 use super::messages::{notice_json, notice_structure, snapshot_path};
-use super::mqtt::{Broker, Message, Publisher};
+use super::mqtt::{self, Broker, Message, Publisher};
 use super::snapshots::{Job, SnapshotWriter};
 use crate::changeoverlay::ROI_TYPE;
 use crate::core::events::{
@@ -365,20 +365,18 @@ impl BaseTransformImpl for ChangeEvents {
                         )
                     )
                 })?;
-                let client_id = format!(
-                    "novelty-{}-{}-{}",
-                    s.camera,
-                    std::process::id(),
-                    self.started.load(Ordering::Relaxed)
-                );
-                let publisher =
-                    Publisher::start(&broker, &client_id, &s.mqtt_prefix, self.obj().downgrade())
-                        .map_err(|e| {
-                        gst::error_msg!(
-                            gst::ResourceError::Failed,
-                            ("Cannot start the MQTT client: {}", e)
-                        )
-                    })?;
+                let publisher = Publisher::start(
+                    &broker,
+                    &mqtt::client_id(&s.camera),
+                    &s.mqtt_prefix,
+                    self.obj().downgrade(),
+                )
+                .map_err(|e| {
+                    gst::error_msg!(
+                        gst::ResourceError::Failed,
+                        ("Cannot start the MQTT client: {}", e)
+                    )
+                })?;
                 Some(Mqtt {
                     publisher,
                     stem: format!("{}/{}", s.mqtt_prefix, s.camera),

@@ -23,8 +23,9 @@
  * expect: `PREFIX/CAMERA/events` (JSON `{type, before, after}`), `PREFIX/CAMERA/snapshot` (the
  * peak's JPEG, retained), `PREFIX/CAMERA/state` (`ON`/`OFF`, retained) and `PREFIX/available`
  * (`online`, `offline` also as the last will). The streaming thread never waits for the
- * network: messages queue up to a bound, the oldest dropped and counted (`mqtt-dropped`), and
- * a broker that is down is retried every second.
+ * network: messages queue up to a bound, the oldest dropped and counted (`mqtt-dropped`), a
+ * broker that is down is retried every second, and what it had not acknowledged when the
+ * connection was lost is sent again (QoS 1: at least once).
  *
  * The element passes every buffer on untouched.
  *

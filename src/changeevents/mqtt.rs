@@ -1,22 +1,29 @@
 // SPDX-License-Identifier: MPL-2.0
-// changeevents' MQTT publisher (rumqttc). The streaming thread only appends to a bounded queue;
-// a publisher thread hands the queue to the client, and a connection thread drives the
-// client's event loop, reconnecting (a second apart) while the broker is down or gone. When
-// the queue is full the oldest message is dropped and counted, so what is published after an
-// outage is the latest. `<prefix>/available` is `online` (retained) on each connection, and
-// `offline` as the last will and when the element stops.
+// changeevents' MQTT publisher (rumqttc). The streaming thread only appends to a bounded queue.
+// A publisher thread hands the queue to the client while it is connected, and keeps what it
+// handed until the broker acknowledges it; a connection thread drives the client's event loop
+// and reconnects (a second apart) while the broker is down or gone. A connection lost puts
+// what was not acknowledged back at the front of the queue, so an outage loses nothing the
+// queue can hold (a message may reach the broker twice: QoS 1 is at least once). When the
+// queue is full the oldest message is dropped and counted, so what is published after an
+// outage is the latest. `<prefix>/available` is `online` (retained) first on each
+// connection, and `offline` as the last will and when the element stops.
 
 use std::collections::VecDeque;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Condvar, Mutex};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use gst::glib;
-use rumqttc::{Client, Event, LastWill, MqttOptions, Packet, QoS, RecvTimeoutError};
+use rumqttc::{
+    AsyncClient, ConnectionError, Event, EventLoop, LastWill, MqttOptions, Outgoing, Packet, QoS,
+};
 
 /// Messages waiting for the broker: events, snapshots and states of a few hundred events.
 pub const QUEUE: usize = 256;
+/// Messages handed to the client and not yet acknowledged, at most: the client's own queue.
+const IN_FLIGHT: usize = 16;
 /// How long a stop waits for the queue to reach the broker, and then for `offline`.
 const DRAIN: Duration = Duration::from_secs(5);
 const OFFLINE_ACK: Duration = Duration::from_secs(1);
@@ -66,30 +73,96 @@ impl Broker {
 }
 
 /// One message for the broker.
+#[derive(Clone)]
 pub struct Message {
     pub topic: String,
     pub payload: Vec<u8>,
     pub retain: bool,
 }
 
+/// A client id of its own for each publisher of the process: a broker drops a connection when
+/// another comes with the same id, so two elements that shared one would take turns.
+pub fn client_id(camera: &str) -> String {
+    static STARTED: AtomicU64 = AtomicU64::new(0);
+    let n = STARTED.fetch_add(1, Ordering::Relaxed);
+    format!("novelty-{camera}-{}-{n}", std::process::id())
+}
+
 #[derive(Default)]
 struct Queue {
-    items: VecDeque<Message>,
+    /// Not yet handed to the client, oldest first.
+    waiting: VecDeque<Message>,
+    /// Handed to the client and not yet acknowledged, in the order handed: a broker
+    /// acknowledges QoS 1 publishes in the order it received them (MQTT 3.1.1, 4.6).
+    in_flight: VecDeque<Message>,
+    connected: bool,
     closed: bool,
+}
+
+impl Queue {
+    /// Drops the oldest waiting past `QUEUE`; how many.
+    fn trim(&mut self) -> u64 {
+        let over = self.waiting.len().saturating_sub(QUEUE);
+        self.waiting.drain(..over);
+        over as u64
+    }
+
+    /// What the client held unacknowledged is gone with its session (a clean session, which
+    /// rumqttc does not resume), so it waits again, in order, before the rest. How many the
+    /// queue had to drop for it.
+    fn requeue(&mut self) -> u64 {
+        while let Some(m) = self.in_flight.pop_back() {
+            self.waiting.push_front(m);
+        }
+        self.trim()
+    }
+
+    /// Connected: `online` is the first message of the connection.
+    fn connect(&mut self, online: &Message) -> u64 {
+        let dropped = self.requeue();
+        self.waiting.retain(|m| m.topic != online.topic);
+        self.waiting.push_front(online.clone());
+        self.connected = true;
+        dropped
+    }
+
+    fn lose(&mut self) -> u64 {
+        self.connected = false;
+        self.requeue()
+    }
 }
 
 struct Shared {
     queue: Mutex<Queue>,
+    /// The queue or the connection changed.
     ready: Condvar,
     dropped: AtomicU64,
-    stop: AtomicBool,
-    connected: AtomicBool,
-    /// Set by `stop`: from then on the publisher has `DRAIN` to send what is queued.
-    closing: AtomicBool,
-    /// Publishes handed to the client, and acknowledged by the broker: a stop disconnects
-    /// once they meet (or its time is up), not with publishes still in the client.
-    handed: AtomicU64,
-    acked: AtomicU64,
+    /// When the element stopped; set once the publisher thread is done.
+    stopped_at: Mutex<Option<Instant>>,
+}
+
+impl Shared {
+    fn queue(&self) -> MutexGuard<'_, Queue> {
+        self.queue.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn drop_count(&self, n: u64) {
+        self.dropped.fetch_add(n, Ordering::Relaxed);
+    }
+
+    /// Waits for a change, until `until` if given.
+    fn wait<'a>(&self, q: MutexGuard<'a, Queue>, until: Option<Instant>) -> MutexGuard<'a, Queue> {
+        match until {
+            Some(until) => {
+                let left = until.saturating_duration_since(Instant::now());
+                self.ready
+                    .wait_timeout(q, left)
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .0
+            }
+            None => self.ready.wait(q).unwrap_or_else(PoisonError::into_inner),
+        }
+    }
 }
 
 pub struct Publisher {
@@ -118,168 +191,39 @@ impl Publisher {
                 QoS::AtLeastOnce,
                 true,
             ));
-        let (client, mut connection) = Client::new(options, 16);
+        let (client, eventloop) = AsyncClient::new(options, IN_FLIGHT);
         let shared = Arc::new(Shared {
             queue: Mutex::new(Queue::default()),
             ready: Condvar::new(),
             dropped: AtomicU64::new(0),
-            stop: AtomicBool::new(false),
-            connected: AtomicBool::new(false),
-            closing: AtomicBool::new(false),
-            handed: AtomicU64::new(0),
-            acked: AtomicU64::new(0),
+            stopped_at: Mutex::new(None),
         });
-
-        let s = shared.clone();
-        let where_ = format!("{}:{}", broker.host, broker.port);
-        let connection = std::thread::Builder::new()
-            .name("changeevents-mqtt".into())
-            .spawn(move || {
-                let mut warned = false;
-                let mut stopped_at = None;
-                loop {
-                    // Stopped: the disconnection is awaited a moment, not for ever (a broker
-                    // that takes nothing more).
-                    if s.stop.load(Ordering::Relaxed)
-                        && stopped_at.get_or_insert_with(Instant::now).elapsed() > DRAIN
-                    {
-                        break;
-                    }
-                    match connection.recv_timeout(Duration::from_millis(250)) {
-                        Ok(Ok(Event::Incoming(Packet::ConnAck(_)))) => {
-                            s.connected.store(true, Ordering::Relaxed);
-                            warned = false;
-                            // First in the queue: the client's own may be full of events.
-                            s.queue.lock().unwrap().items.push_front(Message {
-                                topic: available.clone(),
-                                payload: b"online".to_vec(),
-                                retain: true,
-                            });
-                            s.ready.notify_all();
-                        }
-                        Ok(Ok(Event::Outgoing(rumqttc::Outgoing::Disconnect))) => break,
-                        Ok(Ok(Event::Incoming(Packet::PubAck(_)))) => {
-                            s.acked.fetch_add(1, Ordering::Relaxed);
-                        }
-                        Ok(Ok(_)) => {}
-                        Ok(Err(e)) => {
-                            s.connected.store(false, Ordering::Relaxed);
-                            if s.stop.load(Ordering::Relaxed) {
-                                break;
-                            }
-                            if !std::mem::replace(&mut warned, true)
-                                && let Some(element) = element.upgrade()
-                            {
-                                gst::element_warning!(
-                                    element,
-                                    gst::ResourceError::OpenReadWrite,
-                                    (
-                                        "Cannot reach the MQTT broker at {}: {}; retrying every \
-                                         second, events queue meanwhile (the oldest dropped \
-                                         past {})",
-                                        where_,
-                                        e,
-                                        QUEUE
-                                    )
-                                );
-                            }
-                            sleep_unless(&s.stop, RETRY);
-                        }
-                        Err(RecvTimeoutError::Timeout) => {
-                            if s.stop.load(Ordering::Relaxed)
-                                && !s.connected.load(Ordering::Relaxed)
-                            {
-                                break;
-                            }
-                        }
-                        Err(RecvTimeoutError::Disconnected) => break,
-                    }
-                }
-            })
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
             .map_err(|e| e.to_string())?;
-
-        let (s, c) = (shared.clone(), client);
-        let offline = format!("{prefix}/available");
-        let publisher = std::thread::Builder::new()
-            .name("changeevents-mqtt-publish".into())
-            .spawn(move || {
-                let mut deadline = None;
-                // Once the stop began, the time left to send what is queued.
-                let out_of_time = |deadline: &mut Option<Instant>| {
-                    if s.closing.load(Ordering::Relaxed) && deadline.is_none() {
-                        *deadline = Some(Instant::now() + DRAIN);
-                    }
-                    deadline.is_some_and(|d| Instant::now() >= d)
-                };
-                loop {
-                    let message = {
-                        let mut q = s.queue.lock().unwrap();
-                        loop {
-                            if let Some(m) = q.items.pop_front() {
-                                break Some(m);
-                            }
-                            if q.closed {
-                                break None;
-                            }
-                            q = s.ready.wait(q).unwrap();
-                        }
-                    };
-                    let Some(m) = message else { break };
-                    // The client refuses an invalid topic as it refuses a full queue: retried,
-                    // it would hold every message behind it. The element checks its names at
-                    // start; this keeps the queue moving whatever gets here.
-                    if !rumqttc::valid_topic(&m.topic) {
-                        s.dropped.fetch_add(1, Ordering::Relaxed);
-                        continue;
-                    }
-                    // The client's own queue is small; while it is full (the broker slow or
-                    // away) wait, unless the stop's time is up.
-                    let mut m = Some(m);
-                    while let Some(msg) = m.take() {
-                        match c.try_publish(
-                            msg.topic.clone(),
-                            QoS::AtLeastOnce,
-                            msg.retain,
-                            msg.payload.clone(),
-                        ) {
-                            Ok(()) => {
-                                s.handed.fetch_add(1, Ordering::Relaxed);
-                            }
-                            Err(_) if out_of_time(&mut deadline) => {
-                                s.dropped.fetch_add(1, Ordering::Relaxed);
-                            }
-                            Err(_) => {
-                                std::thread::sleep(Duration::from_millis(10));
-                                m = Some(msg);
-                            }
-                        }
-                    }
-                    if out_of_time(&mut deadline) {
-                        let mut q = s.queue.lock().unwrap();
-                        s.dropped.fetch_add(q.items.len() as u64, Ordering::Relaxed);
-                        q.items.clear();
-                    }
-                }
-                let all_acked = |until: Instant| {
-                    while s.connected.load(Ordering::Relaxed)
-                        && s.acked.load(Ordering::Relaxed) < s.handed.load(Ordering::Relaxed)
-                        && Instant::now() < until
-                    {
-                        std::thread::sleep(Duration::from_millis(10));
-                    }
-                };
-                all_acked(deadline.unwrap_or_else(|| Instant::now() + DRAIN));
-                if s.connected.load(Ordering::Relaxed)
-                    && c.try_publish(offline, QoS::AtLeastOnce, true, "offline")
-                        .is_ok()
-                {
-                    s.handed.fetch_add(1, Ordering::Relaxed);
-                    all_acked(Instant::now() + OFFLINE_ACK);
-                }
-                let _ = c.try_disconnect();
-            })
-            .map_err(|e| e.to_string())?;
-
+        let message = |payload: &str| Message {
+            topic: available.clone(),
+            payload: payload.into(),
+            retain: true,
+        };
+        let connection = {
+            let (s, online) = (shared.clone(), message("online"));
+            let where_ = format!("{}:{}", broker.host, broker.port);
+            std::thread::Builder::new()
+                .name("changeevents-mqtt".into())
+                .spawn(move || {
+                    runtime.block_on(drive(&s, eventloop, &online, &element, &where_));
+                })
+                .map_err(|e| e.to_string())?
+        };
+        let publisher = {
+            let (s, offline) = (shared.clone(), message("offline"));
+            std::thread::Builder::new()
+                .name("changeevents-mqtt-publish".into())
+                .spawn(move || publish(&s, &client, offline))
+                .map_err(|e| e.to_string())?
+        };
         Ok(Publisher {
             shared,
             publisher: Some(publisher),
@@ -301,15 +245,18 @@ impl Publisher {
         self.shared.dropped.load(Ordering::Relaxed)
     }
 
-    /// Sends what is queued (for at most a couple of seconds), says `offline`, disconnects.
+    /// Sends what is queued (for at most `DRAIN`), says `offline`, disconnects.
     pub fn stop(&mut self) {
-        self.shared.closing.store(true, Ordering::Relaxed);
-        self.shared.queue.lock().unwrap().closed = true;
+        self.shared.queue().closed = true;
         self.shared.ready.notify_all();
         if let Some(t) = self.publisher.take() {
             let _ = t.join();
         }
-        self.shared.stop.store(true, Ordering::Relaxed);
+        *self
+            .shared
+            .stopped_at
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner) = Some(Instant::now());
         if let Some(t) = self.connection.take() {
             let _ = t.join();
         }
@@ -322,6 +269,146 @@ impl Drop for Publisher {
     }
 }
 
+/// The publisher thread: hands the queue to the client while it is connected, at most
+/// `IN_FLIGHT` unacknowledged; once closed, drains it for `DRAIN` at most, then says
+/// `offline` and disconnects.
+fn publish(s: &Shared, client: &AsyncClient, offline: Message) {
+    let mut q = s.queue();
+    let mut deadline = None;
+    loop {
+        if q.closed && deadline.is_none() {
+            deadline = Some(Instant::now() + DRAIN);
+        }
+        let sent = q.waiting.is_empty() && q.in_flight.is_empty();
+        if q.closed && (sent || deadline.is_some_and(|d| Instant::now() >= d)) {
+            break;
+        }
+        if q.connected
+            && q.in_flight.len() < IN_FLIGHT
+            && let Some(m) = q.waiting.pop_front()
+        {
+            // The client refuses an invalid topic as it refuses a full queue: retried, it
+            // would hold every message behind it. The element checks its names at start;
+            // this keeps the queue moving whatever gets here.
+            if !rumqttc::valid_topic(&m.topic) {
+                s.drop_count(1);
+                continue;
+            }
+            match client.try_publish(
+                m.topic.clone(),
+                QoS::AtLeastOnce,
+                m.retain,
+                m.payload.clone(),
+            ) {
+                Ok(()) => q.in_flight.push_back(m),
+                Err(_) => {
+                    // The client's own queue still holds what a lost connection left in it.
+                    q.waiting.push_front(m);
+                    q = s.wait(q, Some(Instant::now() + Duration::from_millis(10)));
+                }
+            }
+            continue;
+        }
+        q = s.wait(q, deadline);
+    }
+    let left = q.waiting.len() as u64;
+    q.waiting.clear();
+    s.drop_count(left);
+    if q.connected
+        && client
+            .try_publish(
+                offline.topic.clone(),
+                QoS::AtLeastOnce,
+                true,
+                offline.payload.clone(),
+            )
+            .is_ok()
+    {
+        q.in_flight.push_back(offline);
+        let until = Instant::now() + OFFLINE_ACK;
+        while q.connected && !q.in_flight.is_empty() && Instant::now() < until {
+            q = s.wait(q, Some(until));
+        }
+    }
+    drop(q);
+    let _ = client.try_disconnect();
+}
+
+/// The connection thread: drives the client's event loop, reconnecting `RETRY` apart.
+async fn drive(
+    s: &Shared,
+    mut eventloop: EventLoop,
+    online: &Message,
+    element: &glib::WeakRef<super::ChangeEvents>,
+    where_: &str,
+) {
+    let mut warned = false;
+    loop {
+        let connected = s.queue().connected;
+        let event = tokio::select! {
+            event = eventloop.poll() => event,
+            () = stopped(s, connected) => break,
+        };
+        match event {
+            Ok(Event::Incoming(Packet::ConnAck(_))) => {
+                warned = false;
+                let dropped = s.queue().connect(online);
+                s.drop_count(dropped);
+                s.ready.notify_all();
+            }
+            Ok(Event::Incoming(Packet::PubAck(_))) => {
+                s.queue().in_flight.pop_front();
+                s.ready.notify_all();
+            }
+            Ok(Event::Outgoing(Outgoing::Disconnect)) | Err(ConnectionError::RequestsDone) => {
+                break;
+            }
+            Ok(_) => {}
+            Err(e) => {
+                let dropped = s.queue().lose();
+                s.drop_count(dropped);
+                s.ready.notify_all();
+                if !std::mem::replace(&mut warned, true)
+                    && let Some(element) = element.upgrade()
+                {
+                    gst::element_warning!(
+                        element,
+                        gst::ResourceError::OpenReadWrite,
+                        (
+                            "Cannot reach the MQTT broker at {}: {}; retrying every second, \
+                             events queue meanwhile (the oldest dropped past {})",
+                            where_,
+                            e,
+                            QUEUE
+                        )
+                    );
+                }
+                tokio::select! {
+                    () = tokio::time::sleep(RETRY) => {}
+                    () = stopped(s, false) => break,
+                }
+            }
+        }
+    }
+}
+
+/// Resolves once the element has stopped: at once when not connected (the connection being
+/// attempted or awaited is given up), and `OFFLINE_ACK` later when connected, time for the
+/// disconnection the publisher asked for to go out. Only then is a poll cut short: one cut
+/// while connected can lose what it was sending.
+async fn stopped(s: &Shared, connected: bool) {
+    loop {
+        let at = *s.stopped_at.lock().unwrap_or_else(PoisonError::into_inner);
+        if let Some(at) = at {
+            if connected {
+                tokio::time::sleep_until((at + OFFLINE_ACK).into()).await;
+            }
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 /// Queues messages for a `Publisher`.
 #[derive(Clone)]
 pub struct Sender(Arc<Shared>);
@@ -329,30 +416,81 @@ pub struct Sender(Arc<Shared>);
 impl Sender {
     /// Queues `message` without waiting; the oldest waiting is dropped when the queue is full.
     pub fn send(&self, message: Message) {
-        let mut q = self.0.queue.lock().unwrap();
+        let mut q = self.0.queue();
         if q.closed {
             return;
         }
-        if q.items.len() >= QUEUE {
-            q.items.pop_front();
-            self.0.dropped.fetch_add(1, Ordering::Relaxed);
-        }
-        q.items.push_back(message);
+        q.waiting.push_back(message);
+        let dropped = q.trim();
         drop(q);
-        self.0.ready.notify_one();
-    }
-}
-
-fn sleep_unless(stop: &AtomicBool, total: Duration) {
-    let end = Instant::now() + total;
-    while Instant::now() < end && !stop.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(50));
+        self.0.drop_count(dropped);
+        self.0.ready.notify_all();
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn message(topic: &str, payload: &str) -> Message {
+        Message {
+            topic: topic.into(),
+            payload: payload.into(),
+            retain: false,
+        }
+    }
+
+    fn payloads(q: &VecDeque<Message>) -> Vec<String> {
+        q.iter()
+            .map(|m| String::from_utf8(m.payload.clone()).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn a_lost_connection_sends_again_what_was_not_acknowledged_first_and_in_order() {
+        let online = message("n/available", "online");
+        let mut q = Queue::default();
+        assert_eq!(q.connect(&online), 0);
+        assert!(q.connected);
+        q.waiting.pop_front();
+        q.in_flight.push_back(online.clone());
+        for p in ["a", "b"] {
+            q.in_flight.push_back(message("n/c/events", p));
+        }
+        for p in ["c", "d"] {
+            q.waiting.push_back(message("n/c/events", p));
+        }
+        // The broker acknowledged `online`, then the connection went.
+        q.in_flight.pop_front();
+        assert_eq!(q.lose(), 0);
+        assert!(!q.connected && q.in_flight.is_empty());
+        assert_eq!(payloads(&q.waiting), ["a", "b", "c", "d"]);
+        // Back: `online` first, once.
+        q.waiting.push_back(online.clone());
+        assert_eq!(q.connect(&online), 0);
+        assert_eq!(payloads(&q.waiting), ["online", "a", "b", "c", "d"]);
+    }
+
+    #[test]
+    fn what_is_sent_again_drops_the_oldest_past_the_bound_and_counts_them() {
+        let mut q = Queue::default();
+        for k in 0..QUEUE {
+            q.waiting.push_back(message("n/c/events", &format!("w{k}")));
+        }
+        for k in 0..3 {
+            q.in_flight
+                .push_back(message("n/c/events", &format!("f{k}")));
+        }
+        assert_eq!(q.lose(), 3);
+        assert_eq!(q.waiting.len(), QUEUE);
+        assert_eq!(payloads(&q.waiting)[0], "w0");
+    }
+
+    #[test]
+    fn client_ids_differ_within_a_process() {
+        assert_ne!(client_id("door"), client_id("door"));
+        assert!(client_id("door").starts_with("novelty-door-"));
+    }
 
     #[test]
     fn broker_urls() {
