@@ -291,6 +291,98 @@ impl PoseMeta {
     }
 }
 
+/// A histogram's counts: those a meta holds are borrowed from its bytes where they already
+/// are the machine's `u32`s (little-endian and aligned: always, for what colorhist wrote), as
+/// gngmemory and changeoverlay read 60,000 of them a frame; copied otherwise.
+#[derive(Clone)]
+pub struct Counts(CountsInner);
+
+#[derive(Clone)]
+enum CountsInner {
+    Shared(glib::Bytes),
+    Owned(Vec<u32>),
+}
+
+impl Counts {
+    /// The counts of a field's bytes, which `get_words` checked.
+    fn from_words(bytes: glib::Bytes) -> Counts {
+        if cfg!(target_endian = "little") && bytemuck::try_cast_slice::<u8, u32>(&bytes).is_ok() {
+            Counts(CountsInner::Shared(bytes))
+        } else {
+            Counts(CountsInner::Owned(
+                words(&bytes)
+                    .iter()
+                    .map(|&w| u32::from_le_bytes(w))
+                    .collect(),
+            ))
+        }
+    }
+
+    /// The bytes of a meta's field: shared ones as they are, owned ones without a copy.
+    fn into_bytes(self) -> glib::Bytes {
+        match self.0 {
+            CountsInner::Shared(bytes) => bytes,
+            CountsInner::Owned(values) => le_bytes(values),
+        }
+    }
+}
+
+impl std::ops::Deref for Counts {
+    type Target = [u32];
+
+    fn deref(&self) -> &[u32] {
+        match &self.0 {
+            // Checked when made.
+            CountsInner::Shared(bytes) => bytemuck::cast_slice(bytes),
+            CountsInner::Owned(values) => values,
+        }
+    }
+}
+
+impl<'a> IntoIterator for &'a Counts {
+    type Item = &'a u32;
+    type IntoIter = std::slice::Iter<'a, u32>;
+
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl From<Vec<u32>> for Counts {
+    fn from(values: Vec<u32>) -> Counts {
+        Counts(CountsInner::Owned(values))
+    }
+}
+
+impl From<Counts> for Vec<u32> {
+    fn from(counts: Counts) -> Vec<u32> {
+        match counts.0 {
+            CountsInner::Owned(values) => values,
+            CountsInner::Shared(_) => counts.to_vec(),
+        }
+    }
+}
+
+impl PartialEq for Counts {
+    fn eq(&self, other: &Counts) -> bool {
+        **self == **other
+    }
+}
+
+impl Eq for Counts {}
+
+impl PartialEq<Vec<u32>> for Counts {
+    fn eq(&self, other: &Vec<u32>) -> bool {
+        **self == **other
+    }
+}
+
+impl fmt::Debug for Counts {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        (**self).fmt(f)
+    }
+}
+
 /// The colour histogram of a frame, as `colorhist` measured it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct HistogramMeta {
@@ -299,7 +391,7 @@ pub struct HistogramMeta {
     pub pixels: u64,
     /// `columns` · `rows` cells of bins³ counts, row after row of strips, bin
     /// `(r·bins + g)·bins + b` within a cell.
-    pub counts: Vec<u32>,
+    pub counts: Counts,
     /// The gain the values were scaled by before binning (1 without normalisation); in the
     /// structure, `gain` as a double.
     pub gain: Gain,
@@ -310,7 +402,7 @@ impl From<histogram::Histogram> for HistogramMeta {
         HistogramMeta {
             params: h.params,
             pixels: h.pixels,
-            counts: h.counts,
+            counts: h.counts.into(),
             gain: h.gain,
         }
     }
@@ -333,7 +425,7 @@ impl HistogramMeta {
             s.set("normalize", self.params.normalize.nick());
             s.set("gain", self.gain.to_f64());
             s.set("pixels", self.pixels);
-            s.set("counts", le_bytes(self.counts));
+            s.set("counts", self.counts.into_bytes());
         })
     }
 
@@ -407,7 +499,7 @@ impl HistogramMeta {
                 ),
             ));
         }
-        let counts: Vec<u32> = words.iter().map(|&w| u32::from_le_bytes(w)).collect();
+        let counts = Counts::from_words(bytes);
         let total: u64 = counts.iter().map(|&c| u64::from(c)).sum();
         if total != pixels {
             return Err(meta_error(

@@ -131,7 +131,7 @@ fn scene_lit(format: &str, patches: &[[u32; 4]], patch: [u8; 3], light: f64) -> 
 }
 
 fn histogram_of(buffer: &gst::Buffer, format: &str) -> Vec<u32> {
-    histogram_with(buffer, format, params(), Gain::ONE).counts
+    histogram_with(buffer, format, params(), Gain::ONE).counts.into()
 }
 
 /// The histogram of `buffer` with `params`, binned with gain `requested` if they follow the
@@ -164,7 +164,7 @@ fn frame_with_metas(format: &str, patches: &[[u32; 4]], changed: bool, pts_ms: u
     HistogramMeta {
         params: params(),
         pixels: u64::from(W * H),
-        counts: actual,
+        counts: actual.into(),
         gain: Gain::ONE,
     }
     .add(b)
@@ -540,7 +540,7 @@ fn forged_metas_that_do_not_fit_the_frame_never_panic() {
             HistogramMeta {
                 params,
                 pixels: u64::from(W * H),
-                counts,
+                counts: counts.into(),
                 gain: Gain::ONE,
             }
             .add(b)

@@ -35,7 +35,7 @@ fn sample_histogram() -> HistogramMeta {
     HistogramMeta {
         params,
         pixels: counts.iter().map(|&c| u64::from(c)).sum(),
-        counts,
+        counts: counts.into(),
         gain: Gain::nearest(1.25),
     }
 }
@@ -81,7 +81,7 @@ fn a_histogram_meta_of_cells_carries_its_rows() {
             normalize: Normalize::None,
         },
         pixels: counts.iter().map(|&c| u64::from(c)).sum(),
-        counts,
+        counts: counts.into(),
         gain: Gain::ONE,
     };
     h.clone().add(buffer.get_mut().unwrap()).unwrap();
@@ -127,6 +127,40 @@ fn histogram_meta_written_by_another_application_is_read() {
     assert_eq!((h.params.columns, h.params.rows), (1, 1));
     assert_eq!((h.params.normalize, h.gain), (Normalize::None, Gain::ONE));
     assert_eq!(h.counts, vec![0, 1, 0, 0, 2, 0, 0, 0]);
+}
+
+#[test]
+fn histogram_counts_are_read_in_place_and_unaligned_ones_copied() {
+    common::init();
+    let h = sample_histogram();
+    let mut buffer = gst::Buffer::with_size(16).unwrap();
+    h.clone().add(buffer.get_mut().unwrap()).unwrap();
+    let (a, b) = (
+        HistogramMeta::read(&buffer).unwrap().unwrap(),
+        HistogramMeta::read(&buffer).unwrap().unwrap(),
+    );
+    assert_eq!(a, h);
+    // Both borrow the meta's bytes: no copy of the counts per reader.
+    assert_eq!(a.counts.as_ptr(), b.counts.as_ptr());
+
+    // Bytes that do not start on a u32's alignment (another application's) are copied.
+    struct Unaligned(Vec<u8>);
+    impl AsRef<[u8]> for Unaligned {
+        fn as_ref(&self) -> &[u8] {
+            &self.0[1..]
+        }
+    }
+    let mut bytes = vec![0u8];
+    bytes.extend(h.counts.iter().flat_map(|c| c.to_le_bytes()));
+    let unaligned = glib::Bytes::from_owned(Unaligned(bytes));
+    assert_ne!(unaligned.as_ref().as_ptr() as usize % 4, 0);
+    {
+        let b = buffer.get_mut().unwrap();
+        let mut meta = CustomMeta::from_mut_buffer(b, HISTOGRAM_META_NAME).unwrap();
+        meta.mut_structure().set("counts", unaligned);
+    }
+    let read = HistogramMeta::read(&buffer).unwrap().unwrap();
+    assert_eq!(read, h);
 }
 
 #[test]
@@ -439,7 +473,7 @@ fn converters_keep_the_pose_and_drop_the_pixel_metas() {
         .unwrap();
         let mut h = sample_histogram();
         h.params.columns = 1;
-        h.counts.truncate(8);
+        h.counts = h.counts[..8].to_vec().into();
         h.pixels = h.counts.iter().map(|&c| u64::from(c)).sum();
         h.add(b).unwrap();
         ScoreMeta {
