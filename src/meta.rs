@@ -383,6 +383,20 @@ impl fmt::Debug for Counts {
     }
 }
 
+/// Σ `values` in u64, in four lanes, which the compiler keeps in vectors (a single running
+/// sum was a widening add at a time).
+fn sum_u32(values: &[u32]) -> u64 {
+    let mut lanes = [0u64; 4];
+    let mut quads = values.chunks_exact(4);
+    for q in &mut quads {
+        for (l, &v) in lanes.iter_mut().zip(q) {
+            *l += u64::from(v);
+        }
+    }
+    let tail: u64 = quads.remainder().iter().map(|&v| u64::from(v)).sum();
+    lanes.iter().sum::<u64>() + tail
+}
+
 /// The colour histogram of a frame, as `colorhist` measured it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct HistogramMeta {
@@ -500,7 +514,7 @@ impl HistogramMeta {
             ));
         }
         let counts = Counts::from_words(bytes);
-        let total: u64 = counts.iter().map(|&c| u64::from(c)).sum();
+        let total = sum_u32(&counts);
         if total != pixels {
             return Err(meta_error(
                 m,

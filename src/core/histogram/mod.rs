@@ -331,8 +331,12 @@ impl Histogrammer {
     /// The histogram of `frame`.
     pub fn compute(&mut self, frame: &Frame) -> Histogram {
         let gain = self.frame_gain(frame);
-        let mut counts = vec![0u32; self.params.len()];
-        let pixels = self.accumulate(frame, gain, &mut counts);
+        // Written in order, not added to zeros: the histogram is a new vector every frame (its
+        // meta takes it), and zeroing 60,000 counts first cost as much as a fifth of counting.
+        let mut counts = Vec::with_capacity(self.params.len());
+        self.use_gain(gain);
+        let pixels = self.count(frame, Counts::Extend(&mut counts));
+        debug_assert_eq!(counts.len(), self.params.len());
         Histogram {
             params: self.params,
             pixels,
@@ -391,22 +395,26 @@ impl Histogrammer {
     pub fn accumulate(&mut self, frame: &Frame, gain: Gain, counts: &mut [u32]) -> u64 {
         assert_eq!(counts.len(), self.params.len(), "histogram length");
         self.use_gain(gain);
+        self.count(frame, Counts::Add(counts))
+    }
+
+    fn count(&mut self, frame: &Frame, counts: Counts) -> u64 {
         #[cfg(target_arch = "x86_64")]
         if self.kernels.avx2() {
             // SAFETY: the AVX2 kernels are chosen only when the CPU has AVX2.
-            return unsafe { self.accumulate_avx2(frame, counts) };
+            return unsafe { self.count_avx2(frame, counts) };
         }
-        self.accumulate_generic(frame, counts)
+        self.count_generic(frame, counts)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn accumulate_avx2(&mut self, frame: &Frame, counts: &mut [u32]) -> u64 {
-        self.accumulate_generic(frame, counts)
+    fn count_avx2(&mut self, frame: &Frame, counts: Counts) -> u64 {
+        self.count_generic(frame, counts)
     }
 
     #[inline(always)]
-    fn accumulate_generic(&mut self, frame: &Frame, counts: &mut [u32]) -> u64 {
+    fn count_generic(&mut self, frame: &Frame, mut counts: Counts) -> u64 {
         self.cache.invalidate();
         let step = self.params.subsample as usize;
         let n = self.params.bins_per_strip();
@@ -453,7 +461,7 @@ impl Histogrammer {
         let block = if columns == 1 { 1 } else { ROW_BLOCK };
         let mut indices = std::mem::take(&mut self.indices);
         indices.resize(block * width, 0);
-        for (cell_row, row_counts) in counts.chunks_exact_mut(columns * n).enumerate() {
+        for cell_row in 0..cell_rows {
             let (first, end) = (row_bounds[cell_row], row_bounds[cell_row + 1]);
             for y0 in (first..end).step_by(block) {
                 let rows = block.min(end - y0);
@@ -466,9 +474,21 @@ impl Histogrammer {
                     count(strip, block_rows, bounds[k]..bounds[k + 1], span);
                 }
             }
-            for (k, strip) in row_counts.chunks_exact_mut(n).enumerate() {
+            for k in 0..columns {
                 let lanes_of = &mut self.lanes[k * (mask + 1)..(k + 1) * (mask + 1)];
-                for copy in lanes_of.chunks_exact_mut(span) {
+                let (strip, skip) = match &mut counts {
+                    Counts::Add(counts) => {
+                        let at = (cell_row * columns + k) * n;
+                        (&mut counts[at..at + n], 0)
+                    }
+                    Counts::Extend(counts) => {
+                        // The first copy of the counters as they are, the others added.
+                        let start = counts.len();
+                        counts.extend(lanes_of[..n].iter_mut().map(|l| std::mem::take(l)));
+                        (&mut counts[start..], 1)
+                    }
+                };
+                for copy in lanes_of.chunks_exact_mut(span).skip(skip) {
                     for (c, l) in strip.iter_mut().zip(copy) {
                         *c += std::mem::take(l);
                     }
@@ -584,6 +604,13 @@ impl Histogrammer {
             }
         }
     }
+}
+
+/// Where a frame's counts go: added to a histogram's, or appended, in order, to a vector
+/// that ends holding the histogram.
+enum Counts<'a> {
+    Add(&'a mut [u32]),
+    Extend(&'a mut Vec<u32>),
 }
 
 /// Counts the bin indices in `columns` of each of `rows` into `strip`: `L` copies of the

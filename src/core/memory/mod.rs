@@ -644,8 +644,8 @@ impl Memory {
         }
         // Each strip's expectation is its best match (relit when matched so), holding the
         // strip's pixels.
-        let mut expected = vec![0.0f32; self.layout.hist_dims];
-        for (k, (m, out)) in strips.iter().zip(expected.chunks_exact_mut(n)).enumerate() {
+        let mut expected = Vec::with_capacity(self.layout.hist_dims);
+        for (m, f) in strips.iter().zip(&frame) {
             self.relit
                 .get(
                     self.gng.weights(),
@@ -655,8 +655,9 @@ impl Memory {
                     self.histogram.bins as usize,
                     &scale,
                 )
-                .expectation(frame[k].pixels as f64, out);
+                .push_expectation(f.pixels as f64, n, &mut expected);
         }
+        debug_assert_eq!(expected.len(), self.layout.hist_dims);
         drop(frame);
         self.held = held;
         let score = strips.iter().map(|m| m.score).fold(0.0, f64::max);

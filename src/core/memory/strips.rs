@@ -307,8 +307,7 @@ impl CachedUnit {
         let mut deltas = Vec::new();
         let mut sums = Vec::with_capacity(columns);
         starts.push(0u32);
-        for k in 0..columns {
-            let strip = units.strip(unit, k);
+        for strip in units.strips(unit) {
             let total: f64 = strip.entries().map(|(_, f)| feature_mass(f)).sum();
             let mut sum = 0.0;
             if total > 0.0 {
@@ -525,14 +524,18 @@ impl RelitStrip {
         frame.kl(&self.bins, &self.deltas, self.sum)
     }
 
-    /// The relit distribution times `pixels`, into `out` (bins³ long, zero on entry: the bins
-    /// the strip holds are written). A frame's expectation is made of its cells' matches, which
-    /// stay the same from frame to frame, so each is kept here rather than decoded and relit
-    /// again at every frame.
-    pub fn expectation(&self, pixels: f64, out: &mut [f32]) {
+    /// The relit distribution times `pixels`, its `n` (bins³) values appended to `out`, the
+    /// bins it does not hold as zeros, in one pass (the frame's expectation is a new vector
+    /// every frame, which its meta takes). A frame's expectation is made of its cells'
+    /// matches, which stay the same from frame to frame, so each is kept here rather than
+    /// decoded and relit again at every frame.
+    pub fn push_expectation(&self, pixels: f64, n: usize, out: &mut Vec<f32>) {
+        let start = out.len();
         for (&i, &q) in self.bins.iter().zip(&self.shares) {
-            out[usize::from(i)] = (q * pixels) as f32;
+            out.resize(start + usize::from(i), 0.0);
+            out.push((q * pixels) as f32);
         }
+        out.resize(start + n, 0.0);
     }
 }
 

@@ -165,14 +165,35 @@ impl Units {
         }
     }
 
+    /// The strips of `unit` in order: `strip` for k = 0, 1, …, each found from the last one's
+    /// end rather than by summing the lengths before it (which made a pass over a unit's
+    /// strips quadratic in the cells: 60 at the defaults).
+    pub fn strips(&self, unit: usize) -> impl Iterator<Item = StripRef<'_>> {
+        let b = &self.hist[unit];
+        let c = self.columns;
+        let total: usize = (0..c).map(|j| read_u16(b, j)).sum();
+        let bins_at = 2 * c + 4 * c;
+        let levels_at = bins_at + 2 * total;
+        let mut start = 0;
+        (0..c).map(move |k| {
+            let n = read_u16(b, k);
+            let strip = StripRef {
+                bins: &b[bins_at + 2 * start..bins_at + 2 * (start + n)],
+                levels: &b[levels_at + start..levels_at + start + n],
+                step: read_f32(&b[2 * c..], k),
+            };
+            start += n;
+            strip
+        })
+    }
+
     /// The unit's histogram features as stored (what every score uses), dense, into `out`
     /// (hist_dims long).
     pub fn decode_hist(&self, unit: usize, out: &mut [f32]) {
         out.fill(0.0);
-        for k in 0..self.columns {
-            let strip = &mut out[k * self.strip_bins..(k + 1) * self.strip_bins];
-            for (i, f) in self.strip(unit, k).entries() {
-                strip[i] = f;
+        for (strip, out) in self.strips(unit).zip(out.chunks_exact_mut(self.strip_bins)) {
+            for (i, f) in strip.entries() {
+                out[i] = f;
             }
         }
     }
@@ -189,9 +210,7 @@ impl Units {
     /// features.
     pub fn hist_dot(&self, unit: usize, x: &[f32]) -> f32 {
         let mut dot = 0.0;
-        for k in 0..self.columns {
-            let xs = &x[k * self.strip_bins..(k + 1) * self.strip_bins];
-            let strip = self.strip(unit, k);
+        for (strip, xs) in self.strips(unit).zip(x.chunks_exact(self.strip_bins)) {
             let mut s = 0.0f32;
             for (b, &l) in strip.bins.chunks_exact(2).zip(strip.levels) {
                 s += xs[usize::from(u16::from_le_bytes([b[0], b[1]]))] * f32::from(l);
@@ -543,6 +562,31 @@ mod tests {
                 "{mask:?}: {dense} {got}"
             );
         }
+    }
+
+    #[test]
+    fn the_strips_in_order_are_the_strips_one_by_one() {
+        let mut rng = SplitMix(5);
+        let mut units = Units::new(5, 16);
+        let mut x = random_features(&mut rng, 80);
+        // An empty strip among them, after one that holds something.
+        x[32..48].fill(0.0);
+        x[16] = 1.0;
+        x.extend_from_slice(&[0.5; POSE_DIMS]);
+        units.push(&x);
+        let walked: Vec<_> = units
+            .strips(0)
+            .map(|s| s.entries().collect::<Vec<_>>())
+            .collect();
+        assert_eq!(walked.len(), 5);
+        for (k, w) in walked.iter().enumerate() {
+            assert_eq!(
+                *w,
+                units.strip(0, k).entries().collect::<Vec<_>>(),
+                "strip {k}"
+            );
+        }
+        assert!(walked[2].is_empty() && !walked[1].is_empty());
     }
 
     #[test]

@@ -223,10 +223,13 @@ fn a_strips_expectation_is_its_distribution_times_its_pixels_relit() {
         strip_distribution(&units, 0, k, &mut e);
         let mut relit = Vec::new();
         relight(&e, 3, light, &mut relit);
-        let mut out = vec![0.0f32; 27];
+        let mut out = vec![7.0f32; 3];
         cache
             .get(&units, 0, k, step, 3, &scale)
-            .expectation(250.0, &mut out);
+            .push_expectation(250.0, 27, &mut out);
+        // Appended: what was there is kept.
+        assert_eq!(out.drain(..3).collect::<Vec<_>>(), [7.0; 3]);
+        assert_eq!(out.len(), 27);
         for (&o, p) in out.iter().zip(&relit) {
             let want = p * 250.0;
             assert!(
