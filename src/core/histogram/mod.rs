@@ -484,7 +484,7 @@ impl Histogrammer {
                     Counts::Extend(counts) => {
                         // The first copy of the counters as they are, the others added.
                         let start = counts.len();
-                        counts.extend(lanes_of[..n].iter_mut().map(|l| std::mem::take(l)));
+                        counts.extend(lanes_of[..n].iter_mut().map(std::mem::take));
                         (&mut counts[start..], 1)
                     }
                 };
