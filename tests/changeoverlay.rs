@@ -131,9 +131,7 @@ fn scene_lit(format: &str, patches: &[[u32; 4]], patch: [u8; 3], light: f64) -> 
 }
 
 fn histogram_of(buffer: &gst::Buffer, format: &str) -> Vec<u32> {
-    histogram_with(buffer, format, params(), Gain::ONE)
-        .counts
-        .into()
+    histogram_with(buffer, format, params(), Gain::ONE).counts
 }
 
 /// The histogram of `buffer` with `params`, binned with gain `requested` if they follow the
