@@ -239,6 +239,16 @@ fn harness(port: u16) -> gst_check::Harness {
     h
 }
 
+/// The changeevents element inside `harness`'s bin.
+fn events_element(h: &gst_check::Harness) -> gst::Element {
+    h.element()
+        .unwrap()
+        .downcast::<gst::Bin>()
+        .unwrap()
+        .by_name("events")
+        .unwrap()
+}
+
 fn push(h: &mut gst_check::Harness, from: u64, frames: &[Frame]) -> u64 {
     for (k, f) in frames.iter().enumerate() {
         h.push_and_pull(buffer(from + k as u64, f)).unwrap();
@@ -328,13 +338,7 @@ fn a_broker_stopped_mid_stream_and_restarted_gets_the_events_after_it() {
     let bus = gst::Bus::new();
     h.element().unwrap().set_bus(Some(&bus));
     // (a bin from new_parse: its element's messages reach this bus)
-    let element = h
-        .element()
-        .unwrap()
-        .downcast::<gst::Bin>()
-        .unwrap()
-        .by_name("events")
-        .unwrap();
+    let element = events_element(&h);
     let mut k = push(&mut h, 0, &incident());
     sub.wait_for("the first event's end", |s| s.ends() == 1);
     broker.stop();
@@ -406,13 +410,7 @@ fn a_broker_that_never_answers_blocks_nothing_and_drops_are_counted() {
         frames.extend((0..25).map(|_| quiet()));
     }
     push(&mut h, 0, &frames);
-    let element = h
-        .element()
-        .unwrap()
-        .downcast::<gst::Bin>()
-        .unwrap()
-        .by_name("events")
-        .unwrap();
+    let element = events_element(&h);
     assert_eq!(element.property::<u64>("events"), 300);
     let dropped = element.property::<u64>("mqtt-dropped");
     assert!(dropped > 0, "the queue's overflow counted");
