@@ -525,17 +525,19 @@ impl RelitStrip {
     }
 
     /// The relit distribution times `pixels`, its `n` (bins³) values appended to `out`, the
-    /// bins it does not hold as zeros, in one pass (the frame's expectation is a new vector
-    /// every frame, which its meta takes). A frame's expectation is made of its cells'
-    /// matches, which stay the same from frame to frame, so each is kept here rather than
-    /// decoded and relit again at every frame.
+    /// bins it does not hold as zeros (the frame's expectation is a new vector every frame,
+    /// which its meta takes). A frame's expectation is made of its cells' matches, which stay
+    /// the same from frame to frame, so each is kept here rather than decoded and relit again
+    /// at every frame.
     pub fn push_expectation(&self, pixels: f64, n: usize, out: &mut Vec<f32>) {
         let start = out.len();
-        for (&i, &q) in self.bins.iter().zip(&self.shares) {
-            out.resize(start + usize::from(i), 0.0);
-            out.push((q * pixels) as f32);
-        }
+        // Zeros first, then the held bins: a fill is cheaper than growing the vector bin by
+        // bin.
         out.resize(start + n, 0.0);
+        let cell = &mut out[start..];
+        for (&i, &q) in self.bins.iter().zip(&self.shares) {
+            cell[usize::from(i)] = (q * pixels) as f32;
+        }
     }
 }
 
