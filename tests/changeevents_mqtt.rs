@@ -92,12 +92,9 @@ impl Mosquitto {
     /// Stopped as a service is stopped (SIGTERM): it closes its connections and saves what it
     /// keeps.
     fn stop(mut self) {
-        let status = Command::new("kill")
-            .arg("-TERM")
-            .arg(self.child.id().to_string())
-            .status()
-            .unwrap();
-        assert!(status.success());
+        let pid = libc::pid_t::try_from(self.child.id()).unwrap();
+        // SAFETY: kill(2) with the pid of our own child, which has not been waited for.
+        assert_eq!(unsafe { libc::kill(pid, libc::SIGTERM) }, 0);
         self.child.wait().unwrap();
     }
 }
