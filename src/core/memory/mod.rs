@@ -420,12 +420,9 @@ impl Memory {
             self.scratch.copy_from_slice(&x);
             let hist = self.layout.hist_range();
             let norm2 = self.scratch[hist.clone()].iter().map(|v| v * v).sum();
-            nearest_in_histogram(
-                self.gng.weights(),
-                &self.scratch[hist],
-                norm2,
-                MERGE_CANDIDATES,
-            )
+            self.gng
+                .weights()
+                .nearest_in_histogram(&self.scratch[hist], norm2, MERGE_CANDIDATES)
         };
         let units = self.gng.weights();
         let dim = units.dim();
@@ -594,7 +591,7 @@ impl Memory {
                 let (x, xn) = self
                     .feature_table
                     .frame_features(&self.held, pixels, hist_dims);
-                nearest_in_histogram(self.gng.weights(), x, xn, neighbors)
+                self.gng.weights().nearest_in_histogram(x, xn, neighbors)
             }
         };
         if candidates.is_empty() {
@@ -880,21 +877,6 @@ impl Memory {
             wins: self.gng.wins().to_vec(),
         }
     }
-}
-
-/// The `k` units nearest to histogram features `x` (Σ f² = `xn`), nearest first.
-fn nearest_in_histogram(units: &Units, x: &[f32], xn: f32, k: usize) -> Vec<usize> {
-    let hist = 0..x.len();
-    let mut d: Vec<(f32, usize)> = (0..units.len())
-        .map(|u| (units.distance2(u, x, &hist, xn), u))
-        .collect();
-    let k = k.min(d.len());
-    if k < d.len() {
-        d.select_nth_unstable_by(k, |a, b| a.0.total_cmp(&b.0));
-        d.truncate(k);
-    }
-    d.sort_by(|a, b| a.0.total_cmp(&b.0));
-    d.into_iter().map(|(_, u)| u).collect()
 }
 
 #[cfg(test)]

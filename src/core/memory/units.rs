@@ -242,6 +242,21 @@ impl Units {
         d
     }
 
+    /// The `k` units nearest to histogram features `x` (Σ f² = `xn`), nearest first.
+    pub fn nearest_in_histogram(&self, x: &[f32], xn: f32, k: usize) -> Vec<usize> {
+        let hist = 0..x.len();
+        let mut d: Vec<(f32, usize)> = (0..self.len())
+            .map(|u| (self.distance2(u, x, &hist, xn), u))
+            .collect();
+        let k = k.min(d.len());
+        if k < d.len() {
+            d.select_nth_unstable_by(k, |a, b| a.0.total_cmp(&b.0));
+            d.truncate(k);
+        }
+        d.sort_by(|a, b| a.0.total_cmp(&b.0));
+        d.into_iter().map(|(_, u)| u).collect()
+    }
+
     /// Appends a unit at `x` (a full feature vector).
     pub fn push(&mut self, x: &[f32]) {
         let h = self.hist_dims();
