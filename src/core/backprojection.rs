@@ -124,9 +124,13 @@ pub struct BackProjector {
     flags: Vec<u8>,
     method: Method,
     // With `Method::Density`: each pixel's weight, and its row's sums over the neighbourhood.
+    // `column_sums` its columns' sums over the window's rows, `prefix` their prefix sums across
+    // a row, `across` and `limit` what a window must sum to.
     weight: Vec<u8>,
-    row_sums: Vec<u16>,
     column_sums: Vec<u32>,
+    prefix: Vec<u32>,
+    across: Vec<u32>,
+    limit: Vec<u32>,
     // Per strip, the run of `runs` it lies in: None for a strip with no flagged bin, whose
     // pixels cannot be in the mask and are not binned.
     strip_run: Vec<Option<usize>>,
@@ -183,8 +187,10 @@ impl BackProjector {
             flags: Vec::new(),
             method: Method::Paper,
             weight: Vec::new(),
-            row_sums: Vec::new(),
             column_sums: Vec::new(),
+            prefix: Vec::new(),
+            across: Vec::new(),
+            limit: Vec::new(),
             strip_run: Vec::new(),
             runs: Vec::new(),
             run_bins: Vec::new(),
@@ -363,7 +369,7 @@ impl BackProjector {
                 let span = xb - xa;
                 self.weight[y * span..(y + 1) * span].copy_from_slice(&self.row_mask[xa..xb]);
             } else {
-                self.hold_row(y, w, hold);
+                self.hold_row(y, w, hold, 0..w);
             }
         }
         if density {
@@ -390,65 +396,98 @@ impl BackProjector {
     /// With `Method::Density`, from the weights of columns `xa..xb` of every row (`weight`,
     /// `density_columns`): each row of the mask, the pixels whose (2r + 1)² neighbourhood,
     /// clipped to the frame, has a mean weight of at least `DENSITY`, held and into `spans`.
+    /// Weights outside `xa..xb` are 0, so a window's sum clipped to those columns is its sum
+    /// clipped to the frame.
     fn dense_rows(&mut self, w: usize, h: usize, (xa, xb): (usize, usize), hold: u16) {
         let r = density_radius(w, h);
         let span = xb - xa;
-        // Each row's sums over 2r + 1 columns, then a running sum of those down the columns.
-        // Every sum is written below.
-        self.row_sums.resize(span * h, 0);
-        for (weights, sums) in self
-            .weight
-            .chunks_exact(span)
-            .zip(self.row_sums.chunks_exact_mut(span))
-        {
-            let mut sum: u32 = weights[..r.min(span)].iter().map(|&v| u32::from(v)).sum();
-            for x in 0..span {
-                if x + r < span {
-                    sum += u32::from(weights[x + r]);
-                }
-                if x > r {
-                    sum -= u32::from(weights[x - r - 1]);
-                }
-                sums[x] = sum as u16;
-            }
-        }
+        // Each column's sum over the window's rows, kept running down the frame (vectors
+        // across the columns); then each row's window sums from the prefix sums of those,
+        // one addition a pixel in order instead of an addition and a subtraction behind a
+        // branch each.
         let mut column = std::mem::take(&mut self.column_sums);
         column.clear();
         column.resize(span, 0);
-        for sums in self.row_sums.chunks_exact(span).take(r) {
-            for (c, &s) in column.iter_mut().zip(sums) {
-                *c += u32::from(s);
+        for weights in self.weight.chunks_exact(span).take(r) {
+            for (c, &v) in column.iter_mut().zip(weights) {
+                *c += u32::from(v);
             }
         }
-        // The window's pixels within the frame, across.
-        let wide = |x: usize| ((x + r).min(w - 1) + 1 - x.saturating_sub(r)) as u32;
+        let mut prefix = std::mem::take(&mut self.prefix);
+        prefix.clear();
+        prefix.resize(span + 1, 0);
+        // What a pixel's window must sum to, for a window of one row: the threshold times the
+        // window's pixels within the frame across; a row's limits are these times its rows.
         let threshold = (DENSITY * 255.0) as u32;
+        let mut across = std::mem::take(&mut self.across);
+        across.clear();
+        across.extend(
+            (xa..xb).map(|x| threshold * ((x + r).min(w - 1) + 1 - x.saturating_sub(r)) as u32),
+        );
+        let mut limit = std::mem::take(&mut self.limit);
+        let mut limit_rows = 0;
+        // Left, middle and right of the row: in the middle the window is within the columns.
+        let a = r.min(span);
+        let b = span.saturating_sub(r).max(a);
         self.row_mask.fill(0);
         for y in 0..h {
-            if y + r < h {
-                let added = &self.row_sums[(y + r) * span..(y + r + 1) * span];
-                for (c, &s) in column.iter_mut().zip(added) {
-                    *c += u32::from(s);
+            let added = (y + r < h).then(|| &self.weight[(y + r) * span..(y + r + 1) * span]);
+            let gone = (y > r).then(|| &self.weight[(y - r - 1) * span..(y - r) * span]);
+            match (added, gone) {
+                (Some(added), Some(gone)) => {
+                    for ((c, &v), &u) in column.iter_mut().zip(added).zip(gone) {
+                        *c = *c + u32::from(v) - u32::from(u);
+                    }
                 }
+                (Some(added), None) => {
+                    for (c, &v) in column.iter_mut().zip(added) {
+                        *c += u32::from(v);
+                    }
+                }
+                (None, Some(gone)) => {
+                    for (c, &u) in column.iter_mut().zip(gone) {
+                        *c -= u32::from(u);
+                    }
+                }
+                (None, None) => {}
             }
-            if y > r {
-                let gone = &self.row_sums[(y - r - 1) * span..(y - r) * span];
-                for (c, &s) in column.iter_mut().zip(gone) {
-                    *c -= u32::from(s);
-                }
+            let mut sum = 0;
+            for (p, &c) in prefix[1..].iter_mut().zip(&column) {
+                sum += c;
+                *p = sum;
             }
             let tall = ((y + r).min(h - 1) + 1 - y.saturating_sub(r)) as u32;
-            for (x, (m, &c)) in self.row_mask[xa..xb].iter_mut().zip(&column).enumerate() {
-                *m = u8::from(c >= threshold * tall * wide(xa + x));
+            if tall != limit_rows {
+                limit.clear();
+                limit.extend(across.iter().map(|&l| l * tall));
+                limit_rows = tall;
             }
-            self.hold_row(y, w, hold);
+            let mask = &mut self.row_mask[xa..xb];
+            let window = |x: usize| prefix[(x + r + 1).min(span)] - prefix[x.saturating_sub(r)];
+            for x in (0..a).chain(b..span) {
+                mask[x] = u8::from(window(x) >= limit[x]);
+            }
+            if a < b {
+                let middle = mask[a..b]
+                    .iter_mut()
+                    .zip(&prefix[a + r + 1..])
+                    .zip(&prefix[a - r..])
+                    .zip(&limit[a..b]);
+                for (((m, &hi), &lo), &l) in middle {
+                    *m = u8::from(hi - lo >= l);
+                }
+            }
+            self.hold_row(y, w, hold, xa..xb);
         }
         self.column_sums = column;
+        self.prefix = prefix;
+        self.across = across;
+        self.limit = limit;
     }
 
-    /// Holds row `y` of the mask (`row_mask`, 0 or 1 a pixel) for `hold` frames and adds its
-    /// runs to `spans`.
-    fn hold_row(&mut self, y: usize, w: usize, hold: u16) {
+    /// Holds row `y` of the mask (`row_mask`, 0 or 1 a pixel, 0 outside `set`) for `hold`
+    /// frames and adds its runs to `spans`.
+    fn hold_row(&mut self, y: usize, w: usize, hold: u16, set: Range<usize>) {
         if hold > 1 {
             for (m, run) in self
                 .row_mask
@@ -459,7 +498,8 @@ impl BackProjector {
                 *m = u8::from(*run >= hold);
             }
         }
-        push_runs(&self.row_mask, y as u32, &mut self.spans);
+        let start = set.start as u32;
+        push_runs(&self.row_mask[set], start, y as u32, &mut self.spans);
     }
 
     /// Marks the pixels of one more frame as unchanged for the temporal filter (a frame that
@@ -564,8 +604,9 @@ impl BackProjector {
     }
 }
 
-/// Appends the runs of 1s of one mask row (bytes 0 or 1), skipping 8 bytes at a time.
-fn push_runs(row: &[u8], y: u32, out: &mut Vec<Span>) {
+/// Appends the runs of 1s of the part of mask row `y` from column `x_start` (bytes 0 or 1),
+/// skipping 8 bytes at a time.
+fn push_runs(row: &[u8], x_start: u32, y: u32, out: &mut Vec<Span>) {
     const ONES: u64 = 0x0101_0101_0101_0101;
     let word = |x: usize| {
         row.get(x..x + 8)
@@ -605,8 +646,8 @@ fn push_runs(row: &[u8], y: u32, out: &mut Vec<Span>) {
         }
         out.push(Span {
             y,
-            x0: x0 as u32,
-            x1: x as u32,
+            x0: x_start + x0 as u32,
+            x1: x_start + x as u32,
         });
     }
 }

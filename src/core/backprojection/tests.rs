@@ -150,7 +150,7 @@ fn regions_from_runs_are_those_of_a_flood_fill() {
                 }
                 bp.spans.clear();
                 for (y, row) in mask.chunks_exact(w).enumerate() {
-                    push_runs(row, y as u32, &mut bp.spans);
+                    push_runs(row, 0, y as u32, &mut bp.spans);
                 }
                 let regions = bp.label_regions(w, h, min_area);
                 let (want, kept) = flood_regions(&mask, w, h, min_area);
@@ -339,8 +339,9 @@ fn the_density_mask_keeps_the_new_patch_and_drops_specks_of_its_colour() {
 
 #[test]
 fn the_density_mask_is_the_mean_weight_of_each_neighbourhood() {
-    // Random blocks against random excesses, strips and cells, at two sizes (radius 1 and
-    // 2): the mask against the mean of the weights over each clipped window, written out.
+    // Random blocks against random excesses, strips and cells, at sizes of radius 1, 2 and
+    // 3 (the smallest with strips narrower than a window): the mask against the mean of the
+    // weights over each clipped window, written out.
     let mut state = 0x9e37_79b9_7f4a_7c15u64;
     let mut next = move || {
         state ^= state << 13;
@@ -350,7 +351,7 @@ fn the_density_mask_is_the_mean_weight_of_each_neighbourhood() {
     };
     let tau = 0.75;
     let mut found = 0;
-    for (w, h) in [(53, 19), (101, 97)] {
+    for (w, h) in [(53, 19), (101, 97), (150, 150), (5, 3)] {
         let rgb: Vec<u8> = (0..w * h * 3)
             .map(|i| {
                 let (x, y, c) = ((i / 3) % w, (i / 3) / w, i % 3);
@@ -366,7 +367,7 @@ fn the_density_mask_is_the_mean_weight_of_each_neighbourhood() {
             YuvToRgb::default(),
         )
         .unwrap();
-        for (columns, rows) in [(1, 1), (4, 1), (4, 3)] {
+        for (columns, rows) in [(1, 1), (4, 1), (4, 3), (12, 2)] {
             let params = HistogramParams {
                 bins: 4,
                 blur: 1,
