@@ -62,3 +62,33 @@ pub fn has_ssse3() -> bool {
     });
     *SSSE3
 }
+
+/// Asks the CPU to bring the memory of `data` into its caches, without waiting for it: for
+/// data read soon after and likely evicted since it was last read (the decoder between two
+/// frames reads several times the caches' size). Only a hint: it never faults, and changes no
+/// result. Nothing on CPUs other than x86-64 and aarch64.
+#[inline(always)]
+pub fn prefetch<T>(data: &[T]) {
+    const LINE: usize = 64;
+    let start = data.as_ptr().cast::<u8>();
+    // From the line the data starts in to the one it ends in.
+    let skew = start as usize % LINE;
+    let (start, bytes) = (start.wrapping_sub(skew), skew + std::mem::size_of_val(data));
+    let mut offset = 0;
+    while offset < bytes {
+        let at = start.wrapping_add(offset);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a prefetch reads nothing and may name any address.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(at.cast());
+        }
+        #[cfg(target_arch = "aarch64")]
+        // SAFETY: as above; `prfm` only hints.
+        unsafe {
+            std::arch::asm!("prfm pldl1keep, [{0}]", in(reg) at, options(nostack, preserves_flags, readonly));
+        }
+        #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
+        let _ = at;
+        offset += LINE;
+    }
+}

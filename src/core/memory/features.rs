@@ -140,8 +140,10 @@ impl FeatureTable {
 /// side), each of which made that pass itself before.
 #[derive(Clone, Debug, Default)]
 pub struct NonZero {
+    // The first `len` of each; the rest is room, kept from frame to frame.
     bins: Vec<u32>,
     counts: Vec<u32>,
+    len: usize,
 }
 
 impl NonZero {
@@ -153,19 +155,26 @@ impl NonZero {
 
     /// Those of `counts`, in place of the last ones.
     pub fn fill(&mut self, counts: &[u32]) {
-        self.bins.clear();
-        self.counts.clear();
-        for_nonzero(counts, |i, c| {
-            self.bins.push(i as u32);
-            self.counts.push(c);
-        });
+        // Room for every bin, and the eight a vector store writes past the last.
+        let room = counts.len() + 8;
+        if self.bins.len() < room {
+            self.bins.resize(room, 0);
+            self.counts.resize(room, 0);
+        }
+        #[cfg(target_arch = "x86_64")]
+        if crate::core::simd::has_avx2() {
+            // SAFETY: `has_avx2` is true only when the CPU has AVX2.
+            self.len = unsafe { compact_avx2(counts, &mut self.bins, &mut self.counts) };
+            return;
+        }
+        self.len = compact(counts, &mut self.bins, &mut self.counts);
     }
 
     /// (bin, count), in order.
     pub fn iter(&self) -> impl Iterator<Item = (usize, u32)> + '_ {
-        self.bins
+        self.bins[..self.len]
             .iter()
-            .zip(&self.counts)
+            .zip(&self.counts[..self.len])
             .map(|(&i, &c)| (i as usize, c))
     }
 
@@ -173,18 +182,102 @@ impl NonZero {
     /// their bins counted from the block's start.
     pub fn blocks(&self, n: usize, blocks: usize) -> impl Iterator<Item = Held<'_>> + '_ {
         let mut at = 0;
+        let (bins, counts) = (&self.bins[..self.len], &self.counts[..self.len]);
         (0..blocks).map(move |k| {
             let end = (k + 1) * n;
-            let len = self.bins[at..].partition_point(|&i| (i as usize) < end);
+            let len = bins[at..].partition_point(|&i| (i as usize) < end);
             let held = Held {
-                bins: &self.bins[at..at + len],
-                counts: &self.counts[at..at + len],
+                bins: &bins[at..at + len],
+                counts: &counts[at..at + len],
                 start: k * n,
             };
             at += len;
             held
         })
     }
+}
+
+/// What defines `NonZero::fill`: the bins of `counts` that hold something and their counts,
+/// in order, into `bins` and `held` (as long as `counts` at least); how many. Every bin of a
+/// block that holds something is written, and the next one a place further only if it held
+/// something: no branch a bin, which a frame's scattered colours took the wrong way often.
+/// The room is never short: a bin's place is at most its index.
+fn compact(counts: &[u32], bins: &mut [u32], held: &mut [u32]) -> usize {
+    let mut len = 0;
+    for (b, block) in counts.chunks(NONZERO_BLOCK).enumerate() {
+        if block.iter().fold(0, |any, &c| any | c) == 0 {
+            continue;
+        }
+        for (i, &c) in block.iter().enumerate() {
+            bins[len] = (b * NONZERO_BLOCK + i) as u32;
+            held[len] = c;
+            len += usize::from(c != 0);
+        }
+    }
+    len
+}
+
+/// For each mask of eight lanes, the lanes set in it, first to last, then zeros: how
+/// `compact_avx2` moves the held counts of eight bins to the front of a vector.
+#[cfg(target_arch = "x86_64")]
+static COMPACT_LANES: [[u32; 8]; 256] = {
+    let mut table = [[0u32; 8]; 256];
+    let mut mask = 0;
+    while mask < 256 {
+        let (mut lane, mut next) = (0, 0);
+        while lane < 8 {
+            if mask & (1 << lane) != 0 {
+                table[mask][next] = lane as u32;
+                next += 1;
+            }
+            lane += 1;
+        }
+        mask += 1;
+    }
+    table
+};
+
+/// `compact` with AVX2, eight bins at a time (not skipping empty blocks): their held counts
+/// and indices moved to the front of two vectors and stored whole at the next place (`bins` and `held` have eight
+/// places of room past `counts.len()`), the place advanced by how many held something. The
+/// same bins and counts in the same order.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn compact_avx2(counts: &[u32], bins: &mut [u32], held: &mut [u32]) -> usize {
+    use std::arch::x86_64::*;
+    assert!(bins.len() >= counts.len() + 8 && held.len() >= counts.len() + 8);
+    let mut len = 0;
+    let mut octets = counts.chunks_exact(8);
+    let mut index = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    for octet in &mut octets {
+        // SAFETY: `octet` holds eight u32.
+        let c = unsafe { _mm256_loadu_si256(octet.as_ptr().cast()) };
+        let empty = _mm256_cmpeq_epi32(c, _mm256_setzero_si256());
+        let mask = !_mm256_movemask_ps(_mm256_castsi256_ps(empty)) & 0xff;
+        // Stored whatever the mask, without a branch: what an empty octet writes is past the
+        // place, and written over by the next.
+        let lanes = &COMPACT_LANES[mask as usize];
+        // SAFETY: `lanes` holds eight u32; `len` ≤ the octet's first index, so the eight
+        // places from `len` on are within the room asserted above.
+        unsafe {
+            let order = _mm256_loadu_si256(lanes.as_ptr().cast());
+            let (c, i) = (
+                _mm256_permutevar8x32_epi32(c, order),
+                _mm256_permutevar8x32_epi32(index, order),
+            );
+            _mm256_storeu_si256(held.as_mut_ptr().add(len).cast(), c);
+            _mm256_storeu_si256(bins.as_mut_ptr().add(len).cast(), i);
+        }
+        len += mask.count_ones() as usize;
+        index = _mm256_add_epi32(index, _mm256_set1_epi32(8));
+    }
+    let start = counts.len() - octets.remainder().len();
+    for (i, &c) in octets.remainder().iter().enumerate() {
+        bins[len] = (start + i) as u32;
+        held[len] = c;
+        len += usize::from(c != 0);
+    }
+    len
 }
 
 /// The bins of one block of a histogram that hold something (`NonZero::blocks`).
@@ -218,11 +311,14 @@ impl Held<'_> {
     }
 }
 
+/// Bins tested for holding anything at once (`for_nonzero`, `NonZero::fill`).
+const NONZERO_BLOCK: usize = 16;
+
 /// `f(i, counts[i])` for every bin `i` that holds something, in order. Blocks of empty bins
 /// (most of a view's) are passed over by one vectorised test each.
 #[inline(always)]
 pub fn for_nonzero(counts: &[u32], mut f: impl FnMut(usize, u32)) {
-    const BLOCK: usize = 16;
+    const BLOCK: usize = NONZERO_BLOCK;
     for (b, block) in counts.chunks(BLOCK).enumerate() {
         if block.iter().fold(0, |any, &c| any | c) == 0 {
             continue;
@@ -403,5 +499,84 @@ mod tests {
         assert!(a > 0.05 && b > a, "{a} {b}");
         // An empty expected bin stays finite.
         assert!(kl_divergence(&[1000, 0, 0, 0], 1000, &[0.0, 0.5, 0.5, 0.0]).is_finite());
+    }
+
+    #[test]
+    fn the_held_bins_are_found_alike_with_and_without_vectors() {
+        let mut state = 0x853c_49e6_748f_ea9bu64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for len in [0, 1, 7, 8, 9, 16, 17, 100, 1003] {
+            for density in [0, 3, 50, 97, 100] {
+                let counts: Vec<u32> = (0..len)
+                    .map(|_| {
+                        let n = next();
+                        if n % 100 < density {
+                            (n >> 8) as u32 % 1000 + 1
+                        } else {
+                            0
+                        }
+                    })
+                    .collect();
+                let mut plain = (vec![0; len + 8], vec![0; len + 8]);
+                let n = compact(&counts, &mut plain.0, &mut plain.1);
+                let want: Vec<(u32, u32)> = (0..len as u32)
+                    .zip(counts.iter().copied())
+                    .filter(|&(_, c)| c != 0)
+                    .collect();
+                let got: Vec<(u32, u32)> = plain.0[..n]
+                    .iter()
+                    .copied()
+                    .zip(plain.1[..n].iter().copied())
+                    .collect();
+                assert_eq!(got, want, "{len} bins, {density} % held");
+                #[cfg(target_arch = "x86_64")]
+                if crate::core::simd::has_avx2() {
+                    let mut vector = (vec![0; len + 8], vec![0; len + 8]);
+                    // SAFETY: `has_avx2`.
+                    let m = unsafe { compact_avx2(&counts, &mut vector.0, &mut vector.1) };
+                    assert_eq!(
+                        (&vector.0[..m], &vector.1[..m]),
+                        (&plain.0[..n], &plain.1[..n]),
+                        "{len} bins, {density} % held"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_held_bins_are_those_that_hold_something_from_frame_to_frame() {
+        // Dense, then sparser and shorter, then empty: each fill is the plain filter of its
+        // counts, whatever the one before left in the room.
+        let dense: Vec<u32> = (0..100).map(|i| (i * 7 % 5) as u32).collect();
+        let sparse: Vec<u32> = (0..70).map(|i| u32::from(i % 17 == 3) * 9).collect();
+        let mut held = NonZero::default();
+        for counts in [&dense[..], &sparse, &[0; 40], &dense] {
+            held.fill(counts);
+            let want: Vec<(usize, u32)> = counts
+                .iter()
+                .enumerate()
+                .filter(|&(_, &c)| c != 0)
+                .map(|(i, &c)| (i, c))
+                .collect();
+            assert_eq!(held.iter().collect::<Vec<_>>(), want);
+            let blocks: Vec<Vec<(usize, u32)>> = held
+                .blocks(10, counts.len() / 10)
+                .map(|b| b.iter().collect())
+                .collect();
+            for (k, block) in blocks.iter().enumerate() {
+                let within: Vec<(usize, u32)> = want
+                    .iter()
+                    .filter(|&&(i, _)| i / 10 == k)
+                    .map(|&(i, c)| (i - k * 10, c))
+                    .collect();
+                assert_eq!(block, &within, "block {k}");
+            }
+        }
     }
 }

@@ -642,14 +642,22 @@ impl Memory {
         // Each strip's expectation is its best match (relit when matched so), holding the
         // strip's pixels.
         let mut expected = Vec::with_capacity(self.layout.hist_dims);
-        for (m, f) in strips.iter().zip(&frame) {
+        let bins = self.histogram.bins as usize;
+        for (i, (m, f)) in strips.iter().zip(&frame).enumerate() {
+            // The next cell's match comes into the caches while this one's is written.
+            if let Some(next) = strips.get(i + 1) {
+                let (units, step) = (self.gng.weights(), step_of(next.light));
+                self.relit
+                    .get(units, next.unit, next.strip, step, bins, &scale)
+                    .prefetch_expectation();
+            }
             self.relit
                 .get(
                     self.gng.weights(),
                     m.unit,
                     m.strip,
                     step_of(m.light),
-                    self.histogram.bins as usize,
+                    bins,
                     &scale,
                 )
                 .push_expectation(f.pixels as f64, n, &mut expected);

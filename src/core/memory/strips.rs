@@ -524,6 +524,19 @@ impl RelitStrip {
         frame.kl(&self.bins, &self.deltas, self.sum)
     }
 
+    /// Brings what a comparison with the strip reads (its bins and their δ) into the caches,
+    /// ahead of the comparison (`simd::prefetch`).
+    pub fn prefetch(&self) {
+        crate::core::simd::prefetch(&self.bins);
+        crate::core::simd::prefetch(&self.deltas);
+    }
+
+    /// `prefetch`, of what `push_expectation` reads (its bins and their shares).
+    pub fn prefetch_expectation(&self) {
+        crate::core::simd::prefetch(&self.bins);
+        crate::core::simd::prefetch(&self.shares);
+    }
+
     /// The relit distribution times `pixels`, its `n` (bins³) values appended to `out`, the
     /// bins it does not hold as zeros (the frame's expectation is a new vector every frame,
     /// which its meta takes). A frame's expectation is made of its cells' matches, which stay
@@ -541,19 +554,23 @@ impl RelitStrip {
     }
 }
 
-/// A relit strip: unit, strip, light step.
-type RelitKey = (u32, u32, i32);
+/// A unit's strips relit to a light: unit, light step.
+type RelitKey = (u32, i32);
 
-/// A fast fixed hash for the keys: SipHash's resistance to chosen keys buys nothing for three
+/// A fast fixed hash for the keys: SipHash's resistance to chosen keys buys nothing for two
 /// small integers of our own, and took longer than the lookup it was for.
 type RelitHash = foldhash::fast::FixedState;
 
 /// Strips of units relit to a light, filled as frames need them; at most the strips of
-/// `MAX_RELIT_UNITS` units.
+/// `MAX_RELIT_UNITS` units. Kept by unit and light step, each unit's strips in a vector of their
+/// own: a frame reads the strips of a few units in order, and a lookup a strip had missed the
+/// cache on its table's buckets at every frame.
 #[derive(Clone, Debug, Default)]
 pub struct RelitCache {
     scale: Option<StripScale>,
-    strips: HashMap<RelitKey, RelitStrip, RelitHash>,
+    units: HashMap<RelitKey, Vec<Option<RelitStrip>>, RelitHash>,
+    // The strips made, for the bound.
+    held: usize,
     scratch: RelightScratch,
 }
 
@@ -575,35 +592,123 @@ impl RelitCache {
         bins_per_channel: usize,
         scale: &StripScale,
     ) -> &RelitStrip {
-        if self.scale.as_ref() != Some(scale)
-            || self.strips.len() > MAX_RELIT_UNITS * units.columns()
-        {
-            self.strips.clear();
+        self.strips(units, unit, step, bins_per_channel, scale)
+            .into_strip(k)
+    }
+
+    /// The strips of `unit` relit to light step `step`, each made when first read.
+    pub fn strips<'a, 'b>(
+        &'a mut self,
+        units: &'b Units,
+        unit: usize,
+        step: i32,
+        bins_per_channel: usize,
+        scale: &'b StripScale,
+    ) -> RelitStrips<'a, 'b> {
+        if self.scale.as_ref() != Some(scale) || self.held > MAX_RELIT_UNITS * units.columns() {
+            self.units.clear();
+            self.held = 0;
             self.scale = Some(*scale);
         }
-        self.strips
-            .entry((unit as u32, k as u32, step))
-            .or_insert_with(|| {
-                RelitStrip::new(
-                    units,
-                    (unit, k),
-                    bins_per_channel,
-                    light_of(step),
-                    scale,
-                    &mut self.scratch,
-                )
-            })
+        let strips = self
+            .units
+            .entry((unit as u32, step))
+            .or_insert_with(|| vec![None; units.columns()]);
+        RelitStrips {
+            strips,
+            held: &mut self.held,
+            scratch: &mut self.scratch,
+            units,
+            unit,
+            light: light_of(step),
+            bins_per_channel,
+            scale,
+        }
     }
 
     /// Forgets the strips of `units` (they learnt).
     pub fn invalidate(&mut self, units: &[usize]) {
-        if !units.is_empty() && !self.strips.is_empty() {
-            self.strips.retain(|k, _| !units.contains(&(k.0 as usize)));
+        if !units.is_empty() && !self.units.is_empty() {
+            let held = &mut self.held;
+            self.units.retain(|k, strips| {
+                let keep = !units.contains(&(k.0 as usize));
+                if !keep {
+                    *held -= strips.iter().flatten().count();
+                }
+                keep
+            });
         }
     }
 
     pub fn clear(&mut self) {
-        self.strips.clear();
+        self.units.clear();
+        self.held = 0;
+    }
+}
+
+/// One unit's strips relit to one light, from `RelitCache::strips`.
+pub struct RelitStrips<'a, 'b> {
+    strips: &'a mut Vec<Option<RelitStrip>>,
+    held: &'a mut usize,
+    scratch: &'a mut RelightScratch,
+    units: &'b Units,
+    unit: usize,
+    light: f64,
+    bins_per_channel: usize,
+    scale: &'b StripScale,
+}
+
+impl<'a> RelitStrips<'a, '_> {
+    /// Strip `k` relit.
+    pub fn strip(&mut self, k: usize) -> &RelitStrip {
+        Self::make(
+            &mut self.strips[k],
+            self.held,
+            self.scratch,
+            self.units,
+            (self.unit, k),
+            self.light,
+            self.bins_per_channel,
+            self.scale,
+        )
+    }
+
+    /// Strip `k` relit, if it has been made.
+    pub fn made(&self, k: usize) -> Option<&RelitStrip> {
+        self.strips[k].as_ref()
+    }
+
+    /// `strip`, for as long as the cache is borrowed.
+    fn into_strip(self, k: usize) -> &'a RelitStrip {
+        Self::make(
+            &mut self.strips[k],
+            self.held,
+            self.scratch,
+            self.units,
+            (self.unit, k),
+            self.light,
+            self.bins_per_channel,
+            self.scale,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn make<'s>(
+        slot: &'s mut Option<RelitStrip>,
+        held: &mut usize,
+        scratch: &mut RelightScratch,
+        units: &Units,
+        strip: (usize, usize),
+        light: f64,
+        bins_per_channel: usize,
+        scale: &StripScale,
+    ) -> &'s RelitStrip {
+        if slot.is_none() {
+            *held += 1;
+        }
+        slot.get_or_insert_with(|| {
+            RelitStrip::new(units, strip, bins_per_channel, light, scale, scratch)
+        })
     }
 }
 
@@ -668,6 +773,17 @@ impl Relighting<'_> {
             self.units,
             unit,
             k,
+            self.step,
+            self.bins_per_channel,
+            self.scale,
+        )
+    }
+
+    /// The strips of `unit` relit, to read several.
+    pub fn strips(&mut self, unit: usize) -> RelitStrips<'_, '_> {
+        self.cache.strips(
+            self.units,
+            unit,
             self.step,
             self.bins_per_channel,
             self.scale,

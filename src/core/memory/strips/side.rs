@@ -250,21 +250,31 @@ pub(super) fn relit_side_by_side(
     let matched: Vec<usize> = strips.iter().map(|m| m.unit).collect();
     let mut lanes = Lanes::new(side, grid, strips);
     let mut seen = Vec::with_capacity(strips.len());
+    let mut needed = Vec::with_capacity(strips.len());
     for &unit in &matched {
         if seen.contains(&unit) {
             continue;
         }
         seen.push(unit);
-        for j in 0..strips.len() {
+        // The unit's strips that a row of the frame's strips near them matched.
+        needed.clear();
+        needed.extend((0..strips.len()).filter(|&j| {
             let (row, c) = (j / columns, j % columns);
             let near = grid.near_columns(c);
             let row_matched = |r: usize| {
                 matched[r * columns + near.start()..=r * columns + near.end()].contains(&unit)
             };
-            if !grid.near_rows(row).any(row_matched) {
-                continue;
+            grid.near_rows(row).any(row_matched)
+        }));
+        let mut relit = relit.strips(unit);
+        for (i, &j) in needed.iter().enumerate() {
+            let (row, c) = (j / columns, j % columns);
+            // The next strip's bins come in while this one is compared: they were read a frame
+            // ago, and the decoder has been through the caches since.
+            if let Some(next) = needed.get(i + 1).and_then(|&n| relit.made(n)) {
+                next.prefetch();
             }
-            let strip = relit.get(unit, j);
+            let strip = relit.strip(j);
             // Every row near, matched or not: a lane takes a match of its own unit only.
             let rows = grid.near_rows(row);
             let at = side.at(*rows.start(), c);
