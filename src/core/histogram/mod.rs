@@ -674,7 +674,10 @@ mod tests {
         assert_eq!(lanes_for(24 * 16, 64, 1), 4);
         assert_eq!(lanes_for(8 * 16, 64, 1), 2);
         assert_eq!(lanes_for(96 * 8 / 12, 32 * 32 * 32, 12), 1);
-        // The default at 1080p (every 5th pixel, 12 × 5 cells of 10³ bins): two copies.
+        // The default at 1080p (every 6th pixel, 12 × 5 cells of 10³ bins), and the budget
+        // before it (every 5th): two copies. (One copy, for cells with fewer pixels than
+        // counters, measured no faster in the 1080p chain.)
+        assert_eq!(lanes_for(320 * 180 / 60, 1024, 12), 2);
         assert_eq!(lanes_for(384 * 216 / 60, 1024, 12), 2);
     }
 

@@ -32,6 +32,15 @@ pub struct SideBySide {
     alpha: f64,
     // Where `counts` is not zero.
     written: Vec<usize>,
+    // Per bin, where in `counts` the row its comparisons read starts: its own when some strip
+    // of the frame holds it, else the row past the last bin, which stays zero. A memory
+    // strip's bins that the frame does not hold (most of a relit strip's, which the light
+    // spread) then read one line that is in the cache rather than lines of zeros no frame has
+    // touched for a while; count · δ is +0 or −0 either way, which leaves a sum as it was.
+    // As many as a power of two (`row_mask` + 1), the rest at the zero row, so that masking a
+    // bin proves it in bounds.
+    row_at: Vec<u32>,
+    row_mask: usize,
     width: usize,
     // One row of cells with its padding.
     stride: usize,
@@ -43,16 +52,21 @@ impl SideBySide {
         let bins = frame.first().map_or(0, |f| f.counts.len());
         let stride = grid.columns + SIDE_BY_SIDE - 1;
         let width = grid.rows * stride;
-        if (stride, width) == (self.stride, self.width) && self.counts.len() == bins * width {
+        // One row more than the bins: the zero row (`row_of`).
+        if (stride, width) == (self.stride, self.width) && self.counts.len() == (bins + 1) * width {
             // Most counts are zero: only those the last frame set are cleared.
             for &i in &self.written {
                 self.counts[i] = 0.0;
             }
         } else {
             self.counts.clear();
-            self.counts.resize(bins * width, 0.0);
+            self.counts.resize((bins + 1) * width, 0.0);
         }
         self.written.clear();
+        let span = bins.next_power_of_two();
+        self.row_at.clear();
+        self.row_at.resize(span, (bins * width) as u32);
+        self.row_mask = span - 1;
         (self.stride, self.width) = (stride, width);
         self.base.clear();
         self.base.resize(width, f64::INFINITY);
@@ -63,6 +77,7 @@ impl SideBySide {
             let at = self.lane(grid, k);
             let (counts, written) = (&mut self.counts, &mut self.written);
             for (i, c) in strip.held.iter() {
+                self.row_at[i] = (i * width) as u32;
                 let i = i * width + at;
                 counts[i] = c as f32;
                 written.push(i);
@@ -349,7 +364,8 @@ fn cross<const ROWS: usize>(
 /// `SIDE_BY_SIDE` each.
 #[inline(always)]
 fn block<const ROWS: usize>(side: &SideBySide, at: usize, bin: u16) -> &[f32] {
-    let at = usize::from(bin) * side.width + at;
+    let rows = &side.row_at[..side.row_mask + 1];
+    let at = rows[usize::from(bin) & side.row_mask] as usize + at;
     &side.counts[at..at + (ROWS - 1) * side.stride + SIDE_BY_SIDE]
 }
 

@@ -34,8 +34,13 @@ fn the_side_by_side_match_finds_what_comparing_pair_by_pair_finds() {
             histogram_features(&counts, u64::from(pixels), &mut x[..cells * bins]);
             units.push(&x);
         }
+        // A fifth of the bins empty in every cell, which the units' strips hold: their rows of
+        // the layout are the zero row's (`SideBySide::row_at`).
         let counts: Vec<u32> = (0..cells * bins)
-            .map(|_| if next() % 2 == 0 { next() % 60 } else { 0 })
+            .map(|i| {
+                let held = next() % 2 == 0 && i % bins % 5 != 2;
+                if held { next() % 60 } else { 0 }
+            })
             .collect();
         let scale = StripScale {
             alpha: 0.5,
