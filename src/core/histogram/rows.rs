@@ -291,7 +291,7 @@ fn prefetch_rows(frame: &Frame, layout: YuvLayout, next: usize) {
     if next < frame.height() {
         for plane in 0..frame.format().n_planes() {
             let row = if plane == 0 { next } else { next >> layout.sy };
-            prefetch(frame.row(plane, row));
+            crate::core::simd::prefetch(frame.row(plane, row));
         }
     }
 }
@@ -320,21 +320,6 @@ fn pick_yuv(frame: &Frame, layout: YuvLayout, y: usize, step: usize, [ys, us, vs
         SampleDepth::Eight => pick_planes::<1>(frame, layout, y, step, [ys, us, vs]),
         _ => pick_planes::<2>(frame, layout, y, step, [ys, us, vs]),
     }
-}
-
-/// Asks the CPU to bring `bytes` into the cache ahead of their use (no effect on what is
-/// read).
-#[inline(always)]
-fn prefetch(bytes: &[u8]) {
-    #[cfg(target_arch = "x86_64")]
-    for offset in (0..bytes.len()).step_by(64) {
-        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        // SAFETY: a prefetch reads nothing architecturally and cannot fault (the address is
-        // within `bytes` anyway); SSE is part of every x86_64 CPU.
-        unsafe { _mm_prefetch::<_MM_HINT_T0>(bytes.as_ptr().add(offset).cast()) };
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = bytes;
 }
 
 /// `pick_yuv` for a planar or semi-planar layout of `B`-byte samples.
