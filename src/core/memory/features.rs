@@ -503,13 +503,8 @@ mod tests {
 
     #[test]
     fn the_held_bins_are_found_alike_with_and_without_vectors() {
-        let mut state = 0x853c_49e6_748f_ea9bu64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut rng = crate::core::gng::SplitMix(0x853c_49e6_748f_ea9b);
+        let mut next = move || rng.next_u64();
         for len in [0, 1, 7, 8, 9, 16, 17, 100, 1003] {
             for density in [0, 3, 50, 97, 100] {
                 let counts: Vec<u32> = (0..len)

@@ -661,16 +661,13 @@ pub struct RelitStrips<'a, 'b> {
 impl<'a> RelitStrips<'a, '_> {
     /// Strip `k` relit.
     pub fn strip(&mut self, k: usize) -> &RelitStrip {
-        Self::make(
-            &mut self.strips[k],
-            self.held,
-            self.scratch,
-            self.units,
-            (self.unit, k),
-            self.light,
-            self.bins_per_channel,
-            self.scale,
-        )
+        RelitStrips {
+            strips: &mut *self.strips,
+            held: &mut *self.held,
+            scratch: &mut *self.scratch,
+            ..*self
+        }
+        .into_strip(k)
     }
 
     /// Strip `k` relit, if it has been made.
@@ -680,34 +677,22 @@ impl<'a> RelitStrips<'a, '_> {
 
     /// `strip`, for as long as the cache is borrowed.
     fn into_strip(self, k: usize) -> &'a RelitStrip {
-        Self::make(
-            &mut self.strips[k],
-            self.held,
-            self.scratch,
-            self.units,
-            (self.unit, k),
-            self.light,
-            self.bins_per_channel,
-            self.scale,
-        )
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn make<'s>(
-        slot: &'s mut Option<RelitStrip>,
-        held: &mut usize,
-        scratch: &mut RelightScratch,
-        units: &Units,
-        strip: (usize, usize),
-        light: f64,
-        bins_per_channel: usize,
-        scale: &StripScale,
-    ) -> &'s RelitStrip {
+        let RelitStrips {
+            strips,
+            held,
+            scratch,
+            units,
+            unit,
+            light,
+            bins_per_channel,
+            scale,
+        } = self;
+        let slot = &mut strips[k];
         if slot.is_none() {
             *held += 1;
         }
         slot.get_or_insert_with(|| {
-            RelitStrip::new(units, strip, bins_per_channel, light, scale, scratch)
+            RelitStrip::new(units, (unit, k), bins_per_channel, light, scale, scratch)
         })
     }
 }
