@@ -85,7 +85,11 @@ pub fn prefetch<T>(data: &[T]) {
         #[cfg(target_arch = "aarch64")]
         // SAFETY: as above; `prfm` only hints.
         unsafe {
-            std::arch::asm!("prfm pldl1keep, [{0}]", in(reg) at, options(nostack, preserves_flags, readonly));
+            std::arch::asm!(
+                "prfm pldl1keep, [{0}]",
+                in(reg) at,
+                options(nostack, preserves_flags, readonly)
+            );
         }
         #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
         let _ = at;

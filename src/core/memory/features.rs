@@ -238,9 +238,9 @@ static COMPACT_LANES: [[u32; 8]; 256] = {
 };
 
 /// `compact` with AVX2, eight bins at a time (not skipping empty blocks): their held counts
-/// and indices moved to the front of two vectors and stored whole at the next place (`bins` and `held` have eight
-/// places of room past `counts.len()`), the place advanced by how many held something. The
-/// same bins and counts in the same order.
+/// and indices moved to the front of two vectors and stored whole at the next place (`bins`
+/// and `held` have eight places of room past `counts.len()`), the place advanced by how many
+/// held something. The same bins and counts in the same order.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn compact_avx2(counts: &[u32], bins: &mut [u32], held: &mut [u32]) -> usize {
@@ -318,14 +318,13 @@ const NONZERO_BLOCK: usize = 16;
 /// (most of a view's) are passed over by one vectorised test each.
 #[inline(always)]
 pub fn for_nonzero(counts: &[u32], mut f: impl FnMut(usize, u32)) {
-    const BLOCK: usize = NONZERO_BLOCK;
-    for (b, block) in counts.chunks(BLOCK).enumerate() {
+    for (b, block) in counts.chunks(NONZERO_BLOCK).enumerate() {
         if block.iter().fold(0, |any, &c| any | c) == 0 {
             continue;
         }
         for (i, &c) in block.iter().enumerate() {
             if c != 0 {
-                f(b * BLOCK + i, c);
+                f(b * NONZERO_BLOCK + i, c);
             }
         }
     }

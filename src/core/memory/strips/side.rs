@@ -37,10 +37,7 @@ pub struct SideBySide {
     // strip's bins that the frame does not hold (most of a relit strip's, which the light
     // spread) then read one line that is in the cache rather than lines of zeros no frame has
     // touched for a while; count · δ is +0 or −0 either way, which leaves a sum as it was.
-    // As many as a power of two (`row_mask` + 1), the rest at the zero row, so that masking a
-    // bin proves it in bounds.
     row_at: Vec<u32>,
-    row_mask: usize,
     width: usize,
     // One row of cells with its padding.
     stride: usize,
@@ -52,7 +49,7 @@ impl SideBySide {
         let bins = frame.first().map_or(0, |f| f.counts.len());
         let stride = grid.columns + SIDE_BY_SIDE - 1;
         let width = grid.rows * stride;
-        // One row more than the bins: the zero row (`row_of`).
+        // One row more than the bins: the zero row (`row_at`).
         if (stride, width) == (self.stride, self.width) && self.counts.len() == (bins + 1) * width {
             // Most counts are zero: only those the last frame set are cleared.
             for &i in &self.written {
@@ -63,10 +60,8 @@ impl SideBySide {
             self.counts.resize((bins + 1) * width, 0.0);
         }
         self.written.clear();
-        let span = bins.next_power_of_two();
         self.row_at.clear();
-        self.row_at.resize(span, (bins * width) as u32);
-        self.row_mask = span - 1;
+        self.row_at.resize(bins, (bins * width) as u32);
         (self.stride, self.width) = (stride, width);
         self.base.clear();
         self.base.resize(width, f64::INFINITY);
@@ -364,8 +359,7 @@ fn cross<const ROWS: usize>(
 /// `SIDE_BY_SIDE` each.
 #[inline(always)]
 fn block<const ROWS: usize>(side: &SideBySide, at: usize, bin: u16) -> &[f32] {
-    let rows = &side.row_at[..side.row_mask + 1];
-    let at = rows[usize::from(bin) & side.row_mask] as usize + at;
+    let at = side.row_at[usize::from(bin)] as usize + at;
     &side.counts[at..at + (ROWS - 1) * side.stride + SIDE_BY_SIDE]
 }
 
