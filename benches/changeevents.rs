@@ -62,6 +62,7 @@ fn frame(alarm: bool) -> gst::Buffer {
         strips: Vec::new(),
         light: 1.0,
         threshold_rule: ThresholdSource::Fixed,
+        ..ScoreMeta::default()
     }
     .add(buffer.get_mut().unwrap())
     .unwrap();

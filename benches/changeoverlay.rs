@@ -192,6 +192,7 @@ fn bench(c: &mut Criterion) {
                 .collect(),
             light: 1.0,
             threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
+            ..ScoreMeta::default()
         }
         .add(b)
         .unwrap();

@@ -9,6 +9,9 @@
 //   `rows`), each cell holding as many bins as a whole strip does (more than a real cell of a
 //   fraction of the pixels would: a bound on the cost), and at 5 rows with each cell holding
 //   2/5 of them, as the photographic room's do (plugin-docs/gngmemory.md), the light followed;
+// - the coverage of a `detect` frame (which of its cells the 48 units nearest in pose saw, as
+//   `assess` works it out) at 500 and at 100,000 units of 12 × 5 cells, beside the whole
+//   `detect` frame it is part of, in the same run;
 // - a `learn` frame into 10,000 units;
 // - loading a model of 100,000 units, against reading its file, and the heap it holds (counted
 //   by this benchmark's allocator).
@@ -26,6 +29,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use gstnovelty::core::gng::{Edge, Gng, GngParams, SplitMix, UnitState};
 use gstnovelty::core::histogram::{Gain, HistogramParams};
 use gstnovelty::core::memory::calibration::{ThresholdRule, UnitCalibration};
+use gstnovelty::core::memory::coverage::{CoverGrid, Coverage};
 use gstnovelty::core::memory::features::{
     FeatureLayout, POSE_DIMS, histogram_features, pose_features,
 };
@@ -375,6 +379,85 @@ fn bench_detect_cells(c: &mut Criterion) {
     group.finish();
 }
 
+fn bench_coverage(c: &mut Criterion) {
+    let mut rng = SplitMix(17);
+    let mut group = c.benchmark_group("gngmemory-coverage");
+    group.measurement_time(Duration::from_secs(5));
+    let cells = Cells {
+        rows: 5,
+        share: 0.4,
+    };
+    let grid = CoverGrid {
+        columns: STRIPS,
+        rows: cells.rows,
+        shift: 2,
+        vertical_shift: 1,
+    };
+    for units in [500, 100_000] {
+        let mut m = memory_of_cells(units, cells, &mut rng);
+        let frames = frames_of_cells(units, cells, 1, &mut rng);
+        let light = LightMode::Upstream { gain: Gain::ONE };
+        // Each frame's pose features and the 48 units nearest them, as the strip match finds
+        // them (found here once, by a scan, so that only the coverage is timed).
+        let layout = layout(cells.rows);
+        let views: Vec<([f32; POSE_DIMS], Vec<usize>)> = frames
+            .iter()
+            .take(64)
+            .map(|(_, _, p)| {
+                let mut q = [0.0; POSE_DIMS];
+                pose_features(p, &layout, &mut q);
+                let poses = m.gng().weights();
+                let mut near: Vec<(f32, usize)> = (0..m.units())
+                    .map(|u| {
+                        let d: f32 = poses
+                            .pose(u)
+                            .iter()
+                            .zip(&q)
+                            .map(|(a, b)| (a - b) * (a - b))
+                            .sum();
+                        (d, u)
+                    })
+                    .collect();
+                near.sort_by(|a, b| a.0.total_cmp(&b.0));
+                (q, near.iter().take(48).map(|&(_, u)| u).collect())
+            })
+            .collect();
+        for f in &frames {
+            detect(&mut m, f, light);
+        }
+        let mut i = 0;
+        group.bench_with_input(BenchmarkId::new("detect frame", units), &units, |b, _| {
+            b.iter(|| {
+                i = (i + 1) % frames.len();
+                detect(&mut m, &frames[i], light)
+            })
+        });
+        let (mut coverage, mut out, mut k) = (Coverage::default(), Vec::new(), 0);
+        let geometry = m.geometry();
+        group.bench_with_input(
+            BenchmarkId::new("its coverage, 48 units", units),
+            &units,
+            |b, _| {
+                b.iter(|| {
+                    k = (k + 1) % views.len();
+                    let (q, near) = &views[k];
+                    let poses = m.gng().weights();
+                    coverage.cells(
+                        black_box(q),
+                        near.iter().map(|&u| poses.pose(u)),
+                        &layout,
+                        &geometry,
+                        grid,
+                        &mut out,
+                    );
+                    black_box(&out);
+                })
+            },
+        );
+    }
+    group.finish();
+}
+
 fn bench_learn(c: &mut Criterion) {
     let mut rng = SplitMix(7);
     let units = 10_000;
@@ -440,6 +523,7 @@ criterion_group!(
     benches,
     bench_detect,
     bench_detect_cells,
+    bench_coverage,
     bench_learn,
     bench_load
 );

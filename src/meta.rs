@@ -10,7 +10,7 @@ use std::sync::Once;
 
 use gst::meta::CustomMeta;
 
-use crate::core::detector::ThresholdSource;
+use crate::core::detector::{Judgement, ThresholdSource};
 use crate::core::histogram::{self, Gain, HistogramParams, Normalize};
 use crate::core::memory::strips::worst_strip;
 use crate::core::memory::thumbnails::is_thumbnail_jpeg;
@@ -566,6 +566,33 @@ pub struct ScoreMeta {
     pub light: f64,
     /// Which rule set `threshold`.
     pub threshold_rule: ThresholdSource,
+    /// What the frame was judged: `changed` (as `changed`), `unchanged` or `unexplored`.
+    pub state: Judgement,
+    /// With strips and a pose: each cell's coverage, the share of it a unit near the frame saw
+    /// within the match's reach, laid out as `strips`; empty when every cell is explored.
+    pub coverage: Vec<f32>,
+    /// The share of the frame's cells explored.
+    pub explored: f64,
+}
+
+impl Default for ScoreMeta {
+    /// An unchanged frame, fully explored, of score 0 against no threshold.
+    fn default() -> Self {
+        ScoreMeta {
+            score: 0.0,
+            threshold: 0.0,
+            changed: false,
+            unit: 0,
+            expected: Vec::new(),
+            alarm: false,
+            strips: Vec::new(),
+            light: 1.0,
+            threshold_rule: ThresholdSource::None,
+            state: Judgement::Unchanged,
+            coverage: Vec::new(),
+            explored: 1.0,
+        }
+    }
 }
 
 /// One strip's score and the strip of the memory it matched best.
@@ -579,13 +606,63 @@ pub struct StripScore {
 }
 
 impl ScoreMeta {
-    /// The strip that gave the frame's score, with strips.
+    /// The explored strip (cell) that gave the frame's score, with strips.
     pub fn worst_strip(&self) -> Option<usize> {
-        worst_strip(self.strips.iter().map(|m| f64::from(m.score)))
+        worst_strip(self.strips.iter().enumerate().map(|(k, m)| {
+            if self.is_explored(k) {
+                f64::from(m.score)
+            } else {
+                f64::NEG_INFINITY
+            }
+        }))
+        .filter(|&k| self.is_explored(k))
+    }
+
+    /// Whether strip (cell) `k` is explored: every one is when the meta has no coverage.
+    pub fn is_explored(&self, k: usize) -> bool {
+        self.coverage
+            .get(k)
+            .is_none_or(|&c| crate::core::memory::coverage::explored(c))
     }
 }
 
 impl ScoreMeta {
+    /// The score of a frame the memory assessed as `a` and the detector decided as `d`.
+    pub fn of(a: crate::core::memory::Assessment, d: &crate::core::detector::Decision) -> Self {
+        // Coverage is carried only where some cell is unexplored.
+        let coverage = if a
+            .coverage
+            .iter()
+            .all(|&c| crate::core::memory::coverage::explored(c))
+        {
+            Vec::new()
+        } else {
+            a.coverage
+        };
+        ScoreMeta {
+            score: a.score,
+            threshold: d.threshold.unwrap_or(0.0),
+            changed: d.changed,
+            unit: a.unit as u32,
+            expected: a.expected,
+            alarm: d.alarm,
+            strips: a
+                .strips
+                .iter()
+                .map(|m| StripScore {
+                    score: m.score as f32,
+                    unit: m.unit as u32,
+                    strip: m.strip as u32,
+                })
+                .collect(),
+            light: a.light,
+            threshold_rule: d.source,
+            state: d.state,
+            coverage,
+            explored: a.explored,
+        }
+    }
+
     /// Attaches the score to `buffer`, replacing any score meta it had. Taken by value: the
     /// meta then holds the expected counts without a copy.
     #[allow(
@@ -602,6 +679,17 @@ impl ScoreMeta {
             s.set("alarm", self.alarm);
             s.set("light", self.light);
             s.set("threshold-rule", self.threshold_rule.nick());
+            // `changed` decides between changed and the rest; `state` tells unexplored apart.
+            let state = match (self.changed, self.state) {
+                (true, _) => Judgement::Changed,
+                (false, Judgement::Unexplored) => Judgement::Unexplored,
+                (false, _) => Judgement::Unchanged,
+            };
+            s.set("state", state.nick());
+            s.set("explored", self.explored);
+            if !self.coverage.is_empty() {
+                s.set("coverage", le_bytes(self.coverage));
+            }
             if !self.strips.is_empty() {
                 let scores: Vec<f32> = self.strips.iter().map(|m| m.score).collect();
                 let units: Vec<u32> = self.strips.iter().map(|m| m.unit).collect();
@@ -691,7 +779,68 @@ impl ScoreMeta {
                 Err(_) if !s.has_field("threshold-rule") => ThresholdSource::None,
                 Err(e) => return Err(meta_error(m, format!("threshold-rule: {e}"))),
             },
+            state: Judgement::Unchanged,
+            coverage: if s.has_field("coverage") {
+                words(&get_words(m, s, "coverage")?)
+                    .iter()
+                    .map(|&w| f32::from_le_bytes(w))
+                    .collect()
+            } else {
+                Vec::new()
+            },
+            explored: if s.has_field("explored") {
+                get_f64(m, s, "explored")?
+            } else {
+                1.0
+            },
         };
+        // A meta from before `state` is changed or unchanged, as `changed` says.
+        let mut meta = meta;
+        meta.state = match s.get::<&str>("state") {
+            Ok(nick) => Judgement::from_nick(nick).ok_or_else(|| {
+                meta_error(
+                    m,
+                    format!("state \"{nick}\" is none of changed, unchanged, unexplored"),
+                )
+            })?,
+            Err(_) if !s.has_field("state") => {
+                if meta.changed {
+                    Judgement::Changed
+                } else {
+                    Judgement::Unchanged
+                }
+            }
+            Err(e) => return Err(meta_error(m, format!("state: {e}"))),
+        };
+        if (meta.state == Judgement::Changed) != meta.changed {
+            return Err(meta_error(
+                m,
+                format!(
+                    "`changed` is {} but `state` is {}: a frame is changed exactly when its \
+                     state is",
+                    meta.changed,
+                    meta.state.nick()
+                ),
+            ));
+        }
+        if !meta.coverage.is_empty() && meta.coverage.len() != meta.strips.len() {
+            return Err(meta_error(
+                m,
+                format!(
+                    "{} cells' coverage for {} strip scores: they go together",
+                    meta.coverage.len(),
+                    meta.strips.len()
+                ),
+            ));
+        }
+        if !(0.0..=1.0).contains(&meta.explored)
+            || meta.coverage.iter().any(|c| !(0.0..=1.0).contains(c))
+        {
+            return Err(meta_error(
+                m,
+                "`explored` and `coverage` are shares, within 0 and 1",
+            ));
+        }
         // What changeoverlay computes from these must stay finite.
         if !(meta.score.is_finite() && meta.threshold.is_finite() && meta.light.is_finite()) {
             return Err(meta_error(

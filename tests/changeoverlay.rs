@@ -179,6 +179,7 @@ fn frame_with_metas(format: &str, patches: &[[u32; 4]], changed: bool, pts_ms: u
         strips: Vec::new(),
         light: 1.0,
         threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
+        ..ScoreMeta::default()
     }
     .add(b)
     .unwrap();
@@ -240,6 +241,7 @@ fn mask_under_light(format: &str, normalize: Normalize, light: f64) -> Vec<bool>
         strips: Vec::new(),
         light: 1.0,
         threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
+        ..ScoreMeta::default()
     }
     .add(b)
     .unwrap();
@@ -504,6 +506,7 @@ fn scored_by_strips_only_the_changed_strips_are_marked() {
                 .collect(),
             light: 1.0,
             threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
+            ..ScoreMeta::default()
         }
         .add(b)
         .unwrap();
@@ -518,6 +521,53 @@ fn scored_by_strips_only_the_changed_strips_are_marked() {
     assert_eq!(marked(&[2.0, 0.9]), (true, true));
     // Strip scores that do not fit the histogram are not trusted: every strip is marked.
     assert_eq!(marked(&[2.0, 0.1, 0.1]), (true, true));
+}
+
+#[test]
+fn unexplored_cells_are_not_painted() {
+    // Both patches are new colours and both strips over the threshold; the right-hand strip
+    // is a part of the world no unit near the frame saw (issue 34): nothing is marked there.
+    let params = HistogramParams {
+        columns: 2,
+        ..params()
+    };
+    let marked = |coverage: Vec<f32>| {
+        let mut buffer = scene("RGB", &[PATCH, [30, 4, 42, 14]]);
+        let actual = histogram_with(&buffer, "RGB", params, Gain::ONE);
+        let expected = histogram_with(&scene("RGB", &[]), "RGB", params, Gain::ONE);
+        let b = buffer.get_mut().unwrap();
+        HistogramMeta::from(actual).add(b).unwrap();
+        let explored = coverage.iter().filter(|&&c| c >= 1.0).count() as f64 / 2.0;
+        ScoreMeta {
+            score: 2.0,
+            threshold: 0.5,
+            changed: true,
+            expected: expected.counts.iter().map(|&c| c as f32).collect(),
+            alarm: true,
+            strips: (0..2)
+                .map(|k| StripScore {
+                    score: 2.0,
+                    unit: 0,
+                    strip: k,
+                })
+                .collect(),
+            light: 1.0,
+            threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
+            state: gstnovelty::core::detector::Judgement::Changed,
+            coverage,
+            explored,
+            ..ScoreMeta::default()
+        }
+        .add(b)
+        .unwrap();
+        let mut h = harness("RGB", "mode=mask");
+        let out = h.push_and_pull(buffer).unwrap();
+        let white = |x, y| rgb_at(&out, "RGB", x, y).iter().all(|&c| c > 240);
+        (white(10, 8), white(35, 8))
+    };
+    assert_eq!(marked(Vec::new()), (true, true));
+    assert_eq!(marked(vec![1.0, 0.4]), (true, false));
+    assert_eq!(marked(vec![0.0, 1.0]), (false, true));
 }
 
 #[test]
@@ -561,6 +611,7 @@ fn forged_metas_that_do_not_fit_the_frame_never_panic() {
                     .collect(),
                 light: 1.0,
                 threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
+                ..ScoreMeta::default()
             }
             .add(b)
             .unwrap();

@@ -376,6 +376,8 @@ fn score_meta_as_a_plain_structure() {
         ],
         light: 0.97,
         threshold_rule: ThresholdSource::FalseAlarmRate,
+        state: gstnovelty::core::detector::Judgement::Changed,
+        ..ScoreMeta::default()
     };
     score.clone().add(buffer.get_mut().unwrap()).unwrap();
     let meta = CustomMeta::from_buffer(&buffer, SCORE_META_NAME).unwrap();
@@ -389,6 +391,9 @@ fn score_meta_as_a_plain_structure() {
     assert!(s.get::<bool>("alarm").unwrap());
     assert_eq!(s.get::<f64>("light").unwrap(), 0.97);
     assert_eq!(s.get::<&str>("threshold-rule").unwrap(), "false-alarm-rate");
+    assert_eq!(s.get::<&str>("state").unwrap(), "changed");
+    assert_eq!(s.get::<f64>("explored").unwrap(), 1.0);
+    assert!(!s.has_field("coverage"), "every cell explored: no coverage");
     let units = s.get::<glib::Bytes>("strip-units").unwrap();
     assert_eq!(&units[4..8], &42u32.to_le_bytes());
     let matches = s.get::<glib::Bytes>("strip-matches").unwrap();
@@ -486,6 +491,7 @@ fn converters_keep_the_pose_and_drop_the_pixel_metas() {
             strips: Vec::new(),
             light: 1.0,
             threshold_rule: ThresholdSource::Fixed,
+            ..ScoreMeta::default()
         }
         .add(b)
         .unwrap();

@@ -87,9 +87,8 @@ fn units_keep_a_thumbnail_in_the_model_and_changed_frames_carry_their_units() {
     let d = dir("thumbs");
     let model = d.join("m.gng");
     learn(&model, "");
-    // The default histograms are cells (colorhist rows=5): format 5, thumbnails or not (a
-    // model of strips is 4 with thumbnails and 3 without: core::model's tests).
-    assert_eq!(version(&model), 5, "a model of cells is version 5");
+    // Every model is written as format 6 (core::model's tests read 3 to 5).
+    assert_eq!(version(&model), 6, "a model is version 6");
     let memory = gstnovelty::core::model::load(&model).unwrap();
     let thumbs = memory.thumbnails();
     assert!(thumbs.count() > 0 && thumbs.count() <= memory.units());
@@ -156,11 +155,7 @@ fn a_model_without_thumbnails_still_works_and_its_events_have_no_reference() {
     let d = dir("none");
     let model = d.join("m.gng");
     learn(&model, "thumbnails=false");
-    assert_eq!(
-        version(&model),
-        5,
-        "cells without thumbnails: still format 5"
-    );
+    assert_eq!(version(&model), 6, "without thumbnails: still format 6");
     let memory = gstnovelty::core::model::load(&model).unwrap();
     assert!(memory.thumbnails().is_empty());
     let (out, end, snaps) = detect_events(&d, &model);

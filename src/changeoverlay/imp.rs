@@ -11,7 +11,7 @@ use gst_video::subclass::prelude::*;
 
 use super::{ChangeOverlayMethod, ChangeOverlayMode};
 use crate::core::backprojection::{
-    BackProjector, Region, bin_excess, heat_level, keep_changed_strips,
+    BackProjector, Region, bin_excess, clear_strips, heat_level, keep_changed_strips,
 };
 use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use crate::core::frame::PixelFormat;
@@ -287,6 +287,14 @@ impl BaseTransformImpl for ChangeOverlay {
         };
         projector.set_gain(histogram.gain);
         bin_excess(&histogram.counts, &score.expected, &mut state.excess);
+        // The cells no unit near the frame saw were not judged: nothing is flagged there.
+        if !score.coverage.is_empty() {
+            clear_strips(
+                &mut state.excess,
+                (0..score.coverage.len()).map(|k| !score.is_explored(k)),
+                histogram.params.bins_per_strip(),
+            );
+        }
         // Scored by strips: of a frame judged changed, only the strips over the threshold
         // changed (each back-projected against its own best match, which `expected` holds).
         if score.changed

@@ -87,11 +87,26 @@ pub fn keep_changed_strips(
     threshold: f64,
     bins_per_strip: usize,
 ) -> bool {
-    if strip_scores.len() * bins_per_strip != excess.len() {
+    clear_strips(
+        excess,
+        strip_scores.map(|score| f64::from(score) <= threshold),
+        bins_per_strip,
+    )
+}
+
+/// Sets the excess of the strips (cells) `cleared` says below any ratio threshold, so that
+/// nothing of them is flagged: `cleared` has one entry a strip; otherwise nothing is changed and
+/// `false` is returned.
+pub fn clear_strips(
+    excess: &mut [f32],
+    cleared: impl ExactSizeIterator<Item = bool>,
+    bins_per_strip: usize,
+) -> bool {
+    if cleared.len() * bins_per_strip != excess.len() {
         return false;
     }
-    for (strip, score) in excess.chunks_exact_mut(bins_per_strip).zip(strip_scores) {
-        if f64::from(score) <= threshold {
+    for (strip, clear) in excess.chunks_exact_mut(bins_per_strip).zip(cleared) {
+        if clear {
             strip.fill(f32::MIN);
         }
     }

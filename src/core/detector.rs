@@ -9,6 +9,7 @@ use std::collections::VecDeque;
 
 use crate::core::gng::GngParams;
 use crate::core::histogram::Gain;
+use crate::core::memory::Assessment;
 use crate::core::memory::calibration::ThresholdRule;
 
 /// What the memory does with the frames (`gngmemory mode`).
@@ -148,11 +149,61 @@ impl AlarmRule {
     }
 }
 
+/// What a frame was judged.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Judgement {
+    /// Its score, over the explored cells, is above the threshold.
+    Changed,
+    /// It is not (or there is no threshold).
+    #[default]
+    Unchanged,
+    /// Too little of it is a view the memory saw from near there to judge it.
+    Unexplored,
+}
+
+impl Judgement {
+    /// The name in the score meta and the `novelty` message (`state`).
+    pub fn nick(self) -> &'static str {
+        match self {
+            Judgement::Changed => "changed",
+            Judgement::Unchanged => "unchanged",
+            Judgement::Unexplored => "unexplored",
+        }
+    }
+
+    pub fn from_nick(nick: &str) -> Option<Self> {
+        [
+            Judgement::Changed,
+            Judgement::Unchanged,
+            Judgement::Unexplored,
+        ]
+        .into_iter()
+        .find(|j| j.nick() == nick)
+    }
+}
+
+/// The least share of a frame's cells explored for the frame to be judged (`min-explored`):
+/// a quarter, 15 of the default 60 cells.
+pub const DEFAULT_MIN_EXPLORED: f64 = 0.25;
+
+/// How frames are judged once scored.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DecisionSettings {
+    pub thresholds: ThresholdSettings,
+    /// The alarm rule: at least `min_frames` of the last `window` frames changed.
+    pub window: u32,
+    pub min_frames: u32,
+    /// A frame with a smaller share of its cells explored is `Unexplored`.
+    pub min_explored: f64,
+}
+
 /// One frame's decision.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Decision {
     pub threshold: Option<f64>,
     pub source: ThresholdSource,
+    pub state: Judgement,
+    /// `state` is `Changed`.
     pub changed: bool,
     pub alarm: bool,
     /// Adapt mode learns from this frame (it was judged unchanged).
@@ -173,30 +224,41 @@ pub struct Detector {
 }
 
 impl Detector {
-    /// Decides a frame that scored `score` in `mode`, the calibration giving `calibrated`
-    /// under the settings' rule; `window` and `min_frames` are the alarm rule's.
+    /// Decides a frame assessed as `a` in `mode`, the calibration giving `calibrated` under
+    /// the settings' rule. A frame too little explored is not judged: it is neither changed nor
+    /// recorded by calibration (its score is over the few cells seen), and adapt learns it, so
+    /// that a patrol fills its memory in as it goes.
     pub fn decide(
         &mut self,
         mode: Mode,
-        score: f64,
+        a: &Assessment,
         calibrated: Option<f64>,
-        settings: &ThresholdSettings,
-        window: u32,
-        min_frames: u32,
+        settings: &DecisionSettings,
     ) -> Decision {
-        let (threshold, source) = settings.choose(calibrated);
-        let changed = mode != Mode::Calibrate && threshold.is_some_and(|t| score > t);
+        let (threshold, source) = settings.thresholds.choose(calibrated);
+        let judged = a.explored >= settings.min_explored;
+        let changed = judged && mode != Mode::Calibrate && threshold.is_some_and(|t| a.score > t);
+        let state = if !judged {
+            Judgement::Unexplored
+        } else if changed {
+            Judgement::Changed
+        } else {
+            Judgement::Unchanged
+        };
         let warn_uncalibrated =
             mode != Mode::Calibrate && threshold.is_none() && !self.warned_uncalibrated;
         self.warned_uncalibrated |= warn_uncalibrated;
-        let alarm = self.alarm.push(changed, window, min_frames);
+        let alarm = self
+            .alarm
+            .push(changed, settings.window, settings.min_frames);
         Decision {
             threshold,
             source,
+            state,
             changed,
             alarm,
             learn: mode == Mode::Adapt && !changed,
-            record: mode == Mode::Calibrate,
+            record: mode == Mode::Calibrate && judged,
             warn_uncalibrated,
         }
     }
@@ -284,34 +346,89 @@ mod tests {
         }
     }
 
+    fn scored(score: f64, explored: f64) -> Assessment {
+        Assessment {
+            unit: 0,
+            expected: Vec::new(),
+            score,
+            strips: Vec::new(),
+            light: 1.0,
+            coverage: Vec::new(),
+            explored,
+        }
+    }
+
+    fn settings(threshold: f64) -> DecisionSettings {
+        DecisionSettings {
+            thresholds: ThresholdSettings {
+                threshold,
+                false_alarm_rate: 0.01,
+                sensitivity: 3.0,
+            },
+            window: 1,
+            min_frames: 1,
+            min_explored: DEFAULT_MIN_EXPLORED,
+        }
+    }
+
     #[test]
     fn each_mode_decides_as_documented() {
-        let settings = ThresholdSettings {
-            threshold: 1.0,
-            false_alarm_rate: 0.01,
-            sensitivity: 3.0,
-        };
+        let settings = settings(1.0);
         let mut d = Detector::default();
-        let high = d.decide(Mode::Detect, 2.0, None, &settings, 1, 1);
+        let high = d.decide(Mode::Detect, &scored(2.0, 1.0), None, &settings);
         assert!(high.changed && high.alarm && !high.learn && !high.record);
-        let low = d.decide(Mode::Adapt, 0.5, None, &settings, 1, 1);
+        assert_eq!(high.state, Judgement::Changed);
+        let low = d.decide(Mode::Adapt, &scored(0.5, 1.0), None, &settings);
         assert!(!low.changed && low.learn);
-        let high = d.decide(Mode::Adapt, 2.0, None, &settings, 1, 1);
+        assert_eq!(low.state, Judgement::Unchanged);
+        let high = d.decide(Mode::Adapt, &scored(2.0, 1.0), None, &settings);
         assert!(
             high.changed && !high.learn,
             "adapt never learns a changed frame"
         );
-        let c = d.decide(Mode::Calibrate, 9.0, None, &settings, 1, 1);
+        let c = d.decide(Mode::Calibrate, &scored(9.0, 1.0), None, &settings);
         assert!(!c.changed && c.record, "calibration judges nothing changed");
         // Without a calibrated threshold: nothing changed, a warning once.
-        let auto = ThresholdSettings {
-            threshold: 0.0,
+        let auto = DecisionSettings {
+            thresholds: ThresholdSettings {
+                threshold: 0.0,
+                ..settings.thresholds
+            },
             ..settings
         };
-        let first = d.decide(Mode::Detect, 9.0, None, &auto, 1, 1);
-        let second = d.decide(Mode::Detect, 9.0, None, &auto, 1, 1);
+        let first = d.decide(Mode::Detect, &scored(9.0, 1.0), None, &auto);
+        let second = d.decide(Mode::Detect, &scored(9.0, 1.0), None, &auto);
         assert!(!first.changed && first.warn_uncalibrated && !second.warn_uncalibrated);
         assert_eq!(first.source, ThresholdSource::None);
+    }
+
+    #[test]
+    fn a_frame_too_little_explored_is_not_judged() {
+        let settings = settings(1.0);
+        let mut d = Detector::default();
+        let seen = d.decide(Mode::Detect, &scored(2.0, 0.25), None, &settings);
+        assert_eq!(
+            seen.state,
+            Judgement::Changed,
+            "a quarter explored is judged"
+        );
+        let unseen = d.decide(Mode::Detect, &scored(2.0, 0.24), None, &settings);
+        assert_eq!(unseen.state, Judgement::Unexplored);
+        assert!(!unseen.changed && !unseen.judged());
+        let c = d.decide(Mode::Calibrate, &scored(0.5, 0.1), None, &settings);
+        assert!(
+            !c.record,
+            "calibration keeps no score of an unexplored view"
+        );
+        let a = d.decide(Mode::Adapt, &scored(2.0, 0.1), None, &settings);
+        assert!(a.learn, "adapt learns the views it had not seen");
+        for j in [
+            Judgement::Changed,
+            Judgement::Unchanged,
+            Judgement::Unexplored,
+        ] {
+            assert_eq!(Judgement::from_nick(j.nick()), Some(j));
+        }
     }
 
     #[test]

@@ -15,3 +15,4 @@ pub mod paint;
 pub mod pose;
 pub mod simd;
 pub mod snapshot;
+pub mod stream;

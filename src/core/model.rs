@@ -23,8 +23,11 @@
 // end  crc32 (IEEE) u32 of every byte before it
 // Version 5 is version 4 with the histogram's `rows` u32 at 124, so that its units start at
 // 128 (their histograms a cell after another, as strips are in versions 3 and 4).
-// A model of strips (rows = 1) is written as version 3 without thumbnails and 4 with them, so
-// that builds before thumbnails or before cells read it; one of cells as version 5.
+// Version 6 is version 5 with the camera at 128 (axes u32: 0 optical, 1 forward-x; field of
+// view across and down, f32 degrees), so that its units start at 140, and each unit's record
+// followed by a second calibration of the same layout, the learning walk's revisits. Every
+// model is written as version 6; versions 3 to 5 read with the default camera (optical, 60°
+// across 4:3) and no revisits, and `encode_as` still writes them, for the tests.
 // Versions 1 and 2 stored the units dense (and no learning state or calibration scores); they
 // still load, their units encoded as version 3 keeps them.
 
@@ -36,6 +39,7 @@ use crate::core::gng::{Edge, Gng, GngParams, UnitState};
 use crate::core::histogram::{HistogramParams, Normalize};
 use crate::core::memory::Memory;
 use crate::core::memory::calibration::{UnitCalibration, UnitStats};
+use crate::core::memory::coverage::{CameraAxes, ViewGeometry};
 use crate::core::memory::features::{FeatureLayout, LOG_EPSILON, POSE_DIMS};
 use crate::core::memory::growth::Growth;
 use crate::core::memory::thumbnails::{
@@ -44,11 +48,15 @@ use crate::core::memory::thumbnails::{
 use crate::core::memory::units::{LEVELS, Units};
 
 pub const MAGIC: [u8; 8] = *b"NOVGNG\r\n";
-pub const VERSION: u32 = 5;
-/// The version of a model of strips with thumbnails.
+pub const VERSION: u32 = 6;
+/// The first version with the camera and the revisits' calibration.
+const VERSION_WITH_CAMERA: u32 = 6;
+/// The first version with the histogram's rows.
+const VERSION_WITH_ROWS: u32 = 5;
+/// The first version with thumbnails.
 const VERSION_WITH_THUMBNAILS: u32 = 4;
-/// The version of a model of strips without thumbnails.
-const VERSION_WITHOUT_THUMBNAILS: u32 = 3;
+/// The first compact version.
+const VERSION_COMPACT: u32 = 3;
 /// The header's length up to version 4; version 5 adds the rows.
 const HEADER_LEN: usize = 124;
 const LEGACY_HEADER_LEN: usize = 104;
@@ -121,8 +129,34 @@ fn put_f32(out: &mut Vec<u8>, v: f32) {
     out.extend_from_slice(&v.to_le_bytes());
 }
 
+fn put_calibration(out: &mut Vec<u8>, c: &UnitCalibration) {
+    out.extend_from_slice(&c.stats.count.to_le_bytes());
+    out.extend_from_slice(&c.stats.mean.to_le_bytes());
+    out.extend_from_slice(&c.stats.m2.to_le_bytes());
+    let kept = c.scores.len().min(MAX_FILE_SCORES);
+    out.extend_from_slice(&(kept as u16).to_le_bytes());
+    for &s in &c.scores[..kept] {
+        put_f32(out, s);
+    }
+}
+
 /// The bytes of a model.
 pub fn encode(memory: &Memory) -> Vec<u8> {
+    encode_as(memory, VERSION)
+}
+
+/// The bytes of a model in format `version` (3 to `VERSION`), as the build that wrote it did:
+/// what it does not hold (the camera, the revisits; thumbnails before 4; rows before 5) is
+/// left out. For the tests of reading earlier formats.
+///
+/// # Panics
+/// For a version outside 3..=`VERSION`, or one before 5 for a model of cells.
+pub fn encode_as(memory: &Memory, version: u32) -> Vec<u8> {
+    assert!(
+        (VERSION_COMPACT..=VERSION).contains(&version)
+            && (memory.histogram.rows == 1 || version >= VERSION_WITH_ROWS),
+        "format {version} cannot hold this model"
+    );
     let g = memory.gng();
     let p = g.params();
     let h = memory.histogram;
@@ -132,13 +166,6 @@ pub fn encode(memory: &Memory) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_LEN + units.heap_bytes() + g.len() * 64);
     out.extend_from_slice(&MAGIC);
     let thumbnails = memory.thumbnails();
-    let version = if h.rows > 1 {
-        VERSION
-    } else if thumbnails.is_empty() {
-        VERSION_WITHOUT_THUMBNAILS
-    } else {
-        VERSION_WITH_THUMBNAILS
-    };
     for v in [
         version,
         h.normalize.code(),
@@ -176,9 +203,16 @@ pub fn encode(memory: &Memory) -> Vec<u8> {
     let length_at = out.len();
     out.extend_from_slice(&0u64.to_le_bytes());
     debug_assert_eq!(out.len(), HEADER_LEN);
-    if version == VERSION {
+    if version >= VERSION_WITH_ROWS {
         put_u32(&mut out, h.rows);
     }
+    if version >= VERSION_WITH_CAMERA {
+        let camera = memory.geometry();
+        put_u32(&mut out, camera.axes.code());
+        put_f32(&mut out, camera.horizontal);
+        put_f32(&mut out, camera.vertical);
+    }
+    let revisits = memory.revisits();
     for (u, c) in memory.calibration().iter().enumerate() {
         for &v in units.pose(u) {
             put_f32(&mut out, v);
@@ -189,13 +223,9 @@ pub fn encode(memory: &Memory) -> Vec<u8> {
         let hist = units.encoded(u);
         put_u32(&mut out, hist.len() as u32);
         out.extend_from_slice(hist);
-        out.extend_from_slice(&c.stats.count.to_le_bytes());
-        out.extend_from_slice(&c.stats.mean.to_le_bytes());
-        out.extend_from_slice(&c.stats.m2.to_le_bytes());
-        let kept = c.scores.len().min(MAX_FILE_SCORES);
-        out.extend_from_slice(&(kept as u16).to_le_bytes());
-        for &s in &c.scores[..kept] {
-            put_f32(&mut out, s);
+        put_calibration(&mut out, c);
+        if version >= VERSION_WITH_CAMERA {
+            put_calibration(&mut out, &revisits[u]);
         }
     }
     for e in &edges {
@@ -424,6 +454,32 @@ fn check_stats(s: &UnitStats) -> Result<(), ModelError> {
     Ok(())
 }
 
+/// One unit's calibration: its statistics and the scores it keeps.
+fn read_calibration(r: &mut Reader, u: usize) -> Result<UnitCalibration, ModelError> {
+    let stats = UnitStats {
+        count: r.u64()?,
+        mean: r.f64()?,
+        m2: r.f64()?,
+    };
+    check_stats(&stats)?;
+    let kept = usize::from(r.u16()?);
+    if kept > MAX_FILE_SCORES || kept as u64 > stats.count {
+        return Err(invalid(format!(
+            "unit {u} keeps {kept} calibration scores of {}",
+            stats.count
+        )));
+    }
+    let mut scores = Vec::with_capacity(kept);
+    for _ in 0..kept {
+        let s = r.f32()?;
+        if !s.is_finite() || s < 0.0 {
+            return Err(invalid(format!("unit {u}'s calibration score {s}")));
+        }
+        scores.push(s);
+    }
+    Ok(UnitCalibration { stats, scores })
+}
+
 /// Reads a model from its bytes, refusing it whole at the first fault.
 pub fn decode(data: &[u8]) -> Result<Memory, ModelError> {
     if data.len() < MAGIC.len() || data[..MAGIC.len()] != MAGIC {
@@ -516,10 +572,29 @@ fn decode_compact(data: &[u8], version: u32) -> Result<Memory, ModelError> {
     let length = r.u64()?;
     check_whole(data, u128::from(length))?;
     let mut header = header;
-    if version >= VERSION {
+    if version >= VERSION_WITH_ROWS {
         header.histogram.rows = r.u32()?;
     }
     header.check()?;
+    let geometry = if version >= VERSION_WITH_CAMERA {
+        let code = r.u32()?;
+        let axes = CameraAxes::from_code(code)
+            .ok_or_else(|| invalid(format!("camera axes code {code}")))?;
+        let g = ViewGeometry {
+            axes,
+            horizontal: r.f32()?,
+            vertical: r.f32()?,
+        };
+        if !g.is_valid() {
+            return Err(invalid(format!(
+                "a field of view of {}° × {}°",
+                g.horizontal, g.vertical
+            )));
+        }
+        g
+    } else {
+        ViewGeometry::default()
+    };
     if units == 1 {
         return Err(invalid("a network of one unit"));
     }
@@ -537,6 +612,7 @@ fn decode_compact(data: &[u8], version: u32) -> Result<Memory, ModelError> {
         wins: Vec::with_capacity(units),
     };
     let mut calibration = Vec::with_capacity(units);
+    let mut revisits = Vec::new();
     for u in 0..units {
         let mut pose = [0f32; POSE_DIMS];
         for v in &mut pose {
@@ -556,31 +632,13 @@ fn decode_compact(data: &[u8], version: u32) -> Result<Memory, ModelError> {
         store
             .push_encoded(pose, hist.into())
             .map_err(|e| invalid(format!("unit {u}: {e}")))?;
-        let stats = UnitStats {
-            count: r.u64()?,
-            mean: r.f64()?,
-            m2: r.f64()?,
-        };
-        check_stats(&stats)?;
-        let kept = usize::from(r.u16()?);
-        if kept > MAX_FILE_SCORES || kept as u64 > stats.count {
-            return Err(invalid(format!(
-                "unit {u} keeps {kept} calibration scores of {}",
-                stats.count
-            )));
-        }
-        let mut scores = Vec::with_capacity(kept);
-        for _ in 0..kept {
-            let s = r.f32()?;
-            if !s.is_finite() || s < 0.0 {
-                return Err(invalid(format!("unit {u}'s calibration score {s}")));
-            }
-            scores.push(s);
+        calibration.push(read_calibration(&mut r, u)?);
+        if version >= VERSION_WITH_CAMERA {
+            revisits.push(read_calibration(&mut r, u)?);
         }
         state.errors.push(error);
         state.habituation.push(habituation);
         state.wins.push(wins);
-        calibration.push(UnitCalibration { stats, scores });
     }
     let edge_list = read_edges(&mut r, edges, units)?;
     let thumbnails = if version >= VERSION_WITH_THUMBNAILS {
@@ -593,6 +651,8 @@ fn decode_compact(data: &[u8], version: u32) -> Result<Memory, ModelError> {
     }
     let gng = Gng::from_parts(store, header.params, state, &edge_list, inputs, rng_state);
     let mut memory = Memory::from_parts(header.histogram, header.layout, gng, growth, calibration);
+    memory.set_geometry(geometry);
+    memory.set_revisits(revisits);
     if let Some(t) = thumbnails {
         memory.set_thumbnails(t);
     }

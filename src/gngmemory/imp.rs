@@ -10,15 +10,11 @@ use gst_base::subclass::prelude::*;
 
 use super::settings::{self, FrameSettings, Settings, core_mode};
 use super::{GngMemoryMessage, GngMemoryMode};
-use crate::core::detector::{self, Decision, Detector, Mode};
-use crate::core::gng::GngParams;
-use crate::core::histogram::Normalize;
-use crate::core::memory::features::FeatureLayout;
-use crate::core::memory::light::LightMode;
+use crate::core::detector::Mode;
 use crate::core::memory::thumbnails::{THUMBNAIL_QUALITY, THUMBNAIL_WIDTH};
-use crate::core::memory::{FrameError, Memory};
 use crate::core::model::{self, ModelError};
-use crate::meta::{HistogramMeta, PoseMeta, ReferenceMeta, ScoreMeta, StripScore, light_event};
+use crate::core::stream::{FrameInput, Stream, StreamError};
+use crate::meta::{HistogramMeta, PoseMeta, ReferenceMeta, ScoreMeta, light_event};
 use crate::video::RawVideo;
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
@@ -30,22 +26,17 @@ static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
 });
 
 struct State {
-    mode: Mode,
     location: PathBuf,
-    // None in learn mode until the first frame says what histograms to expect.
-    memory: Option<Memory>,
-    frames_learned: u64,
-    // Changes not yet written to the model file.
-    dirty: bool,
-    detector: Detector,
-    // The memory reached its budget and merged units (said once).
-    warned_full: bool,
+    // The memory and the decisions of this stream.
+    stream: Stream,
     // A pose meta was refused (said once a stream; each such frame goes on without a pose).
     warned_pose: bool,
     // The writer's lock on the model, in the modes that write it; released at stop.
     _writer_lock: Option<model::WriterLock>,
     // Raw video as negotiated, for thumbnails; None for other caps (no thumbnails then).
     video: Option<RawVideo>,
+    // The frames' height over width (4:3 until the caps say), for a new model's camera.
+    aspect: f64,
 }
 
 #[derive(Default)]
@@ -109,11 +100,10 @@ impl GngMemory {
     }
 
     fn save_model(&self, state: &mut State) -> Result<(), ModelError> {
-        let Some(memory) = state.memory.as_ref() else {
+        let Some(memory) = state.stream.memory() else {
             return Ok(());
         };
         model::save(memory, &state.location)?;
-        state.dirty = false;
         gst::info!(
             CAT,
             imp = self,
@@ -121,29 +111,100 @@ impl GngMemory {
             memory.units(),
             state.location.display()
         );
+        state.stream.saved();
         Ok(())
     }
 
-    /// Posts that the frame at `pts` could not be learnt or assessed (`what`): the memory is
-    /// left as it was, and the stream stops rather than go on without the frame.
-    fn frame_error(
-        &self,
-        what: &str,
-        pts: Option<gst::ClockTime>,
-        e: FrameError,
-    ) -> gst::FlowError {
-        gst::element_imp_error!(
-            self,
-            gst::StreamError::Failed,
-            (
-                "Cannot {} the frame at {}: {}; the memory is left as it was",
-                what,
-                pts.display(),
-                e
+    /// Posts why the frame at `pts` could not be taken: histograms other than the model's, or
+    /// a frame the memory could not learn or assess (the memory is then left as it was, and
+    /// the stream stops rather than go on without the frame).
+    fn stream_error(&self, pts: Option<gst::ClockTime>, e: StreamError) -> gst::FlowError {
+        match e {
+            StreamError::Histograms { .. } => {
+                gst::element_imp_error!(
+                    self,
+                    gst::StreamError::Format,
+                    ("{}", e.to_string().replacen('t', "T", 1))
+                )
+            }
+            StreamError::Frame { action, error } => gst::element_imp_error!(
+                self,
+                gst::StreamError::Failed,
+                (
+                    "Cannot {} the frame at {}: {}; the memory is left as it was",
+                    action,
+                    pts.display(),
+                    error
+                ),
+                ["{error:?}"]
             ),
-            ["{e:?}"]
-        );
+        }
         gst::FlowError::Error
+    }
+
+    /// The histogram meta on `buf`, which every frame must carry.
+    fn histogram_of(&self, buf: &gst::BufferRef) -> Result<HistogramMeta, gst::FlowError> {
+        match HistogramMeta::read(buf) {
+            Ok(Some(h)) => Ok(h),
+            Ok(None) => {
+                gst::element_imp_error!(
+                    self,
+                    gst::StreamError::Format,
+                    ("The buffers carry no GstNoveltyHistogramMeta: put colorhist upstream \
+                         of gngmemory (and no converter or scaler between them)")
+                );
+                Err(gst::FlowError::Error)
+            }
+            Err(e) => {
+                gst::element_imp_error!(
+                    self,
+                    gst::StreamError::Format,
+                    ("Malformed histogram meta on the buffer: {}", e)
+                );
+                Err(gst::FlowError::Error)
+            }
+        }
+    }
+
+    /// Posts the frame's `novelty` message when `message` asks for it, logs its score and
+    /// attaches it to `buf`.
+    fn publish(
+        &self,
+        buf: &mut gst::BufferRef,
+        score: ScoreMeta,
+        pose: Option<&PoseMeta>,
+        histogram: &HistogramMeta,
+        message: GngMemoryMessage,
+    ) -> Result<(), gst::FlowError> {
+        let post = match message {
+            GngMemoryMessage::None => false,
+            GngMemoryMessage::Changes => score.changed,
+            GngMemoryMessage::All => true,
+            GngMemoryMessage::Alarms => score.alarm,
+        };
+        if post {
+            self.post_novelty(buf, &score, pose, histogram.params.columns);
+        }
+        gst::log!(
+            CAT,
+            imp = self,
+            "score {:.4} threshold {:.4} ({}) {} unit {} explored {:.2}",
+            score.score,
+            score.threshold,
+            score.threshold_rule.nick(),
+            score.state.nick(),
+            score.unit,
+            score.explored
+        );
+        score.add(buf).map_err(|e| {
+            gst::element_imp_error!(
+                self,
+                gst::CoreError::Failed,
+                ("Failed to attach the score meta"),
+                ["{e}"]
+            );
+            gst::FlowError::Error
+        })
     }
 
     fn post_novelty(
@@ -174,6 +235,8 @@ impl GngMemory {
             .field("alarm", score.alarm)
             .field("light", score.light)
             .field("threshold-rule", score.threshold_rule.nick())
+            .field("state", score.state.nick())
+            .field("explored", score.explored)
             .field("has-pose", pose.is_some())
             .build();
         if let Some(k) = score.worst_strip() {
@@ -392,16 +455,12 @@ impl BaseTransformImpl for GngMemory {
         );
         self.frames_learned.store(0, Relaxed);
         *self.state.lock().unwrap() = Some(State {
-            mode,
             location,
-            memory,
-            frames_learned: 0,
-            dirty: false,
-            detector: Detector::default(),
-            warned_full: false,
+            stream: Stream::new(mode, memory),
             warned_pose: false,
             _writer_lock: writer_lock,
             video: None,
+            aspect: 0.75,
         });
         Ok(())
     }
@@ -409,6 +468,14 @@ impl BaseTransformImpl for GngMemory {
     fn set_caps(&self, incaps: &gst::Caps, _outcaps: &gst::Caps) -> Result<(), gst::LoggableError> {
         if let Some(state) = self.state.lock().unwrap().as_mut() {
             state.video = RawVideo::from_caps(incaps);
+            if let Ok(info) = gst_video::VideoInfo::from_caps(incaps) {
+                let par = info.par();
+                let width = f64::from(info.width()) * f64::from(par.numer())
+                    / f64::from(par.denom().max(1));
+                if width > 0.0 {
+                    state.aspect = f64::from(info.height()) / width;
+                }
+            }
         }
         Ok(())
     }
@@ -416,9 +483,9 @@ impl BaseTransformImpl for GngMemory {
     fn stop(&self) -> Result<(), gst::ErrorMessage> {
         let mut guard = self.state.lock().unwrap();
         let result = match guard.as_mut() {
-            Some(state) if state.dirty => {
+            Some(state) if state.stream.is_dirty() => {
                 let r = self.save(state);
-                state.dirty = false;
+                state.stream.saved();
                 r
             }
             _ => Ok(()),
@@ -432,18 +499,15 @@ impl BaseTransformImpl for GngMemory {
             && let Some(state) = self.state.lock().unwrap().as_mut()
         {
             // After a seek the last frames are not the ones before this one, nor is their light.
-            state.detector.reset();
-            if let Some(memory) = state.memory.as_mut() {
-                memory.reset_light();
-            }
+            state.stream.reset();
         }
         if let gst::EventView::Eos(_) = event.view() {
             let mut guard = self.state.lock().unwrap();
             if let Some(state) = guard.as_mut()
-                && state.dirty
+                && state.stream.is_dirty()
             {
                 // Reported once: a failed save is not retried at stop.
-                state.dirty = false;
+                state.stream.saved();
                 if let Err(err) = self.save(state) {
                     drop(guard);
                     self.post_error_message(err);
@@ -456,26 +520,7 @@ impl BaseTransformImpl for GngMemory {
     fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
         use std::sync::atomic::Ordering::Relaxed;
         let s = FrameSettings::from(&*self.settings.lock().unwrap());
-        let histogram = match HistogramMeta::read(buf) {
-            Ok(Some(h)) => h,
-            Ok(None) => {
-                gst::element_imp_error!(
-                    self,
-                    gst::StreamError::Format,
-                    ("The buffers carry no GstNoveltyHistogramMeta: put colorhist upstream \
-                         of gngmemory (and no converter or scaler between them)")
-                );
-                return Err(gst::FlowError::Error);
-            }
-            Err(e) => {
-                gst::element_imp_error!(
-                    self,
-                    gst::StreamError::Format,
-                    ("Malformed histogram meta on the buffer: {}", e)
-                );
-                return Err(gst::FlowError::Error);
-            }
-        };
+        let histogram = self.histogram_of(buf)?;
         let (pose_meta, pose_error) = match PoseMeta::read(buf) {
             Ok(p) => (p, None),
             Err(e) => {
@@ -483,156 +528,39 @@ impl BaseTransformImpl for GngMemory {
                 (None, Some(e))
             }
         };
-        let pose = pose_meta.as_ref().map(PoseMeta::pose);
+        let input = FrameInput {
+            histogram: histogram.params,
+            counts: &histogram.counts,
+            pixels: histogram.pixels,
+            gain: histogram.gain,
+            pose: pose_meta.as_ref().map(PoseMeta::pose),
+            time: buf.pts().map(|t| t.nseconds()),
+        };
 
         let mut guard = self.state.lock().unwrap();
         let state = guard.as_mut().ok_or(gst::FlowError::Flushing)?;
-        let memory = state.memory.get_or_insert_with(|| {
-            let layout = FeatureLayout {
-                hist_dims: histogram.params.len(),
-                pose_weight: s.pose_weight as f32,
-                orientation_weight: s.orientation_weight as f32,
-            };
-            gst::info!(
-                CAT,
-                imp = self,
-                "New model for {:?}, {layout:?}",
-                histogram.params
-            );
-            Memory::new(histogram.params, layout, s.gng, s.growth, s.seed)
-        });
-        if !memory.histogram.bins_alike(&histogram.params) {
-            let (m, h) = (memory.histogram.layout(), histogram.params.layout());
-            drop(guard);
-            gst::element_imp_error!(
-                self,
-                gst::StreamError::Format,
-                (
-                    "The model was learnt with histograms of {}, these have {}: set colorhist \
-                     to match, or learn a new model",
-                    m,
-                    h
-                )
-            );
-            return Err(gst::FlowError::Error);
-        }
-        memory.set_growth(s.growth);
-        memory.set_budget(Some(s.budget));
-
-        let frame_gain = histogram.gain;
-        let follows_light = histogram.params.normalize == Normalize::Memory;
-        let light_mode = if follows_light {
-            LightMode::Upstream { gain: frame_gain }
-        } else {
-            LightMode::Relight
-        };
-        let mut light_request = None;
-        let mut score = None;
-        let mut merged = 0;
-        let learn = |memory: &mut Memory, params: GngParams| {
-            memory.set_gng_params(params);
-            memory.learn(&histogram.counts, histogram.pixels, pose.as_ref())
-        };
-        let assessed = if state.mode == Mode::Learn {
-            None
-        } else {
-            match memory.assess(
-                &histogram.counts,
-                histogram.pixels,
-                pose.as_ref(),
-                s.scoring,
-                light_mode,
-            ) {
-                Ok(a) => a,
-                Err(e) => {
-                    drop(guard);
-                    return Err(self.frame_error("assess", buf.pts(), e));
-                }
+        let mut settings = s.with_aspect(state.aspect).stream;
+        settings.thumbnails &= state.video.is_some();
+        let outcome = match state.stream.frame(&input, &settings) {
+            Ok(o) => o,
+            Err(e) => {
+                drop(guard);
+                return Err(self.stream_error(buf.pts(), e));
             }
         };
-        let mut thumbnail_due = None;
-        memory.set_thumbnails_enabled(s.thumbnails && state.video.is_some());
-        if state.mode == Mode::Learn {
-            match learn(memory, s.gng) {
-                Ok(r) => {
-                    merged += r.merged;
-                    thumbnail_due = r.thumbnail_due;
-                }
-                Err(e) => {
-                    drop(guard);
-                    return Err(self.frame_error("learn", buf.pts(), e));
-                }
-            }
-            state.frames_learned += 1;
-            state.dirty = true;
-        } else if let Some(a) = assessed {
-            let calibrated = s
-                .thresholds
-                .rule()
-                .and_then(|rule| memory.threshold(a.unit, rule));
-            let d: Decision = state.detector.decide(
-                state.mode,
-                a.score,
-                calibrated,
-                &s.thresholds,
-                s.window,
-                s.min_frames,
-            );
-            if d.warn_uncalibrated {
-                gst::warning!(
-                    CAT,
-                    imp = self,
-                    "Automatic threshold without calibration: nothing is judged changed"
-                );
-            }
-            if d.record {
-                memory.record(a.unit, a.score);
-                state.dirty = true;
-            }
-            if d.learn {
-                match learn(memory, detector::adapt_params(s.gng)) {
-                    Ok(r) => {
-                        merged += r.merged;
-                        thumbnail_due = r.thumbnail_due;
-                    }
-                    Err(e) => {
-                        drop(guard);
-                        return Err(self.frame_error("adapt to", buf.pts(), e));
-                    }
-                }
-                state.frames_learned += 1;
-                state.dirty = true;
-            }
-            if follows_light {
-                light_request = detector::light_request(a.light, frame_gain);
-            }
-            score = Some(ScoreMeta {
-                score: a.score,
-                threshold: d.threshold.unwrap_or(0.0),
-                changed: d.changed,
-                unit: a.unit as u32,
-                expected: a.expected,
-                alarm: d.alarm,
-                strips: a
-                    .strips
-                    .iter()
-                    .map(|m| StripScore {
-                        score: m.score as f32,
-                        unit: m.unit as u32,
-                        strip: m.strip as u32,
-                    })
-                    .collect(),
-                light: a.light,
-                threshold_rule: d.source,
-            });
-        }
         // The thumbnail of the unit this frame now stands for, when it moved it the most.
-        if let (Some((unit, moved)), Some(video)) = (thumbnail_due, &state.video)
+        if let (Some((unit, moved)), Some(video)) = (outcome.thumbnail_due, &state.video)
             && let Ok(image) = video.rgb(buf, THUMBNAIL_WIDTH)
             && let Ok(jpeg) = image.to_jpeg(THUMBNAIL_QUALITY)
+            && let Some(memory) = state.stream.memory_mut()
         {
             memory.set_thumbnail(unit, jpeg, moved);
         }
+        let memory = state.stream.memory().expect("made at the first frame");
+        let score = outcome
+            .assessment
+            .zip(outcome.decision)
+            .map(|(a, d)| ScoreMeta::of(a, &d));
         // What the memory saw there, on a frame judged changed: an event's reference.
         let reference = score.as_ref().filter(|sc| sc.changed).and_then(|sc| {
             let t = memory.thumbnails().get(sc.unit as usize)?;
@@ -643,27 +571,20 @@ impl BaseTransformImpl for GngMemory {
         });
         self.thumbnail_bytes
             .store(memory.thumbnails().bytes() as u64, Relaxed);
-        let full = merged > 0 && !state.warned_full;
-        state.warned_full |= full;
         let pose_error = pose_error.filter(|_| !state.warned_pose);
         state.warned_pose |= pose_error.is_some();
         let (units, bytes) = (memory.units(), memory.heap_bytes());
         self.units.store(units as u32, Relaxed);
         self.model_bytes.store(bytes as u64, Relaxed);
-        self.frames_learned.store(state.frames_learned, Relaxed);
-
-        // Checkpoints in the modes that write the model.
-        let mut checkpoint_error = None;
-        if state.mode.writes_model()
-            && let Some(pts) = buf.pts()
-            && state
-                .detector
-                .checkpoint_due(pts.nseconds(), s.checkpoint_interval)
-            && let Err(err) = self.save_model(state)
-        {
-            checkpoint_error = Some((state.location.clone(), err));
-        }
+        self.frames_learned
+            .store(state.stream.frames_learned(), Relaxed);
+        let checkpoint_error = outcome
+            .checkpoint_due
+            .then(|| self.save_model(state).err())
+            .flatten()
+            .map(|err| (state.location.clone(), err));
         drop(guard);
+
         if let Some(e) = pose_error {
             gst::element_imp_warning!(
                 self,
@@ -676,7 +597,7 @@ impl BaseTransformImpl for GngMemory {
                 ["{e:?}"]
             );
         }
-        if full {
+        if outcome.first_merge {
             gst::element_imp_warning!(
                 self,
                 gst::ResourceError::NoSpaceLeft,
@@ -685,11 +606,18 @@ impl BaseTransformImpl for GngMemory {
                      closest units near each new place are merged to make room; raise \
                      memory-budget to keep more views",
                     units,
-                    s.budget >> 20
+                    settings.budget >> 20
                 )
             );
         }
-        if let Some(gain) = light_request {
+        if outcome.decision.is_some_and(|d| d.warn_uncalibrated) {
+            gst::warning!(
+                CAT,
+                imp = self,
+                "Automatic threshold without calibration: nothing is judged changed"
+            );
+        }
+        if let Some(gain) = outcome.light_request {
             gst::trace!(CAT, imp = self, "Asking upstream for gain {gain}");
             // Sent without the state's lock. Nothing upstream need take it.
             let _ = self.obj().sink_pad().push_event(light_event(gain));
@@ -707,36 +635,8 @@ impl BaseTransformImpl for GngMemory {
                 ["{err:?}"]
             );
         }
-
         if let Some(score) = score {
-            let post = match s.message {
-                GngMemoryMessage::None => false,
-                GngMemoryMessage::Changes => score.changed,
-                GngMemoryMessage::All => true,
-                GngMemoryMessage::Alarms => score.alarm,
-            };
-            if post {
-                self.post_novelty(buf, &score, pose_meta.as_ref(), histogram.params.columns);
-            }
-            gst::log!(
-                CAT,
-                imp = self,
-                "score {:.4} threshold {:.4} ({}) changed {} unit {}",
-                score.score,
-                score.threshold,
-                score.threshold_rule.nick(),
-                score.changed,
-                score.unit
-            );
-            score.add(buf).map_err(|e| {
-                gst::element_imp_error!(
-                    self,
-                    gst::CoreError::Failed,
-                    ("Failed to attach the score meta"),
-                    ["{e}"]
-                );
-                gst::FlowError::Error
-            })?;
+            self.publish(buf, score, pose_meta.as_ref(), &histogram, s.message)?;
         }
         if let Some(reference) = reference {
             reference.add(buf).map_err(|e| {

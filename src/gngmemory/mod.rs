@@ -9,8 +9,10 @@
  * histogram and the one the memory expects. The score travels on the buffer as a
  * `GstNoveltyScoreMeta` and on the bus as `novelty` element messages.
  *
- * Modes: `learn` trains on every frame; `calibrate` records, per unit, the scores of
- * unchanged footage for the automatic threshold; `detect` scores and decides each frame;
+ * Modes: `learn` trains on every frame, first scoring it against the memory as it was
+ * before the last few seconds of the walk, and keeps the scores of the frames that come back
+ * to places it learnt as its own calibration (so one walk makes a model that detects);
+ * `calibrate` records, per unit, the scores of a walk of unchanged footage; `detect` scores and decides each frame;
  * `adapt` detects, then learns slowly from the frames judged unchanged. The memory lives in
  * the file named by `model-location`.
  *
@@ -22,7 +24,10 @@
  * `scoring=strips` (with `colorhist columns=12 rows=5`) scores each cell against the cells
  * of the `neighbors` units nearest in pose, shifted by up to `shift` strips and
  * `vertical-shift` rows, and the frame as its worst cell: tolerant of the view shifts of a
- * moving camera. With `light-tolerance`, the
+ * moving camera. With a pose, only the cells that a unit near the frame saw (its
+ * `field-of-view` and `camera-axes` say where each cell looks) are judged; the others are
+ * unexplored, and a frame with less than `min-explored` of its cells explored is judged
+ * `unexplored`, not changed (`state` in the meta and the message). With `light-tolerance`, the
  * frame's light relative to the memory is measured and, for `colorhist normalize=memory`, sent
  * upstream as a `novelty-light` event whose `gain` colorhist bins the next frames with.
  *
@@ -128,6 +133,22 @@ pub enum GngMemoryGrowth {
         nick = "gwr"
     )]
     Gwr = 1,
+}
+
+#[derive(Debug, Eq, PartialEq, Ord, PartialOrd, Hash, Clone, Copy, glib::Enum)]
+#[repr(u32)]
+#[enum_type(name = "GstGngMemoryCameraAxes")]
+pub enum GngMemoryCameraAxes {
+    #[enum_value(
+        name = "Optical: z forward, x right, y down (TUM, OpenCV, ORB-SLAM, ROS optical frames)",
+        nick = "optical"
+    )]
+    Optical = 0,
+    #[enum_value(
+        name = "Forward-x: x forward, y left, z up (ROS REP 103 bodies, posesidecar's time,x,y,yaw)",
+        nick = "forward-x"
+    )]
+    ForwardX = 1,
 }
 
 pub fn register(plugin: &gst::Plugin) -> Result<(), glib::BoolError> {

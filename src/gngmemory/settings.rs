@@ -7,11 +7,17 @@ use std::sync::LazyLock;
 use gst::glib;
 use gst::prelude::*;
 
-use super::{GngMemoryGrowth, GngMemoryMessage, GngMemoryMode, GngMemoryScoring};
-use crate::core::detector::{Mode, ThresholdSettings};
+use super::{
+    GngMemoryCameraAxes, GngMemoryGrowth, GngMemoryMessage, GngMemoryMode, GngMemoryScoring,
+};
+use crate::core::detector::{DEFAULT_MIN_EXPLORED, DecisionSettings, Mode, ThresholdSettings};
 use crate::core::gng::GngParams;
 use crate::core::memory::Scoring;
+use crate::core::memory::coverage::{
+    CameraAxes, DEFAULT_FIELD_OF_VIEW, MAX_FIELD_OF_VIEW, MIN_FIELD_OF_VIEW, ViewGeometry,
+};
 use crate::core::memory::growth::{DEFAULT_INSERTION_FRACTION, Growth};
+use crate::core::stream::StreamSettings;
 
 const DEFAULT_MODE: GngMemoryMode = GngMemoryMode::Detect;
 // Growth when required, bounded by the budget: the count is no limit unless asked for.
@@ -49,6 +55,8 @@ const DEFAULT_LIGHT_TOLERANCE: f64 = 0.15;
 const MAX_LIGHT_TOLERANCE: f64 = 0.5;
 // A few KB a unit, for an event's picture of what was there before.
 const DEFAULT_THUMBNAILS: bool = true;
+// What most pose sources give for a camera (SLAM, TUM, OpenCV); robots' bodies are forward-x.
+const DEFAULT_CAMERA_AXES: GngMemoryCameraAxes = GngMemoryCameraAxes::Optical;
 
 #[derive(Debug, Clone)]
 pub(super) struct Settings {
@@ -72,6 +80,9 @@ pub(super) struct Settings {
     pub(super) window: u32,
     pub(super) min_frames: u32,
     pub(super) thumbnails: bool,
+    pub(super) field_of_view: f64,
+    pub(super) camera_axes: GngMemoryCameraAxes,
+    pub(super) min_explored: f64,
 }
 
 impl Default for Settings {
@@ -109,6 +120,9 @@ impl Default for Settings {
             window: DEFAULT_WINDOW,
             min_frames: DEFAULT_MIN_FRAMES,
             thumbnails: DEFAULT_THUMBNAILS,
+            field_of_view: DEFAULT_FIELD_OF_VIEW,
+            camera_axes: DEFAULT_CAMERA_AXES,
+            min_explored: DEFAULT_MIN_EXPLORED,
         }
     }
 }
@@ -116,24 +130,28 @@ impl Default for Settings {
 /// The settings a frame uses (all but the location), copied without allocating.
 #[derive(Clone, Copy)]
 pub(super) struct FrameSettings {
-    pub(super) gng: GngParams,
-    pub(super) growth: Growth,
-    pub(super) budget: usize,
-    pub(super) pose_weight: f64,
-    pub(super) orientation_weight: f64,
-    pub(super) thresholds: ThresholdSettings,
+    /// The core's, the new model's camera 4:3 until the caps say its aspect (`with_aspect`).
+    pub(super) stream: StreamSettings,
     pub(super) message: GngMemoryMessage,
-    pub(super) checkpoint_interval: u64,
-    pub(super) seed: u64,
-    pub(super) scoring: Scoring,
-    pub(super) window: u32,
-    pub(super) min_frames: u32,
-    pub(super) thumbnails: bool,
+    field_of_view: f64,
+}
+
+impl FrameSettings {
+    /// A new model's camera for frames `aspect` (height / width) high.
+    pub(super) fn with_aspect(mut self, aspect: f64) -> Self {
+        self.stream.geometry =
+            ViewGeometry::new(self.stream.geometry.axes, self.field_of_view, aspect);
+        self
+    }
 }
 
 impl From<&Settings> for FrameSettings {
     fn from(s: &Settings) -> Self {
-        FrameSettings {
+        let axes = match s.camera_axes {
+            GngMemoryCameraAxes::Optical => CameraAxes::Optical,
+            GngMemoryCameraAxes::ForwardX => CameraAxes::ForwardX,
+        };
+        let stream = StreamSettings {
             scoring: match s.scoring {
                 GngMemoryScoring::Paper => Scoring::Paper,
                 GngMemoryScoring::Strips => Scoring::Strips {
@@ -150,16 +168,24 @@ impl From<&Settings> for FrameSettings {
                 },
             },
             budget: s.memory_budget as usize * (1 << 20),
-            window: s.window,
-            min_frames: s.min_frames,
             gng: s.gng,
             pose_weight: s.pose_weight,
             orientation_weight: s.orientation_weight,
-            thresholds: s.thresholds,
-            message: s.message,
+            geometry: ViewGeometry::new(axes, s.field_of_view, 0.75),
+            decision: DecisionSettings {
+                thresholds: s.thresholds,
+                window: s.window,
+                min_frames: s.min_frames,
+                min_explored: s.min_explored,
+            },
             checkpoint_interval: s.checkpoint_interval,
             seed: s.seed,
             thumbnails: s.thumbnails,
+        };
+        FrameSettings {
+            stream,
+            message: s.message,
+            field_of_view: s.field_of_view,
         }
     }
 }
@@ -216,6 +242,9 @@ impl Settings {
             "window" => self.window = value.get().expect("type checked upstream"),
             "min-frames" => self.min_frames = value.get().expect("type checked upstream"),
             "thumbnails" => self.thumbnails = value.get().expect("type checked upstream"),
+            "field-of-view" => self.field_of_view = value.get().expect("type checked upstream"),
+            "camera-axes" => self.camera_axes = value.get().expect("type checked upstream"),
+            "min-explored" => self.min_explored = value.get().expect("type checked upstream"),
             _ => unimplemented!(),
         }
     }
@@ -251,6 +280,9 @@ impl Settings {
             "window" => self.window.to_value(),
             "thumbnails" => self.thumbnails.to_value(),
             "min-frames" => self.min_frames.to_value(),
+            "field-of-view" => self.field_of_view.to_value(),
+            "camera-axes" => self.camera_axes.to_value(),
+            "min-explored" => self.min_explored.to_value(),
             _ => return None,
         })
     }
@@ -362,6 +394,27 @@ pub(super) fn properties() -> &'static [glib::ParamSpec] {
             .maximum(1e6)
             .default_value(DEFAULT_ORIENTATION_WEIGHT)
             .mutable_ready()
+            .build(),
+        glib::ParamSpecDouble::builder("field-of-view")
+            .nick("Field of view")
+            .blurb("Degrees across the frame that the camera sees, for which cells a nearby unit saw (a new model only; a loaded one keeps its own, with the aspect of the frames it learnt)")
+            .minimum(MIN_FIELD_OF_VIEW)
+            .maximum(MAX_FIELD_OF_VIEW)
+            .default_value(DEFAULT_FIELD_OF_VIEW)
+            .mutable_ready()
+            .build(),
+        glib::ParamSpecEnum::builder_with_default("camera-axes", DEFAULT_CAMERA_AXES)
+            .nick("Camera axes")
+            .blurb("How the poses' orientation lies on the camera: optical (z forward, x right, y down) or forward-x (x forward, y left, z up); a new model only")
+            .mutable_ready()
+            .build(),
+        glib::ParamSpecDouble::builder("min-explored")
+            .nick("Minimum explored")
+            .blurb("With a pose and scoring=strips: a frame with a smaller share of its cells seen by a nearby unit is judged unexplored, not changed")
+            .minimum(0.0)
+            .maximum(1.0)
+            .default_value(DEFAULT_MIN_EXPLORED)
+            .mutable_playing()
             .build(),
         glib::ParamSpecDouble::builder("threshold")
             .nick("Threshold")

@@ -8,4 +8,5 @@ pub mod masks;
 pub mod photos;
 pub mod reference;
 pub mod site;
+pub mod tum;
 pub mod world;

@@ -589,6 +589,22 @@ pub fn render_with(
     }
 }
 
+/// The orientation (x, y, z, w) of a level camera looking along `heading` (radians about the
+/// vertical z, 0 along x) in its optical axes (z forward, x right, y down), as TUM and SLAM
+/// trajectories give a camera's: the heading's turn about z after the turn that takes the
+/// optical axes to a body looking along x (optical z → x, x → −y, y → −z).
+pub fn optical_orientation(heading: f64) -> [f64; 4] {
+    let (s, c) = ((heading / 2.0).sin(), (heading / 2.0).cos());
+    // (0, 0, s, c) ⊗ (−½, ½, −½, ½).
+    let (bx, by, bz, bw) = (-0.5, 0.5, -0.5, 0.5);
+    [
+        c * bx - s * by,
+        c * by + s * bx,
+        c * bz + s * bw,
+        c * bw - s * bz,
+    ]
+}
+
 /// The pass's sidecar in TUM format at `fps`, with Gaussian-ish noise of `pos_noise` metres
 /// and `angle_noise` radians on the recorded poses (the rendering used the true ones).
 pub fn tum_sidecar(
@@ -610,14 +626,43 @@ pub fn tum_sidecar(
     for (i, p) in path.iter().enumerate() {
         let t = i as f64 / fps;
         let heading = p.heading + noise(angle_noise);
-        // Heading about the vertical (z) axis.
-        let (qz, qw) = ((heading / 2.0).sin(), (heading / 2.0).cos());
+        let [qx, qy, qz, qw] = optical_orientation(heading);
         out.push_str(&format!(
-            "{t:.6} {:.5} {:.5} {:.5} 0 0 {qz:.8} {qw:.8}\n",
+            "{t:.6} {:.5} {:.5} {:.5} {qx:.8} {qy:.8} {qz:.8} {qw:.8}\n",
             p.x + noise(pos_noise),
             p.y + noise(pos_noise),
             EYE_HEIGHT + noise(pos_noise)
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tum::CameraPose as Posed;
+
+    #[test]
+    fn an_optical_orientation_looks_along_the_heading_with_y_down() {
+        for heading in [0.0f64, 0.7, -2.0] {
+            let r = Posed {
+                position: [0.0; 3],
+                orientation: optical_orientation(heading),
+            }
+            .rotation();
+            // Columns: the optical x, y, z axes in the world.
+            let axis = |k: usize| [r[0][k], r[1][k], r[2][k]];
+            let close =
+                |a: [f64; 3], b: [f64; 3]| a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-9);
+            assert!(
+                close(axis(2), [heading.cos(), heading.sin(), 0.0]),
+                "forward"
+            );
+            assert!(close(axis(1), [0.0, 0.0, -1.0]), "down");
+            assert!(
+                close(axis(0), [heading.sin(), -heading.cos(), 0.0]),
+                "right"
+            );
+        }
+    }
 }

@@ -58,6 +58,7 @@ pub fn buffer(k: u64, f: &Frame) -> gst::Buffer {
         strips: Vec::new(),
         light: 1.0,
         threshold_rule: ThresholdSource::Fixed,
+        ..ScoreMeta::default()
     }
     .add(b)
     .unwrap();

@@ -147,14 +147,38 @@ pub fn run_frames_keeping(
     elements: &str,
     keep: bool,
 ) -> PassOutput {
-    use gst::prelude::*;
-    init();
     let pipeline = launch(&format!(
         "appsrc name=src format=time caps=video/x-raw,format=RGB,width={width},height={height},\
          framerate={}/1 ! {elements} ! appsink name=sink sync=false",
         fps.round() as u32
     ));
     let src = app_src(&pipeline, "src");
+    run_pipeline(pipeline, keep, move || {
+        for (i, rgb) in frames.iter().enumerate() {
+            let mut buffer = gst::Buffer::from_slice(rgb.clone());
+            buffer
+                .get_mut()
+                .unwrap()
+                .set_pts(gst::ClockTime::from_nseconds((i as f64 / fps * 1e9) as u64));
+            if src.push_buffer(buffer).is_err() {
+                break;
+            }
+        }
+        let _ = src.end_of_stream();
+    })
+}
+
+/// Runs `description`, a pipeline from a source of its own to `... ! ELEMENTS`, into an appsink,
+/// and collects what comes out as `run_frames` does.
+pub fn run_source(description: &str, keep: bool) -> PassOutput {
+    let pipeline = launch(&format!("{description} ! appsink name=sink sync=false"));
+    run_pipeline(pipeline, keep, || {})
+}
+
+/// Plays `pipeline` (whose sink is the appsink `sink`), calls `feed` once it plays, and collects
+/// the score metas, messages and the first error until EOS.
+fn run_pipeline(pipeline: gst::Pipeline, keep: bool, feed: impl FnOnce()) -> PassOutput {
+    use gst::prelude::*;
     let sink = app_sink(&pipeline, "sink");
     let bus = pipeline.bus().unwrap();
     let mut out = PassOutput {
@@ -190,17 +214,7 @@ pub fn run_frames_keeping(
         }
         (scores, pixels)
     });
-    for (i, rgb) in frames.iter().enumerate() {
-        let mut buffer = gst::Buffer::from_slice(rgb.clone());
-        buffer
-            .get_mut()
-            .unwrap()
-            .set_pts(gst::ClockTime::from_nseconds((i as f64 / fps * 1e9) as u64));
-        if src.push_buffer(buffer).is_err() {
-            break;
-        }
-    }
-    let _ = src.end_of_stream();
+    feed();
     while let Some(msg) = bus.timed_pop(gst::ClockTime::from_seconds(60)) {
         if let Some(s) = msg.structure().filter(|s| s.name() == "novelty") {
             out.messages.push(s.to_owned());

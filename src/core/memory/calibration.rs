@@ -14,6 +14,8 @@
 // and the threshold is u + σ·ln(TAIL_SHARE / rate), σ the mean excess. The σ rule of earlier
 // versions (mean + k·σ of the pool) stays as `ThresholdRule::Sigma`.
 
+use super::Memory;
+
 /// Scores kept per unit, at most (a uniform sample of all it gave, by reservoir sampling).
 pub const MAX_UNIT_SCORES: usize = 64;
 /// The share of the pool above the tail's start.
@@ -23,6 +25,11 @@ pub const TAIL_SHARE: f64 = 0.1;
 pub const POOL_SCORES: usize = 200;
 /// Fewer pooled scores than this make no threshold.
 pub const MIN_SCORES: usize = 2;
+/// A calibration walk whose mean score is under this share of the learning walk's revisits'
+/// repeats the learning walk rather than walking again: on `tum-fr1-rpy` the odd frames of
+/// the learnt even ones score 0.30 of the revisits (a walk of its own, the next third: 0.72;
+/// the room of photographs' calibration walk: 0.69).
+pub const REPEATED_WALK: f64 = 0.5;
 
 /// How the automatic threshold is set.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -115,6 +122,171 @@ pub fn pool_threshold(scores: &mut [f32], stats: &UnitStats, rule: ThresholdRule
             (stats.count >= MIN_SCORES as u64).then(|| stats.mean + k * stats.std_dev())
         }
         ThresholdRule::FalseAlarmRate(rate) => tail_quantile(scores, rate),
+    }
+}
+
+/// Which of a unit's calibrations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Sample {
+    /// A calibration walk's (`calibrate`).
+    Calibration,
+    /// The learning walk's own returns to places it had learnt (`learn`).
+    Revisits,
+}
+
+impl Memory {
+    /// Records a calibration score for `unit`.
+    pub fn record(&mut self, unit: usize, score: f64) {
+        let draw = self.rng.next_u64();
+        if let Some(c) = self.calibration.get_mut(unit) {
+            c.add(score, draw);
+            self.forget_thresholds();
+        }
+    }
+
+    /// Records the score of a learning frame that came back to `unit`'s place
+    /// (`assess_revisit`).
+    pub fn record_revisit(&mut self, unit: usize, score: f64) {
+        let draw = self.rng.next_u64();
+        if let Some(c) = self.revisits.get_mut(unit) {
+            c.add(score, draw);
+            self.forget_thresholds();
+        }
+    }
+
+    /// Forgets a calibration walk's scores (before a new one); the learning walk's stay.
+    pub fn clear_calibration(&mut self) {
+        self.calibration
+            .iter_mut()
+            .for_each(|c| *c = UnitCalibration::default());
+        self.forget_thresholds();
+    }
+
+    /// Calibration scores recorded, over all units, a calibration walk's and the learning
+    /// walk's revisits.
+    pub fn calibration_scores(&self) -> u64 {
+        self.calibration
+            .iter()
+            .chain(&self.revisits)
+            .map(|c| c.stats.count)
+            .sum()
+    }
+
+    /// Whether the calibration keeps scores (models of format 2 kept only their statistics,
+    /// which the σ rule can use but not the false-alarm rate).
+    pub fn has_calibration_samples(&self) -> bool {
+        self.calibration
+            .iter()
+            .chain(&self.revisits)
+            .any(|c| !c.scores.is_empty())
+    }
+
+    /// The automatic threshold for a frame attributed to `unit`, under `rule`, from the
+    /// unchanged scores of the unit's neighbourhood; `None` when uncalibrated. A calibration
+    /// walk and the learning walk's revisits are pooled apart. A calibration walk of its own
+    /// sets the threshold (it is scored against the whole memory, as detection will be; the
+    /// revisits were scored against the memory as it stood, and run higher). One that
+    /// repeats the learning walk (its odd frames, say) scores far below the revisits, lower
+    /// than a new walk will: then the higher of the two thresholds holds. Without a
+    /// calibration walk the revisits' threshold holds.
+    pub fn threshold(&mut self, unit: usize, rule: ThresholdRule) -> Option<f64> {
+        if unit >= self.gng.len() {
+            return None;
+        }
+        if self.thresholds_rule != Some(rule) {
+            self.thresholds_rule = Some(rule);
+            self.forget_thresholds();
+        }
+        let cached = self.thresholds[unit];
+        if !cached.is_nan() {
+            return cached.is_finite().then_some(f64::from(cached));
+        }
+        let (mut scores, stats) = self.pool(unit, Sample::Calibration);
+        let walk = pool_threshold(&mut scores, &stats, rule);
+        let (mut scores, stats) = self.pool(unit, Sample::Revisits);
+        let returns = pool_threshold(&mut scores, &stats, rule);
+        let t = match (walk, returns) {
+            (Some(w), Some(r)) if self.repeated_walk() => Some(w.max(r)),
+            (Some(w), _) => Some(w),
+            (None, r) => r,
+        };
+        self.thresholds[unit] = t.map_or(f32::INFINITY, |t| t as f32);
+        t
+    }
+
+    /// Whether the calibration walk repeats the learning one: a property of the walk, so
+    /// judged on all its scores against all the revisits (`REPEATED_WALK`).
+    fn repeated_walk(&mut self) -> bool {
+        if let Some(r) = self.repeated_walk {
+            return r;
+        }
+        let total = |pools: &[UnitCalibration]| {
+            let mut all = UnitStats::default();
+            pools.iter().for_each(|c| all.merge(&c.stats));
+            all
+        };
+        let (walk, returns) = (total(&self.calibration), total(&self.revisits));
+        let r = walk.count > 0 && returns.count > 0 && walk.mean < REPEATED_WALK * returns.mean;
+        self.repeated_walk = Some(r);
+        r
+    }
+
+    /// Thresholds are pooled afresh when next asked for.
+    pub(super) fn forget_thresholds(&mut self) {
+        self.thresholds.fill(f32::NAN);
+        self.repeated_walk = None;
+    }
+
+    fn sample(&self, unit: usize, sample: Sample) -> &UnitCalibration {
+        match sample {
+            Sample::Calibration => &self.calibration[unit],
+            Sample::Revisits => &self.revisits[unit],
+        }
+    }
+
+    /// The calibration of `unit`'s neighbourhood: its own and its neighbours' in the network,
+    /// breadth first, until `POOL_SCORES` scores are pooled; a part of the network cut off
+    /// from the rest with fewer is topped up from the units nearest in pose.
+    fn pool(&mut self, unit: usize, sample: Sample) -> (Vec<f32>, UnitStats) {
+        let mut scores: Vec<f32> = Vec::new();
+        let mut stats = UnitStats::default();
+        let mut seen = std::collections::HashSet::from([unit]);
+        let mut queue = std::collections::VecDeque::from([unit]);
+        let enough = |scores: &Vec<f32>, stats: &UnitStats| {
+            scores.len() >= POOL_SCORES || stats.count as usize >= POOL_SCORES && scores.is_empty()
+        };
+        while let Some(u) = queue.pop_front() {
+            let c = self.sample(u, sample);
+            scores.extend_from_slice(&c.scores);
+            stats.merge(&c.stats);
+            if enough(&scores, &stats) {
+                return (scores, stats);
+            }
+            for n in self.gng.neighbours(u) {
+                if seen.insert(n) {
+                    queue.push_back(n);
+                }
+            }
+        }
+        let q = *self.gng.weights().pose(unit);
+        let mut k = 64;
+        loop {
+            let near = self.nearest_in_pose(&q, k);
+            for &(u, _) in &near {
+                if seen.insert(u) {
+                    let c = self.sample(u, sample);
+                    scores.extend_from_slice(&c.scores);
+                    stats.merge(&c.stats);
+                    if enough(&scores, &stats) {
+                        return (scores, stats);
+                    }
+                }
+            }
+            if near.len() < k {
+                return (scores, stats);
+            }
+            k *= 4;
+        }
     }
 }
 

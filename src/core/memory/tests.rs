@@ -5,8 +5,11 @@
 use super::*;
 use crate::core::gng::SplitMix;
 use crate::core::histogram::Gain;
+use crate::core::pose::Pose;
 use calibration::tail_quantile;
+use features::feature_distribution;
 use features::histogram_features;
+use light::LightMode;
 use light::relight;
 
 fn layout() -> FeatureLayout {
@@ -671,8 +674,36 @@ fn thresholds_pool_the_neighbourhood_and_mean_the_rate_asked() {
     let mut pool: Vec<f32> = (0..200).map(|_| (1.0 + exp(0.1)) as f32).collect();
     let t = tail_quantile(&mut pool, 0.01).unwrap();
     assert!((t - quiet).abs() < 0.2, "{t}");
-    // Uncalibrated: none.
+    // The learning walk's returns, at 2 + Exp(0.1) everywhere: beside a calibration walk of
+    // its own (as high on the whole) the walk's thresholds hold.
+    let returns = 2.0 + 0.1 * 100f64.ln();
+    for u in 0..200 {
+        for _ in 0..10 {
+            let s = 2.0 + exp(0.1);
+            m.record_revisit(u, s);
+        }
+    }
+    let t = m.threshold(5, rule).unwrap();
+    assert!((t - quiet).abs() < 0.2 * quiet, "beside the revisits: {t}");
+    // A calibration walk that repeats the learning one scores under half the returns: the
+    // returns' threshold holds where it is higher.
     m.clear_calibration();
+    for u in 0..200 {
+        for _ in 0..10 {
+            let s = 0.5 + exp(0.05);
+            m.record(u, s);
+        }
+    }
+    for unit in [5, 125] {
+        let t = m.threshold(unit, rule).unwrap();
+        assert!((t - returns).abs() < 0.2 * returns, "unit {unit}: {t}");
+    }
+    // The returns alone make a threshold: one walk is enough.
+    m.clear_calibration();
+    let t = m.threshold(125, rule).unwrap();
+    assert!((t - returns).abs() < 0.2 * returns, "the walk alone: {t}");
+    // Uncalibrated: none.
+    m.set_revisits(Vec::new());
     assert_eq!(m.threshold(5, rule), None);
 }
 

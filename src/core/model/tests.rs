@@ -225,6 +225,10 @@ fn errors_say_which_fault() {
     assert!(err.to_string().contains("insertion threshold NaN"), "{err}");
 }
 
+/// Where a model of the current format's first unit starts: after the header (124 bytes), the
+/// rows (4) and the camera (12).
+const UNITS_AT: usize = HEADER_LEN + 4 + 12;
+
 #[test]
 fn absurd_values_with_a_valid_checksum_are_refused() {
     let bytes = encode(&trained());
@@ -233,12 +237,12 @@ fn absurd_values_with_a_valid_checksum_are_refused() {
     assert!(err.to_string().contains("pose weight"), "{err}");
     let err = decode(&patched(&bytes, 44, f32::INFINITY.to_bits())).unwrap_err();
     assert!(err.to_string().contains("orientation weight"), "{err}");
-    // The first unit's first pose feature at ±3.4·10³⁸ (the first record starts at the end of
-    // the header).
-    let err = decode(&patched(&bytes, HEADER_LEN, f32::MAX.to_bits())).unwrap_err();
+    // The first unit's first pose feature at ±3.4·10³⁸ (the first record starts after the
+    // header, the rows and the camera).
+    let err = decode(&patched(&bytes, UNITS_AT, f32::MAX.to_bits())).unwrap_err();
     assert!(err.to_string().contains("pose feature"), "{err}");
     // Its habituation at 2 (after the pose and the error).
-    let at = HEADER_LEN + 4 * POSE_DIMS + 8;
+    let at = UNITS_AT + 4 * POSE_DIMS + 8;
     let err = decode(&patched(&bytes, at, 2f32.to_bits())).unwrap_err();
     assert!(err.to_string().contains("habituation"), "{err}");
 }
@@ -364,8 +368,8 @@ fn what_the_model_fuzzer_found_is_refused_or_saturates() {
     // calibrating on go on (the counts wrap and saturate) rather than overflow.
     let mut b = patched(&bytes, 92, u32::MAX);
     b = patched(&b, 96, u32::MAX);
-    let unit_len = u32::from_le_bytes(b[124 + 52..124 + 56].try_into().unwrap()) as usize;
-    let count = 124 + 56 + unit_len;
+    let unit_len = u32::from_le_bytes(b[UNITS_AT + 52..UNITS_AT + 56].try_into().unwrap()) as usize;
+    let count = UNITS_AT + 56 + unit_len;
     b = patched(&b, count, u32::MAX);
     b = patched(&b, count + 4, u32::MAX);
     let mut again = decode(&b).expect("huge counts are counts");
@@ -383,21 +387,28 @@ fn what_the_model_fuzzer_found_is_refused_or_saturates() {
 }
 
 #[test]
-fn thumbnails_make_a_version_4_model_and_their_absence_a_version_3_one() {
+fn models_of_versions_3_and_4_load_with_or_without_thumbnails() {
     let plain = trained();
-    let v3 = encode(&plain);
+    let v3 = encode_as(&plain, 3);
     assert_eq!(u32::from_le_bytes(v3[8..12].try_into().unwrap()), 3);
-    assert!(decode(&v3).unwrap().thumbnails().is_empty());
+    let back = decode(&v3).unwrap();
+    assert!(back.thumbnails().is_empty());
+    assert_eq!(
+        back.geometry(),
+        ViewGeometry::default(),
+        "the default camera"
+    );
+    assert!(back.gng() == plain.gng());
 
     let mut m = trained();
     let jpeg = |b: u8| vec![0xFF, 0xD8, 0xFF, 0xE0, b, b, b];
     m.set_thumbnail(0, jpeg(1), 0.25);
     m.set_thumbnail(m.units() - 1, jpeg(2), 1.5);
-    let v4 = encode(&m);
+    let v4 = encode_as(&m, 4);
     assert_eq!(u32::from_le_bytes(v4[8..12].try_into().unwrap()), 4);
     let again = decode(&v4).unwrap();
     assert_eq!(again.thumbnails(), m.thumbnails());
-    assert_eq!(encode(&again), v4);
+    assert_eq!(encode_as(&again, 4), v4);
     assert_eq!(again.thumbnails().count(), 2);
     // Damage is refused as anywhere else, and so is a thumbnail that is not a JPEG.
     for len in (0..v4.len()).step_by(3) {
@@ -417,13 +428,13 @@ fn thumbnails_make_a_version_4_model_and_their_absence_a_version_3_one() {
 }
 
 #[test]
-fn a_model_of_cells_is_version_5_and_round_trips() {
+fn a_model_of_cells_of_version_5_loads() {
     for with_thumbnails in [false, true] {
         let mut m = trained_cells(Growth::Gwr { fraction: 0.5 }, 3);
         if with_thumbnails {
             m.set_thumbnail(1, vec![0xFF, 0xD8, 0xFF, 0xE0, 7], 0.5);
         }
-        let bytes = encode(&m);
+        let bytes = encode_as(&m, 5);
         assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 5);
         assert_eq!(u32::from_le_bytes(bytes[124..128].try_into().unwrap()), 3);
         let back = decode(&bytes).unwrap();
@@ -433,7 +444,7 @@ fn a_model_of_cells_is_version_5_and_round_trips() {
             "the network differs after a round trip"
         );
         assert_eq!(back.thumbnails(), m.thumbnails());
-        assert_eq!(encode(&back), bytes);
+        assert_eq!(encode_as(&back, 5), bytes);
         for len in (0..bytes.len()).step_by(5) {
             assert!(decode(&bytes[..len]).is_err(), "{len} bytes accepted");
         }
@@ -446,5 +457,41 @@ fn a_model_of_cells_is_version_5_and_round_trips() {
             let err = decode(&patched(&bytes, 124, rows)).unwrap_err().to_string();
             assert!(err.contains(why), "rows {rows}: {err}");
         }
+    }
+}
+
+#[test]
+fn a_model_keeps_its_camera_and_both_calibrations() {
+    let mut m = trained_cells(Growth::Gwr { fraction: 0.5 }, 3);
+    let camera = ViewGeometry::new(CameraAxes::ForwardX, 72.5, 0.5625);
+    m.set_geometry(camera);
+    m.record_revisit(0, 0.25);
+    m.record_revisit(0, 0.5);
+    m.record(1, 0.125);
+    m.set_thumbnail(1, vec![0xFF, 0xD8, 0xFF, 0xE0, 7], 0.5);
+    let bytes = encode(&m);
+    assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 6);
+    assert_eq!(u32::from_le_bytes(bytes[124..128].try_into().unwrap()), 3);
+    assert_eq!(u32::from_le_bytes(bytes[128..132].try_into().unwrap()), 1);
+    let back = decode(&bytes).unwrap();
+    assert_eq!(back.geometry(), camera);
+    assert_eq!(back.revisits(), m.revisits());
+    assert_eq!(back.calibration(), m.calibration());
+    assert_eq!(back.revisits()[0].scores, [0.25, 0.5]);
+    assert_eq!(back.thumbnails(), m.thumbnails());
+    assert_eq!(encode(&back), bytes);
+    // The camera's values are checked, under a valid checksum.
+    for (offset, value, why) in [
+        (128, 7, "camera axes code 7"),
+        (132, f32::NAN.to_bits(), "field of view"),
+        (136, 180f32.to_bits(), "field of view"),
+    ] {
+        let err = decode(&patched(&bytes, offset, value))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(why), "{offset}: {err}");
+    }
+    for len in (0..bytes.len()).step_by(3) {
+        assert!(decode(&bytes[..len]).is_err(), "{len} bytes accepted");
     }
 }
