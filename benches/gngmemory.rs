@@ -9,9 +9,9 @@
 //   `rows`), each cell holding as many bins as a whole strip does (more than a real cell of a
 //   fraction of the pixels would: a bound on the cost), and at 5 rows with each cell holding
 //   2/5 of them, as the photographic room's do (plugin-docs/gngmemory.md), the light followed;
-// - the coverage of a `detect` frame (which of its cells the 48 units nearest in pose saw, as
-//   `assess` works it out) at 500 and at 100,000 units of 12 × 5 cells, beside the whole
-//   `detect` frame it is part of, in the same run;
+// - the coverage of a `detect` frame's 12 × 5 cells (which of them the 48 units nearest in
+//   pose saw, as `assess` works it out) at 500 units of cells and at 100,000 of whole strips,
+//   beside a whole `detect` frame of that memory, in the same run;
 // - a `learn` frame into 10,000 units;
 // - loading a model of 100,000 units, against reading its file, and the heap it holds (counted
 //   by this benchmark's allocator).
@@ -383,17 +383,27 @@ fn bench_coverage(c: &mut Criterion) {
     let mut rng = SplitMix(17);
     let mut group = c.benchmark_group("gngmemory-coverage");
     group.measurement_time(Duration::from_secs(5));
-    let cells = Cells {
-        rows: 5,
-        share: 0.4,
-    };
+    // The coverage of 12 × 5 cells (the default) depends on the units' poses alone: at
+    // 100,000 units it is set beside a detect frame of whole strips (100,000 units of cells
+    // would take some 7 GB, five times the default budget), the cheaper frame, so the ratio
+    // there is an upper bound.
     let grid = CoverGrid {
         columns: STRIPS,
-        rows: cells.rows,
+        rows: 5,
         shift: 2,
         vertical_shift: 1,
     };
-    for units in [500, 100_000] {
+    let cases = [
+        (
+            500,
+            Cells {
+                rows: 5,
+                share: 0.4,
+            },
+        ),
+        (100_000, STRIP),
+    ];
+    for (units, cells) in cases {
         let mut m = memory_of_cells(units, cells, &mut rng);
         let frames = frames_of_cells(units, cells, 1, &mut rng);
         let light = LightMode::Upstream { gain: Gain::ONE };
@@ -426,7 +436,8 @@ fn bench_coverage(c: &mut Criterion) {
             detect(&mut m, f, light);
         }
         let mut i = 0;
-        group.bench_with_input(BenchmarkId::new("detect frame", units), &units, |b, _| {
+        let name = format!("detect frame, 12 strips x {} rows", cells.rows);
+        group.bench_with_input(BenchmarkId::new(name, units), &units, |b, _| {
             b.iter(|| {
                 i = (i + 1) % frames.len();
                 detect(&mut m, &frames[i], light)
@@ -435,7 +446,7 @@ fn bench_coverage(c: &mut Criterion) {
         let (mut coverage, mut out, mut k) = (Coverage::default(), Vec::new(), 0);
         let geometry = m.geometry();
         group.bench_with_input(
-            BenchmarkId::new("its coverage, 48 units", units),
+            BenchmarkId::new("coverage of 12 x 5 cells among 48 units", units),
             &units,
             |b, _| {
                 b.iter(|| {

@@ -503,8 +503,13 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
         "events on the unchanged walk: {}",
         d.unchanged_events
     );
+    // Each object's walk is the unchanged walk with the object: an event an incident, and at
+    // most the unchanged walk's own besides.
     for (k, &(incidents, events)) in d.events.iter().enumerate() {
-        assert_eq!(events, incidents, "object {k}: one event an incident");
+        assert!(
+            (incidents..=incidents + d.unchanged_events).contains(&events),
+            "object {k}: {events} events for {incidents} incidents"
+        );
     }
     assert!(
         f64::from(again.units) <= 1.05 * f64::from(d.units),

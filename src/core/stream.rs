@@ -260,14 +260,9 @@ impl Stream {
                 memory.record_revisit(a.unit, a.score);
                 out.revisit = Some(a.score);
             }
-            let r = memory
-                .learn_at(input.counts, input.pixels, pose, Some(now))
-                .map_err(|error| StreamError::Frame {
-                    action: "learn",
-                    error,
-                })?;
-            merged += r.merged;
-            out.thumbnail_due = r.thumbnail_due;
+            let (m, thumbnail_due) = learn(memory, input, now, "learn")?;
+            merged += m;
+            out.thumbnail_due = thumbnail_due;
             self.frames_learned += 1;
             self.dirty = true;
         } else if let Some(a) = memory
@@ -288,14 +283,9 @@ impl Stream {
                 self.dirty = true;
             }
             if d.learn {
-                let r = memory
-                    .learn_at(input.counts, input.pixels, pose, Some(now))
-                    .map_err(|error| StreamError::Frame {
-                        action: "adapt to",
-                        error,
-                    })?;
-                merged += r.merged;
-                out.thumbnail_due = r.thumbnail_due;
+                let (m, thumbnail_due) = learn(memory, input, now, "adapt to")?;
+                merged += m;
+                out.thumbnail_due = thumbnail_due;
                 self.frames_learned += 1;
                 self.dirty = true;
             }
@@ -312,6 +302,19 @@ impl Stream {
             && self.detector.checkpoint_due(now, s.checkpoint_interval);
         Ok(out)
     }
+}
+
+/// Learns the frame at stream time `now`: the units merged, and the thumbnail due.
+fn learn(
+    memory: &mut Memory,
+    input: &FrameInput,
+    now: u64,
+    action: &'static str,
+) -> Result<(usize, Option<(usize, f32)>), StreamError> {
+    let r = memory
+        .learn_at(input.counts, input.pixels, input.pose.as_ref(), Some(now))
+        .map_err(|error| StreamError::Frame { action, error })?;
+    Ok((r.merged, r.thumbnail_due))
 }
 
 impl Decision {
