@@ -98,7 +98,7 @@ fn run_pass_with(
             .push(ScoreMeta::read(sample.buffer().unwrap()).unwrap());
     }
     // Every message up to EOS or the first error (a filtered pop would drop the rest).
-    while let Some(msg) = bus.timed_pop(gst::ClockTime::from_seconds(30)) {
+    for msg in bus.iter_timed(gst::ClockTime::NONE) {
         if let Some(s) = msg.structure().filter(|s| s.name() == "novelty") {
             result.messages.push(s.to_owned());
         }
@@ -1275,7 +1275,7 @@ fn a_full_memory_merges_warns_once_and_stays_within_its_budget() {
     src.end_of_stream().unwrap();
     let bus = pipeline.bus().unwrap();
     let mut warnings = Vec::new();
-    while let Some(msg) = bus.timed_pop(gst::ClockTime::from_seconds(30)) {
+    for msg in bus.iter_timed(gst::ClockTime::NONE) {
         match msg.view() {
             gst::MessageView::Warning(w) => warnings.push(w.error().message().to_string()),
             gst::MessageView::Error(e) => panic!("{}", e.error()),

@@ -215,7 +215,9 @@ fn run_pipeline(pipeline: gst::Pipeline, keep: bool, feed: impl FnOnce()) -> Pas
         (scores, pixels)
     });
     feed();
-    while let Some(msg) = bus.timed_pop(gst::ClockTime::from_seconds(60)) {
+    // Until EOS or an error, however long a loaded machine takes: a pass cut short would
+    // read the units of a memory still learning, and its model saved half-way.
+    for msg in bus.iter_timed(gst::ClockTime::NONE) {
         if let Some(s) = msg.structure().filter(|s| s.name() == "novelty") {
             out.messages.push(s.to_owned());
         }
