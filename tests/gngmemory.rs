@@ -1816,3 +1816,112 @@ fn the_alarm_needs_min_frames_of_the_last_window() {
     assert_eq!(stamps, expected);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Pushes `camera`'s view of `room` with its pose (optical axes, as TUM gives them) through the
+/// harness and pulls the frame.
+fn push_posed(h: &mut gst_check::Harness, room: &Room, camera: CameraPose, i: u64) -> gst::Buffer {
+    let rgb = world::render(room, camera, W, H, None, 1.0).rgb;
+    let [qx, qy, qz, qw] = world::optical_orientation(camera.heading);
+    let mut b = gst::Buffer::from_slice(rgb);
+    let bm = b.get_mut().unwrap();
+    bm.set_pts(gst::ClockTime::from_mseconds(100 * i));
+    PoseMeta {
+        x: camera.x,
+        y: camera.y,
+        z: world::EYE_HEIGHT,
+        qx,
+        qy,
+        qz,
+        qw,
+        interpolated: false,
+    }
+    .add(bm)
+    .unwrap();
+    assert_eq!(h.push(b), Ok(gst::FlowSuccess::Ok), "frame {i}");
+    h.pull().unwrap()
+}
+
+fn harness(props: &str) -> (gst_check::Harness, gst::Bus) {
+    let mut h = gst_check::Harness::new_parse(&format!("colorhist ! gngmemory {props}"));
+    h.set_src_caps_str(&format!(
+        "video/x-raw,format=RGB,width={W},height={H},framerate=10/1"
+    ));
+    let bus = gst::Bus::new();
+    h.element().unwrap().set_bus(Some(&bus));
+    (h, bus)
+}
+
+#[test]
+fn a_view_the_memory_never_saw_is_unexplored_not_changed() {
+    // A memory of one wall, looked at from along a short track; then the same track looking
+    // at the wall, and turned round to the wall behind, which no learnt view saw.
+    common::init();
+    let dir = scratch_dir();
+    let model = dir.join("one-wall.gng");
+    let room = Room::new(7);
+    let track = |i: u64| CameraPose {
+        x: -0.3 + 0.02 * (i % 30) as f64,
+        y: 0.0,
+        heading: std::f64::consts::FRAC_PI_2,
+    };
+    {
+        let (mut h, _bus) = harness(&format!(
+            "mode=learn model-location=\"{}\"",
+            model.display()
+        ));
+        for i in 0..60 {
+            push_posed(&mut h, &room, track(i), i);
+        }
+    }
+    let (mut h, bus) = harness(&format!(
+        "mode=detect model-location=\"{}\" threshold=2 message=all ! changeevents",
+        model.display()
+    ));
+    let mut judged = Vec::new();
+    for i in 0..20 {
+        let mut camera = track(i);
+        if i >= 10 {
+            camera.heading = -std::f64::consts::FRAC_PI_2;
+        }
+        let out = push_posed(&mut h, &room, camera, i);
+        judged.push(ScoreMeta::read(&out).unwrap().expect("a score meta"));
+    }
+    let messages: Vec<gst::Structure> =
+        std::iter::from_fn(|| bus.pop_filtered(&[gst::MessageType::Element]))
+            .filter_map(|m| m.structure().map(|s| s.to_owned()))
+            .collect();
+    // changeevents makes no event of frames in no alarm.
+    assert!(
+        messages.iter().all(|s| s.name() != "novelty-event"),
+        "{messages:?}"
+    );
+    let messages: Vec<&gst::Structure> =
+        messages.iter().filter(|s| s.name() == "novelty").collect();
+    assert_eq!(messages.len(), 20);
+    for (i, (s, m)) in judged.iter().zip(&messages).enumerate() {
+        let state = m.get::<&str>("state").unwrap();
+        let explored = m.get::<f64>("explored").unwrap();
+        assert_eq!(state, s.state.nick(), "frame {i}");
+        assert_eq!(explored, s.explored, "frame {i}");
+        if i < 10 {
+            // Where the learning looked: judged, and on the wall it knows, unchanged.
+            assert_eq!(state, "unchanged", "frame {i}: {s:?}");
+            assert!(s.explored >= 0.9, "frame {i}: explored {}", s.explored);
+        } else {
+            // Turned round: a wall no learnt view saw, whose cells match nothing the memory
+            // holds, yet neither changed nor in alarm; each cell's coverage is in the meta.
+            let worst = s.strips.iter().map(|m| m.score).fold(0.0, f32::max);
+            assert!(
+                f64::from(worst) > s.threshold,
+                "frame {i}: cells score {worst}"
+            );
+            assert_eq!(state, "unexplored", "frame {i}: {s:?}");
+            assert!(s.explored < 0.25, "frame {i}: explored {}", s.explored);
+            assert!(!s.changed && !s.alarm, "frame {i}: {s:?}");
+            assert_eq!(s.coverage.len(), s.strips.len());
+            assert!(s.coverage.iter().all(|&c| c < 1.0), "{:?}", s.coverage);
+        }
+    }
+    drop(h);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
