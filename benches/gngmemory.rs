@@ -29,7 +29,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use gstnovelty::core::gng::{Edge, Gng, GngParams, SplitMix, UnitState};
 use gstnovelty::core::histogram::{Gain, HistogramParams};
 use gstnovelty::core::memory::calibration::{ThresholdRule, UnitCalibration};
-use gstnovelty::core::memory::coverage::{CoverGrid, Coverage};
+use gstnovelty::core::memory::coverage::{CameraAxes, CoverGrid, Coverage};
 use gstnovelty::core::memory::features::{
     FeatureLayout, POSE_DIMS, histogram_features, pose_features,
 };
@@ -186,7 +186,12 @@ fn memory_of_cells(units: usize, cells: Cells, rng: &mut SplitMix) -> Memory {
     for i in 0..units {
         let (h, total) = view(i, cells, None);
         histogram_features(&h, total, &mut x[..dims]);
-        pose_features(&walk_pose(i, units, side), &layout(rows), &mut x[dims..]);
+        pose_features(
+            &walk_pose(i, units, side),
+            &layout(rows),
+            CameraAxes::default(),
+            &mut x[dims..],
+        );
         store.push(&x);
     }
     let edges: Vec<Edge> = (1..units as u32)
@@ -318,7 +323,7 @@ fn bench_detect(c: &mut Criterion) {
                 let mut q = [0.0f32; POSE_DIMS];
                 b.iter(|| {
                     i = (i + 1) % frames.len();
-                    pose_features(&frames[i].2, &m.layout, &mut q);
+                    pose_features(&frames[i].2, &m.layout, m.geometry().axes, &mut q);
                     let store = m.gng().weights();
                     (0..store.len())
                         .map(|u| {
@@ -415,7 +420,7 @@ fn bench_coverage(c: &mut Criterion) {
             .take(64)
             .map(|(_, _, p)| {
                 let mut q = [0.0; POSE_DIMS];
-                pose_features(p, &layout, &mut q);
+                pose_features(p, &layout, m.geometry().axes, &mut q);
                 let poses = m.gng().weights();
                 let mut near: Vec<(f32, usize)> = (0..m.units())
                     .map(|u| {

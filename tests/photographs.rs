@@ -474,12 +474,8 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
         "changed above unchanged {}",
         d.exceedance
     );
-    // Issue 34 left this room at 1.89 % (17 frames, a burst of 6 of them in alarm, one event)
-    // where it had been 1.11 % and none: the sidecars now carry the camera's optical axes, which moves the
-    // orientation features and so, we believe (not yet shown), the network learnt (413
-    // units, was 412). Not yet put right.
     assert!(
-        (0.005..=0.02).contains(&d.unchanged_flagged),
+        (0.005..=0.015).contains(&d.unchanged_flagged),
         "unchanged flagged at false-alarm-rate=0.01: {}",
         d.unchanged_flagged
     );
@@ -487,29 +483,18 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
         (0.025..=0.075).contains(&flagged_at_5),
         "unchanged flagged at false-alarm-rate=0.05: {flagged_at_5}"
     );
-    assert!(
-        d.unchanged_alarm_frames <= 6,
-        "alarm frames on the unchanged walk: {}",
-        d.unchanged_alarm_frames
+    assert_eq!(
+        d.unchanged_alarm_frames, 0,
+        "alarm frames on the unchanged walk"
     );
     assert_eq!(d.objects_alarmed, objects.len(), "objects alarmed");
     // Issue 18: a familiar picture hung elsewhere, flagged on most of the frames showing it.
     for (k, &flagged) in d.moved_flagged.iter().enumerate() {
         assert!(flagged >= 0.7, "moved picture {k} flagged on {flagged}");
     }
-    // That burst is one event (issue 34 left it; it had been none).
-    assert!(
-        d.unchanged_events <= 1,
-        "events on the unchanged walk: {}",
-        d.unchanged_events
-    );
-    // Each object's walk is the unchanged walk with the object: an event an incident, and at
-    // most the unchanged walk's own besides.
+    assert_eq!(d.unchanged_events, 0, "events on the unchanged walk");
     for (k, &(incidents, events)) in d.events.iter().enumerate() {
-        assert!(
-            (incidents..=incidents + d.unchanged_events).contains(&events),
-            "object {k}: {events} events for {incidents} incidents"
-        );
+        assert_eq!(events, incidents, "object {k}: one event an incident");
     }
     assert!(
         f64::from(again.units) <= 1.05 * f64::from(d.units),

@@ -326,6 +326,19 @@ fn an_object_put_where_the_learning_looked_is_found_with_its_mask() {
         }
     }
     let events = events_begun(&out);
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let scored = || {
+        showing
+            .iter()
+            .map(|&j| out.scores[j].as_ref().expect("a score meta"))
+    };
+    let (threshold, score) = (
+        median(scored().map(|s| s.threshold).collect()),
+        median(scored().map(|s| s.score).collect()),
+    );
     let largest = masks
         .iter()
         .map(|m| m.iter().filter(|&&v| v).count() as f64 / pixels as f64)
@@ -333,7 +346,8 @@ fn an_object_put_where_the_learning_looked_is_found_with_its_mask() {
     println!(
         "a placard of {:.2} × {:.2} m (at most {:.1} % of a frame) on {} of the last third's {} \
          frames: {}; {events} events; mask F1 {:.2} on the frames flagged ({:.0} % of them with \
-         most of their mask on it)",
+         most of their mask on it); score {score:.2} against a threshold of {threshold:.2} (the \
+         frames' medians)",
         PLACARD_SIZE.0,
         PLACARD_SIZE.1,
         100.0 * largest,
@@ -343,11 +357,12 @@ fn an_object_put_where_the_learning_looked_is_found_with_its_mask() {
         masks_of_flagged.f1(),
         masks_of_flagged.precise_share()
     );
-    // Found, but on a fifth of its frames, not the nine tenths issue 34 asks: its cells score
-    // 1–3 where the desk's score 0.01–0.5, yet the frame's threshold is set by the tail of
-    // the frame's worst cell on unchanged footage (the corners and edges the memory holds
-    // least well), about 2.3. The unchanged desk is judged changed on at most 2 % of its
-    // frames (the test above); the placard ten times as often, and it raises an alarm.
+    // Found, but on a fifth of its frames, not the nine tenths issue 34 asks: three frames in
+    // ten are unexplored (a cell is explored only by a unit that saw it in its own row, and
+    // the camera tilts and rolls), and the one-walk threshold, from the learning walk's
+    // revisits, stands above most of the placard's frames' scores (plugin-docs/gngmemory.md).
+    // The unchanged desk is judged changed on at most 2 % of its frames (the test above); the
+    // placard ten times as often, and it raises an alarm.
     assert!(
         judged.share(judged.changed) >= 0.15,
         "the placard's frames flagged: {judged:?}"

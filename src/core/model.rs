@@ -25,9 +25,11 @@
 // 128 (their histograms a cell after another, as strips are in versions 3 and 4).
 // Version 6 is version 5 with the camera at 128 (axes u32: 0 optical, 1 forward-x; field of
 // view across and down, f32 degrees), so that its units start at 140, and each unit's record
-// followed by a second calibration of the same layout, the learning walk's revisits. Every
-// model is written as version 6; versions 3 to 5 read with the default camera (optical, 60°
-// across 4:3) and no revisits, and `encode_as` still writes them, for the tests.
+// followed by a second calibration of the same layout, the learning walk's revisits; its pose
+// features are the camera's forward and up directions (the pose's own x and z under forward-x
+// axes, its z and −y under optical ones). Every model is written as version 6; versions 1 to 5
+// held the pose's x and z, so they read as forward-x cameras (60° across 4:3), with no
+// revisits, and `encode_as` still writes versions 3 to 5, for the tests.
 // Versions 1 and 2 stored the units dense (and no learning state or calibration scores); they
 // still load, their units encoded as version 3 keeps them.
 
@@ -593,7 +595,11 @@ fn decode_compact(data: &[u8], version: u32) -> Result<Memory, ModelError> {
         }
         g
     } else {
-        ViewGeometry::default()
+        // Their pose features are the pose's x and z axes: a forward-x camera's.
+        ViewGeometry {
+            axes: CameraAxes::ForwardX,
+            ..ViewGeometry::default()
+        }
     };
     if units == 1 {
         return Err(invalid("a network of one unit"));

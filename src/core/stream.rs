@@ -245,12 +245,11 @@ impl Stream {
             let returned = |a: &Assessment| {
                 let Some(pose) = pose else { return false };
                 let mut q = [0.0f32; POSE_DIMS];
-                pose_features(pose, &memory.layout, &mut q);
+                pose_features(pose, &memory.layout, memory.geometry().axes, &mut q);
                 views_within(
                     &q,
                     memory.gng().weights().pose(a.unit),
                     &memory.layout,
-                    memory.geometry().axes,
                     REVISIT_METRES,
                     REVISIT_DEGREES,
                 )

@@ -70,7 +70,7 @@ impl Memory {
         // never needs the histogram's, which cost more than the check (12 strips' bins).
         if let Some(pose) = pose {
             let mut q = [0.0f32; POSE_DIMS];
-            pose_features(pose, &self.layout, &mut q);
+            pose_features(pose, &self.layout, self.geometry.axes, &mut q);
             if !q.iter().all(|v| v.is_finite()) {
                 return Err(FrameError::FeaturesNotFinite);
             }
@@ -126,7 +126,7 @@ impl Memory {
         match pose {
             Some(pose) => {
                 let mut q = [0.0f32; POSE_DIMS];
-                pose_features(pose, &self.layout, &mut q);
+                pose_features(pose, &self.layout, self.geometry.axes, &mut q);
                 let nearest = self.nearest_in_pose(&q, POSE_NEIGHBOURS);
                 if nearest.first().is_none_or(|&(_, d2)| !d2.is_finite()) {
                     return Err(FrameError::NoFiniteDistance);
@@ -201,7 +201,7 @@ impl Memory {
         let mut candidates: Vec<usize> = match pose {
             Some(pose) => {
                 let mut q = [0.0f32; POSE_DIMS];
-                pose_features(pose, &self.layout, &mut q);
+                pose_features(pose, &self.layout, self.geometry.axes, &mut q);
                 frame_pose = Some(q);
                 let nearest = self.nearest_in_pose(&q, wanted);
                 if nearest.first().is_none_or(|&(_, d2)| !d2.is_finite()) {

@@ -151,24 +151,21 @@ fn normalised(a: [f32; 3]) -> Option<[f32; 3]> {
 }
 
 impl View {
-    /// The view of pose features (position × pose weight, the rotated x and z axes ×
+    /// The view of pose features (position × pose weight, the forward and up directions ×
     /// orientation weight): `None` where they hold no orientation (a unit learnt without a
-    /// pose, or an orientation weight of 0). A unit's axes, averaged by learning, are made
-    /// orthonormal again.
-    fn of(features: &[f32; POSE_DIMS], layout: &FeatureLayout, axes: CameraAxes) -> Option<View> {
-        let ex = normalised([features[3], features[4], features[5]])?;
-        let ez = [features[6], features[7], features[8]];
-        let along = dot(ez, ex);
-        let ez = normalised([
-            ez[0] - along * ex[0],
-            ez[1] - along * ex[1],
-            ez[2] - along * ex[2],
+    /// pose, or an orientation weight of 0). A unit's directions, averaged by learning, are
+    /// made orthonormal again.
+    fn of(features: &[f32; POSE_DIMS], layout: &FeatureLayout) -> Option<View> {
+        let forward = normalised([features[3], features[4], features[5]])?;
+        let up = [features[6], features[7], features[8]];
+        let along = dot(up, forward);
+        let up = normalised([
+            up[0] - along * forward[0],
+            up[1] - along * forward[1],
+            up[2] - along * forward[2],
         ])?;
-        let ey = cross(ez, ex);
-        let (right, down, forward) = match axes {
-            CameraAxes::Optical => (ex, ey, ez),
-            CameraAxes::ForwardX => (ey.map(|v| -v), ez.map(|v| -v), ex),
-        };
+        let right = cross(forward, up);
+        let down = up.map(|v| -v);
         let position = (layout.pose_weight > 0.0).then(|| [features[0], features[1], features[2]]);
         Some(View {
             position,
@@ -196,11 +193,10 @@ pub fn views_within(
     a: &[f32; POSE_DIMS],
     b: &[f32; POSE_DIMS],
     layout: &FeatureLayout,
-    axes: CameraAxes,
     metres: f32,
     degrees: f32,
 ) -> bool {
-    let (Some(va), Some(vb)) = (View::of(a, layout, axes), View::of(b, layout, axes)) else {
+    let (Some(va), Some(vb)) = (View::of(a, layout), View::of(b, layout)) else {
         return false;
     };
     let close = match (va.position, vb.position) {
@@ -280,7 +276,7 @@ impl Coverage {
     ) {
         let cells = grid.columns * grid.rows;
         out.clear();
-        let Some(view) = View::of(frame, layout, geometry.axes) else {
+        let Some(view) = View::of(frame, layout) else {
             out.resize(cells, 1.0);
             return;
         };
@@ -303,7 +299,7 @@ impl Coverage {
         let down = (grid.vertical_shift as f32 - UNMATCHED_ROWS).max(0.0);
         let (columns, rows) = (grid.columns as f32, grid.rows as f32);
         for features in units {
-            let Some(unit) = View::of(features, layout, geometry.axes) else {
+            let Some(unit) = View::of(features, layout) else {
                 continue;
             };
             if !unit.near(&view) {
@@ -400,11 +396,13 @@ mod tests {
         let right0 = [y.cos(), y.sin(), 0.0];
         let down0 = [0.0, 0.0, -1.0];
         let right: [f32; 3] = std::array::from_fn(|k| r.cos() * right0[k] + r.sin() * down0[k]);
+        // Up, −down: right × forward (optical axes are right-handed: right × down = forward).
+        let up = cross(right, forward);
         let mut f = [0.0; POSE_DIMS];
         f[0] = x * 10.0;
         for k in 0..3 {
-            f[3 + k] = right[k] * 10.0;
-            f[6 + k] = forward[k] * 10.0;
+            f[3 + k] = forward[k] * 10.0;
+            f[6 + k] = up[k] * 10.0;
         }
         f
     }
@@ -498,30 +496,60 @@ mod tests {
     }
 
     #[test]
-    fn forward_x_axes_read_the_same_views() {
-        // The same camera as a body whose x looks forward: x = optical z, y = −optical x.
-        let optical = features(0.0, 0.0, 0.0);
-        let mut body = [0.0; POSE_DIMS];
-        body[..3].copy_from_slice(&optical[..3]);
-        // body x = forward (optical z), body z = up = −down; down = forward × right.
-        let right = [optical[3], optical[4], optical[5]];
-        let forward = [optical[6], optical[7], optical[8]];
-        let down = cross(forward.map(|v| v / 10.0), right.map(|v| v / 10.0));
-        for k in 0..3 {
-            body[3 + k] = forward[k];
-            body[6 + k] = -down[k] * 10.0;
+    fn a_camera_is_the_same_view_in_either_axes() {
+        // A camera turned, tilted and rolled, given as a body whose x looks forward and as the
+        // optical frame on that body (optical z → body x, x → −y, y → −z): the same features,
+        // and the view of them looks where the camera does.
+        use super::super::features::pose_features;
+        use crate::core::pose::Pose;
+        let mul = |a: [f64; 4], b: [f64; 4]| {
+            let ([ax, ay, az, aw], [bx, by, bz, bw]) = (a, b);
+            [
+                aw * bx + ax * bw + ay * bz - az * by,
+                aw * by - ax * bz + ay * bw + az * bx,
+                aw * bz + ax * by - ay * bx + az * bw,
+                aw * bw - ax * bx - ay * by - az * bz,
+            ]
+        };
+        let about = |axis: [f64; 3], deg: f64| {
+            let (s, c) = (
+                (deg.to_radians() / 2.0).sin(),
+                (deg.to_radians() / 2.0).cos(),
+            );
+            [axis[0] * s, axis[1] * s, axis[2] * s, c]
+        };
+        let body = mul(
+            mul(about([0.0, 0.0, 1.0], 30.0), about([0.0, 1.0, 0.0], -10.0)),
+            about([1.0, 0.0, 0.0], 5.0),
+        );
+        let optical = mul(body, [-0.5, 0.5, -0.5, 0.5]);
+        let features_of = |orientation: [f64; 4], axes| {
+            let mut f = [0.0f32; POSE_DIMS];
+            let pose = Pose {
+                position: [1.0, 2.0, 0.5],
+                orientation,
+            };
+            pose_features(&pose, &LAYOUT, axes, &mut f);
+            f
+        };
+        let (a, b) = (
+            features_of(body, CameraAxes::ForwardX),
+            features_of(optical, CameraAxes::Optical),
+        );
+        for k in 0..POSE_DIMS {
+            assert!((a[k] - b[k]).abs() < 1e-4, "{a:?} {b:?}");
         }
-        let optical_view = View::of(&optical, &LAYOUT, CameraAxes::Optical).unwrap();
-        let body_view = View::of(&body, &LAYOUT, CameraAxes::ForwardX).unwrap();
-        for (a, b) in [
-            (optical_view.forward, body_view.forward),
-            (optical_view.right, body_view.right),
-            (optical_view.down, body_view.down),
-        ] {
-            for k in 0..3 {
-                assert!((a[k] - b[k]).abs() < 1e-5, "{a:?} {b:?}");
-            }
+        // Forward: the body's x turned 30° left and pitched up 10°.
+        let view = View::of(&a, &LAYOUT).unwrap();
+        let (y, p) = (30f32.to_radians(), 10f32.to_radians());
+        let forward = [p.cos() * y.cos(), p.cos() * y.sin(), p.sin()];
+        for (got, want) in view.forward.iter().zip(forward) {
+            assert!((got - want).abs() < 1e-4, "{:?}", view.forward);
         }
+        // Right is forward × up, and down is −up.
+        assert!(dot(view.right, view.forward).abs() < 1e-5);
+        assert!(dot(view.right, view.down).abs() < 1e-5);
+        assert!((dot(cross(view.right, view.down), view.forward) - 1.0).abs() < 1e-5);
     }
 
     #[test]

@@ -3,10 +3,14 @@
 // the distribution a vector of histogram features stands for, and the KL divergence between a
 // histogram and an expected distribution (paper IV).
 
+use super::coverage::CameraAxes;
 use crate::core::pose::Pose;
 
-/// Pose features: position (3), and the rotated camera x and z axes (3 + 3), which together
-/// fix the orientation continuously (359° and 1° are close) whatever the axis convention.
+/// Pose features: position (3), and the camera's forward and up directions in the world
+/// (3 + 3), which together fix the orientation continuously (359° and 1° are close). Forward
+/// and up, not the pose's own x and z axes: which of those the camera looks along depends on
+/// the convention (`CameraAxes`), and a turn about the vertical would otherwise weigh twice as
+/// much in an optical pose (x and z both turn) as in a body's (z stays up).
 pub const POSE_DIMS: usize = 9;
 
 /// Histogram features are ln(1 + p/ε) of the normalised counts p: 0 for an empty bin, and the
@@ -376,16 +380,21 @@ fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
     ]
 }
 
-/// Position × `pose_weight`, then the rotated x and z axes × `orientation_weight`.
-pub fn pose_features(pose: &Pose, layout: &FeatureLayout, out: &mut [f32]) {
-    let ex = rotate(pose.orientation, [1.0, 0.0, 0.0]);
-    let ez = rotate(pose.orientation, [0.0, 0.0, 1.0]);
+/// Position × `pose_weight`, then the camera's forward and up directions (the pose's axes
+/// that are forward and up under `axes`) × `orientation_weight`.
+pub fn pose_features(pose: &Pose, layout: &FeatureLayout, axes: CameraAxes, out: &mut [f32]) {
+    let (forward, up) = match axes {
+        CameraAxes::ForwardX => ([1.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+        CameraAxes::Optical => ([0.0, 0.0, 1.0], [0.0, -1.0, 0.0]),
+    };
+    let forward = rotate(pose.orientation, forward);
+    let up = rotate(pose.orientation, up);
     let pw = f64::from(layout.pose_weight);
     let ow = f64::from(layout.orientation_weight);
     for k in 0..3 {
         out[k] = (pose.position[k] * pw) as f32;
-        out[3 + k] = (ex[k] * ow) as f32;
-        out[6 + k] = (ez[k] * ow) as f32;
+        out[3 + k] = (forward[k] * ow) as f32;
+        out[6 + k] = (up[k] * ow) as f32;
     }
 }
 
@@ -478,7 +487,7 @@ mod tests {
         };
         let f = |deg| {
             let mut out = [0.0f32; POSE_DIMS];
-            pose_features(&yaw(deg), &layout(), &mut out);
+            pose_features(&yaw(deg), &layout(), CameraAxes::ForwardX, &mut out);
             out
         };
         let d = |a: [f32; 9], b: [f32; 9]| crate::core::gng::squared_distance(&a, &b).sqrt();

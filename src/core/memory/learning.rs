@@ -23,7 +23,8 @@ impl Memory {
             .features(&self.held, pixels, &mut self.scratch[layout.hist_range()]);
         match pose {
             Some(pose) => {
-                pose_features(pose, &layout, &mut self.scratch[layout.pose_range()]);
+                let axes = self.geometry.axes;
+                pose_features(pose, &layout, axes, &mut self.scratch[layout.pose_range()]);
                 0..layout.dim()
             }
             None => layout.hist_range(),

@@ -393,10 +393,14 @@ fn models_of_versions_3_and_4_load_with_or_without_thumbnails() {
     assert_eq!(u32::from_le_bytes(v3[8..12].try_into().unwrap()), 3);
     let back = decode(&v3).unwrap();
     assert!(back.thumbnails().is_empty());
+    // Their pose features are the pose's x and z axes: a forward-x camera's.
     assert_eq!(
         back.geometry(),
-        ViewGeometry::default(),
-        "the default camera"
+        ViewGeometry {
+            axes: CameraAxes::ForwardX,
+            ..ViewGeometry::default()
+        },
+        "a forward-x camera, 60° across"
     );
     assert!(back.gng() == plain.gng());
 
