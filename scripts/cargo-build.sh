@@ -4,5 +4,6 @@
 # usage: cargo-build.sh SOURCE_DIR BUILD_DIR OUTPUT
 set -eu
 src="$1"; build="$2"; out="$3"
-cargo build --release --manifest-path "$src/Cargo.toml" --target-dir "$build/target" --lib
+cargo build --release --manifest-path "$src/Cargo.toml" --target-dir "$build/target" \
+    -p gst-plugin-novelty --lib
 cp "$build/target/release/libgstnovelty.so" "$out"

@@ -18,7 +18,7 @@ use gst::glib;
 pub mod changeevents;
 pub mod changeoverlay;
 pub mod colorhist;
-pub mod core;
+pub use novelty_core as core;
 pub mod gngmemory;
 pub mod meta;
 mod pads;

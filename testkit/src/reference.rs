@@ -6,9 +6,9 @@
 // channel with the gain, count. The fast code must match it exactly.
 // Shared by the tests and the benchmark (which times it as the plain reference).
 
-use gstnovelty::core::colour::YuvToRgb;
-use gstnovelty::core::frame::{Frame, PixelFormat};
-use gstnovelty::core::histogram::{
+use novelty_core::colour::YuvToRgb;
+use novelty_core::frame::{Frame, PixelFormat};
+use novelty_core::histogram::{
     Gain, Histogram, HistogramParams, Normalize, bin_index, channel_bin_normalized, gain_for_sum,
     gain_grid, strip_of,
 };

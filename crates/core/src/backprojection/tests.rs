@@ -1,0 +1,523 @@
+// SPDX-License-Identifier: MPL-2.0
+// Back-projection: regions against a flood fill, the binning of flagged strips against the
+// whole frame's, the density mask against its definition written out.
+
+use super::*;
+use crate::colour::YuvToRgb;
+use crate::frame::PixelFormat;
+use crate::histogram::Normalize;
+
+const W: usize = 40;
+const H: usize = 30;
+
+fn params() -> HistogramParams {
+    HistogramParams {
+        bins: 4,
+        blur: 0,
+        subsample: 1,
+        columns: 1,
+        rows: 1,
+        normalize: Normalize::None,
+    }
+}
+
+fn scene(patches: &[([usize; 4], [u8; 3])]) -> Vec<u8> {
+    let mut rgb = vec![0u8; W * H * 3];
+    for y in 0..H {
+        for x in 0..W {
+            let c = if x < W / 2 {
+                [200, 200, 200]
+            } else {
+                [30, 30, 160]
+            };
+            rgb[(y * W + x) * 3..(y * W + x) * 3 + 3].copy_from_slice(&c);
+        }
+    }
+    for &([x0, y0, x1, y1], c) in patches {
+        for y in y0..y1 {
+            for x in x0..x1 {
+                rgb[(y * W + x) * 3..(y * W + x) * 3 + 3].copy_from_slice(&c);
+            }
+        }
+    }
+    rgb
+}
+
+fn run(bp: &mut BackProjector, rgb: &[u8], min_area: u32, persistence: u32) -> Changes {
+    let frame = Frame::new(
+        PixelFormat::Rgb,
+        W,
+        H,
+        &[rgb],
+        &[W * 3],
+        YuvToRgb::default(),
+    )
+    .unwrap();
+    let expected_scene = scene(&[]);
+    let ef = Frame::new(
+        PixelFormat::Rgb,
+        W,
+        H,
+        &[&expected_scene],
+        &[W * 3],
+        YuvToRgb::default(),
+    )
+    .unwrap();
+    let mut hg = Histogrammer::new(params()).unwrap();
+    let expected: Vec<f32> = hg.compute(&ef).counts.iter().map(|&c| c as f32).collect();
+    let actual = hg.compute(&frame).counts;
+    let mut excess = Vec::new();
+    bin_excess(&actual, &expected, &mut excess);
+    bp.find(&frame, &excess, 0.75, min_area, persistence)
+}
+
+/// The obvious 8-connected flood fill, regions in the raster order of their first pixel.
+fn flood_regions(mask: &[u8], w: usize, h: usize, min_area: u32) -> (Vec<Region>, Vec<bool>) {
+    let mut seen = vec![false; w * h];
+    let mut kept = vec![false; w * h];
+    let mut regions = Vec::new();
+    for start in 0..w * h {
+        if mask[start] == 0 || seen[start] {
+            continue;
+        }
+        let (mut members, mut stack) = (Vec::new(), vec![start]);
+        seen[start] = true;
+        while let Some(p) = stack.pop() {
+            members.push(p);
+            let (x, y) = ((p % w) as i64, (p / w) as i64);
+            for (nx, ny) in (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (x + dx, y + dy))) {
+                if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                    continue;
+                }
+                let q = ny as usize * w + nx as usize;
+                if mask[q] != 0 && !seen[q] {
+                    seen[q] = true;
+                    stack.push(q);
+                }
+            }
+        }
+        if members.len() as u32 >= min_area {
+            let xs = members.iter().map(|&p| (p % w) as u32);
+            let ys = members.iter().map(|&p| (p / w) as u32);
+            let (x0, x1) = (xs.clone().min().unwrap(), xs.max().unwrap());
+            let (y0, y1) = (ys.clone().min().unwrap(), ys.max().unwrap());
+            regions.push(Region {
+                x: x0,
+                y: y0,
+                width: x1 - x0 + 1,
+                height: y1 - y0 + 1,
+                area: members.len() as u32,
+            });
+            members.iter().for_each(|&p| kept[p] = true);
+        }
+    }
+    (regions, kept)
+}
+
+#[test]
+fn regions_from_runs_are_those_of_a_flood_fill() {
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let mut bp = BackProjector::new(params()).unwrap();
+    let mut cases = 0;
+    for &(w, h) in &[(1, 1), (1, 9), (9, 1), (7, 5), (17, 13), (64, 40), (33, 70)] {
+        for density in [5, 30, 50, 70, 95] {
+            for min_area in [1, 3, 20] {
+                // Random masks, and blobs grown from seeds: diagonal touches, U shapes that
+                // join two earlier runs, runs reaching the edges and 8-byte words.
+                let mut mask: Vec<u8> = (0..w * h)
+                    .map(|_| u8::from(next() % 100 < density))
+                    .collect();
+                if density == 50 {
+                    mask.iter_mut().for_each(|m| *m = 0);
+                    for _ in 0..4 {
+                        let (cx, cy) = ((next() as usize) % w, (next() as usize) % h);
+                        let r = (next() % 12) as i64;
+                        for y in 0..h {
+                            for x in 0..w {
+                                let (dx, dy) = (x as i64 - cx as i64, y as i64 - cy as i64);
+                                if dx * dx + dy * dy <= r * r && (dx + dy) % 3 != 0 {
+                                    mask[y * w + x] = 1;
+                                }
+                            }
+                        }
+                    }
+                }
+                bp.spans.clear();
+                for (y, row) in mask.chunks_exact(w).enumerate() {
+                    push_runs(row, 0, y as u32, &mut bp.spans);
+                }
+                let regions = bp.label_regions(w, h, min_area);
+                let (want, kept) = flood_regions(&mask, w, h, min_area);
+                assert_eq!(
+                    regions, want,
+                    "{w}x{h} density {density} min_area {min_area}"
+                );
+                for (i, &k) in kept.iter().enumerate() {
+                    assert_eq!(bp.is_changed(i), k, "{w}x{h} pixel {i}");
+                }
+                cases += 1;
+            }
+        }
+    }
+    assert_eq!(cases, 7 * 5 * 3);
+}
+
+#[test]
+fn heat_levels_darken_with_the_excess() {
+    assert_eq!(heat_level(-3.0), 255);
+    assert_eq!(heat_level(0.0), 255);
+    assert_eq!(heat_level(1.0), 128);
+    assert_eq!(heat_level(100.0), 3);
+    assert_eq!(heat_level(1000.0), 0);
+}
+
+#[test]
+fn the_mask_is_the_patch_of_a_new_colour() {
+    let mut bp = BackProjector::new(params()).unwrap();
+    let rgb = scene(&[([5, 4, 15, 12], [250, 20, 20])]);
+    let changes = run(&mut bp, &rgb, 20, 1);
+    assert_eq!(
+        changes.regions,
+        vec![Region {
+            x: 5,
+            y: 4,
+            width: 10,
+            height: 8,
+            area: 80
+        }]
+    );
+    for y in 0..H {
+        for x in 0..W {
+            let inside = (5..15).contains(&x) && (4..12).contains(&y);
+            assert_eq!(bp.is_changed(y * W + x), inside, "({x}, {y})");
+        }
+    }
+}
+
+#[test]
+fn specks_under_min_area_are_dropped() {
+    let mut bp = BackProjector::new(params()).unwrap();
+    // A 4×4 patch (16 pixels) and a diagonal pair touching at a corner (8-connected).
+    let rgb = scene(&[
+        ([2, 2, 6, 6], [250, 20, 20]),
+        ([30, 20, 35, 25], [250, 20, 20]),
+        ([35, 25, 40, 30], [250, 20, 20]),
+    ]);
+    let changes = run(&mut bp, &rgb, 20, 1);
+    assert_eq!(changes.regions.len(), 1, "{changes:?}");
+    assert_eq!(
+        changes.regions[0].area, 50,
+        "two 5×5 squares joined at a corner"
+    );
+    assert!(!bp.is_changed(3 * W + 3));
+}
+
+#[test]
+fn a_frame_of_another_shape_with_as_many_pixels_keeps_no_old_label() {
+    let mut bp = BackProjector::new(params()).unwrap();
+    let changed = scene(&[([5, 4, 15, 12], [250, 20, 20])]);
+    assert_eq!(run(&mut bp, &changed, 20, 1).regions.len(), 1);
+    // The same pixels turned on their side, nothing changed in them.
+    let tall = vec![100u8; W * H * 3];
+    let frame = Frame::new(
+        PixelFormat::Rgb,
+        H,
+        W,
+        &[&tall],
+        &[H * 3],
+        YuvToRgb::default(),
+    )
+    .unwrap();
+    let excess = vec![0.0f32; params().len()];
+    assert!(bp.find(&frame, &excess, 0.75, 1, 1).regions.is_empty());
+    assert!((0..W * H).all(|i| !bp.is_changed(i)));
+}
+
+#[test]
+fn a_one_frame_flicker_is_dropped_with_persistence() {
+    let mut bp = BackProjector::new(params()).unwrap();
+    let changed = scene(&[([5, 4, 15, 12], [250, 20, 20])]);
+    let plain = scene(&[]);
+    assert!(
+        run(&mut bp, &changed, 20, 2).regions.is_empty(),
+        "first frame"
+    );
+    assert!(run(&mut bp, &plain, 20, 2).regions.is_empty());
+    assert!(
+        run(&mut bp, &changed, 20, 2).regions.is_empty(),
+        "a flicker"
+    );
+    assert_eq!(
+        run(&mut bp, &changed, 20, 2).regions.len(),
+        1,
+        "held two frames"
+    );
+    // Frames at persistence 1 hold no count: raising it starts afresh, so the patch
+    // seen at 1 is not yet held at 3 on the next frame; then it is, after three.
+    assert_eq!(run(&mut bp, &changed, 20, 1).regions.len(), 1);
+    assert!(
+        run(&mut bp, &changed, 20, 3).regions.is_empty(),
+        "count restarted"
+    );
+    assert!(run(&mut bp, &changed, 20, 3).regions.is_empty());
+    assert_eq!(
+        run(&mut bp, &changed, 20, 3).regions.len(),
+        1,
+        "held three frames"
+    );
+    // reset_runs forgets a count on the way.
+    bp.reset_runs();
+    assert!(
+        run(&mut bp, &changed, 20, 3).regions.is_empty(),
+        "after a reset"
+    );
+}
+
+#[test]
+fn only_the_changed_strips_keep_their_excess() {
+    let mut excess = vec![5.0f32; 6];
+    assert!(keep_changed_strips(
+        &mut excess,
+        [0.2f32, 0.9, 0.5].into_iter(),
+        0.5,
+        2
+    ));
+    assert_eq!(&excess[2..4], &[5.0, 5.0]);
+    assert!(
+        excess[..2]
+            .iter()
+            .chain(&excess[4..])
+            .all(|&e| e == f32::MIN)
+    );
+    // Scores that do not match the strips change nothing.
+    let mut excess = vec![5.0f32; 6];
+    assert!(!keep_changed_strips(
+        &mut excess,
+        [0.0f32; 2].into_iter(),
+        0.5,
+        2
+    ));
+    assert!(excess.iter().all(|&e| e == 5.0));
+}
+
+#[test]
+fn the_density_mask_keeps_the_new_patch_and_drops_specks_of_its_colour() {
+    // A patch of a new colour, and specks of two pixels of the same colour scattered over
+    // the grey half: the paper paints every speck, the density method the patch alone
+    // (40×30: a radius of 1; a speck is 2 of its pixels' 9 neighbours, under 0.35, and a
+    // pixel beside the patch 3, the patch's corners 4).
+    let mut patches = vec![([22, 6, 34, 20], [250, 20, 20])];
+    for i in 0..6 {
+        let (x, y) = (2 + 3 * i, 3 + 4 * (i % 5));
+        patches.push(([x, y, x + 2, y + 1], [250, 20, 20]));
+    }
+    let rgb = scene(&patches);
+    let mut paper = BackProjector::new(params()).unwrap();
+    let with_specks = run(&mut paper, &rgb, 1, 1);
+    assert_eq!(with_specks.regions.len(), 7, "{with_specks:?}");
+    let mut density = BackProjector::new(params()).unwrap();
+    density.set_method(Method::Density);
+    let changes = run(&mut density, &rgb, 1, 1);
+    assert_eq!(
+        changes.regions,
+        vec![Region {
+            x: 22,
+            y: 6,
+            width: 12,
+            height: 14,
+            area: 12 * 14
+        }],
+        "{changes:?}"
+    );
+}
+
+#[test]
+fn the_density_mask_is_the_mean_weight_of_each_neighbourhood() {
+    // Random blocks against random excesses, strips and cells, at sizes of radius 1, 2 and
+    // 3 (the smallest with strips narrower than a window): the mask against the mean of the
+    // weights over each clipped window, written out.
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let tau = 0.75;
+    let mut found = 0;
+    for (w, h) in [(53, 19), (101, 97), (150, 150), (5, 3)] {
+        let rgb: Vec<u8> = (0..w * h * 3)
+            .map(|i| {
+                let (x, y, c) = ((i / 3) % w, (i / 3) / w, i % 3);
+                ((x / 5 * 7 + y / 4 * 13 + c * 5) as u8).wrapping_mul(41)
+            })
+            .collect();
+        let frame = Frame::new(
+            PixelFormat::Rgb,
+            w,
+            h,
+            &[&rgb],
+            &[w * 3],
+            YuvToRgb::default(),
+        )
+        .unwrap();
+        for (columns, rows) in [(1, 1), (4, 1), (4, 3), (12, 2)] {
+            let params = HistogramParams {
+                bins: 4,
+                blur: 1,
+                columns,
+                rows,
+                ..HistogramParams::default()
+            };
+            let n = params.bins_per_strip();
+            let mut bp = BackProjector::new(params).unwrap();
+            bp.set_method(Method::Density);
+            let excess: Vec<f32> = (0..params.cells() * n)
+                .map(|_| [0.1, 1.0, 3.0, 40.0][(next() % 4) as usize])
+                .collect();
+            let changes = bp.find(&frame, &excess, tau, 1, 1);
+            let map = bp.bin_map(&frame).to_vec();
+            let weight: Vec<f64> = (0..w * h)
+                .map(|i| {
+                    let cell =
+                        strip_of(i / w, h, rows) * columns as usize + strip_of(i % w, w, columns);
+                    let e = excess[cell * n + map[i] as usize];
+                    if e > tau {
+                        f64::from((255.0 * e / (1.0 + e)).round().max(1.0))
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let r = density_radius(w, h) as i64;
+            let mask: Vec<u8> = (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as i64, (i / w) as i64);
+                    let (mut sum, mut count) = (0.0, 0.0);
+                    for yy in (y - r).max(0)..=(y + r).min(h as i64 - 1) {
+                        for xx in (x - r).max(0)..=(x + r).min(w as i64 - 1) {
+                            sum += weight[yy as usize * w + xx as usize];
+                            count += 1.0;
+                        }
+                    }
+                    u8::from(sum >= (DENSITY * 255.0).floor() * count)
+                })
+                .collect();
+            let (want, kept) = flood_regions(&mask, w, h, 1);
+            let what = format!("{w}×{h} columns {columns} rows {rows}");
+            assert_eq!(changes.regions, want, "{what}");
+            for (i, &k) in kept.iter().enumerate() {
+                assert_eq!(bp.is_changed(i), k, "{what}: pixel {i}");
+            }
+            found += want.len();
+        }
+    }
+    assert!(
+        found > 6,
+        "{found} regions: the masks compared are not empty"
+    );
+}
+
+#[test]
+fn binning_only_the_flagged_strips_finds_what_binning_the_whole_frame_finds() {
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    // Odd sizes: strips of unequal widths, and chroma rounding up at the right edge.
+    let (w, h) = (53, 19);
+    let tau = 0.75;
+    let mut cases = 0;
+    for format in PixelFormat::ALL {
+        // Blocks of one value with some noise, so that regions are more than specks.
+        let planes: Vec<Vec<u8>> = (0..format.n_planes())
+            .map(|p| {
+                let (rows, bytes) = format.plane_extent(p, w, h);
+                (0..rows * bytes)
+                    .map(|i| {
+                        let (y, x) = (i / bytes, i % bytes);
+                        let block = ((x / 6) * 7 + (y / 4) * 13 + p * 5) as u8;
+                        block.wrapping_mul(41).wrapping_add((next() % 24) as u8)
+                    })
+                    .collect()
+            })
+            .collect();
+        let strides: Vec<usize> = (0..format.n_planes())
+            .map(|p| format.plane_extent(p, w, h).1)
+            .collect();
+        let views: Vec<&[u8]> = planes.iter().map(Vec::as_slice).collect();
+        let frame = Frame::new(format, w, h, &views, &strides, YuvToRgb::default()).unwrap();
+        for blur in 0..=3 {
+            // Strips, and cells of 2 and 3 rows (of unequal heights).
+            for (columns, rows) in [(1, 1), (4, 1), (7, 1), (1, 2), (4, 3)] {
+                let params = HistogramParams {
+                    bins: 4,
+                    blur,
+                    subsample: 1,
+                    columns,
+                    rows,
+                    normalize: Normalize::None,
+                };
+                let n = params.bins_per_strip();
+                let cell = |i: usize| {
+                    strip_of(i / w, h, rows) * columns as usize + strip_of(i % w, w, columns)
+                };
+                let mut bp = BackProjector::new(params).unwrap();
+                // Which cells have flagged bins: none, all, and patterns of runs.
+                for pattern in [0u32, u32::MAX, 0b1, 0b0101_1010, 0b1100_0110, 0b100_0001] {
+                    let excess: Vec<f32> = (0..params.cells() * n)
+                        .map(|i| {
+                            let flagged = pattern >> (i / n) & 1 == 1;
+                            if flagged && next() % 3 != 0 { 2.0 } else { 0.1 }
+                        })
+                        .collect();
+                    let changes = bp.find(&frame, &excess, tau, 3, 1);
+                    let map = bp.bin_map(&frame).to_vec();
+                    let mask: Vec<u8> = (0..w * h)
+                        .map(|i| u8::from(excess[cell(i) * n + map[i] as usize] > tau))
+                        .collect();
+                    let (want, kept) = flood_regions(&mask, w, h, 3);
+                    let what =
+                        format!("{format:?} blur {blur} columns {columns} rows {rows} {pattern:b}");
+                    assert_eq!(changes.regions, want, "{what}");
+                    for (i, &k) in kept.iter().enumerate() {
+                        assert_eq!(bp.is_changed(i), k, "{what}: pixel {i}");
+                    }
+                    cases += usize::from(!want.is_empty());
+
+                    // Held for two frames: after B, A, B, the pixels in both A's and B's
+                    // masks, although the strips A leaves unflagged are not binned in A.
+                    let other: Vec<f32> = excess
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &e)| if (i / n).is_multiple_of(2) { e } else { 0.1 })
+                        .collect();
+                    bp.reset_runs();
+                    for e in [&excess, &other] {
+                        bp.find(&frame, e, tau, 3, 2);
+                    }
+                    let changes = bp.find(&frame, &excess, tau, 3, 2);
+                    let both: Vec<u8> = (0..w * h)
+                        .map(|i| mask[i] & u8::from(other[cell(i) * n + map[i] as usize] > tau))
+                        .collect();
+                    let (want, kept) = flood_regions(&both, w, h, 3);
+                    assert_eq!(changes.regions, want, "{what}, held");
+                    for (i, &k) in kept.iter().enumerate() {
+                        assert_eq!(bp.is_changed(i), k, "{what}: pixel {i}, held");
+                    }
+                }
+            }
+        }
+    }
+    // Most cases found regions: the comparison is not between empty masks.
+    assert!(cases > PixelFormat::ALL.len() * 4 * 5 * 3, "{cases}");
+}

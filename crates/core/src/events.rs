@@ -1,0 +1,488 @@
+// SPDX-License-Identifier: MPL-2.0
+// Events out of the per-frame alarm, the shape camera-system users know (Frigate, Home
+// Assistant): one event per incident, `new` when the alarm rises, `update` while it lasts (when
+// its peak or its regions grow, at most every `update_interval`), `end` once the alarm has been
+// down for `end_after`. An event longer than `max_duration` is ended and a new one begun, so
+// that a change that stays (a parked car) still gives a closed record now and then.
+//
+// Times are the buffers' timestamps (nanoseconds): on a file processed faster than real time,
+// "2 s without an alarm" is 2 s of footage, not of the host's clock. A gap in the frames as
+// long as `end_after` (a seek, a stalled source) ends an event as an alarm down would: nothing
+// was seen to be changed during it.
+
+use std::collections::BTreeSet;
+
+use crate::pose::Pose;
+
+/// Distinct units kept per event: an event that matches more (a long walk in alarm) keeps the
+/// first ones and counts the rest.
+pub const MAX_EVENT_UNITS: usize = 256;
+
+/// How the alarm becomes events; times in nanoseconds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EventSettings {
+    /// The alarm down this long ends the event.
+    pub end_after: u64,
+    /// An event this long is ended and a new one begun; 0 for no bound.
+    pub max_duration: u64,
+    /// Updates no more often than this.
+    pub update_interval: u64,
+}
+
+impl Default for EventSettings {
+    fn default() -> Self {
+        EventSettings {
+            end_after: 2_000_000_000,
+            max_duration: 600_000_000_000,
+            update_interval: 1_000_000_000,
+        }
+    }
+}
+
+/// A rectangle of the image, in pixels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Rect {
+    pub x: u32,
+    pub y: u32,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Rect {
+    pub fn area(&self) -> u64 {
+        u64::from(self.width) * u64::from(self.height)
+    }
+
+    /// The smallest rectangle holding both.
+    pub fn union(&self, other: &Rect) -> Rect {
+        let x0 = self.x.min(other.x);
+        let y0 = self.y.min(other.y);
+        let x1 = (u64::from(self.x) + u64::from(self.width))
+            .max(u64::from(other.x) + u64::from(other.width));
+        let y1 = (u64::from(self.y) + u64::from(self.height))
+            .max(u64::from(other.y) + u64::from(other.height));
+        Rect {
+            x: x0,
+            y: y0,
+            width: (x1 - u64::from(x0)).min(u64::from(u32::MAX)) as u32,
+            height: (y1 - u64::from(y0)).min(u64::from(u32::MAX)) as u32,
+        }
+    }
+}
+
+/// When a frame was, on the stream's clocks (`None` where unknown).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Times {
+    pub timestamp: u64,
+    pub stream_time: Option<u64>,
+    pub running_time: Option<u64>,
+}
+
+/// One frame, as the events need it.
+#[derive(Clone, Debug)]
+pub struct Observation<'a> {
+    pub times: Times,
+    pub alarm: bool,
+    pub score: f64,
+    pub unit: u32,
+    pub pose: Option<Pose>,
+    pub regions: &'a [Rect],
+    /// The frame carries the memory's picture of the place (a reference image).
+    pub reference: bool,
+}
+
+/// An event: an incident from the alarm's rise to its end.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Event {
+    pub id: String,
+    pub start: Times,
+    pub peak: Times,
+    /// The last frame in alarm: the end, once the event has ended.
+    pub last: Times,
+    pub ended: bool,
+    pub peak_score: f64,
+    pub peak_unit: u32,
+    pub peak_pose: Option<Pose>,
+    /// The peak frame came with a reference image.
+    pub peak_reference: bool,
+    /// The regions of the peak frame, and of every frame in alarm: their union, their largest.
+    pub peak_regions: Vec<Rect>,
+    pub union: Option<Rect>,
+    pub largest: Option<Rect>,
+    /// Units matched by frames in alarm, in order, the first `MAX_EVENT_UNITS` distinct ones.
+    pub units: Vec<u32>,
+    pub units_left_out: u64,
+    /// Frames in alarm.
+    pub frames: u64,
+}
+
+/// What an event notice says.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NoticeKind {
+    New,
+    Update,
+    End,
+}
+
+impl NoticeKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            NoticeKind::New => "new",
+            NoticeKind::Update => "update",
+            NoticeKind::End => "end",
+        }
+    }
+}
+
+/// An event, as it stands when its notice is given.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Notice {
+    pub kind: NoticeKind,
+    pub event: Event,
+    /// The peak moved since the last notice (a snapshot is due).
+    pub peak_moved: bool,
+}
+
+#[derive(Debug)]
+struct Open {
+    event: Event,
+    seen_units: BTreeSet<u32>,
+    last_notice: u64,
+    changed_since_notice: bool,
+    peak_moved: bool,
+}
+
+/// Turns frames into event notices.
+#[derive(Debug, Default)]
+pub struct EventTracker {
+    settings: EventSettings,
+    open: Option<Open>,
+}
+
+impl EventTracker {
+    pub fn new(settings: EventSettings) -> Self {
+        EventTracker {
+            settings,
+            open: None,
+        }
+    }
+
+    pub fn set_settings(&mut self, settings: EventSettings) {
+        self.settings = settings;
+    }
+
+    /// The event open, as it stands.
+    pub fn open(&self) -> Option<&Event> {
+        self.open.as_ref().map(|o| &o.event)
+    }
+
+    /// Takes a frame; `new_id` names an event that starts at it. Returns the notices due, in
+    /// order (an `end` before the `new` of the event that follows it).
+    pub fn observe(&mut self, o: &Observation, new_id: impl FnOnce() -> String) -> Vec<Notice> {
+        let t = o.times.timestamp;
+        let mut notices = Vec::new();
+        let quiet_for = |open: &Open| t.saturating_sub(open.event.last.timestamp);
+        if self
+            .open
+            .as_ref()
+            .is_some_and(|open| quiet_for(open) >= self.settings.end_after.max(1))
+        {
+            notices.extend(self.finish());
+        }
+        if o.alarm
+            && self.settings.max_duration > 0
+            && self.open.as_ref().is_some_and(|open| {
+                t.saturating_sub(open.event.start.timestamp) >= self.settings.max_duration
+            })
+        {
+            notices.extend(self.finish());
+        }
+        match (&mut self.open, o.alarm) {
+            (None, true) => {
+                let mut open = Open {
+                    event: Event {
+                        id: new_id(),
+                        start: o.times,
+                        peak: o.times,
+                        last: o.times,
+                        ended: false,
+                        peak_score: o.score,
+                        peak_unit: o.unit,
+                        peak_pose: o.pose,
+                        peak_reference: o.reference,
+                        peak_regions: o.regions.to_vec(),
+                        union: None,
+                        largest: None,
+                        units: Vec::new(),
+                        units_left_out: 0,
+                        frames: 0,
+                    },
+                    seen_units: BTreeSet::new(),
+                    last_notice: t,
+                    changed_since_notice: false,
+                    peak_moved: false,
+                };
+                open.take(o);
+                notices.push(Notice {
+                    kind: NoticeKind::New,
+                    event: open.event.clone(),
+                    peak_moved: true,
+                });
+                open.changed_since_notice = false;
+                open.peak_moved = false;
+                self.open = Some(open);
+            }
+            (Some(open), alarm) => {
+                if alarm {
+                    open.take(o);
+                }
+                if open.changed_since_notice
+                    && t.saturating_sub(open.last_notice) >= self.settings.update_interval
+                {
+                    notices.push(Notice {
+                        kind: NoticeKind::Update,
+                        event: open.event.clone(),
+                        peak_moved: open.peak_moved,
+                    });
+                    open.last_notice = t;
+                    open.changed_since_notice = false;
+                    open.peak_moved = false;
+                }
+            }
+            (None, false) => {}
+        }
+        notices
+    }
+
+    /// Ends the open event, if any (at end of stream, a flush, a stop): its end is its last
+    /// frame in alarm.
+    pub fn finish(&mut self) -> Option<Notice> {
+        let open = self.open.take()?;
+        let mut event = open.event;
+        event.ended = true;
+        Some(Notice {
+            kind: NoticeKind::End,
+            event,
+            peak_moved: open.peak_moved,
+        })
+    }
+}
+
+impl Open {
+    /// A frame in alarm joins the event.
+    fn take(&mut self, o: &Observation) {
+        let e = &mut self.event;
+        e.frames += 1;
+        e.last = o.times;
+        if o.score > e.peak_score || e.frames == 1 {
+            e.peak_score = o.score;
+            e.peak = o.times;
+            e.peak_unit = o.unit;
+            e.peak_pose = o.pose;
+            e.peak_reference = o.reference;
+            e.peak_regions = o.regions.to_vec();
+            self.peak_moved = true;
+            self.changed_since_notice = true;
+        }
+        for r in o.regions {
+            let union = e.union.map_or(*r, |u| u.union(r));
+            if e.union != Some(union) {
+                e.union = Some(union);
+                self.changed_since_notice = true;
+            }
+            if e.largest.is_none_or(|l| r.area() > l.area()) {
+                e.largest = Some(*r);
+            }
+        }
+        if !self.seen_units.contains(&o.unit) {
+            if self.seen_units.len() < MAX_EVENT_UNITS {
+                self.seen_units.insert(o.unit);
+                e.units.push(o.unit);
+            } else {
+                e.units_left_out += 1;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn at(ms: u64) -> Times {
+        Times {
+            timestamp: ms * MS,
+            stream_time: Some(ms * MS),
+            running_time: Some(ms * MS),
+        }
+    }
+
+    /// Frames every 100 ms with the alarm from `alarm`, scores `score(k)`; the notices as
+    /// (kind, event index, frame time in ms).
+    fn run(
+        settings: EventSettings,
+        alarm: impl Fn(u64) -> bool,
+        frames: u64,
+    ) -> (Vec<(NoticeKind, String, u64)>, Vec<Notice>) {
+        let mut tracker = EventTracker::new(settings);
+        let mut ids = 0;
+        let mut all = Vec::new();
+        let mut out = Vec::new();
+        let region = [Rect {
+            x: 10,
+            y: 10,
+            width: 5,
+            height: 5,
+        }];
+        for k in 0..frames {
+            let o = Observation {
+                times: at(k * 100),
+                alarm: alarm(k),
+                score: (k % 7) as f64,
+                unit: (k % 3) as u32,
+                pose: None,
+                regions: if alarm(k) { &region } else { &[] },
+                reference: false,
+            };
+            for n in tracker.observe(&o, || {
+                ids += 1;
+                format!("e{ids}")
+            }) {
+                out.push((n.kind, n.event.id.clone(), k * 100));
+                all.push(n);
+            }
+        }
+        if let Some(n) = tracker.finish() {
+            out.push((n.kind, n.event.id.clone(), frames * 100));
+            all.push(n);
+        }
+        (out, all)
+    }
+
+    #[test]
+    fn one_incident_is_one_event_new_updates_end() {
+        let (notices, all) = run(EventSettings::default(), |k| (10..40).contains(&k), 100);
+        use NoticeKind::*;
+        assert_eq!(notices.first(), Some(&(New, "e1".into(), 1000)));
+        assert!(notices.iter().all(|n| n.1 == "e1"));
+        assert_eq!(
+            notices.last(),
+            Some(&(End, "e1".into(), 5900)),
+            "{notices:?}"
+        );
+        // Updates at most a second apart, between them.
+        let updates: Vec<u64> = notices
+            .iter()
+            .filter(|n| n.0 == Update)
+            .map(|n| n.2)
+            .collect();
+        assert!(!updates.is_empty());
+        assert!(
+            updates.windows(2).all(|w| w[1] - w[0] >= 1000),
+            "{updates:?}"
+        );
+        let end = &all.last().unwrap().event;
+        assert!(end.ended);
+        assert_eq!((end.start, end.last, end.frames), (at(1000), at(3900), 30));
+        assert_eq!(end.peak_score, 6.0);
+        assert_eq!(end.units, vec![1, 2, 0]);
+    }
+
+    #[test]
+    fn a_dip_shorter_than_end_after_does_not_split_and_a_longer_one_does() {
+        let short = |k: u64| (10..20).contains(&k) || (35..45).contains(&k);
+        let (n, _) = run(EventSettings::default(), short, 100);
+        let ids: BTreeSet<_> = n.iter().map(|n| n.1.clone()).collect();
+        assert_eq!(ids.len(), 1, "a 1.5 s dip: {n:?}");
+        let long = |k: u64| (10..20).contains(&k) || (45..55).contains(&k);
+        let (n, _) = run(EventSettings::default(), long, 100);
+        let kinds: Vec<_> = n.iter().filter(|n| n.0 != NoticeKind::Update).collect();
+        use NoticeKind::*;
+        assert_eq!(
+            kinds
+                .iter()
+                .map(|n| (n.0, n.1.as_str(), n.2))
+                .collect::<Vec<_>>(),
+            vec![
+                (New, "e1", 1000),
+                (End, "e1", 3900),
+                (New, "e2", 4500),
+                (End, "e2", 7400)
+            ]
+        );
+    }
+
+    #[test]
+    fn no_alarm_no_event_and_a_long_alarm_is_split_at_max_duration() {
+        let (n, _) = run(EventSettings::default(), |_| false, 200);
+        assert!(n.is_empty());
+        let settings = EventSettings {
+            max_duration: 5_000 * MS,
+            ..EventSettings::default()
+        };
+        let (n, all) = run(settings, |_| true, 120);
+        let starts: Vec<_> = n
+            .iter()
+            .filter(|n| n.0 == NoticeKind::New)
+            .map(|n| n.2)
+            .collect();
+        assert_eq!(starts, vec![0, 5000, 10000]);
+        let ends: Vec<_> = all
+            .iter()
+            .filter(|n| n.kind == NoticeKind::End)
+            .map(|n| (n.event.start.timestamp / MS, n.event.last.timestamp / MS))
+            .collect();
+        assert_eq!(ends, vec![(0, 4900), (5000, 9900), (10000, 11900)]);
+    }
+
+    #[test]
+    fn unions_and_the_largest_region() {
+        let a = Rect {
+            x: 0,
+            y: 0,
+            width: 10,
+            height: 10,
+        };
+        let b = Rect {
+            x: 20,
+            y: 5,
+            width: 4,
+            height: 30,
+        };
+        assert_eq!(
+            a.union(&b),
+            Rect {
+                x: 0,
+                y: 0,
+                width: 24,
+                height: 35
+            }
+        );
+        let mut t = EventTracker::default();
+        t.set_settings(EventSettings::default());
+        for (k, regions) in [vec![a], vec![b], vec![]].iter().enumerate() {
+            t.observe(
+                &Observation {
+                    times: at(k as u64 * 100),
+                    alarm: true,
+                    score: 1.0,
+                    unit: 0,
+                    pose: None,
+                    regions,
+                    reference: false,
+                },
+                || "x".into(),
+            );
+        }
+        let e = t.finish().unwrap().event;
+        assert_eq!(e.union, Some(a.union(&b)));
+        assert_eq!(e.largest, Some(b));
+        assert_eq!(
+            e.peak_regions,
+            vec![a],
+            "the first frame's score is not beaten"
+        );
+    }
+}

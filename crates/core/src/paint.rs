@@ -1,0 +1,320 @@
+// SPDX-License-Identifier: MPL-2.0
+// Painting on video frames in place, in each format's own layout (no conversion): a pixel is
+// given one of a few palette colours, blended by an alpha. For YUV layouts the palette is
+// converted once with the stream's colorimetry, and chroma is painted from the pixel at the
+// top-left of each chroma sample's block.
+
+use crate::colour::{YuvMatrix, YuvRange, rgb_to_yuv};
+use crate::frame::{ChromaPlacement, PixelFormat, SampleDepth};
+
+/// A frame's planes, writable.
+pub struct FrameMut<'a> {
+    pub format: PixelFormat,
+    pub width: usize,
+    pub height: usize,
+    pub planes: Vec<&'a mut [u8]>,
+    pub strides: Vec<usize>,
+}
+
+impl FrameMut<'_> {
+    /// Checks that the planes hold the frame (so painting never goes out of bounds).
+    pub fn check(&self) -> Result<(), String> {
+        for p in 0..self.format.n_planes() {
+            let (rows, row_bytes) = self.format.plane_extent(p, self.width, self.height);
+            let (Some(data), Some(&stride)) = (self.planes.get(p), self.strides.get(p)) else {
+                return Err(format!("plane {p} is missing"));
+            };
+            if stride < row_bytes || data.len() < (rows.max(1) - 1) * stride + row_bytes {
+                return Err(format!("plane {p} is too small for the frame"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[inline]
+fn blend(old: u8, new: u8, alpha: u16) -> u8 {
+    ((u16::from(new) * alpha + u16::from(old) * (256 - alpha) + 128) >> 8) as u8
+}
+
+/// Paints pixel i (row-major) with `palette[choose(i)]` where `choose` says so, blended by
+/// `alpha` (0–1). Colours are RGB; the stream's `matrix` and `range` convert them for YUV.
+pub fn paint(
+    frame: &mut FrameMut,
+    palette: &[[u8; 3]],
+    alpha: f64,
+    matrix: YuvMatrix,
+    range: YuvRange,
+    choose: impl Fn(usize) -> Option<usize>,
+) -> Result<(), String> {
+    let area = Area {
+        x0: 0,
+        y0: 0,
+        x1: frame.width,
+        y1: frame.height,
+    };
+    paint_area(frame, area, palette, alpha, matrix, range, choose)
+}
+
+/// A rectangle of pixels, `x0..x1` × `y0..y1`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Area {
+    pub x0: usize,
+    pub y0: usize,
+    pub x1: usize,
+    pub y1: usize,
+}
+
+impl Area {
+    /// The four edges of the rectangle, one pixel wide (none for an empty rectangle).
+    pub fn edges(self) -> Vec<Area> {
+        if self.x0 >= self.x1 || self.y0 >= self.y1 {
+            return Vec::new();
+        }
+        let Area { x0, y0, x1, y1 } = self;
+        vec![
+            Area { y1: y0 + 1, ..self },
+            Area { y0: y1 - 1, ..self },
+            Area { x1: x0 + 1, ..self },
+            Area { x0: x1 - 1, ..self },
+        ]
+    }
+}
+
+/// Draws the outline of `area`, one pixel wide, in the opaque colour `rgb`.
+pub fn paint_box(
+    frame: &mut FrameMut,
+    area: Area,
+    rgb: [u8; 3],
+    matrix: YuvMatrix,
+    range: YuvRange,
+) -> Result<(), String> {
+    area.edges()
+        .into_iter()
+        .try_for_each(|e| paint_area(frame, e, &[rgb], 1.0, matrix, range, |_| Some(0)))
+}
+
+/// As `paint`, visiting only the pixels of `area` (clipped to the frame): for painting a few
+/// regions without walking the whole frame.
+pub fn paint_area(
+    frame: &mut FrameMut,
+    area: Area,
+    palette: &[[u8; 3]],
+    alpha: f64,
+    matrix: YuvMatrix,
+    range: YuvRange,
+    choose: impl Fn(usize) -> Option<usize>,
+) -> Result<(), String> {
+    frame.check()?;
+    let a = (alpha.clamp(0.0, 1.0) * 256.0).round() as u16;
+    let w = frame.width;
+    let (x0, x1) = (area.x0.min(w), area.x1.min(w));
+    let (y0, y1) = (area.y0.min(frame.height), area.y1.min(frame.height));
+    if let Some((bpp, [or, og, ob])) = frame.format.packed_rgb() {
+        let stride = frame.strides[0];
+        let data = &mut *frame.planes[0];
+        for y in y0..y1 {
+            let row = &mut data[y * stride + x0 * bpp..y * stride + x1 * bpp];
+            for (x, px) in (x0..).zip(row.chunks_exact_mut(bpp)) {
+                if let Some(c) = choose(y * w + x).and_then(|k| palette.get(k)) {
+                    px[or] = blend(px[or], c[0], a);
+                    px[og] = blend(px[og], c[1], a);
+                    px[ob] = blend(px[ob], c[2], a);
+                }
+            }
+        }
+        return Ok(());
+    }
+    let yuv: Vec<[u8; 3]> = palette
+        .iter()
+        .map(|&c| rgb_to_yuv(matrix, range, c))
+        .collect();
+    let pick = |i: usize| choose(i).and_then(|k| yuv.get(k));
+    let layout = frame.format.yuv_layout().expect("not packed RGB, so YUV");
+    if layout.chroma == ChromaPlacement::Packed {
+        // YUY2: Y0 U Y1 V.
+        let s0 = frame.strides[0];
+        for y in y0..y1 {
+            let row = &mut frame.planes[0][y * s0..y * s0 + 4 * w.div_ceil(2)];
+            for x in x0..x1 {
+                if let Some(c) = pick(y * w + x) {
+                    row[2 * x] = blend(row[2 * x], c[0], a);
+                    if x % 2 == 0 {
+                        let m = x / 2 * 4;
+                        row[m + 1] = blend(row[m + 1], c[1], a);
+                        row[m + 3] = blend(row[m + 3], c[2], a);
+                    }
+                }
+            }
+        }
+        return Ok(());
+    }
+    let depth = layout.depth;
+    let bytes = depth.bytes();
+    let s0 = frame.strides[0];
+    for y in y0..y1 {
+        let row = &mut frame.planes[0][y * s0..];
+        for x in x0..x1 {
+            if let Some(c) = pick(y * w + x) {
+                blend_sample(depth, row, x * bytes, c[0], a);
+            }
+        }
+    }
+    let (sx, sy) = (layout.sx, layout.sy);
+    for cy in y0 >> sy..y1.div_ceil(1 << sy) {
+        for cx in x0 >> sx..x1.div_ceil(1 << sx) {
+            let Some(c) = pick((cy << sy) * w + (cx << sx)) else {
+                continue;
+            };
+            let (s1, s2) = (frame.strides[1], frame.strides.get(2).copied().unwrap_or(0));
+            if let ChromaPlacement::Pairs { u_first } = layout.chroma {
+                let pair = &mut frame.planes[1][cy * s1..];
+                let (first, second) = if u_first { (c[1], c[2]) } else { (c[2], c[1]) };
+                blend_sample(depth, pair, 2 * cx * bytes, first, a);
+                blend_sample(depth, pair, (2 * cx + 1) * bytes, second, a);
+            } else {
+                let u = &mut frame.planes[1][cy * s1..];
+                blend_sample(depth, u, cx * bytes, c[1], a);
+                let v = &mut frame.planes[2][cy * s2..];
+                blend_sample(depth, v, cx * bytes, c[2], a);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Blends the sample at byte `at` of `row` towards the 8-bit value `new`, at its own depth
+/// (`new` widened to 10 bits by repeating its top bits, so 255 is 1023).
+#[inline]
+fn blend_sample(depth: SampleDepth, row: &mut [u8], at: usize, new: u8, alpha: u16) {
+    if let SampleDepth::Eight = depth {
+        row[at] = blend(row[at], new, alpha);
+        return;
+    }
+    let old = u16::from_le_bytes([row[at], row[at + 1]]);
+    let (old, shift) = match depth {
+        SampleDepth::Low10 => (old.min(1023), 0),
+        _ => (old >> 6, 6),
+    };
+    let new = (u32::from(new) << 2) | (u32::from(new) >> 6);
+    let a = u32::from(alpha);
+    let v = ((new * a + u32::from(old) * (256 - a) + 128) >> 8) as u16;
+    row[at..at + 2].copy_from_slice(&(v << shift).to_le_bytes());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paints_rgb_and_i420_where_chosen() {
+        let mut rgb = vec![10u8; 4 * 2 * 3];
+        let mut f = FrameMut {
+            format: PixelFormat::Rgb,
+            width: 4,
+            height: 2,
+            planes: vec![&mut rgb],
+            strides: vec![12],
+        };
+        paint(
+            &mut f,
+            &[[0, 255, 0]],
+            1.0,
+            YuvMatrix::Bt601,
+            YuvRange::Limited,
+            |i| (i == 5).then_some(0),
+        )
+        .unwrap();
+        assert_eq!(&rgb[15..18], &[0, 255, 0]);
+        assert_eq!(rgb.iter().filter(|&&v| v != 10).count(), 3);
+
+        let (mut y, mut u, mut v) = (vec![16u8; 8], vec![128u8; 2], vec![128u8; 2]);
+        let mut f = FrameMut {
+            format: PixelFormat::I420,
+            width: 4,
+            height: 2,
+            planes: vec![&mut y, &mut u, &mut v],
+            strides: vec![4, 2, 2],
+        };
+        paint(
+            &mut f,
+            &[[255, 255, 255]],
+            1.0,
+            YuvMatrix::Bt601,
+            YuvRange::Limited,
+            |i| (i == 2).then_some(0),
+        )
+        .unwrap();
+        assert_eq!(y, vec![16, 16, 235, 16, 16, 16, 16, 16]);
+        assert_eq!((u[1], v[1]), (128, 128));
+    }
+
+    #[test]
+    fn a_box_is_its_outline_clipped_to_the_frame() {
+        let (w, h) = (6, 5);
+        let mut rgb = vec![0u8; w * h * 3];
+        let mut f = FrameMut {
+            format: PixelFormat::Rgb,
+            width: w,
+            height: h,
+            planes: vec![&mut rgb],
+            strides: vec![w * 3],
+        };
+        let red = [255, 0, 0];
+        let (m, r) = (YuvMatrix::Bt601, YuvRange::Limited);
+        let area = Area {
+            x0: 1,
+            y0: 1,
+            x1: 5,
+            y1: 4,
+        };
+        paint_box(&mut f, area, red, m, r).unwrap();
+        // Out of the frame, nothing is drawn and nothing fails; an empty box draws nothing.
+        let outside = Area {
+            x0: 4,
+            y0: 3,
+            x1: 9,
+            y1: 9,
+        };
+        paint_box(&mut f, outside, red, m, r).unwrap();
+        let empty = Area {
+            x0: 2,
+            y0: 2,
+            x1: 2,
+            y1: 4,
+        };
+        assert!(empty.edges().is_empty());
+        paint_box(&mut f, empty, red, m, r).unwrap();
+        let drawn: Vec<String> = rgb
+            .chunks_exact(w * 3)
+            .map(|row| {
+                row.chunks_exact(3)
+                    .map(|p| if p == red { '#' } else { '.' })
+                    .collect()
+            })
+            .collect();
+        assert_eq!(drawn, ["......", ".####.", ".#..#.", ".#####", "....#."]);
+    }
+
+    #[test]
+    fn half_alpha_blends() {
+        let mut rgb = vec![0u8; 3];
+        let mut f = FrameMut {
+            format: PixelFormat::Rgb,
+            width: 1,
+            height: 1,
+            planes: vec![&mut rgb],
+            strides: vec![3],
+        };
+        paint(
+            &mut f,
+            &[[200, 100, 0]],
+            0.5,
+            YuvMatrix::Bt601,
+            YuvRange::Limited,
+            |_| Some(0),
+        )
+        .unwrap();
+        assert_eq!(rgb, vec![100, 50, 0]);
+    }
+}
