@@ -1,0 +1,290 @@
+// SPDX-License-Identifier: MPL-2.0
+// A frame's colour histogram, as colorhist measured it, and its counts borrowed from the meta.
+
+use std::fmt;
+
+use gst::meta::CustomMeta;
+
+use super::{
+    HISTOGRAM_META_NAME, MetaError, add_structure, get_f64, get_str, get_u32, get_u64, get_words,
+    le_bytes, meta_error, words,
+};
+use crate::core::histogram::{Gain, Histogram, HistogramParams, Normalize};
+
+/// A histogram's counts: those a meta holds are borrowed from its bytes where they already
+/// are the machine's `u32`s (little-endian and aligned: always, for what colorhist wrote), as
+/// gngmemory and changeoverlay read 60,000 of them a frame; copied otherwise.
+#[derive(Clone)]
+pub struct Counts(CountsInner);
+
+#[derive(Clone)]
+enum CountsInner {
+    Shared(glib::Bytes),
+    Owned(Vec<u32>),
+}
+
+impl Counts {
+    /// The counts of a field's bytes, which `get_words` checked.
+    fn from_words(bytes: glib::Bytes) -> Counts {
+        if cfg!(target_endian = "little") && bytemuck::try_cast_slice::<u8, u32>(&bytes).is_ok() {
+            Counts(CountsInner::Shared(bytes))
+        } else {
+            Counts(CountsInner::Owned(
+                words(&bytes)
+                    .iter()
+                    .map(|&w| u32::from_le_bytes(w))
+                    .collect(),
+            ))
+        }
+    }
+
+    /// The bytes of a meta's field: shared ones as they are, owned ones without a copy.
+    fn into_bytes(self) -> glib::Bytes {
+        match self.0 {
+            CountsInner::Shared(bytes) => bytes,
+            CountsInner::Owned(values) => le_bytes(values),
+        }
+    }
+}
+
+impl std::ops::Deref for Counts {
+    type Target = [u32];
+
+    fn deref(&self) -> &[u32] {
+        match &self.0 {
+            // Checked when made.
+            CountsInner::Shared(bytes) => bytemuck::cast_slice(bytes),
+            CountsInner::Owned(values) => values,
+        }
+    }
+}
+
+impl<'a> IntoIterator for &'a Counts {
+    type Item = &'a u32;
+    type IntoIter = std::slice::Iter<'a, u32>;
+
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl From<Vec<u32>> for Counts {
+    fn from(values: Vec<u32>) -> Counts {
+        Counts(CountsInner::Owned(values))
+    }
+}
+
+impl From<Counts> for Vec<u32> {
+    fn from(counts: Counts) -> Vec<u32> {
+        match counts.0 {
+            CountsInner::Owned(values) => values,
+            CountsInner::Shared(_) => counts.to_vec(),
+        }
+    }
+}
+
+impl PartialEq for Counts {
+    fn eq(&self, other: &Counts) -> bool {
+        **self == **other
+    }
+}
+
+impl Eq for Counts {}
+
+impl PartialEq<Vec<u32>> for Counts {
+    fn eq(&self, other: &Vec<u32>) -> bool {
+        **self == **other
+    }
+}
+
+impl fmt::Debug for Counts {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        (**self).fmt(f)
+    }
+}
+
+/// Σ `values` in u64, in eight lanes, which the compiler keeps in vectors (a single running
+/// sum was a widening add at a time); with AVX2's wider vectors when the CPU has them.
+fn sum_u32(values: &[u32]) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    if crate::core::simd::has_avx2() {
+        // SAFETY: `has_avx2` is true only when the CPU has AVX2.
+        return unsafe { sum_u32_avx2(values) };
+    }
+    sum_u32_generic(values)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sum_u32_avx2(values: &[u32]) -> u64 {
+    sum_u32_generic(values)
+}
+
+#[inline(always)]
+fn sum_u32_generic(values: &[u32]) -> u64 {
+    const LANES: usize = 8;
+    let mut lanes = [0u64; LANES];
+    let mut groups = values.chunks_exact(LANES);
+    for g in &mut groups {
+        for (l, &v) in lanes.iter_mut().zip(g) {
+            *l += u64::from(v);
+        }
+    }
+    let tail: u64 = groups.remainder().iter().map(|&v| u64::from(v)).sum();
+    lanes.iter().sum::<u64>() + tail
+}
+
+/// The colour histogram of a frame, as `colorhist` measured it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct HistogramMeta {
+    pub params: HistogramParams,
+    /// Pixels counted, over all strips.
+    pub pixels: u64,
+    /// `columns` · `rows` cells of bins³ counts, row after row of strips, bin
+    /// `(r·bins + g)·bins + b` within a cell.
+    pub counts: Counts,
+    /// The gain the values were scaled by before binning (1 without normalisation); in the
+    /// structure, `gain` as a double.
+    pub gain: Gain,
+}
+
+impl From<Histogram> for HistogramMeta {
+    fn from(h: Histogram) -> Self {
+        HistogramMeta {
+            params: h.params,
+            pixels: h.pixels,
+            counts: h.counts.into(),
+            gain: h.gain,
+        }
+    }
+}
+
+impl HistogramMeta {
+    /// Attaches the histogram to `buffer`, replacing any histogram meta it had. Taken by value:
+    /// the meta then holds the counts without a copy.
+    #[allow(
+        clippy::should_implement_trait,
+        reason = "named as the other metas' `add`"
+    )]
+    pub fn add(self, buffer: &mut gst::BufferRef) -> Result<(), glib::BoolError> {
+        add_structure(buffer, HISTOGRAM_META_NAME, |s| {
+            s.set("bins", self.params.bins);
+            s.set("blur", self.params.blur);
+            s.set("subsample", self.params.subsample);
+            s.set("columns", self.params.columns);
+            s.set("rows", self.params.rows);
+            s.set("normalize", self.params.normalize.nick());
+            s.set("gain", self.gain.to_f64());
+            s.set("pixels", self.pixels);
+            s.set("counts", self.counts.into_bytes());
+        })
+    }
+
+    /// The histogram on `buffer`: `Ok(None)` when it has none, an error when the meta is there
+    /// but inconsistent (so that a bad meta from another application never panics us).
+    pub fn read(buffer: &gst::BufferRef) -> Result<Option<HistogramMeta>, MetaError> {
+        let Ok(meta) = CustomMeta::from_buffer(buffer, HISTOGRAM_META_NAME) else {
+            return Ok(None);
+        };
+        let s = meta.structure();
+        let m = HISTOGRAM_META_NAME;
+        let params = HistogramParams {
+            bins: get_u32(m, s, "bins")?,
+            blur: get_u32(m, s, "blur")?,
+            subsample: get_u32(m, s, "subsample")?,
+            // Written by every version of colorhist; absent means the paper's one histogram.
+            columns: if s.has_field("columns") {
+                get_u32(m, s, "columns")?
+            } else {
+                1
+            },
+            // Absent (before cells) means whole strips.
+            rows: if s.has_field("rows") {
+                get_u32(m, s, "rows")?
+            } else {
+                1
+            },
+            // Absent means the paper's values as they are.
+            normalize: if s.has_field("normalize") {
+                let nick = get_str(m, s, "normalize")?;
+                Normalize::from_nick(&nick).ok_or_else(|| {
+                    meta_error(
+                        m,
+                        format!(
+                            "`normalize` is \"{nick}\", expected \"none\", \"gain\" or \"memory\""
+                        ),
+                    )
+                })?
+            } else {
+                Normalize::None
+            },
+        };
+        params
+            .validate()
+            .map_err(|e| meta_error(m, e.to_string()))?;
+        let gain = if s.has_field("gain") {
+            let g = get_f64(m, s, "gain")?;
+            if !g.is_finite() {
+                return Err(meta_error(m, format!("`gain` is {g}")));
+            }
+            Gain::from_f64(g).map_err(|e| meta_error(m, e.to_string()))?
+        } else {
+            Gain::ONE
+        };
+        if params.normalize == Normalize::None && gain != Gain::ONE {
+            return Err(meta_error(m, "a gain other than 1 with `normalize` none"));
+        }
+        let pixels = get_u64(m, s, "pixels")?;
+        let bytes = get_words(m, s, "counts")?;
+        let words = words(&bytes);
+        if words.len() != params.len() {
+            return Err(meta_error(
+                m,
+                format!(
+                    "`counts` holds {} bytes, {}×{} cells of {}³ u32 bins need {}",
+                    words.len() * 4,
+                    params.columns,
+                    params.rows,
+                    params.bins,
+                    params.len() * 4
+                ),
+            ));
+        }
+        let counts = Counts::from_words(bytes);
+        let total = sum_u32(&counts);
+        if total != pixels {
+            return Err(meta_error(
+                m,
+                format!("the counts add up to {total}, `pixels` says {pixels}"),
+            ));
+        }
+        Ok(Some(HistogramMeta {
+            params,
+            pixels,
+            counts,
+            gain,
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_counts_are_summed_whole_past_u32_and_in_any_length() {
+        // Lengths about the lanes' eight, and counts whose sum overflows u32.
+        for len in [0usize, 1, 7, 8, 9, 15, 16, 17, 1003] {
+            let values: Vec<u32> = (0..len as u32)
+                .map(|i| u32::MAX - i.wrapping_mul(2_654_435_761))
+                .collect();
+            let want: u64 = values.iter().map(|&v| u64::from(v)).sum();
+            assert_eq!(sum_u32(&values), want, "{len} counts");
+            assert_eq!(
+                sum_u32_generic(&values),
+                want,
+                "{len} counts, without vectors"
+            );
+        }
+    }
+}

@@ -1,0 +1,221 @@
+// SPDX-License-Identifier: MPL-2.0
+// The metas our elements exchange: GStreamer custom metas (a GstStructure on the buffer), so
+// that C, Python and Rust applications read and write them alike. Each has a typed Rust API
+// here, used by the elements, the tests and the examples: one file a meta (`pose`, `histogram`,
+// `score`, `reference`); this one holds their names, registration, the `novelty-light` event
+// and the field readers they share.
+//
+// Large arrays travel as one little-endian GBytes field, never as a GValue per bin.
+
+use std::fmt;
+use std::sync::Once;
+
+use gst::meta::CustomMeta;
+
+use crate::core::histogram::Gain;
+
+mod histogram;
+mod pose;
+mod reference;
+mod score;
+
+pub use histogram::{Counts, HistogramMeta};
+pub use pose::PoseMeta;
+pub use reference::ReferenceMeta;
+pub use score::{ScoreMeta, StripScore};
+
+pub const POSE_META_NAME: &str = "GstNoveltyPoseMeta";
+pub const HISTOGRAM_META_NAME: &str = "GstNoveltyHistogramMeta";
+pub const SCORE_META_NAME: &str = "GstNoveltyScoreMeta";
+pub const REFERENCE_META_NAME: &str = "GstNoveltyReferenceMeta";
+/// The custom upstream event gngmemory sends to `colorhist normalize=memory`, with `gain`
+/// (double): the gain that brings the frames back to the light of the memory.
+pub const LIGHT_EVENT_NAME: &str = "novelty-light";
+
+/// The `novelty-light` event asking colorhist to bin the next frames with `gain`.
+pub fn light_event(gain: Gain) -> gst::Event {
+    gst::event::CustomUpstream::new(
+        gst::Structure::builder(LIGHT_EVENT_NAME)
+            .field("gain", gain.to_f64())
+            .build(),
+    )
+}
+
+/// The gain a `novelty-light` event asks for, held within the gain's limits; `None` for any
+/// other event, an error naming the field for a malformed one.
+pub fn light_event_gain(event: &gst::Event) -> Option<Result<Gain, String>> {
+    let gst::EventView::CustomUpstream(e) = event.view() else {
+        return None;
+    };
+    let s = e.structure().filter(|s| s.name() == LIGHT_EVENT_NAME)?;
+    Some(match s.get::<f64>("gain") {
+        Ok(g) if g.is_finite() && g > 0.0 => Ok(Gain::nearest(g)),
+        Ok(g) => Err(format!("`gain` is {g}, expected a positive number")),
+        Err(e) => Err(format!("`gain`: {e}")),
+    })
+}
+
+/// Registers the custom metas; safe to call any number of times.
+///
+/// The pose meta has no tags, so converters and scalers keep it. The histogram and score metas
+/// describe the pixels' colours, so they are tagged `video`, `colorspace` and `size`, and a
+/// converter or scaler drops them.
+pub fn register() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let pixel_tags = ["video", "colorspace", "size"];
+        CustomMeta::register(POSE_META_NAME, &[]);
+        CustomMeta::register(HISTOGRAM_META_NAME, &pixel_tags);
+        CustomMeta::register(SCORE_META_NAME, &pixel_tags);
+        CustomMeta::register(REFERENCE_META_NAME, &pixel_tags);
+    });
+}
+
+/// Why a meta on a buffer could not be read.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MetaError {
+    pub meta: &'static str,
+    pub reason: String,
+}
+
+impl fmt::Display for MetaError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "malformed {}: {}", self.meta, self.reason)
+    }
+}
+
+impl std::error::Error for MetaError {}
+
+fn meta_error(meta: &'static str, reason: impl Into<String>) -> MetaError {
+    MetaError {
+        meta,
+        reason: reason.into(),
+    }
+}
+
+/// Removes every custom meta called `name` from `buffer`.
+fn remove_all(buffer: &mut gst::BufferRef, name: &str) {
+    while let Ok(meta) = CustomMeta::from_mut_buffer(buffer, name) {
+        if meta.remove().is_err() {
+            break;
+        }
+    }
+}
+
+fn add_structure(
+    buffer: &mut gst::BufferRef,
+    name: &str,
+    fill: impl FnOnce(&mut gst::StructureRef),
+) -> Result<(), glib::BoolError> {
+    register();
+    remove_all(buffer, name);
+    let mut meta = CustomMeta::add(buffer, name)?;
+    fill(meta.mut_structure());
+    Ok(())
+}
+
+// Readers accept what C and Python applications naturally write: a uint or a non-negative int,
+// a double or an int where a double is expected.
+fn get_u64(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<u64, MetaError> {
+    if let Ok(v) = s.get::<u64>(field) {
+        return Ok(v);
+    }
+    if let Ok(v) = s.get::<u32>(field) {
+        return Ok(v.into());
+    }
+    if let Ok(v) = s.get::<i64>(field) {
+        return u64::try_from(v).map_err(|_| meta_error(meta, format!("`{field}` is negative")));
+    }
+    if let Ok(v) = s.get::<i32>(field) {
+        return u64::try_from(v).map_err(|_| meta_error(meta, format!("`{field}` is negative")));
+    }
+    Err(meta_error(
+        meta,
+        format!("field `{field}` is missing or not an unsigned integer"),
+    ))
+}
+
+fn get_u32(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<u32, MetaError> {
+    let v = get_u64(meta, s, field)?;
+    u32::try_from(v).map_err(|_| meta_error(meta, format!("`{field}` = {v} is too large")))
+}
+
+fn get_f64(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<f64, MetaError> {
+    if let Ok(v) = s.get::<f64>(field) {
+        return Ok(v);
+    }
+    if let Ok(v) = s.get::<i32>(field) {
+        return Ok(v.into());
+    }
+    Err(meta_error(
+        meta,
+        format!("field `{field}` is missing or not a double"),
+    ))
+}
+
+fn get_bool(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<bool, MetaError> {
+    s.get::<bool>(field)
+        .map_err(|_| meta_error(meta, format!("field `{field}` is missing or not a boolean")))
+}
+
+fn get_str(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<String, MetaError> {
+    s.get::<&str>(field)
+        .map(String::from)
+        .map_err(|_| meta_error(meta, format!("field `{field}` is missing or not a string")))
+}
+
+fn get_bytes(
+    meta: &'static str,
+    s: &gst::StructureRef,
+    field: &str,
+) -> Result<glib::Bytes, MetaError> {
+    s.get::<glib::Bytes>(field)
+        .map_err(|_| meta_error(meta, format!("field `{field}` is missing or not a GBytes")))
+}
+
+/// A GBytes field of little-endian 4-byte values (u32 or f32), refusing a length that is not a
+/// whole number of them; `words` reads them in place.
+fn get_words(
+    meta: &'static str,
+    s: &gst::StructureRef,
+    field: &str,
+) -> Result<glib::Bytes, MetaError> {
+    let b = get_bytes(meta, s, field)?;
+    if b.len() % 4 != 0 {
+        return Err(meta_error(
+            meta,
+            format!("`{field}` holds {} bytes, not whole 4-byte values", b.len()),
+        ));
+    }
+    Ok(b)
+}
+
+/// The 4-byte values of a field that `get_words` checked.
+fn words(bytes: &[u8]) -> &[[u8; 4]] {
+    bytes.as_chunks::<4>().0
+}
+
+/// Values held by a `glib::Bytes` as their little-endian bytes, without a copy: a histogram is
+/// 60,000 values a frame, and converting them one by one into a new buffer cost more than any
+/// of gngmemory's sums over them.
+struct LeBytes<T>(Vec<T>);
+
+/// `values` (of four bytes each) as a `glib::Bytes` of their little-endian bytes, which holds
+/// them.
+fn le_bytes<T: bytemuck::Pod + Send>(mut values: Vec<T>) -> glib::Bytes {
+    // The metas' fields are words of four bytes; another size would be a wrong field on a
+    // little-endian machine, not an error.
+    const { assert!(std::mem::size_of::<T>() == 4) };
+    if cfg!(target_endian = "big") {
+        for word in bytemuck::cast_slice_mut::<T, [u8; 4]>(&mut values) {
+            word.reverse();
+        }
+    }
+    glib::Bytes::from_owned(LeBytes(values))
+}
+
+impl<T: bytemuck::Pod> AsRef<[u8]> for LeBytes<T> {
+    fn as_ref(&self) -> &[u8] {
+        bytemuck::cast_slice(&self.0)
+    }
+}
