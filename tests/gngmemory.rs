@@ -1504,15 +1504,10 @@ fn absurd_pose_metas_are_refused_with_a_warning_and_learning_goes_on() {
     common::init();
     let dir = scratch_dir();
     let model = dir.join("forged.gng");
-    let mut h = gst_check::Harness::new_parse(&format!(
-        "colorhist ! gngmemory mode=learn model-location=\"{}\"",
+    let (mut h, bus) = harness(&format!(
+        "mode=learn model-location=\"{}\"",
         model.display()
     ));
-    h.set_src_caps_str(&format!(
-        "video/x-raw,format=RGB,width={W},height={H},framerate=10/1"
-    ));
-    let bus = gst::Bus::new();
-    h.element().unwrap().set_bus(Some(&bus));
     let room = Room::new(5);
     let good = PoseMeta {
         x: 0.5,
