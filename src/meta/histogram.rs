@@ -103,37 +103,6 @@ impl fmt::Debug for Counts {
     }
 }
 
-/// Σ `values` in u64, in eight lanes, which the compiler keeps in vectors (a single running
-/// sum was a widening add at a time); with AVX2's wider vectors when the CPU has them.
-fn sum_u32(values: &[u32]) -> u64 {
-    #[cfg(target_arch = "x86_64")]
-    if crate::core::simd::has_avx2() {
-        // SAFETY: `has_avx2` is true only when the CPU has AVX2.
-        return unsafe { sum_u32_avx2(values) };
-    }
-    sum_u32_generic(values)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn sum_u32_avx2(values: &[u32]) -> u64 {
-    sum_u32_generic(values)
-}
-
-#[inline(always)]
-fn sum_u32_generic(values: &[u32]) -> u64 {
-    const LANES: usize = 8;
-    let mut lanes = [0u64; LANES];
-    let mut groups = values.chunks_exact(LANES);
-    for g in &mut groups {
-        for (l, &v) in lanes.iter_mut().zip(g) {
-            *l += u64::from(v);
-        }
-    }
-    let tail: u64 = groups.remainder().iter().map(|&v| u64::from(v)).sum();
-    lanes.iter().sum::<u64>() + tail
-}
-
 /// The colour histogram of a frame, as `colorhist` measured it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct HistogramMeta {
@@ -251,7 +220,7 @@ impl HistogramMeta {
             ));
         }
         let counts = Counts::from_words(bytes);
-        let total = sum_u32(&counts);
+        let total = crate::core::histogram::total_count(&counts);
         if total != pixels {
             return Err(meta_error(
                 m,
@@ -264,27 +233,5 @@ impl HistogramMeta {
             counts,
             gain,
         }))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_counts_are_summed_whole_past_u32_and_in_any_length() {
-        // Lengths about the lanes' eight, and counts whose sum overflows u32.
-        for len in [0usize, 1, 7, 8, 9, 15, 16, 17, 1003] {
-            let values: Vec<u32> = (0..len as u32)
-                .map(|i| u32::MAX - i.wrapping_mul(2_654_435_761))
-                .collect();
-            let want: u64 = values.iter().map(|&v| u64::from(v)).sum();
-            assert_eq!(sum_u32(&values), want, "{len} counts");
-            assert_eq!(
-                sum_u32_generic(&values),
-                want,
-                "{len} counts, without vectors"
-            );
-        }
     }
 }

@@ -214,7 +214,7 @@ impl DenseWeights {
         DenseWeights {
             dim,
             data,
-            avx2: crate::simd::has_avx2(),
+            avx2: crate::simd::level().avx2(),
         }
     }
 

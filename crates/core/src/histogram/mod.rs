@@ -642,9 +642,57 @@ fn count_strip<'a, const L: usize>(
     }
 }
 
+/// Σ `values` in u64 (a histogram's counts: the pixels it counted), in eight lanes, which the compiler keeps in vectors (a single running
+/// sum was a widening add at a time); with AVX2's wider vectors when the CPU has them.
+pub fn total_count(values: &[u32]) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::level().avx2() {
+        // SAFETY: the level is AVX2 only when the CPU has it.
+        return unsafe { total_count_avx2(values) };
+    }
+    total_count_generic(values)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn total_count_avx2(values: &[u32]) -> u64 {
+    total_count_generic(values)
+}
+
+#[inline(always)]
+fn total_count_generic(values: &[u32]) -> u64 {
+    const LANES: usize = 8;
+    let mut lanes = [0u64; LANES];
+    let mut groups = values.chunks_exact(LANES);
+    for g in &mut groups {
+        for (l, &v) in lanes.iter_mut().zip(g) {
+            *l += u64::from(v);
+        }
+    }
+    let tail: u64 = groups.remainder().iter().map(|&v| u64::from(v)).sum();
+    lanes.iter().sum::<u64>() + tail
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_counts_are_summed_whole_past_u32_and_in_any_length() {
+        // Lengths about the lanes' eight, and counts whose sum overflows u32.
+        for len in [0usize, 1, 7, 8, 9, 15, 16, 17, 1003] {
+            let values: Vec<u32> = (0..len as u32)
+                .map(|i| u32::MAX - i.wrapping_mul(2_654_435_761))
+                .collect();
+            let want: u64 = values.iter().map(|&v| u64::from(v)).sum();
+            assert_eq!(total_count(&values), want, "{len} counts");
+            assert_eq!(
+                total_count_generic(&values),
+                want,
+                "{len} counts, without vectors"
+            );
+        }
+    }
 
     #[test]
     fn the_automatic_decimation_is_the_least_that_fits_the_budget() {

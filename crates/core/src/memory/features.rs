@@ -166,8 +166,8 @@ impl NonZero {
             self.counts.resize(room, 0);
         }
         #[cfg(target_arch = "x86_64")]
-        if crate::simd::has_avx2() {
-            // SAFETY: `has_avx2` is true only when the CPU has AVX2.
+        if crate::simd::level().avx2() {
+            // SAFETY: the level is AVX2 only when the CPU has it.
             self.len = unsafe { compact_avx2(counts, &mut self.bins, &mut self.counts) };
             return;
         }
@@ -538,9 +538,9 @@ mod tests {
                     .collect();
                 assert_eq!(got, want, "{len} bins, {density} % held");
                 #[cfg(target_arch = "x86_64")]
-                if crate::simd::has_avx2() {
+                if crate::simd::level().avx2() {
                     let mut vector = (vec![0; len + 8], vec![0; len + 8]);
-                    // SAFETY: `has_avx2`.
+                    // SAFETY: the level is AVX2 only when the CPU has it.
                     let m = unsafe { compact_avx2(&counts, &mut vector.0, &mut vector.1) };
                     assert_eq!(
                         (&vector.0[..m], &vector.1[..m]),

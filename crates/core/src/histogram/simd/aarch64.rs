@@ -243,11 +243,11 @@ mod tests {
     use crate::colour::{YuvMatrix, YuvRange};
 
     // What each kernel gives is checked in `simd`'s tests, through the set a CPU runs; here,
-    // that the set is NEON's unless forced, and that each kernel does every pixel that fills
+    // that the CPU has NEON, and that each kernel does every pixel that fills
     // its vectors (the scalar tail would hide one that did none).
     #[test]
     fn each_kernel_does_its_whole_vectors() {
-        assert_eq!(crate::simd::has_neon(), !crate::simd::scalar_forced());
+        assert!(crate::simd::Level::Neon.supported());
         let k = YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Limited);
         let (src, uv) = ([7u8; 300], [128u8; 50]);
         let mut out = [[0u8; 100]; 3];

@@ -15,6 +15,7 @@ pub(crate) mod scalar;
 pub(crate) mod x86_64;
 
 use crate::colour::YuvToRgb;
+use crate::simd::Level;
 
 /// The constants of `Binner::Multiply16` and of the bin index.
 #[derive(Clone, Copy)]
@@ -110,36 +111,36 @@ fn blocks_of(lens: impl IntoIterator<Item = usize>, out: &[&mut [u8]; 3], width:
         / width
 }
 
-/// The kernels a histogrammer runs.
+/// The kernels a histogrammer runs: those of one level (`core::simd`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Kernels {
-    avx2: bool,
-    ssse3: bool,
-    neon: bool,
+    level: Level,
 }
 
 impl Kernels {
-    /// The fastest set this CPU runs, unless the scalar one is forced.
+    /// The process's level: the fastest set this CPU runs, unless capped.
     pub fn detect() -> Self {
-        Kernels {
-            avx2: crate::simd::has_avx2(),
-            ssse3: crate::simd::has_ssse3(),
-            neon: crate::simd::has_neon(),
-        }
+        Self::at(crate::simd::level())
     }
 
     /// The scalar set alone.
     pub fn scalar() -> Self {
-        Kernels {
-            avx2: false,
-            ssse3: false,
-            neon: false,
-        }
+        Self::at(Level::Scalar)
+    }
+
+    /// The set of `level`, which the CPU must run (`Level::supported`).
+    pub fn at(level: Level) -> Self {
+        assert!(level.supported(), "this CPU has no {}", level.name());
+        Kernels { level }
+    }
+
+    pub fn level(&self) -> Level {
+        self.level
     }
 
     /// Whether the AVX2 set runs (the counting loops are then compiled for it too).
     pub fn avx2(&self) -> bool {
-        self.avx2
+        self.level.avx2()
     }
 
     /// Splits 3-byte pixels into three planes; `offsets` gives the byte of each plane within
@@ -149,20 +150,20 @@ impl Kernels {
         let mut done = 0;
         #[cfg(target_arch = "x86_64")]
         {
-            if self.avx2 {
+            if self.level.avx2() {
                 // SAFETY: `avx2` is set only when the CPU has AVX2.
                 done = unsafe {
                     x86_64::deinterleave3_avx2(row, offsets, [&mut *r, &mut *g, &mut *b])
                 };
             }
-            if self.ssse3 {
+            if self.level.ssse3() {
                 let planes = [&mut r[done..], &mut g[done..], &mut b[done..]];
                 // SAFETY: `ssse3` is set only when the CPU has SSSE3.
                 done += unsafe { x86_64::deinterleave3(&row[done * 3..], offsets, planes) };
             }
         }
         #[cfg(target_arch = "aarch64")]
-        if self.neon {
+        if self.level.neon() {
             // SAFETY: `neon` is set only when the CPU has NEON.
             done = unsafe { aarch64::deinterleave3(row, offsets, [&mut *r, &mut *g, &mut *b]) };
         }
@@ -174,12 +175,12 @@ impl Kernels {
         #[allow(unused_mut)]
         let mut done = 0;
         #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
+        if self.level.avx2() {
             // SAFETY: `avx2` is set only when the CPU has AVX2.
             done = unsafe { x86_64::yuv_to_rgb(k, yuv, [&mut *r, &mut *g, &mut *b]) };
         }
         #[cfg(target_arch = "aarch64")]
-        if self.neon {
+        if self.level.neon() {
             // SAFETY: `neon` is set only when the CPU has NEON.
             done = unsafe { aarch64::yuv_to_rgb(k, yuv, [&mut *r, &mut *g, &mut *b]) };
         }
@@ -196,14 +197,14 @@ impl Kernels {
         [r, g, b]: [&mut [u8]; 3],
     ) -> Option<()> {
         #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
+        if self.level.avx2() {
             // SAFETY: `avx2` is set only when the CPU has AVX2.
             let done = unsafe { x86_64::yuv420_to_rgb(k, y, chroma, [&mut *r, &mut *g, &mut *b]) };
             scalar::yuv420_to_rgb(k, y, chroma, [r, g, b], done);
             return Some(());
         }
         #[cfg(target_arch = "aarch64")]
-        if self.neon {
+        if self.level.neon() {
             // SAFETY: `neon` is set only when the CPU has NEON.
             let done = unsafe { aarch64::yuv420_to_rgb(k, y, chroma, [&mut *r, &mut *g, &mut *b]) };
             scalar::yuv420_to_rgb(k, y, chroma, [r, g, b], done);
@@ -221,12 +222,12 @@ impl Kernels {
         #[allow(unused_mut)]
         let mut done = 0;
         #[cfg(target_arch = "x86_64")]
-        if self.ssse3 {
+        if self.level.ssse3() {
             // SAFETY: `ssse3` is set only when the CPU has SSSE3.
             done = unsafe { x86_64::gather(gather, src, out) };
         }
         #[cfg(target_arch = "aarch64")]
-        if self.neon {
+        if self.level.neon() {
             // SAFETY: `neon` is set only when the CPU has NEON.
             done = unsafe { aarch64::gather(gather, src, out) };
         }
@@ -238,12 +239,12 @@ impl Kernels {
         #[allow(unused_mut)]
         let mut done = 0;
         #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
+        if self.level.avx2() {
             // SAFETY: `avx2` is set only when the CPU has AVX2.
             done = unsafe { x86_64::bin16(k, channels, out) };
         }
         #[cfg(target_arch = "aarch64")]
-        if self.neon {
+        if self.level.neon() {
             // SAFETY: `neon` is set only when the CPU has NEON.
             done = unsafe { aarch64::bin16(k, channels, out) };
         }
@@ -340,37 +341,41 @@ mod tests {
             state ^= state << 17;
             state
         };
-        let kernels = [Kernels::detect(), Kernels::scalar()];
+        let scalar = Kernels::scalar();
         for width in [1usize, 15, 16, 33, 97, 200] {
             let row: Vec<u8> = (0..width * 3).map(|_| word() as u8).collect();
-            let mut out = [
-                [vec![0u8; width], vec![0u8; width], vec![0u8; width]],
-                [vec![0u8; width], vec![0u8; width], vec![0u8; width]],
-            ];
-            for (k, o) in kernels.iter().zip(&mut out) {
-                let [r, g, b] = o;
-                k.deinterleave3(&row, [2, 1, 0], [r, g, b]);
-            }
-            assert_eq!(out[0], out[1], "width {width}");
-            assert_eq!(out[1][0][0], row[2]);
             let sums: Vec<Vec<u16>> = (0..3)
                 .map(|_| (0..width).map(|_| (word() % 2296) as u16).collect())
                 .collect();
-            for (mul, shift, saturated) in [(40_000u16, 3u16, 2295u16), (65_535, 0, NOT_SATURATED)]
-            {
-                let k16 = Bin16 {
-                    mul,
-                    shift,
-                    top: 9,
-                    saturated,
-                    gr: 100,
-                    gg: 10,
-                };
-                let mut bins = [vec![0u16; width], vec![0u16; width]];
-                for (k, o) in kernels.iter().zip(&mut bins) {
-                    k.bin16(k16, [&sums[0], &sums[1], &sums[2]], o);
+            let planes = |k: &Kernels| {
+                let mut out = [vec![0u8; width], vec![0u8; width], vec![0u8; width]];
+                let [r, g, b] = &mut out;
+                k.deinterleave3(&row, [2, 1, 0], [r, g, b]);
+                out
+            };
+            let want = planes(&scalar);
+            assert_eq!(want[0][0], row[2]);
+            // Every level this CPU has: at SSSE3 its own kernels, at AVX2 AVX2's then SSSE3's
+            // on what is left.
+            for kernels in crate::simd::levels().map(Kernels::at) {
+                assert_eq!(planes(&kernels), want, "{kernels:?} width {width}");
+                for (mul, shift, saturated) in
+                    [(40_000u16, 3u16, 2295u16), (65_535, 0, NOT_SATURATED)]
+                {
+                    let k16 = Bin16 {
+                        mul,
+                        shift,
+                        top: 9,
+                        saturated,
+                        gr: 100,
+                        gg: 10,
+                    };
+                    let mut bins = [vec![0u16; width], vec![0u16; width]];
+                    for (k, o) in [kernels, scalar].iter().zip(&mut bins) {
+                        k.bin16(k16, [&sums[0], &sums[1], &sums[2]], o);
+                    }
+                    assert_eq!(bins[0], bins[1], "{kernels:?} width {width}");
                 }
-                assert_eq!(bins[0], bins[1], "width {width}");
             }
         }
     }
@@ -378,7 +383,7 @@ mod tests {
     #[test]
     fn a_gather_reads_every_strided_sample_and_refuses_what_it_cannot_span() {
         let src: Vec<u8> = (0..1000u32).map(|i| (i * 7 + i / 256) as u8).collect();
-        for kernels in [Kernels::detect(), Kernels::scalar()] {
+        for kernels in crate::simd::levels().map(Kernels::at) {
             for step in 1..=16 {
                 for shift in 0..=1 {
                     for scale in 1..=4 {
@@ -409,8 +414,8 @@ mod tests {
     fn forcing_the_scalar_kernels_chooses_them() {
         if crate::simd::scalar_forced() {
             assert_eq!(Kernels::detect(), Kernels::scalar());
-            assert!(!crate::simd::has_avx2());
         }
+        assert_eq!(Kernels::detect().level(), crate::simd::level());
         assert!(!Kernels::scalar().avx2());
     }
 }

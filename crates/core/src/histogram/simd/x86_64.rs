@@ -363,7 +363,7 @@ mod tests {
     // did none).
     #[test]
     fn each_kernel_does_its_whole_vectors() {
-        if !crate::simd::has_avx2() || !crate::simd::has_ssse3() {
+        if !crate::simd::Level::Avx2.supported() {
             return;
         }
         let k = YuvToRgb::new(YuvMatrix::Bt601, YuvRange::Limited);

@@ -201,8 +201,8 @@ pub(super) fn match_side_by_side(
     strips: &mut [StripMatch],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if crate::simd::has_avx2() {
-        // SAFETY: `has_avx2` is true only when the CPU has AVX2.
+    if crate::simd::level().avx2() {
+        // SAFETY: the level is AVX2 only when the CPU has it.
         return unsafe { match_avx2(side, candidates, units, grid, strips) };
     }
     match_generic(side, candidates, units, grid, strips)
@@ -348,8 +348,8 @@ fn cross<const ROWS: usize>(
     at: usize,
 ) -> [[f32; SIDE_BY_SIDE]; ROWS] {
     #[cfg(target_arch = "x86_64")]
-    if crate::simd::has_avx2() {
-        // SAFETY: `has_avx2` is true only when the CPU has AVX2.
+    if crate::simd::level().avx2() {
+        // SAFETY: the level is AVX2 only when the CPU has it.
         return unsafe { cross_avx2::<ROWS>(bins, deltas, side, at) };
     }
     cross_scalar::<ROWS>(bins, deltas, side, at)
