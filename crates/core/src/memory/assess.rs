@@ -5,8 +5,9 @@
 
 use super::coverage::{self, CoverGrid};
 use super::features::{self, POSE_DIMS, feature_distribution, kl_divergence, pose_features};
-use super::light::{LightMode, LightTracker, PROBE_STEPS, light_ratio, probe_offset, step_of};
-use super::strips::{self, FrameStrip, Grid, Relighting, StripMatch, StripScale, match_strips};
+use super::light::{LightMode, LightTracker, light_ratio, step_of};
+use super::strips::{self, FrameStrip, Grid, StripScale, match_strips};
+use super::workspace::RelitFrom;
 use super::{Assessment, FrameError, Memory, POSE_NEIGHBOURS, Scoring};
 use crate::gng::Weights;
 use crate::pose::Pose;
@@ -147,11 +148,15 @@ impl Memory {
                 expected.iter_mut().for_each(|e| *e /= total);
             }
             None => {
-                let mask = self.features(counts, pixels, None);
+                let axes = self.geometry.axes;
+                let mask = self
+                    .work
+                    .frame
+                    .fill(&self.layout, axes, counts, pixels, None);
                 let [(best, _), _] = self
                     .gng
                     .weights()
-                    .nearest_two(&self.scratch, mask, None)
+                    .nearest_two(&self.work.frame.features, mask, None)
                     .ok_or(FrameError::NoFiniteDistance)?;
                 unit = best;
                 self.gng.weights().decode_hist(unit, &mut dense);
@@ -184,17 +189,15 @@ impl Memory {
         since.is_some_and(|s| self.touched[u].is_some_and(|t| t >= s))
     }
 
-    fn assess_strips(
+    /// The units a frame's strips are matched against, nearest first (in pose, or in
+    /// histogram without a pose; the frame's held bins filled), less those `query` leaves
+    /// out; and the frame's pose features.
+    fn strip_candidates(
         &mut self,
-        counts: &[u32],
         pixels: u64,
         pose: Option<&Pose>,
         query: &StripQuery,
-    ) -> Result<Assessment, FrameError> {
-        let (grid, tolerance, light_mode) = (query.grid, query.tolerance, query.light);
-        let n = self.histogram.bins_per_strip();
-        let cells = grid.cells();
-        self.held.fill(counts);
+    ) -> Result<(Vec<usize>, Option<[f32; POSE_DIMS]>), FrameError> {
         // The units left out are sought too, then dropped.
         let wanted = query.neighbors + query.recent;
         let mut frame_pose = None;
@@ -211,9 +214,10 @@ impl Memory {
             }
             None => {
                 let hist_dims = self.layout.hist_dims;
-                let (x, xn) = self
+                let frame = &mut self.work.frame;
+                let (x, xn) = frame
                     .feature_table
-                    .frame_features(&self.held, pixels, hist_dims);
+                    .frame_features(&frame.held, pixels, hist_dims);
                 self.gng.weights().nearest_in_histogram(x, xn, wanted)
             }
         };
@@ -224,93 +228,84 @@ impl Memory {
         if candidates.is_empty() {
             return Err(FrameError::NoFiniteDistance);
         }
+        Ok((candidates, frame_pose))
+    }
+
+    fn assess_strips(
+        &mut self,
+        counts: &[u32],
+        pixels: u64,
+        pose: Option<&Pose>,
+        query: &StripQuery,
+    ) -> Result<Assessment, FrameError> {
+        let (grid, tolerance, light_mode) = (query.grid, query.tolerance, query.light);
+        let n = self.histogram.bins_per_strip();
+        let cells = grid.cells();
+        self.work.frame.held.fill(counts);
+        let (candidates, frame_pose) = self.strip_candidates(pixels, pose, query)?;
         let scale = StripScale {
             alpha: features::strip_smoothing(cells),
             strip_pixels: pixels as f64 / cells as f64,
             bins: n,
         };
-        self.strip_cache
-            .fill(self.gng.weights(), &candidates, &scale);
-        // Each strip of the frame, made once for every comparison below. They borrow the
-        // frame's held bins, taken out of the memory (whose methods below borrow it whole) and
-        // put back at the end.
-        let held = std::mem::take(&mut self.held);
-        let table = self.plogp.for_alpha(scale.alpha);
-        let frame = FrameStrip::cells(counts, &held, &scale, table);
+        let units = self.gng.weights();
+        let bins = self.histogram.bins as usize;
+        let (frame_scratch, work) = (&mut self.work.frame, &mut self.work.matching);
+        work.strip_cache.fill(units, &candidates, &scale);
+        // Each strip of the frame, made once for every comparison below, borrowing the frame's
+        // part of the workspace while the matching's is used.
+        let table = frame_scratch.plogp.for_alpha(scale.alpha);
+        let frame = FrameStrip::cells(counts, &frame_scratch.held, &scale, table);
         if strips::side_by_side(grid.shift) {
-            self.side.fill(&frame, &grid);
+            work.side.fill(&frame, &grid);
         }
-        let mut strips = match_strips(&frame, &self.side, &candidates, &self.strip_cache, &grid);
+        let mut strips = match_strips(&frame, &work.side, &candidates, &work.strip_cache, &grid);
+        let from = RelitFrom {
+            units,
+            scale: &scale,
+            bins_per_channel: bins,
+        };
         let mut light = 1.0;
         match light_mode {
             LightMode::Off => {}
             LightMode::Upstream { gain } => {
                 // The frame was scaled by `gain` upstream: the light it shows over the memory,
                 // over that gain, is the scene's; the gain to ask for next is its inverse.
-                let shown = self.probe_light(&frame, &mut strips, &grid, &scale);
+                let shown = work.probe_light(from, &frame, &mut strips, &grid);
                 light = self
                     .light
                     .follow((shown / gain.to_f64()).clamp(1.0 - tolerance, 1.0 + tolerance));
             }
             LightMode::Relight => {
-                let mut matched = std::mem::take(&mut self.matched);
-                self.match_distributions(&strips, &mut matched);
+                work.match_distributions(units, n, &strips);
                 // When the frame's light differs from the memory's by a step or more, each
                 // strip is also matched against the strips relit to it, and keeps the better
                 // match.
-                let ratio = light_ratio(counts, &matched, self.histogram.bins as usize, tolerance);
-                self.matched = matched;
+                let ratio = light_ratio(counts, &work.matched, bins, tolerance);
                 light = self.light.update(ratio);
                 if light != 1.0 {
-                    self.match_relit(&frame, &mut strips, &grid, step_of(light), &scale);
+                    work.match_relit(from, &frame, &mut strips, &grid, step_of(light));
                 }
             }
         }
-        // Each strip's expectation is its best match (relit when matched so), holding the
-        // strip's pixels.
         let mut expected = Vec::with_capacity(self.layout.hist_dims);
-        let bins = self.histogram.bins as usize;
-        for (i, (m, f)) in strips.iter().zip(&frame).enumerate() {
-            // The next cell's match comes into the caches while this one's is written.
-            if let Some(next) = strips.get(i + 1) {
-                let (units, step) = (self.gng.weights(), step_of(next.light));
-                self.relit
-                    .get(units, next.unit, next.strip, step, bins, &scale)
-                    .prefetch_expectation();
-            }
-            self.relit
-                .get(
-                    self.gng.weights(),
-                    m.unit,
-                    m.strip,
-                    step_of(m.light),
-                    bins,
-                    &scale,
-                )
-                .push_expectation(f.pixels as f64, n, &mut expected);
-        }
+        work.expectations(from, &strips, &frame, &mut expected);
         debug_assert_eq!(expected.len(), self.layout.hist_dims);
-        drop(frame);
-        self.held = held;
         // What the nearby units saw of the frame; without a pose, nothing tells, and every
         // cell is judged.
         let mut coverage = Vec::with_capacity(cells);
         match frame_pose {
             Some(q) => {
-                let units = self.gng.weights();
-                self.coverage.cells(
-                    &q,
-                    candidates.iter().map(|&u| units.pose(u)),
-                    &self.layout,
-                    &self.geometry,
-                    CoverGrid {
-                        columns: grid.columns,
-                        rows: grid.rows,
-                        shift: grid.shift,
-                        vertical_shift: grid.vertical_shift,
-                    },
-                    &mut coverage,
-                );
+                let cover = CoverGrid {
+                    columns: grid.columns,
+                    rows: grid.rows,
+                    shift: grid.shift,
+                    vertical_shift: grid.vertical_shift,
+                };
+                let seen = candidates.iter().map(|&u| units.pose(u));
+                let (layout, geometry) = (&self.layout, &self.geometry);
+                work.coverage
+                    .cells(&q, seen, layout, geometry, cover, &mut coverage);
             }
             None => coverage.resize(cells, 1.0),
         }
@@ -330,79 +325,6 @@ impl Memory {
             explored: coverage::explored_share(&coverage),
             coverage,
         })
-    }
-
-    /// Each strip of the frame against the strips near it (`Grid::near`) of the unit it
-    /// matched, relit to light step `step`; a better match replaces the strip's.
-    fn match_relit(
-        &mut self,
-        frame: &[FrameStrip],
-        strips: &mut [StripMatch],
-        grid: &Grid,
-        step: i32,
-        scale: &StripScale,
-    ) {
-        let mut relit = Relighting {
-            cache: &mut self.relit,
-            units: self.gng.weights(),
-            scale,
-            bins_per_channel: self.histogram.bins as usize,
-            step,
-        };
-        strips::match_relit(frame, &self.side, strips, grid, &mut relit);
-    }
-
-    /// The light the frame shows relative to the memory, within 1 ± `PROBE_STEPS` %: each
-    /// strip's match (its unit, the strips near it) is tried relit `PROBE_STEPS`
-    /// steps darker and brighter, and a parabola through the three sums of the strips' scores
-    /// (the lowest three quarters of them, so that a changed strip does not pull) has its
-    /// lowest point there. Relighting spreads a strip's colours over the neighbouring bins,
-    /// more of them upwards than downwards, so each relit score is first lessened by that
-    /// spreading's own cost (the memory's strip against itself relit), without which the
-    /// estimate leans dark. A relit match better than a strip's own replaces it.
-    fn probe_light(
-        &mut self,
-        frame: &[FrameStrip],
-        strips: &mut [StripMatch],
-        grid: &Grid,
-        scale: &StripScale,
-    ) -> f64 {
-        let kept = (strips.len() * 3).div_ceil(4);
-        let total = |scores: &mut Vec<f64>| {
-            scores.sort_by(f64::total_cmp);
-            scores[..kept].iter().sum::<f64>()
-        };
-        let bins = self.histogram.bins as usize;
-        let mut sums = [0.0; 3];
-        let mut own: Vec<f64> = strips.iter().map(|m| m.score).collect();
-        sums[1] = total(&mut own);
-        for (side, step) in [(0, -PROBE_STEPS), (2, PROBE_STEPS)] {
-            let mut probed: Vec<StripMatch> = strips
-                .iter()
-                .map(|m| StripMatch {
-                    score: f64::INFINITY,
-                    ..*m
-                })
-                .collect();
-            self.match_relit(frame, &mut probed, grid, step, scale);
-            let mut scores: Vec<f64> = probed
-                .iter()
-                .map(|m| {
-                    m.score
-                        - self
-                            .relit
-                            .get(self.gng.weights(), m.unit, m.strip, step, bins, scale)
-                            .spread
-                })
-                .collect();
-            sums[side] = total(&mut scores);
-            for (m, p) in strips.iter_mut().zip(&probed) {
-                if p.score < m.score {
-                    *m = *p;
-                }
-            }
-        }
-        probe_offset(sums)
     }
 
     /// Forgets the light of the frames assessed so far (after a seek, say).

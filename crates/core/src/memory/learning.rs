@@ -2,35 +2,12 @@
 // Learning one frame: its features, the candidates among which growth seeks its best units
 // (those nearest in pose), the network's step, and the memory's per-unit data following it.
 
-use std::ops::Range;
-
-use super::features::{POSE_DIMS, pose_features};
+use super::features::POSE_DIMS;
 use super::growth::Growth;
 use super::{FrameError, LEARN_CANDIDATES, LearnReport, Memory};
 use crate::pose::Pose;
 
 impl Memory {
-    /// The feature vector of a frame into the scratch buffer; returns the dimensions it fills.
-    pub(super) fn features(
-        &mut self,
-        counts: &[u32],
-        pixels: u64,
-        pose: Option<&Pose>,
-    ) -> Range<usize> {
-        self.held.fill(counts);
-        let layout = self.layout;
-        self.feature_table
-            .features(&self.held, pixels, &mut self.scratch[layout.hist_range()]);
-        match pose {
-            Some(pose) => {
-                let axes = self.geometry.axes;
-                pose_features(pose, &layout, axes, &mut self.scratch[layout.pose_range()]);
-                0..layout.dim()
-            }
-            None => layout.hist_range(),
-        }
-    }
-
     /// Learns from one frame. Frames without a pose train the histogram part only. A frame
     /// that cannot be learnt leaves the memory as it was.
     pub fn learn(
@@ -51,11 +28,15 @@ impl Memory {
         pose: Option<&Pose>,
         now: Option<u64>,
     ) -> Result<LearnReport, FrameError> {
-        let mask = self.features(counts, pixels, pose);
-        if !self.scratch[mask.clone()].iter().all(|v| v.is_finite()) {
+        let axes = self.geometry.axes;
+        let mask = self
+            .work
+            .frame
+            .fill(&self.layout, axes, counts, pixels, pose);
+        let x = &self.work.frame.features;
+        if !x[mask.clone()].iter().all(|v| v.is_finite()) {
             return Err(FrameError::FeaturesNotFinite);
         }
-        let x = std::mem::take(&mut self.scratch);
         let candidates = match pose {
             Some(_) if !self.gng.is_empty() => {
                 let q: [f32; POSE_DIMS] = std::array::from_fn(|k| x[self.layout.hist_dims + k]);
@@ -68,23 +49,18 @@ impl Memory {
             }
             _ => None,
         };
+        let x = &self.work.frame.features;
         let before = self.gng.len();
         let step = match self.growth {
-            Growth::Gng => self.gng.learn_gng(&x, mask.clone(), None),
+            Growth::Gng => self.gng.learn_gng(x, mask.clone(), None),
             growth @ Growth::Gwr { .. } => {
                 let norm2: f32 = x[self.layout.hist_range()].iter().map(|v| v * v).sum();
                 let t = growth.insertion_distance(norm2).unwrap_or(f32::INFINITY);
                 self.gng
-                    .learn_gwr(&x, mask.clone(), candidates.as_deref(), t)
+                    .learn_gwr(x, mask.clone(), candidates.as_deref(), t)
             }
         };
-        let step = match step {
-            Ok(step) => step,
-            Err(e) => {
-                self.scratch = x;
-                return Err(e.into());
-            }
-        };
+        let step = step?;
         self.follow(&step, before);
         if let Some(now) = now {
             for u in [step.winner, step.input_unit] {
@@ -103,14 +79,14 @@ impl Memory {
                     .wanted(step.input_unit, step.input_unit_moved))
             .then_some((step.input_unit, step.input_unit_moved)),
         };
+        let x = &self.work.frame.features;
         match &mut self.previous {
             Some((prev, prev_mask)) => {
-                prev.copy_from_slice(&x);
+                prev.copy_from_slice(x);
                 *prev_mask = mask;
             }
             None => self.previous = Some((x.clone(), mask)),
         }
-        self.scratch = x;
         report.merged = self.keep_within_budget();
         if report.merged > 0 {
             report.thumbnail_due = None;

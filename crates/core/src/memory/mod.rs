@@ -20,21 +20,23 @@ pub mod pose_index;
 pub mod strips;
 pub mod thumbnails;
 pub mod units;
+mod workspace;
 
 use std::ops::Range;
 
 use crate::gng::{Gng, GngParams, SplitMix, StepReport, UnitState};
 use crate::histogram::HistogramParams;
 use calibration::{ThresholdRule, UnitCalibration};
-use coverage::{Coverage, ViewGeometry};
+use coverage::ViewGeometry;
 pub use error::FrameError;
-use features::{FeatureLayout, FeatureTable, NonZero, POSE_DIMS};
+use features::{FeatureLayout, POSE_DIMS};
 use growth::Growth;
 use light::LightTracker;
 use pose_index::PoseIndex;
-use strips::{PlogpTable, RelitCache, SideBySide, StripCache, StripMatch};
+use strips::StripMatch;
 use thumbnails::Thumbnails;
 use units::Units;
+use workspace::Workspace;
 
 /// Units blended into the expected histogram when querying by pose (the paper's scoring).
 pub const POSE_NEIGHBOURS: usize = 3;
@@ -154,21 +156,11 @@ pub struct Memory {
     // Units inserted since the index was built.
     unindexed: Vec<usize>,
     stale_steps: u32,
-    scratch: Vec<f32>,
-    // The bins of the last frame that hold something.
-    held: NonZero,
-    feature_table: FeatureTable,
-    plogp: PlogpTable,
-    // The distributions of a frame's strips' matches, strip after strip (reused).
-    matched: Vec<f64>,
-    // The frame's strips side by side, for the strip match.
-    side: SideBySide,
     // The last frame learnt: its features and the dimensions it has.
     previous: Option<(Vec<f32>, Range<usize>)>,
-    strip_cache: StripCache,
-    relit: RelitCache,
     light: LightTracker,
-    coverage: Coverage,
+    // Scratch space and caches, none of it saved (`workspace`).
+    work: Workspace,
     budget: Option<usize>,
     merges: u64,
     rng: SplitMix,
@@ -211,12 +203,7 @@ impl Memory {
         Memory {
             histogram,
             layout,
-            scratch: vec![0.0; layout.dim()],
-            held: NonZero::default(),
-            feature_table: FeatureTable::default(),
-            plogp: PlogpTable::default(),
-            matched: Vec::new(),
-            side: SideBySide::default(),
+            work: Workspace::new(layout),
             thresholds: vec![f32::NAN; gng.len()],
             gng,
             growth,
@@ -230,10 +217,7 @@ impl Memory {
             unindexed: Vec::new(),
             stale_steps: 0,
             previous: None,
-            strip_cache: StripCache::default(),
-            relit: RelitCache::default(),
             light: LightTracker::default(),
-            coverage: Coverage::default(),
             budget: None,
             merges: 0,
             rng: SplitMix(0x006e_6f76_656c_7479),
@@ -301,7 +285,7 @@ impl Memory {
 
     /// Bytes of the caches: the scoring's, and the dense copies of the units being learnt.
     pub fn cache_bytes(&self) -> usize {
-        self.strip_cache.heap_bytes() + self.gng.weights().learning_bytes()
+        self.work.cache_bytes() + self.gng.weights().learning_bytes()
     }
 
     pub fn calibration(&self) -> &[UnitCalibration] {
@@ -324,10 +308,7 @@ impl Memory {
     /// Per-unit data follows a learning step (taken from `before` units): caches of the units
     /// that moved are dropped, units appended get an empty calibration, removals are followed.
     fn follow(&mut self, step: &StepReport, before: usize) {
-        for &u in &step.moved {
-            self.strip_cache.invalidate(u);
-        }
-        self.relit.invalidate(&step.moved);
+        self.work.invalidate(&step.moved);
         let appended = self.gng.len() + step.removed.len() - before;
         for _ in 0..appended {
             self.calibration.push(UnitCalibration::default());
@@ -346,10 +327,10 @@ impl Memory {
             self.touched.swap_remove(removed);
             self.thresholds.swap_remove(removed);
             self.thumbnails.swap_remove(removed);
-            self.strip_cache.swap_remove(removed, units_before);
+            self.work.swap_remove(removed, units_before);
         }
         if !step.removed.is_empty() {
-            self.relit.clear();
+            self.work.clear_relit();
             self.index = None;
             self.unindexed.clear();
         }
@@ -401,12 +382,11 @@ impl Memory {
                 .map(|(u, _)| u)
                 .collect()
         } else {
-            self.scratch.copy_from_slice(&x);
-            let hist = self.layout.hist_range();
-            let norm2 = self.scratch[hist.clone()].iter().map(|v| v * v).sum();
+            let hist = &x[self.layout.hist_range()];
+            let norm2 = hist.iter().map(|v| v * v).sum();
             self.gng
                 .weights()
-                .nearest_in_histogram(&self.scratch[hist], norm2, MERGE_CANDIDATES)
+                .nearest_in_histogram(hist, norm2, MERGE_CANDIDATES)
         };
         let units = self.gng.weights();
         let dim = units.dim();

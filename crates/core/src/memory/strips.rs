@@ -16,7 +16,6 @@
 
 use std::collections::HashMap;
 
-use super::Memory;
 use super::features::{Held, NonZero, feature_mass, normalise};
 use super::light::{light_of, relight_sparse};
 use super::units::Units;
@@ -802,18 +801,6 @@ pub fn match_relit(
                     light,
                 };
             }
-        }
-    }
-}
-
-impl Memory {
-    /// The distributions of the strips' matches, as learnt, strip after strip into `out`: for
-    /// the light (`LightMode::Relight`).
-    pub(super) fn match_distributions(&self, strips: &[StripMatch], out: &mut Vec<f64>) {
-        let n = self.histogram.bins_per_strip();
-        out.resize(strips.len() * n, 0.0);
-        for (m, e) in strips.iter().zip(out.chunks_exact_mut(n)) {
-            strip_distribution(self.gng.weights(), m.unit, m.strip, e);
         }
     }
 }
