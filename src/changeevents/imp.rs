@@ -20,7 +20,8 @@ use crate::changeoverlay::ROI_TYPE;
 use crate::core::events::{
     EventSettings, EventTracker, Notice, NoticeKind, Observation, Rect, Times,
 };
-use crate::meta::{PoseMeta, ReferenceMeta, ScoreMeta};
+use crate::core::pose::Pose;
+use crate::meta::{MetaError, PoseMeta, ReferenceMeta, ScoreMeta};
 use crate::video::RawVideo;
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
@@ -328,29 +329,7 @@ impl BaseTransformImpl for ChangeEvents {
         if s.mqtt_broker.as_deref().is_some_and(|b| !b.is_empty()) {
             check_name("mqtt-prefix", &s.mqtt_prefix, true)?;
         }
-        let journal = match s.location.as_deref() {
-            None | Some("") => None,
-            Some(l) => {
-                let path = PathBuf::from(l);
-                let file = std::fs::OpenOptions::new()
-                    .create(true)
-                    .append(true)
-                    .open(&path)
-                    .map_err(|e| {
-                        gst::error_msg!(
-                            gst::ResourceError::OpenWrite,
-                            (
-                                "Cannot append events to \"{}\": {}; set `location` to a \
-                                 file in a directory that exists and can be written",
-                                path.display(),
-                                e
-                            ),
-                            ["{e:?}"]
-                        )
-                    })?;
-                Some((path, BufWriter::new(file)))
-            }
-        };
+        let journal = open_journal(s.location.as_deref())?;
         let mqtt = match s.mqtt_broker.as_deref() {
             None | Some("") => None,
             Some(url) => {
@@ -464,47 +443,13 @@ impl BaseTransformImpl for ChangeEvents {
 
     fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
         let events = self.settings.lock().unwrap().events;
-        let score = ScoreMeta::read(buf);
-        // A malformed pose or reference meta leaves the event without it, said once.
-        let mut malformed = None;
-        let pose = PoseMeta::read(buf)
-            .map_err(|e| malformed = Some(e))
-            .ok()
-            .flatten()
-            .map(|p| p.pose());
-        let reference = ReferenceMeta::read(buf)
-            .map_err(|e| malformed = Some(e))
-            .ok()
-            .flatten()
-            .map(|r| std::sync::Arc::<[u8]>::from(r.jpeg));
-        let regions: Vec<Rect> = buf
-            .iter_meta::<gst_video::VideoRegionOfInterestMeta>()
-            .filter(|m| m.roi_type() == ROI_TYPE)
-            .map(|m| {
-                let (x, y, width, height) = m.rect();
-                Rect {
-                    x,
-                    y,
-                    width,
-                    height,
-                }
-            })
-            .collect();
+        let FrameMetas {
+            score,
+            pose,
+            reference,
+            regions,
+        } = self.frame_metas(buf);
         let times = self.times_of(buf);
-
-        // Posted before the state is locked: a bus handler may read a property that locks it.
-        if let Some(e) = malformed
-            && !self.warned_meta.swap(true, Ordering::Relaxed)
-        {
-            gst::element_imp_warning!(
-                self,
-                gst::StreamError::Format,
-                (
-                    "Ignoring a meta: {}; events go on without it (said once)",
-                    e
-                )
-            );
-        }
         let mut guard = self.state.lock().unwrap();
         let state = guard.as_mut().ok_or(gst::FlowError::Flushing)?;
         state.tracker.set_settings(events);
@@ -548,22 +493,7 @@ impl BaseTransformImpl for ChangeEvents {
         let (ends, rest): (Vec<&Notice>, Vec<&Notice>) =
             notices.iter().partition(|n| n.kind == NoticeKind::End);
         ends.iter().for_each(|n| snapshot(state, n));
-        // Copied only when a snapshot can be made of it (raw video).
-        if let (Some(snapshots), Some(open), true) = (
-            state.snapshots.as_mut(),
-            state.tracker.open(),
-            state.video.is_some(),
-        ) && open.peak.timestamp == observation.times.timestamp
-            && open.last.timestamp == observation.times.timestamp
-            && let Ok(copy) = buf.copy_deep()
-        {
-            snapshots.peak = Some(Peak {
-                buffer: copy,
-                regions: regions.clone(),
-                reference: reference.clone(),
-            });
-            snapshots.handed = false;
-        }
+        keep_peak(state, buf, &observation, &regions, &reference);
         rest.iter().for_each(|n| snapshot(state, n));
         if notices.is_empty() {
             return Ok(gst::FlowSuccess::Ok);
@@ -578,7 +508,119 @@ impl BaseTransformImpl for ChangeEvents {
     }
 }
 
+/// The journal of events `location` names, opened to append; none without one.
+fn open_journal(
+    location: Option<&str>,
+) -> Result<Option<(PathBuf, BufWriter<std::fs::File>)>, gst::ErrorMessage> {
+    Ok(match location {
+        None | Some("") => None,
+        Some(l) => {
+            let path = PathBuf::from(l);
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&path)
+                .map_err(|e| {
+                    gst::error_msg!(
+                        gst::ResourceError::OpenWrite,
+                        (
+                            "Cannot append events to \"{}\": {}; set `location` to a \
+                             file in a directory that exists and can be written",
+                            path.display(),
+                            e
+                        ),
+                        ["{e:?}"]
+                    )
+                })?;
+            Some((path, BufWriter::new(file)))
+        }
+    })
+}
+
+/// What a frame brings an event.
+struct FrameMetas {
+    score: Result<Option<ScoreMeta>, MetaError>,
+    pose: Option<Pose>,
+    reference: Option<std::sync::Arc<[u8]>>,
+    regions: Vec<Rect>,
+}
+
+/// Keeps a copy of `buf` when it is the peak of the event now open, for the event's snapshot
+/// (only when a snapshot can be made of it: raw video).
+fn keep_peak(
+    state: &mut State,
+    buf: &gst::BufferRef,
+    observation: &Observation<'_>,
+    regions: &[Rect],
+    reference: &Option<std::sync::Arc<[u8]>>,
+) {
+    if let (Some(snapshots), Some(open), true) = (
+        state.snapshots.as_mut(),
+        state.tracker.open(),
+        state.video.is_some(),
+    ) && open.peak.timestamp == observation.times.timestamp
+        && open.last.timestamp == observation.times.timestamp
+        && let Ok(copy) = buf.copy_deep()
+    {
+        snapshots.peak = Some(Peak {
+            buffer: copy,
+            regions: regions.to_vec(),
+            reference: reference.clone(),
+        });
+        snapshots.handed = false;
+    }
+}
+
 impl ChangeEvents {
+    /// The metas of `buf` an event takes: its score, pose, reference and the regions
+    /// changeoverlay found. A malformed pose or reference meta leaves the event without it,
+    /// said once (posted before the state is locked: a bus handler may read a property that
+    /// locks it).
+    fn frame_metas(&self, buf: &gst::BufferRef) -> FrameMetas {
+        let mut malformed = None;
+        let pose = PoseMeta::read(buf)
+            .map_err(|e| malformed = Some(e))
+            .ok()
+            .flatten()
+            .map(|p| p.pose());
+        let reference = ReferenceMeta::read(buf)
+            .map_err(|e| malformed = Some(e))
+            .ok()
+            .flatten()
+            .map(|r| std::sync::Arc::<[u8]>::from(r.jpeg));
+        let regions: Vec<Rect> = buf
+            .iter_meta::<gst_video::VideoRegionOfInterestMeta>()
+            .filter(|m| m.roi_type() == ROI_TYPE)
+            .map(|m| {
+                let (x, y, width, height) = m.rect();
+                Rect {
+                    x,
+                    y,
+                    width,
+                    height,
+                }
+            })
+            .collect();
+        if let Some(e) = malformed
+            && !self.warned_meta.swap(true, Ordering::Relaxed)
+        {
+            gst::element_imp_warning!(
+                self,
+                gst::StreamError::Format,
+                (
+                    "Ignoring a meta: {}; events go on without it (said once)",
+                    e
+                )
+            );
+        }
+        FrameMetas {
+            score: ScoreMeta::read(buf),
+            pose,
+            reference,
+            regions,
+        }
+    }
+
     /// The buffer's timestamp with its stream and running time; `None` without a timestamp.
     fn times_of(&self, buf: &gst::BufferRef) -> Option<Times> {
         let pts = buf.pts()?;

@@ -11,7 +11,7 @@ use gst_video::subclass::prelude::*;
 
 use super::{ChangeOverlayMethod, ChangeOverlayMode};
 use crate::core::backprojection::{
-    BackProjector, Region, bin_excess, clear_strips, heat_level, keep_changed_strips,
+    BackProjector, Changes, Region, bin_excess, clear_strips, heat_level, keep_changed_strips,
 };
 use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use crate::core::frame::PixelFormat;
@@ -75,6 +75,8 @@ struct State {
     range: YuvRange,
     projector: Option<BackProjector>,
     excess: Vec<f32>,
+    // The heat map's level of each bin (reused from frame to frame).
+    levels: Vec<u8>,
     warned_no_score: bool,
     warned_no_histogram: bool,
     warned_strips: bool,
@@ -234,49 +236,8 @@ impl BaseTransformImpl for ChangeOverlay {
         let settings = *self.settings.lock().unwrap();
         let mut guard = self.state.lock().unwrap();
         let state = guard.as_mut().ok_or(gst::FlowError::NotNegotiated)?;
-
-        // An unchanged frame is left as it is: its score is not read further than that.
-        if !settings.always && ScoreMeta::read_changed(buf) == Ok(Some(false)) {
-            if let Some(p) = state.projector.as_mut() {
-                p.reset_runs();
-            }
+        let Some((score, histogram)) = self.metas_to_paint(buf, state, &settings) else {
             return Ok(gst::FlowSuccess::Ok);
-        }
-        let score = match ScoreMeta::read(buf) {
-            Ok(Some(s)) => s,
-            other => {
-                if !state.warned_no_score {
-                    gst::warning!(
-                        CAT,
-                        imp = self,
-                        "No usable score meta ({other:?}): frames pass untouched; put \
-                         gngmemory (mode detect, adapt or calibrate) upstream"
-                    );
-                    state.warned_no_score = true;
-                }
-                return Ok(gst::FlowSuccess::Ok);
-            }
-        };
-        if !score.changed && !settings.always {
-            if let Some(p) = state.projector.as_mut() {
-                p.reset_runs();
-            }
-            return Ok(gst::FlowSuccess::Ok);
-        }
-        let histogram = match HistogramMeta::read(buf) {
-            Ok(Some(h)) if h.counts.len() == score.expected.len() => h,
-            other => {
-                if !state.warned_no_histogram {
-                    gst::warning!(
-                        CAT,
-                        imp = self,
-                        "No histogram meta matching the score ({:?}): frames pass untouched",
-                        other.map(|h| h.map(|h| h.params))
-                    );
-                    state.warned_no_histogram = true;
-                }
-                return Ok(gst::FlowSuccess::Ok);
-            }
         };
         let projector = match &mut state.projector {
             Some(p) if *p.params() == histogram.params => p,
@@ -286,133 +247,10 @@ impl BaseTransformImpl for ChangeOverlay {
             })?),
         };
         projector.set_gain(histogram.gain);
-        bin_excess(&histogram.counts, &score.expected, &mut state.excess);
-        // The cells no unit near the frame saw were not judged: nothing is flagged there.
-        if !score.coverage.is_empty() {
-            clear_strips(
-                &mut state.excess,
-                (0..score.coverage.len()).map(|k| !score.is_explored(k)),
-                histogram.params.bins_per_strip(),
-            );
-        }
-        // Scored by strips: of a frame judged changed, only the strips over the threshold
-        // changed (each back-projected against its own best match, which `expected` holds).
-        if score.changed
-            && !settings.always
-            && !score.strips.is_empty()
-            && !keep_changed_strips(
-                &mut state.excess,
-                score.strips.iter().map(|m| m.score),
-                score.threshold,
-                histogram.params.bins_per_strip(),
-            )
-            && !state.warned_strips
-        {
-            gst::warning!(
-                CAT,
-                imp = self,
-                "The score meta has {} strip scores for a histogram of {} cells: every strip \
-                 is back-projected",
-                score.strips.len(),
-                histogram.params.cells()
-            );
-            state.warned_strips = true;
-        }
-
-        let (w, h) = (state.info.width() as usize, state.info.height() as usize);
-        let changes = {
-            let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(&*buf, &state.info)
-                .map_err(|_| {
-                    gst::element_imp_error!(
-                        self,
-                        gst::StreamError::Failed,
-                        ("Failed to map the buffer")
-                    );
-                    gst::FlowError::Error
-                })?;
-            let core = core_frame(&frame, state.format, state.yuv).map_err(|e| {
-                gst::element_imp_error!(self, gst::StreamError::Format, ("Bad frame: {}", e));
-                gst::FlowError::Error
-            })?;
-            projector.set_method(settings.method.into());
-            let changes = projector.find(
-                &core,
-                &state.excess,
-                settings.ratio_threshold as f32,
-                settings.min_area,
-                settings.persistence,
-            );
-            // `find` bins only the strips with flagged bins; the heat map greys every pixel.
-            if settings.mode == ChangeOverlayMode::Heatmap {
-                projector.bin_map(&core);
-            }
-            changes
-        };
-
-        let needs_paint =
-            settings.mode != ChangeOverlayMode::Overlay || !changes.regions.is_empty();
-        if needs_paint {
-            let mut frame = gst_video::VideoFrameRef::from_buffer_ref_writable(buf, &state.info)
-                .map_err(|_| {
-                    gst::element_imp_error!(
-                        self,
-                        gst::StreamError::Failed,
-                        ("Failed to map the buffer for writing")
-                    );
-                    gst::FlowError::Error
-                })?;
-            let n = frame.n_planes() as usize;
-            let strides: Vec<usize> = frame.plane_stride()[..n]
-                .iter()
-                .map(|&s| s.max(0) as usize)
-                .collect();
-            let planes: Vec<&mut [u8]> = frame.planes_data_mut().into_iter().take(n).collect();
-            let mut target = FrameMut {
-                format: state.format,
-                width: w,
-                height: h,
-                planes,
-                strides,
-            };
-            let c = settings.color;
-            let rgb = [(c >> 16) as u8, (c >> 8) as u8, c as u8];
-            let alpha = settings.alpha * f64::from(c >> 24) / 255.0;
-            let (m, r) = (state.matrix, state.range);
-            let result = match settings.mode {
-                // Only the regions' boxes can hold kept pixels.
-                ChangeOverlayMode::Overlay => changes.regions.iter().try_for_each(|reg| {
-                    paint_area(&mut target, reg.bounds(), &[rgb], alpha, m, r, |i| {
-                        projector.is_changed(i).then_some(0)
-                    })
-                }),
-                ChangeOverlayMode::Mask => {
-                    paint(&mut target, &[[0, 0, 0], [255, 255, 255]], 1.0, m, r, |i| {
-                        Some(usize::from(projector.is_changed(i)))
-                    })
-                }
-                ChangeOverlayMode::Heatmap => {
-                    let greys: Vec<[u8; 3]> = (0..=255u8).map(|g| [g, g, g]).collect();
-                    let level: Vec<u8> = state.excess.iter().map(|&e| heat_level(e)).collect();
-                    paint(&mut target, &greys, 1.0, m, r, |i| {
-                        level
-                            .get(projector.global_bin(i, w, h))
-                            .map(|&g| usize::from(g))
-                    })
-                }
-            };
-            let result = result.and_then(|_| {
-                if !settings.draw_boxes || changes.regions.is_empty() {
-                    return Ok(());
-                }
-                changes
-                    .regions
-                    .iter()
-                    .try_for_each(|reg| paint_box(&mut target, reg.bounds(), rgb, m, r))
-            });
-            result.map_err(|e| {
-                gst::element_imp_error!(self, gst::StreamError::Format, ("Cannot paint: {}", e));
-                gst::FlowError::Error
-            })?;
+        self.flag_bins(state, &score, &histogram, &settings);
+        let changes = self.find_changes(buf, state, &settings)?;
+        if settings.mode != ChangeOverlayMode::Overlay || !changes.regions.is_empty() {
+            self.paint_changes(buf, state, &settings, &changes)?;
         }
         drop(guard);
 
@@ -431,7 +269,226 @@ impl BaseTransformImpl for ChangeOverlay {
     }
 }
 
+/// The heat map's palette: level g painted as the grey g.
+static GREYS: [[u8; 3]; 256] = {
+    let mut greys = [[0u8; 3]; 256];
+    let mut g = 0;
+    while g < 256 {
+        greys[g] = [g as u8; 3];
+        g += 1;
+    }
+    greys
+};
+
 impl ChangeOverlay {
+    /// The frame's score and histogram when something is to be painted on it; `None` (the
+    /// frame passing untouched) for an unchanged frame unless `always`, and, said once, for a
+    /// frame without a usable score or a histogram that matches it.
+    fn metas_to_paint(
+        &self,
+        buf: &gst::BufferRef,
+        state: &mut State,
+        settings: &Settings,
+    ) -> Option<(ScoreMeta, HistogramMeta)> {
+        let unchanged = |state: &mut State| {
+            if let Some(p) = state.projector.as_mut() {
+                p.reset_runs();
+            }
+            None
+        };
+        // An unchanged frame is left as it is: its score is not read further than that.
+        if !settings.always && ScoreMeta::read_changed(buf) == Ok(Some(false)) {
+            return unchanged(state);
+        }
+        let score = match ScoreMeta::read(buf) {
+            Ok(Some(s)) => s,
+            other => {
+                if !state.warned_no_score {
+                    gst::warning!(
+                        CAT,
+                        imp = self,
+                        "No usable score meta ({other:?}): frames pass untouched; put \
+                         gngmemory (mode detect, adapt or calibrate) upstream"
+                    );
+                    state.warned_no_score = true;
+                }
+                return None;
+            }
+        };
+        if !score.changed && !settings.always {
+            return unchanged(state);
+        }
+        match HistogramMeta::read(buf) {
+            Ok(Some(h)) if h.counts.len() == score.expected.len() => Some((score, h)),
+            other => {
+                if !state.warned_no_histogram {
+                    gst::warning!(
+                        CAT,
+                        imp = self,
+                        "No histogram meta matching the score ({:?}): frames pass untouched",
+                        other.map(|h| h.map(|h| h.params))
+                    );
+                    state.warned_no_histogram = true;
+                }
+                None
+            }
+        }
+    }
+
+    /// The bins in excess over what the memory expected, in `state.excess`: none in the
+    /// cells no unit near the frame saw, and of a frame judged changed by strips, only those
+    /// of the strips over the threshold.
+    fn flag_bins(
+        &self,
+        state: &mut State,
+        score: &ScoreMeta,
+        histogram: &HistogramMeta,
+        settings: &Settings,
+    ) {
+        let per_cell = histogram.params.bins_per_strip();
+        bin_excess(&histogram.counts, &score.expected, &mut state.excess);
+        if !score.coverage.is_empty() {
+            clear_strips(
+                &mut state.excess,
+                (0..score.coverage.len()).map(|k| !score.is_explored(k)),
+                per_cell,
+            );
+        }
+        // Each strip is back-projected against its own best match, which `expected` holds.
+        if score.changed
+            && !settings.always
+            && !score.strips.is_empty()
+            && !keep_changed_strips(
+                &mut state.excess,
+                score.strips.iter().map(|m| m.score),
+                score.threshold,
+                per_cell,
+            )
+            && !state.warned_strips
+        {
+            gst::warning!(
+                CAT,
+                imp = self,
+                "The score meta has {} strip scores for a histogram of {} cells: every strip \
+                 is back-projected",
+                score.strips.len(),
+                histogram.params.cells()
+            );
+            state.warned_strips = true;
+        }
+    }
+
+    /// The changed pixels and their regions, by back-projecting the flagged bins onto the
+    /// frame (and, for the heat map, every pixel's bin).
+    fn find_changes(
+        &self,
+        buf: &gst::BufferRef,
+        state: &mut State,
+        settings: &Settings,
+    ) -> Result<Changes, gst::FlowError> {
+        let frame =
+            gst_video::VideoFrameRef::from_buffer_ref_readable(buf, &state.info).map_err(|_| {
+                gst::element_imp_error!(
+                    self,
+                    gst::StreamError::Failed,
+                    ("Failed to map the buffer")
+                );
+                gst::FlowError::Error
+            })?;
+        let core = core_frame(&frame, state.format, state.yuv).map_err(|e| {
+            gst::element_imp_error!(self, gst::StreamError::Format, ("Bad frame: {}", e));
+            gst::FlowError::Error
+        })?;
+        let projector = state.projector.as_mut().expect("made for this frame");
+        projector.set_method(settings.method.into());
+        let changes = projector.find(
+            &core,
+            &state.excess,
+            settings.ratio_threshold as f32,
+            settings.min_area,
+            settings.persistence,
+        );
+        // `find` bins only the strips with flagged bins; the heat map greys every pixel.
+        if settings.mode == ChangeOverlayMode::Heatmap {
+            projector.bin_map(&core);
+        }
+        Ok(changes)
+    }
+
+    /// Paints `changes` on the frame as `settings.mode` says, and their boxes if asked.
+    fn paint_changes(
+        &self,
+        buf: &mut gst::BufferRef,
+        state: &mut State,
+        settings: &Settings,
+        changes: &Changes,
+    ) -> Result<(), gst::FlowError> {
+        let (w, h) = (state.info.width() as usize, state.info.height() as usize);
+        let mut frame = gst_video::VideoFrameRef::from_buffer_ref_writable(buf, &state.info)
+            .map_err(|_| {
+                gst::element_imp_error!(
+                    self,
+                    gst::StreamError::Failed,
+                    ("Failed to map the buffer for writing")
+                );
+                gst::FlowError::Error
+            })?;
+        let n = frame.n_planes() as usize;
+        let strides: Vec<usize> = frame.plane_stride()[..n]
+            .iter()
+            .map(|&s| s.max(0) as usize)
+            .collect();
+        let planes: Vec<&mut [u8]> = frame.planes_data_mut().into_iter().take(n).collect();
+        let mut target = FrameMut {
+            format: state.format,
+            width: w,
+            height: h,
+            planes,
+            strides,
+        };
+        let c = settings.color;
+        let rgb = [(c >> 16) as u8, (c >> 8) as u8, c as u8];
+        let alpha = settings.alpha * f64::from(c >> 24) / 255.0;
+        let (m, r) = (state.matrix, state.range);
+        let projector = state.projector.as_ref().expect("made for this frame");
+        let result = match settings.mode {
+            // Only the regions' boxes can hold kept pixels.
+            ChangeOverlayMode::Overlay => changes.regions.iter().try_for_each(|reg| {
+                paint_area(&mut target, reg.bounds(), &[rgb], alpha, m, r, |i| {
+                    projector.is_changed(i).then_some(0)
+                })
+            }),
+            ChangeOverlayMode::Mask => {
+                paint(&mut target, &[[0, 0, 0], [255, 255, 255]], 1.0, m, r, |i| {
+                    Some(usize::from(projector.is_changed(i)))
+                })
+            }
+            ChangeOverlayMode::Heatmap => {
+                let level = &mut state.levels;
+                level.clear();
+                level.extend(state.excess.iter().map(|&e| heat_level(e)));
+                paint(&mut target, &GREYS, 1.0, m, r, |i| {
+                    level
+                        .get(projector.global_bin(i, w, h))
+                        .map(|&g| usize::from(g))
+                })
+            }
+        };
+        let result = result.and_then(|_| {
+            if !settings.draw_boxes || changes.regions.is_empty() {
+                return Ok(());
+            }
+            changes
+                .regions
+                .iter()
+                .try_for_each(|reg| paint_box(&mut target, reg.bounds(), rgb, m, r))
+        });
+        result.map_err(|e| {
+            gst::element_imp_error!(self, gst::StreamError::Format, ("Cannot paint: {}", e));
+            gst::FlowError::Error
+        })
+    }
+
     fn post_regions(&self, buf: &gst::BufferRef, regions: &[Region]) {
         let pts = buf.pts();
         let segment = self.obj().segment();
@@ -480,6 +537,7 @@ impl VideoFilterImpl for ChangeOverlay {
             range,
             projector,
             excess: Vec::new(),
+            levels: Vec::new(),
             warned_no_score: false,
             warned_no_histogram: false,
             warned_strips: false,

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: MPL-2.0
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::{LazyLock, Mutex};
 
 use gst::glib;
@@ -10,11 +10,11 @@ use gst_base::subclass::prelude::*;
 
 use super::settings::{self, FrameSettings, Settings, core_mode};
 use super::{GngMemoryMessage, GngMemoryMode};
-use crate::core::detector::Mode;
+use crate::core::histogram::Gain;
 use crate::core::memory::thumbnails::{THUMBNAIL_QUALITY, THUMBNAIL_WIDTH};
-use crate::core::model::{self, ModelError};
+use crate::core::model::{self, ModelError, OpenError};
 use crate::core::stream::{FrameInput, Stream, StreamError};
-use crate::meta::{HistogramMeta, PoseMeta, ReferenceMeta, ScoreMeta, light_event};
+use crate::meta::{HistogramMeta, MetaError, PoseMeta, ReferenceMeta, ScoreMeta, light_event};
 use crate::video::RawVideo;
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
@@ -39,6 +39,19 @@ struct State {
     aspect: f64,
 }
 
+/// What judging a frame gave, to attach and to say once the state's lock is released.
+struct Judged {
+    score: Option<ScoreMeta>,
+    reference: Option<ReferenceMeta>,
+    // A refused pose meta, the first of the stream.
+    pose_error: Option<MetaError>,
+    // The budget was first filled: the units, and the budget in bytes.
+    full: Option<(usize, usize)>,
+    warn_uncalibrated: bool,
+    light_request: Option<Gain>,
+    checkpoint_error: Option<(PathBuf, ModelError)>,
+}
+
 #[derive(Default)]
 pub struct GngMemory {
     settings: Mutex<Settings>,
@@ -50,36 +63,30 @@ pub struct GngMemory {
     thumbnail_bytes: std::sync::atomic::AtomicU64,
 }
 
-fn model_error(path: &Path, err: ModelError) -> gst::ErrorMessage {
+/// The element error of a model that cannot be opened: the core's message, in the domain a
+/// GStreamer application tells apart (missing, unreadable, busy, bad format, bad settings).
+fn open_error(err: OpenError) -> gst::ErrorMessage {
+    let text = err.to_string();
+    let debug = match err.model_error() {
+        Some(e) => format!("{e:?}"),
+        None => String::new(),
+    };
+    macro_rules! error {
+        ($domain:expr) => {
+            gst::error_msg!($domain, ("{}", text), ["{}", debug])
+        };
+    }
     match err {
-        ModelError::Io { error, .. } if error.kind() == std::io::ErrorKind::NotFound => {
-            gst::error_msg!(
-                gst::ResourceError::NotFound,
-                (
-                    "Model file \"{}\" does not exist: learn one first with mode=learn",
-                    path.display()
-                ),
-                ["{error}"]
-            )
+        OpenError::IsDirectory(_) | OpenError::NotWritable(..) | OpenError::LockNotWritable(..) => {
+            error!(gst::ResourceError::OpenWrite)
         }
-        ModelError::Io { error, .. } => gst::error_msg!(
-            gst::ResourceError::OpenRead,
-            (
-                "Could not read model file \"{}\": {}",
-                path.display(),
-                error
-            ),
-            ["{error:?}"]
-        ),
-        other => gst::error_msg!(
-            gst::StreamError::Format,
-            (
-                "Refusing model file \"{}\": it is {}",
-                path.display(),
-                other
-            ),
-            ["{other:?}"]
-        ),
+        OpenError::Locked(..) => error!(gst::ResourceError::Busy),
+        OpenError::Missing(..) => error!(gst::ResourceError::NotFound),
+        OpenError::Unreadable(..) => error!(gst::ResourceError::OpenRead),
+        OpenError::Refused(..) => error!(gst::StreamError::Format),
+        OpenError::NoCalibration(_) | OpenError::NoCalibrationSamples(_) => {
+            error!(gst::LibraryError::Settings)
+        }
     }
 }
 
@@ -163,6 +170,129 @@ impl GngMemory {
                 );
                 Err(gst::FlowError::Error)
             }
+        }
+    }
+
+    /// The frame through the stream, under the state's lock: its outcome, the thumbnail it
+    /// is due to become, the figures of the read-only properties, a checkpoint, and what to
+    /// say once the lock is released.
+    fn judge(
+        &self,
+        buf: &gst::BufferRef,
+        input: &FrameInput<'_>,
+        s: &FrameSettings,
+        pose_error: Option<MetaError>,
+    ) -> Result<Judged, gst::FlowError> {
+        use std::sync::atomic::Ordering::Relaxed;
+        let mut guard = self.state.lock().unwrap();
+        let state = guard.as_mut().ok_or(gst::FlowError::Flushing)?;
+        let mut settings = s.with_aspect(state.aspect).stream;
+        settings.thumbnails &= state.video.is_some();
+        let outcome = match state.stream.frame(input, &settings) {
+            Ok(o) => o,
+            Err(e) => {
+                drop(guard);
+                return Err(self.stream_error(buf.pts(), e));
+            }
+        };
+        // The thumbnail of the unit this frame now stands for, when it moved it the most.
+        if let (Some((unit, moved)), Some(video)) = (outcome.thumbnail_due, &state.video)
+            && let Ok(image) = video.rgb(buf, THUMBNAIL_WIDTH)
+            && let Ok(jpeg) = image.to_jpeg(THUMBNAIL_QUALITY)
+            && let Some(memory) = state.stream.memory_mut()
+        {
+            memory.set_thumbnail(unit, jpeg, moved);
+        }
+        let memory = state.stream.memory().expect("made at the first frame");
+        let score = outcome
+            .assessment
+            .zip(outcome.decision)
+            .map(|(a, d)| ScoreMeta::of(a, &d));
+        // What the memory saw there, on a frame judged changed: an event's reference.
+        let reference = score.as_ref().filter(|sc| sc.changed).and_then(|sc| {
+            let t = memory.thumbnails().get(sc.unit as usize)?;
+            Some(ReferenceMeta {
+                unit: sc.unit,
+                jpeg: t.jpeg.to_vec(),
+            })
+        });
+        self.thumbnail_bytes
+            .store(memory.thumbnails().bytes() as u64, Relaxed);
+        let pose_error = pose_error.filter(|_| !state.warned_pose);
+        state.warned_pose |= pose_error.is_some();
+        let units = memory.units();
+        self.units.store(units as u32, Relaxed);
+        self.model_bytes.store(memory.heap_bytes() as u64, Relaxed);
+        self.frames_learned
+            .store(state.stream.frames_learned(), Relaxed);
+        let checkpoint_error = outcome
+            .checkpoint_due
+            .then(|| self.save_model(state).err())
+            .flatten()
+            .map(|err| (state.location.clone(), err));
+        Ok(Judged {
+            score,
+            reference,
+            pose_error,
+            full: outcome.first_merge.then_some((units, settings.budget)),
+            warn_uncalibrated: outcome.decision.is_some_and(|d| d.warn_uncalibrated),
+            light_request: outcome.light_request,
+            checkpoint_error,
+        })
+    }
+
+    /// Says what a frame's judging found to say, without the state's lock: warnings, and the
+    /// light asked of colorhist.
+    fn tell(&self, judged: &Judged) {
+        if let Some(e) = &judged.pose_error {
+            gst::element_imp_warning!(
+                self,
+                gst::StreamError::Format,
+                (
+                    "Refusing a pose meta: {}; such frames are matched without a pose (said \
+                     once a stream)",
+                    e
+                ),
+                ["{e:?}"]
+            );
+        }
+        if let Some((units, budget)) = judged.full {
+            gst::element_imp_warning!(
+                self,
+                gst::ResourceError::NoSpaceLeft,
+                (
+                    "The memory is full ({} units in its budget of {} MiB): from now on the \
+                     closest units near each new place are merged to make room; raise \
+                     memory-budget to keep more views",
+                    units,
+                    budget >> 20
+                )
+            );
+        }
+        if judged.warn_uncalibrated {
+            gst::warning!(
+                CAT,
+                imp = self,
+                "Automatic threshold without calibration: nothing is judged changed"
+            );
+        }
+        if let Some(gain) = judged.light_request {
+            gst::trace!(CAT, imp = self, "Asking upstream for gain {gain}");
+            // Sent without the state's lock. Nothing upstream need take it.
+            let _ = self.obj().sink_pad().push_event(light_event(gain));
+        }
+        if let Some((path, err)) = &judged.checkpoint_error {
+            gst::element_imp_warning!(
+                self,
+                gst::ResourceError::Write,
+                (
+                    "Checkpoint of the model to \"{}\" failed: {}; learning goes on, the \
+                     previous file is intact",
+                    path.display(),
+                    err
+                ),
+                ["{err:?}"]
+            );
         }
     }
 
@@ -344,68 +474,16 @@ impl BaseTransformImpl for GngMemory {
                 ));
             }
         };
-        let writer_lock = if mode.writes_model() {
-            // Refuse now, not after an hour of learning at EOS.
-            if location.is_dir() {
-                return Err(gst::error_msg!(
-                    gst::ResourceError::OpenWrite,
-                    (
-                        "Cannot write the model to \"{}\": it is a directory",
-                        location.display()
-                    )
-                ));
-            }
-            model::check_writable(&location).map_err(|err| {
-                gst::error_msg!(
-                    gst::ResourceError::OpenWrite,
-                    (
-                        "Cannot write the model to \"{}\": {}",
-                        location.display(),
-                        match &err {
-                            ModelError::Io { error, .. } => error.to_string(),
-                            other => other.to_string(),
-                        }
-                    ),
-                    ["{err:?}"]
-                )
-            })?;
-            let lock = model::lock_for_writing(&location).map_err(|err| {
-                let (domain, why) = match &err {
-                    ModelError::Io { error, .. } => (
-                        gst::ResourceError::OpenWrite,
-                        format!("its lock file cannot be written: {error}"),
-                    ),
-                    other => (
-                        gst::ResourceError::Busy,
-                        format!("it is {other}; stop that writer or choose another model-location"),
-                    ),
-                };
-                gst::error_msg!(
-                    domain,
-                    (
-                        "Cannot write the model to \"{}\": {}",
-                        location.display(),
-                        why
-                    ),
-                    ["{err:?}"]
-                )
-            })?;
-            for stale in model::remove_stale_temps(&location) {
-                gst::info!(
-                    CAT,
-                    imp = self,
-                    "Removed {}, left by a save that was cut short",
-                    stale.display()
-                );
-            }
-            Some(lock)
-        } else {
-            None
-        };
-        let mut memory = match s.mode {
-            GngMemoryMode::Learn if !location.exists() => None,
-            _ => Some(model::load(&location).map_err(|e| model_error(&location, e))?),
-        };
+        let opened = model::open(&location, mode, s.thresholds.rule()).map_err(open_error)?;
+        for stale in &opened.removed {
+            gst::info!(
+                CAT,
+                imp = self,
+                "Removed {}, left by a save that was cut short",
+                stale.display()
+            );
+        }
+        let memory = opened.memory;
         if let Some(m) = &memory {
             gst::info!(
                 CAT,
@@ -415,37 +493,6 @@ impl BaseTransformImpl for GngMemory {
                 m.histogram,
                 location.display()
             );
-        }
-        match (mode, s.thresholds.rule(), memory.as_mut()) {
-            (Mode::Calibrate, _, Some(m)) => m.clear_calibration(),
-            (Mode::Detect | Mode::Adapt, Some(rule), m) => {
-                let scores = m.as_ref().map_or(0, |m| m.calibration_scores());
-                let samples = m.as_ref().is_some_and(|m| m.has_calibration_samples());
-                use crate::core::memory::calibration::ThresholdRule;
-                if scores < 2 {
-                    return Err(gst::error_msg!(
-                        gst::LibraryError::Settings,
-                        (
-                            "Model \"{}\" has no calibration, so there is no automatic \
-                             threshold: run mode=calibrate on unchanged footage first, or set \
-                             `threshold`",
-                            location.display()
-                        )
-                    ));
-                }
-                if matches!(rule, ThresholdRule::FalseAlarmRate(_)) && !samples {
-                    return Err(gst::error_msg!(
-                        gst::LibraryError::Settings,
-                        (
-                            "Model \"{}\" was calibrated by an earlier version, which kept no \
-                             scores to set a false-alarm rate from: run mode=calibrate again, \
-                             or set false-alarm-rate=0 for the σ rule of `sensitivity`",
-                            location.display()
-                        )
-                    ));
-                }
-            }
-            _ => {}
         }
         self.units
             .store(memory.as_ref().map_or(0, |m| m.units() as u32), Relaxed);
@@ -458,7 +505,7 @@ impl BaseTransformImpl for GngMemory {
             location,
             stream: Stream::new(mode, memory),
             warned_pose: false,
-            _writer_lock: writer_lock,
+            _writer_lock: opened.lock,
             video: None,
             aspect: 0.75,
         });
@@ -518,7 +565,6 @@ impl BaseTransformImpl for GngMemory {
     }
 
     fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
-        use std::sync::atomic::Ordering::Relaxed;
         let s = FrameSettings::from(&*self.settings.lock().unwrap());
         let histogram = self.histogram_of(buf)?;
         let (pose_meta, pose_error) = match PoseMeta::read(buf) {
@@ -536,109 +582,12 @@ impl BaseTransformImpl for GngMemory {
             pose: pose_meta.as_ref().map(PoseMeta::pose),
             time: buf.pts().map(|t| t.nseconds()),
         };
-
-        let mut guard = self.state.lock().unwrap();
-        let state = guard.as_mut().ok_or(gst::FlowError::Flushing)?;
-        let mut settings = s.with_aspect(state.aspect).stream;
-        settings.thumbnails &= state.video.is_some();
-        let outcome = match state.stream.frame(&input, &settings) {
-            Ok(o) => o,
-            Err(e) => {
-                drop(guard);
-                return Err(self.stream_error(buf.pts(), e));
-            }
-        };
-        // The thumbnail of the unit this frame now stands for, when it moved it the most.
-        if let (Some((unit, moved)), Some(video)) = (outcome.thumbnail_due, &state.video)
-            && let Ok(image) = video.rgb(buf, THUMBNAIL_WIDTH)
-            && let Ok(jpeg) = image.to_jpeg(THUMBNAIL_QUALITY)
-            && let Some(memory) = state.stream.memory_mut()
-        {
-            memory.set_thumbnail(unit, jpeg, moved);
-        }
-        let memory = state.stream.memory().expect("made at the first frame");
-        let score = outcome
-            .assessment
-            .zip(outcome.decision)
-            .map(|(a, d)| ScoreMeta::of(a, &d));
-        // What the memory saw there, on a frame judged changed: an event's reference.
-        let reference = score.as_ref().filter(|sc| sc.changed).and_then(|sc| {
-            let t = memory.thumbnails().get(sc.unit as usize)?;
-            Some(ReferenceMeta {
-                unit: sc.unit,
-                jpeg: t.jpeg.to_vec(),
-            })
-        });
-        self.thumbnail_bytes
-            .store(memory.thumbnails().bytes() as u64, Relaxed);
-        let pose_error = pose_error.filter(|_| !state.warned_pose);
-        state.warned_pose |= pose_error.is_some();
-        let (units, bytes) = (memory.units(), memory.heap_bytes());
-        self.units.store(units as u32, Relaxed);
-        self.model_bytes.store(bytes as u64, Relaxed);
-        self.frames_learned
-            .store(state.stream.frames_learned(), Relaxed);
-        let checkpoint_error = outcome
-            .checkpoint_due
-            .then(|| self.save_model(state).err())
-            .flatten()
-            .map(|err| (state.location.clone(), err));
-        drop(guard);
-
-        if let Some(e) = pose_error {
-            gst::element_imp_warning!(
-                self,
-                gst::StreamError::Format,
-                (
-                    "Refusing a pose meta: {}; such frames are matched without a pose (said \
-                     once a stream)",
-                    e
-                ),
-                ["{e:?}"]
-            );
-        }
-        if outcome.first_merge {
-            gst::element_imp_warning!(
-                self,
-                gst::ResourceError::NoSpaceLeft,
-                (
-                    "The memory is full ({} units in its budget of {} MiB): from now on the \
-                     closest units near each new place are merged to make room; raise \
-                     memory-budget to keep more views",
-                    units,
-                    settings.budget >> 20
-                )
-            );
-        }
-        if outcome.decision.is_some_and(|d| d.warn_uncalibrated) {
-            gst::warning!(
-                CAT,
-                imp = self,
-                "Automatic threshold without calibration: nothing is judged changed"
-            );
-        }
-        if let Some(gain) = outcome.light_request {
-            gst::trace!(CAT, imp = self, "Asking upstream for gain {gain}");
-            // Sent without the state's lock. Nothing upstream need take it.
-            let _ = self.obj().sink_pad().push_event(light_event(gain));
-        }
-        if let Some((path, err)) = checkpoint_error {
-            gst::element_imp_warning!(
-                self,
-                gst::ResourceError::Write,
-                (
-                    "Checkpoint of the model to \"{}\" failed: {}; learning goes on, the \
-                     previous file is intact",
-                    path.display(),
-                    err
-                ),
-                ["{err:?}"]
-            );
-        }
-        if let Some(score) = score {
+        let judged = self.judge(buf, &input, &s, pose_error)?;
+        self.tell(&judged);
+        if let Some(score) = judged.score {
             self.publish(buf, score, pose_meta.as_ref(), &histogram, s.message)?;
         }
-        if let Some(reference) = reference {
+        if let Some(reference) = judged.reference {
             reference.add(buf).map_err(|e| {
                 gst::element_imp_error!(
                     self,

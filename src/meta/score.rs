@@ -180,124 +180,85 @@ impl ScoreMeta {
         };
         let s = meta.structure();
         let m = SCORE_META_NAME;
-        let expected = get_words(m, s, "expected")?;
-        // The strip fields are written with `scoring=strips` only.
-        let strip_words = |field: &str| {
+        let floats = |field: &str| -> Result<Vec<f32>, MetaError> {
+            Ok(words(&get_words(m, s, field)?)
+                .iter()
+                .map(|&w| f32::from_le_bytes(w))
+                .collect())
+        };
+        // Fields a meta of an earlier version, or of `scoring=paper`, may lack.
+        let f64_or = |field: &str, default: f64| {
             if s.has_field(field) {
-                get_words(m, s, field).map(|b| words(&b).to_vec())
+                get_f64(m, s, field)
             } else {
-                Ok(Vec::new())
+                Ok(default)
             }
         };
-        let (scores, units, matches) = (
-            strip_words("strip-scores")?,
-            strip_words("strip-units")?,
-            strip_words("strip-matches")?,
-        );
-        if units.len() != scores.len() || matches.len() != scores.len() {
-            return Err(meta_error(
-                m,
-                format!(
-                    "{} strip scores, {} strip units and {} strip matches: they go together",
-                    scores.len(),
-                    units.len(),
-                    matches.len()
-                ),
-            ));
-        }
-        let strips = scores
-            .iter()
-            .zip(&units)
-            .zip(&matches)
-            .map(|((&sc, &u), &st)| StripScore {
-                score: f32::from_le_bytes(sc),
-                unit: u32::from_le_bytes(u),
-                strip: u32::from_le_bytes(st),
-            })
-            .collect();
+        let changed = get_bool(m, s, "changed")?;
         let meta = ScoreMeta {
             score: get_f64(m, s, "score")?,
             threshold: get_f64(m, s, "threshold")?,
-            changed: get_bool(m, s, "changed")?,
+            changed,
             unit: get_u32(m, s, "unit")?,
-            expected: words(&expected)
-                .iter()
-                .map(|&w| f32::from_le_bytes(w))
-                .collect(),
+            expected: floats("expected")?,
             alarm: if s.has_field("alarm") {
                 get_bool(m, s, "alarm")?
             } else {
                 false
             },
-            strips,
-            light: if s.has_field("light") {
-                get_f64(m, s, "light")?
-            } else {
-                1.0
-            },
+            strips: read_strips(s)?,
+            light: f64_or("light", 1.0)?,
             threshold_rule: match s.get::<&str>("threshold-rule") {
                 Ok(nick) => ThresholdSource::from_nick(nick).ok_or_else(|| {
-                    meta_error(m, format!("threshold-rule \"{nick}\" is none of fixed, false-alarm-rate, sigma, none"))
+                    meta_error(
+                        m,
+                        format!(
+                            "threshold-rule \"{nick}\" is none of fixed, false-alarm-rate, \
+                             sigma, none"
+                        ),
+                    )
                 })?,
                 Err(_) if !s.has_field("threshold-rule") => ThresholdSource::None,
                 Err(e) => return Err(meta_error(m, format!("threshold-rule: {e}"))),
             },
-            state: Judgement::Unchanged,
+            state: read_state(s, changed)?,
             coverage: if s.has_field("coverage") {
-                words(&get_words(m, s, "coverage")?)
-                    .iter()
-                    .map(|&w| f32::from_le_bytes(w))
-                    .collect()
+                floats("coverage")?
             } else {
                 Vec::new()
             },
-            explored: if s.has_field("explored") {
-                get_f64(m, s, "explored")?
-            } else {
-                1.0
-            },
+            explored: f64_or("explored", 1.0)?,
         };
-        // A meta from before `state` is changed or unchanged, as `changed` says.
-        let mut meta = meta;
-        meta.state = match s.get::<&str>("state") {
-            Ok(nick) => Judgement::from_nick(nick).ok_or_else(|| {
-                meta_error(
-                    m,
-                    format!("state \"{nick}\" is none of changed, unchanged, unexplored"),
-                )
-            })?,
-            Err(_) if !s.has_field("state") => {
-                if meta.changed {
-                    Judgement::Changed
-                } else {
-                    Judgement::Unchanged
-                }
-            }
-            Err(e) => return Err(meta_error(m, format!("state: {e}"))),
-        };
-        if (meta.state == Judgement::Changed) != meta.changed {
+        meta.check()?;
+        Ok(Some(meta))
+    }
+
+    /// Refuses a meta whose fields disagree, or that holds what changeoverlay cannot take.
+    fn check(&self) -> Result<(), MetaError> {
+        let m = SCORE_META_NAME;
+        if (self.state == Judgement::Changed) != self.changed {
             return Err(meta_error(
                 m,
                 format!(
                     "`changed` is {} but `state` is {}: a frame is changed exactly when its \
                      state is",
-                    meta.changed,
-                    meta.state.nick()
+                    self.changed,
+                    self.state.nick()
                 ),
             ));
         }
-        if !meta.coverage.is_empty() && meta.coverage.len() != meta.strips.len() {
+        if !self.coverage.is_empty() && self.coverage.len() != self.strips.len() {
             return Err(meta_error(
                 m,
                 format!(
                     "{} cells' coverage for {} strip scores: they go together",
-                    meta.coverage.len(),
-                    meta.strips.len()
+                    self.coverage.len(),
+                    self.strips.len()
                 ),
             ));
         }
-        if !(0.0..=1.0).contains(&meta.explored)
-            || meta.coverage.iter().any(|c| !(0.0..=1.0).contains(c))
+        if !(0.0..=1.0).contains(&self.explored)
+            || self.coverage.iter().any(|c| !(0.0..=1.0).contains(c))
         {
             return Err(meta_error(
                 m,
@@ -305,24 +266,82 @@ impl ScoreMeta {
             ));
         }
         // What changeoverlay computes from these must stay finite.
-        if !(meta.score.is_finite() && meta.threshold.is_finite() && meta.light.is_finite()) {
+        if !(self.score.is_finite() && self.threshold.is_finite() && self.light.is_finite()) {
             return Err(meta_error(
                 m,
                 "`score`, `threshold` and `light` must be finite",
             ));
         }
-        if meta.expected.iter().any(|e| !e.is_finite() || *e < 0.0) {
+        if self.expected.iter().any(|e| !e.is_finite() || *e < 0.0) {
             return Err(meta_error(
                 m,
                 "`expected` holds a negative, NaN or infinite count",
             ));
         }
-        if meta.strips.iter().any(|st| !st.score.is_finite()) {
+        if self.strips.iter().any(|st| !st.score.is_finite()) {
             return Err(meta_error(
                 m,
                 "`strip-scores` holds a NaN or infinite score",
             ));
         }
-        Ok(Some(meta))
+        Ok(())
+    }
+}
+
+/// The strips' scores, units and matches of a score meta, which go together; none when it
+/// has none (`scoring=paper`).
+fn read_strips(s: &gst::StructureRef) -> Result<Vec<StripScore>, MetaError> {
+    let m = SCORE_META_NAME;
+    let strip_words = |field: &str| {
+        if s.has_field(field) {
+            get_words(m, s, field).map(|b| words(&b).to_vec())
+        } else {
+            Ok(Vec::new())
+        }
+    };
+    let (scores, units, matches) = (
+        strip_words("strip-scores")?,
+        strip_words("strip-units")?,
+        strip_words("strip-matches")?,
+    );
+    if units.len() != scores.len() || matches.len() != scores.len() {
+        return Err(meta_error(
+            m,
+            format!(
+                "{} strip scores, {} strip units and {} strip matches: they go together",
+                scores.len(),
+                units.len(),
+                matches.len()
+            ),
+        ));
+    }
+    Ok(scores
+        .iter()
+        .zip(&units)
+        .zip(&matches)
+        .map(|((&sc, &u), &st)| StripScore {
+            score: f32::from_le_bytes(sc),
+            unit: u32::from_le_bytes(u),
+            strip: u32::from_le_bytes(st),
+        })
+        .collect())
+}
+
+/// The frame's state; a meta from before `state` is changed or unchanged, as `changed` says.
+fn read_state(s: &gst::StructureRef, changed: bool) -> Result<Judgement, MetaError> {
+    let m = SCORE_META_NAME;
+    match s.get::<&str>("state") {
+        Ok(nick) => Judgement::from_nick(nick).ok_or_else(|| {
+            meta_error(
+                m,
+                format!("state \"{nick}\" is none of changed, unchanged, unexplored"),
+            )
+        }),
+        Err(_) if !s.has_field("state") => Ok(if changed {
+            Judgement::Changed
+        } else {
+            Judgement::Unchanged
+        }),
+        Err(e) => Err(meta_error(m, format!("state: {e}"))),
     }
 }

@@ -47,6 +47,9 @@ use crate::memory::growth::Growth;
 use crate::memory::thumbnails::{MAX_THUMBNAIL_BYTES, Thumbnail, Thumbnails, is_thumbnail_jpeg};
 use crate::memory::units::{LEVELS, Units};
 
+mod open;
+pub use open::{OpenError, Opened, open};
+
 pub const MAGIC: [u8; 8] = *b"NOVGNG\r\n";
 pub const VERSION: u32 = 6;
 /// The first version with the camera and the revisits' calibration.
@@ -158,51 +161,12 @@ pub fn encode_as(memory: &Memory, version: u32) -> Vec<u8> {
         "format {version} cannot hold this model"
     );
     let g = memory.gng();
-    let p = g.params();
     let h = memory.histogram;
-    let l = memory.layout;
     let units = g.weights();
-    let edges = g.edges();
     let mut out = Vec::with_capacity(HEADER_LEN + units.heap_bytes() + g.len() * 64);
-    out.extend_from_slice(&MAGIC);
+    let length_at = put_header(&mut out, memory, version);
     let thumbnails = memory.thumbnails();
-    for v in [
-        version,
-        h.normalize.code(),
-        h.bins,
-        h.blur,
-        h.subsample,
-        h.columns,
-    ] {
-        put_u32(&mut out, v);
-    }
-    put_u32(&mut out, l.hist_dims as u32);
-    put_u32(&mut out, POSE_DIMS as u32);
-    for v in [l.pose_weight, l.orientation_weight, LOG_EPSILON] {
-        put_f32(&mut out, v);
-    }
-    put_u32(&mut out, LEVELS);
-    for v in [p.eps_b, p.eps_n] {
-        put_f32(&mut out, v);
-    }
-    put_u32(&mut out, p.lambda);
-    put_u32(&mut out, p.max_age);
-    put_f32(&mut out, p.alpha);
-    put_f32(&mut out, p.decay);
-    put_u32(&mut out, p.max_units);
-    let (growth, fraction) = match memory.growth() {
-        Growth::Gng => (0, 0.0),
-        Growth::Gwr { fraction } => (1, fraction),
-    };
-    put_u32(&mut out, growth);
-    put_f32(&mut out, fraction);
-    out.extend_from_slice(&g.inputs().to_le_bytes());
-    out.extend_from_slice(&g.rng_state().to_le_bytes());
-    put_u32(&mut out, g.len() as u32);
-    put_u32(&mut out, edges.len() as u32);
-    let length_at = out.len();
-    out.extend_from_slice(&0u64.to_le_bytes());
-    debug_assert_eq!(out.len(), HEADER_LEN);
+    let edges = g.edges();
     if version >= VERSION_WITH_ROWS {
         put_u32(&mut out, h.rows);
     }
@@ -253,6 +217,54 @@ pub fn encode_as(memory: &Memory, version: u32) -> Vec<u8> {
     let crc = crc32(&out);
     put_u32(&mut out, crc);
     out
+}
+
+/// The fixed header of format `version` into `out` (empty), its file length left 0: returns
+/// where that length goes.
+fn put_header(out: &mut Vec<u8>, memory: &Memory, version: u32) -> usize {
+    let g = memory.gng();
+    let p = g.params();
+    let h = memory.histogram;
+    let l = memory.layout;
+    out.extend_from_slice(&MAGIC);
+    for v in [
+        version,
+        h.normalize.code(),
+        h.bins,
+        h.blur,
+        h.subsample,
+        h.columns,
+    ] {
+        put_u32(out, v);
+    }
+    put_u32(out, l.hist_dims as u32);
+    put_u32(out, POSE_DIMS as u32);
+    for v in [l.pose_weight, l.orientation_weight, LOG_EPSILON] {
+        put_f32(out, v);
+    }
+    put_u32(out, LEVELS);
+    for v in [p.eps_b, p.eps_n] {
+        put_f32(out, v);
+    }
+    put_u32(out, p.lambda);
+    put_u32(out, p.max_age);
+    put_f32(out, p.alpha);
+    put_f32(out, p.decay);
+    put_u32(out, p.max_units);
+    let (growth, fraction) = match memory.growth() {
+        Growth::Gng => (0, 0.0),
+        Growth::Gwr { fraction } => (1, fraction),
+    };
+    put_u32(out, growth);
+    put_f32(out, fraction);
+    out.extend_from_slice(&g.inputs().to_le_bytes());
+    out.extend_from_slice(&g.rng_state().to_le_bytes());
+    put_u32(out, g.len() as u32);
+    put_u32(out, g.edges().len() as u32);
+    let length_at = out.len();
+    out.extend_from_slice(&0u64.to_le_bytes());
+    debug_assert_eq!(out.len(), HEADER_LEN);
+    length_at
 }
 
 /// Reads little-endian values, refusing to read past the end.

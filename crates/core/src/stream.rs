@@ -188,15 +188,15 @@ impl Stream {
         t
     }
 
-    /// Takes one frame.
-    pub fn frame(
-        &mut self,
+    /// The memory, made at the first frame, set for this frame's settings; an error when the
+    /// frame's histograms are not those it learnt.
+    fn memory_for<'m>(
+        memory: &'m mut Option<Memory>,
+        mode: Mode,
         input: &FrameInput,
         s: &StreamSettings,
-    ) -> Result<Outcome, StreamError> {
-        let now = self.time_of(input.time);
-        let mode = self.mode;
-        let memory = self.memory.get_or_insert_with(|| {
+    ) -> Result<&'m mut Memory, StreamError> {
+        let memory = memory.get_or_insert_with(|| {
             let layout = FeatureLayout {
                 hist_dims: input.histogram.len(),
                 pose_weight: s.pose_weight as f32,
@@ -220,6 +220,18 @@ impl Stream {
         });
         memory.set_budget(Some(s.budget));
         memory.set_thumbnails_enabled(s.thumbnails);
+        Ok(memory)
+    }
+
+    /// Takes one frame.
+    pub fn frame(
+        &mut self,
+        input: &FrameInput,
+        s: &StreamSettings,
+    ) -> Result<Outcome, StreamError> {
+        let now = self.time_of(input.time);
+        let mode = self.mode;
+        let memory = Self::memory_for(&mut self.memory, mode, input, s)?;
         let follows_light = input.histogram.normalize == Normalize::Memory;
         let light = if follows_light {
             LightMode::Upstream { gain: input.gain }
