@@ -499,3 +499,67 @@ fn a_model_keeps_its_camera_and_both_calibrations() {
         assert!(decode(&bytes[..len]).is_err(), "{len} bytes accepted");
     }
 }
+
+#[test]
+fn a_model_is_opened_for_its_mode_or_refused_with_what_to_do() {
+    use crate::detector::Mode;
+    use crate::memory::calibration::ThresholdRule;
+    let dir = std::env::temp_dir().join(format!("novelty-open-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("m.gng");
+    let rate = Some(ThresholdRule::FalseAlarmRate(0.01));
+    let text = |e: OpenError| e.to_string();
+
+    // Nothing to read yet: learn starts afresh and holds the writer's lock; detect is told to
+    // learn first.
+    let learning = open(&path, Mode::Learn, rate).unwrap();
+    assert!(learning.memory.is_none() && learning.lock.is_some());
+    let err = open(&path, Mode::Detect, rate).unwrap_err();
+    assert!(matches!(err, OpenError::Missing(..)), "{err:?}");
+    assert!(text(err).contains("does not exist: learn one first with mode=learn"));
+    // A second writer is refused while the first holds the lock; a reader is not.
+    std::fs::write(&path, encode(&trained())).unwrap();
+    let err = open(&path, Mode::Adapt, rate).unwrap_err();
+    assert!(matches!(err, OpenError::Locked(..)), "{err:?}");
+    assert!(text(err).contains("stop that writer or choose another model-location"));
+    assert!(open(&path, Mode::Detect, rate).unwrap().lock.is_none());
+    drop(learning);
+
+    // Calibrate starts the calibration anew; detect keeps it; a model without one gives no
+    // automatic threshold, but a fixed threshold (no rule) needs none.
+    let stale = dir.join(".m.gng.tmp-99");
+    std::fs::write(&stale, b"x").unwrap();
+    let calibrating = open(&path, Mode::Calibrate, rate).unwrap();
+    assert_eq!(calibrating.removed, vec![stale]);
+    let cleared = calibrating.memory.unwrap();
+    assert_eq!(cleared.calibration_scores(), 0);
+    drop(calibrating.lock);
+    assert!(
+        open(&path, Mode::Detect, rate)
+            .unwrap()
+            .memory
+            .unwrap()
+            .calibration_scores()
+            > 2
+    );
+    std::fs::write(&path, encode(&cleared)).unwrap();
+    let err = open(&path, Mode::Detect, rate).unwrap_err();
+    assert!(matches!(err, OpenError::NoCalibration(_)), "{err:?}");
+    assert!(text(err).contains("run mode=calibrate on unchanged footage first"));
+    assert!(open(&path, Mode::Detect, None).is_ok());
+
+    // A damaged file is refused, never half-read; a directory cannot be written.
+    let mut bytes = encode(&trained());
+    bytes[200] ^= 1;
+    std::fs::write(&path, &bytes).unwrap();
+    let err = open(&path, Mode::Detect, None).unwrap_err();
+    assert!(
+        matches!(err, OpenError::Refused(_, ModelError::Corrupt)),
+        "{err:?}"
+    );
+    assert!(text(err).starts_with(&format!("Refusing model file \"{}\"", path.display())));
+    let err = open(&dir, Mode::Learn, rate).unwrap_err();
+    assert!(text(err).ends_with("it is a directory"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
