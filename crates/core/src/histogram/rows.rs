@@ -182,46 +182,48 @@ impl RowCache {
     /// spread to one Y, U, V per pixel, then converted in one elementwise (vectorisable) pass.
     #[inline(always)]
     fn convert(&mut self, frame: &Frame, y: usize, [r, g, b]: [&mut [u8]; 3]) {
-        use PixelFormat::*;
+        let layout = frame.format().yuv_layout().expect("a YUV frame");
         let k = *frame.yuv();
         let w = frame.width();
-        let row = frame.row(0, y);
+        if layout.chroma == ChromaPlacement::Packed {
+            self.convert_yuy2(&k, frame.row(0, y), w, [r, g, b]);
+            return;
+        }
+        // The luma row and the chroma row(s) the layout's subsampling puts beside it, as
+        // 8-bit samples: the frame's own, or narrowed from 10 bits.
+        let chroma_y = y >> layout.sy;
+        let planar = layout.chroma == ChromaPlacement::Planar;
+        let rows = [
+            frame.row(0, y),
+            frame.row(1, chroma_y),
+            if planar { frame.row(2, chroma_y) } else { &[] },
+        ];
         let mut narrow = std::mem::take(&mut self.narrow);
-        let (luma, chroma): (&[u8], Chroma420) = match frame.format() {
-            I420 => (
-                row,
-                Chroma420::Planar(frame.row(1, y / 2), frame.row(2, y / 2)),
-            ),
-            Nv12 => (row, Chroma420::Interleaved(frame.row(1, y / 2))),
-            Nv21 => (row, Chroma420::InterleavedVu(frame.row(1, y / 2))),
-            Y42b => (row, Chroma420::Planar(frame.row(1, y), frame.row(2, y))),
-            I420_10le => {
-                let [n0, n1, n2] = &mut narrow;
-                narrow_row(row, sample_10le, n0);
-                narrow_row(frame.row(1, y / 2), sample_10le, n1);
-                narrow_row(frame.row(2, y / 2), sample_10le, n2);
-                (&narrow[0], Chroma420::Planar(&narrow[1], &narrow[2]))
+        let [p0, p1, p2]: [&[u8]; 3] = if layout.depth == SampleDepth::Eight {
+            rows
+        } else {
+            for (row, out) in rows.iter().zip(narrow.iter_mut()) {
+                match layout.depth {
+                    SampleDepth::Low10 => narrow_row(row, sample_10le, out),
+                    _ => narrow_row(row, sample_p010, out),
+                }
             }
-            P010 => {
-                let [n0, n1, _] = &mut narrow;
-                narrow_row(row, sample_p010, n0);
-                narrow_row(frame.row(1, y / 2), sample_p010, n1);
-                (&narrow[0], Chroma420::Interleaved(&narrow[1]))
-            }
-            Y444 => {
-                let planes = [row, frame.row(1, y), frame.row(2, y)];
-                self.kernels.yuv_to_rgb(&k, planes, [r, g, b]);
+            let [n0, n1, n2] = &narrow;
+            [n0, n1, n2]
+        };
+        let chroma = match layout.chroma {
+            // 4:4:4: a chroma sample a pixel already.
+            ChromaPlacement::Planar if layout.sx == 0 => {
+                self.kernels.yuv_to_rgb(&k, [p0, p1, p2], [r, g, b]);
                 self.narrow = narrow;
                 return;
             }
-            _ => {
-                self.convert_yuy2(&k, row, w, [r, g, b]);
-                self.narrow = narrow;
-                return;
-            }
+            ChromaPlacement::Planar => Chroma420::Planar(p1, p2),
+            ChromaPlacement::Pairs { u_first: true } => Chroma420::Interleaved(p1),
+            _ => Chroma420::InterleavedVu(p1),
         };
         let out = [&mut *r, &mut *g, &mut *b];
-        if self.kernels.yuv420_to_rgb(&k, luma, chroma, out).is_none() {
+        if self.kernels.yuv420_to_rgb(&k, p0, chroma, out).is_none() {
             let [_, u_px, v_px] = &mut self.samples;
             for buf in [&mut *u_px, &mut *v_px] {
                 buf.resize(w.next_multiple_of(2), 0);
@@ -229,7 +231,7 @@ impl RowCache {
             spread(chroma, u_px, v_px);
             let (u_px, v_px): (&[u8], &[u8]) = (u_px, v_px);
             self.kernels
-                .yuv_to_rgb(&k, [&luma[..w], &u_px[..w], &v_px[..w]], [r, g, b]);
+                .yuv_to_rgb(&k, [&p0[..w], &u_px[..w], &v_px[..w]], [r, g, b]);
         }
         self.narrow = narrow;
     }
