@@ -66,7 +66,7 @@ pub(crate) fn core_frame<'a, T>(
     frame: &'a gst_video::VideoFrameRef<T>,
     format: PixelFormat,
     yuv: YuvToRgb,
-) -> Result<Frame<'a>, crate::core::frame::FrameError> {
+) -> Result<Frame<'a>, crate::core::frame::PlaneError> {
     let n = frame.n_planes() as usize;
     let mut planes: [&[u8]; 3] = [&[]; 3];
     let mut strides = [0usize; 3];

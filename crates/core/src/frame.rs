@@ -203,7 +203,7 @@ impl SampleDepth {
 
 /// Why a frame's planes were refused.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub enum FrameError {
+pub enum PlaneError {
     EmptyFrame,
     Plane {
         plane: usize,
@@ -217,15 +217,15 @@ pub enum FrameError {
     },
 }
 
-impl fmt::Display for FrameError {
+impl fmt::Display for PlaneError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            FrameError::EmptyFrame => write!(f, "the frame has no pixels"),
-            FrameError::Plane { plane, needed, got } => write!(
+            PlaneError::EmptyFrame => write!(f, "the frame has no pixels"),
+            PlaneError::Plane { plane, needed, got } => write!(
                 f,
                 "plane {plane} holds {got} bytes, the frame needs {needed}"
             ),
-            FrameError::Stride {
+            PlaneError::Stride {
                 plane,
                 stride,
                 row_bytes,
@@ -237,7 +237,7 @@ impl fmt::Display for FrameError {
     }
 }
 
-impl std::error::Error for FrameError {}
+impl std::error::Error for PlaneError {}
 
 /// A borrowed video frame: its layout, planes and strides.
 #[derive(Clone, Copy, Debug)]
@@ -260,9 +260,9 @@ impl<'a> Frame<'a> {
         planes: &[&'a [u8]],
         strides: &[usize],
         yuv: YuvToRgb,
-    ) -> Result<Self, FrameError> {
+    ) -> Result<Self, PlaneError> {
         if width == 0 || height == 0 {
-            return Err(FrameError::EmptyFrame);
+            return Err(PlaneError::EmptyFrame);
         }
         let mut p = [&[][..]; 3];
         let mut s = [0; 3];
@@ -271,7 +271,7 @@ impl<'a> Frame<'a> {
             let stride = strides.get(plane).copied().unwrap_or(0);
             let (rows, row_bytes) = format.plane_extent(plane, width, height);
             if stride < row_bytes {
-                return Err(FrameError::Stride {
+                return Err(PlaneError::Stride {
                     plane,
                     stride,
                     row_bytes,
@@ -279,7 +279,7 @@ impl<'a> Frame<'a> {
             }
             let needed = (rows - 1) * stride + row_bytes;
             if data.len() < needed {
-                return Err(FrameError::Plane {
+                return Err(PlaneError::Plane {
                     plane,
                     needed,
                     got: data.len(),

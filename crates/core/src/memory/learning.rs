@@ -61,7 +61,7 @@ impl Memory {
             }
         };
         let step = step?;
-        self.follow(&step, before);
+        self.update_after_step(&step, before);
         if let Some(now) = now {
             for u in [step.winner, step.input_unit] {
                 if let Some(t) = self.touched.get_mut(u) {

@@ -307,7 +307,7 @@ impl Memory {
 
     /// Per-unit data follows a learning step (taken from `before` units): caches of the units
     /// that moved are dropped, units appended get an empty calibration, removals are followed.
-    fn follow(&mut self, step: &StepReport, before: usize) {
+    fn update_after_step(&mut self, step: &StepReport, before: usize) {
         self.work.invalidate(&step.moved);
         let appended = self.gng.len() + step.removed.len() - before;
         for _ in 0..appended {
@@ -364,7 +364,7 @@ impl Memory {
             let rb = std::mem::take(&mut self.revisits[b]);
             self.revisits[a].absorb(rb);
             self.touched[a] = self.touched[a].max(self.touched[b]);
-            self.follow(&step, before);
+            self.update_after_step(&step, before);
             self.merges += 1;
             merged += 1;
         }

@@ -319,7 +319,7 @@ impl Units {
     }
 
     /// Forgets the dense copies of the units being learnt (their encoded form stays).
-    pub fn cool(&mut self) {
+    pub fn drop_dense_copies(&mut self) {
         self.hot.clear();
     }
 
@@ -620,7 +620,7 @@ mod tests {
         let mut back = vec![0.0; 8 + POSE_DIMS];
         units.get(0, &mut back);
         assert!((back[1] - 1.5).abs() < 0.05, "{}", back[1]);
-        units.cool();
+        units.drop_dense_copies();
         units.get(0, &mut back);
         assert!((back[1] - 1.5).abs() < 0.05, "{}", back[1]);
     }
