@@ -563,6 +563,32 @@ fn check_whole(data: &[u8], needed: u128) -> Result<(), ModelError> {
     Ok(())
 }
 
+/// The camera of a model of `version`: read from version 6 on; before it, the pose features
+/// were the pose's x and z axes, a forward-x camera's.
+fn read_geometry(r: &mut Reader<'_>, version: u32) -> Result<ViewGeometry, ModelError> {
+    if version < VERSION_WITH_CAMERA {
+        return Ok(ViewGeometry {
+            axes: CameraAxes::ForwardX,
+            ..ViewGeometry::default()
+        });
+    }
+    let code = r.u32()?;
+    let axes =
+        CameraAxes::from_code(code).ok_or_else(|| invalid(format!("camera axes code {code}")))?;
+    let g = ViewGeometry {
+        axes,
+        horizontal: r.f32()?,
+        vertical: r.f32()?,
+    };
+    if !g.is_valid() {
+        return Err(invalid(format!(
+            "a field of view of {}° × {}°",
+            g.horizontal, g.vertical
+        )));
+    }
+    Ok(g)
+}
+
 fn decode_compact(data: &[u8], version: u32) -> Result<Memory, ModelError> {
     if data.len() < HEADER_LEN + 4 {
         return Err(ModelError::Truncated {
@@ -588,29 +614,7 @@ fn decode_compact(data: &[u8], version: u32) -> Result<Memory, ModelError> {
         header.histogram.rows = r.u32()?;
     }
     header.check()?;
-    let geometry = if version >= VERSION_WITH_CAMERA {
-        let code = r.u32()?;
-        let axes = CameraAxes::from_code(code)
-            .ok_or_else(|| invalid(format!("camera axes code {code}")))?;
-        let g = ViewGeometry {
-            axes,
-            horizontal: r.f32()?,
-            vertical: r.f32()?,
-        };
-        if !g.is_valid() {
-            return Err(invalid(format!(
-                "a field of view of {}° × {}°",
-                g.horizontal, g.vertical
-            )));
-        }
-        g
-    } else {
-        // Their pose features are the pose's x and z axes: a forward-x camera's.
-        ViewGeometry {
-            axes: CameraAxes::ForwardX,
-            ..ViewGeometry::default()
-        }
-    };
+    let geometry = read_geometry(&mut r, version)?;
     if units == 1 {
         return Err(invalid("a network of one unit"));
     }
