@@ -404,6 +404,25 @@ fn score_meta_as_a_plain_structure() {
     assert_eq!(read, score);
     assert_eq!(read.worst_strip(), Some(1));
 
+    // A meta of an earlier version (or of `scoring=paper`), without the fields added since:
+    // read with what those fields mean when absent.
+    let mut old = gst::Buffer::with_size(1).unwrap();
+    {
+        let mut meta = CustomMeta::add(old.get_mut().unwrap(), SCORE_META_NAME).unwrap();
+        let s = meta.mut_structure();
+        s.set("score", 1.0);
+        s.set("threshold", 0.5);
+        s.set("changed", true);
+        s.set("unit", 7u32);
+        s.set("expected", glib::Bytes::from_owned(vec![0u8; 8]));
+    }
+    let read = ScoreMeta::read(&old).unwrap().unwrap();
+    assert!(!read.alarm && read.strips.is_empty() && read.coverage.is_empty());
+    assert_eq!((read.light, read.explored), (1.0, 1.0));
+    assert_eq!(read.threshold_rule, ThresholdSource::None);
+    assert_eq!(read.state, gstnovelty::core::detector::Judgement::Changed);
+    assert_eq!((read.unit, read.expected.len()), (7, 2));
+
     // Strip fields that do not go together are refused.
     let mut bad = gst::Buffer::with_size(1).unwrap();
     {

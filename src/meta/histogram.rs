@@ -7,7 +7,7 @@ use gst::meta::CustomMeta;
 
 use super::{
     HISTOGRAM_META_NAME, MetaError, add_structure, get_f64, get_str, get_u32, get_u64, get_words,
-    le_bytes, meta_error, words,
+    le_bytes, meta_error, optional, words,
 };
 use crate::core::histogram::{Gain, Histogram, HistogramParams, Normalize};
 
@@ -162,17 +162,9 @@ impl HistogramMeta {
             blur: get_u32(m, s, "blur")?,
             subsample: get_u32(m, s, "subsample")?,
             // Written by every version of colorhist; absent means the paper's one histogram.
-            columns: if s.has_field("columns") {
-                get_u32(m, s, "columns")?
-            } else {
-                1
-            },
+            columns: optional(m, s, "columns", get_u32, 1)?,
             // Absent (before cells) means whole strips.
-            rows: if s.has_field("rows") {
-                get_u32(m, s, "rows")?
-            } else {
-                1
-            },
+            rows: optional(m, s, "rows", get_u32, 1)?,
             // Absent means the paper's values as they are.
             normalize: if s.has_field("normalize") {
                 let nick = get_str(m, s, "normalize")?;

@@ -158,6 +158,22 @@ fn get_bool(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<bo
         .map_err(|_| meta_error(meta, format!("field `{field}` is missing or not a boolean")))
 }
 
+/// A field that metas of earlier versions (or of other settings) may lack: read by `get`
+/// where it is there, `default` where it is not.
+fn optional<T>(
+    meta: &'static str,
+    s: &gst::StructureRef,
+    field: &str,
+    get: fn(&'static str, &gst::StructureRef, &str) -> Result<T, MetaError>,
+    default: T,
+) -> Result<T, MetaError> {
+    if s.has_field(field) {
+        get(meta, s, field)
+    } else {
+        Ok(default)
+    }
+}
+
 fn get_str(meta: &'static str, s: &gst::StructureRef, field: &str) -> Result<String, MetaError> {
     s.get::<&str>(field)
         .map(String::from)

@@ -5,7 +5,7 @@ use gst::meta::CustomMeta;
 
 use super::{
     MetaError, SCORE_META_NAME, add_structure, get_bool, get_f64, get_u32, get_words, le_bytes,
-    meta_error, words,
+    meta_error, optional, words,
 };
 use crate::core::detector::{Judgement, ThresholdSource};
 use crate::core::memory::strips::worst_strip;
@@ -186,14 +186,6 @@ impl ScoreMeta {
                 .map(|&w| f32::from_le_bytes(w))
                 .collect())
         };
-        // Fields a meta of an earlier version, or of `scoring=paper`, may lack.
-        let f64_or = |field: &str, default: f64| {
-            if s.has_field(field) {
-                get_f64(m, s, field)
-            } else {
-                Ok(default)
-            }
-        };
         let changed = get_bool(m, s, "changed")?;
         let meta = ScoreMeta {
             score: get_f64(m, s, "score")?,
@@ -201,13 +193,10 @@ impl ScoreMeta {
             changed,
             unit: get_u32(m, s, "unit")?,
             expected: floats("expected")?,
-            alarm: if s.has_field("alarm") {
-                get_bool(m, s, "alarm")?
-            } else {
-                false
-            },
+            // Fields a meta of an earlier version, or of `scoring=paper`, may lack.
+            alarm: optional(m, s, "alarm", get_bool, false)?,
             strips: read_strips(s)?,
-            light: f64_or("light", 1.0)?,
+            light: optional(m, s, "light", get_f64, 1.0)?,
             threshold_rule: match s.get::<&str>("threshold-rule") {
                 Ok(nick) => ThresholdSource::from_nick(nick).ok_or_else(|| {
                     meta_error(
@@ -227,7 +216,7 @@ impl ScoreMeta {
             } else {
                 Vec::new()
             },
-            explored: f64_or("explored", 1.0)?,
+            explored: optional(m, s, "explored", get_f64, 1.0)?,
         };
         meta.check()?;
         Ok(Some(meta))
