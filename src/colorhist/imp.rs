@@ -9,6 +9,7 @@ use gst_base::subclass::prelude::*;
 
 use super::NoveltyNormalize;
 use crate::core::colour::YuvToRgb;
+use crate::core::defaults::colorhist as defaults;
 use crate::core::frame::PixelFormat;
 use crate::core::histogram::{self, Gain, HistogramParams, Histogrammer};
 use crate::meta::HistogramMeta;
@@ -22,23 +23,15 @@ static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
     )
 });
 
-const DEFAULT_BINS: u32 = 10;
-const DEFAULT_BLUR: u32 = 1;
-// 0: chosen from the frame's size, within `max-samples`.
-const DEFAULT_SUBSAMPLE: u32 = 0;
-// The pixels of the 320×240 frames the detection figures were measured on (every 2nd pixel of
-// VGA, every 4th of 720p, every 6th of 1080p, every 11th of 4K): the memory needs a fixed amount
-// of colour evidence a frame, not every pixel, and a recorder pays for every pixel counted.
-// plugin-docs/colorhist.md has the detection figures at 720 and 1080 lines.
-const DEFAULT_MAX_SAMPLES: u64 = 76_800;
+// The core's (`core::defaults`, with why each is what it is), so that what the core's tests
+// measure "with the defaults" is what a pipeline does.
+const DEFAULT_BINS: u32 = defaults::BINS;
+const DEFAULT_BLUR: u32 = defaults::BLUR;
+const DEFAULT_SUBSAMPLE: u32 = defaults::SUBSAMPLE;
+const DEFAULT_MAX_SAMPLES: u64 = defaults::MAX_SAMPLES;
 const MIN_MAX_SAMPLES: u64 = 1000;
-// Twelve strips: what `gngmemory scoring=strips` (its default) measured best with; 1 is the
-// paper's whole frame.
-const DEFAULT_COLUMNS: u32 = 12;
-const DEFAULT_ROWS: u32 = 5;
-// Following the light gngmemory measures: with it the light-changed passes of the test world
-// are not changes and changed frames are found as without it (plugin-docs/colorhist.md); with
-// no gngmemory downstream it bins as `none`.
+const DEFAULT_COLUMNS: u32 = defaults::COLUMNS;
+const DEFAULT_ROWS: u32 = defaults::ROWS;
 const DEFAULT_NORMALIZE: NoveltyNormalize = NoveltyNormalize::Memory;
 
 #[derive(Debug, Clone, Copy)]
@@ -425,4 +418,21 @@ fn summary(h: &histogram::Histogram) -> String {
         h.pixels,
         top.join(", ")
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_unset_properties_are_the_cores_defaults() {
+        gst::init().unwrap();
+        let info = gst_video::VideoInfo::builder(gst_video::VideoFormat::Rgb, 1920, 1080)
+            .build()
+            .unwrap();
+        assert_eq!(
+            Settings::default().params_for(&info),
+            defaults::histogram(1920, 1080)
+        );
+    }
 }

@@ -10,6 +10,7 @@ use gst::prelude::*;
 use super::{
     GngMemoryCameraAxes, GngMemoryGrowth, GngMemoryMessage, GngMemoryMode, GngMemoryScoring,
 };
+use crate::core::defaults::gngmemory as defaults;
 use crate::core::detector::{DEFAULT_MIN_EXPLORED, DecisionSettings, Mode, ThresholdSettings};
 use crate::core::gng::GngParams;
 use crate::core::memory::Scoring;
@@ -20,42 +21,38 @@ use crate::core::memory::growth::{DEFAULT_INSERTION_FRACTION, Growth};
 use crate::core::stream::StreamSettings;
 
 const DEFAULT_MODE: GngMemoryMode = GngMemoryMode::Detect;
-// Growth when required, bounded by the budget: the count is no limit unless asked for.
+// The rest are the core's (`core::defaults`, with why each is what it is), so that what the
+// core's tests measure "with the defaults" is what a pipeline does.
 const DEFAULT_GROWTH: GngMemoryGrowth = GngMemoryGrowth::Gwr;
 const DEFAULT_INSERTION_THRESHOLD: f64 = DEFAULT_INSERTION_FRACTION as f64;
-const DEFAULT_MEMORY_BUDGET: u32 = 128;
+const DEFAULT_MEMORY_BUDGET: u32 = defaults::MEMORY_BUDGET;
 const MAX_MEMORY_BUDGET: u32 = 1 << 20;
-const DEFAULT_MAX_UNITS: u32 = 1_000_000;
-const DEFAULT_EPSILON_B: f64 = 0.05;
-const DEFAULT_EPSILON_N: f64 = 0.0006;
-const DEFAULT_LAMBDA: u32 = 100;
-const DEFAULT_MAX_AGE: u32 = 50;
-const DEFAULT_ALPHA: f64 = 0.5;
-const DEFAULT_DECAY: f64 = 0.995;
-const DEFAULT_POSE_WEIGHT: f64 = 10.0;
-const DEFAULT_ORIENTATION_WEIGHT: f64 = 10.0;
-const DEFAULT_THRESHOLD: f64 = 0.0;
-const DEFAULT_FALSE_ALARM_RATE: f64 = 0.01;
+const DEFAULT_GNG: GngParams = defaults::GNG;
+const DEFAULT_MAX_UNITS: u32 = DEFAULT_GNG.max_units;
+const DEFAULT_EPSILON_B: f64 = DEFAULT_GNG.eps_b as f64;
+const DEFAULT_EPSILON_N: f64 = DEFAULT_GNG.eps_n as f64;
+const DEFAULT_LAMBDA: u32 = DEFAULT_GNG.lambda;
+const DEFAULT_MAX_AGE: u32 = DEFAULT_GNG.max_age;
+const DEFAULT_ALPHA: f64 = DEFAULT_GNG.alpha as f64;
+const DEFAULT_DECAY: f64 = DEFAULT_GNG.decay as f64;
+const DEFAULT_POSE_WEIGHT: f64 = defaults::POSE_WEIGHT;
+const DEFAULT_ORIENTATION_WEIGHT: f64 = defaults::ORIENTATION_WEIGHT;
+const DEFAULT_THRESHOLD: f64 = defaults::THRESHOLDS.threshold;
+const DEFAULT_FALSE_ALARM_RATE: f64 = defaults::THRESHOLDS.false_alarm_rate;
 const MAX_FALSE_ALARM_RATE: f64 = 0.5;
-const DEFAULT_SENSITIVITY: f64 = 3.0;
+const DEFAULT_SENSITIVITY: f64 = defaults::THRESHOLDS.sensitivity;
 const DEFAULT_MESSAGE: GngMemoryMessage = GngMemoryMessage::Changes;
-const DEFAULT_CHECKPOINT_INTERVAL: u64 = 0;
-const DEFAULT_SEED: u64 = 0;
-// Strips: the best detection measured (plugin-docs/gngmemory.md); the paper's is
-// `scoring=paper` with `colorhist columns=1`.
+const DEFAULT_CHECKPOINT_INTERVAL: u64 = defaults::CHECKPOINT_INTERVAL;
+const DEFAULT_SEED: u64 = defaults::SEED;
 const DEFAULT_SCORING: GngMemoryScoring = GngMemoryScoring::Strips;
-const DEFAULT_NEIGHBORS: u32 = 48;
-const DEFAULT_SHIFT: u32 = 2;
-const DEFAULT_VERTICAL_SHIFT: u32 = 1;
-const DEFAULT_WINDOW: u32 = 6;
-const DEFAULT_MIN_FRAMES: u32 = 4;
-// The light measured within ±15 %: with colorhist normalize=memory (its default), passes 12 %
-// brighter or darker than the learning are not changes (plugin-docs/colorhist.md).
-const DEFAULT_LIGHT_TOLERANCE: f64 = 0.15;
+const DEFAULT_NEIGHBORS: u32 = defaults::NEIGHBORS;
+const DEFAULT_SHIFT: u32 = defaults::SHIFT;
+const DEFAULT_VERTICAL_SHIFT: u32 = defaults::VERTICAL_SHIFT;
+const DEFAULT_WINDOW: u32 = defaults::WINDOW;
+const DEFAULT_MIN_FRAMES: u32 = defaults::MIN_FRAMES;
+const DEFAULT_LIGHT_TOLERANCE: f64 = defaults::LIGHT_TOLERANCE;
 const MAX_LIGHT_TOLERANCE: f64 = 0.5;
-// A few KB a unit, for an event's picture of what was there before.
-const DEFAULT_THUMBNAILS: bool = true;
-// What most pose sources give for a camera (SLAM, TUM, OpenCV); robots' bodies are forward-x.
+const DEFAULT_THUMBNAILS: bool = defaults::THUMBNAILS;
 const DEFAULT_CAMERA_AXES: GngMemoryCameraAxes = GngMemoryCameraAxes::Optical;
 
 #[derive(Debug, Clone)]
@@ -90,25 +87,13 @@ impl Default for Settings {
         Settings {
             mode: DEFAULT_MODE,
             location: None,
-            gng: GngParams {
-                eps_b: DEFAULT_EPSILON_B as f32,
-                eps_n: DEFAULT_EPSILON_N as f32,
-                lambda: DEFAULT_LAMBDA,
-                max_age: DEFAULT_MAX_AGE,
-                alpha: DEFAULT_ALPHA as f32,
-                decay: DEFAULT_DECAY as f32,
-                max_units: DEFAULT_MAX_UNITS,
-            },
+            gng: DEFAULT_GNG,
             growth: DEFAULT_GROWTH,
             insertion_threshold: DEFAULT_INSERTION_THRESHOLD,
             memory_budget: DEFAULT_MEMORY_BUDGET,
             pose_weight: DEFAULT_POSE_WEIGHT,
             orientation_weight: DEFAULT_ORIENTATION_WEIGHT,
-            thresholds: ThresholdSettings {
-                threshold: DEFAULT_THRESHOLD,
-                false_alarm_rate: DEFAULT_FALSE_ALARM_RATE,
-                sensitivity: DEFAULT_SENSITIVITY,
-            },
+            thresholds: defaults::THRESHOLDS,
             message: DEFAULT_MESSAGE,
             checkpoint_interval: DEFAULT_CHECKPOINT_INTERVAL,
             seed: DEFAULT_SEED,
@@ -539,4 +524,16 @@ pub(super) fn properties() -> &'static [glib::ParamSpec] {
         ]
     });
     PROPERTIES.as_ref()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_unset_properties_are_the_cores_defaults() {
+        let frame = FrameSettings::from(&Settings::default()).with_aspect(0.5625);
+        assert_eq!(frame.stream, defaults::stream(0.5625));
+        assert_eq!(core_mode(DEFAULT_MODE), Mode::Detect);
+    }
 }

@@ -5,6 +5,7 @@
 
 pub mod backprojection;
 pub mod colour;
+pub mod defaults;
 pub mod detector;
 pub mod events;
 pub mod frame;

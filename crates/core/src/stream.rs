@@ -44,7 +44,7 @@ pub struct FrameInput<'a> {
 }
 
 /// The settings a frame is judged with.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StreamSettings {
     pub gng: GngParams,
     pub growth: Growth,
