@@ -4,6 +4,8 @@
 //! that paper one of them (`photos`), masks measured against an object's pixels (`masks`), and the plain reference code the fast code is checked
 //! and timed against (`reference`).
 
+pub mod chain;
+pub mod coloured;
 pub mod masks;
 pub mod photos;
 pub mod reference;
