@@ -7,6 +7,7 @@
 pub use novelty_testkit::{photos, reference, world};
 
 pub mod events;
+pub mod photo_walks;
 
 use std::sync::Once;
 

@@ -58,13 +58,18 @@ pub mod gngmemory {
     };
     /// MiB.
     pub const MEMORY_BUDGET: u32 = 128;
+    // As the properties give them (doubles), and as the network takes them.
+    pub const EPSILON_B: f64 = 0.05;
+    pub const EPSILON_N: f64 = 0.0006;
+    pub const ALPHA: f64 = 0.5;
+    pub const DECAY: f64 = 0.995;
     pub const GNG: GngParams = GngParams {
-        eps_b: 0.05,
-        eps_n: 0.0006,
+        eps_b: EPSILON_B as f32,
+        eps_n: EPSILON_N as f32,
         lambda: 100,
         max_age: 50,
-        alpha: 0.5,
-        decay: 0.995,
+        alpha: ALPHA as f32,
+        decay: DECAY as f32,
         max_units: 1_000_000,
     };
     pub const POSE_WEIGHT: f64 = 10.0;
