@@ -526,7 +526,7 @@ fn scored_by_strips_only_the_changed_strips_are_marked() {
 #[test]
 fn unexplored_cells_are_not_painted() {
     // Both patches are new colours and both strips over the threshold; the right-hand strip
-    // is a part of the world no unit near the frame saw (issue 34): nothing is marked there.
+    // is a part of the world no unit near the frame saw (unexplored): nothing is marked there.
     let params = HistogramParams {
         columns: 2,
         ..params()

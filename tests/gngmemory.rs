@@ -279,7 +279,7 @@ fn learns_a_room_and_detects_what_was_added() {
     assert_eq!(scores(&calibrated).len(), frames);
 
     // The detect path, under the learning light (light drift is measured at the end: the
-    // paper's histograms do not tolerate it, which issue 8 addresses).
+    // paper's histograms do not tolerate it; colorhist's `normalize` does).
     let path = world::loop_path(frames, 0.8, 0.4, 0.3, 0.08);
     let light = 1.0;
     let unchanged = render_pass(&room, &dir, "unchanged", &path, None, light, 20);

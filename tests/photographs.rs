@@ -60,7 +60,7 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
     let flagged_at_5 =
         at_5.changed().iter().filter(|&&c| c).count() as f64 / at_5.scores.len() as f64;
 
-    // Issue 34: a walk that looks where the learning never looked, the test walk's path with
+    // A walk that looks where the learning never looked, the test walk's path with
     // the camera turned a quarter turn to the side (every learnt view looks outwards, within
     // 20° of it), reports unexplored, not changed.
     let sideways_path: Vec<CameraPose> = site
@@ -205,7 +205,7 @@ fn the_memory_fits_the_footage_and_its_threshold_means_the_rate_asked() {
         "alarm frames on the unchanged walk"
     );
     assert_eq!(d.objects_alarmed, objects.len(), "objects alarmed");
-    // Issue 18: a familiar picture hung elsewhere, flagged on most of the frames showing it.
+    // A familiar picture hung elsewhere, flagged on most of the frames showing it.
     for (k, &flagged) in d.moved_flagged.iter().enumerate() {
         assert!(flagged >= 0.7, "moved picture {k} flagged on {flagged}");
     }

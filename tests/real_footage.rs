@@ -357,7 +357,7 @@ fn an_object_put_where_the_learning_looked_is_found_with_its_mask() {
         masks_of_flagged.f1(),
         masks_of_flagged.precise_share()
     );
-    // Found, but on a fifth of its frames, not the nine tenths issue 34 asks: three frames in
+    // Found, but on a fifth of its frames, not the nine tenths asked for: three frames in
     // ten are unexplored (a cell is explored only by a unit that saw it in its own row, and
     // the camera tilts and rolls), and the one-walk threshold, from the learning walk's
     // revisits, stands above most of the placard's frames' scores (plugin-docs/gngmemory.md).

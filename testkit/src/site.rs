@@ -44,7 +44,7 @@ pub struct Recording {
 }
 
 impl Default for Recording {
-    /// The walks: 320×240 at 10 fps, 2,400 learning frames, 900-frame calibration and
+    /// The measuring walks: 320×240 at 10 fps, 2,400 learning frames, 900-frame calibration and
     /// test walks, σ = 2 levels of sensor noise, ±2 % of light drift.
     fn default() -> Self {
         Recording {
