@@ -188,6 +188,44 @@ fn first_sample_time_base_for_epoch_timestamps() {
 }
 
 #[test]
+fn euroc_ground_truth_is_found_and_read_w_first_in_nanoseconds() {
+    // EuRoC MAV's header (ETH Zurich ASL) and two poses 0.5 s apart at epoch nanoseconds,
+    // the quaternion w first: a quarter turn about z.
+    let path = pose_file(
+        "data.csv",
+        "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], \
+         q_RS_y [], q_RS_z [], v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1]\n\
+         1403636580000000000,4.0,-1.0,0.5,1,0,0,0,0,0,0\n\
+         1403636580500000000,5.0,-1.0,0.5,0.7071067811865476,0,0,0.7071067811865476,0,0,0\n",
+    );
+    for format in ["auto", "euroc"] {
+        let mut h = harness(&[
+            ("location", path.to_str().unwrap().to_value()),
+            ("format", format.to_value()),
+            ("time-base", "first-sample".to_value()),
+        ]);
+        let p = pose_at(&mut h, 0.5).unwrap();
+        assert!(
+            close(p.x, 5.0) && close(p.y, -1.0) && close(p.z, 0.5),
+            "{format}: {p:?}"
+        );
+        assert!(
+            close(p.qz, SQRT_HALF) && close(p.qw, SQRT_HALF),
+            "{format}: {p:?}"
+        );
+        let p = pose_at(&mut h, 0.25).unwrap();
+        assert!(close(p.x, 4.5) && p.interpolated, "{format}: {p:?}");
+    }
+    // A TUM file forced as EuRoC is refused at its first line.
+    let tum = pose_file("walk.tum", &walk_tum());
+    let err = start_error(&[
+        ("location", tum.to_str().unwrap().to_value()),
+        ("format", "euroc".to_value()),
+    ]);
+    assert!(err.1.contains(":1: not a EuRoC header"), "{err:?}");
+}
+
+#[test]
 fn forced_format_refuses_the_other_layout() {
     let path = pose_file("walk.tum", &walk_tum());
     let err = start_error(&[

@@ -10,7 +10,12 @@ fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    for format in [PoseFormat::Auto, PoseFormat::Tum, PoseFormat::Csv] {
+    for format in [
+        PoseFormat::Auto,
+        PoseFormat::Tum,
+        PoseFormat::Csv,
+        PoseFormat::Euroc,
+    ] {
         let Ok((track, _warnings)) = PoseTrack::parse(text, format) else {
             continue;
         };

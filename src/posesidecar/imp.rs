@@ -93,6 +93,7 @@ impl PoseSidecar {
             PoseSidecarFormat::Auto => PoseFormat::Auto,
             PoseSidecarFormat::Tum => PoseFormat::Tum,
             PoseSidecarFormat::Csv => PoseFormat::Csv,
+            PoseSidecarFormat::Euroc => PoseFormat::Euroc,
         };
         let (mut track, warnings) = PoseTrack::parse(&text, format).map_err(|err| {
             let place = match err.line {

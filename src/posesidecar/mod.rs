@@ -4,7 +4,8 @@
  *
  * Attaches the camera's pose to every buffer as a `GstNoveltyPoseMeta`, read from a sidecar
  * file of timestamped poses: a SLAM system's trajectory (TUM RGB-D format, as ORB-SLAM
- * writes), a tracker's log or a robot's odometry (CSV). The pose at each buffer's stream time
+ * writes), a tracker's log or a robot's odometry (CSV), or a dataset's ground truth (EuRoC
+ * MAV, times in nanoseconds: use `time-base=first-sample`). The pose at each buffer's stream time
  * (plus `time-offset`) is interpolated linearly in position and by slerp in orientation
  * between the two samples around it; where those are further apart than `max-gap`, or the
  * buffer lies outside the file's span, no pose is attached.
@@ -41,6 +42,11 @@ pub enum PoseSidecarFormat {
         nick = "csv"
     )]
     Csv = 2,
+    #[enum_value(
+        name = "EuRoC MAV ground truth: #timestamp [ns], p_RS_R_x..z, q_RS_w, q_RS_x..z, ...",
+        nick = "euroc"
+    )]
+    Euroc = 3,
 }
 
 /// How the file's timestamps map to the video's stream time.

@@ -62,6 +62,10 @@ pub enum PoseFormat {
     Tum,
     /// A header naming the columns: `time,x,y,z,qx,qy,qz,qw` or `time,x,y,yaw`.
     Csv,
+    /// EuRoC MAV's ground truth (ASL CSV): a `#timestamp, p_RS_R_x [m], …, q_RS_w [], q_RS_x [],
+    /// …` header, times in nanoseconds, the quaternion w first (read by its columns' names);
+    /// further columns (velocities, biases) are ignored.
+    Euroc,
 }
 
 /// Why a pose file was refused: its line (1-based) when one is to blame.
@@ -131,7 +135,22 @@ impl PoseTrack {
             .lines()
             .enumerate()
             .map(|(i, l)| (i + 1, l.trim()))
-            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+            .filter(|(_, l)| !l.is_empty());
+        // EuRoC's header is a `#` line: the first line says whether it is one.
+        let Some((first_no, first)) = lines.next() else {
+            return Err(PoseError {
+                line: None,
+                message: "the file holds no poses".into(),
+            });
+        };
+        let euroc = match format {
+            PoseFormat::Euroc => true,
+            PoseFormat::Auto => is_euroc_header(first),
+            _ => false,
+        };
+        let mut lines = std::iter::once((first_no, first))
+            .chain(lines)
+            .filter(|&(no, l)| !l.starts_with('#') || (euroc && no == first_no));
         let Some((first_no, first)) = lines.next() else {
             return Err(PoseError {
                 line: None,
@@ -139,12 +158,24 @@ impl PoseTrack {
             });
         };
         let format = match format {
+            PoseFormat::Auto if euroc => PoseFormat::Euroc,
             PoseFormat::Auto => detect(first_no, first)?,
             f => f,
         };
         let mut builder = Builder::default();
         match format {
-            PoseFormat::Csv => {
+            PoseFormat::Csv | PoseFormat::Euroc => {
+                if format == PoseFormat::Euroc && !is_euroc_header(first) {
+                    return Err(error_at(
+                        first_no,
+                        format!(
+                            "not a EuRoC header: expected `#timestamp, p_RS_R_x [m], p_RS_R_y \
+                             [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z []`, \
+                             found `{}`",
+                            truncate(first)
+                        ),
+                    ));
+                }
                 let columns = CsvColumns::from_header(first_no, first)?;
                 for (no, line) in lines {
                     builder.push_csv(no, line, &columns)?;
@@ -296,6 +327,16 @@ pub fn slerp(a: [f64; 4], b: [f64; 4], f: f64) -> [f64; 4] {
     q.map(|v| v / norm)
 }
 
+/// Whether `line` is the header of EuRoC's ground truth: a `#` line of comma-separated names
+/// with EuRoC's position and orientation columns.
+fn is_euroc_header(line: &str) -> bool {
+    let lower = line.to_ascii_lowercase();
+    lower.starts_with('#')
+        && lower.contains(',')
+        && lower.contains("p_rs_r_x")
+        && lower.contains("q_rs_w")
+}
+
 fn detect(line_no: usize, first: &str) -> Result<PoseFormat, PoseError> {
     let has_letters = first
         .split(|c: char| c == ',' || c.is_whitespace())
@@ -331,6 +372,8 @@ enum Orientation {
 
 struct CsvColumns {
     time: usize,
+    // Seconds per unit of the time column: 1, or 1e-9 for nanoseconds.
+    time_scale: f64,
     position: [Option<usize>; 3],
     orientation: Orientation,
     count: usize,
@@ -338,10 +381,22 @@ struct CsvColumns {
 
 impl CsvColumns {
     fn from_header(line_no: usize, header: &str) -> Result<Self, PoseError> {
-        let names: Vec<String> = header
+        // Names without quotes, case or a unit in brackets (EuRoC's `p_RS_R_x [m]`); the
+        // time column's unit is kept apart: `[ns]`, or EuRoC's `#timestamp`, is nanoseconds.
+        let columns: Vec<(String, String)> = header
             .split(',')
-            .map(|n| n.trim().trim_matches('"').to_ascii_lowercase())
+            .map(|n| {
+                let n = n.trim().trim_matches('"').to_ascii_lowercase();
+                match n.split_once('[') {
+                    Some((name, unit)) => (
+                        name.trim().to_string(),
+                        unit.trim_end_matches(']').trim().to_string(),
+                    ),
+                    None => (n, String::new()),
+                }
+            })
             .collect();
+        let names: Vec<String> = columns.iter().map(|(n, _)| n.clone()).collect();
         let find = |wanted: &[&str]| names.iter().position(|n| wanted.contains(&n.as_str()));
         let missing = |what: &str| {
             error_at(
@@ -353,11 +408,22 @@ impl CsvColumns {
                 ),
             )
         };
-        let time = find(&["time", "timestamp", "t"]).ok_or_else(|| missing("time"))?;
-        let x = find(&["x", "tx"]).ok_or_else(|| missing("x"))?;
-        let y = find(&["y", "ty"]).ok_or_else(|| missing("y"))?;
-        let z = find(&["z", "tz"]);
-        let quaternion = [find(&["qx"]), find(&["qy"]), find(&["qz"]), find(&["qw"])];
+        let time =
+            find(&["time", "timestamp", "t", "#timestamp"]).ok_or_else(|| missing("time"))?;
+        let time_scale = if names[time] == "#timestamp" || columns[time].1 == "ns" {
+            1e-9
+        } else {
+            1.0
+        };
+        let x = find(&["x", "tx", "p_rs_r_x"]).ok_or_else(|| missing("x"))?;
+        let y = find(&["y", "ty", "p_rs_r_y"]).ok_or_else(|| missing("y"))?;
+        let z = find(&["z", "tz", "p_rs_r_z"]);
+        let quaternion = [
+            find(&["qx", "q_rs_x"]),
+            find(&["qy", "q_rs_y"]),
+            find(&["qz", "q_rs_z"]),
+            find(&["qw", "q_rs_w"]),
+        ];
         let orientation = match (quaternion, find(&["yaw"])) {
             ([Some(a), Some(b), Some(c), Some(d)], _) => {
                 if z.is_none() {
@@ -370,6 +436,7 @@ impl CsvColumns {
         };
         Ok(CsvColumns {
             time,
+            time_scale,
             position: [Some(x), Some(y), z],
             orientation,
             count: names.len(),
@@ -436,7 +503,7 @@ impl Builder {
             ));
         }
         let get = |i: usize, what: &str| number(line_no, fields[i], what);
-        let t = get(c.time, "time")?;
+        let t = get(c.time, "time")? * c.time_scale;
         let mut position = [0.0; 3];
         for (k, (col, name)) in c.position.iter().zip(["x", "y", "z"]).enumerate() {
             if let Some(col) = col {
@@ -642,6 +709,67 @@ mod tests {
                 "{text:?}: “{err}” lacks “{needle}”"
             );
         }
+    }
+
+    /// The header and first two lines of EuRoC MAV's `MH_01_easy` ground truth
+    /// (`mav0/state_groundtruth_estimate0/data.csv`; ETH Zurich's Autonomous Systems Lab,
+    /// Burri et al., IJRR 2016): times in ns, the quaternion w first, then velocities and biases.
+    const EUROC_MH01: &str = "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], \
+        q_RS_x [], q_RS_y [], q_RS_z [], v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1], \
+        b_w_RS_S_x [rad s^-1], b_w_RS_S_y [rad s^-1], b_w_RS_S_z [rad s^-1], b_a_RS_S_x [m s^-2], \
+        b_a_RS_S_y [m s^-2], b_a_RS_S_z [m s^-2]\n\
+        1403636580838555648,4.688319,-1.786938,0.783338,0.534108,-0.153029,-0.827383,-0.082152,\
+        -0.027876,0.033207,0.800006,-0.003172,0.021267,0.078502,-0.025266,0.136696,0.075593\n\
+        1403636580843555328,4.688177,-1.786770,0.787350,0.534640,-0.152990,-0.826976,-0.082863,\
+        -0.029272,0.033992,0.804771,-0.003172,0.021267,0.078502,-0.025266,0.136696,0.075593\n";
+
+    #[test]
+    fn euroc_ground_truth_is_read_by_its_column_names() {
+        for format in [PoseFormat::Auto, PoseFormat::Euroc] {
+            let t = PoseTrack::parse(EUROC_MH01, format).unwrap().0;
+            assert_eq!(t.len(), 2, "{format:?}");
+            // Nanoseconds, read as seconds: 5 ms apart.
+            assert!(
+                (t.time(0) - 1_403_636_580.838_555_6).abs() < 1e-6,
+                "{}",
+                t.time(0)
+            );
+            assert!((t.time(1) - t.time(0) - 0.004_999_68).abs() < 1e-6);
+            let p = t.sample(0);
+            assert_eq!(p.position, [4.688319, -1.786938, 0.783338]);
+            // w first in the file, last in a pose.
+            let q = p.orientation;
+            let want = [-0.153029, -0.827383, -0.082152, 0.534108];
+            let norm = want.iter().map(|v: &f64| v * v).sum::<f64>().sqrt();
+            for k in 0..4 {
+                assert!((q[k] - want[k] / norm).abs() < 1e-6, "{q:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_euroc_file_is_refused_where_it_is_not_one() {
+        // Forced on another layout, on a header without the orientation, on a short line.
+        let err = PoseTrack::parse("0 0 0 0 0 0 0 1\n", PoseFormat::Euroc).unwrap_err();
+        assert_eq!(err.line, Some(1));
+        assert!(err.to_string().contains("not a EuRoC header"), "{err}");
+        let header = "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m]\n1,0,0,0\n";
+        let err = PoseTrack::parse(header, PoseFormat::Euroc).unwrap_err();
+        assert_eq!(err.line, Some(1));
+        assert!(err.to_string().contains("not a EuRoC header"), "{err}");
+        let short = EUROC_MH01.replace(
+            ",0.136696,0.075593\n1403636580843555328",
+            "\n1403636580843555328",
+        );
+        let err = PoseTrack::parse(&short, PoseFormat::Auto).unwrap_err();
+        assert_eq!(err.line, Some(2));
+        assert!(
+            err.to_string().contains("15 columns, the header has 17"),
+            "{err}"
+        );
+        // A time column in nanoseconds by its unit, in a plain CSV.
+        let t = track("time [ns],x,y,yaw\n2000000000,1,2,0\n");
+        assert_eq!(t.time(0), 2.0);
     }
 
     #[test]

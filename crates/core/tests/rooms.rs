@@ -8,7 +8,9 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use novelty_core::detector::Mode;
 use novelty_core::histogram::Normalize;
+use novelty_core::pose::{PoseFormat, PoseTrack};
 use novelty_testkit::chain::ChainSettings;
 use novelty_testkit::coloured::*;
 use novelty_testkit::world::{Look, PhotoRoom, Room, WallObject};
@@ -426,4 +428,82 @@ fn light_changes_are_not_changes_in_a_photographic_room() {
         defaults.large
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `tum`'s poses written as EuRoC's ground truth: its header, times in nanoseconds, the
+/// quaternion w first.
+fn as_euroc(tum: &str) -> String {
+    let mut out = String::from(
+        "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], \
+         q_RS_z []\n",
+    );
+    for line in tum
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+    {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        let ns = (f[0].parse::<f64>().unwrap() * 1e9).round() as u64;
+        out.push_str(&format!(
+            "{ns},{},{},{},{},{},{},{}\n",
+            f[1], f[2], f[3], f[7], f[4], f[5], f[6]
+        ));
+    }
+    out
+}
+
+#[test]
+fn a_walk_posed_from_a_euroc_file_is_judged_as_from_its_tum_file() {
+    // One loop learnt, another calibrates, a third with the small panel detected: once with
+    // each pass's poses from its TUM sidecar, once from the same poses written as EuRoC.
+    let room = Room::new(42);
+    let tum_of = |path: &[novelty_testkit::world::CameraPose], seed| {
+        novelty_testkit::world::tum_sidecar(path, FPS, 0.02, 1f64.to_radians(), seed)
+    };
+    let paths = [
+        novelty_testkit::world::loop_path(FRAMES, 1.0, 0.7, 0.35, 0.1),
+        novelty_testkit::world::loop_path(FRAMES, 1.25, 1.3, 0.35, 0.1),
+        novelty_testkit::world::loop_path(FRAMES, 0.8, 0.4, 0.3, 0.08),
+    ];
+    let mut outcomes = Vec::new();
+    for euroc in [false, true] {
+        let dir = scratch_dir();
+        let memory = Trained {
+            model: dir.join("model.gng"),
+            settings: ChainSettings::default(),
+        };
+        let mut passes = Vec::new();
+        for (k, path) in paths.iter().enumerate() {
+            let mut pass =
+                render_pass(&room, path, (k == 2).then_some(&SMALL), &lit(1.0), k as u64);
+            let tum = tum_of(path, k as u64);
+            let text = if euroc { as_euroc(&tum) } else { tum };
+            let format = if euroc {
+                PoseFormat::Euroc
+            } else {
+                PoseFormat::Tum
+            };
+            pass.poses = PoseTrack::parse(&text, PoseFormat::Auto).unwrap().0;
+            assert_eq!(pass.poses, PoseTrack::parse(&text, format).unwrap().0);
+            passes.push(pass);
+        }
+        memory.run(&passes[0], Mode::Learn);
+        memory.run(&passes[1], Mode::Calibrate);
+        outcomes.push(memory.detect(&passes[2]));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    let (tum, euroc) = (&outcomes[0], &outcomes[1]);
+    assert!(tum.iter().any(changed), "the panel is found");
+    for (i, (a, b)) in tum.iter().zip(euroc).enumerate() {
+        let (sa, sb) = (
+            a.assessment.as_ref().unwrap(),
+            b.assessment.as_ref().unwrap(),
+        );
+        assert!(
+            (sa.score - sb.score).abs() <= 1e-9 * sa.score.abs().max(1.0),
+            "frame {i}: {} against {}",
+            sa.score,
+            sb.score
+        );
+        assert_eq!(a.decision, b.decision, "frame {i}");
+    }
 }
