@@ -226,6 +226,73 @@ fn euroc_ground_truth_is_found_and_read_w_first_in_nanoseconds() {
 }
 
 #[test]
+fn kitti_poses_are_read_at_the_times_of_their_times_file() {
+    // KITTI odometry's sequence 00, its first two poses (CC BY-NC-SA 3.0), at 0 and 0.1 s.
+    let poses = pose_file(
+        "00.txt",
+        "1.000000e+00 9.043680e-12 2.326809e-11 5.551115e-17 9.043683e-12 1.000000e+00 \
+         2.392370e-10 3.330669e-16 2.326810e-11 2.392370e-10 9.999999e-01 -4.440892e-16\n\
+         9.999978e-01 5.272628e-04 -2.066935e-03 -4.690294e-02 -5.296506e-04 9.999992e-01 \
+         -1.154865e-03 -2.839928e-02 2.066324e-03 1.155958e-03 9.999971e-01 8.586941e-01\n",
+    );
+    let times = pose_file("times.txt", "0.000000e+00\n1.000000e-01\n");
+    for format in ["auto", "kitti"] {
+        let mut h = harness(&[
+            ("location", poses.to_str().unwrap().to_value()),
+            ("times-location", times.to_str().unwrap().to_value()),
+            ("format", format.to_value()),
+        ]);
+        let p = pose_at(&mut h, 0.1).unwrap();
+        assert!(
+            close(p.z, 0.8586941) && close(p.x, -0.04690294),
+            "{format}: {p:?}"
+        );
+        assert!(!p.interpolated);
+        let p = pose_at(&mut h, 0.05).unwrap();
+        assert!(
+            close(p.z, 0.8586941 / 2.0) && p.interpolated,
+            "{format}: {p:?}"
+        );
+    }
+    let path = |p: &PathBuf| p.to_str().unwrap().to_value();
+    // Without its times, with times of another sequence, with a times file that is not there,
+    // and times given for another layout.
+    let err = start_error(&[("location", path(&poses))]);
+    assert!(
+        err.1.contains("00.txt:1: KITTI poses hold no times"),
+        "{err:?}"
+    );
+    let three = pose_file("times3.txt", "0\n0.1\n0.2\n");
+    let err = start_error(&[("location", path(&poses)), ("times-location", path(&three))]);
+    assert!(err.1.contains("00.txt: 2 poses for 3 times"), "{err:?}");
+    let gone = poses.with_file_name("no-times.txt");
+    let err = start_error(&[("location", path(&poses)), ("times-location", path(&gone))]);
+    assert!(err.0.matches(gst::ResourceError::NotFound), "{err:?}");
+    assert!(
+        err.1.contains("Times file") && err.1.contains("no-times.txt"),
+        "{err:?}"
+    );
+    let bad = pose_file("times-bad.txt", "0\nlater\n");
+    let err = start_error(&[("location", path(&poses)), ("times-location", path(&bad))]);
+    assert!(
+        err.1
+            .contains("times-bad.txt:2: time `later` is not a number"),
+        "{err:?}"
+    );
+    let tum = pose_file("walk.tum", &walk_tum());
+    let err = start_error(&[
+        ("location", path(&tum)),
+        ("times-location", path(&times)),
+        ("format", "tum".to_value()),
+    ]);
+    assert!(err.0.matches(gst::LibraryError::Settings), "{err:?}");
+    assert!(
+        err.1.contains("`times-location` is for KITTI poses"),
+        "{err:?}"
+    );
+}
+
+#[test]
 fn forced_format_refuses_the_other_layout() {
     let path = pose_file("walk.tum", &walk_tum());
     let err = start_error(&[

@@ -1,24 +1,33 @@
 // SPDX-License-Identifier: MPL-2.0
 // The pose file parser on any text: an error or a track, never a panic; every pose a track
-// gives, sampled or interpolated, is within the bounds a pose is checked against.
+// gives, sampled or interpolated, is within the bounds a pose is checked against. For KITTI,
+// the text before the first NUL is the times file and the rest the poses.
 #![no_main]
 
-use gstnovelty::core::pose::{PoseAt, PoseFormat, PoseTrack};
+use gstnovelty::core::pose::{self, PoseAt, PoseFormat, PoseTrack};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
+    let mut tracks = Vec::new();
     for format in [
         PoseFormat::Auto,
         PoseFormat::Tum,
         PoseFormat::Csv,
         PoseFormat::Euroc,
+        PoseFormat::Kitti,
     ] {
-        let Ok((track, _warnings)) = PoseTrack::parse(text, format) else {
-            continue;
-        };
+        tracks.extend(PoseTrack::parse(text, format).ok());
+    }
+    if let Some((times, poses)) = text.split_once('\0')
+        && let Ok(times) = pose::parse_times(times)
+    {
+        assert!(times.windows(2).all(|w| w[0] <= w[1]), "times in order");
+        tracks.extend(PoseTrack::parse_kitti(poses, &times).ok());
+    }
+    for (track, _warnings) in tracks {
         assert!(!track.is_empty());
         let (first, last) = (track.time(0), track.time(track.len() - 1));
         for i in 0..track.len().min(64) {

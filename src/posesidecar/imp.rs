@@ -8,7 +8,7 @@ use gst_base::prelude::*;
 use gst_base::subclass::prelude::*;
 
 use super::{PoseSidecarFormat, PoseSidecarTimeBase};
-use crate::core::pose::{PoseAt, PoseFormat, PoseTrack};
+use crate::core::pose::{self, PoseAt, PoseError, PoseFormat, PoseTrack};
 use crate::meta::PoseMeta;
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
@@ -29,6 +29,7 @@ const MAX_LOGGED_WARNINGS: usize = 10;
 #[derive(Debug, Clone)]
 struct Settings {
     location: Option<String>,
+    times_location: Option<String>,
     format: PoseSidecarFormat,
     time_offset: i64,
     time_base: PoseSidecarTimeBase,
@@ -39,6 +40,7 @@ impl Default for Settings {
     fn default() -> Self {
         Settings {
             location: None,
+            times_location: None,
             format: DEFAULT_FORMAT,
             time_offset: DEFAULT_TIME_OFFSET,
             time_base: DEFAULT_TIME_BASE,
@@ -66,46 +68,49 @@ impl PoseSidecar {
         let Some(location) = settings.location.as_deref() else {
             return Err(gst::error_msg!(
                 gst::ResourceError::NotFound,
-                ("No pose file: set the `location` property to a TUM or CSV trajectory")
+                ("No pose file: set the `location` property to a TUM, CSV, EuRoC or KITTI \
+                     trajectory")
             ));
         };
-        let text = std::fs::read_to_string(location).map_err(|err| match err.kind() {
-            std::io::ErrorKind::NotFound => gst::error_msg!(
-                gst::ResourceError::NotFound,
-                ("Pose file \"{}\" does not exist", location),
-                ["{err}"]
-            ),
-            std::io::ErrorKind::InvalidData => gst::error_msg!(
-                gst::StreamError::Format,
-                (
-                    "Pose file \"{}\" is not a text file (it is not valid UTF-8)",
-                    location
-                ),
-                ["{err}"]
-            ),
-            _ => gst::error_msg!(
-                gst::ResourceError::OpenRead,
-                ("Could not read pose file \"{}\": {}", location, err),
-                ["{err:?}"]
-            ),
-        })?;
+        let text = read_text(location, "Pose")?;
         let format = match settings.format {
             PoseSidecarFormat::Auto => PoseFormat::Auto,
             PoseSidecarFormat::Tum => PoseFormat::Tum,
             PoseSidecarFormat::Csv => PoseFormat::Csv,
             PoseSidecarFormat::Euroc => PoseFormat::Euroc,
+            PoseSidecarFormat::Kitti => PoseFormat::Kitti,
         };
-        let (mut track, warnings) = PoseTrack::parse(&text, format).map_err(|err| {
+        let malformed = |file: &str, what: &str, err: PoseError| {
             let place = match err.line {
-                Some(line) => format!("{location}:{line}"),
-                None => location.to_string(),
+                Some(line) => format!("{file}:{line}"),
+                None => file.to_string(),
             };
             gst::error_msg!(
                 gst::StreamError::Format,
-                ("Malformed pose file {}: {}", place, err.message),
+                ("Malformed {} {}: {}", what, place, err.message),
                 ["format {:?}", settings.format]
             )
-        })?;
+        };
+        let parsed = match settings.times_location.as_deref() {
+            // KITTI's poses, at the times of a file of their own.
+            Some(times_location) => {
+                if !matches!(format, PoseFormat::Auto | PoseFormat::Kitti) {
+                    return Err(gst::error_msg!(
+                        gst::LibraryError::Settings,
+                        (
+                            "`times-location` is for KITTI poses (format=kitti or auto), not \
+                             format={:?}: unset it",
+                            format!("{:?}", settings.format).to_lowercase()
+                        )
+                    ));
+                }
+                let times = pose::parse_times(&read_text(times_location, "Times")?)
+                    .map_err(|e| malformed(times_location, "times file", e))?;
+                PoseTrack::parse_kitti(&text, &times)
+            }
+            None => PoseTrack::parse(&text, format),
+        };
+        let (mut track, warnings) = parsed.map_err(|e| malformed(location, "pose file", e))?;
         for w in warnings.iter().take(MAX_LOGGED_WARNINGS) {
             gst::warning!(CAT, imp = self, "{location}:{}: {}", w.line, w.message);
         }
@@ -132,6 +137,36 @@ impl PoseSidecar {
     }
 }
 
+/// The text of the file at `path`, or an error naming it (`what`: "Pose" or "Times").
+fn read_text(path: &str, what: &str) -> Result<String, gst::ErrorMessage> {
+    std::fs::read_to_string(path).map_err(|err| match err.kind() {
+        std::io::ErrorKind::NotFound => gst::error_msg!(
+            gst::ResourceError::NotFound,
+            ("{} file \"{}\" does not exist", what, path),
+            ["{err}"]
+        ),
+        std::io::ErrorKind::InvalidData => gst::error_msg!(
+            gst::StreamError::Format,
+            (
+                "{} file \"{}\" is not a text file (it is not valid UTF-8)",
+                what,
+                path
+            ),
+            ["{err}"]
+        ),
+        _ => gst::error_msg!(
+            gst::ResourceError::OpenRead,
+            (
+                "Could not read {} file \"{}\": {}",
+                what.to_lowercase(),
+                path,
+                err
+            ),
+            ["{err:?}"]
+        ),
+    })
+}
+
 #[glib::object_subclass]
 impl ObjectSubclass for PoseSidecar {
     const NAME: &'static str = "GstPoseSidecar";
@@ -145,7 +180,18 @@ impl ObjectImpl for PoseSidecar {
             vec![
                 glib::ParamSpecString::builder("location")
                     .nick("Location")
-                    .blurb("The pose file: a TUM RGB-D trajectory or a CSV with a header")
+                    .blurb(
+                        "The pose file: a TUM RGB-D trajectory, a CSV with a header, EuRoC's \
+                         ground truth or KITTI's poses",
+                    )
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecString::builder("times-location")
+                    .nick("Times location")
+                    .blurb(
+                        "KITTI's times file (times.txt, a time in seconds a line) for the poses \
+                         of `location`, one a line",
+                    )
                     .mutable_ready()
                     .build(),
                 glib::ParamSpecEnum::builder_with_default("format", DEFAULT_FORMAT)
@@ -182,6 +228,9 @@ impl ObjectImpl for PoseSidecar {
         let mut settings = self.settings.lock().unwrap();
         match pspec.name() {
             "location" => settings.location = value.get().expect("type checked upstream"),
+            "times-location" => {
+                settings.times_location = value.get().expect("type checked upstream")
+            }
             "format" => settings.format = value.get().expect("type checked upstream"),
             "time-offset" => settings.time_offset = value.get().expect("type checked upstream"),
             "time-base" => settings.time_base = value.get().expect("type checked upstream"),
@@ -195,6 +244,7 @@ impl ObjectImpl for PoseSidecar {
         let settings = self.settings.lock().unwrap();
         match pspec.name() {
             "location" => settings.location.to_value(),
+            "times-location" => settings.times_location.to_value(),
             "format" => settings.format.to_value(),
             "time-offset" => settings.time_offset.to_value(),
             "time-base" => settings.time_base.to_value(),

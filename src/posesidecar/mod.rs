@@ -5,7 +5,8 @@
  * Attaches the camera's pose to every buffer as a `GstNoveltyPoseMeta`, read from a sidecar
  * file of timestamped poses: a SLAM system's trajectory (TUM RGB-D format, as ORB-SLAM
  * writes), a tracker's log or a robot's odometry (CSV), or a dataset's ground truth (EuRoC
- * MAV, times in nanoseconds: use `time-base=first-sample`). The pose at each buffer's stream time
+ * MAV, times in nanoseconds: use `time-base=first-sample`; KITTI odometry, with its times file
+ * in `times-location`). The pose at each buffer's stream time
  * (plus `time-offset`) is interpolated linearly in position and by slerp in orientation
  * between the two samples around it; where those are further apart than `max-gap`, or the
  * buffer lies outside the file's span, no pose is attached.
@@ -47,6 +48,11 @@ pub enum PoseSidecarFormat {
         nick = "euroc"
     )]
     Euroc = 3,
+    #[enum_value(
+        name = "KITTI odometry poses: a 3x4 matrix [R|t] a line, times from times-location",
+        nick = "kitti"
+    )]
+    Kitti = 4,
 }
 
 /// How the file's timestamps map to the video's stream time.

@@ -66,6 +66,9 @@ pub enum PoseFormat {
     /// …` header, times in nanoseconds, the quaternion w first (read by its columns' names);
     /// further columns (velocities, biases) are ignored.
     Euroc,
+    /// KITTI odometry poses: a 3×4 matrix `[R | t]` a line, row by row, twelve numbers; the
+    /// times are in a file of their own (`PoseTrack::parse_kitti`, `parse_times`).
+    Kitti,
 }
 
 /// Why a pose file was refused: its line (1-based) when one is to blame.
@@ -162,6 +165,13 @@ impl PoseTrack {
             PoseFormat::Auto => detect(first_no, first)?,
             f => f,
         };
+        if format == PoseFormat::Kitti {
+            return Err(error_at(
+                first_no,
+                "KITTI poses hold no times: read them with their times file (posesidecar's \
+                 `times-location`, the sequence's times.txt)",
+            ));
+        }
         let mut builder = Builder::default();
         match format {
             PoseFormat::Csv | PoseFormat::Euroc => {
@@ -192,6 +202,52 @@ impl PoseTrack {
             return Err(PoseError {
                 line: None,
                 message: "the file has a header but no poses".into(),
+            });
+        }
+        builder.track.finish();
+        Ok((builder.track, builder.warnings))
+    }
+
+    /// Parses KITTI poses, a 3×4 matrix `[R | t]` a line, the pose of line k at `times[k]`
+    /// (`parse_times` of the sequence's times.txt): one time a pose.
+    pub fn parse_kitti(
+        text: &str,
+        times: &[f64],
+    ) -> Result<(PoseTrack, Vec<PoseWarning>), PoseError> {
+        let mut builder = Builder::default();
+        let mut count = 0;
+        for (no, line) in text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.trim()))
+            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
+        {
+            let Some(&t) = times.get(count) else {
+                return Err(error_at(
+                    no,
+                    format!(
+                        "pose {} has no time: the times file holds {}",
+                        count + 1,
+                        times.len()
+                    ),
+                ));
+            };
+            builder.push_kitti(no, line, t)?;
+            count += 1;
+        }
+        if count == 0 {
+            return Err(PoseError {
+                line: None,
+                message: "the file holds no poses".into(),
+            });
+        }
+        if count != times.len() {
+            return Err(PoseError {
+                line: None,
+                message: format!(
+                    "{count} poses for {} times: the times file is not this sequence's",
+                    times.len()
+                ),
             });
         }
         builder.track.finish();
@@ -327,6 +383,107 @@ pub fn slerp(a: [f64; 4], b: [f64; 4], f: f64) -> [f64; 4] {
     q.map(|v| v / norm)
 }
 
+/// Parses a times file (KITTI's times.txt): one time a line, in seconds, not going backwards.
+pub fn parse_times(text: &str) -> Result<Vec<f64>, PoseError> {
+    let mut times: Vec<f64> = Vec::new();
+    for (no, line) in text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.trim()))
+        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
+    {
+        let mut fields = line.split_ascii_whitespace();
+        let t = number(no, fields.next().unwrap_or(""), "time")?;
+        if let Some(extra) = fields.next() {
+            return Err(error_at(
+                no,
+                format!("one time a line, found `{}` after it", truncate(extra)),
+            ));
+        }
+        if t.abs() > MAX_TIME {
+            return Err(error_at(
+                no,
+                format!("time {t:e} s is beyond the ±{MAX_TIME:e} s GStreamer's clock holds"),
+            ));
+        }
+        if let Some(&prev) = times.last()
+            && t < prev
+        {
+            return Err(error_at(
+                no,
+                format!("time {t} goes backwards (the one before is {prev})"),
+            ));
+        }
+        times.push(t);
+    }
+    if times.is_empty() {
+        return Err(PoseError {
+            line: None,
+            message: "the times file holds no times".into(),
+        });
+    }
+    Ok(times)
+}
+
+/// The unit quaternion `[qx, qy, qz, qw]` of rotation matrix `r` (rows), or why `r` is no
+/// rotation (its rows not orthonormal within 10⁻³, or a reflection).
+fn quaternion_of(r: [[f64; 3]; 3]) -> Result<[f64; 4], String> {
+    for i in 0..3 {
+        for j in 0..3 {
+            let d: f64 = (0..3).map(|k| r[i][k] * r[j][k]).sum();
+            let want = if i == j { 1.0 } else { 0.0 };
+            if (d - want).abs() > 1e-3 || !d.is_finite() {
+                return Err(format!(
+                    "the matrix is not a rotation (rows {i} and {j} have the product {d:.4}, \
+                     not {want})"
+                ));
+            }
+        }
+    }
+    let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+        - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+        + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+    if det < 0.0 {
+        return Err("the matrix is a reflection (determinant −1), not a rotation".into());
+    }
+    // Shepperd's method: from the largest of the four squares, for precision.
+    let trace = r[0][0] + r[1][1] + r[2][2];
+    let q = if trace > 0.0 {
+        let s = 2.0 * (trace + 1.0).sqrt();
+        [
+            (r[2][1] - r[1][2]) / s,
+            (r[0][2] - r[2][0]) / s,
+            (r[1][0] - r[0][1]) / s,
+            s / 4.0,
+        ]
+    } else if r[0][0] > r[1][1] && r[0][0] > r[2][2] {
+        let s = 2.0 * (1.0 + r[0][0] - r[1][1] - r[2][2]).sqrt();
+        [
+            s / 4.0,
+            (r[0][1] + r[1][0]) / s,
+            (r[0][2] + r[2][0]) / s,
+            (r[2][1] - r[1][2]) / s,
+        ]
+    } else if r[1][1] > r[2][2] {
+        let s = 2.0 * (1.0 + r[1][1] - r[0][0] - r[2][2]).sqrt();
+        [
+            (r[0][1] + r[1][0]) / s,
+            s / 4.0,
+            (r[1][2] + r[2][1]) / s,
+            (r[0][2] - r[2][0]) / s,
+        ]
+    } else {
+        let s = 2.0 * (1.0 + r[2][2] - r[0][0] - r[1][1]).sqrt();
+        [
+            (r[0][2] + r[2][0]) / s,
+            (r[1][2] + r[2][1]) / s,
+            s / 4.0,
+            (r[1][0] - r[0][1]) / s,
+        ]
+    };
+    Ok(q)
+}
+
 /// Whether `line` is the header of EuRoC's ground truth: a `#` line of comma-separated names
 /// with EuRoC's position and orientation columns.
 fn is_euroc_header(line: &str) -> bool {
@@ -346,7 +503,11 @@ fn detect(line_no: usize, first: &str) -> Result<PoseFormat, PoseError> {
         return Ok(PoseFormat::Csv);
     }
     if !first.contains(',') && !has_letters {
-        return Ok(PoseFormat::Tum);
+        return Ok(if first.split_ascii_whitespace().count() == 12 {
+            PoseFormat::Kitti
+        } else {
+            PoseFormat::Tum
+        });
     }
     Err(error_at(
         line_no,
@@ -492,6 +653,26 @@ impl Builder {
             ));
         }
         self.push(line_no, v[0], [v[1], v[2], v[3]], [v[4], v[5], v[6], v[7]])
+    }
+
+    fn push_kitti(&mut self, line_no: usize, line: &str, t: f64) -> Result<(), PoseError> {
+        let fields: Vec<&str> = line.split_ascii_whitespace().collect();
+        if fields.len() != 12 {
+            return Err(error_at(
+                line_no,
+                format!(
+                    "{} numbers, a KITTI line has 12 (a 3×4 matrix, row by row)",
+                    fields.len()
+                ),
+            ));
+        }
+        let mut m = [0.0; 12];
+        for (k, (v, field)) in m.iter_mut().zip(&fields).enumerate() {
+            *v = number(line_no, field, &format!("entry ({}, {})", k / 4, k % 4))?;
+        }
+        let r = [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]];
+        let q = quaternion_of(r).map_err(|e| error_at(line_no, e))?;
+        self.push(line_no, t, [m[3], m[7], m[11]], q)
     }
 
     fn push_csv(&mut self, line_no: usize, line: &str, c: &CsvColumns) -> Result<(), PoseError> {
@@ -770,6 +951,118 @@ mod tests {
         // A time column in nanoseconds by its unit, in a plain CSV.
         let t = track("time [ns],x,y,yaw\n2000000000,1,2,0\n");
         assert_eq!(t.time(0), 2.0);
+    }
+
+    /// The first two poses of KITTI odometry's sequence 00 (`poses/00.txt`; Geiger et al.,
+    /// CVPR 2012; CC BY-NC-SA 3.0): the left camera's `[R | t]`, row by row.
+    const KITTI_00: &str = "1.000000e+00 9.043680e-12 2.326809e-11 5.551115e-17 9.043683e-12 \
+        1.000000e+00 2.392370e-10 3.330669e-16 2.326810e-11 2.392370e-10 9.999999e-01 \
+        -4.440892e-16\n\
+        9.999978e-01 5.272628e-04 -2.066935e-03 -4.690294e-02 -5.296506e-04 9.999992e-01 \
+        -1.154865e-03 -2.839928e-02 2.066324e-03 1.155958e-03 9.999971e-01 8.586941e-01\n";
+
+    /// The rotation matrix of unit quaternion `[x, y, z, w]`.
+    fn matrix_of(q: [f64; 4]) -> [[f64; 3]; 3] {
+        let [x, y, z, w] = q;
+        [
+            [
+                1.0 - 2.0 * (y * y + z * z),
+                2.0 * (x * y - z * w),
+                2.0 * (x * z + y * w),
+            ],
+            [
+                2.0 * (x * y + z * w),
+                1.0 - 2.0 * (x * x + z * z),
+                2.0 * (y * z - x * w),
+            ],
+            [
+                2.0 * (x * z - y * w),
+                2.0 * (y * z + x * w),
+                1.0 - 2.0 * (x * x + y * y),
+            ],
+        ]
+    }
+
+    #[test]
+    fn kitti_poses_are_read_with_their_times() {
+        let times = parse_times("0.000000e+00\n1.000000e-01\n").unwrap();
+        let t = PoseTrack::parse_kitti(KITTI_00, &times).unwrap().0;
+        assert_eq!(t.len(), 2);
+        assert_eq!((t.time(0), t.time(1)), (0.0, 0.1));
+        let q0 = t.sample(0).orientation;
+        assert!(
+            q0[..3].iter().all(|v| v.abs() < 1e-9) && (q0[3] - 1.0).abs() < 1e-9,
+            "{q0:?}"
+        );
+        let p = t.sample(1);
+        assert_eq!(p.position, [-4.690294e-02, -2.839928e-02, 8.586941e-01]);
+        // The quaternion gives back the file's matrix.
+        let r = matrix_of(p.orientation);
+        let file = [
+            [9.999978e-01, 5.272628e-04, -2.066935e-03],
+            [-5.296506e-04, 9.999992e-01, -1.154865e-03],
+            [2.066324e-03, 1.155958e-03, 9.999971e-01],
+        ];
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((r[i][j] - file[i][j]).abs() < 1e-6, "{r:?}");
+            }
+        }
+        // Each of Shepperd's four branches: half turns about x, y and z, and a quarter turn.
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        for (m, q) in [
+            ("1 0 0 0 0 -1 0 0 0 0 -1 0", [1.0, 0.0, 0.0, 0.0]),
+            ("-1 0 0 0 0 1 0 0 0 0 -1 0", [0.0, 1.0, 0.0, 0.0]),
+            ("-1 0 0 0 0 -1 0 0 0 0 1 0", [0.0, 0.0, 1.0, 0.0]),
+            ("0 -1 0 0 1 0 0 0 0 0 1 0", [0.0, 0.0, h, h]),
+        ] {
+            let t = PoseTrack::parse_kitti(m, &[0.0]).unwrap().0;
+            let got = t.sample(0).orientation;
+            for k in 0..4 {
+                assert!((got[k] - q[k]).abs() < 1e-6, "{m}: {got:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn kitti_and_times_files_are_refused_with_their_line() {
+        // Found by its twelve numbers, and refused without its times.
+        let err = PoseTrack::parse(KITTI_00, PoseFormat::Auto).unwrap_err();
+        assert_eq!(err.line, Some(1));
+        assert!(err.to_string().contains("times-location"), "{err}");
+        let cases: [(&str, &[f64], Option<usize>, &str); 5] = [
+            (
+                KITTI_00,
+                &[0.0],
+                Some(2),
+                "pose 2 has no time: the times file holds 1",
+            ),
+            (KITTI_00, &[0.0, 0.1, 0.2], None, "2 poses for 3 times"),
+            ("1 0 0 0 0 1 0 0 0 0 1\n", &[0.0], Some(1), "11 numbers"),
+            (
+                "1 0 0 0 0 1 0 0 0 1 1 0\n",
+                &[0.0],
+                Some(1),
+                "not a rotation",
+            ),
+            ("1 0 0 0 0 1 0 0 0 0 -1 0\n", &[0.0], Some(1), "reflection"),
+        ];
+        for (text, times, line, needle) in cases {
+            let err = PoseTrack::parse_kitti(text, times).unwrap_err();
+            assert_eq!(err.line, line, "{text:?}: {err}");
+            assert!(err.to_string().contains(needle), "“{err}” lacks “{needle}”");
+        }
+        for (text, line, needle) in [
+            ("", None, "no times"),
+            ("0\n0.1 0.2\n", Some(2), "one time a line"),
+            ("0\nsoon\n", Some(2), "time `soon` is not a number"),
+            ("1\n0.5\n", Some(2), "goes backwards"),
+            ("1e11\n", Some(1), "beyond"),
+        ] {
+            let err = parse_times(text).unwrap_err();
+            assert_eq!(err.line, line, "{text:?}: {err}");
+            assert!(err.to_string().contains(needle), "“{err}” lacks “{needle}”");
+        }
     }
 
     #[test]
