@@ -53,24 +53,7 @@ pub struct CameraPose {
 impl CameraPose {
     /// The rotation matrix, rows of the world's axes in the camera's.
     pub fn rotation(&self) -> [[f64; 3]; 3] {
-        let [x, y, z, w] = self.orientation;
-        [
-            [
-                1.0 - 2.0 * (y * y + z * z),
-                2.0 * (x * y - z * w),
-                2.0 * (x * z + y * w),
-            ],
-            [
-                2.0 * (x * y + z * w),
-                1.0 - 2.0 * (x * x + z * z),
-                2.0 * (y * z - x * w),
-            ],
-            [
-                2.0 * (x * z - y * w),
-                2.0 * (y * z + x * w),
-                1.0 - 2.0 * (x * x + y * y),
-            ],
-        ]
+        novelty_core::pose::rotation_matrix(self.orientation)
     }
 
     /// The angle between two orientations, in degrees.

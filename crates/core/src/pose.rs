@@ -383,6 +383,30 @@ pub fn slerp(a: [f64; 4], b: [f64; 4], f: f64) -> [f64; 4] {
     q.map(|v| v / norm)
 }
 
+/// The rotation matrix of unit quaternion `[qx, qy, qz, qw]`, row by row: it takes a vector in
+/// the pose's own axes to the frame the pose is given in (its columns are the pose's axes
+/// there), as KITTI's `R` does.
+pub fn rotation_matrix(q: [f64; 4]) -> [[f64; 3]; 3] {
+    let [x, y, z, w] = q;
+    [
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - z * w),
+            2.0 * (x * z + y * w),
+        ],
+        [
+            2.0 * (x * y + z * w),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - x * w),
+        ],
+        [
+            2.0 * (x * z - y * w),
+            2.0 * (y * z + x * w),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
+    ]
+}
+
 /// Parses a times file (KITTI's times.txt): one time a line, in seconds, not going backwards.
 pub fn parse_times(text: &str) -> Result<Vec<f64>, PoseError> {
     let mut times: Vec<f64> = Vec::new();
@@ -894,7 +918,8 @@ mod tests {
 
     /// The header and first two lines of EuRoC MAV's `MH_01_easy` ground truth
     /// (`mav0/state_groundtruth_estimate0/data.csv`; ETH Zurich's Autonomous Systems Lab,
-    /// Burri et al., IJRR 2016): times in ns, the quaternion w first, then velocities and biases.
+    /// Burri et al., IJRR 2016, under the terms of the dataset's page): times in ns, the
+    /// quaternion w first, then velocities and biases.
     const EUROC_MH01: &str = "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], \
         q_RS_x [], q_RS_y [], q_RS_z [], v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1], \
         b_w_RS_S_x [rad s^-1], b_w_RS_S_y [rad s^-1], b_w_RS_S_z [rad s^-1], b_a_RS_S_x [m s^-2], \
@@ -961,28 +986,6 @@ mod tests {
         9.999978e-01 5.272628e-04 -2.066935e-03 -4.690294e-02 -5.296506e-04 9.999992e-01 \
         -1.154865e-03 -2.839928e-02 2.066324e-03 1.155958e-03 9.999971e-01 8.586941e-01\n";
 
-    /// The rotation matrix of unit quaternion `[x, y, z, w]`.
-    fn matrix_of(q: [f64; 4]) -> [[f64; 3]; 3] {
-        let [x, y, z, w] = q;
-        [
-            [
-                1.0 - 2.0 * (y * y + z * z),
-                2.0 * (x * y - z * w),
-                2.0 * (x * z + y * w),
-            ],
-            [
-                2.0 * (x * y + z * w),
-                1.0 - 2.0 * (x * x + z * z),
-                2.0 * (y * z - x * w),
-            ],
-            [
-                2.0 * (x * z - y * w),
-                2.0 * (y * z + x * w),
-                1.0 - 2.0 * (x * x + y * y),
-            ],
-        ]
-    }
-
     #[test]
     fn kitti_poses_are_read_with_their_times() {
         let times = parse_times("0.000000e+00\n1.000000e-01\n").unwrap();
@@ -997,7 +1000,7 @@ mod tests {
         let p = t.sample(1);
         assert_eq!(p.position, [-4.690294e-02, -2.839928e-02, 8.586941e-01]);
         // The quaternion gives back the file's matrix.
-        let r = matrix_of(p.orientation);
+        let r = rotation_matrix(p.orientation);
         let file = [
             [9.999978e-01, 5.272628e-04, -2.066935e-03],
             [-5.296506e-04, 9.999992e-01, -1.154865e-03],
