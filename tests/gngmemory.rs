@@ -10,14 +10,13 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use common::world::{self, CameraPose, Look, Room, WallObject};
+use common::world::{self, CameraPose, Room};
 use gst::prelude::*;
 use gstnovelty::core::detector::ThresholdSource;
 use gstnovelty::meta::{PoseMeta, ScoreMeta};
-
-const W: usize = 96;
-const H: usize = 72;
-const FPS: f64 = 10.0;
+use novelty_testkit::coloured::{
+    FPS, FRAMES, H, LARGE, Pass, SMALL, W, learn_walk, lit, recall_at, render_pass,
+};
 
 fn scratch_dir() -> PathBuf {
     static N: AtomicUsize = AtomicUsize::new(0);
@@ -116,57 +115,11 @@ fn run_pass_with(
     result
 }
 
-struct Pass {
-    frames: Vec<Vec<u8>>,
-    shares: Vec<f64>,
-    masks: Vec<Vec<bool>>,
-    sidecar: PathBuf,
-}
-
-fn render_pass(
-    room: &Room,
-    dir: &Path,
-    name: &str,
-    path: &[CameraPose],
-    object: Option<&WallObject>,
-    light: f64,
-    seed: u64,
-) -> Pass {
-    render_pass_lit(room, dir, name, path, object, &|_| light, seed)
-}
-
-/// As `render_pass`, with the light of frame i given by `light(i)`.
-fn render_pass_lit(
-    room: &Room,
-    dir: &Path,
-    name: &str,
-    path: &[CameraPose],
-    object: Option<&WallObject>,
-    light: &dyn Fn(usize) -> f64,
-    seed: u64,
-) -> Pass {
-    let mut frames = Vec::new();
-    let mut shares = Vec::new();
-    let mut masks = Vec::new();
-    for (i, &pose) in path.iter().enumerate() {
-        let f = world::render(room, pose, W, H, object, light(i));
-        frames.push(f.rgb);
-        shares.push(f.object_share);
-        masks.push(f.object_mask);
-    }
-    // Pose noise of 2 cm and 1° in every recorded pose.
-    let sidecar = dir.join(format!("{name}.tum"));
-    std::fs::write(
-        &sidecar,
-        world::tum_sidecar(path, FPS, 0.02, 1f64.to_radians(), seed),
-    )
-    .unwrap();
-    Pass {
-        frames,
-        shares,
-        masks,
-        sidecar,
-    }
+/// `pass`'s poses written as the TUM sidecar `name`.tum in `dir`, for posesidecar.
+fn sidecar(dir: &Path, name: &str, pass: &Pass) -> PathBuf {
+    let path = dir.join(format!("{name}.tum"));
+    std::fs::write(&path, &pass.tum).unwrap();
+    path
 }
 
 fn scores(r: &PassResult) -> Vec<f64> {
@@ -177,68 +130,9 @@ fn scores(r: &PassResult) -> Vec<f64> {
         .collect()
 }
 
-/// The score above which a share `rate` of `baseline` lies.
-fn quantile_threshold(baseline: &[f64], rate: f64) -> f64 {
-    let mut s = baseline.to_vec();
-    s.sort_by(f64::total_cmp);
-    let k = ((1.0 - rate) * s.len() as f64).floor() as usize;
-    s[k.min(s.len() - 1)]
-}
-
-const FRAMES: usize = 300;
-
-/// Three loops of FRAMES frames round the room, under the normal light, and their sidecar.
-fn learn_walk(room: &Room, dir: &Path) -> (Vec<Vec<u8>>, PathBuf) {
-    let mut learn_frames = Vec::new();
-    let mut learn_sidecar = String::from("# timestamp tx ty tz qx qy qz qw\n");
-    for (k, (radius, phase)) in [(0.5, 0.0), (1.0, 0.7), (1.5, 2.1)].into_iter().enumerate() {
-        let path = world::loop_path(FRAMES, radius, phase, 0.35, 0.1);
-        for &pose in &path {
-            learn_frames.push(world::render(room, pose, W, H, None, 1.0).rgb);
-        }
-        let text = world::tum_sidecar(&path, FPS, 0.02, 1f64.to_radians(), k as u64);
-        for line in text.lines().skip(1) {
-            let mut fields: Vec<String> = line.split(' ').map(String::from).collect();
-            let t: f64 = fields[0].parse().unwrap();
-            fields[0] = format!("{:.6}", t + (k * FRAMES) as f64 / FPS);
-            learn_sidecar.push_str(&fields.join(" "));
-            learn_sidecar.push('\n');
-        }
-    }
-    let learn_tum = dir.join("learn.tum");
-    std::fs::write(&learn_tum, learn_sidecar).unwrap();
-    (learn_frames, learn_tum)
-}
-
 /// The paper's memory: Fritzke's GNG with a unit every λ frames (here 6, up to 150 units, so
 /// that a few hundred frames grow it), and its whole-frame score.
 const PAPER_MEMORY: &str = "scoring=paper growth=gng max-units=150 lambda=6 epsilon-n=0.002";
-
-/// A small red panel: at most about 6 % of the frame.
-const SMALL: WallObject = WallObject {
-    angle: 4.0,
-    width: 0.22,
-    bottom: 0.6,
-    height: 0.5,
-    look: Look::Flat([220, 40, 40]),
-};
-
-/// A large blue panel: up to a third of the frame.
-const LARGE: WallObject = WallObject {
-    angle: 1.2,
-    width: 0.9,
-    bottom: 0.2,
-    height: 1.6,
-    look: Look::Flat([40, 90, 200]),
-};
-
-/// Recall of the frames where the object covers 1 % or more, at the threshold that flags a
-/// share `rate` of the unchanged pass.
-fn recall_at(changed: &[f64], shares: &[f64], base: &[f64], rate: f64) -> f64 {
-    let t = quantile_threshold(base, rate);
-    let visible: Vec<usize> = (0..shares.len()).filter(|&i| shares[i] >= 0.01).collect();
-    visible.iter().filter(|&&i| changed[i] > t).count() as f64 / visible.len().max(1) as f64
-}
 
 #[test]
 fn learns_a_room_and_detects_what_was_added() {
@@ -253,8 +147,12 @@ fn learns_a_room_and_detects_what_was_added() {
     };
     // Learn on three loops, calibrate on a fourth: paths the detect passes never walk.
     let frames = FRAMES;
-    let (learn_frames, learn_tum) = learn_walk(&room, &dir);
-    let learnt = run_paper(&learn_frames, Some(&learn_tum), &model_props("learn"));
+    let learn = learn_walk(&room);
+    let learnt = run_paper(
+        &learn.frames,
+        Some(&sidecar(&dir, "learn", &learn)),
+        &model_props("learn"),
+    );
     assert!(learnt.error.is_none(), "{:?}", learnt.error);
     assert!(
         learnt.scores.iter().all(Option::is_none),
@@ -264,16 +162,14 @@ fn learns_a_room_and_detects_what_was_added() {
 
     let calibration = render_pass(
         &room,
-        &dir,
-        "calibrate",
         &world::loop_path(frames, 1.25, 1.3, 0.35, 0.1),
         None,
-        1.0,
+        &lit(1.0),
         10,
     );
     let calibrated = run_paper(
         &calibration.frames,
-        Some(&calibration.sidecar),
+        Some(&sidecar(&dir, "calibrate", &calibration)),
         &model_props("calibrate"),
     );
     assert_eq!(scores(&calibrated).len(), frames);
@@ -281,26 +177,19 @@ fn learns_a_room_and_detects_what_was_added() {
     // The detect path, under the learning light (light drift is measured at the end: the
     // paper's histograms do not tolerate it; colorhist's `normalize` does).
     let path = world::loop_path(frames, 0.8, 0.4, 0.3, 0.08);
-    let light = 1.0;
-    let unchanged = render_pass(&room, &dir, "unchanged", &path, None, light, 20);
-    let large = LARGE;
-    let small = SMALL;
-    let with_large = render_pass(&room, &dir, "large", &path, Some(&large), light, 20);
-    let with_small = render_pass(&room, &dir, "small", &path, Some(&small), light, 20);
+    let light = lit(1.0);
+    let unchanged = render_pass(&room, &path, None, &light, 20);
+    let with_large = render_pass(&room, &path, Some(&LARGE), &light, 20);
+    let with_small = render_pass(&room, &path, Some(&SMALL), &light, 20);
+    let unchanged_tum = sidecar(&dir, "unchanged", &unchanged);
+    let large_tum = sidecar(&dir, "large", &with_large);
+    let small_tum = sidecar(&dir, "small", &with_small);
 
     let detect = model_props("detect");
-    let base = run_paper(&unchanged.frames, Some(&unchanged.sidecar), &detect);
+    let base = run_paper(&unchanged.frames, Some(&unchanged_tum), &detect);
     let base_scores = scores(&base);
-    let large_scores = scores(&run_paper(
-        &with_large.frames,
-        Some(&with_large.sidecar),
-        &detect,
-    ));
-    let small_scores = scores(&run_paper(
-        &with_small.frames,
-        Some(&with_small.sidecar),
-        &detect,
-    ));
+    let large_scores = scores(&run_paper(&with_large.frames, Some(&large_tum), &detect));
+    let small_scores = scores(&run_paper(&with_small.frames, Some(&small_tum), &detect));
     let no_pose_base = scores(&run_paper(&unchanged.frames, None, &detect));
     let no_pose_small = scores(&run_paper(&with_small.frames, None, &detect));
 
@@ -333,7 +222,7 @@ fn learns_a_room_and_detects_what_was_added() {
     let big: Vec<usize> = (0..frames)
         .filter(|&i| with_large.shares[i] >= 0.15)
         .collect();
-    let large_run = run_paper(&with_large.frames, Some(&with_large.sidecar), &detect);
+    let large_run = run_paper(&with_large.frames, Some(&large_tum), &detect);
     let big_flagged = big
         .iter()
         .filter(|&&i| large_run.scores[i].as_ref().unwrap().changed)
@@ -343,8 +232,12 @@ fn learns_a_room_and_detects_what_was_added() {
     // 4. The small change: recall at the thresholds that flag 1 % and 5 % of unchanged frames.
     let small_share = with_small.shares.iter().copied().fold(0.0, f64::max);
     // The same unchanged walk with the light 3 % brighter.
-    let brighter = render_pass(&room, &dir, "brighter", &path, None, 1.03, 20);
-    let bright_run = run_paper(&brighter.frames, Some(&brighter.sidecar), &detect);
+    let brighter = render_pass(&room, &path, None, &lit(1.03), 20);
+    let bright_run = run_paper(
+        &brighter.frames,
+        Some(&sidecar(&dir, "brighter", &brighter)),
+        &detect,
+    );
     let bright_flagged = bright_run
         .scores
         .iter()
@@ -389,7 +282,7 @@ fn learns_a_room_and_detects_what_was_added() {
 
     // changeoverlay after it: where the large object covers 15 % or more, the regions it
     // reports lie on the object.
-    let overlay = overlay_pass(&with_large, &model, "mode=overlay");
+    let overlay = overlay_pass(&with_large, &large_tum, &model, "mode=overlay");
     let (mut on_object, mut region_pixels, mut frames_with_regions) = (0usize, 0usize, 0usize);
     for &i in &big {
         let (_, rois) = &overlay[i];
@@ -418,7 +311,7 @@ fn learns_a_room_and_detects_what_was_added() {
         let best = (0..frames)
             .max_by(|&a, &b| with_large.shares[a].total_cmp(&with_large.shares[b]))
             .unwrap();
-        let heat = overlay_pass(&with_large, &model, "mode=heatmap always=true");
+        let heat = overlay_pass(&with_large, &large_tum, &model, "mode=heatmap always=true");
         let row: Vec<&[u8]> = vec![&with_large.frames[best], &overlay[best].0, &heat[best].0];
         write_png_row(&row, Path::new(&out));
     }
@@ -1107,12 +1000,12 @@ type OverlaidFrame = (Vec<u8>, Vec<(u32, u32, u32, u32)>);
 
 /// A pass through `posesidecar ! colorhist ! gngmemory mode=detect ! changeoverlay PROPS`:
 /// each output frame's pixels and ROI boxes.
-fn overlay_pass(pass: &Pass, model: &Path, overlay: &str) -> Vec<OverlaidFrame> {
+fn overlay_pass(pass: &Pass, sidecar: &Path, model: &Path, overlay: &str) -> Vec<OverlaidFrame> {
     let pipeline = common::launch(&format!(
         "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
          ! posesidecar location=\"{}\" ! colorhist columns=1 rows=1 ! gngmemory mode=detect \
          scoring=paper model-location=\"{}\" ! changeoverlay {overlay} ! appsink name=sink sync=false",
-        pass.sidecar.display(),
+        sidecar.display(),
         model.display()
     ));
     let src = common::app_src(&pipeline, "src");

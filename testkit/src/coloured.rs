@@ -22,11 +22,13 @@ pub const H: usize = 72;
 pub const FPS: f64 = 10.0;
 pub const FRAMES: usize = 300;
 
-/// A pass: its frames, the share and mask of the object in each, and its recorded poses.
+/// A pass: its frames, the share and mask of the object in each, and its recorded poses (as
+/// a TUM sidecar's text, for posesidecar, and parsed).
 pub struct Pass {
     pub frames: Vec<Vec<u8>>,
     pub shares: Vec<f64>,
     pub masks: Vec<Vec<bool>>,
+    pub tum: String,
     pub poses: PoseTrack,
 }
 
@@ -55,17 +57,13 @@ pub fn render_pass(
     light: &dyn Fn(usize) -> f64,
     seed: u64,
 ) -> Pass {
+    let tum = world::tum_sidecar(path, FPS, 0.02, 1f64.to_radians(), seed);
     let mut pass = Pass {
         frames: Vec::new(),
         shares: Vec::new(),
         masks: Vec::new(),
-        poses: track(&world::tum_sidecar(
-            path,
-            FPS,
-            0.02,
-            1f64.to_radians(),
-            seed,
-        )),
+        poses: track(&tum),
+        tum,
     };
     for (i, &pose) in path.iter().enumerate() {
         let f = world::render(room, pose, W, H, object, light(i));
@@ -103,6 +101,7 @@ pub fn learn_walk(room: &Room) -> Pass {
         masks: Vec::new(),
         frames,
         poses: track(&tum),
+        tum,
     }
 }
 
