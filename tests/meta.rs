@@ -351,6 +351,24 @@ fn pose_meta_as_a_plain_structure() {
     }
 }
 
+/// A buffer with a score meta written field by field, as an older version (or another
+/// language) writes it: the fields every version has, a changed frame of two expected counts
+/// matched to `unit`, and what `more` adds.
+fn score_meta_of(unit: u32, more: impl FnOnce(&mut gst::StructureRef)) -> gst::Buffer {
+    let mut buffer = gst::Buffer::with_size(1).unwrap();
+    {
+        let mut meta = CustomMeta::add(buffer.get_mut().unwrap(), SCORE_META_NAME).unwrap();
+        let s = meta.mut_structure();
+        s.set("score", 1.0);
+        s.set("threshold", 0.5);
+        s.set("changed", true);
+        s.set("unit", unit);
+        s.set("expected", glib::Bytes::from_owned(vec![0u8; 8]));
+        more(s);
+    }
+    buffer
+}
+
 #[test]
 fn score_meta_as_a_plain_structure() {
     common::init();
@@ -406,16 +424,7 @@ fn score_meta_as_a_plain_structure() {
 
     // A meta of an earlier version (or of `scoring=paper`), without the fields added since:
     // read with what those fields mean when absent.
-    let mut old = gst::Buffer::with_size(1).unwrap();
-    {
-        let mut meta = CustomMeta::add(old.get_mut().unwrap(), SCORE_META_NAME).unwrap();
-        let s = meta.mut_structure();
-        s.set("score", 1.0);
-        s.set("threshold", 0.5);
-        s.set("changed", true);
-        s.set("unit", 7u32);
-        s.set("expected", glib::Bytes::from_owned(vec![0u8; 8]));
-    }
+    let old = score_meta_of(7, |_| {});
     let read = ScoreMeta::read(&old).unwrap().unwrap();
     assert!(!read.alarm && read.strips.is_empty() && read.coverage.is_empty());
     assert_eq!((read.light, read.explored), (1.0, 1.0));
@@ -424,19 +433,11 @@ fn score_meta_as_a_plain_structure() {
     assert_eq!((read.unit, read.expected.len()), (7, 2));
 
     // Strip fields that do not go together are refused.
-    let mut bad = gst::Buffer::with_size(1).unwrap();
-    {
-        let mut meta = CustomMeta::add(bad.get_mut().unwrap(), SCORE_META_NAME).unwrap();
-        let s = meta.mut_structure();
-        s.set("score", 1.0);
-        s.set("threshold", 0.5);
-        s.set("changed", true);
-        s.set("unit", 0u32);
-        s.set("expected", glib::Bytes::from_owned(vec![0u8; 8]));
+    let bad = score_meta_of(0, |s| {
         s.set("strip-scores", glib::Bytes::from_owned(vec![0u8; 8]));
         s.set("strip-units", glib::Bytes::from_owned(vec![0u8; 12]));
         s.set("strip-matches", glib::Bytes::from_owned(vec![0u8; 8]));
-    }
+    });
     let err = ScoreMeta::read(&bad).unwrap_err();
     assert!(
         err.to_string().contains("2 strip scores, 3 strip units"),
