@@ -451,10 +451,32 @@ fn as_euroc(tum: &str) -> String {
     out
 }
 
+/// `tum`'s poses written as KITTI's: a 3×4 matrix `[R | t]` a line, and the times apart (the
+/// sequence's times.txt).
+fn as_kitti(tum: &str) -> (String, String) {
+    let (mut poses, mut times) = (String::new(), String::new());
+    for line in tum
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+    {
+        let f: Vec<f64> = line
+            .split_whitespace()
+            .map(|v| v.parse().unwrap())
+            .collect();
+        let r = novelty_core::pose::rotation_matrix([f[4], f[5], f[6], f[7]]);
+        let row = |i: usize| format!("{:e} {:e} {:e} {:e}", r[i][0], r[i][1], r[i][2], f[1 + i]);
+        poses.push_str(&format!("{} {} {}\n", row(0), row(1), row(2)));
+        times.push_str(line.split_whitespace().next().unwrap());
+        times.push('\n');
+    }
+    (poses, times)
+}
+
 #[test]
-fn a_walk_posed_from_a_euroc_file_is_judged_as_from_its_tum_file() {
+fn a_walk_posed_from_euroc_or_kitti_files_is_judged_as_from_its_tum_file() {
     // One loop learnt, another calibrates, a third with the small panel detected: once with
-    // each pass's poses from its TUM sidecar, once from the same poses written as EuRoC.
+    // each pass's poses from its TUM sidecar, then from the same poses written as EuRoC and as
+    // KITTI.
     let room = Room::new(42);
     let tum_of = |path: &[novelty_testkit::world::CameraPose], seed| {
         novelty_testkit::world::tum_sidecar(path, FPS, 0.02, 1f64.to_radians(), seed)
@@ -465,7 +487,7 @@ fn a_walk_posed_from_a_euroc_file_is_judged_as_from_its_tum_file() {
         novelty_testkit::world::loop_path(FRAMES, 0.8, 0.4, 0.3, 0.08),
     ];
     let mut outcomes = Vec::new();
-    for euroc in [false, true] {
+    for format in [PoseFormat::Tum, PoseFormat::Euroc, PoseFormat::Kitti] {
         let dir = scratch_dir();
         let memory = Trained {
             model: dir.join("model.gng"),
@@ -476,34 +498,46 @@ fn a_walk_posed_from_a_euroc_file_is_judged_as_from_its_tum_file() {
             let mut pass =
                 render_pass(&room, path, (k == 2).then_some(&SMALL), &lit(1.0), k as u64);
             let tum = tum_of(path, k as u64);
-            let text = if euroc { as_euroc(&tum) } else { tum };
-            let format = if euroc {
-                PoseFormat::Euroc
-            } else {
-                PoseFormat::Tum
+            pass.poses = match format {
+                PoseFormat::Kitti => {
+                    let (poses, times) = as_kitti(&tum);
+                    let times = novelty_core::pose::parse_times(&times).unwrap();
+                    PoseTrack::parse_kitti(&poses, &times).unwrap().0
+                }
+                _ => {
+                    let text = if format == PoseFormat::Euroc {
+                        as_euroc(&tum)
+                    } else {
+                        tum
+                    };
+                    let track = PoseTrack::parse(&text, PoseFormat::Auto).unwrap().0;
+                    assert_eq!(track, PoseTrack::parse(&text, format).unwrap().0);
+                    track
+                }
             };
-            pass.poses = PoseTrack::parse(&text, PoseFormat::Auto).unwrap().0;
-            assert_eq!(pass.poses, PoseTrack::parse(&text, format).unwrap().0);
             passes.push(pass);
         }
         memory.run(&passes[0], Mode::Learn);
         memory.run(&passes[1], Mode::Calibrate);
-        outcomes.push(memory.detect(&passes[2]));
+        outcomes.push((format, memory.detect(&passes[2])));
         std::fs::remove_dir_all(&dir).unwrap();
     }
-    let (tum, euroc) = (&outcomes[0], &outcomes[1]);
+    let tum = &outcomes[0].1;
     assert!(tum.iter().any(changed), "the panel is found");
-    for (i, (a, b)) in tum.iter().zip(euroc).enumerate() {
-        let (sa, sb) = (
-            a.assessment.as_ref().unwrap(),
-            b.assessment.as_ref().unwrap(),
-        );
-        assert!(
-            (sa.score - sb.score).abs() <= 1e-9 * sa.score.abs().max(1.0),
-            "frame {i}: {} against {}",
-            sa.score,
-            sb.score
-        );
-        assert_eq!(a.decision, b.decision, "frame {i}");
+    for (format, other) in &outcomes[1..] {
+        for (i, (a, b)) in tum.iter().zip(other).enumerate() {
+            let (sa, sb) = (
+                a.assessment.as_ref().unwrap(),
+                b.assessment.as_ref().unwrap(),
+            );
+            // KITTI's matrix, turned back into a quaternion, is the pose to rounding.
+            assert!(
+                (sa.score - sb.score).abs() <= 1e-6 * sa.score.abs().max(1.0),
+                "{format:?}, frame {i}: {} against {}",
+                sa.score,
+                sb.score
+            );
+            assert_eq!(a.decision, b.decision, "{format:?}, frame {i}");
+        }
     }
 }
