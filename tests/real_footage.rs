@@ -359,10 +359,11 @@ fn an_object_put_where_the_learning_looked_is_found_with_its_mask() {
     );
     // Found, but on a fifth of its frames, not the nine tenths asked for: three frames in
     // ten are unexplored (a cell is explored only by a unit that saw it in its own row, and
-    // the camera tilts and rolls), and the one-walk threshold, from the learning walk's
-    // revisits, stands above most of the placard's frames' scores (plugin-docs/gngmemory.md).
-    // The unchanged desk is judged changed on at most 2 % of its frames (the test above); the
-    // placard ten times as often, and it raises an alarm.
+    // the camera tilts and rolls), and where the placard's cell is explored it scores ten
+    // times what it does without it but under the threshold, which the fast turns' motion
+    // blur sets in the unchanged frames' tail (plugin-docs/gngmemory.md, `--example
+    // real_footage`). The unchanged desk is judged changed on at most 2 % of its frames (the
+    // test above); the placard ten times as often, and it raises an alarm.
     assert!(
         judged.share(judged.changed) >= 0.15,
         "the placard's frames flagged: {judged:?}"

@@ -1,0 +1,332 @@
+// SPDX-License-Identifier: MPL-2.0
+//! Where the placard of `tests/real_footage.rs` is lost: TUM RGB-D `freiburg1_rpy` through the
+//! elements' chain in plain Rust (testkit's `chain`), every property at its default, the
+//! JPEGs decoded to RGB by the `image` crate (the test's pipeline decodes them to I420 with
+//! `jpegdec`, so a figure here can differ from the test's by a few frames). For each
+//! `--pre-blur` (a box of 2·r+1 source pixels each way over the frames of every pass before
+//! colorhist, an experiment, not a property), the three splits of the test and the placard
+//! detected with the one-walk model; then, for the first `--pre-blur`, the unchanged last
+//! third's frame scores by how fast the camera turns, and the placard's cell against the same
+//! cell of the same frame without it. About 90 s a `--pre-blur`:
+//!
+//!     cargo run --release -p novelty-core --example real_footage -- --pre-blur 0 --pre-blur 16
+//!
+//! Reads `../shared/data/tum-fr1-rpy` (or `NOVELTY_TUM`), and `butterfly.jpg` from Debian's
+//! `opencv-doc`.
+
+use std::path::Path;
+
+use clap::Parser;
+use novelty_core::detector::{Judgement, Mode};
+use novelty_core::pose::{PoseFormat, PoseTrack};
+use novelty_core::stream::Outcome;
+use novelty_testkit::chain::{self, ChainSettings, Frames};
+use novelty_testkit::photos::Picture;
+use novelty_testkit::tum::{self, FR1_INTRINSICS, Placard, Sequence};
+
+#[derive(Parser)]
+struct Args {
+    /// Radius in source pixels of a box blur over every frame before colorhist (0: none).
+    #[arg(long = "pre-blur", default_values_t = [0usize])]
+    pre_blur: Vec<usize>,
+}
+
+const W: usize = 640;
+const H: usize = 480;
+/// The placard of tests/real_footage.rs: where, how large, and what.
+const PLACARD_CENTRE: [f64; 3] = [0.481, 0.802, 0.960];
+const PLACARD_SIZE: (f64, f64) = (0.25, 0.20);
+/// colorhist's defaults cut a frame into 12 × 5 cells.
+const COLUMNS: usize = 12;
+const ROWS: usize = 5;
+
+/// A box blur of radius `r` (source pixels), clamped at the edges, of RGB `rgb`.
+fn box_blur(rgb: &[u8], r: usize) -> Vec<u8> {
+    if r == 0 {
+        return rgb.to_vec();
+    }
+    let mut across = vec![0u8; rgb.len()];
+    for y in 0..H {
+        for x in 0..W {
+            let (a, b) = (x.saturating_sub(r), (x + r).min(W - 1));
+            for c in 0..3 {
+                let s: u32 = (a..=b).map(|i| u32::from(rgb[(y * W + i) * 3 + c])).sum();
+                across[(y * W + x) * 3 + c] = (s / (b - a + 1) as u32) as u8;
+            }
+        }
+    }
+    let mut out = vec![0u8; rgb.len()];
+    for y in 0..H {
+        let (a, b) = (y.saturating_sub(r), (y + r).min(H - 1));
+        for x in 0..W {
+            for c in 0..3 {
+                let s: u32 = (a..=b)
+                    .map(|j| u32::from(across[(j * W + x) * 3 + c]))
+                    .sum();
+                out[(y * W + x) * 3 + c] = (s / (b - a + 1) as u32) as u8;
+            }
+        }
+    }
+    out
+}
+
+/// The sequence's JPEG quality, as the test writes the placard's frames.
+fn as_jpeg(rgb: &[u8]) -> Vec<u8> {
+    let mut buf = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut buf, 92)
+        .encode(rgb, W as u32, H as u32, image::ExtendedColorType::Rgb8)
+        .expect("JPEG encoding");
+    image::load_from_memory(&buf)
+        .expect("JPEG decoding")
+        .to_rgb8()
+        .into_raw()
+}
+
+/// One pass of `frames` (indices into the sequence, with their pictures `rgb`), posed by a TUM
+/// sidecar at 30 fps as the test's.
+fn pass(
+    model: &Path,
+    mode: Mode,
+    seq: &Sequence,
+    frames: &[usize],
+    rgb: &[Vec<u8>],
+    pre_blur: usize,
+) -> Vec<Outcome> {
+    let (poses, _) =
+        PoseTrack::parse(&seq.sidecar(frames, 30.0), PoseFormat::Tum).expect("the poses");
+    let blurred: Vec<Vec<u8>> = rgb.iter().map(|f| box_blur(f, pre_blur)).collect();
+    let frames = Frames {
+        rgb: &blurred,
+        width: W,
+        height: H,
+        fps: 30.0,
+        poses: Some(&poses),
+    };
+    chain::run(model, mode, &frames, &ChainSettings::default()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// How a group of frames was judged.
+#[derive(Default)]
+struct Judged {
+    frames: usize,
+    changed: usize,
+    unexplored: usize,
+    alarm: usize,
+}
+
+impl Judged {
+    fn add(&mut self, o: &Outcome) {
+        let d = o.decision.expect("a decision");
+        self.frames += 1;
+        self.changed += usize::from(d.changed);
+        self.unexplored += usize::from(d.state == Judgement::Unexplored);
+        self.alarm += usize::from(d.alarm);
+    }
+
+    fn describe(&self) -> String {
+        let share = |k: usize| 100.0 * k as f64 / self.frames.max(1) as f64;
+        format!(
+            "{:.1} / {:.1} / {}",
+            share(self.changed),
+            share(self.unexplored),
+            self.alarm
+        )
+    }
+}
+
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn main() {
+    let args = Args::parse();
+    let seq = match Sequence::open(&tum::fr1_rpy_dir()) {
+        Ok(Some(seq)) => seq,
+        Ok(None) => {
+            eprintln!("no TUM sequence in {}", tum::fr1_rpy_dir().display());
+            std::process::exit(2);
+        }
+        Err(e) => panic!("{e}"),
+    };
+    let n = seq.len();
+    let pictures: Vec<Vec<u8>> = seq
+        .frames
+        .iter()
+        .map(|f| {
+            Picture::load_path(&f.path)
+                .unwrap_or_else(|e| panic!("{e}"))
+                .rgb
+        })
+        .collect();
+    let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
+    let dir = std::env::temp_dir().join(format!("novelty-real-footage-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a scratch folder");
+    let (third, two_thirds) = (n / 3, 2 * n / 3);
+    let last: Vec<usize> = (two_thirds..n).collect();
+    type Split = (&'static str, Vec<usize>, Option<Vec<usize>>);
+    let splits: [Split; 3] = [
+        (
+            "even-odd",
+            (0..two_thirds).step_by(2).collect(),
+            Some((1..two_thirds).step_by(2).collect()),
+        ),
+        (
+            "thirds",
+            (0..third).collect(),
+            Some((third..two_thirds).collect()),
+        ),
+        ("one walk", (0..two_thirds).collect(), None),
+    ];
+    // The placard in the last third's frames, and its true masks.
+    let facing = {
+        let mut c = [0.0; 3];
+        for f in &seq.frames {
+            (0..3).for_each(|k| c[k] += f.pose.position[k] / n as f64);
+        }
+        c
+    };
+    let butterfly = Picture::load("butterfly.jpg").unwrap_or_else(|e| panic!("{e}"));
+    let placard = Placard::facing(
+        PLACARD_CENTRE,
+        facing,
+        PLACARD_SIZE.0,
+        PLACARD_SIZE.1,
+        butterfly,
+    );
+    let mut masks = Vec::new();
+    let with_placard: Vec<Vec<u8>> = last
+        .iter()
+        .map(|&i| {
+            let mut rgb = pictures[i].clone();
+            masks.push(placard.project(&mut rgb, W, H, &seq.frames[i].pose, &FR1_INTRINSICS));
+            as_jpeg(&rgb)
+        })
+        .collect();
+    // Frames that show the placard: it covers 1 % of them, as in the test.
+    let showing: Vec<usize> = (0..masks.len())
+        .filter(|&j| masks[j].iter().filter(|&&m| m).count() * 100 >= W * H)
+        .collect();
+
+    println!(
+        "| pre-blur | even-odd: revisits / other views (changed / unexplored / in alarm) | thirds | one walk | the placard, one walk: changed / unexplored / in alarm |"
+    );
+    println!("|---|---|---|---|---|");
+    for (p, &pre_blur) in args.pre_blur.iter().enumerate() {
+        let mut cells = Vec::new();
+        let mut one_walk = None;
+        for (name, learn, calibrate) in &splits {
+            let model = dir.join(format!("{name}-{pre_blur}.gng"));
+            let _ = std::fs::remove_file(&model);
+            pass(&model, Mode::Learn, &seq, learn, &pick(learn), pre_blur);
+            if let Some(c) = calibrate {
+                pass(&model, Mode::Calibrate, &seq, c, &pick(c), pre_blur);
+            }
+            let out = pass(&model, Mode::Detect, &seq, &last, &pick(&last), pre_blur);
+            let revisit = seq.revisits(learn, &last, 0.10, 10.0);
+            let (mut back, mut other) = (Judged::default(), Judged::default());
+            for (o, &r) in out.iter().zip(&revisit) {
+                if r { back.add(o) } else { other.add(o) }
+            }
+            cells.push(format!(
+                "{} frames: {}; {} frames: {}",
+                back.frames,
+                back.describe(),
+                other.frames,
+                other.describe()
+            ));
+            if learn.len() == two_thirds {
+                one_walk = Some((model, out));
+            }
+        }
+        let (model, unchanged) = one_walk.expect("the one-walk split");
+        let out = pass(&model, Mode::Detect, &seq, &last, &with_placard, pre_blur);
+        let mut judged = Judged::default();
+        showing.iter().for_each(|&j| judged.add(&out[j]));
+        println!(
+            "| {pre_blur} | {} | {} | {} | {} frames: {} |",
+            cells[0],
+            cells[1],
+            cells[2],
+            judged.frames,
+            judged.describe()
+        );
+        if p == 0 {
+            details(&seq, &last, &unchanged, &out, &masks, &showing, pre_blur);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The one-walk model's unchanged frames' scores by the camera's turn, and the placard's cell
+/// against the same cell of the same frame without it.
+fn details(
+    seq: &Sequence,
+    last: &[usize],
+    unchanged: &[Outcome],
+    with_placard: &[Outcome],
+    masks: &[Vec<bool>],
+    showing: &[usize],
+    pre_blur: usize,
+) {
+    println!("\npre-blur {pre_blur}, the one-walk model on the unchanged last third:\n");
+    println!("| camera turning (°/s) | frames judged | frame score: median / 90 % / highest |");
+    println!("|---|---|---|");
+    let speed = |j: usize| {
+        let (a, b) = (&seq.frames[last[j] - 1], &seq.frames[last[j]]);
+        b.pose.angle_to(&a.pose) / (b.time - a.time)
+    };
+    for (lo, hi) in [(0.0, 60.0), (60.0, 100.0), (100.0, f64::INFINITY)] {
+        let mut scores: Vec<f64> = (0..unchanged.len())
+            .filter(|&j| (lo..hi).contains(&speed(j)))
+            .filter(|&j| unchanged[j].decision.is_some_and(|d| d.judged()))
+            .map(|j| unchanged[j].assessment.as_ref().expect("a score").score)
+            .collect();
+        println!(
+            "| {lo:.0}–{hi:.0} | {} | {:.2} / {:.2} / {:.2} |",
+            scores.len(),
+            quantile(&mut scores, 0.5),
+            quantile(&mut scores, 0.9),
+            quantile(&mut scores, 1.0)
+        );
+    }
+    // The cell the placard covers most, with and without it, where that cell is explored.
+    let (mut on, mut off, mut worst_elsewhere, mut thresholds) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for &j in showing {
+        let mut covered = [0usize; COLUMNS * ROWS];
+        for (i, _) in masks[j].iter().enumerate().filter(|(_, m)| **m) {
+            covered[(i / W) * ROWS / H * COLUMNS + (i % W) * COLUMNS / W] += 1;
+        }
+        let k = (0..covered.len())
+            .max_by_key(|&k| covered[k])
+            .expect("cells");
+        let (a, b) = (
+            with_placard[j].assessment.as_ref().expect("a score"),
+            unchanged[j].assessment.as_ref().expect("a score"),
+        );
+        if !a.is_explored(k) || !unchanged[j].decision.is_some_and(|d| d.judged()) {
+            continue;
+        }
+        on.push(a.strips[k].score);
+        off.push(b.strips[k].score);
+        worst_elsewhere.push(b.score);
+        if let Some(t) = with_placard[j].decision.and_then(|d| d.threshold) {
+            thresholds.push(t);
+        }
+    }
+    println!(
+        "\nThe placard's cell, on the {} frames where it is explored: median score {:.2} with the \
+         placard, {:.2} without; the same frames' worst cell without the placard: median {:.2}, \
+         90 % {:.2}; their threshold: median {:.2}.",
+        on.len(),
+        quantile(&mut on, 0.5),
+        quantile(&mut off, 0.5),
+        quantile(&mut worst_elsewhere.clone(), 0.5),
+        quantile(&mut worst_elsewhere, 0.9),
+        quantile(&mut thresholds, 0.5)
+    );
+}
