@@ -11,6 +11,10 @@
 //!
 //!     cargo run --release -p novelty-core --example real_footage -- --pre-blur 0 --pre-blur 16
 //!
+//! `--photographs` runs the room of photographs' walks instead (tests/photographs.rs's, 320×240,
+//! through the same chain), with each `--pre-blur`: whether what helps the placard holds there.
+//! About 90 s a `--pre-blur` too.
+//!
 //! Reads `../shared/data/tum-fr1-rpy` (or `NOVELTY_TUM`), and `butterfly.jpg` from Debian's
 //! `opencv-doc`.
 
@@ -29,6 +33,10 @@ struct Args {
     /// Radius in source pixels of a box blur over every frame before colorhist (0: none).
     #[arg(long = "pre-blur", default_values_t = [0usize])]
     pre_blur: Vec<usize>,
+    /// Instead, the room of photographs (tests/photographs.rs's walks, 320×240) with each
+    /// `--pre-blur`: whether what helps the placard holds there.
+    #[arg(long)]
+    photographs: bool,
 }
 
 const W: usize = 640;
@@ -40,30 +48,37 @@ const PLACARD_SIZE: (f64, f64) = (0.25, 0.20);
 const COLUMNS: usize = 12;
 const ROWS: usize = 5;
 
-/// A box blur of radius `r` (source pixels), clamped at the edges, of RGB `rgb`.
+/// A box blur of radius `r` (source pixels), clamped at the edges, of RGB `rgb`, `W`×`H`.
 fn box_blur(rgb: &[u8], r: usize) -> Vec<u8> {
+    box_blur_of(rgb, W, H, r)
+}
+
+/// A box blur of radius `r` of RGB `rgb`, `width`×`height`.
+fn box_blur_of(rgb: &[u8], width: usize, height: usize, r: usize) -> Vec<u8> {
     if r == 0 {
         return rgb.to_vec();
     }
     let mut across = vec![0u8; rgb.len()];
-    for y in 0..H {
-        for x in 0..W {
-            let (a, b) = (x.saturating_sub(r), (x + r).min(W - 1));
+    for y in 0..height {
+        for x in 0..width {
+            let (a, b) = (x.saturating_sub(r), (x + r).min(width - 1));
             for c in 0..3 {
-                let s: u32 = (a..=b).map(|i| u32::from(rgb[(y * W + i) * 3 + c])).sum();
-                across[(y * W + x) * 3 + c] = (s / (b - a + 1) as u32) as u8;
+                let s: u32 = (a..=b)
+                    .map(|i| u32::from(rgb[(y * width + i) * 3 + c]))
+                    .sum();
+                across[(y * width + x) * 3 + c] = (s / (b - a + 1) as u32) as u8;
             }
         }
     }
     let mut out = vec![0u8; rgb.len()];
-    for y in 0..H {
-        let (a, b) = (y.saturating_sub(r), (y + r).min(H - 1));
-        for x in 0..W {
+    for y in 0..height {
+        let (a, b) = (y.saturating_sub(r), (y + r).min(height - 1));
+        for x in 0..width {
             for c in 0..3 {
                 let s: u32 = (a..=b)
-                    .map(|j| u32::from(across[(j * W + x) * 3 + c]))
+                    .map(|j| u32::from(across[(j * width + x) * 3 + c]))
                     .sum();
-                out[(y * W + x) * 3 + c] = (s / (b - a + 1) as u32) as u8;
+                out[(y * width + x) * 3 + c] = (s / (b - a + 1) as u32) as u8;
             }
         }
     }
@@ -144,6 +159,10 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 
 fn main() {
     let args = Args::parse();
+    if args.photographs {
+        photographs(&args.pre_blur);
+        return;
+    }
     let seq = match Sequence::open(&tum::fr1_rpy_dir()) {
         Ok(Some(seq)) => seq,
         Ok(None) => {
@@ -329,4 +348,96 @@ fn details(
         quantile(&mut worst_elsewhere, 0.9),
         quantile(&mut thresholds, 0.5)
     );
+}
+
+/// The photographic room's walks (testkit's `site`) learnt, calibrated and detected with each
+/// pre-blur: the unchanged walk's frames judged changed, the new objects' frames above its
+/// 1 % score and flagged, and each moved picture's frames flagged (frames where they cover
+/// 1 %, as tests/photographs.rs counts them).
+fn photographs(pre_blurs: &[usize]) {
+    use novelty_testkit::site::{Pass, PhotoSite, Recording};
+    let site = PhotoSite::new(Recording::default()).unwrap_or_else(|e| panic!("{e}"));
+    let run = |model: &Path, mode: Mode, pass: &Pass, r: usize| {
+        let (poses, _) = PoseTrack::parse(&pass.sidecar, PoseFormat::Tum).expect("the poses");
+        let rgb: Vec<Vec<u8>> = pass
+            .frames
+            .iter()
+            .map(|f| box_blur_of(f, pass.width, pass.height, r))
+            .collect();
+        let frames = Frames {
+            rgb: &rgb,
+            width: pass.width,
+            height: pass.height,
+            fps: site.recording.fps,
+            poses: Some(&poses),
+        };
+        chain::run(model, mode, &frames, &ChainSettings::default())
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let changed = |o: &Outcome| o.decision.is_some_and(|d| d.changed);
+    let score = |o: &Outcome| o.assessment.as_ref().map_or(0.0, |a| a.score);
+    let (learn, calibration, unchanged) = (
+        site.learn_walk(),
+        site.calibration_walk(),
+        site.test_walk(&[]),
+    );
+    let objects: Vec<Pass> = site
+        .room
+        .new_objects()
+        .unwrap_or_else(|e| panic!("{e}"))
+        .iter()
+        .map(|o| site.test_walk(&[o]))
+        .collect();
+    let moved: Vec<Pass> = site
+        .room
+        .moved_objects()
+        .iter()
+        .map(|o| site.test_walk(&[o]))
+        .collect();
+    let dir = std::env::temp_dir().join(format!("novelty-photo-blur-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a scratch folder");
+    println!(
+        "| pre-blur (px of 320) | unchanged walk flagged (alarm frames) | new objects: above its 1 % score / flagged | moved pictures flagged |"
+    );
+    println!("|---|---|---|---|");
+    for &r in pre_blurs {
+        let model = dir.join(format!("photographs-{r}.gng"));
+        let _ = std::fs::remove_file(&model);
+        run(&model, Mode::Learn, &learn, r);
+        run(&model, Mode::Calibrate, &calibration, r);
+        let base = run(&model, Mode::Detect, &unchanged, r);
+        let mut scores: Vec<f64> = base.iter().map(score).collect();
+        let t1 = quantile(&mut scores, 0.99);
+        let share = |k: usize, n: usize| 100.0 * k as f64 / n.max(1) as f64;
+        let alarms = base
+            .iter()
+            .filter(|o| o.decision.is_some_and(|d| d.alarm))
+            .count();
+        let (mut shown, mut above, mut flagged) = (0, 0, 0);
+        for pass in &objects {
+            let out = run(&model, Mode::Detect, pass, r);
+            for i in pass.showing(0.01) {
+                shown += 1;
+                above += usize::from(score(&out[i]) > t1);
+                flagged += usize::from(changed(&out[i]));
+            }
+        }
+        let moved: Vec<String> = moved
+            .iter()
+            .map(|pass| {
+                let out = run(&model, Mode::Detect, pass, r);
+                let frames = pass.showing(0.01);
+                let k = frames.iter().filter(|&&i| changed(&out[i])).count();
+                format!("{:.1} %", share(k, frames.len()))
+            })
+            .collect();
+        println!(
+            "| {r} | {:.2} % ({alarms}) | {:.1} % / {:.1} % | {} |",
+            share(base.iter().filter(|o| changed(o)).count(), base.len()),
+            share(above, shown),
+            share(flagged, shown),
+            moved.join(", ")
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
