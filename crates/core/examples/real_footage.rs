@@ -37,6 +37,11 @@ struct Args {
     /// `--pre-blur`: whether what helps the placard holds there.
     #[arg(long)]
     photographs: bool,
+    /// Instead, what dividing each cell's score by that cell's mean on the calibration walk
+    /// would do, against the worst cell as it is, both at the calibration walk's 99th
+    /// percentile (the splits that calibrate; no pre-blur).
+    #[arg(long)]
+    cell_scale: bool,
 }
 
 const W: usize = 640;
@@ -171,6 +176,10 @@ fn main() {
         }
         Err(e) => panic!("{e}"),
     };
+    if args.cell_scale {
+        cell_scale(&seq);
+        return;
+    }
     let n = seq.len();
     let pictures: Vec<Vec<u8>> = seq
         .frames
@@ -200,35 +209,7 @@ fn main() {
         ),
         ("one walk", (0..two_thirds).collect(), None),
     ];
-    // The placard in the last third's frames, and its true masks.
-    let facing = {
-        let mut c = [0.0; 3];
-        for f in &seq.frames {
-            (0..3).for_each(|k| c[k] += f.pose.position[k] / n as f64);
-        }
-        c
-    };
-    let butterfly = Picture::load("butterfly.jpg").unwrap_or_else(|e| panic!("{e}"));
-    let placard = Placard::facing(
-        PLACARD_CENTRE,
-        facing,
-        PLACARD_SIZE.0,
-        PLACARD_SIZE.1,
-        butterfly,
-    );
-    let mut masks = Vec::new();
-    let with_placard: Vec<Vec<u8>> = last
-        .iter()
-        .map(|&i| {
-            let mut rgb = pictures[i].clone();
-            masks.push(placard.project(&mut rgb, W, H, &seq.frames[i].pose, &FR1_INTRINSICS));
-            as_jpeg(&rgb)
-        })
-        .collect();
-    // Frames that show the placard: it covers 1 % of them, as in the test.
-    let showing: Vec<usize> = (0..masks.len())
-        .filter(|&j| masks[j].iter().filter(|&&m| m).count() * 100 >= W * H)
-        .collect();
+    let (with_placard, masks, showing) = placard_frames(&seq, &pictures, &last);
 
     println!(
         "| pre-blur | even-odd: revisits / other views (changed / unexplored / in alarm) | thirds | one walk | the placard, one walk: changed / unexplored / in alarm |"
@@ -275,6 +256,153 @@ fn main() {
         );
         if p == 0 {
             details(&seq, &last, &unchanged, &out, &masks, &showing, pre_blur);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The placard in the frames `last` of `pictures`, written as JPEG and read back: the frames,
+/// their true masks, and which of them show it (it covers 1 % of them, as in the test).
+fn placard_frames(
+    seq: &Sequence,
+    pictures: &[Vec<u8>],
+    last: &[usize],
+) -> (Vec<Vec<u8>>, Vec<Vec<bool>>, Vec<usize>) {
+    let n = seq.len();
+    let facing = {
+        let mut c = [0.0; 3];
+        for f in &seq.frames {
+            (0..3).for_each(|k| c[k] += f.pose.position[k] / n as f64);
+        }
+        c
+    };
+    let butterfly = Picture::load("butterfly.jpg").unwrap_or_else(|e| panic!("{e}"));
+    let placard = Placard::facing(
+        PLACARD_CENTRE,
+        facing,
+        PLACARD_SIZE.0,
+        PLACARD_SIZE.1,
+        butterfly,
+    );
+    let mut masks = Vec::new();
+    let frames: Vec<Vec<u8>> = last
+        .iter()
+        .map(|&i| {
+            let mut rgb = pictures[i].clone();
+            masks.push(placard.project(&mut rgb, W, H, &seq.frames[i].pose, &FR1_INTRINSICS));
+            as_jpeg(&rgb)
+        })
+        .collect();
+    let showing = (0..masks.len())
+        .filter(|&j| masks[j].iter().filter(|&&m| m).count() * 100 >= W * H)
+        .collect();
+    (frames, masks, showing)
+}
+
+/// `--cell-scale`: per split that calibrates, the calibration walk's mean score of each cell
+/// (over the frames where it is explored); a frame's worst explored cell as it is, and its
+/// worst explored cell divided by that mean, each against the calibration walk's 99th
+/// percentile of the same: the unchanged last third's judged frames above it, and the
+/// placard's frames judged and above it.
+fn cell_scale(seq: &Sequence) {
+    let n = seq.len();
+    let pictures: Vec<Vec<u8>> = seq
+        .frames
+        .iter()
+        .map(|f| {
+            Picture::load_path(&f.path)
+                .unwrap_or_else(|e| panic!("{e}"))
+                .rgb
+        })
+        .collect();
+    let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
+    let (third, two_thirds) = (n / 3, 2 * n / 3);
+    let last: Vec<usize> = (two_thirds..n).collect();
+    let (with_placard, _, showing) = placard_frames(seq, &pictures, &last);
+    let dir = std::env::temp_dir().join(format!("novelty-cell-scale-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a scratch folder");
+    let splits: [(&str, Vec<usize>, Vec<usize>); 2] = [
+        (
+            "even-odd",
+            (0..two_thirds).step_by(2).collect(),
+            (1..two_thirds).step_by(2).collect(),
+        ),
+        (
+            "thirds",
+            (0..third).collect(),
+            (third..two_thirds).collect(),
+        ),
+    ];
+    println!(
+        "| split | frame score | calibration's 99 % | unchanged last third: judged frames above | the placard: frames judged / above |"
+    );
+    println!("|---|---|---|---|---|");
+    let judged = |o: &Outcome| o.decision.is_some_and(|d| d.judged());
+    for (name, learn, calibrate) in &splits {
+        let model = dir.join(format!("{name}.gng"));
+        let _ = std::fs::remove_file(&model);
+        pass(&model, Mode::Learn, seq, learn, &pick(learn), 0);
+        let walk = pass(&model, Mode::Calibrate, seq, calibrate, &pick(calibrate), 0);
+        let unchanged = pass(&model, Mode::Detect, seq, &last, &pick(&last), 0);
+        let placard = pass(&model, Mode::Detect, seq, &last, &with_placard, 0);
+        let cells = COLUMNS * ROWS;
+        let (mut sum, mut count) = (vec![0.0; cells], vec![0usize; cells]);
+        for a in walk
+            .iter()
+            .filter(|o| judged(o))
+            .filter_map(|o| o.assessment.as_ref())
+        {
+            for k in (0..cells).filter(|&k| a.is_explored(k)) {
+                sum[k] += a.strips[k].score;
+                count[k] += 1;
+            }
+        }
+        let mean: Vec<f64> = (0..cells)
+            .map(|k| sum[k] / count[k].max(1) as f64)
+            .collect();
+        // A cell the walk never explored takes the mean of all cells.
+        let all = sum.iter().sum::<f64>() / count.iter().sum::<usize>().max(1) as f64;
+        let scale: Vec<f64> = (0..cells)
+            .map(|k| if count[k] > 0 { mean[k] } else { all })
+            .collect();
+        let explored: Vec<f64> = (0..cells)
+            .filter(|&k| count[k] > 0)
+            .map(|k| mean[k])
+            .collect();
+        eprintln!(
+            "{name}: the calibration walk's cell means range from {:.2} to {:.2}",
+            explored.iter().copied().fold(f64::INFINITY, f64::min),
+            explored.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        );
+        for (label, scaled) in [("worst cell", false), ("worst cell / its mean", true)] {
+            let stat = |o: &Outcome| {
+                let a = o.assessment.as_ref().expect("a score");
+                (0..cells)
+                    .filter(|&k| a.is_explored(k))
+                    .map(|k| {
+                        let s = a.strips[k].score;
+                        if scaled { s / scale[k] } else { s }
+                    })
+                    .fold(f64::NEG_INFINITY, f64::max)
+            };
+            let mut walk_stats: Vec<f64> = walk.iter().filter(|o| judged(o)).map(stat).collect();
+            let t = quantile(&mut walk_stats, 0.99);
+            let base: Vec<&Outcome> = unchanged.iter().filter(|o| judged(o)).collect();
+            let above = base.iter().filter(|o| stat(o) > t).count();
+            let seen = showing.iter().filter(|&&j| judged(&placard[j])).count();
+            let found = showing
+                .iter()
+                .filter(|&&j| judged(&placard[j]) && stat(&placard[j]) > t)
+                .count();
+            let share = |k: usize, of: usize| 100.0 * k as f64 / of.max(1) as f64;
+            println!(
+                "| {name} | {label} | {t:.2} | {:.1} % of {} | {:.1} % / {:.1} % of {} |",
+                share(above, base.len()),
+                base.len(),
+                share(seen, showing.len()),
+                share(found, showing.len()),
+                showing.len()
+            );
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
