@@ -181,15 +181,7 @@ fn main() {
         return;
     }
     let n = seq.len();
-    let pictures: Vec<Vec<u8>> = seq
-        .frames
-        .iter()
-        .map(|f| {
-            Picture::load_path(&f.path)
-                .unwrap_or_else(|e| panic!("{e}"))
-                .rgb
-        })
-        .collect();
+    let pictures = pictures_of(&seq);
     let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
     let dir = std::env::temp_dir().join(format!("novelty-real-footage-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("a scratch folder");
@@ -299,6 +291,18 @@ fn placard_frames(
     (frames, masks, showing)
 }
 
+/// Every frame of the sequence, decoded to RGB.
+fn pictures_of(seq: &Sequence) -> Vec<Vec<u8>> {
+    seq.frames
+        .iter()
+        .map(|f| {
+            Picture::load_path(&f.path)
+                .unwrap_or_else(|e| panic!("{e}"))
+                .rgb
+        })
+        .collect()
+}
+
 /// `--cell-scale`: per split that calibrates, the calibration walk's mean score of each cell
 /// (over the frames where it is explored); a frame's worst explored cell as it is, and its
 /// worst explored cell divided by that mean, each against the calibration walk's 99th
@@ -306,15 +310,7 @@ fn placard_frames(
 /// placard's frames judged and above it.
 fn cell_scale(seq: &Sequence) {
     let n = seq.len();
-    let pictures: Vec<Vec<u8>> = seq
-        .frames
-        .iter()
-        .map(|f| {
-            Picture::load_path(&f.path)
-                .unwrap_or_else(|e| panic!("{e}"))
-                .rgb
-        })
-        .collect();
+    let pictures = pictures_of(seq);
     let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
     let (third, two_thirds) = (n / 3, 2 * n / 3);
     let last: Vec<usize> = (two_thirds..n).collect();
