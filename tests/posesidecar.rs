@@ -287,7 +287,9 @@ fn kitti_poses_are_read_at_the_times_of_their_times_file() {
     ]);
     assert!(err.0.matches(gst::LibraryError::Settings), "{err:?}");
     assert!(
-        err.1.contains("`times-location` is for KITTI poses"),
+        err.1.contains(
+            "`times-location` is for KITTI poses (format=kitti or auto), not format=tum: unset it"
+        ),
         "{err:?}"
     );
 }

@@ -99,7 +99,7 @@ impl PoseSidecar {
                         gst::LibraryError::Settings,
                         (
                             "`times-location` is for KITTI poses (format=kitti or auto), not \
-                             format={:?}: unset it",
+                             format={}: unset it",
                             format!("{:?}", settings.format).to_lowercase()
                         )
                     ));
