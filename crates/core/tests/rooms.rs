@@ -478,9 +478,6 @@ fn a_walk_posed_from_euroc_or_kitti_files_is_judged_as_from_its_tum_file() {
     // each pass's poses from its TUM sidecar, then from the same poses written as EuRoC and as
     // KITTI.
     let room = Room::new(42);
-    let tum_of = |path: &[novelty_testkit::world::CameraPose], seed| {
-        novelty_testkit::world::tum_sidecar(path, FPS, 0.02, 1f64.to_radians(), seed)
-    };
     let paths = [
         novelty_testkit::world::loop_path(FRAMES, 1.0, 0.7, 0.35, 0.1),
         novelty_testkit::world::loop_path(FRAMES, 1.25, 1.3, 0.35, 0.1),
@@ -497,7 +494,8 @@ fn a_walk_posed_from_euroc_or_kitti_files_is_judged_as_from_its_tum_file() {
         for (k, path) in paths.iter().enumerate() {
             let mut pass =
                 render_pass(&room, path, (k == 2).then_some(&SMALL), &lit(1.0), k as u64);
-            let tum = tum_of(path, k as u64);
+            // The sidecar the pass was posed from, written again in `format`.
+            let tum = std::mem::take(&mut pass.tum);
             pass.poses = match format {
                 PoseFormat::Kitti => {
                     let (poses, times) = as_kitti(&tum);
