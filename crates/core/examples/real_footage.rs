@@ -15,6 +15,10 @@
 //! through the same chain), with each `--pre-blur`: whether what helps the placard holds there.
 //! About 90 s a `--pre-blur` too.
 //!
+//! `--statistics` sets frame statistics other than the worst explored cell (the worst over the
+//! frame's median cell, the worst less it, the worst over its turning speed's median) against
+//! their own 99th percentile on each split's calibration walk. About 30 s.
+//!
 //! Reads `../shared/data/tum-fr1-rpy` (or `NOVELTY_TUM`), and `butterfly.jpg` from Debian's
 //! `opencv-doc`.
 
@@ -42,6 +46,9 @@ struct Args {
     /// percentile (the splits that calibrate; no pre-blur).
     #[arg(long)]
     cell_scale: bool,
+    /// Instead, frame statistics other than the worst cell against their own 99th percentile.
+    #[arg(long)]
+    statistics: bool,
 }
 
 const W: usize = 640;
@@ -178,6 +185,10 @@ fn main() {
     };
     if args.cell_scale {
         cell_scale(&seq);
+        return;
+    }
+    if args.statistics {
+        statistics(&seq);
         return;
     }
     let n = seq.len();
@@ -472,6 +483,35 @@ fn details(
         quantile(&mut worst_elsewhere, 0.9),
         quantile(&mut thresholds, 0.5)
     );
+    // The placard's frames by how much of the frame it covers.
+    println!(
+        "\n| the placard covers (% of the frame) | frames | unexplored | changed | its frame score: median |"
+    );
+    println!("|---|---|---|---|---|");
+    for (lo, hi) in [(1.0, 2.0), (2.0, 4.0), (4.0, 8.0), (8.0, 100.0)] {
+        let of = |j: usize| 100.0 * masks[j].iter().filter(|&&m| m).count() as f64 / (W * H) as f64;
+        let group: Vec<usize> = showing
+            .iter()
+            .copied()
+            .filter(|&j| (lo..hi).contains(&of(j)))
+            .collect();
+        let decisions: Vec<_> = group
+            .iter()
+            .map(|&j| with_placard[j].decision.expect("a decision"))
+            .collect();
+        let mut scores: Vec<f64> = group
+            .iter()
+            .filter(|&&j| with_placard[j].decision.is_some_and(|d| d.judged()))
+            .map(|&j| with_placard[j].assessment.as_ref().expect("a score").score)
+            .collect();
+        println!(
+            "| {lo:.0}–{hi:.0} | {} | {} | {} | {:.2} |",
+            group.len(),
+            decisions.iter().filter(|d| !d.judged()).count(),
+            decisions.iter().filter(|d| d.changed).count(),
+            quantile(&mut scores, 0.5)
+        );
+    }
 }
 
 /// The photographic room's walks (testkit's `site`) learnt, calibrated and detected with each
@@ -562,6 +602,134 @@ fn photographs(pre_blurs: &[usize]) {
             share(flagged, shown),
             moved.join(", ")
         );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `--statistics`: frame statistics other than the worst explored cell, each against its own
+/// 99th percentile on the split's calibration walk (its judged frames: `learn` gives no
+/// assessment of the one walk's revisits): the unchanged last third's judged frames above, the
+/// placard's above.
+fn statistics(seq: &Sequence) {
+    let n = seq.len();
+    let pictures = pictures_of(seq);
+    let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
+    let (third, two_thirds) = (n / 3, 2 * n / 3);
+    let last: Vec<usize> = (two_thirds..n).collect();
+    let (with_placard, _, showing) = placard_frames(seq, &pictures, &last);
+    let dir = std::env::temp_dir().join(format!("novelty-statistics-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a scratch folder");
+    let splits: [(&str, Vec<usize>, Vec<usize>); 2] = [
+        (
+            "even-odd",
+            (0..two_thirds).step_by(2).collect(),
+            (1..two_thirds).step_by(2).collect(),
+        ),
+        (
+            "thirds",
+            (0..third).collect(),
+            (third..two_thirds).collect(),
+        ),
+    ];
+    let speed = |i: usize| {
+        let (a, b) = (&seq.frames[i.max(1) - 1], &seq.frames[i.max(1)]);
+        b.pose.angle_to(&a.pose) / (b.time - a.time)
+    };
+    let judged = |o: &Outcome| o.decision.is_some_and(|d| d.judged());
+    let explored_scores = |a: &novelty_core::memory::Assessment| -> Vec<f64> {
+        (0..a.strips.len())
+            .filter(|&k| a.is_explored(k))
+            .map(|k| a.strips[k].score)
+            .collect()
+    };
+    let worst = |a: &novelty_core::memory::Assessment| {
+        explored_scores(a)
+            .into_iter()
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let median = |a: &novelty_core::memory::Assessment| {
+        let mut s = explored_scores(a);
+        quantile(&mut s, 0.5)
+    };
+    println!(
+        "| split | statistic | calibration frames | its 99 % | unchanged last third above | the placard above |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for (name, learn, calibrate) in &splits {
+        let model = dir.join(format!("{name}.gng"));
+        let _ = std::fs::remove_file(&model);
+        pass(&model, Mode::Learn, seq, learn, &pick(learn), 0);
+        // The calibration: (sequence frame, assessment).
+        let calibration: Vec<(usize, novelty_core::memory::Assessment)> =
+            pass(&model, Mode::Calibrate, seq, calibrate, &pick(calibrate), 0)
+                .into_iter()
+                .zip(calibrate)
+                .filter(|(o, _)| judged(o))
+                .filter_map(|(o, &i)| o.assessment.map(|a| (i, a)))
+                .collect();
+        let unchanged = pass(&model, Mode::Detect, seq, &last, &pick(&last), 0);
+        let placard = pass(&model, Mode::Detect, seq, &last, &with_placard, 0);
+        // Speed classes by the calibration's speeds (quartiles), and each class's median worst
+        // cell: the blur model.
+        let mut speeds: Vec<f64> = calibration.iter().map(|(i, _)| speed(*i)).collect();
+        let edges: Vec<f64> = [0.25, 0.5, 0.75]
+            .iter()
+            .map(|&q| quantile(&mut speeds, q))
+            .collect();
+        let class = |s: f64| edges.iter().filter(|&&e| s >= e).count();
+        let mut class_median = [0.0f64; 4];
+        for (c, m) in class_median.iter_mut().enumerate() {
+            let mut w: Vec<f64> = calibration
+                .iter()
+                .filter(|(i, _)| class(speed(*i)) == c)
+                .map(|(_, a)| worst(a))
+                .collect();
+            *m = quantile(&mut w, 0.5);
+        }
+        eprintln!("{name}: speed quartiles {edges:.0?} °/s, median worst cell {class_median:.2?}");
+        type Stat<'a> = Box<dyn Fn(usize, &novelty_core::memory::Assessment) -> f64 + 'a>;
+        let stats: Vec<(&str, Stat)> = vec![
+            ("worst cell", Box::new(|_, a| worst(a))),
+            (
+                "worst / median cell",
+                Box::new(|_, a| worst(a) / (median(a) + 0.05)),
+            ),
+            ("worst − median cell", Box::new(|_, a| worst(a) - median(a))),
+            (
+                "worst / its speed class's median",
+                Box::new(|i, a| worst(a) / class_median[class(speed(i))]),
+            ),
+        ];
+        for (label, stat) in &stats {
+            let mut cal: Vec<f64> = calibration.iter().map(|(i, a)| stat(*i, a)).collect();
+            let t = quantile(&mut cal, 0.99);
+            let base: Vec<(usize, &Outcome)> = last
+                .iter()
+                .zip(&unchanged)
+                .filter(|(_, o)| judged(o))
+                .map(|(&i, o)| (i, o))
+                .collect();
+            let above = base
+                .iter()
+                .filter(|(i, o)| stat(*i, o.assessment.as_ref().expect("a score")) > t)
+                .count();
+            let found = showing
+                .iter()
+                .filter(|&&j| {
+                    judged(&placard[j])
+                        && stat(last[j], placard[j].assessment.as_ref().expect("a score")) > t
+                })
+                .count();
+            let share = |k: usize, of: usize| 100.0 * k as f64 / of.max(1) as f64;
+            println!(
+                "| {name} | {label} | {} | {t:.2} | {:.1} % of {} | {:.1} % of {} |",
+                cal.len(),
+                share(above, base.len()),
+                base.len(),
+                share(found, showing.len()),
+                showing.len()
+            );
+        }
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
