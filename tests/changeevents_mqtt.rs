@@ -111,6 +111,7 @@ struct Received {
     topic: String,
     payload: Vec<u8>,
     retain: bool,
+    qos: QoS,
 }
 
 /// Records every message on `novelty/#`, subscribing again after each reconnection.
@@ -130,6 +131,11 @@ impl Subscriber {
     }
 
     fn start_with(port: u16, name: &str, clean_session: bool) -> Subscriber {
+        Subscriber::start_on(port, name, clean_session, "novelty/#")
+    }
+
+    fn start_on(port: u16, name: &str, clean_session: bool, filter: &str) -> Subscriber {
+        let filter = filter.to_string();
         let received = Arc::new(Mutex::new(Vec::new()));
         let subscribed = Arc::new(Mutex::new(0));
         let mut options = MqttOptions::new(format!("{name}-{port}"), "127.0.0.1", port);
@@ -142,7 +148,7 @@ impl Subscriber {
             loop {
                 match connection.recv_timeout(Duration::from_millis(200)) {
                     Ok(Ok(Event::Incoming(Packet::ConnAck(_)))) => {
-                        let _ = client.try_subscribe("novelty/#", QoS::AtLeastOnce);
+                        let _ = client.try_subscribe(filter.as_str(), QoS::AtLeastOnce);
                     }
                     Ok(Ok(Event::Incoming(Packet::SubAck(_)))) => *s.lock().unwrap() += 1,
                     Ok(Ok(Event::Incoming(Packet::Publish(p)))) => {
@@ -150,6 +156,7 @@ impl Subscriber {
                             topic: p.topic.clone(),
                             payload: p.payload.to_vec(),
                             retain: p.retain,
+                            qos: p.qos,
                         })
                     }
                     Ok(Err(_)) => std::thread::sleep(Duration::from_millis(100)),
@@ -436,4 +443,216 @@ fn a_wrong_broker_url_is_an_error_at_start() {
             "{url}: {text}"
         );
     }
+}
+
+/// The retained messages a new subscriber to `frigate/#` is given: (topic, payload).
+fn retained_frigate(port: u16) -> Vec<(String, Vec<u8>)> {
+    let late = Subscriber::start_on(port, "test-late-frigate", true, "frigate/#");
+    late.wait_for("the retained messages", |s| {
+        s.received.lock().unwrap().len() >= 3
+    });
+    // Whatever else is retained has come with them.
+    std::thread::sleep(Duration::from_millis(300));
+    let got = late.received.lock().unwrap().clone();
+    assert!(got.iter().all(|r| r.retain), "{:?}", late.topics());
+    got.into_iter().map(|r| (r.topic, r.payload)).collect()
+}
+
+/// Frigate's documented fields of a tracked object (`frigate/events`' `before` and `after`)
+/// that a change event has, and `novelty`, ours.
+const FRIGATE_EVENT_FIELDS: [&str; 27] = [
+    "id",
+    "camera",
+    "frame_time",
+    "snapshot",
+    "label",
+    "sub_label",
+    "top_score",
+    "false_positive",
+    "start_time",
+    "end_time",
+    "score",
+    "box",
+    "area",
+    "ratio",
+    "region",
+    "current_zones",
+    "entered_zones",
+    "thumbnail",
+    "has_snapshot",
+    "has_clip",
+    "active",
+    "stationary",
+    "motionless_count",
+    "position_changes",
+    "attributes",
+    "current_attributes",
+    "novelty",
+];
+
+#[test]
+fn the_frigate_layout_is_read_by_a_consumer_written_from_frigates_documentation() {
+    let port = free_port();
+    let _broker = Mosquitto::start(port);
+    let shots = tempdir::Dir::new("novelty-frigate-consumer");
+    // The consumer, subscribed before anything is published.
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/frigate_consumer.py");
+    let mut consumer = Command::new("/usr/bin/python3")
+        .arg(script)
+        .args(["127.0.0.1", &port.to_string(), "frigate"])
+        .arg(&shots.0)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| {
+            panic!("cannot run {script} ({e}): it needs python3-paho-mqtt (scripts/setup)")
+        });
+    let mut out = std::io::BufReader::new(consumer.stdout.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut out, &mut line).unwrap();
+    assert_eq!(line.trim(), "subscribed", "the consumer did not subscribe");
+    let sub = Subscriber::start_on(port, "test-frigate", true, "frigate/#");
+    let began = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64();
+    common::init();
+    let mut h = gst_check::Harness::new_parse(&format!(
+        "changeevents camera=door mqtt-broker=mqtt://127.0.0.1:{port} mqtt-layout=frigate \
+         mqtt-prefix=frigate"
+    ));
+    h.set_src_caps_str("video/x-raw,format=RGB,width=64,height=48,framerate=10/1");
+    let mut frames = incident();
+    frames.extend(incident());
+    push(&mut h, 0, &frames);
+    assert!(h.push_event(gst::event::Eos::new()));
+    drop(h);
+    line.clear();
+    std::io::BufRead::read_line(&mut out, &mut line).unwrap();
+    assert!(consumer.wait().unwrap().success());
+    let seen: serde_json::Value = serde_json::from_str(&line).unwrap();
+
+    // What the consumer understood: two objects of camera door, label change, each with its
+    // times, box and snapshot, and a review item of severity alert holding it.
+    let objects = seen["objects"].as_array().unwrap();
+    assert_eq!(objects.len(), 2, "{seen}");
+    let reviews = seen["reviews"].as_array().unwrap();
+    assert_eq!(reviews.len(), 2, "{seen}");
+    let mut previous_end = 0.0;
+    for (o, r) in objects.iter().zip(reviews) {
+        assert_eq!(o["camera"], "door");
+        assert_eq!(o["label"], "change");
+        assert_eq!(o["sub_label"][0], "change");
+        assert_eq!(o["before_id"], o["id"]);
+        let types: Vec<&str> = o["types"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t.as_str().unwrap())
+            .collect();
+        assert_eq!(types.first(), Some(&"new"), "{types:?}");
+        assert_eq!(types.last(), Some(&"end"), "{types:?}");
+        // Epoch seconds on the wall clock: the first frame came after `began`. The incident's
+        // alarm lasts frames 20–49, 100 ms apart, from frame 0 or 90 of the stream.
+        let (start, end) = (
+            o["start_time"].as_f64().unwrap(),
+            o["end_time"].as_f64().unwrap(),
+        );
+        assert!(
+            start >= began && start < began + 60.0,
+            "{start} against {began}"
+        );
+        assert!((end - start - 2.9).abs() < 1e-6, "{start}..{end}");
+        assert!(start > previous_end);
+        previous_end = end;
+        assert_eq!(o["top_score"], 9.0);
+        // The peak frame's region (frame 35: x 15, y 10, 8 × 6) as [x1, y1, x2, y2].
+        assert_eq!(o["box"], serde_json::json!([15, 10, 23, 16]));
+        assert_eq!(o["has_snapshot"], true);
+        assert_eq!(r["id"], o["id"]);
+        assert_eq!(r["camera"], "door");
+        assert_eq!(r["severity"], "alert");
+        assert_eq!(r["detections"], serde_json::json!([o["id"]]));
+        assert_eq!(r["types"], serde_json::json!(["new", "end"]));
+        assert_eq!(
+            (r["start_time"].as_f64(), r["end_time"].as_f64()),
+            (Some(start), Some(end))
+        );
+    }
+    let shot = image::open(objects[1]["snapshot"].as_str().unwrap())
+        .unwrap()
+        .to_rgb8();
+    assert_eq!(shot.dimensions(), (64, 48));
+    let p = shot.get_pixel(40, 40).0;
+    assert!(
+        p[2] > 170 && p[0] < 70,
+        "the snapshot is the peak frame (blue): {p:?}"
+    );
+    assert_eq!(
+        seen["available"].as_array().unwrap().last().unwrap(),
+        "stopped"
+    );
+
+    // What was published, exactly: these topics only, each at QoS 1; the events' objects with
+    // Frigate's fields and no others but ours; `change` ON and OFF in turn.
+    sub.wait_for("stopped", |s| {
+        s.on("frigate/available")
+            .last()
+            .is_some_and(|r| r.payload == b"stopped")
+    });
+    let received = sub.received.lock().unwrap().clone();
+    let topics: std::collections::BTreeSet<&str> =
+        received.iter().map(|r| r.topic.as_str()).collect();
+    assert_eq!(
+        topics.into_iter().collect::<Vec<_>>(),
+        [
+            "frigate/available",
+            "frigate/door/change",
+            "frigate/door/change/snapshot",
+            "frigate/events",
+            "frigate/reviews"
+        ]
+    );
+    assert!(received.iter().all(|r| r.qos == QoS::AtLeastOnce));
+    let fields: std::collections::BTreeSet<&str> = FRIGATE_EVENT_FIELDS.into_iter().collect();
+    for r in sub.on("frigate/events") {
+        let v: serde_json::Value = serde_json::from_slice(&r.payload).unwrap();
+        for side in ["before", "after"] {
+            let keys: std::collections::BTreeSet<&str> = v[side]
+                .as_object()
+                .unwrap()
+                .keys()
+                .map(String::as_str)
+                .collect();
+            assert_eq!(keys, fields, "{side} of {v}");
+            let snapshot = v[side]["snapshot"].as_object().unwrap();
+            for key in ["frame_time", "box", "area", "region", "score", "attributes"] {
+                assert!(snapshot.contains_key(key), "snapshot.{key} in {v}");
+            }
+            assert_eq!(v[side]["novelty"]["id"], v[side]["id"]);
+        }
+        let ended = v["type"] == "end";
+        assert_eq!(v["after"]["end_time"].is_null(), !ended, "{v}");
+    }
+    let change: Vec<Vec<u8>> = sub
+        .on("frigate/door/change")
+        .into_iter()
+        .map(|r| r.payload)
+        .collect();
+    assert_eq!(change, [&b"ON"[..], b"OFF", b"ON", b"OFF"]);
+
+    // Retained, for a subscriber that comes later: availability, the change's state and the
+    // last snapshot; never an event or a review.
+    let retained = retained_frigate(port);
+    let mut retained_topics: Vec<&str> = retained.iter().map(|(t, _)| t.as_str()).collect();
+    retained_topics.sort();
+    assert_eq!(
+        retained_topics,
+        [
+            "frigate/available",
+            "frigate/door/change",
+            "frigate/door/change/snapshot"
+        ]
+    );
+    assert!(retained.contains(&("frigate/door/change".into(), b"OFF".to_vec())));
+    assert!(retained.contains(&("frigate/available".into(), b"stopped".to_vec())));
 }

@@ -13,6 +13,8 @@ use gst_base::prelude::*;
 use gst_base::subclass::prelude::*;
 use serde_json::{Value, json};
 
+use super::MqttLayout;
+use super::frigate::{self, WallClock};
 use super::messages::{notice_json, notice_structure, snapshot_path};
 use super::mqtt::{self, Broker, Message, Publisher};
 use super::snapshots::{Job, SnapshotWriter};
@@ -34,6 +36,7 @@ static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
 
 const DEFAULT_CAMERA: &str = "camera";
 const DEFAULT_MQTT_PREFIX: &str = "novelty";
+const DEFAULT_MQTT_LAYOUT: MqttLayout = MqttLayout::Novelty;
 // Wide enough to tell what changed, small enough for a phone notification.
 const DEFAULT_SNAPSHOT_WIDTH: u32 = 1280;
 
@@ -46,6 +49,7 @@ struct Settings {
     snapshot_width: u32,
     mqtt_broker: Option<String>,
     mqtt_prefix: String,
+    mqtt_layout: MqttLayout,
 }
 
 impl Default for Settings {
@@ -58,6 +62,7 @@ impl Default for Settings {
             snapshot_width: DEFAULT_SNAPSHOT_WIDTH,
             mqtt_broker: None,
             mqtt_prefix: DEFAULT_MQTT_PREFIX.into(),
+            mqtt_layout: DEFAULT_MQTT_LAYOUT,
         }
     }
 }
@@ -91,12 +96,26 @@ impl State {
     }
 }
 
-/// MQTT: the publisher, its topics' stem (`PREFIX/CAMERA`), and the last event as published
-/// (the `before` of the next).
+/// MQTT: the publisher, its layout, its topics' prefix and stem (`PREFIX/CAMERA`), the last
+/// event and review as published (the `before` of the next), and, for Frigate's times, the
+/// wall clock of the stream's first frame.
 struct Mqtt {
     publisher: Publisher,
+    layout: MqttLayout,
+    prefix: String,
     stem: String,
     last: Option<(String, Value)>,
+    last_review: Option<(String, Value)>,
+    clock: Option<WallClock>,
+}
+
+impl Mqtt {
+    fn snapshot_topic(&self) -> String {
+        match self.layout {
+            MqttLayout::Novelty => format!("{}/snapshot", self.stem),
+            MqttLayout::Frigate => format!("{}/{}/snapshot", self.stem, frigate::LABEL),
+        }
+    }
 }
 
 struct State {
@@ -200,11 +219,16 @@ impl ObjectImpl for ChangeEvents {
                     .build(),
                 glib::ParamSpecString::builder("mqtt-prefix")
                     .nick("MQTT prefix")
-                    .blurb(
-                        "Topics: PREFIX/CAMERA/events, PREFIX/CAMERA/snapshot, \
-                         PREFIX/CAMERA/state, PREFIX/available",
-                    )
+                    .blurb("The first part of every topic (mqtt-layout says the rest)")
                     .default_value(Some(DEFAULT_MQTT_PREFIX))
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecEnum::builder_with_default("mqtt-layout", DEFAULT_MQTT_LAYOUT)
+                    .nick("MQTT layout")
+                    .blurb(
+                        "The topics and payloads: ours, or Frigate's (events and reviews on \
+                         PREFIX/events and PREFIX/reviews, the camera in the payload)",
+                    )
                     .mutable_ready()
                     .build(),
                 glib::ParamSpecUInt64::builder("mqtt-dropped")
@@ -249,6 +273,7 @@ impl ObjectImpl for ChangeEvents {
                     .expect("type checked upstream")
                     .unwrap_or_else(|| DEFAULT_MQTT_PREFIX.into())
             }
+            "mqtt-layout" => s.mqtt_layout = value.get().expect("type checked upstream"),
             other => unreachable!("no property {other}"),
         }
         gst::info!(CAT, imp = self, "Set {} to {:?}", pspec.name(), value);
@@ -276,6 +301,7 @@ impl ObjectImpl for ChangeEvents {
             }
             "mqtt-broker" => s.mqtt_broker.to_value(),
             "mqtt-prefix" => s.mqtt_prefix.to_value(),
+            "mqtt-layout" => s.mqtt_layout.to_value(),
             "mqtt-dropped" => {
                 drop(s);
                 self.state
@@ -344,10 +370,16 @@ impl BaseTransformImpl for ChangeEvents {
                         )
                     )
                 })?;
+                // Frigate says `stopped` when it stops, and leaves `offline` to its last will.
+                let stopped = match s.mqtt_layout {
+                    MqttLayout::Novelty => "offline",
+                    MqttLayout::Frigate => "stopped",
+                };
                 let publisher = Publisher::start(
                     &broker,
                     &mqtt::client_id(&s.camera),
                     &s.mqtt_prefix,
+                    stopped,
                     self.obj().downgrade(),
                 )
                 .map_err(|e| {
@@ -358,8 +390,12 @@ impl BaseTransformImpl for ChangeEvents {
                 })?;
                 Some(Mqtt {
                     publisher,
+                    layout: s.mqtt_layout,
+                    prefix: s.mqtt_prefix.clone(),
                     stem: format!("{}/{}", s.mqtt_prefix, s.camera),
                     last: None,
+                    last_review: None,
+                    clock: None,
                 })
             }
         };
@@ -453,6 +489,14 @@ impl BaseTransformImpl for ChangeEvents {
         let mut guard = self.state.lock().unwrap();
         let state = guard.as_mut().ok_or(gst::FlowError::Flushing)?;
         state.tracker.set_settings(events);
+        if let (Some(mqtt), Some(times)) = (state.mqtt.as_mut(), times.as_ref())
+            && mqtt.clock.is_none()
+        {
+            let wall = SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64());
+            mqtt.clock = Some(WallClock::new(wall, times));
+        }
         let (score, times) = match (score, times) {
             (Ok(Some(score)), Some(times)) => (score, times),
             (other, times) => {
@@ -667,9 +711,15 @@ impl ChangeEvents {
     /// the events go on (on the bus).
     fn publish(&self, state: &mut State, notices: &[Notice]) {
         let dir = state.snapshot_dir();
+        let has_snapshot = state.snapshots.is_some() && state.video.is_some();
         if let Some(mqtt) = state.mqtt.as_mut() {
             for n in notices {
-                mqtt_publish(mqtt, n, &state.camera, dir.as_deref());
+                match mqtt.layout {
+                    MqttLayout::Novelty => mqtt_publish(mqtt, n, &state.camera, dir.as_deref()),
+                    MqttLayout::Frigate => {
+                        frigate_publish(mqtt, n, &state.camera, dir.as_deref(), has_snapshot)
+                    }
+                }
             }
         }
         let Some((path, journal)) = state.journal.as_mut() else {
@@ -777,7 +827,7 @@ fn snapshot(state: &mut State, notice: &Notice) {
             mqtt: state
                 .mqtt
                 .as_ref()
-                .map(|m| (m.publisher.sender(), format!("{}/snapshot", m.stem))),
+                .map(|m| (m.publisher.sender(), m.snapshot_topic())),
         },
         end,
     );
@@ -813,4 +863,66 @@ fn mqtt_publish(mqtt: &mut Mqtt, n: &Notice, camera: &str, dir: Option<&std::pat
     if n.kind != NoticeKind::End {
         mqtt.last = Some((n.event.id.clone(), after));
     }
+}
+
+/// Publishes a notice as Frigate does (`mqtt-layout=frigate`): the event on `PREFIX/events` and
+/// its review item on `PREFIX/reviews` (`new` and `end`: nothing in a review changes between),
+/// each `{type, before, after}` with the camera inside; `ON` on `PREFIX/CAMERA/change`
+/// (retained) when it begins, `OFF` when it ends.
+fn frigate_publish(
+    mqtt: &mut Mqtt,
+    n: &Notice,
+    camera: &str,
+    dir: Option<&std::path::Path>,
+    has_snapshot: bool,
+) {
+    // Set on the first frame with a timestamp, which every notice follows.
+    let clock = mqtt
+        .clock
+        .unwrap_or_else(|| WallClock::new(0.0, &n.event.start));
+    let ours = notice_json(n, camera, dir);
+    let after = frigate::event(n, camera, &clock, has_snapshot, ours);
+    let before = match mqtt.last.take() {
+        Some((id, v)) if id == n.event.id => v,
+        _ => after.clone(),
+    };
+    let kind = n.kind.as_str();
+    let message = |topic: String, payload: Vec<u8>, retain| Message {
+        topic,
+        payload,
+        retain,
+    };
+    let payload = json!({"type": kind, "before": before, "after": after});
+    mqtt.publisher.send(message(
+        format!("{}/events", mqtt.prefix),
+        payload.to_string().into_bytes(),
+        false,
+    ));
+    if n.kind != NoticeKind::End {
+        mqtt.last = Some((n.event.id.clone(), after));
+    }
+    if n.kind == NoticeKind::Update {
+        return;
+    }
+    let snapshot = dir.map(|d| snapshot_path(d, &n.event.id).to_string_lossy().into_owned());
+    let review = frigate::review(n, camera, &clock, snapshot);
+    let before = match mqtt.last_review.take() {
+        Some((id, v)) if id == n.event.id => v,
+        _ => review.clone(),
+    };
+    let payload = json!({"type": kind, "before": before, "after": review});
+    mqtt.publisher.send(message(
+        format!("{}/reviews", mqtt.prefix),
+        payload.to_string().into_bytes(),
+        false,
+    ));
+    let on = n.kind == NoticeKind::New;
+    if on {
+        mqtt.last_review = Some((n.event.id.clone(), review));
+    }
+    mqtt.publisher.send(message(
+        format!("{}/{}", mqtt.stem, frigate::LABEL),
+        if on { "ON" } else { "OFF" }.into(),
+        true,
+    ));
 }

@@ -22,7 +22,10 @@
  * With `mqtt-broker` (`mqtt://HOST[:PORT]`), events are published as camera-system users
  * expect: `PREFIX/CAMERA/events` (JSON `{type, before, after}`), `PREFIX/CAMERA/snapshot` (the
  * peak's JPEG, retained), `PREFIX/CAMERA/state` (`ON`/`OFF`, retained) and `PREFIX/available`
- * (`online`, `offline` also as the last will). The streaming thread never waits for the
+ * (`online`, `offline` also as the last will). With `mqtt-layout=frigate`, Frigate's MQTT API
+ * instead: `PREFIX/events` and `PREFIX/reviews` with Frigate's fields and the camera in the
+ * payload (each event a tracked object of label `change`), `PREFIX/CAMERA/change` (`ON`/`OFF`)
+ * and `PREFIX/CAMERA/change/snapshot`, so that a consumer of Frigate's takes them unchanged. The streaming thread never waits for the
  * network: messages queue up to a bound, the oldest dropped and counted (`mqtt-dropped`), a
  * broker that is down is retried every second, and what it had not acknowledged when the
  * connection was lost is sent again (QoS 1: at least once).
@@ -41,10 +44,30 @@
 use gst::glib;
 use gst::prelude::*;
 
+mod frigate;
 mod imp;
 mod messages;
 mod mqtt;
 mod snapshots;
+
+/// The topics and payloads of `mqtt-broker`.
+#[derive(Debug, Eq, PartialEq, Ord, PartialOrd, Hash, Clone, Copy, glib::Enum)]
+#[repr(u32)]
+#[enum_type(name = "GstChangeEventsMqttLayout")]
+pub enum MqttLayout {
+    #[enum_value(
+        name = "PREFIX/CAMERA/events with the journal's fields, PREFIX/CAMERA/snapshot, \
+                PREFIX/CAMERA/state",
+        nick = "novelty"
+    )]
+    Novelty = 0,
+    #[enum_value(
+        name = "Frigate's MQTT API: PREFIX/events and PREFIX/reviews with Frigate's fields \
+                (label change), PREFIX/CAMERA/change, PREFIX/CAMERA/change/snapshot",
+        nick = "frigate"
+    )]
+    Frigate = 1,
+}
 
 glib::wrapper! {
     pub struct ChangeEvents(ObjectSubclass<imp::ChangeEvents>)

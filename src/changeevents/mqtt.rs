@@ -7,7 +7,8 @@
 // queue can hold (a message may reach the broker twice: QoS 1 is at least once). When the
 // queue is full the oldest message is dropped and counted, so what is published after an
 // outage is the latest. `<prefix>/available` is `online` (retained) first on each
-// connection, and `offline` as the last will and when the element stops.
+// connection, `offline` as the last will, and `offline` (Frigate's layout: `stopped`) when
+// the element stops.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -24,7 +25,7 @@ use rumqttc::{
 pub const QUEUE: usize = 256;
 /// Messages handed to the client and not yet acknowledged, at most: the client's own queue.
 const IN_FLIGHT: usize = 16;
-/// How long a stop waits for the queue to reach the broker, and then for `offline`.
+/// How long a stop waits for the queue to reach the broker, and then for its last word.
 const DRAIN: Duration = Duration::from_secs(5);
 const OFFLINE_ACK: Duration = Duration::from_secs(1);
 const RETRY: Duration = Duration::from_secs(1);
@@ -172,12 +173,14 @@ pub struct Publisher {
 }
 
 impl Publisher {
-    /// Starts the threads; `element` hears (a warning once an outage) when the broker cannot
+    /// Starts the threads; `stopped` is said on `PREFIX/available` when the element stops
+    /// (`offline` stays the last will); `element` hears (a warning once an outage) when the broker cannot
     /// be reached.
     pub fn start(
         broker: &Broker,
         client_id: &str,
         prefix: &str,
+        stopped: &str,
         element: glib::WeakRef<super::ChangeEvents>,
     ) -> Result<Publisher, String> {
         let available = format!("{prefix}/available");
@@ -218,7 +221,7 @@ impl Publisher {
                 .map_err(|e| e.to_string())?
         };
         let publisher = {
-            let (s, offline) = (shared.clone(), message("offline"));
+            let (s, offline) = (shared.clone(), message(stopped));
             std::thread::Builder::new()
                 .name("changeevents-mqtt-publish".into())
                 .spawn(move || publish(&s, &client, offline))
@@ -245,7 +248,7 @@ impl Publisher {
         self.shared.dropped.load(Ordering::Relaxed)
     }
 
-    /// Sends what is queued (for at most `DRAIN`), says `offline`, disconnects.
+    /// Sends what is queued (for at most `DRAIN`), says it stopped, disconnects.
     pub fn stop(&mut self) {
         self.shared.queue().closed = true;
         self.shared.ready.notify_all();
@@ -271,8 +274,8 @@ impl Drop for Publisher {
 
 /// The publisher thread: hands the queue to the client while it is connected, at most
 /// `IN_FLIGHT` unacknowledged; once closed, drains it for `DRAIN` at most, then says
-/// `offline` and disconnects.
-fn publish(s: &Shared, client: &AsyncClient, offline: Message) {
+/// `stopped` and disconnects.
+fn publish(s: &Shared, client: &AsyncClient, stopped: Message) {
     let mut q = s.queue();
     let mut deadline = None;
     loop {
@@ -317,14 +320,14 @@ fn publish(s: &Shared, client: &AsyncClient, offline: Message) {
     if q.connected
         && client
             .try_publish(
-                offline.topic.clone(),
+                stopped.topic.clone(),
                 QoS::AtLeastOnce,
                 true,
-                offline.payload.clone(),
+                stopped.payload.clone(),
             )
             .is_ok()
     {
-        q.in_flight.push_back(offline);
+        q.in_flight.push_back(stopped);
         let until = Instant::now() + OFFLINE_ACK;
         while q.connected && !q.in_flight.is_empty() && Instant::now() < until {
             q = s.wait(q, Some(until));
