@@ -656,3 +656,372 @@ fn the_frigate_layout_is_read_by_a_consumer_written_from_frigates_documentation(
     assert!(retained.contains(&("frigate/door/change".into(), b"OFF".to_vec())));
     assert!(retained.contains(&("frigate/available".into(), b"stopped".to_vec())));
 }
+
+/// Publishes `payload` on `topic` as another client would (Home Assistant's switch), and
+/// waits for the broker's acknowledgement.
+fn publish_as_home_assistant(port: u16, topic: &str, payload: &str) {
+    let mut options = MqttOptions::new(format!("test-ha-{port}"), "127.0.0.1", port);
+    options.set_keep_alive(Duration::from_secs(5));
+    let (client, mut connection) = Client::new(options, 4);
+    client
+        .publish(topic, QoS::AtLeastOnce, false, payload.as_bytes())
+        .unwrap();
+    for event in connection.iter() {
+        if let Ok(Event::Incoming(Packet::PubAck(_))) = event {
+            break;
+        }
+        assert!(event.is_ok(), "publishing {topic}: {event:?}");
+    }
+    let _ = client.disconnect();
+}
+
+/// Home Assistant's documented configuration variables (home-assistant.io/integrations/
+/// `<component>.mqtt`, "Configuration Variables"), those every MQTT entity takes and each
+/// component's own; the required ones first, before the `|`.
+const HA_COMMON: &[&str] = &[
+    "availability",
+    "availability_mode",
+    "availability_template",
+    "availability_topic",
+    "default_entity_id",
+    "device",
+    "enabled_by_default",
+    "encoding",
+    "entity_category",
+    "entity_picture",
+    "icon",
+    "json_attributes_template",
+    "json_attributes_topic",
+    "name",
+    "object_id",
+    "origin",
+    "payload_available",
+    "payload_not_available",
+    "platform",
+    "qos",
+    "unique_id",
+];
+const HA_COMPONENTS: &[(&str, &[&str], &[&str])] = &[
+    (
+        "binary_sensor",
+        &["state_topic"],
+        &[
+            "device_class",
+            "expire_after",
+            "force_update",
+            "off_delay",
+            "payload_off",
+            "payload_on",
+            "value_template",
+        ],
+    ),
+    (
+        "sensor",
+        &["state_topic"],
+        &[
+            "device_class",
+            "expire_after",
+            "force_update",
+            "last_reset_value_template",
+            "options",
+            "suggested_display_precision",
+            "state_class",
+            "unit_of_measurement",
+            "value_template",
+        ],
+    ),
+    (
+        "image",
+        &["image_topic"],
+        &[
+            "content_type",
+            "image_encoding",
+            "url_template",
+            "url_topic",
+        ],
+    ),
+    (
+        "switch",
+        &["command_topic"],
+        &[
+            "command_template",
+            "device_class",
+            "optimistic",
+            "payload_off",
+            "payload_on",
+            "retain",
+            "state_off",
+            "state_on",
+            "state_topic",
+            "value_template",
+        ],
+    ),
+    (
+        "button",
+        &["command_topic"],
+        &[
+            "command_template",
+            "device_class",
+            "payload_press",
+            "retain",
+        ],
+    ),
+];
+const HA_DEVICE: &[&str] = &[
+    "configuration_url",
+    "connections",
+    "hw_version",
+    "identifiers",
+    "manufacturer",
+    "model",
+    "model_id",
+    "name",
+    "serial_number",
+    "suggested_area",
+    "sw_version",
+    "via_device",
+];
+const HA_ORIGIN: &[&str] = &["name", "sw_version", "support_url"];
+const HA_AVAILABILITY: &[&str] = &[
+    "topic",
+    "payload_available",
+    "payload_not_available",
+    "value_template",
+];
+
+/// Checks one discovery config against Home Assistant's documented schema of its component;
+/// its `(component, unique_id, device identifiers)`.
+fn check_discovery_config(topic: &str, config: &serde_json::Value) -> (String, String, String) {
+    let parts: Vec<&str> = topic.split('/').collect();
+    assert_eq!(
+        parts.len(),
+        5,
+        "{topic}: DISCOVERY/COMPONENT/NODE/OBJECT/config"
+    );
+    assert_eq!((parts[0], parts[4]), ("homeassistant", "config"), "{topic}");
+    let node_ok = |s: &str| {
+        !s.is_empty()
+            && s.chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    };
+    assert!(node_ok(parts[2]) && node_ok(parts[3]), "{topic}");
+    let (_, required, own) = HA_COMPONENTS
+        .iter()
+        .find(|(c, _, _)| *c == parts[1])
+        .unwrap_or_else(|| panic!("{topic}: not a component we announce"));
+    let map = config.as_object().unwrap();
+    for key in *required {
+        assert!(
+            map[*key].as_str().is_some_and(|t| !t.is_empty()),
+            "{topic}: {key} required"
+        );
+    }
+    for key in map.keys() {
+        assert!(
+            HA_COMMON.contains(&key.as_str())
+                || required.contains(&key.as_str())
+                || own.contains(&key.as_str()),
+            "{topic}: {key} is not in Home Assistant's schema of {}",
+            parts[1]
+        );
+    }
+    let within = |v: &serde_json::Value, keys: &[&str], what: &str| {
+        for k in v.as_object().unwrap().keys() {
+            assert!(keys.contains(&k.as_str()), "{topic}: {what}.{k}");
+        }
+    };
+    within(&map["device"], HA_DEVICE, "device");
+    within(&map["origin"], HA_ORIGIN, "origin");
+    assert!(
+        map["origin"]["name"].is_string(),
+        "{topic}: origin.name required"
+    );
+    for a in map["availability"].as_array().unwrap() {
+        within(a, HA_AVAILABILITY, "availability[]");
+        assert!(
+            a["topic"].is_string(),
+            "{topic}: availability[].topic required"
+        );
+    }
+    if let Some(class) = map.get("state_class") {
+        assert!(
+            ["measurement", "total", "total_increasing"].contains(&class.as_str().unwrap()),
+            "{topic}: state_class {class}"
+        );
+    }
+    assert!(map.get("availability_topic").is_none() || map.get("availability").is_none());
+    (
+        parts[1].to_string(),
+        map["unique_id"].as_str().unwrap().to_string(),
+        map["device"]["identifiers"].to_string(),
+    )
+}
+
+/// The discovery configs retained on the broker: (topic, config).
+fn retained_discovery(port: u16, name: &str) -> Vec<(String, serde_json::Value)> {
+    let late = Subscriber::start_on(port, name, true, "homeassistant/#");
+    std::thread::sleep(Duration::from_millis(500));
+    let got = late.received.lock().unwrap().clone();
+    got.into_iter()
+        .filter(|r| r.retain && !r.payload.is_empty())
+        .map(|r| (r.topic, serde_json::from_slice(&r.payload).unwrap()))
+        .collect()
+}
+
+#[test]
+fn home_assistant_discovery_commands_and_a_broker_restart() {
+    let port = free_port();
+    let broker = Mosquitto::start(port);
+    common::init();
+    let mut h = gst_check::Harness::new_parse(&format!(
+        "changeevents name=events camera=door mqtt-broker=mqtt://127.0.0.1:{port} \
+         mqtt-layout=frigate mqtt-prefix=frigate discovery=true"
+    ));
+    h.set_src_caps_str("video/x-raw,format=RGB,width=64,height=48,framerate=10/1");
+    let element = events_element(&h);
+    let sub = Subscriber::start_on(port, "test-frigate-ha", true, "frigate/#");
+    let mut k = push(&mut h, 0, &incident());
+    sub.wait_for("the first event's end", |s| {
+        s.on("frigate/door/change").len() >= 2
+    });
+
+    // The device: five entities, each config in Home Assistant's schema, one device, the
+    // topics they name the ones the element publishes on and listens to.
+    let configs = retained_discovery(port, "test-ha-discovery");
+    let mut components: Vec<String> = Vec::new();
+    let mut unique: std::collections::BTreeSet<String> = Default::default();
+    let mut devices: std::collections::BTreeSet<String> = Default::default();
+    for (topic, config) in &configs {
+        let (component, id, device) = check_discovery_config(topic, config);
+        components.push(component);
+        unique.insert(id);
+        devices.insert(device);
+        assert_eq!(config["availability"][0]["topic"], "frigate/available");
+    }
+    components.sort();
+    assert_eq!(
+        components,
+        ["binary_sensor", "button", "image", "sensor", "switch"]
+    );
+    assert_eq!(unique.len(), 5, "unique ids: {unique:?}");
+    assert_eq!(devices.len(), 1, "one device: {devices:?}");
+    let config = |component: &str| {
+        &configs
+            .iter()
+            .find(|(t, _)| t.starts_with(&format!("homeassistant/{component}/")))
+            .unwrap()
+            .1
+    };
+    assert_eq!(
+        config("binary_sensor")["state_topic"],
+        "frigate/door/change"
+    );
+    assert_eq!(
+        config("image")["image_topic"],
+        "frigate/door/change/snapshot"
+    );
+    assert_eq!(config("sensor")["state_topic"], "frigate/door/change/score");
+    assert_eq!(config("switch")["command_topic"], "frigate/door/detect/set");
+    assert_eq!(config("switch")["state_topic"], "frigate/door/detect/state");
+    assert_eq!(
+        config("button")["command_topic"],
+        "frigate/door/snapshot/set"
+    );
+    let score: Vec<Vec<u8>> = sub
+        .on("frigate/door/change/score")
+        .into_iter()
+        .map(|r| r.payload)
+        .collect();
+    assert_eq!(score.last().map(Vec::as_slice), Some(&b"9"[..]));
+
+    // Detection off from the broker: echoed, the property follows, and an incident raises no
+    // event; on again: echoed, and the next one does.
+    publish_as_home_assistant(port, "frigate/door/detect/set", "OFF");
+    sub.wait_for("detection off echoed", |s| {
+        s.on("frigate/door/detect/state")
+            .last()
+            .is_some_and(|r| r.payload == b"OFF")
+    });
+    assert!(!element.property::<bool>("detect"));
+    k = push(&mut h, k, &incident());
+    assert_eq!(element.property::<u64>("events"), 1, "no event while off");
+    publish_as_home_assistant(port, "frigate/door/detect/set", "on");
+    sub.wait_for("detection on echoed", |s| {
+        s.on("frigate/door/detect/state")
+            .last()
+            .is_some_and(|r| r.payload == b"ON")
+    });
+    assert!(element.property::<bool>("detect"));
+    // A payload that is neither changes nothing.
+    publish_as_home_assistant(port, "frigate/door/detect/set", "maybe");
+
+    // A snapshot asked for: the next frame (grey: not an event's peak) on the snapshot topic.
+    let shots = sub.on("frigate/door/change/snapshot").len();
+    publish_as_home_assistant(port, "frigate/door/snapshot/set", "PRESS");
+    std::thread::sleep(Duration::from_millis(300));
+    k = push(&mut h, k, &[quiet()]);
+    sub.wait_for("the snapshot asked for", |s| {
+        s.on("frigate/door/change/snapshot").len() > shots
+    });
+    let asked = sub.on("frigate/door/change/snapshot").pop().unwrap();
+    let p = image::load_from_memory(&asked.payload)
+        .unwrap()
+        .to_rgb8()
+        .get_pixel(40, 40)
+        .0;
+    assert_eq!(p.map(|c| c / 16), [8, 8, 8], "the grey frame: {p:?}");
+    assert!(element.property::<bool>("detect"));
+
+    // The broker restarted without its store: the element publishes its retained messages
+    // again, so the device, its states and the snapshot are back.
+    broker.stop();
+    let broker = Mosquitto::start(port);
+    let back = Subscriber::start_on(port, "test-after-restart", true, "frigate/#");
+    back.wait_for("the states published again", |s| {
+        [
+            "frigate/door/change",
+            "frigate/door/detect/state",
+            "frigate/door/change/snapshot",
+        ]
+        .iter()
+        .all(|t| !s.on(t).is_empty())
+    });
+    let retained = retained_frigate(port);
+    for (topic, payload) in [
+        ("frigate/door/change", &b"OFF"[..]),
+        ("frigate/door/detect/state", b"ON"),
+        ("frigate/available", b"online"),
+    ] {
+        assert!(
+            retained.iter().any(|(t, p)| t == topic && p == payload),
+            "{topic} retained after the restart"
+        );
+    }
+    assert!(
+        retained
+            .iter()
+            .any(|(t, _)| t == "frigate/door/change/snapshot")
+    );
+    assert_eq!(retained_discovery(port, "test-ha-after-restart").len(), 5);
+    k = push(&mut h, k, &incident());
+    back.wait_for("an event after the restart", |s| {
+        s.on("frigate/events").iter().any(|r| {
+            serde_json::from_slice::<serde_json::Value>(&r.payload).unwrap()["type"] == "end"
+        })
+    });
+    assert_eq!(element.property::<u64>("events"), 2);
+
+    // Removed when asked: empty retained configs, so the broker keeps none.
+    element.emit_by_name::<()>("remove-discovery", &[]);
+    let start = Instant::now();
+    while !retained_discovery(port, "test-ha-removed").is_empty() {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "the configs stay"
+        );
+    }
+    push(&mut h, k, &[quiet()]);
+    drop(element);
+    drop(h);
+    drop(broker);
+}

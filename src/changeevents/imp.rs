@@ -2,8 +2,8 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{LazyLock, Mutex};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, LazyLock, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use gst::glib;
@@ -14,9 +14,10 @@ use gst_base::subclass::prelude::*;
 use serde_json::{Value, json};
 
 use super::MqttLayout;
+use super::discovery::{self, Topics};
 use super::frigate::{self, WallClock};
 use super::messages::{notice_json, notice_structure, snapshot_path};
-use super::mqtt::{self, Broker, Message, Publisher};
+use super::mqtt::{self, Broker, Commands, Message, Publisher};
 use super::snapshots::{Job, SnapshotWriter};
 use crate::changeoverlay::ROI_TYPE;
 use crate::core::events::{
@@ -37,6 +38,7 @@ static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
 const DEFAULT_CAMERA: &str = "camera";
 const DEFAULT_MQTT_PREFIX: &str = "novelty";
 const DEFAULT_MQTT_LAYOUT: MqttLayout = MqttLayout::Novelty;
+const DEFAULT_DISCOVERY_PREFIX: &str = "homeassistant";
 // Wide enough to tell what changed, small enough for a phone notification.
 const DEFAULT_SNAPSHOT_WIDTH: u32 = 1280;
 
@@ -50,6 +52,8 @@ struct Settings {
     mqtt_broker: Option<String>,
     mqtt_prefix: String,
     mqtt_layout: MqttLayout,
+    discovery: bool,
+    discovery_prefix: String,
 }
 
 impl Default for Settings {
@@ -63,6 +67,8 @@ impl Default for Settings {
             mqtt_broker: None,
             mqtt_prefix: DEFAULT_MQTT_PREFIX.into(),
             mqtt_layout: DEFAULT_MQTT_LAYOUT,
+            discovery: false,
+            discovery_prefix: DEFAULT_DISCOVERY_PREFIX.into(),
         }
     }
 }
@@ -96,26 +102,18 @@ impl State {
     }
 }
 
-/// MQTT: the publisher, its layout, its topics' prefix and stem (`PREFIX/CAMERA`), the last
-/// event and review as published (the `before` of the next), and, for Frigate's times, the
-/// wall clock of the stream's first frame.
+/// MQTT: the publisher, its layout and topics, the discovery configs' topics, the last event
+/// and review as published (the `before` of the next), and, for Frigate's times, the wall
+/// clock of the stream's first frame.
 struct Mqtt {
     publisher: Publisher,
     layout: MqttLayout,
-    prefix: String,
-    stem: String,
+    topics: Topics,
+    commands: Arc<Commands>,
+    discovery: Vec<String>,
     last: Option<(String, Value)>,
     last_review: Option<(String, Value)>,
     clock: Option<WallClock>,
-}
-
-impl Mqtt {
-    fn snapshot_topic(&self) -> String {
-        match self.layout {
-            MqttLayout::Novelty => format!("{}/snapshot", self.stem),
-            MqttLayout::Frigate => format!("{}/{}/snapshot", self.stem, frigate::LABEL),
-        }
-    }
 }
 
 struct State {
@@ -129,14 +127,30 @@ struct State {
     warned_journal: bool,
 }
 
-#[derive(Default)]
 pub struct ChangeEvents {
     settings: Mutex<Settings>,
+    /// `detect`: events are raised; the broker's `detect/set` sets it too.
+    detect: Arc<AtomicBool>,
+    /// A snapshot of the next frame was asked for.
+    snapshot_due: Arc<AtomicBool>,
     state: Mutex<Option<State>>,
     /// Events begun since the element was made: the sequence number in their ids.
     started: AtomicU64,
     /// A malformed pose or reference meta was warned about (once a stream).
-    warned_meta: std::sync::atomic::AtomicBool,
+    warned_meta: AtomicBool,
+}
+
+impl Default for ChangeEvents {
+    fn default() -> Self {
+        ChangeEvents {
+            settings: Mutex::default(),
+            detect: Arc::new(AtomicBool::new(true)),
+            snapshot_due: Arc::new(AtomicBool::new(false)),
+            state: Mutex::default(),
+            started: AtomicU64::default(),
+            warned_meta: AtomicBool::default(),
+        }
+    }
 }
 
 #[glib::object_subclass]
@@ -231,6 +245,31 @@ impl ObjectImpl for ChangeEvents {
                     )
                     .mutable_ready()
                     .build(),
+                glib::ParamSpecBoolean::builder("discovery")
+                    .nick("Home Assistant discovery")
+                    .blurb(
+                        "Announce the camera to Home Assistant (MQTT discovery): a device with \
+                         a change binary sensor, a peak score sensor, a snapshot image, a \
+                         detection switch and a snapshot button",
+                    )
+                    .default_value(false)
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecString::builder("discovery-prefix")
+                    .nick("Discovery prefix")
+                    .blurb("Home Assistant's discovery prefix")
+                    .default_value(Some(DEFAULT_DISCOVERY_PREFIX))
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecBoolean::builder("detect")
+                    .nick("Detect")
+                    .blurb(
+                        "Raise events (frames pass either way; turning it off ends an open \
+                         event); PREFIX/CAMERA/detect/set ON or OFF sets it from the broker",
+                    )
+                    .default_value(true)
+                    .mutable_playing()
+                    .build(),
                 glib::ParamSpecUInt64::builder("mqtt-dropped")
                     .nick("MQTT messages dropped")
                     .blurb(
@@ -249,7 +288,29 @@ impl ObjectImpl for ChangeEvents {
         PROPERTIES.as_ref()
     }
 
+    fn signals() -> &'static [glib::subclass::Signal] {
+        static SIGNALS: LazyLock<Vec<glib::subclass::Signal>> = LazyLock::new(|| {
+            vec![
+                // Removes the camera's device from Home Assistant: its discovery configs are
+                // replaced by empty retained messages.
+                glib::subclass::Signal::builder("remove-discovery")
+                    .action()
+                    .class_handler(|args| {
+                        let element = args[0].get::<super::ChangeEvents>().expect("the element");
+                        element.imp().remove_discovery();
+                        None
+                    })
+                    .build(),
+            ]
+        });
+        SIGNALS.as_ref()
+    }
+
     fn set_property(&self, _id: usize, value: &glib::Value, pspec: &glib::ParamSpec) {
+        if pspec.name() == "detect" {
+            self.set_detect(value.get().expect("type checked upstream"));
+            return;
+        }
         let mut s = self.settings.lock().unwrap();
         match pspec.name() {
             "camera" => {
@@ -274,6 +335,13 @@ impl ObjectImpl for ChangeEvents {
                     .unwrap_or_else(|| DEFAULT_MQTT_PREFIX.into())
             }
             "mqtt-layout" => s.mqtt_layout = value.get().expect("type checked upstream"),
+            "discovery" => s.discovery = value.get().expect("type checked upstream"),
+            "discovery-prefix" => {
+                s.discovery_prefix = value
+                    .get::<Option<String>>()
+                    .expect("type checked upstream")
+                    .unwrap_or_else(|| DEFAULT_DISCOVERY_PREFIX.into())
+            }
             other => unreachable!("no property {other}"),
         }
         gst::info!(CAT, imp = self, "Set {} to {:?}", pspec.name(), value);
@@ -302,6 +370,9 @@ impl ObjectImpl for ChangeEvents {
             "mqtt-broker" => s.mqtt_broker.to_value(),
             "mqtt-prefix" => s.mqtt_prefix.to_value(),
             "mqtt-layout" => s.mqtt_layout.to_value(),
+            "discovery" => s.discovery.to_value(),
+            "discovery-prefix" => s.discovery_prefix.to_value(),
+            "detect" => self.detect.load(Ordering::Relaxed).to_value(),
             "mqtt-dropped" => {
                 drop(s);
                 self.state
@@ -354,6 +425,9 @@ impl BaseTransformImpl for ChangeEvents {
         check_name("camera", &s.camera, false)?;
         if s.mqtt_broker.as_deref().is_some_and(|b| !b.is_empty()) {
             check_name("mqtt-prefix", &s.mqtt_prefix, true)?;
+            if s.discovery {
+                check_name("discovery-prefix", &s.discovery_prefix, true)?;
+            }
         }
         let journal = open_journal(s.location.as_deref())?;
         let mqtt = match s.mqtt_broker.as_deref() {
@@ -375,11 +449,20 @@ impl BaseTransformImpl for ChangeEvents {
                     MqttLayout::Novelty => "offline",
                     MqttLayout::Frigate => "stopped",
                 };
+                let topics = Topics::new(s.mqtt_layout, &s.mqtt_prefix, &s.camera);
+                let commands = Arc::new(Commands {
+                    detect: self.detect.clone(),
+                    snapshot_due: self.snapshot_due.clone(),
+                    detect_set: topics.detect_set.clone(),
+                    detect_state: topics.detect_state.clone(),
+                    snapshot_set: topics.snapshot_set.clone(),
+                });
                 let publisher = Publisher::start(
                     &broker,
                     &mqtt::client_id(&s.camera),
                     &s.mqtt_prefix,
                     stopped,
+                    commands.clone(),
                     self.obj().downgrade(),
                 )
                 .map_err(|e| {
@@ -388,11 +471,26 @@ impl BaseTransformImpl for ChangeEvents {
                         ("Cannot start the MQTT client: {}", e)
                     )
                 })?;
+                // Retained, so kept and published again on each new connection.
+                publisher.send(commands.detect_state());
+                let configs = if s.discovery {
+                    discovery::configs(&s.camera, &topics, &s.discovery_prefix)
+                } else {
+                    Vec::new()
+                };
+                for (topic, config) in &configs {
+                    publisher.send(Message {
+                        topic: topic.clone(),
+                        payload: config.to_string().into_bytes(),
+                        retain: true,
+                    });
+                }
                 Some(Mqtt {
                     publisher,
                     layout: s.mqtt_layout,
-                    prefix: s.mqtt_prefix.clone(),
-                    stem: format!("{}/{}", s.mqtt_prefix, s.camera),
+                    topics,
+                    commands,
+                    discovery: configs.into_iter().map(|(t, _)| t).collect(),
                     last: None,
                     last_review: None,
                     clock: None,
@@ -479,6 +577,15 @@ impl BaseTransformImpl for ChangeEvents {
 
     fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
         let events = self.settings.lock().unwrap().events;
+        if self.snapshot_due.swap(false, Ordering::Relaxed) {
+            self.snapshot_now(buf);
+        }
+        if !self.detect.load(Ordering::Relaxed) {
+            // Detection off: an open event ends at its last frame in alarm, and no other
+            // begins.
+            self.finish();
+            return Ok(gst::FlowSuccess::Ok);
+        }
         let FrameMetas {
             score,
             pose,
@@ -690,6 +797,89 @@ impl ChangeEvents {
         format!("{camera}-{ms}-{seq}")
     }
 
+    /// `detect` set, by the property or the broker: said on the broker (retained).
+    fn set_detect(&self, on: bool) {
+        if self.detect.swap(on, Ordering::Relaxed) == on {
+            return;
+        }
+        gst::info!(
+            CAT,
+            imp = self,
+            "Detection {}",
+            if on { "on" } else { "off" }
+        );
+        if let Some(mqtt) = self
+            .state
+            .lock()
+            .unwrap()
+            .as_ref()
+            .and_then(|s| s.mqtt.as_ref())
+        {
+            mqtt.publisher.send(mqtt.commands.detect_state());
+        }
+    }
+
+    /// A snapshot of `buf` now, as asked on the broker: on the snapshot topic (and nowhere
+    /// else: the snapshot directory holds events' snapshots), with the frame's regions.
+    fn snapshot_now(&self, buf: &gst::BufferRef) {
+        let regions = self.frame_metas(buf).regions;
+        let guard = self.state.lock().unwrap();
+        let Some(state) = guard.as_ref() else {
+            return;
+        };
+        let (Some(snapshots), Some(video), Some(mqtt)) = (
+            state.snapshots.as_ref(),
+            state.video.as_ref(),
+            state.mqtt.as_ref(),
+        ) else {
+            return;
+        };
+        let Ok(buffer) = buf.copy_deep() else {
+            return;
+        };
+        snapshots.writer.submit(
+            Job {
+                buffer,
+                video: video.clone(),
+                regions,
+                reference: None,
+                path: None,
+                mqtt: Some((mqtt.publisher.sender(), mqtt.topics.snapshot.clone())),
+            },
+            false,
+        );
+    }
+
+    /// `remove-discovery`: the discovery configs replaced by empty retained messages, which
+    /// Home Assistant takes as the entities' removal.
+    fn remove_discovery(&self) {
+        let s = self.settings.lock().unwrap().clone();
+        let guard = self.state.lock().unwrap();
+        let Some(mqtt) = guard.as_ref().and_then(|st| st.mqtt.as_ref()) else {
+            gst::warning!(
+                CAT,
+                imp = self,
+                "remove-discovery: not started with mqtt-broker, nothing to remove"
+            );
+            return;
+        };
+        let topics = if mqtt.discovery.is_empty() {
+            discovery::configs(&s.camera, &mqtt.topics, &s.discovery_prefix)
+                .into_iter()
+                .map(|(t, _)| t)
+                .collect()
+        } else {
+            mqtt.discovery.clone()
+        };
+        for topic in topics {
+            mqtt.publisher.send(Message {
+                topic,
+                payload: Vec::new(),
+                retain: true,
+            });
+        }
+    }
+
     /// Ends the open event, if any, and says so.
     fn finish(&self) {
         let mut guard = self.state.lock().unwrap();
@@ -827,7 +1017,7 @@ fn snapshot(state: &mut State, notice: &Notice) {
             mqtt: state
                 .mqtt
                 .as_ref()
-                .map(|m| (m.publisher.sender(), m.snapshot_topic())),
+                .map(|m| (m.publisher.sender(), m.topics.snapshot.clone())),
         },
         end,
     );
@@ -844,10 +1034,11 @@ fn mqtt_publish(mqtt: &mut Mqtt, n: &Notice, camera: &str, dir: Option<&std::pat
     };
     let payload = json!({"type": n.kind.as_str(), "before": before, "after": after});
     mqtt.publisher.send(Message {
-        topic: format!("{}/events", mqtt.stem),
+        topic: mqtt.topics.events.clone(),
         payload: payload.to_string().into_bytes(),
         retain: false,
     });
+    publish_score(mqtt, n);
     let state = match n.kind {
         NoticeKind::New => Some("ON"),
         NoticeKind::End => Some("OFF"),
@@ -855,7 +1046,7 @@ fn mqtt_publish(mqtt: &mut Mqtt, n: &Notice, camera: &str, dir: Option<&std::pat
     };
     if let Some(state) = state {
         mqtt.publisher.send(Message {
-            topic: format!("{}/state", mqtt.stem),
+            topic: mqtt.topics.state.clone(),
             payload: state.into(),
             retain: true,
         });
@@ -894,10 +1085,11 @@ fn frigate_publish(
     };
     let payload = json!({"type": kind, "before": before, "after": after});
     mqtt.publisher.send(message(
-        format!("{}/events", mqtt.prefix),
+        mqtt.topics.events.clone(),
         payload.to_string().into_bytes(),
         false,
     ));
+    publish_score(mqtt, n);
     if n.kind != NoticeKind::End {
         mqtt.last = Some((n.event.id.clone(), after));
     }
@@ -911,18 +1103,29 @@ fn frigate_publish(
         _ => review.clone(),
     };
     let payload = json!({"type": kind, "before": before, "after": review});
-    mqtt.publisher.send(message(
-        format!("{}/reviews", mqtt.prefix),
-        payload.to_string().into_bytes(),
-        false,
-    ));
+    if let Some(reviews) = &mqtt.topics.reviews {
+        mqtt.publisher.send(message(
+            reviews.clone(),
+            payload.to_string().into_bytes(),
+            false,
+        ));
+    }
     let on = n.kind == NoticeKind::New;
     if on {
         mqtt.last_review = Some((n.event.id.clone(), review));
     }
     mqtt.publisher.send(message(
-        format!("{}/{}", mqtt.stem, frigate::LABEL),
+        mqtt.topics.state.clone(),
         if on { "ON" } else { "OFF" }.into(),
         true,
     ));
+}
+
+/// The event's peak score, retained: the state of Home Assistant's sensor.
+fn publish_score(mqtt: &Mqtt, n: &Notice) {
+    mqtt.publisher.send(Message {
+        topic: mqtt.topics.score.clone(),
+        payload: format!("{}", n.event.peak_score).into_bytes(),
+        retain: true,
+    });
 }

@@ -25,7 +25,13 @@
  * (`online`, `offline` also as the last will). With `mqtt-layout=frigate`, Frigate's MQTT API
  * instead: `PREFIX/events` and `PREFIX/reviews` with Frigate's fields and the camera in the
  * payload (each event a tracked object of label `change`), `PREFIX/CAMERA/change` (`ON`/`OFF`)
- * and `PREFIX/CAMERA/change/snapshot`, so that a consumer of Frigate's takes them unchanged. The streaming thread never waits for the
+ * and `PREFIX/CAMERA/change/snapshot`, so that a consumer of Frigate's takes them unchanged.
+ * Either way `PREFIX/CAMERA/detect/set` `ON`/`OFF` turns events on and off (`detect`, echoed
+ * on `PREFIX/CAMERA/detect/state`) and `PREFIX/CAMERA/snapshot/set` asks for a snapshot of the
+ * next frame; with `discovery`, Home Assistant finds the camera as a device of its own (MQTT
+ * discovery) with a change sensor, the peak score, the snapshot, a detection switch and a
+ * snapshot button. Retained messages are published again on each reconnection, so a
+ * restarted broker gets them back. The streaming thread never waits for the
  * network: messages queue up to a bound, the oldest dropped and counted (`mqtt-dropped`), a
  * broker that is down is retried every second, and what it had not acknowledged when the
  * connection was lost is sent again (QoS 1: at least once).
@@ -44,6 +50,7 @@
 use gst::glib;
 use gst::prelude::*;
 
+mod discovery;
 mod frigate;
 mod imp;
 mod messages;

@@ -8,15 +8,20 @@
 // queue is full the oldest message is dropped and counted, so what is published after an
 // outage is the latest. `<prefix>/available` is `online` (retained) first on each
 // connection, `offline` as the last will, and `offline` (Frigate's layout: `stopped`) when
-// the element stops.
+// the element stops. Every retained message is kept (the last of each topic) and published
+// again on each new connection, so that a broker that restarted without its store gets the
+// states, the last snapshot and the discovery configs back. The connection thread also takes
+// the commands (`detect/set`, `snapshot/set`): it sets flags the streaming thread reads, and
+// echoes the detection's state at once.
 
 use std::collections::VecDeque;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use gst::glib;
+use gst::prelude::*;
 use rumqttc::{
     AsyncClient, ConnectionError, Event, EventLoop, LastWill, MqttOptions, Outgoing, Packet, QoS,
 };
@@ -93,6 +98,10 @@ pub fn client_id(camera: &str) -> String {
 struct Queue {
     /// Not yet handed to the client, oldest first.
     waiting: VecDeque<Message>,
+    /// The last retained message of each topic, in the order the topics were first published.
+    retained: Vec<Message>,
+    /// Connected before: the next connection publishes `retained` again.
+    was_connected: bool,
     /// Handed to the client and not yet acknowledged, in the order handed: a broker
     /// acknowledges QoS 1 publishes in the order it received them (MQTT 3.1.1, 4.6).
     in_flight: VecDeque<Message>,
@@ -118,13 +127,33 @@ impl Queue {
         self.trim()
     }
 
-    /// Connected: `online` is the first message of the connection.
+    /// Connected: `online` is the first message of the connection; on a connection after the
+    /// first, the retained messages follow, each that no newer one waits for.
     fn connect(&mut self, online: &Message) -> u64 {
         let dropped = self.requeue();
         self.waiting.retain(|m| m.topic != online.topic);
+        if std::mem::replace(&mut self.was_connected, true) {
+            let again: Vec<Message> = self
+                .retained
+                .iter()
+                .filter(|r| self.waiting.iter().all(|m| m.topic != r.topic))
+                .cloned()
+                .collect();
+            for m in again.into_iter().rev() {
+                self.waiting.push_front(m);
+            }
+        }
         self.waiting.push_front(online.clone());
         self.connected = true;
         dropped
+    }
+
+    /// Keeps `m` as its topic's retained message.
+    fn keep_retained(&mut self, m: &Message) {
+        match self.retained.iter_mut().find(|r| r.topic == m.topic) {
+            Some(r) => *r = m.clone(),
+            None => self.retained.push(m.clone()),
+        }
     }
 
     fn lose(&mut self) -> u64 {
@@ -166,6 +195,33 @@ impl Shared {
     }
 }
 
+/// What the broker can ask of the element, as the streaming thread reads it.
+pub struct Commands {
+    /// Events are raised (`detect/set` `ON`), or not (`OFF`): the element's `detect`.
+    pub detect: Arc<AtomicBool>,
+    /// A snapshot of the next frame is asked for (`snapshot/set`).
+    pub snapshot_due: Arc<AtomicBool>,
+    pub detect_set: String,
+    pub detect_state: String,
+    pub snapshot_set: String,
+}
+
+impl Commands {
+    /// The detection's state, as echoed (retained).
+    pub fn detect_state(&self) -> Message {
+        Message {
+            topic: self.detect_state.clone(),
+            payload: if self.detect.load(Ordering::Relaxed) {
+                "ON"
+            } else {
+                "OFF"
+            }
+            .into(),
+            retain: true,
+        }
+    }
+}
+
 pub struct Publisher {
     shared: Arc<Shared>,
     publisher: Option<JoinHandle<()>>,
@@ -181,6 +237,7 @@ impl Publisher {
         client_id: &str,
         prefix: &str,
         stopped: &str,
+        commands: Arc<Commands>,
         element: glib::WeakRef<super::ChangeEvents>,
     ) -> Result<Publisher, String> {
         let available = format!("{prefix}/available");
@@ -213,10 +270,15 @@ impl Publisher {
         let connection = {
             let (s, online) = (shared.clone(), message("online"));
             let where_ = format!("{}:{}", broker.host, broker.port);
+            let link = Link {
+                client: client.clone(),
+                commands,
+                element,
+            };
             std::thread::Builder::new()
                 .name("changeevents-mqtt".into())
                 .spawn(move || {
-                    runtime.block_on(drive(&s, eventloop, &online, &element, &where_));
+                    runtime.block_on(drive(&s, eventloop, &online, &link, &where_));
                 })
                 .map_err(|e| e.to_string())?
         };
@@ -337,14 +399,63 @@ fn publish(s: &Shared, client: &AsyncClient, stopped: Message) {
     let _ = client.try_disconnect();
 }
 
-/// The connection thread: drives the client's event loop, reconnecting `RETRY` apart.
+/// What the connection thread speaks to: the client (to subscribe), the commands it sets, the
+/// element it warns.
+struct Link {
+    client: AsyncClient,
+    commands: Arc<Commands>,
+    element: glib::WeakRef<super::ChangeEvents>,
+}
+
+impl Link {
+    /// A command from the broker: sets what the streaming thread reads; the detection's state
+    /// is echoed at once. A payload that is not one is warned about, and changes nothing.
+    fn command(&self, s: &Arc<Shared>, topic: &str, payload: &[u8]) {
+        let c = &self.commands;
+        if topic == c.snapshot_set {
+            c.snapshot_due.store(true, Ordering::Relaxed);
+            return;
+        }
+        if topic != c.detect_set {
+            return;
+        }
+        let said = String::from_utf8_lossy(payload);
+        let on = match said.trim().to_ascii_uppercase().as_str() {
+            "ON" => true,
+            "OFF" => false,
+            _ => {
+                if let Some(element) = self.element.upgrade() {
+                    gst::element_warning!(
+                        element,
+                        gst::StreamError::Format,
+                        (
+                            "Ignoring \"{}\" on {}: give ON or OFF",
+                            said.escape_debug(),
+                            topic
+                        )
+                    );
+                }
+                return;
+            }
+        };
+        c.detect.store(on, Ordering::Relaxed);
+        Sender(Arc::clone(s)).send(c.detect_state());
+        if let Some(element) = self.element.upgrade() {
+            element.notify("detect");
+        }
+    }
+}
+
+/// The connection thread: drives the client's event loop, reconnecting `RETRY` apart, and
+/// subscribes to the commands on each connection (a clean session keeps no subscription).
 async fn drive(
-    s: &Shared,
+    s: &Arc<Shared>,
     mut eventloop: EventLoop,
     online: &Message,
-    element: &glib::WeakRef<super::ChangeEvents>,
+    link: &Link,
     where_: &str,
 ) {
+    let element = &link.element;
     let mut warned = false;
     loop {
         let connected = s.queue().connected;
@@ -358,7 +469,11 @@ async fn drive(
                 let dropped = s.queue().connect(online);
                 s.drop_count(dropped);
                 s.ready.notify_all();
+                for topic in [&link.commands.detect_set, &link.commands.snapshot_set] {
+                    let _ = link.client.try_subscribe(topic.as_str(), QoS::AtLeastOnce);
+                }
             }
+            Ok(Event::Incoming(Packet::Publish(p))) => link.command(s, &p.topic, &p.payload),
             Ok(Event::Incoming(Packet::PubAck(_))) => {
                 s.queue().in_flight.pop_front();
                 s.ready.notify_all();
@@ -422,6 +537,9 @@ impl Sender {
         let mut q = self.0.queue();
         if q.closed {
             return;
+        }
+        if message.retain {
+            q.keep_retained(&message);
         }
         q.waiting.push_back(message);
         let dropped = q.trim();
