@@ -301,3 +301,57 @@ fn a_malformed_reference_meta_is_warned_about_once_and_the_event_goes_on() {
     );
     assert_eq!(events, 1, "the event began without its reference");
 }
+
+#[test]
+fn a_view_changed_nearly_whole_is_one_tamper_event_and_no_change_event() {
+    let kind_of = |ev: &[gst::Structure]| {
+        ev.iter()
+            .map(|s| s.get::<String>("kind").unwrap())
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect::<Vec<_>>()
+    };
+    // Eight cells of ten changed for 5 s (2.0–6.9 s), the alarm up all along.
+    let journal = std::env::temp_dir().join(format!("novelty-tamper-{}.jsonl", std::process::id()));
+    let _ = std::fs::remove_file(&journal);
+    let ev = events(
+        &format!("camera=hall location={}", journal.display()),
+        &common::events::tampering(8),
+    );
+    let k = kinds(&ev);
+    assert_eq!(kind_of(&ev), ["tamper"], "{k:?}");
+    assert_eq!(
+        (k[0].0.as_str(), k.last().unwrap().0.as_str()),
+        ("new", "end")
+    );
+    assert!(k.iter().all(|(_, id)| *id == k[0].1), "one event: {k:?}");
+    let end = ev.last().unwrap();
+    let ms = |f: &str| end.get::<u64>(f).unwrap() / 1_000_000;
+    // It is on while the mean share over tamper-window (1 s, ten frames) reaches tamper-share
+    // (0.3): from the fourth frame of 0.8 (with six quiet ones, 0.32) to the fourth quiet
+    // frame after the last.
+    assert_eq!(ms("start-timestamp"), 2300);
+    assert_eq!(ms("end-timestamp"), 7500);
+    assert!((end.get::<f64>("peak-score").unwrap() - 0.8).abs() < 1e-9);
+    let lines = std::fs::read_to_string(&journal).unwrap();
+    assert!(
+        lines
+            .lines()
+            .all(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["kind"] == "tamper"),
+        "{lines}"
+    );
+    std::fs::remove_file(&journal).unwrap();
+
+    // Two cells of ten: a change; and with tamper-share=0 no tampering at all.
+    assert_eq!(
+        kind_of(&events("camera=hall", &common::events::tampering(2))),
+        ["change"]
+    );
+    assert_eq!(
+        kind_of(&events(
+            "camera=hall tamper-share=0",
+            &common::events::tampering(8)
+        )),
+        ["change"]
+    );
+}

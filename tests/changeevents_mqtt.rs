@@ -592,7 +592,7 @@ fn the_frigate_layout_is_read_by_a_consumer_written_from_frigates_documentation(
         "stopped"
     );
 
-    // What was published, exactly: these topics only, each at QoS 1; the events' objects with
+    // What was published, exactly: these topics only (no tamper: nothing was), each at QoS 1; the events' objects with
     // Frigate's fields and no others but ours; `change` ON and OFF in turn.
     sub.wait_for("stopped", |s| {
         s.on("frigate/available")
@@ -607,7 +607,9 @@ fn the_frigate_layout_is_read_by_a_consumer_written_from_frigates_documentation(
         [
             "frigate/available",
             "frigate/door/change",
+            "frigate/door/change/score",
             "frigate/door/change/snapshot",
+            "frigate/door/detect/state",
             "frigate/events",
             "frigate/reviews"
         ]
@@ -640,8 +642,8 @@ fn the_frigate_layout_is_read_by_a_consumer_written_from_frigates_documentation(
         .collect();
     assert_eq!(change, [&b"ON"[..], b"OFF", b"ON", b"OFF"]);
 
-    // Retained, for a subscriber that comes later: availability, the change's state and the
-    // last snapshot; never an event or a review.
+    // Retained, for a subscriber that comes later: availability, the change's state, score
+    // and last snapshot, the detection's state; never an event or a review.
     let retained = retained_frigate(port);
     let mut retained_topics: Vec<&str> = retained.iter().map(|(t, _)| t.as_str()).collect();
     retained_topics.sort();
@@ -650,7 +652,9 @@ fn the_frigate_layout_is_read_by_a_consumer_written_from_frigates_documentation(
         [
             "frigate/available",
             "frigate/door/change",
-            "frigate/door/change/snapshot"
+            "frigate/door/change/score",
+            "frigate/door/change/snapshot",
+            "frigate/door/detect/state"
         ]
     );
     assert!(retained.contains(&("frigate/door/change".into(), b"OFF".to_vec())));
@@ -885,7 +889,7 @@ fn home_assistant_discovery_commands_and_a_broker_restart() {
         s.on("frigate/door/change").len() >= 2
     });
 
-    // The device: five entities, each config in Home Assistant's schema, one device, the
+    // The device: six entities, each config in Home Assistant's schema, one device, the
     // topics they name the ones the element publishes on and listens to.
     let configs = retained_discovery(port, "test-ha-discovery");
     let mut components: Vec<String> = Vec::new();
@@ -901,9 +905,16 @@ fn home_assistant_discovery_commands_and_a_broker_restart() {
     components.sort();
     assert_eq!(
         components,
-        ["binary_sensor", "button", "image", "sensor", "switch"]
+        [
+            "binary_sensor",
+            "binary_sensor",
+            "button",
+            "image",
+            "sensor",
+            "switch"
+        ]
     );
-    assert_eq!(unique.len(), 5, "unique ids: {unique:?}");
+    assert_eq!(unique.len(), 6, "unique ids: {unique:?}");
     assert_eq!(devices.len(), 1, "one device: {devices:?}");
     let config = |component: &str| {
         &configs
@@ -912,10 +923,16 @@ fn home_assistant_discovery_commands_and_a_broker_restart() {
             .unwrap()
             .1
     };
-    assert_eq!(
-        config("binary_sensor")["state_topic"],
-        "frigate/door/change"
-    );
+    let object = |object: &str| {
+        &configs
+            .iter()
+            .find(|(t, _)| t.ends_with(&format!("/novelty_door/{object}/config")))
+            .unwrap()
+            .1
+    };
+    assert_eq!(object("change")["state_topic"], "frigate/door/change");
+    assert_eq!(object("tamper")["state_topic"], "frigate/door/tamper");
+    assert_eq!(object("tamper")["device_class"], "tamper");
     assert_eq!(
         config("image")["image_topic"],
         "frigate/door/change/snapshot"
@@ -1002,7 +1019,7 @@ fn home_assistant_discovery_commands_and_a_broker_restart() {
             .iter()
             .any(|(t, _)| t == "frigate/door/change/snapshot")
     );
-    assert_eq!(retained_discovery(port, "test-ha-after-restart").len(), 5);
+    assert_eq!(retained_discovery(port, "test-ha-after-restart").len(), 6);
     k = push(&mut h, k, &incident());
     back.wait_for("an event after the restart", |s| {
         s.on("frigate/events").iter().any(|r| {
@@ -1010,6 +1027,26 @@ fn home_assistant_discovery_commands_and_a_broker_restart() {
         })
     });
     assert_eq!(element.property::<u64>("events"), 2);
+
+    // A tampering: its own state topic, and an object of sub label tamper without a snapshot.
+    k = push(&mut h, k, &common::events::tampering(8));
+    back.wait_for("the tampering's end", |s| {
+        s.on("frigate/door/tamper").len() >= 2
+    });
+    let tamper: Vec<Vec<u8>> = back
+        .on("frigate/door/tamper")
+        .into_iter()
+        .map(|r| r.payload)
+        .collect();
+    assert_eq!(tamper, [&b"ON"[..], b"OFF"]);
+    let tamper_end = back
+        .on("frigate/events")
+        .into_iter()
+        .map(|r| serde_json::from_slice::<serde_json::Value>(&r.payload).unwrap())
+        .find(|v| v["type"] == "end" && v["after"]["sub_label"][0] == "tamper")
+        .expect("the tamper event's end");
+    assert_eq!(tamper_end["after"]["has_snapshot"], false);
+    assert_eq!(tamper_end["after"]["novelty"]["kind"], "tamper");
 
     // Removed when asked: empty retained configs, so the broker keeps none.
     element.emit_by_name::<()>("remove-discovery", &[]);

@@ -13,6 +13,7 @@ mod common;
 
 use common::photo_walks::*;
 use gstnovelty::core::detector::Judgement;
+use gstnovelty::core::events::TAMPER_CELL_FRACTION;
 use novelty_testkit::site::{PhotoSite, Recording};
 use novelty_testkit::world::{CameraPose, PhotoRoom};
 
@@ -286,5 +287,177 @@ fn the_pose_tells_two_rooms_alike_apart() {
         rows[0].recall_1,
         rows[1].recall_1
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A box blur of radius `r` of RGB `rgb`, `width`×`height`, clamped at the edges: a camera
+/// knocked out of focus.
+fn defocus(rgb: &[u8], width: usize, height: usize, r: usize) -> Vec<u8> {
+    let pass = |src: &[u8], along_rows: bool| {
+        let mut out = vec![0u8; src.len()];
+        let (n, m) = if along_rows {
+            (height, width)
+        } else {
+            (width, height)
+        };
+        for a in 0..n {
+            for b in 0..m {
+                let mut sum = [0u32; 3];
+                let lo = b.saturating_sub(r);
+                let hi = (b + r).min(m - 1);
+                for c in lo..=hi {
+                    let (x, y) = if along_rows { (c, a) } else { (a, c) };
+                    let i = (y * width + x) * 3;
+                    (0..3).for_each(|ch| sum[ch] += u32::from(src[i + ch]));
+                }
+                let (x, y) = if along_rows { (b, a) } else { (a, b) };
+                let i = (y * width + x) * 3;
+                let count = (hi - lo + 1) as u32;
+                (0..3).for_each(|ch| out[i + ch] = (sum[ch] / count) as u8);
+            }
+        }
+        out
+    };
+    pass(&pass(rgb, true), false)
+}
+
+/// The frames of the tampering in the tamper walks: 15 s of the test walk's 90.
+const TAMPERED: std::ops::Range<usize> = 300..450;
+
+#[test]
+fn a_covered_turned_or_defocused_camera_is_one_tamper_event() {
+    let dir = scratch_dir("tamper");
+    let site = PhotoSite::new(Recording::default()).unwrap_or_else(|e| panic!("{e}"));
+    let learn = walk(&dir, "learn", site.learn_walk());
+    let calibration = walk(&dir, "calibrate", site.calibration_walk());
+    let unchanged = walk(&dir, "unchanged", site.test_walk(&[]));
+    let config = Config::new("defaults", "", "", true);
+    let model = dir.join("tamper.gng");
+    config.run(&learn, &model, "learn", "");
+    config.run(&calibration, &model, "calibrate", "");
+    let (w, h) = (unchanged.pass.width, unchanged.pass.height);
+    // The test walk with TAMPERED replaced: covered (a grey frame with the sensor's noise),
+    // turned to another room (the same path in a room of its own), defocused.
+    let other = PhotoSite::with_room(
+        PhotoRoom::new(7).unwrap_or_else(|e| panic!("{e}")),
+        Recording::default(),
+    )
+    .test_walk(&[]);
+    let tampered = |name: &str, f: &dyn Fn(usize, &[u8]) -> Vec<u8>| {
+        let mut pass = site.test_walk(&[]);
+        for i in TAMPERED {
+            pass.frames[i] = f(i, &pass.frames[i]);
+        }
+        walk(&dir, name, pass)
+    };
+    let walks = [
+        (
+            "covered",
+            tampered("covered", &|i, frame| {
+                frame
+                    .iter()
+                    .enumerate()
+                    .map(|(k, _)| 120 + ((i * 31 + k * 17) % 5) as u8)
+                    .collect()
+            }),
+        ),
+        (
+            "turned",
+            tampered("turned", &|i, _| other.frames[i].clone()),
+        ),
+        (
+            "defocused",
+            tampered("defocused", &|_, frame| defocus(frame, w, h, 12)),
+        ),
+    ];
+    // Each frame's share of explored cells towards a tampering, and its mean over the last
+    // second (ten frames), as changeevents takes them.
+    let shares = |out: &common::PassOutput| -> (Vec<f64>, Vec<f64>) {
+        let each: Vec<f64> = out
+            .scores
+            .iter()
+            .map(|s| {
+                let s = s.as_ref().expect("a score meta");
+                if s.state == Judgement::Unexplored {
+                    0.0
+                } else {
+                    s.share_above(TAMPER_CELL_FRACTION)
+                }
+            })
+            .collect();
+        let mean = (0..each.len())
+            .map(|i| {
+                let w = &each[i.saturating_sub(9)..=i];
+                w.iter().sum::<f64>() / w.len() as f64
+            })
+            .collect();
+        (each, mean)
+    };
+    let quantiles = |v: &[f64], frames: &mut dyn Iterator<Item = usize>| {
+        let mut v: Vec<f64> = frames.map(|i| v[i]).collect();
+        v.sort_by(f64::total_cmp);
+        let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+        [q(0.0), q(0.1), q(0.5), q(0.9), q(1.0)]
+    };
+    // The events begun, of each kind.
+    let begun = |out: &common::PassOutput, kind: &str| {
+        out.events
+            .iter()
+            .filter(|e| e.get::<&str>("type") == Ok("new") && e.get::<&str>("kind") == Ok(kind))
+            .count()
+    };
+    println!(
+        "| walk | frames | share of explored cells above half the threshold: min / 10 % / \
+         median / 90 % / max | its mean over 1 s | change events | tamper events |"
+    );
+    println!("|---|---|---|---|---|---|");
+    let row = |name: &str, out: &common::PassOutput, frames: &[usize]| {
+        let (each, mean) = shares(out);
+        println!(
+            "| {name} | {} | {:.2?} | {:.2?} | {} | {} |",
+            frames.len(),
+            quantiles(&each, &mut frames.iter().copied()),
+            quantiles(&mean, &mut frames.iter().copied()),
+            begun(out, "change"),
+            begun(out, "tamper")
+        );
+    };
+    let base = config.run(&unchanged, &model, "detect", "! changeevents");
+    row(
+        "unchanged",
+        &base,
+        &(0..base.scores.len()).collect::<Vec<_>>(),
+    );
+    assert_eq!(base.events.len(), 0, "events on the unchanged walk");
+    for (name, walk) in &walks {
+        let out = config.run(walk, &model, "detect", "! changeevents");
+        row(name, &out, &TAMPERED.collect::<Vec<_>>());
+        let ends: Vec<(f64, f64)> = out
+            .events
+            .iter()
+            .filter(|e| e.get::<&str>("kind") == Ok("tamper") && e.get::<&str>("type") == Ok("end"))
+            .map(|e| {
+                let at = |f: &str| e.get::<u64>(f).unwrap() as f64 / 1e9;
+                (at("start-timestamp"), at("end-timestamp"))
+            })
+            .collect();
+        println!("  {name}: tamper events {ends:.1?} s, the tampering 30.0–45.0 s");
+        assert_eq!(begun(&out, "tamper"), 1, "{name}: one tamper event");
+        assert_eq!(begun(&out, "change"), 0, "{name}: no change event");
+        // It spans the tampering, within the tamper window and end-after.
+        let (start, end) = ends[0];
+        assert!(
+            (30.0..=31.5).contains(&start) && (44.0..=46.0).contains(&end),
+            "{ends:?}"
+        );
+    }
+    let objects = site.room.new_objects().unwrap();
+    for (k, o) in objects.iter().enumerate() {
+        let w = walk(&dir, &format!("new{k}"), site.test_walk(&[o]));
+        let out = config.run(&w, &model, "detect", "! changeevents");
+        row(&format!("new object {k}"), &out, &w.pass.showing(SHOWN));
+        assert!(begun(&out, "change") >= 1, "new object {k}: a change event");
+        assert_eq!(begun(&out, "tamper"), 0, "new object {k}: no tamper event");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: MPL-2.0
 // The topics of a camera in each layout, and Home Assistant's MQTT discovery
 // (home-assistant.io/integrations/mqtt, "MQTT Discovery"): one device per camera with a
-// binary sensor (an event is open), a sensor (the last event's peak score), an image (the
+// binary sensor (a change event is open), another (a tamper event is), a sensor (the last event's peak score), an image (the
 // last snapshot), a switch (detection on or off) and a button (a snapshot now), each config
 // retained on `DISCOVERY/<component>/<node>/<object>/config` so that Home Assistant, started
 // before or after, finds them.
@@ -10,6 +10,7 @@ use serde_json::{Value, json};
 
 use super::MqttLayout;
 use super::frigate;
+use crate::core::events::EventKind;
 
 /// Every topic a camera's element publishes on or listens to.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -19,8 +20,10 @@ pub(super) struct Topics {
     pub events: String,
     /// Frigate's review items; none in our layout.
     pub reviews: Option<String>,
-    /// `ON` while an event is open, `OFF` after (retained).
+    /// `ON` while a change event is open, `OFF` after (retained).
     pub state: String,
+    /// The same of tamper events.
+    pub tamper: String,
     pub snapshot: String,
     /// The last event's peak score (retained).
     pub score: String,
@@ -31,6 +34,14 @@ pub(super) struct Topics {
 }
 
 impl Topics {
+    /// The `ON`/`OFF` topic of events of `kind`.
+    pub fn state_of(&self, kind: EventKind) -> &str {
+        match kind {
+            EventKind::Change => &self.state,
+            EventKind::Tamper => &self.tamper,
+        }
+    }
+
     pub fn new(layout: MqttLayout, prefix: &str, camera: &str) -> Topics {
         let stem = format!("{prefix}/{camera}");
         let (events, reviews, state) = match layout {
@@ -47,6 +58,7 @@ impl Topics {
         };
         Topics {
             available: format!("{prefix}/available"),
+            tamper: format!("{stem}/tamper"),
             events,
             reviews,
             state,
@@ -129,6 +141,17 @@ pub(super) fn configs(
                 "payload_on": "ON",
                 "payload_off": "OFF",
                 "icon": "mdi:image-search",
+            }),
+        ),
+        entity(
+            "binary_sensor",
+            "tamper",
+            "Tamper",
+            json!({
+                "state_topic": topics.tamper,
+                "payload_on": "ON",
+                "payload_off": "OFF",
+                "device_class": "tamper",
             }),
         ),
         entity(

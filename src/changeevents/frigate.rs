@@ -13,8 +13,6 @@ use crate::core::events::{Event, Notice, Rect, Times};
 
 /// What a change event is, to Frigate: its object label.
 pub(super) const LABEL: &str = "change";
-/// What kind of change (`sub_label`): the memory's, for now the only one.
-pub(super) const KIND: &str = "change";
 
 /// Frigate's times are seconds since 1970 on the wall clock; ours are the stream's. The wall
 /// clock when the stream's first frame came, plus each frame's running time since: live, the
@@ -94,7 +92,7 @@ pub(super) fn event(
             "attributes": [],
         })),
         "label": LABEL,
-        "sub_label": [KIND, e.peak_score],
+        "sub_label": [e.kind.as_str(), e.peak_score],
         "top_score": e.peak_score,
         "false_positive": false,
         "start_time": clock.epoch(&e.start),
@@ -139,7 +137,7 @@ pub(super) fn review(
         "data": {
             "detections": [e.id],
             "objects": [LABEL],
-            "sub_labels": [KIND],
+            "sub_labels": [e.kind.as_str()],
             "zones": [],
             "audio": [],
         },

@@ -20,8 +20,10 @@ use super::messages::{notice_json, notice_structure, snapshot_path};
 use super::mqtt::{self, Broker, Commands, Message, Publisher};
 use super::snapshots::{Job, SnapshotWriter};
 use crate::changeoverlay::ROI_TYPE;
+use crate::core::detector::Judgement;
 use crate::core::events::{
-    EventSettings, EventTracker, Notice, NoticeKind, Observation, Rect, Times,
+    EventKind, EventSettings, EventTracker, Notice, NoticeKind, Observation, Rect,
+    TAMPER_CELL_FRACTION, TamperRule, TamperSettings, Times,
 };
 use crate::core::pose::Pose;
 use crate::meta::{MetaError, PoseMeta, ReferenceMeta, ScoreMeta};
@@ -46,6 +48,7 @@ const DEFAULT_SNAPSHOT_WIDTH: u32 = 1280;
 struct Settings {
     camera: String,
     events: EventSettings,
+    tamper: TamperSettings,
     location: Option<String>,
     snapshot_dir: Option<String>,
     snapshot_width: u32,
@@ -61,6 +64,7 @@ impl Default for Settings {
         Settings {
             camera: DEFAULT_CAMERA.into(),
             events: EventSettings::default(),
+            tamper: TamperSettings::default(),
             location: None,
             snapshot_dir: None,
             snapshot_width: DEFAULT_SNAPSHOT_WIDTH,
@@ -111,13 +115,17 @@ struct Mqtt {
     topics: Topics,
     commands: Arc<Commands>,
     discovery: Vec<String>,
-    last: Option<(String, Value)>,
-    last_review: Option<(String, Value)>,
+    /// By event id: a change and a tamper event can be open at once.
+    last: std::collections::HashMap<String, Value>,
+    last_review: std::collections::HashMap<String, Value>,
     clock: Option<WallClock>,
 }
 
 struct State {
     tracker: EventTracker,
+    /// Tamper events, and the rule that raises them.
+    tamper: EventTracker,
+    tamper_rule: TamperRule,
     camera: String,
     journal: Option<(PathBuf, BufWriter<File>)>,
     video: Option<RawVideo>,
@@ -164,6 +172,7 @@ impl ObjectImpl for ChangeEvents {
     fn properties() -> &'static [glib::ParamSpec] {
         static PROPERTIES: LazyLock<Vec<glib::ParamSpec>> = LazyLock::new(|| {
             let d = EventSettings::default();
+            let d_tamper = TamperSettings::default();
             vec![
                 glib::ParamSpecString::builder("camera")
                     .nick("Camera")
@@ -191,6 +200,26 @@ impl ObjectImpl for ChangeEvents {
                          often (ns)",
                     )
                     .default_value(d.update_interval)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecDouble::builder("tamper-share")
+                    .nick("Tamper share")
+                    .blurb(
+                        "A tamper event (the camera covered, turned or out of focus) while the \
+                         explored cells above the threshold, averaged over tamper-window, are \
+                         at least this share of them; no change event begins meanwhile (0: \
+                         no tamper events)",
+                    )
+                    .minimum(0.0)
+                    .maximum(1.0)
+                    .default_value(d_tamper.share)
+                    .mutable_playing()
+                    .build(),
+                glib::ParamSpecUInt64::builder("tamper-window")
+                    .nick("Tamper window")
+                    .blurb("The time tamper-share is averaged over (ns)")
+                    .minimum(1)
+                    .default_value(d_tamper.window)
                     .mutable_playing()
                     .build(),
                 glib::ParamSpecString::builder("location")
@@ -324,6 +353,8 @@ impl ObjectImpl for ChangeEvents {
             "update-interval" => {
                 s.events.update_interval = value.get().expect("type checked upstream")
             }
+            "tamper-share" => s.tamper.share = value.get().expect("type checked upstream"),
+            "tamper-window" => s.tamper.window = value.get().expect("type checked upstream"),
             "location" => s.location = value.get().expect("type checked upstream"),
             "snapshot-dir" => s.snapshot_dir = value.get().expect("type checked upstream"),
             "snapshot-width" => s.snapshot_width = value.get().expect("type checked upstream"),
@@ -354,6 +385,8 @@ impl ObjectImpl for ChangeEvents {
             "end-after" => s.events.end_after.to_value(),
             "max-duration" => s.events.max_duration.to_value(),
             "update-interval" => s.events.update_interval.to_value(),
+            "tamper-share" => s.tamper.share.to_value(),
+            "tamper-window" => s.tamper.window.to_value(),
             "location" => s.location.to_value(),
             "snapshot-dir" => s.snapshot_dir.to_value(),
             "snapshot-width" => s.snapshot_width.to_value(),
@@ -491,8 +524,8 @@ impl BaseTransformImpl for ChangeEvents {
                     topics,
                     commands,
                     discovery: configs.into_iter().map(|(t, _)| t).collect(),
-                    last: None,
-                    last_review: None,
+                    last: Default::default(),
+                    last_review: Default::default(),
                     clock: None,
                 })
             }
@@ -524,6 +557,8 @@ impl BaseTransformImpl for ChangeEvents {
         });
         *self.state.lock().unwrap() = Some(State {
             tracker: EventTracker::new(s.events),
+            tamper: EventTracker::of_kind(s.events, EventKind::Tamper),
+            tamper_rule: TamperRule::new(s.tamper),
             camera: s.camera,
             journal,
             video: None,
@@ -576,7 +611,10 @@ impl BaseTransformImpl for ChangeEvents {
     }
 
     fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
-        let events = self.settings.lock().unwrap().events;
+        let (events, tamper) = {
+            let s = self.settings.lock().unwrap();
+            (s.events, s.tamper)
+        };
         if self.snapshot_due.swap(false, Ordering::Relaxed) {
             self.snapshot_now(buf);
         }
@@ -596,6 +634,8 @@ impl BaseTransformImpl for ChangeEvents {
         let mut guard = self.state.lock().unwrap();
         let state = guard.as_mut().ok_or(gst::FlowError::Flushing)?;
         state.tracker.set_settings(events);
+        state.tamper.set_settings(events);
+        state.tamper_rule.set_settings(tamper);
         if let (Some(mqtt), Some(times)) = (state.mqtt.as_mut(), times.as_ref())
             && mqtt.clock.is_none()
         {
@@ -628,17 +668,42 @@ impl BaseTransformImpl for ChangeEvents {
                 return Ok(gst::FlowSuccess::Ok);
             }
         };
+        // A tampering: most of the view the memory knows changed at once, for a while. While
+        // it lasts, and while the view is not steady, no change event begins or goes on (the
+        // alarm then is the tampering's).
+        let share = if score.state == Judgement::Unexplored {
+            0.0
+        } else {
+            score.share_above(TAMPER_CELL_FRACTION)
+        };
+        let tampering = state.tamper_rule.observe(times.timestamp, share);
+        let camera = &state.camera;
+        let tamper_notices = state.tamper.observe(
+            &Observation {
+                times,
+                alarm: tampering.tampered,
+                score: tampering.mean,
+                unit: score.unit,
+                pose,
+                regions: &[],
+                reference: false,
+            },
+            || self.new_id(camera),
+        );
         let observation = Observation {
             times,
-            alarm: score.alarm,
+            alarm: score.alarm && !tampering.unsteady,
             score: score.score,
             unit: score.unit,
             pose,
             regions: &regions,
             reference: reference.is_some(),
         };
-        let camera = &state.camera;
-        let notices = state.tracker.observe(&observation, || self.new_id(camera));
+        let mut notices = if state.tamper.open().is_some() {
+            state.tracker.finish().into_iter().collect()
+        } else {
+            state.tracker.observe(&observation, || self.new_id(camera))
+        };
         // The ends first, with the peak of the event they end; then this frame, if it is the
         // peak of the event now open; then the new event's and the updates' snapshots.
         let (ends, rest): (Vec<&Notice>, Vec<&Notice>) =
@@ -646,6 +711,7 @@ impl BaseTransformImpl for ChangeEvents {
         ends.iter().for_each(|n| snapshot(state, n));
         keep_peak(state, buf, &observation, &regions, &reference);
         rest.iter().for_each(|n| snapshot(state, n));
+        notices.extend(tamper_notices);
         if notices.is_empty() {
             return Ok(gst::FlowSuccess::Ok);
         }
@@ -886,24 +952,31 @@ impl ChangeEvents {
         let Some(state) = guard.as_mut() else {
             return;
         };
-        let Some(notice) = state.tracker.finish() else {
+        let change = state.tracker.finish();
+        if let Some(n) = &change {
+            snapshot(state, n);
+        }
+        let notices: Vec<Notice> = change.into_iter().chain(state.tamper.finish()).collect();
+        if notices.is_empty() {
             return;
-        };
+        }
         let camera = state.camera.clone();
-        snapshot(state, &notice);
-        self.publish(state, std::slice::from_ref(&notice));
+        self.publish(state, &notices);
         let dir = state.snapshot_dir();
         drop(guard);
-        self.post(&notice, &camera, dir.as_deref());
+        for n in &notices {
+            self.post(n, &camera, dir.as_deref());
+        }
     }
 
     /// Appends the notices to the journal, if any; a failed write is warned about once and
     /// the events go on (on the bus).
     fn publish(&self, state: &mut State, notices: &[Notice]) {
         let dir = state.snapshot_dir();
-        let has_snapshot = state.snapshots.is_some() && state.video.is_some();
+        let snapshots = state.snapshots.is_some() && state.video.is_some();
         if let Some(mqtt) = state.mqtt.as_mut() {
             for n in notices {
+                let has_snapshot = snapshots && n.event.kind == EventKind::Change;
                 match mqtt.layout {
                     MqttLayout::Novelty => mqtt_publish(mqtt, n, &state.camera, dir.as_deref()),
                     MqttLayout::Frigate => {
@@ -987,6 +1060,10 @@ fn snapshot(state: &mut State, notice: &Notice) {
     let (Some(snapshots), Some(video)) = (state.snapshots.as_mut(), state.video.as_ref()) else {
         return;
     };
+    // A tampering's frame shows what hid the view: its events have no snapshot.
+    if notice.event.kind != EventKind::Change {
+        return;
+    }
     let end = notice.kind == NoticeKind::End;
     let peak = if end {
         snapshots.peak.take()
@@ -1028,10 +1105,10 @@ fn snapshot(state: &mut State, notice: &Notice) {
 /// now; `ON` on `PREFIX/CAMERA/state` (retained) when it begins, `OFF` when it ends.
 fn mqtt_publish(mqtt: &mut Mqtt, n: &Notice, camera: &str, dir: Option<&std::path::Path>) {
     let after = notice_json(n, camera, dir);
-    let before = match mqtt.last.take() {
-        Some((id, v)) if id == n.event.id => v,
-        _ => after.clone(),
-    };
+    let before = mqtt
+        .last
+        .remove(&n.event.id)
+        .unwrap_or_else(|| after.clone());
     let payload = json!({"type": n.kind.as_str(), "before": before, "after": after});
     mqtt.publisher.send(Message {
         topic: mqtt.topics.events.clone(),
@@ -1046,13 +1123,13 @@ fn mqtt_publish(mqtt: &mut Mqtt, n: &Notice, camera: &str, dir: Option<&std::pat
     };
     if let Some(state) = state {
         mqtt.publisher.send(Message {
-            topic: mqtt.topics.state.clone(),
+            topic: mqtt.topics.state_of(n.event.kind).to_string(),
             payload: state.into(),
             retain: true,
         });
     }
     if n.kind != NoticeKind::End {
-        mqtt.last = Some((n.event.id.clone(), after));
+        mqtt.last.insert(n.event.id.clone(), after);
     }
 }
 
@@ -1073,10 +1150,10 @@ fn frigate_publish(
         .unwrap_or_else(|| WallClock::new(0.0, &n.event.start));
     let ours = notice_json(n, camera, dir);
     let after = frigate::event(n, camera, &clock, has_snapshot, ours);
-    let before = match mqtt.last.take() {
-        Some((id, v)) if id == n.event.id => v,
-        _ => after.clone(),
-    };
+    let before = mqtt
+        .last
+        .remove(&n.event.id)
+        .unwrap_or_else(|| after.clone());
     let kind = n.kind.as_str();
     let message = |topic: String, payload: Vec<u8>, retain| Message {
         topic,
@@ -1091,17 +1168,17 @@ fn frigate_publish(
     ));
     publish_score(mqtt, n);
     if n.kind != NoticeKind::End {
-        mqtt.last = Some((n.event.id.clone(), after));
+        mqtt.last.insert(n.event.id.clone(), after);
     }
     if n.kind == NoticeKind::Update {
         return;
     }
     let snapshot = dir.map(|d| snapshot_path(d, &n.event.id).to_string_lossy().into_owned());
     let review = frigate::review(n, camera, &clock, snapshot);
-    let before = match mqtt.last_review.take() {
-        Some((id, v)) if id == n.event.id => v,
-        _ => review.clone(),
-    };
+    let before = mqtt
+        .last_review
+        .remove(&n.event.id)
+        .unwrap_or_else(|| review.clone());
     let payload = json!({"type": kind, "before": before, "after": review});
     if let Some(reviews) = &mqtt.topics.reviews {
         mqtt.publisher.send(message(
@@ -1112,17 +1189,20 @@ fn frigate_publish(
     }
     let on = n.kind == NoticeKind::New;
     if on {
-        mqtt.last_review = Some((n.event.id.clone(), review));
+        mqtt.last_review.insert(n.event.id.clone(), review);
     }
     mqtt.publisher.send(message(
-        mqtt.topics.state.clone(),
+        mqtt.topics.state_of(n.event.kind).to_string(),
         if on { "ON" } else { "OFF" }.into(),
         true,
     ));
 }
 
-/// The event's peak score, retained: the state of Home Assistant's sensor.
+/// A change event's peak score, retained: the state of Home Assistant's sensor.
 fn publish_score(mqtt: &Mqtt, n: &Notice) {
+    if n.event.kind != EventKind::Change {
+        return;
+    }
     mqtt.publisher.send(Message {
         topic: mqtt.topics.score.clone(),
         payload: format!("{}", n.event.peak_score).into_bytes(),

@@ -56,6 +56,7 @@ pub(super) fn notice_structure(
     let e = &n.event;
     let mut b = gst::Structure::builder("novelty-event")
         .field("type", n.kind.as_str())
+        .field("kind", e.kind.as_str())
         .field("id", &e.id)
         .field("camera", camera);
     for (name, t, known) in [
@@ -119,6 +120,7 @@ pub(super) fn notice_json(n: &Notice, camera: &str, snapshot_dir: Option<&Path>)
     let e: &Event = &n.event;
     json!({
         "type": n.kind.as_str(),
+        "kind": e.kind.as_str(),
         "id": e.id,
         "camera": camera,
         "start": times_json(&e.start),

@@ -36,6 +36,10 @@
  * broker that is down is retried every second, and what it had not acknowledged when the
  * connection was lost is sent again (QoS 1: at least once).
  *
+ * A camera covered, turned away or out of focus is a **tamper** event (`kind` `tamper`) rather
+ * than a change: while, averaged over `tamper-window`, at least `tamper-share` of the explored
+ * cells score above half the threshold. No change event begins or goes on meanwhile.
+ *
  * The element passes every buffer on untouched.
  *
  * ## Example pipeline

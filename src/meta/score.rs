@@ -87,6 +87,29 @@ impl ScoreMeta {
             .get(k)
             .is_none_or(|&c| crate::core::memory::coverage::explored(c))
     }
+
+    /// The share of the explored cells that score above `fraction` of the frame's threshold:
+    /// how much of the view the memory knows changed at once. 0 without a threshold, an
+    /// explored cell, or cells (the paper's one score cannot tell a whole view changed from a
+    /// part).
+    pub fn share_above(&self, fraction: f64) -> f64 {
+        if self.threshold <= 0.0 || self.strips.is_empty() {
+            return 0.0;
+        }
+        let bar = fraction * self.threshold;
+        let (mut explored, mut above) = (0usize, 0usize);
+        for (k, m) in self.strips.iter().enumerate() {
+            if self.is_explored(k) {
+                explored += 1;
+                above += usize::from(f64::from(m.score) > bar);
+            }
+        }
+        if explored == 0 {
+            0.0
+        } else {
+            above as f64 / explored as f64
+        }
+    }
 }
 
 impl ScoreMeta {

@@ -4,7 +4,7 @@
 
 use gst::prelude::*;
 use gstnovelty::core::detector::ThresholdSource;
-use gstnovelty::meta::{PoseMeta, ScoreMeta};
+use gstnovelty::meta::{PoseMeta, ScoreMeta, StripScore};
 
 pub const FRAME_MS: u64 = 100;
 
@@ -14,6 +14,9 @@ pub struct Frame {
     pub unit: u32,
     pub region: Option<(u32, u32, u32, u32)>,
     pub pose_x: Option<f64>,
+    /// Of ten cells, how many score above the threshold (the rest far below): none gives a
+    /// meta without cells.
+    pub cells_changed: usize,
 }
 
 pub fn quiet() -> Frame {
@@ -23,6 +26,7 @@ pub fn quiet() -> Frame {
         unit: 0,
         region: None,
         pose_x: None,
+        cells_changed: 0,
     }
 }
 
@@ -33,6 +37,7 @@ pub fn alarm(score: f64, unit: u32, region: (u32, u32, u32, u32)) -> Frame {
         unit,
         region: Some(region),
         pose_x: Some(f64::from(unit)),
+        cells_changed: 0,
     }
 }
 
@@ -55,9 +60,15 @@ pub fn buffer(k: u64, f: &Frame) -> gst::Buffer {
         unit: f.unit,
         expected: vec![1.0; 8],
         alarm: f.alarm,
-        strips: Vec::new(),
         light: 1.0,
         threshold_rule: ThresholdSource::Fixed,
+        strips: (0..10 * usize::from(f.cells_changed > 0))
+            .map(|k| StripScore {
+                score: if k < f.cells_changed { 2.0 } else { 0.05 },
+                unit: f.unit,
+                strip: k as u32,
+            })
+            .collect(),
         ..ScoreMeta::default()
     }
     .add(b)
@@ -123,6 +134,17 @@ pub fn incident() -> Vec<Frame> {
         };
         frames.push(alarm(score, k % 3, (k - 20, 10, 8, 6)));
     }
+    frames.extend((0..40).map(|_| quiet()));
+    frames
+}
+
+/// 20 quiet frames, 50 (5 s) in alarm with `cells` of ten cells changed, 40 quiet.
+pub fn tampering(cells: usize) -> Vec<Frame> {
+    let mut frames: Vec<Frame> = (0..20).map(|_| quiet()).collect();
+    frames.extend((0..50).map(|_| Frame {
+        cells_changed: cells,
+        ..alarm(1.5, 1, (0, 0, W as u32, H as u32))
+    }));
     frames.extend((0..40).map(|_| quiet()));
     frames
 }

@@ -10,7 +10,7 @@
 // long as `end_after` (a seek, a stalled source) ends an event as an alarm down would: nothing
 // was seen to be changed during it.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, VecDeque};
 
 use crate::pose::Pose;
 
@@ -35,6 +35,110 @@ impl Default for EventSettings {
             end_after: 2_000_000_000,
             max_duration: 600_000_000_000,
             update_interval: 1_000_000_000,
+        }
+    }
+}
+
+/// What an event is of.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EventKind {
+    /// Something in the view changed: the alarm.
+    #[default]
+    Change,
+    /// Nearly all of the view the memory knows changed at once, for a while: the camera was
+    /// covered, turned, knocked out of focus.
+    Tamper,
+}
+
+impl EventKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            EventKind::Change => "change",
+            EventKind::Tamper => "tamper",
+        }
+    }
+}
+
+/// A cell counts towards a tampering when it scores above this fraction of the frame's
+/// threshold: out of focus, most of the view's cells rise, but many only part of the way (on
+/// the room of photographs, above the threshold itself a defocused camera's share falls to
+/// 0.11 for seconds on end, as low as a large new object's; above half of it, to 0.38).
+pub const TAMPER_CELL_FRACTION: f64 = 0.5;
+
+/// When a frame is part of a tampering: the share of its explored cells above
+/// `TAMPER_CELL_FRACTION` of the threshold, averaged over `window` ns, at least `share`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TamperSettings {
+    /// 0 turns tamper events off.
+    pub share: f64,
+    pub window: u64,
+}
+
+impl Default for TamperSettings {
+    /// 30 % of the view, over a second: between what new objects and the unchanged walk
+    /// reach on the room of photographs and what a covered, turned or defocused camera does
+    /// (plugin-docs/changeevents.md has the figures).
+    fn default() -> Self {
+        TamperSettings {
+            share: 0.3,
+            window: 1_000_000_000,
+        }
+    }
+}
+
+/// What the tamper rule makes of a frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TamperState {
+    /// The mean changed share over the window.
+    pub mean: f64,
+    /// The mean is at least the share: the frame is part of a tampering.
+    pub tampered: bool,
+    /// This frame alone reaches the share: the view is not steady enough for a change event
+    /// to begin or go on (a tampering's first frames, before the mean reaches it).
+    pub unsteady: bool,
+}
+
+/// The changed shares of the last `window` ns of frames.
+#[derive(Debug, Default)]
+pub struct TamperRule {
+    settings: TamperSettings,
+    shares: VecDeque<(u64, f64)>,
+}
+
+impl TamperRule {
+    pub fn new(settings: TamperSettings) -> Self {
+        TamperRule {
+            settings,
+            shares: VecDeque::new(),
+        }
+    }
+
+    pub fn set_settings(&mut self, settings: TamperSettings) {
+        self.settings = settings;
+    }
+
+    /// Takes a frame at `t` with the share `share` of its explored cells above
+    /// `TAMPER_CELL_FRACTION` of the threshold.
+    pub fn observe(&mut self, t: u64, share: f64) -> TamperState {
+        let s = self.settings;
+        // A timestamp going back (a new segment) starts the window afresh.
+        if self.shares.back().is_some_and(|&(last, _)| last > t) {
+            self.shares.clear();
+        }
+        self.shares.push_back((t, share));
+        while self
+            .shares
+            .front()
+            .is_some_and(|&(first, _)| t.saturating_sub(first) >= s.window.max(1))
+        {
+            self.shares.pop_front();
+        }
+        let mean = self.shares.iter().map(|&(_, v)| v).sum::<f64>() / self.shares.len() as f64;
+        let on = s.share > 0.0;
+        TamperState {
+            mean,
+            tampered: on && mean >= s.share,
+            unsteady: on && share >= s.share,
         }
     }
 }
@@ -95,6 +199,7 @@ pub struct Observation<'a> {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Event {
     pub id: String,
+    pub kind: EventKind,
     pub start: Times,
     pub peak: Times,
     /// The last frame in alarm: the end, once the event has ended.
@@ -156,13 +261,20 @@ struct Open {
 #[derive(Debug, Default)]
 pub struct EventTracker {
     settings: EventSettings,
+    kind: EventKind,
     open: Option<Open>,
 }
 
 impl EventTracker {
     pub fn new(settings: EventSettings) -> Self {
+        EventTracker::of_kind(settings, EventKind::Change)
+    }
+
+    /// A tracker whose events are of `kind`.
+    pub fn of_kind(settings: EventSettings, kind: EventKind) -> Self {
         EventTracker {
             settings,
+            kind,
             open: None,
         }
     }
@@ -202,6 +314,7 @@ impl EventTracker {
                 let mut open = Open {
                     event: Event {
                         id: new_id(),
+                        kind: self.kind,
                         start: o.times,
                         peak: o.times,
                         last: o.times,
@@ -310,6 +423,46 @@ mod tests {
     use super::*;
 
     const MS: u64 = 1_000_000;
+
+    #[test]
+    fn the_tamper_rule_is_the_mean_share_over_its_window() {
+        let mut rule = TamperRule::new(TamperSettings {
+            share: 0.25,
+            window: 1000 * MS,
+        });
+        // Ten frames a second: a steady view, then one frame of 0.5 (unsteady, not tampered),
+        // then a run of 0.3s (unsteady each, tampered once their mean is).
+        for k in 0..10 {
+            let s = rule.observe(k * 100 * MS, 0.02);
+            assert!(!s.tampered && !s.unsteady);
+        }
+        let s = rule.observe(1000 * MS, 0.5);
+        assert!(s.unsteady && !s.tampered, "{s:?}");
+        let mut first = None;
+        for k in 11..30 {
+            let s = rule.observe(k * 100 * MS, 0.3);
+            assert!(s.unsteady);
+            if s.tampered && first.is_none() {
+                first = Some(k);
+            }
+        }
+        // The window holds ten frames: two of 0.02, the 0.5 and seven of 0.3 first reach 0.25
+        // (0.264; six of 0.3 give 0.236).
+        assert_eq!(first, Some(17));
+        // Off at 0.
+        let mut off = TamperRule::new(TamperSettings {
+            share: 0.0,
+            window: 1000 * MS,
+        });
+        assert_eq!(
+            off.observe(0, 1.0),
+            TamperState {
+                mean: 1.0,
+                tampered: false,
+                unsteady: false
+            }
+        );
+    }
 
     fn at(ms: u64) -> Times {
         Times {
