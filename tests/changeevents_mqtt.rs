@@ -302,7 +302,8 @@ fn events_state_availability_and_snapshots_reach_the_broker_in_order() {
         .iter()
         .map(|r| String::from_utf8(r.payload.clone()).unwrap())
         .collect();
-    assert_eq!(state, ["ON", "OFF", "ON", "OFF"]);
+    // OFF at start: no event is open.
+    assert_eq!(state, ["OFF", "ON", "OFF", "ON", "OFF"]);
     let available: Vec<String> = sub
         .on("novelty/available")
         .iter()
@@ -592,7 +593,7 @@ fn the_frigate_layout_is_read_by_a_consumer_written_from_frigates_documentation(
         "stopped"
     );
 
-    // What was published, exactly: these topics only (no tamper: nothing was), each at QoS 1; the events' objects with
+    // What was published, exactly: these topics only, each at QoS 1; the events' objects with
     // Frigate's fields and no others but ours; `change` ON and OFF in turn.
     sub.wait_for("stopped", |s| {
         s.on("frigate/available")
@@ -610,6 +611,7 @@ fn the_frigate_layout_is_read_by_a_consumer_written_from_frigates_documentation(
             "frigate/door/change/score",
             "frigate/door/change/snapshot",
             "frigate/door/detect/state",
+            "frigate/door/tamper",
             "frigate/events",
             "frigate/reviews"
         ]
@@ -640,7 +642,7 @@ fn the_frigate_layout_is_read_by_a_consumer_written_from_frigates_documentation(
         .into_iter()
         .map(|r| r.payload)
         .collect();
-    assert_eq!(change, [&b"ON"[..], b"OFF", b"ON", b"OFF"]);
+    assert_eq!(change, [&b"OFF"[..], b"ON", b"OFF", b"ON", b"OFF"]);
 
     // Retained, for a subscriber that comes later: availability, the change's state, score
     // and last snapshot, the detection's state; never an event or a review.
@@ -654,7 +656,8 @@ fn the_frigate_layout_is_read_by_a_consumer_written_from_frigates_documentation(
             "frigate/door/change",
             "frigate/door/change/score",
             "frigate/door/change/snapshot",
-            "frigate/door/detect/state"
+            "frigate/door/detect/state",
+            "frigate/door/tamper"
         ]
     );
     assert!(retained.contains(&("frigate/door/change".into(), b"OFF".to_vec())));
@@ -1031,14 +1034,20 @@ fn home_assistant_discovery_commands_and_a_broker_restart() {
     // A tampering: its own state topic, and an object of sub label tamper without a snapshot.
     k = push(&mut h, k, &common::events::tampering(8));
     back.wait_for("the tampering's end", |s| {
-        s.on("frigate/door/tamper").len() >= 2
+        s.on("frigate/door/tamper")
+            .iter()
+            .any(|r| r.payload == b"ON")
+            && s.on("frigate/door/tamper")
+                .last()
+                .is_some_and(|r| r.payload == b"OFF")
     });
     let tamper: Vec<Vec<u8>> = back
         .on("frigate/door/tamper")
         .into_iter()
         .map(|r| r.payload)
         .collect();
-    assert_eq!(tamper, [&b"ON"[..], b"OFF"]);
+    assert_eq!(tamper.last().map(Vec::as_slice), Some(&b"OFF"[..]));
+    assert_eq!(tamper[tamper.len() - 2], b"ON");
     let tamper_end = back
         .on("frigate/events")
         .into_iter()
@@ -1061,4 +1070,154 @@ fn home_assistant_discovery_commands_and_a_broker_restart() {
     drop(element);
     drop(h);
     drop(broker);
+}
+
+/// Home Assistant core, from `NOVELTY_HASS` or `target/home-assistant/bin/hass` (scripts/test
+/// installs it from PyPI there when it can); `None`, saying so, without it.
+fn home_assistant() -> Option<std::path::PathBuf> {
+    let hass = std::env::var_os("NOVELTY_HASS")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/home-assistant/bin/hass")
+        });
+    if hass.is_file() {
+        Some(hass)
+    } else {
+        eprintln!(
+            "skipped: no Home Assistant at {} (scripts/test installs one; or set NOVELTY_HASS)",
+            hass.display()
+        );
+        None
+    }
+}
+
+/// A Home Assistant on `dir`, its MQTT integration on the broker at `port` with discovery, and
+/// `mqtt_statestream` publishing every entity's state on `hastate/…`; killed when dropped.
+struct HomeAssistant(Child);
+
+impl HomeAssistant {
+    fn start(hass: &std::path::Path, dir: &std::path::Path, port: u16) -> HomeAssistant {
+        std::fs::create_dir_all(dir.join(".storage")).unwrap();
+        std::fs::write(
+            dir.join("configuration.yaml"),
+            "homeassistant:\n  name: test\n  latitude: 0\n  longitude: 0\n  elevation: 0\n  \
+             unit_system: metric\n  time_zone: UTC\nmqtt_statestream:\n  base_topic: hastate\n  \
+             publish_attributes: false\n",
+        )
+        .unwrap();
+        // The MQTT integration is set up from the UI, which writes this config entry.
+        let entry = serde_json::json!({
+            "version": 1, "minor_version": 2, "key": "core.config_entries",
+            "data": {"entries": [{
+                "entry_id": "0123456789abcdef0123456789abcdef", "version": 1,
+                "minor_version": 1, "domain": "mqtt", "title": "mosquitto",
+                "data": {"broker": "127.0.0.1", "port": port, "discovery": true},
+                "options": {}, "pref_disable_new_entities": false,
+                "pref_disable_polling": false, "source": "user", "unique_id": null,
+                "disabled_by": null,
+            }]},
+        });
+        std::fs::write(dir.join(".storage/core.config_entries"), entry.to_string()).unwrap();
+        let log = std::fs::File::create(dir.join("hass.out")).unwrap();
+        let child = Command::new(hass)
+            .arg("-c")
+            .arg(dir)
+            .stdout(log.try_clone().unwrap())
+            .stderr(log)
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot run {}: {e}", hass.display()));
+        HomeAssistant(child)
+    }
+}
+
+impl Drop for HomeAssistant {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn a_real_home_assistant_finds_the_camera_and_sees_its_change() {
+    let Some(hass) = home_assistant() else {
+        return;
+    };
+    let port = free_port();
+    let _broker = Mosquitto::start(port);
+    let dir = tempdir::Dir::new("novelty-home-assistant");
+    let sub = Subscriber::start_on(port, "test-hastate", true, "#");
+    let _ha = HomeAssistant::start(&hass, &dir.0, port);
+    // Home Assistant says it is up on MQTT with its birth message.
+    let start = Instant::now();
+    while !sub
+        .on("homeassistant/status")
+        .iter()
+        .any(|r| r.payload == b"online")
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "Home Assistant did not come up on MQTT: {}",
+            std::fs::read_to_string(dir.0.join("hass.out")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // The camera, every default but discovery: its entities appear, each with a state.
+    common::init();
+    let mut h = gst_check::Harness::new_parse(&format!(
+        "changeevents camera=door mqtt-broker=mqtt://127.0.0.1:{port} discovery=true"
+    ));
+    h.set_src_caps_str("video/x-raw,format=RGB,width=64,height=48,framerate=10/1");
+    let state = |s: &Subscriber, entity: &str| -> Vec<String> {
+        s.on(&format!("hastate/{entity}/state"))
+            .iter()
+            .map(|r| String::from_utf8_lossy(&r.payload).into_owned())
+            .collect()
+    };
+    let entities = [
+        "binary_sensor/door_change",
+        "binary_sensor/door_tamper",
+        "switch/door_detection",
+    ];
+    let start = Instant::now();
+    while !entities.iter().all(|e| !state(&sub, e).is_empty()) {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the entities' states: {:?}; {}",
+            entities.map(|e| state(&sub, e)),
+            std::fs::read_to_string(dir.0.join("hass.out")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // Available once Home Assistant has taken `online` (each entity starts unavailable).
+    sub.wait_for("the detection switch on and the change sensor off", |s| {
+        state(s, "switch/door_detection")
+            .last()
+            .is_some_and(|x| x == "on")
+            && state(s, "binary_sensor/door_change")
+                .last()
+                .is_some_and(|x| x == "off")
+    });
+    // An incident: the binary sensor turns on, then off; the sensor takes the peak score; the
+    // image entity the snapshot.
+    push(&mut h, 0, &incident());
+    sub.wait_for("the change sensor on and off", |s| {
+        let v = state(s, "binary_sensor/door_change");
+        v.iter().any(|x| x == "on") && v.last().is_some_and(|x| x == "off")
+    });
+    sub.wait_for("the peak score", |s| {
+        state(s, "sensor/door_peak_score")
+            .last()
+            .is_some_and(|x| x == "9.0" || x == "9")
+    });
+    sub.wait_for("the snapshot's image entity", |s| {
+        !state(s, "image/door_snapshot").is_empty()
+    });
+    println!(
+        "Home Assistant's states: change {:?}, peak score {:?}, snapshot {:?}, detection {:?}",
+        state(&sub, "binary_sensor/door_change"),
+        state(&sub, "sensor/door_peak_score"),
+        state(&sub, "image/door_snapshot"),
+        state(&sub, "switch/door_detection")
+    );
+    drop(h);
 }

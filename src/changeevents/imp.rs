@@ -504,8 +504,17 @@ impl BaseTransformImpl for ChangeEvents {
                         ("Cannot start the MQTT client: {}", e)
                     )
                 })?;
-                // Retained, so kept and published again on each new connection.
+                // Retained, so kept and published again on each new connection. No event is
+                // open at start: the change and tamper states are OFF (as Frigate publishes its
+                // counts at 0), so Home Assistant shows off rather than unknown.
                 publisher.send(commands.detect_state());
+                for topic in [&topics.state, &topics.tamper] {
+                    publisher.send(Message {
+                        topic: topic.clone(),
+                        payload: b"OFF".to_vec(),
+                        retain: true,
+                    });
+                }
                 let configs = if s.discovery {
                     discovery::configs(&s.camera, &topics, &s.discovery_prefix)
                 } else {
