@@ -1098,11 +1098,16 @@ struct HomeAssistant(Child);
 impl HomeAssistant {
     fn start(hass: &std::path::Path, dir: &std::path::Path, port: u16) -> HomeAssistant {
         std::fs::create_dir_all(dir.join(".storage")).unwrap();
+        // Its web server on a port of its own: 8123 may be taken.
         std::fs::write(
             dir.join("configuration.yaml"),
-            "homeassistant:\n  name: test\n  latitude: 0\n  longitude: 0\n  elevation: 0\n  \
-             unit_system: metric\n  time_zone: UTC\nmqtt_statestream:\n  base_topic: hastate\n  \
-             publish_attributes: false\n",
+            format!(
+                "homeassistant:\n  name: test\n  latitude: 0\n  longitude: 0\n  elevation: 0\n  \
+                 unit_system: metric\n  time_zone: UTC\nhttp:\n  server_host: 127.0.0.1\n  \
+                 server_port: {}\nmqtt_statestream:\n  base_topic: hastate\n  \
+                 publish_attributes: false\n",
+                free_port()
+            ),
         )
         .unwrap();
         // The MQTT integration is set up from the UI, which writes this config entry.

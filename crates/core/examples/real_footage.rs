@@ -314,21 +314,27 @@ fn pictures_of(seq: &Sequence) -> Vec<Vec<u8>> {
         .collect()
 }
 
-/// `--cell-scale`: per split that calibrates, the calibration walk's mean score of each cell
-/// (over the frames where it is explored); a frame's worst explored cell as it is, and its
-/// worst explored cell divided by that mean, each against the calibration walk's 99th
-/// percentile of the same: the unchanged last third's judged frames above it, and the
-/// placard's frames judged and above it.
-fn cell_scale(seq: &Sequence) {
+/// What `--cell-scale` and `--statistics` work on: the pictures, the last third with and
+/// without the placard, a scratch folder named after `name`, and the two splits that
+/// calibrate (learning frames, calibration frames).
+struct Calibrating {
+    pictures: Vec<Vec<u8>>,
+    last: Vec<usize>,
+    with_placard: Vec<Vec<u8>>,
+    showing: Vec<usize>,
+    dir: std::path::PathBuf,
+    splits: [(&'static str, Vec<usize>, Vec<usize>); 2],
+}
+
+fn calibrating(seq: &Sequence, name: &str) -> Calibrating {
     let n = seq.len();
     let pictures = pictures_of(seq);
-    let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
     let (third, two_thirds) = (n / 3, 2 * n / 3);
     let last: Vec<usize> = (two_thirds..n).collect();
     let (with_placard, _, showing) = placard_frames(seq, &pictures, &last);
-    let dir = std::env::temp_dir().join(format!("novelty-cell-scale-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("novelty-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("a scratch folder");
-    let splits: [(&str, Vec<usize>, Vec<usize>); 2] = [
+    let splits = [
         (
             "even-odd",
             (0..two_thirds).step_by(2).collect(),
@@ -340,6 +346,31 @@ fn cell_scale(seq: &Sequence) {
             (third..two_thirds).collect(),
         ),
     ];
+    Calibrating {
+        pictures,
+        last,
+        with_placard,
+        showing,
+        dir,
+        splits,
+    }
+}
+
+/// `--cell-scale`: per split that calibrates, the calibration walk's mean score of each cell
+/// (over the frames where it is explored); a frame's worst explored cell as it is, and its
+/// worst explored cell divided by that mean, each against the calibration walk's 99th
+/// percentile of the same: the unchanged last third's judged frames above it, and the
+/// placard's frames judged and above it.
+fn cell_scale(seq: &Sequence) {
+    let Calibrating {
+        pictures,
+        last,
+        with_placard,
+        showing,
+        dir,
+        splits,
+    } = calibrating(seq, "cell-scale");
+    let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
     println!(
         "| split | frame score | calibration's 99 % | unchanged last third: judged frames above | the placard: frames judged / above |"
     );
@@ -611,26 +642,15 @@ fn photographs(pre_blurs: &[usize]) {
 /// assessment of the one walk's revisits): the unchanged last third's judged frames above, the
 /// placard's above.
 fn statistics(seq: &Sequence) {
-    let n = seq.len();
-    let pictures = pictures_of(seq);
+    let Calibrating {
+        pictures,
+        last,
+        with_placard,
+        showing,
+        dir,
+        splits,
+    } = calibrating(seq, "statistics");
     let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
-    let (third, two_thirds) = (n / 3, 2 * n / 3);
-    let last: Vec<usize> = (two_thirds..n).collect();
-    let (with_placard, _, showing) = placard_frames(seq, &pictures, &last);
-    let dir = std::env::temp_dir().join(format!("novelty-statistics-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("a scratch folder");
-    let splits: [(&str, Vec<usize>, Vec<usize>); 2] = [
-        (
-            "even-odd",
-            (0..two_thirds).step_by(2).collect(),
-            (1..two_thirds).step_by(2).collect(),
-        ),
-        (
-            "thirds",
-            (0..third).collect(),
-            (third..two_thirds).collect(),
-        ),
-    ];
     let speed = |i: usize| {
         let (a, b) = (&seq.frames[i.max(1) - 1], &seq.frames[i.max(1)]);
         b.pose.angle_to(&a.pose) / (b.time - a.time)
