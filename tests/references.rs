@@ -58,6 +58,9 @@ fn learn(model: &Path, props: &str) {
 
 /// Detects the ball against `model` with changeoverlay and changeevents (journal and
 /// snapshots in `d`): the buffers out, the journal's last line, the snapshot directory.
+/// The ball detected on a model of the bars, with events and snapshots. The whole view
+/// changes, which is a tampering by default (no snapshot); these tests are of a change
+/// event's snapshot and reference, so tamper events are off.
 fn detect_events(d: &Path, model: &Path) -> (Vec<gst::Buffer>, serde_json::Value, PathBuf) {
     let snaps = d.join("snaps");
     let journal = d.join("events.jsonl");
@@ -66,7 +69,7 @@ fn detect_events(d: &Path, model: &Path) -> (Vec<gst::Buffer>, serde_json::Value
         30,
         &format!(
             "colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay \
-             ! changeevents location=\"{}\" snapshot-dir=\"{}\"",
+             ! changeevents location=\"{}\" snapshot-dir=\"{}\" tamper-share=0",
             model.display(),
             journal.display(),
             snaps.display()
