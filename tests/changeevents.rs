@@ -314,8 +314,13 @@ fn a_view_changed_nearly_whole_is_one_tamper_event_and_no_change_event() {
     // Eight cells of ten changed for 5 s (2.0–6.9 s), the alarm up all along.
     let journal = std::env::temp_dir().join(format!("novelty-tamper-{}.jsonl", std::process::id()));
     let _ = std::fs::remove_file(&journal);
+    let shots = std::env::temp_dir().join(format!("novelty-tamper-{}", std::process::id()));
     let ev = events(
-        &format!("camera=hall location={}", journal.display()),
+        &format!(
+            "camera=hall location={} snapshot-dir={}",
+            journal.display(),
+            shots.display()
+        ),
         &common::events::tampering(8),
     );
     let k = kinds(&ev);
@@ -341,6 +346,17 @@ fn a_view_changed_nearly_whole_is_one_tamper_event_and_no_change_event() {
         "{lines}"
     );
     std::fs::remove_file(&journal).unwrap();
+    // Its snapshot is its peak frame, without outlines.
+    let shot = image::open(end.get::<String>("snapshot").unwrap())
+        .unwrap()
+        .to_rgb8();
+    assert_eq!(shot.dimensions(), (W as u32, H as u32));
+    assert_eq!(
+        shot.get_pixel(0, 0).0,
+        common::events::GREY,
+        "no outline at the corner"
+    );
+    std::fs::remove_dir_all(&shots).unwrap();
 
     // Two cells of ten: a change; and with tamper-share=0 no tampering at all.
     assert_eq!(

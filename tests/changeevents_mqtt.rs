@@ -1054,7 +1054,8 @@ fn home_assistant_discovery_commands_and_a_broker_restart() {
         .map(|r| serde_json::from_slice::<serde_json::Value>(&r.payload).unwrap())
         .find(|v| v["type"] == "end" && v["after"]["sub_label"][0] == "tamper")
         .expect("the tamper event's end");
-    assert_eq!(tamper_end["after"]["has_snapshot"], false);
+    // Its snapshot: the peak frame as the camera saw it.
+    assert_eq!(tamper_end["after"]["has_snapshot"], true);
     assert_eq!(tamper_end["after"]["novelty"]["kind"], "tamper");
 
     // Removed when asked: empty retained configs, so the broker keeps none.

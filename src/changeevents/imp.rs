@@ -85,15 +85,39 @@ struct Peak {
     reference: Option<std::sync::Arc<[u8]>>,
 }
 
-/// Snapshots: where (a directory, MQTT, or both), the writer, the open event's peak frame and
-/// its regions.
-struct Snapshots {
-    dir: Option<PathBuf>,
-    writer: SnapshotWriter,
+/// An open event's peak frame, as kept for its snapshot.
+struct Slot {
     peak: Option<Peak>,
     /// The peak kept has been handed to the writer (a snapshot dropped for want of room is
     /// handed again with the next notice, at the latest the end's).
     handed: bool,
+}
+
+impl Default for Slot {
+    fn default() -> Self {
+        Slot {
+            peak: None,
+            handed: true,
+        }
+    }
+}
+
+/// Snapshots: where (a directory, MQTT, or both), the writer, and the peak of the change event
+/// and of the tamper event open.
+struct Snapshots {
+    dir: Option<PathBuf>,
+    writer: SnapshotWriter,
+    change: Slot,
+    tamper: Slot,
+}
+
+impl Snapshots {
+    fn slot(&mut self, kind: EventKind) -> &mut Slot {
+        match kind {
+            EventKind::Change => &mut self.change,
+            EventKind::Tamper => &mut self.tamper,
+        }
+    }
 }
 
 impl State {
@@ -561,8 +585,8 @@ impl BaseTransformImpl for ChangeEvents {
         let snapshots = (snapshot_dir.is_some() || mqtt.is_some()).then(|| Snapshots {
             dir: snapshot_dir,
             writer: SnapshotWriter::start(self.obj().downgrade(), s.snapshot_width),
-            peak: None,
-            handed: true,
+            change: Slot::default(),
+            tamper: Slot::default(),
         });
         *self.state.lock().unwrap() = Some(State {
             tracker: EventTracker::new(s.events),
@@ -715,12 +739,13 @@ impl BaseTransformImpl for ChangeEvents {
         };
         // The ends first, with the peak of the event they end; then this frame, if it is the
         // peak of the event now open; then the new event's and the updates' snapshots.
+        notices.extend(tamper_notices);
         let (ends, rest): (Vec<&Notice>, Vec<&Notice>) =
             notices.iter().partition(|n| n.kind == NoticeKind::End);
         ends.iter().for_each(|n| snapshot(state, n));
-        keep_peak(state, buf, &observation, &regions, &reference);
+        keep_peak(state, EventKind::Change, buf, &times, &regions, &reference);
+        keep_peak(state, EventKind::Tamper, buf, &times, &[], &None);
         rest.iter().for_each(|n| snapshot(state, n));
-        notices.extend(tamper_notices);
         if notices.is_empty() {
             return Ok(gst::FlowSuccess::Ok);
         }
@@ -771,29 +796,34 @@ struct FrameMetas {
     regions: Vec<Rect>,
 }
 
-/// Keeps a copy of `buf` when it is the peak of the event now open, for the event's snapshot
-/// (only when a snapshot can be made of it: raw video).
+/// Keeps a copy of `buf` when it is the peak of the event of `kind` now open, for the event's
+/// snapshot (only when a snapshot can be made of it: raw video).
 fn keep_peak(
     state: &mut State,
+    kind: EventKind,
     buf: &gst::BufferRef,
-    observation: &Observation<'_>,
+    times: &Times,
     regions: &[Rect],
     reference: &Option<std::sync::Arc<[u8]>>,
 ) {
-    if let (Some(snapshots), Some(open), true) = (
-        state.snapshots.as_mut(),
-        state.tracker.open(),
-        state.video.is_some(),
-    ) && open.peak.timestamp == observation.times.timestamp
-        && open.last.timestamp == observation.times.timestamp
+    let open = match kind {
+        EventKind::Change => state.tracker.open(),
+        EventKind::Tamper => state.tamper.open(),
+    };
+    if let (Some(snapshots), Some(open), true) =
+        (state.snapshots.as_mut(), open, state.video.is_some())
+        && open.peak.timestamp == times.timestamp
+        && open.last.timestamp == times.timestamp
         && let Ok(copy) = buf.copy_deep()
     {
-        snapshots.peak = Some(Peak {
-            buffer: copy,
-            regions: regions.to_vec(),
-            reference: reference.clone(),
-        });
-        snapshots.handed = false;
+        *snapshots.slot(kind) = Slot {
+            peak: Some(Peak {
+                buffer: copy,
+                regions: regions.to_vec(),
+                reference: reference.clone(),
+            }),
+            handed: false,
+        };
     }
 }
 
@@ -961,14 +991,16 @@ impl ChangeEvents {
         let Some(state) = guard.as_mut() else {
             return;
         };
-        let change = state.tracker.finish();
-        if let Some(n) = &change {
-            snapshot(state, n);
-        }
-        let notices: Vec<Notice> = change.into_iter().chain(state.tamper.finish()).collect();
+        let notices: Vec<Notice> = state
+            .tracker
+            .finish()
+            .into_iter()
+            .chain(state.tamper.finish())
+            .collect();
         if notices.is_empty() {
             return;
         }
+        notices.iter().for_each(|n| snapshot(state, n));
         let camera = state.camera.clone();
         self.publish(state, &notices);
         let dir = state.snapshot_dir();
@@ -982,10 +1014,9 @@ impl ChangeEvents {
     /// the events go on (on the bus).
     fn publish(&self, state: &mut State, notices: &[Notice]) {
         let dir = state.snapshot_dir();
-        let snapshots = state.snapshots.is_some() && state.video.is_some();
+        let has_snapshot = state.snapshots.is_some() && state.video.is_some();
         if let Some(mqtt) = state.mqtt.as_mut() {
             for n in notices {
-                let has_snapshot = snapshots && n.event.kind == EventKind::Change;
                 match mqtt.layout {
                     MqttLayout::Novelty => mqtt_publish(mqtt, n, &state.camera, dir.as_deref()),
                     MqttLayout::Frigate => {
@@ -1062,24 +1093,21 @@ fn check_name(property: &str, value: &str, slashes: bool) -> Result<(), gst::Err
 }
 
 /// Queues the snapshot of `notice`'s event when its peak moved since the last snapshot handed
-/// to the writer: the peak frame kept for it, outlined. An event's end waits for room in the
-/// queue; the others are dropped when it is full, a later one (at least the end's) replacing
-/// them.
+/// to the writer: the peak frame kept for it, outlined (a tamper event's has no regions: the
+/// frame as the camera saw it). An event's end waits for room in the queue; the others are
+/// dropped when it is full, a later one (at least the end's) replacing them.
 fn snapshot(state: &mut State, notice: &Notice) {
     let (Some(snapshots), Some(video)) = (state.snapshots.as_mut(), state.video.as_ref()) else {
         return;
     };
-    // A tampering's frame shows what hid the view: its events have no snapshot.
-    if notice.event.kind != EventKind::Change {
-        return;
-    }
     let end = notice.kind == NoticeKind::End;
+    let slot = snapshots.slot(notice.event.kind);
     let peak = if end {
-        snapshots.peak.take()
+        slot.peak.take()
     } else {
-        snapshots.peak.clone()
+        slot.peak.clone()
     };
-    if snapshots.handed {
+    if slot.handed {
         return;
     }
     let Some(Peak {
@@ -1090,7 +1118,7 @@ fn snapshot(state: &mut State, notice: &Notice) {
     else {
         return;
     };
-    snapshots.handed = snapshots.writer.submit(
+    let handed = snapshots.writer.submit(
         Job {
             buffer,
             video: video.clone(),
@@ -1107,6 +1135,7 @@ fn snapshot(state: &mut State, notice: &Notice) {
         },
         end,
     );
+    snapshots.slot(notice.event.kind).handed = handed;
 }
 
 /// Publishes a notice the way camera-system users expect (Frigate's events): on
