@@ -11,14 +11,12 @@ use gst::prelude::*;
 use gst::subclass::prelude::*;
 use gst_base::prelude::*;
 use gst_base::subclass::prelude::*;
-use serde_json::{Value, json};
 
 use super::MqttLayout;
-use super::discovery::{self, Topics};
-use super::frigate::{self, WallClock};
-use super::messages::{notice_json, notice_structure, snapshot_path};
-use super::mqtt::{self, Broker, Commands, Message, Publisher};
-use super::snapshots::{Job, SnapshotWriter};
+use super::broker::Mqtt;
+use super::frigate::WallClock;
+use super::messages::{check_name, notice_json, notice_structure, open_journal};
+use super::snapshots::{Job, Slot, SnapshotWriter, Snapshots};
 use crate::changeoverlay::ROI_TYPE;
 use crate::core::detector::Judgement;
 use crate::core::events::{
@@ -77,49 +75,6 @@ impl Default for Settings {
     }
 }
 
-/// The open event's peak frame, its regions, and the memory's picture of the place.
-#[derive(Clone)]
-struct Peak {
-    buffer: gst::Buffer,
-    regions: Vec<Rect>,
-    reference: Option<std::sync::Arc<[u8]>>,
-}
-
-/// An open event's peak frame, as kept for its snapshot.
-struct Slot {
-    peak: Option<Peak>,
-    /// The peak kept has been handed to the writer (a snapshot dropped for want of room is
-    /// handed again with the next notice, at the latest the end's).
-    handed: bool,
-}
-
-impl Default for Slot {
-    fn default() -> Self {
-        Slot {
-            peak: None,
-            handed: true,
-        }
-    }
-}
-
-/// Snapshots: where (a directory, MQTT, or both), the writer, and the peak of the change event
-/// and of the tamper event open.
-struct Snapshots {
-    dir: Option<PathBuf>,
-    writer: SnapshotWriter,
-    change: Slot,
-    tamper: Slot,
-}
-
-impl Snapshots {
-    fn slot(&mut self, kind: EventKind) -> &mut Slot {
-        match kind {
-            EventKind::Change => &mut self.change,
-            EventKind::Tamper => &mut self.tamper,
-        }
-    }
-}
-
 impl State {
     /// Where snapshots go, when they are taken (snapshot-dir set, and raw video).
     fn snapshot_dir(&self) -> Option<PathBuf> {
@@ -128,21 +83,6 @@ impl State {
             .filter(|_| self.video.is_some())
             .and_then(|s| s.dir.clone())
     }
-}
-
-/// MQTT: the publisher, its layout and topics, the discovery configs' topics, the last event
-/// and review as published (the `before` of the next), and, for Frigate's times, the wall
-/// clock of the stream's first frame.
-struct Mqtt {
-    publisher: Publisher,
-    layout: MqttLayout,
-    topics: Topics,
-    commands: Arc<Commands>,
-    discovery: Vec<String>,
-    /// By event id: a change and a tamper event can be open at once.
-    last: std::collections::HashMap<String, Value>,
-    last_review: std::collections::HashMap<String, Value>,
-    clock: Option<WallClock>,
 }
 
 struct State {
@@ -489,79 +429,15 @@ impl BaseTransformImpl for ChangeEvents {
         let journal = open_journal(s.location.as_deref())?;
         let mqtt = match s.mqtt_broker.as_deref() {
             None | Some("") => None,
-            Some(url) => {
-                let broker = Broker::parse(url).map_err(|e| {
-                    gst::error_msg!(
-                        gst::ResourceError::Settings,
-                        (
-                            "mqtt-broker \"{}\" is not a broker's address: {}; give \
-                             mqtt://HOST[:PORT]",
-                            url,
-                            e
-                        )
-                    )
-                })?;
-                // Frigate says `stopped` when it stops, and leaves `offline` to its last will.
-                let stopped = match s.mqtt_layout {
-                    MqttLayout::Novelty => "offline",
-                    MqttLayout::Frigate => "stopped",
-                };
-                let topics = Topics::new(s.mqtt_layout, &s.mqtt_prefix, &s.camera);
-                let commands = Arc::new(Commands {
-                    detect: self.detect.clone(),
-                    snapshot_due: self.snapshot_due.clone(),
-                    detect_set: topics.detect_set.clone(),
-                    detect_state: topics.detect_state.clone(),
-                    snapshot_set: topics.snapshot_set.clone(),
-                });
-                let publisher = Publisher::start(
-                    &broker,
-                    &mqtt::client_id(&s.camera),
-                    &s.mqtt_prefix,
-                    stopped,
-                    commands.clone(),
-                    self.obj().downgrade(),
-                )
-                .map_err(|e| {
-                    gst::error_msg!(
-                        gst::ResourceError::Failed,
-                        ("Cannot start the MQTT client: {}", e)
-                    )
-                })?;
-                // Retained, so kept and published again on each new connection. No event is
-                // open at start: the change and tamper states are OFF (as Frigate publishes its
-                // counts at 0), so Home Assistant shows off rather than unknown.
-                publisher.send(commands.detect_state());
-                for topic in [&topics.state, &topics.tamper] {
-                    publisher.send(Message {
-                        topic: topic.clone(),
-                        payload: b"OFF".to_vec(),
-                        retain: true,
-                    });
-                }
-                let configs = if s.discovery {
-                    discovery::configs(&s.camera, &topics, &s.discovery_prefix)
-                } else {
-                    Vec::new()
-                };
-                for (topic, config) in &configs {
-                    publisher.send(Message {
-                        topic: topic.clone(),
-                        payload: config.to_string().into_bytes(),
-                        retain: true,
-                    });
-                }
-                Some(Mqtt {
-                    publisher,
-                    layout: s.mqtt_layout,
-                    topics,
-                    commands,
-                    discovery: configs.into_iter().map(|(t, _)| t).collect(),
-                    last: Default::default(),
-                    last_review: Default::default(),
-                    clock: None,
-                })
-            }
+            Some(url) => Some(Mqtt::start(
+                url,
+                s.mqtt_layout,
+                &s.mqtt_prefix,
+                &s.camera,
+                s.discovery.then_some(s.discovery_prefix.as_str()),
+                (self.detect.clone(), self.snapshot_due.clone()),
+                self.obj().downgrade(),
+            )?),
         };
         let snapshot_dir = match s.snapshot_dir.as_deref() {
             None | Some("") => None,
@@ -759,35 +635,6 @@ impl BaseTransformImpl for ChangeEvents {
     }
 }
 
-/// The journal of events `location` names, opened to append; none without one.
-fn open_journal(
-    location: Option<&str>,
-) -> Result<Option<(PathBuf, BufWriter<std::fs::File>)>, gst::ErrorMessage> {
-    Ok(match location {
-        None | Some("") => None,
-        Some(l) => {
-            let path = PathBuf::from(l);
-            let file = std::fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(&path)
-                .map_err(|e| {
-                    gst::error_msg!(
-                        gst::ResourceError::OpenWrite,
-                        (
-                            "Cannot append events to \"{}\": {}; set `location` to a \
-                             file in a directory that exists and can be written",
-                            path.display(),
-                            e
-                        ),
-                        ["{e:?}"]
-                    )
-                })?;
-            Some((path, BufWriter::new(file)))
-        }
-    })
-}
-
 /// What a frame brings an event.
 struct FrameMetas {
     score: Result<Option<ScoreMeta>, MetaError>,
@@ -812,18 +659,8 @@ fn keep_peak(
     };
     if let (Some(snapshots), Some(open), true) =
         (state.snapshots.as_mut(), open, state.video.is_some())
-        && open.peak.timestamp == times.timestamp
-        && open.last.timestamp == times.timestamp
-        && let Ok(copy) = buf.copy_deep()
     {
-        *snapshots.slot(kind) = Slot {
-            peak: Some(Peak {
-                buffer: copy,
-                regions: regions.to_vec(),
-                reference: reference.clone(),
-            }),
-            handed: false,
-        };
+        snapshots.keep(kind, open, buf, times, regions, reference);
     }
 }
 
@@ -968,21 +805,7 @@ impl ChangeEvents {
             );
             return;
         };
-        let topics = if mqtt.discovery.is_empty() {
-            discovery::configs(&s.camera, &mqtt.topics, &s.discovery_prefix)
-                .into_iter()
-                .map(|(t, _)| t)
-                .collect()
-        } else {
-            mqtt.discovery.clone()
-        };
-        for topic in topics {
-            mqtt.publisher.send(Message {
-                topic,
-                payload: Vec::new(),
-                retain: true,
-            });
-        }
+        mqtt.remove_discovery(&s.camera, &s.discovery_prefix);
     }
 
     /// Ends the open event, if any, and says so.
@@ -1017,12 +840,7 @@ impl ChangeEvents {
         let has_snapshot = state.snapshots.is_some() && state.video.is_some();
         if let Some(mqtt) = state.mqtt.as_mut() {
             for n in notices {
-                match mqtt.layout {
-                    MqttLayout::Novelty => mqtt_publish(mqtt, n, &state.camera, dir.as_deref()),
-                    MqttLayout::Frigate => {
-                        frigate_publish(mqtt, n, &state.camera, dir.as_deref(), has_snapshot)
-                    }
-                }
+                mqtt.publish(n, &state.camera, dir.as_deref(), has_snapshot);
             }
         }
         let Some((path, journal)) = state.journal.as_mut() else {
@@ -1068,182 +886,13 @@ impl ChangeEvents {
     }
 }
 
-/// Refuses a name that cannot stand in an id, a file name (`/` unless `slashes`) or an MQTT
-/// topic: empty, with a control character, `+` or `#`.
-fn check_name(property: &str, value: &str, slashes: bool) -> Result<(), gst::ErrorMessage> {
-    let bad = value
-        .chars()
-        .find(|&c| c.is_control() || c == '+' || c == '#' || (!slashes && c == '/'));
-    if value.is_empty() || bad.is_some() {
-        return Err(gst::error_msg!(
-            gst::ResourceError::Settings,
-            (
-                "{} \"{}\" cannot name events, files and MQTT topics{}: use letters, digits, \
-                 '-', '_' or '.'",
-                property,
-                value.escape_debug(),
-                bad.map_or(" (it is empty)".to_string(), |c| format!(
-                    " (it holds {:?})",
-                    c
-                ))
-            )
-        ));
-    }
-    Ok(())
-}
-
-/// Queues the snapshot of `notice`'s event when its peak moved since the last snapshot handed
-/// to the writer: the peak frame kept for it, outlined (a tamper event's has no regions: the
-/// frame as the camera saw it). An event's end waits for room in the queue; the others are
-/// dropped when it is full, a later one (at least the end's) replacing them.
+/// Queues the snapshot of `notice`'s event, where snapshots are taken (`Snapshots::due`).
 fn snapshot(state: &mut State, notice: &Notice) {
-    let (Some(snapshots), Some(video)) = (state.snapshots.as_mut(), state.video.as_ref()) else {
-        return;
-    };
-    let end = notice.kind == NoticeKind::End;
-    let slot = snapshots.slot(notice.event.kind);
-    let peak = if end {
-        slot.peak.take()
-    } else {
-        slot.peak.clone()
-    };
-    if slot.handed {
-        return;
+    if let (Some(snapshots), Some(video)) = (state.snapshots.as_mut(), state.video.as_ref()) {
+        let mqtt = state
+            .mqtt
+            .as_ref()
+            .map(|m| (m.publisher.sender(), m.topics.snapshot.clone()));
+        snapshots.due(notice, video, mqtt);
     }
-    let Some(Peak {
-        buffer,
-        regions,
-        reference,
-    }) = peak
-    else {
-        return;
-    };
-    let handed = snapshots.writer.submit(
-        Job {
-            buffer,
-            video: video.clone(),
-            regions,
-            reference,
-            path: snapshots
-                .dir
-                .as_ref()
-                .map(|d| snapshot_path(d, &notice.event.id)),
-            mqtt: state
-                .mqtt
-                .as_ref()
-                .map(|m| (m.publisher.sender(), m.topics.snapshot.clone())),
-        },
-        end,
-    );
-    snapshots.slot(notice.event.kind).handed = handed;
-}
-
-/// Publishes a notice the way camera-system users expect (Frigate's events): on
-/// `PREFIX/CAMERA/events`, `{type, before, after}`, the event as last published and as it is
-/// now; `ON` on `PREFIX/CAMERA/state` (retained) when it begins, `OFF` when it ends.
-fn mqtt_publish(mqtt: &mut Mqtt, n: &Notice, camera: &str, dir: Option<&std::path::Path>) {
-    let after = notice_json(n, camera, dir);
-    let before = mqtt
-        .last
-        .remove(&n.event.id)
-        .unwrap_or_else(|| after.clone());
-    let payload = json!({"type": n.kind.as_str(), "before": before, "after": after});
-    mqtt.publisher.send(Message {
-        topic: mqtt.topics.events.clone(),
-        payload: payload.to_string().into_bytes(),
-        retain: false,
-    });
-    publish_score(mqtt, n);
-    let state = match n.kind {
-        NoticeKind::New => Some("ON"),
-        NoticeKind::End => Some("OFF"),
-        NoticeKind::Update => None,
-    };
-    if let Some(state) = state {
-        mqtt.publisher.send(Message {
-            topic: mqtt.topics.state_of(n.event.kind).to_string(),
-            payload: state.into(),
-            retain: true,
-        });
-    }
-    if n.kind != NoticeKind::End {
-        mqtt.last.insert(n.event.id.clone(), after);
-    }
-}
-
-/// Publishes a notice as Frigate does (`mqtt-layout=frigate`): the event on `PREFIX/events` and
-/// its review item on `PREFIX/reviews` (`new` and `end`: nothing in a review changes between),
-/// each `{type, before, after}` with the camera inside; `ON` on `PREFIX/CAMERA/change`
-/// (retained) when it begins, `OFF` when it ends.
-fn frigate_publish(
-    mqtt: &mut Mqtt,
-    n: &Notice,
-    camera: &str,
-    dir: Option<&std::path::Path>,
-    has_snapshot: bool,
-) {
-    // Set on the first frame with a timestamp, which every notice follows.
-    let clock = mqtt
-        .clock
-        .unwrap_or_else(|| WallClock::new(0.0, &n.event.start));
-    let ours = notice_json(n, camera, dir);
-    let after = frigate::event(n, camera, &clock, has_snapshot, ours);
-    let before = mqtt
-        .last
-        .remove(&n.event.id)
-        .unwrap_or_else(|| after.clone());
-    let kind = n.kind.as_str();
-    let message = |topic: String, payload: Vec<u8>, retain| Message {
-        topic,
-        payload,
-        retain,
-    };
-    let payload = json!({"type": kind, "before": before, "after": after});
-    mqtt.publisher.send(message(
-        mqtt.topics.events.clone(),
-        payload.to_string().into_bytes(),
-        false,
-    ));
-    publish_score(mqtt, n);
-    if n.kind != NoticeKind::End {
-        mqtt.last.insert(n.event.id.clone(), after);
-    }
-    if n.kind == NoticeKind::Update {
-        return;
-    }
-    let snapshot = dir.map(|d| snapshot_path(d, &n.event.id).to_string_lossy().into_owned());
-    let review = frigate::review(n, camera, &clock, snapshot);
-    let before = mqtt
-        .last_review
-        .remove(&n.event.id)
-        .unwrap_or_else(|| review.clone());
-    let payload = json!({"type": kind, "before": before, "after": review});
-    if let Some(reviews) = &mqtt.topics.reviews {
-        mqtt.publisher.send(message(
-            reviews.clone(),
-            payload.to_string().into_bytes(),
-            false,
-        ));
-    }
-    let on = n.kind == NoticeKind::New;
-    if on {
-        mqtt.last_review.insert(n.event.id.clone(), review);
-    }
-    mqtt.publisher.send(message(
-        mqtt.topics.state_of(n.event.kind).to_string(),
-        if on { "ON" } else { "OFF" }.into(),
-        true,
-    ));
-}
-
-/// A change event's peak score, retained: the state of Home Assistant's sensor.
-fn publish_score(mqtt: &Mqtt, n: &Notice) {
-    if n.event.kind != EventKind::Change {
-        return;
-    }
-    mqtt.publisher.send(Message {
-        topic: mqtt.topics.score.clone(),
-        payload: format!("{}", n.event.peak_score).into_bytes(),
-        retain: true,
-    });
 }

@@ -1,7 +1,9 @@
 // SPDX-License-Identifier: MPL-2.0
 // What changeevents says of an event: the `novelty-event` message's structure and the same as
-// JSON (journal lines, MQTT's `after`), and where its snapshot is.
+// JSON (journal lines, MQTT's `after`), where its snapshot is, the journal it is appended to,
+// and the names (camera, prefixes) that stand in its ids, files and topics.
 
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
@@ -144,5 +146,62 @@ pub(super) fn notice_json(n: &Notice, camera: &str, snapshot_dir: Option<&Path>)
         "reference": snapshot_dir
             .filter(|_| e.peak_reference)
             .map(|d| reference_path(&snapshot_path(d, &e.id)).to_string_lossy().into_owned()),
+    })
+}
+
+/// Refuses a name that cannot stand in an id, a file name (`/` unless `slashes`) or an MQTT
+/// topic: empty, with a control character, `+` or `#`.
+pub(super) fn check_name(
+    property: &str,
+    value: &str,
+    slashes: bool,
+) -> Result<(), gst::ErrorMessage> {
+    let bad = value
+        .chars()
+        .find(|&c| c.is_control() || c == '+' || c == '#' || (!slashes && c == '/'));
+    if value.is_empty() || bad.is_some() {
+        return Err(gst::error_msg!(
+            gst::ResourceError::Settings,
+            (
+                "{} \"{}\" cannot name events, files and MQTT topics{}: use letters, digits, \
+                 '-', '_' or '.'",
+                property,
+                value.escape_debug(),
+                bad.map_or(" (it is empty)".to_string(), |c| format!(
+                    " (it holds {:?})",
+                    c
+                ))
+            )
+        ));
+    }
+    Ok(())
+}
+
+/// The journal of events `location` names, opened to append; none without one.
+pub(super) fn open_journal(
+    location: Option<&str>,
+) -> Result<Option<(PathBuf, BufWriter<std::fs::File>)>, gst::ErrorMessage> {
+    Ok(match location {
+        None | Some("") => None,
+        Some(l) => {
+            let path = PathBuf::from(l);
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&path)
+                .map_err(|e| {
+                    gst::error_msg!(
+                        gst::ResourceError::OpenWrite,
+                        (
+                            "Cannot append events to \"{}\": {}; set `location` to a \
+                             file in a directory that exists and can be written",
+                            path.display(),
+                            e
+                        ),
+                        ["{e:?}"]
+                    )
+                })?;
+            Some((path, BufWriter::new(file)))
+        }
     })
 }

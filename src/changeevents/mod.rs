@@ -54,6 +54,7 @@
 use gst::glib;
 use gst::prelude::*;
 
+mod broker;
 mod discovery;
 mod frigate;
 mod imp;

@@ -13,7 +13,7 @@ use std::thread::JoinHandle;
 use gst::glib;
 
 use super::mqtt::{Message, Sender};
-use crate::core::events::Rect;
+use crate::core::events::{Event, EventKind, Notice, NoticeKind, Rect, Times};
 use crate::core::snapshot::write_atomically;
 use crate::video::RawVideo;
 
@@ -132,4 +132,113 @@ fn write(job: &Job, max_width: u32) -> Result<(), String> {
         });
     }
     Ok(())
+}
+
+/// The open event's peak frame, its regions, and the memory's picture of the place.
+#[derive(Clone)]
+pub(super) struct Peak {
+    buffer: gst::Buffer,
+    regions: Vec<Rect>,
+    reference: Option<Arc<[u8]>>,
+}
+
+/// An open event's peak frame, as kept for its snapshot.
+pub(super) struct Slot {
+    peak: Option<Peak>,
+    /// The peak kept has been handed to the writer (a snapshot dropped for want of room is
+    /// handed again with the next notice, at the latest the end's).
+    handed: bool,
+}
+
+impl Default for Slot {
+    fn default() -> Self {
+        Slot {
+            peak: None,
+            handed: true,
+        }
+    }
+}
+
+/// Snapshots: where (a directory, MQTT, or both), the writer, and the peak of the change event
+/// and of the tamper event open.
+pub(super) struct Snapshots {
+    pub dir: Option<PathBuf>,
+    pub writer: SnapshotWriter,
+    pub change: Slot,
+    pub tamper: Slot,
+}
+
+impl Snapshots {
+    /// Keeps a copy of `buf` when it is the peak of `open`, the event of `kind` now open.
+    pub fn keep(
+        &mut self,
+        kind: EventKind,
+        open: &Event,
+        buf: &gst::BufferRef,
+        times: &Times,
+        regions: &[Rect],
+        reference: &Option<Arc<[u8]>>,
+    ) {
+        if open.peak.timestamp == times.timestamp
+            && open.last.timestamp == times.timestamp
+            && let Ok(copy) = buf.copy_deep()
+        {
+            *self.slot(kind) = Slot {
+                peak: Some(Peak {
+                    buffer: copy,
+                    regions: regions.to_vec(),
+                    reference: reference.clone(),
+                }),
+                handed: false,
+            };
+        }
+    }
+
+    /// Queues the snapshot of `notice`'s event when its peak moved since the last snapshot
+    /// handed to the writer: the peak frame kept for it, outlined (a tamper event's has no
+    /// regions: the frame as the camera saw it), to the directory and to `mqtt`'s topic. An
+    /// event's end waits for room in the queue; the others are dropped when it is full, a
+    /// later one (at least the end's) replacing them.
+    pub fn due(&mut self, notice: &Notice, video: &RawVideo, mqtt: Option<(Sender, String)>) {
+        let end = notice.kind == NoticeKind::End;
+        let slot = self.slot(notice.event.kind);
+        let peak = if end {
+            slot.peak.take()
+        } else {
+            slot.peak.clone()
+        };
+        if slot.handed {
+            return;
+        }
+        let Some(Peak {
+            buffer,
+            regions,
+            reference,
+        }) = peak
+        else {
+            return;
+        };
+        let handed = self.writer.submit(
+            Job {
+                buffer,
+                video: video.clone(),
+                regions,
+                reference,
+                path: self
+                    .dir
+                    .as_ref()
+                    .map(|d| super::messages::snapshot_path(d, &notice.event.id)),
+                mqtt,
+            },
+            end,
+        );
+        self.slot(notice.event.kind).handed = handed;
+    }
+
+    fn slot(&mut self, kind: EventKind) -> &mut Slot {
+        match kind {
+            EventKind::Change => &mut self.change,
+            EventKind::Tamper => &mut self.tamper,
+        }
+    }
 }
