@@ -6,7 +6,10 @@
 //   scoring makes them; and the worst case, a new colour in every strip (as with
 //   `scoring=whole` or `always=true`), where every pixel is binned; each with the paper's
 //   mask (`method=paper`) and the default's (`method=density`);
-// - the same through the element, and a frame judged unchanged.
+// - the same through the element (also keeping what it paints over, as changeevents' clean
+//   snapshots ask), and a frame judged unchanged;
+// - the three ways to a clean snapshot: the painted boxes kept, the whole frame copied, the
+//   regions found a second time.
 //
 //     cargo bench --bench changeoverlay
 
@@ -17,8 +20,8 @@ use gstnovelty::core::backprojection::{BackProjector, Method, bin_excess, keep_c
 use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use gstnovelty::core::frame::PixelFormat;
 use gstnovelty::core::histogram::{HistogramParams, Histogrammer, strip_of};
-use gstnovelty::core::paint::{Area, FrameMut, paint_area};
-use gstnovelty::meta::{HistogramMeta, ScoreMeta, StripScore};
+use gstnovelty::core::paint::{Area, FrameMut, Unpainted, paint_area};
+use gstnovelty::meta::{HistogramMeta, ScoreMeta, StripScore, UnpaintedMeta};
 
 // Shared with the tests; only its scene generator is used here.
 use novelty_testkit::reference;
@@ -153,6 +156,41 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    // Clean snapshots (the frame unpainted, for changeevents downstream), three ways: what the
+    // element does, keeping the bytes of the boxes it paints (the object's 300×200 region);
+    // a copy of the whole frame before it is painted (a pad probe, or a copy in the element);
+    // changeevents before changeoverlay, finding the regions itself (a second `find`).
+    let boxes: Vec<Area> = regions(&changed, &excess, &mut projector)
+        .iter()
+        .map(|r| r.bounds())
+        .collect();
+    projector.set_method(Method::Density);
+    group.bench_function(
+        "clean snapshot: the painted boxes kept (the element's way)",
+        |b| {
+            let target = FrameMut {
+                format: PixelFormat::Rgb,
+                width: W,
+                height: H,
+                planes: vec![&mut pixels],
+                strides: vec![W * 3],
+            };
+            b.iter(|| {
+                let mut kept = Unpainted::default();
+                kept.save(&target, &boxes).unwrap();
+                kept
+            })
+        },
+    );
+    group.bench_function("clean snapshot: the whole frame copied", |b| {
+        b.iter(|| changed.planes[0].to_vec())
+    });
+    group.bench_function("clean snapshot: the regions found a second time", |b| {
+        b.iter(|| {
+            let frame = changed.frame(YuvToRgb::default());
+            projector.find(&frame, &excess, 0.75, 20, 1)
+        })
+    });
     group.bench_function("reference: colorhist histogram of the same frame", |b| {
         b.iter(|| hg.compute(&changed.frame(YuvToRgb::default())))
     });
@@ -216,10 +254,21 @@ fn bench(c: &mut Criterion) {
         "the changed frame's object is found: {rois:?}"
     );
 
+    // The same, a changeevents downstream having asked for what is painted over.
+    let mut keeping_h = harness();
+    keeping_h.push_and_pull(changed_buffer.clone()).unwrap();
+    assert!(keeping_h.push_upstream_event(gstnovelty::meta::keep_unpainted_event()));
+    let out = keeping_h.push_and_pull(changed_buffer.clone()).unwrap();
+    assert!(UnpaintedMeta::read(&out).unwrap().is_some());
+
     let mut group = c.benchmark_group("changeoverlay-element");
     group.bench_function("changed frame, overlay (harness push and pull)", |b| {
         b.iter(|| changed_h.push_and_pull(changed_buffer.clone()).unwrap())
     });
+    group.bench_function(
+        "changed frame, overlay, keeping what it paints over (harness push and pull)",
+        |b| b.iter(|| keeping_h.push_and_pull(changed_buffer.clone()).unwrap()),
+    );
     group.bench_function("unchanged frame (harness push and pull)", |b| {
         b.iter(|| h.push_and_pull(buffer.clone()).unwrap())
     });

@@ -7,6 +7,7 @@ use gst_video::{VideoColorMatrix, VideoColorRange, VideoFormat};
 
 use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use crate::core::frame::{Frame, PixelFormat};
+use crate::core::paint::FrameMut;
 
 /// The formats the video elements read, and the core layout of each.
 pub(crate) const FORMATS: [(VideoFormat, PixelFormat); 18] = [
@@ -84,6 +85,27 @@ pub(crate) fn core_frame<'a, T>(
     )
 }
 
+/// A core view of a video frame mapped writable.
+pub(crate) fn core_frame_mut<'a>(
+    frame: &'a mut gst_video::VideoFrameRef<&mut gst::BufferRef>,
+    format: PixelFormat,
+) -> FrameMut<'a> {
+    let n = frame.n_planes() as usize;
+    let strides: Vec<usize> = frame.plane_stride()[..n]
+        .iter()
+        .map(|&s| usize::try_from(s).unwrap_or(0))
+        .collect();
+    let (width, height) = (frame.width() as usize, frame.height() as usize);
+    let planes: Vec<&mut [u8]> = frame.planes_data_mut().into_iter().take(n).collect();
+    FrameMut {
+        format,
+        width,
+        height,
+        planes,
+        strides,
+    }
+}
+
 /// Raw video in a format the elements read, as negotiated: enough to view a buffer's frame.
 #[derive(Clone, Debug)]
 pub(crate) struct RawVideo {
@@ -113,5 +135,29 @@ impl RawVideo {
         Ok(crate::core::snapshot::RgbImage::from_frame(
             &core, max_width,
         ))
+    }
+
+    /// Writes back into `buffer` the bytes `meta` kept of it before it was painted; refused,
+    /// the buffer untouched, when the meta is of another frame or its bytes do not fit.
+    pub(crate) fn unpaint(
+        &self,
+        buffer: &mut gst::BufferRef,
+        meta: &crate::meta::UnpaintedMeta,
+    ) -> Result<(), String> {
+        let (w, h, f) = (
+            self.info.width(),
+            self.info.height(),
+            self.info.format().to_str(),
+        );
+        if (meta.width, meta.height, meta.format.as_str()) != (w, h, f.as_str()) {
+            return Err(format!(
+                "the pixels were kept of a {}×{} {} frame, this one is {w}×{h} {f}",
+                meta.width, meta.height, meta.format
+            ));
+        }
+        let mut frame = gst_video::VideoFrameRef::from_buffer_ref_writable(buffer, &self.info)
+            .map_err(|_| "the frame cannot be mapped for writing".to_string())?;
+        meta.unpainted
+            .restore(&mut core_frame_mut(&mut frame, self.format))
     }
 }

@@ -10,7 +10,7 @@ use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use gstnovelty::core::frame::PixelFormat;
 use gstnovelty::core::histogram::{Gain, Histogram, HistogramParams, Histogrammer, Normalize};
 use gstnovelty::core::paint::{FrameMut, paint};
-use gstnovelty::meta::{HistogramMeta, ScoreMeta, StripScore};
+use gstnovelty::meta::{HistogramMeta, ScoreMeta, StripScore, UnpaintedMeta};
 
 const W: u32 = 48;
 const H: u32 = 32;
@@ -404,6 +404,76 @@ fn regions_come_out_as_roi_metas_and_a_message_and_specks_are_dropped() {
         bus.pop_filtered(&[gst::MessageType::Element]).is_none(),
         "one message a frame"
     );
+}
+
+/// The frame's bytes, plane by plane, each row without its padding.
+fn frame_bytes(buffer: &gst::BufferRef, format: &str) -> Vec<Vec<u8>> {
+    let info = info(format);
+    let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(buffer, &info).unwrap();
+    (0..frame.n_planes())
+        .map(|p| {
+            let (rows, row_bytes) = layout(format).plane_extent(p as usize, W as usize, H as usize);
+            let stride = frame.plane_stride()[p as usize] as usize;
+            let data = frame.plane_data(p).unwrap();
+            (0..rows)
+                .flat_map(|y| &data[y * stride..y * stride + row_bytes])
+                .copied()
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn asked_by_a_snapshot_taker_it_keeps_what_it_paints_over_exactly() {
+    for format in LAYOUTS {
+        for props in ["mode=overlay draw-boxes=true", "mode=mask", "mode=heatmap"] {
+            let mut h = harness(format, props);
+            // Not asked: nothing kept.
+            let out = h
+                .push_and_pull(frame_with_metas(format, &[PATCH], true, 0))
+                .unwrap();
+            assert!(
+                UnpaintedMeta::read(&out).unwrap().is_none(),
+                "{format} {props}"
+            );
+            assert!(h.push_upstream_event(gstnovelty::meta::keep_unpainted_event()));
+            let input = frame_with_metas(format, &[PATCH], true, 100);
+            let before = frame_bytes(&input, format);
+            let mut out = h.push_and_pull(input).unwrap();
+            assert_ne!(
+                frame_bytes(&out, format),
+                before,
+                "{format} {props}: painted"
+            );
+            let meta = UnpaintedMeta::read(&out).unwrap().expect("kept");
+            assert_eq!(
+                (meta.width, meta.height, meta.format.as_str()),
+                (W, H, format)
+            );
+            let info = info(format);
+            let mut frame =
+                gst_video::VideoFrameRef::from_buffer_ref_writable(out.make_mut(), &info).unwrap();
+            let n = frame.n_planes() as usize;
+            let strides: Vec<usize> = frame.plane_stride()[..n]
+                .iter()
+                .map(|&s| s as usize)
+                .collect();
+            let mut target = FrameMut {
+                format: layout(format),
+                width: W as usize,
+                height: H as usize,
+                planes: frame.planes_data_mut().into_iter().take(n).collect(),
+                strides,
+            };
+            meta.unpainted.restore(&mut target).unwrap();
+            drop(frame);
+            assert_eq!(
+                frame_bytes(&out, format),
+                before,
+                "{format} {props}: had back"
+            );
+        }
+    }
 }
 
 #[test]

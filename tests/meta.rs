@@ -8,10 +8,38 @@ use gst::meta::CustomMeta;
 use gst::prelude::*;
 use gstnovelty::core::detector::ThresholdSource;
 use gstnovelty::core::histogram::{Gain, HistogramParams, Normalize};
+use gstnovelty::core::paint::{Area, Unpainted};
 use gstnovelty::meta::{
     HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, ReferenceMeta, SCORE_META_NAME,
-    ScoreMeta, StripScore,
+    ScoreMeta, StripScore, UNPAINTED_META_NAME, UnpaintedMeta,
 };
+
+/// Two areas of a 32×24 RGB frame, with their bytes.
+fn unpainted() -> UnpaintedMeta {
+    let areas = vec![
+        Area {
+            x0: 1,
+            y0: 2,
+            x1: 4,
+            y1: 3,
+        },
+        Area {
+            x0: 0,
+            y0: 0,
+            x1: 2,
+            y1: 2,
+        },
+    ];
+    UnpaintedMeta {
+        width: 32,
+        height: 24,
+        format: "RGB".into(),
+        unpainted: Unpainted {
+            areas,
+            bytes: (0..(3 + 4) * 3).map(|v| v as u8).collect(),
+        },
+    }
+}
 
 fn le_u32(values: &[u32]) -> glib::Bytes {
     glib::Bytes::from_owned(
@@ -515,6 +543,7 @@ fn converters_keep_the_pose_and_drop_the_pixel_metas() {
         }
         .add(b)
         .unwrap();
+        unpainted().attach(b).unwrap();
     }
     src.push_buffer(buffer).unwrap();
     src.end_of_stream().unwrap();
@@ -523,6 +552,7 @@ fn converters_keep_the_pose_and_drop_the_pixel_metas() {
     assert_eq!(PoseMeta::read(out).unwrap().unwrap().x, 3.0);
     assert_eq!(HistogramMeta::read(out).unwrap(), None);
     assert_eq!(ScoreMeta::read(out).unwrap(), None);
+    assert_eq!(UnpaintedMeta::read(out).unwrap(), None);
     pipeline.set_state(gst::State::Null).unwrap();
 }
 
@@ -565,4 +595,47 @@ fn reference_meta_as_a_plain_structure_and_what_is_refused() {
         let e = ReferenceMeta::read(&b).unwrap_err();
         assert!(e.to_string().contains("GstNoveltyReferenceMeta"), "{e}");
     }
+}
+
+#[test]
+fn unpainted_meta_as_a_plain_structure_and_what_is_refused() {
+    common::init();
+    let u = unpainted();
+    let mut buffer = gst::Buffer::with_size(1).unwrap();
+    u.clone().attach(buffer.get_mut().unwrap()).unwrap();
+    let meta = CustomMeta::from_buffer(&buffer, UNPAINTED_META_NAME).unwrap();
+    let s = meta.structure();
+    assert_eq!(s.get::<u32>("width").unwrap(), 32);
+    assert_eq!(s.get::<&str>("format").unwrap(), "RGB");
+    assert_eq!(
+        &s.get::<glib::Bytes>("areas").unwrap()[..],
+        &le_u32(&[1, 2, 4, 3, 0, 0, 2, 2])[..]
+    );
+    assert_eq!(s.get::<glib::Bytes>("pixels").unwrap().len(), 21);
+    assert_eq!(UnpaintedMeta::read(&buffer).unwrap(), Some(u));
+    // Areas that are not whole quadruples of u32, a missing field: errors naming the meta.
+    for (bad, says) in [
+        (le_u32(&[1, 2, 3]), "not whole x0, y0, x1, y1"),
+        (glib::Bytes::from(&[0u8; 5][..]), "not whole 4-byte values"),
+    ] {
+        let mut b = gst::Buffer::with_size(1).unwrap();
+        {
+            let mut m = CustomMeta::add(b.get_mut().unwrap(), UNPAINTED_META_NAME).unwrap();
+            let s = m.mut_structure();
+            s.set("width", 32u32);
+            s.set("height", 24u32);
+            s.set("format", "RGB");
+            s.set("areas", bad);
+            s.set("pixels", glib::Bytes::from(&[0u8; 4][..]));
+        }
+        let e = UnpaintedMeta::read(&b).unwrap_err().to_string();
+        assert!(e.contains(UNPAINTED_META_NAME) && e.contains(says), "{e}");
+    }
+    let mut b = gst::Buffer::with_size(1).unwrap();
+    {
+        let mut m = CustomMeta::add(b.get_mut().unwrap(), UNPAINTED_META_NAME).unwrap();
+        m.mut_structure().set("areas", le_u32(&[]));
+    }
+    let e = UnpaintedMeta::read(&b).unwrap_err().to_string();
+    assert!(e.contains("`width`"), "{e}");
 }

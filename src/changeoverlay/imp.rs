@@ -1,4 +1,5 @@
 // SPDX-License-Identifier: MPL-2.0
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{LazyLock, Mutex};
 
 use gst::glib;
@@ -6,7 +7,6 @@ use gst::prelude::*;
 use gst::subclass::prelude::*;
 use gst_base::prelude::*;
 use gst_base::subclass::prelude::*;
-use gst_video::prelude::*;
 use gst_video::subclass::prelude::*;
 
 use super::{ChangeOverlayMethod, ChangeOverlayMode};
@@ -15,9 +15,9 @@ use crate::core::backprojection::{
 };
 use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use crate::core::frame::PixelFormat;
-use crate::core::paint::{FrameMut, paint, paint_area, paint_box};
-use crate::meta::{HistogramMeta, ScoreMeta};
-use crate::video::{colorimetry, core_frame, pixel_format};
+use crate::core::paint::{Area, Unpainted, paint, paint_area, paint_box};
+use crate::meta::{HistogramMeta, ScoreMeta, UnpaintedMeta};
+use crate::video::{colorimetry, core_frame, core_frame_mut, pixel_format};
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
     gst::DebugCategory::new(
@@ -86,6 +86,9 @@ struct State {
 pub struct ChangeOverlay {
     settings: Mutex<Settings>,
     state: Mutex<Option<State>>,
+    /// A `changeevents` downstream takes snapshots: what is painted over is kept on the
+    /// frame (`GstNoveltyUnpaintedMeta`), so that its snapshots show the frame unpainted.
+    keep_unpainted: AtomicBool,
 }
 
 #[glib::object_subclass]
@@ -227,7 +230,22 @@ impl BaseTransformImpl for ChangeOverlay {
 
     fn stop(&self) -> Result<(), gst::ErrorMessage> {
         *self.state.lock().unwrap() = None;
+        self.keep_unpainted.store(false, Ordering::Relaxed);
         Ok(())
+    }
+
+    fn src_event(&self, event: gst::Event) -> bool {
+        // Asked by changeevents, for its snapshots; passed on for a changeoverlay upstream.
+        if crate::meta::is_keep_unpainted_event(&event)
+            && !self.keep_unpainted.swap(true, Ordering::Relaxed)
+        {
+            gst::debug!(
+                CAT,
+                imp = self,
+                "Keeping what is painted over, for snapshots"
+            );
+        }
+        self.parent_src_event(event)
     }
 
     // The buffer itself is needed (to add ROI metas), so this replaces VideoFilter's
@@ -249,10 +267,17 @@ impl BaseTransformImpl for ChangeOverlay {
         projector.set_gain(histogram.gain);
         self.flag_bins(state, &score, &histogram, &settings);
         let changes = self.find_changes(buf, state, &settings)?;
-        if settings.mode != ChangeOverlayMode::Overlay || !changes.regions.is_empty() {
-            self.paint_changes(buf, state, &settings, &changes)?;
-        }
+        let unpainted =
+            if settings.mode != ChangeOverlayMode::Overlay || !changes.regions.is_empty() {
+                self.paint_changes(buf, state, &settings, &changes)?
+            } else {
+                None
+            };
+        let info = state.info.clone();
         drop(guard);
+        if let Some(unpainted) = unpainted {
+            self.add_unpainted(buf, &info, unpainted);
+        }
 
         for reg in &changes.regions {
             gst_video::VideoRegionOfInterestMeta::add(
@@ -415,14 +440,15 @@ impl ChangeOverlay {
         Ok(changes)
     }
 
-    /// Paints `changes` on the frame as `settings.mode` says, and their boxes if asked.
+    /// Paints `changes` on the frame as `settings.mode` says, and their boxes if asked; the
+    /// bytes painted over, as they were, when a snapshot downstream asked for them.
     fn paint_changes(
         &self,
         buf: &mut gst::BufferRef,
         state: &mut State,
         settings: &Settings,
         changes: &Changes,
-    ) -> Result<(), gst::FlowError> {
+    ) -> Result<Option<Unpainted>, gst::FlowError> {
         let (w, h) = (state.info.width() as usize, state.info.height() as usize);
         let mut frame = gst_video::VideoFrameRef::from_buffer_ref_writable(buf, &state.info)
             .map_err(|_| {
@@ -433,18 +459,30 @@ impl ChangeOverlay {
                 );
                 gst::FlowError::Error
             })?;
-        let n = frame.n_planes() as usize;
-        let strides: Vec<usize> = frame.plane_stride()[..n]
-            .iter()
-            .map(|&s| s.max(0) as usize)
-            .collect();
-        let planes: Vec<&mut [u8]> = frame.planes_data_mut().into_iter().take(n).collect();
-        let mut target = FrameMut {
-            format: state.format,
-            width: w,
-            height: h,
-            planes,
-            strides,
+        let mut target = core_frame_mut(&mut frame, state.format);
+        // What is painted: the regions' boxes (their outlines within them), or every pixel.
+        let unpainted = if self.keep_unpainted.load(Ordering::Relaxed) {
+            let whole = [Area {
+                x0: 0,
+                y0: 0,
+                x1: w,
+                y1: h,
+            }];
+            let boxes: Vec<Area>;
+            let areas = if settings.mode == ChangeOverlayMode::Overlay {
+                boxes = changes.regions.iter().map(|r| r.bounds()).collect();
+                &boxes[..]
+            } else {
+                &whole[..]
+            };
+            let mut kept = Unpainted::default();
+            kept.save(&target, areas).map_err(|e| {
+                gst::element_imp_error!(self, gst::StreamError::Format, ("Cannot paint: {}", e));
+                gst::FlowError::Error
+            })?;
+            Some(kept)
+        } else {
+            None
         };
         let c = settings.color;
         let rgb = [(c >> 16) as u8, (c >> 8) as u8, c as u8];
@@ -486,7 +524,31 @@ impl ChangeOverlay {
         result.map_err(|e| {
             gst::element_imp_error!(self, gst::StreamError::Format, ("Cannot paint: {}", e));
             gst::FlowError::Error
-        })
+        })?;
+        Ok(unpainted)
+    }
+
+    /// Puts `unpainted` on `buf`, after what an element upstream kept (undone last).
+    fn add_unpainted(&self, buf: &mut gst::BufferRef, info: &gst_video::VideoInfo, new: Unpainted) {
+        let mut unpainted = match UnpaintedMeta::read(buf) {
+            Ok(Some(before)) => before.unpainted,
+            Ok(None) => Unpainted::default(),
+            Err(e) => {
+                gst::warning!(CAT, imp = self, "Replacing a malformed meta: {e}");
+                Unpainted::default()
+            }
+        };
+        unpainted.areas.extend(new.areas);
+        unpainted.bytes.extend(new.bytes);
+        let meta = UnpaintedMeta {
+            width: info.width(),
+            height: info.height(),
+            format: info.format().to_str().to_string(),
+            unpainted,
+        };
+        if let Err(e) = meta.attach(buf) {
+            gst::warning!(CAT, imp = self, "Cannot keep what was painted over: {e}");
+        }
     }
 
     fn post_regions(&self, buf: &gst::BufferRef, regions: &[Region]) {

@@ -11,7 +11,8 @@
  * unexpected share of flagged bins are. The mask's 8-connected regions of at least
  * `min-area` pixels are painted,
  * reported as `GstVideoRegionOfInterestMeta`s (roi type `novelty-change`) and in a
- * `novelty-regions` element message.
+ * `novelty-regions` element message. Asked by a `changeevents` downstream (for its
+ * snapshots), it keeps the bytes it paints over on the frame (`GstNoveltyUnpaintedMeta`).
  *
  * ## Example pipeline
  * |[

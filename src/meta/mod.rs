@@ -2,7 +2,7 @@
 // The metas our elements exchange: GStreamer custom metas (a GstStructure on the buffer), so
 // that C, Python and Rust applications read and write them alike. Each has a typed Rust API
 // here, used by the elements, the tests and the examples: one file a meta (`pose`, `histogram`,
-// `score`, `reference`); this one holds their names, registration, the `novelty-light` event
+// `score`, `reference`, `unpainted`); this one holds their names, registration, the `novelty-light` event
 // and the field readers they share.
 //
 // Large arrays travel as one little-endian GBytes field, never as a GValue per bin.
@@ -18,16 +18,33 @@ mod histogram;
 mod pose;
 mod reference;
 mod score;
+mod unpainted;
 
 pub use histogram::{Counts, HistogramMeta};
 pub use pose::PoseMeta;
 pub use reference::ReferenceMeta;
 pub use score::{ScoreMeta, StripScore};
+pub use unpainted::UnpaintedMeta;
 
 pub const POSE_META_NAME: &str = "GstNoveltyPoseMeta";
 pub const HISTOGRAM_META_NAME: &str = "GstNoveltyHistogramMeta";
 pub const SCORE_META_NAME: &str = "GstNoveltyScoreMeta";
 pub const REFERENCE_META_NAME: &str = "GstNoveltyReferenceMeta";
+pub const UNPAINTED_META_NAME: &str = "GstNoveltyUnpaintedMeta";
+/// The custom upstream event `changeevents` sends when it takes snapshots, asking
+/// `changeoverlay` to keep what it paints over (`GstNoveltyUnpaintedMeta`).
+pub const KEEP_UNPAINTED_EVENT_NAME: &str = "novelty-keep-unpainted";
+
+/// The `novelty-keep-unpainted` event.
+pub fn keep_unpainted_event() -> gst::Event {
+    gst::event::CustomUpstream::new(gst::Structure::new_empty(KEEP_UNPAINTED_EVENT_NAME))
+}
+
+/// `event` is a `novelty-keep-unpainted` event.
+pub fn is_keep_unpainted_event(event: &gst::Event) -> bool {
+    matches!(event.view(), gst::EventView::CustomUpstream(e)
+        if e.structure().is_some_and(|s| s.name() == KEEP_UNPAINTED_EVENT_NAME))
+}
 /// The custom upstream event gngmemory sends to `colorhist normalize=memory`, with `gain`
 /// (double): the gain that brings the frames back to the light of the memory.
 pub const LIGHT_EVENT_NAME: &str = "novelty-light";
@@ -57,9 +74,9 @@ pub fn light_event_gain(event: &gst::Event) -> Option<Result<Gain, String>> {
 
 /// Registers the custom metas; safe to call any number of times.
 ///
-/// The pose meta has no tags, so converters and scalers keep it. The histogram and score metas
-/// describe the pixels' colours, so they are tagged `video`, `colorspace` and `size`, and a
-/// converter or scaler drops them.
+/// The pose meta has no tags, so converters and scalers keep it. The others describe the
+/// pixels (their colours, the memory's picture of them, the bytes under the paint), so they
+/// are tagged `video`, `colorspace` and `size`, and a converter or scaler drops them.
 pub fn register() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
@@ -68,6 +85,7 @@ pub fn register() {
         CustomMeta::register(HISTOGRAM_META_NAME, &pixel_tags);
         CustomMeta::register(SCORE_META_NAME, &pixel_tags);
         CustomMeta::register(REFERENCE_META_NAME, &pixel_tags);
+        CustomMeta::register(UNPAINTED_META_NAME, &pixel_tags);
     });
 }
 

@@ -4,6 +4,8 @@
 // converted once with the stream's colorimetry, and chroma is painted from the pixel at the
 // top-left of each chroma sample's block.
 
+use std::ops::Range;
+
 use crate::colour::{YuvMatrix, YuvRange, rgb_to_yuv};
 use crate::frame::{ChromaPlacement, PixelFormat, SampleDepth};
 
@@ -79,6 +81,125 @@ impl Area {
             Area { x0: x1 - 1, ..self },
         ]
     }
+
+    /// The rows of `plane`, and the bytes of each, that painting `self` (clipped to a
+    /// `width`×`height` frame in `format`) may write: what `paint_area` visits, chroma
+    /// samples shared with pixels outside the area included.
+    pub fn span(
+        self,
+        format: PixelFormat,
+        plane: usize,
+        width: usize,
+        height: usize,
+    ) -> (Range<usize>, Range<usize>) {
+        let (x0, x1) = (self.x0.min(width), self.x1.min(width));
+        let (y0, y1) = (self.y0.min(height), self.y1.min(height));
+        if x0 >= x1 || y0 >= y1 {
+            return (0..0, 0..0);
+        }
+        let Some(l) = format.yuv_layout() else {
+            let bpp = format.packed_rgb().map_or(0, |(bpp, _)| bpp);
+            return (y0..y1, x0 * bpp..x1 * bpp);
+        };
+        let bytes = l.depth.bytes();
+        match (l.chroma, plane) {
+            // Y0 U Y1 V: the four bytes of every pair of pixels touched.
+            (ChromaPlacement::Packed, _) => (y0..y1, x0 / 2 * 4..x1.div_ceil(2) * 4),
+            (_, 0) => (y0..y1, x0 * bytes..x1 * bytes),
+            (chroma, _) => {
+                let sample = if chroma == ChromaPlacement::Planar {
+                    bytes
+                } else {
+                    2 * bytes
+                };
+                (
+                    y0 >> l.sy..y1.div_ceil(1 << l.sy),
+                    (x0 >> l.sx) * sample..x1.div_ceil(1 << l.sx) * sample,
+                )
+            }
+        }
+    }
+}
+
+/// The bytes under some areas of a frame, kept before painting them: the frame as the camera
+/// gave it can then be had back (a clean snapshot of a painted frame). Several savings of one
+/// frame, each made before its own painting, are undone latest first.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Unpainted {
+    pub areas: Vec<Area>,
+    /// Area after area, plane after plane, the bytes of each row of its span.
+    pub bytes: Vec<u8>,
+}
+
+impl Unpainted {
+    /// How many bytes `areas` hold in a `width`×`height` frame in `format`.
+    pub fn len_of(areas: &[Area], format: PixelFormat, width: usize, height: usize) -> usize {
+        areas
+            .iter()
+            .map(|&a| area_len(a, format, width, height))
+            .sum()
+    }
+
+    /// Adds the bytes of `areas` as `frame` has them now (before it is painted there).
+    pub fn save(&mut self, frame: &FrameMut, areas: &[Area]) -> Result<(), String> {
+        frame.check()?;
+        let (format, w, h) = (frame.format, frame.width, frame.height);
+        self.bytes.reserve(Self::len_of(areas, format, w, h));
+        for &area in areas {
+            for p in 0..format.n_planes() {
+                let (rows, cols) = area.span(format, p, w, h);
+                let stride = frame.strides[p];
+                for y in rows {
+                    let row = &frame.planes[p][y * stride..];
+                    self.bytes.extend_from_slice(&row[cols.clone()]);
+                }
+            }
+            self.areas.push(area);
+        }
+        Ok(())
+    }
+
+    /// Writes the bytes kept back into `frame`, the areas saved last first; refused, with
+    /// `frame` untouched, when they are not as many as the areas hold in this frame.
+    pub fn restore(&self, frame: &mut FrameMut) -> Result<(), String> {
+        frame.check()?;
+        let (format, w, h) = (frame.format, frame.width, frame.height);
+        let expected = Self::len_of(&self.areas, format, w, h);
+        if self.bytes.len() != expected {
+            return Err(format!(
+                "{} bytes kept for {} areas that hold {} in a {}×{} frame",
+                self.bytes.len(),
+                self.areas.len(),
+                expected,
+                w,
+                h
+            ));
+        }
+        let mut end = self.bytes.len();
+        for &area in self.areas.iter().rev() {
+            let mut at = end - area_len(area, format, w, h);
+            end = at;
+            for p in 0..format.n_planes() {
+                let (rows, cols) = area.span(format, p, w, h);
+                let stride = frame.strides[p];
+                for y in rows {
+                    let row = &mut frame.planes[p][y * stride..];
+                    row[cols.clone()].copy_from_slice(&self.bytes[at..at + cols.len()]);
+                    at += cols.len();
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn area_len(area: Area, format: PixelFormat, width: usize, height: usize) -> usize {
+    (0..format.n_planes())
+        .map(|p| {
+            let (rows, cols) = area.span(format, p, width, height);
+            rows.len() * cols.len()
+        })
+        .sum()
 }
 
 /// Draws the outline of `area`, one pixel wide, in the opaque colour `rgb`.
@@ -316,5 +437,107 @@ mod tests {
         )
         .unwrap();
         assert_eq!(rgb, vec![100, 50, 0]);
+    }
+
+    /// A frame of `format`, `w`×`h`, with 5 bytes of padding after each row, of varied bytes.
+    fn planes(format: PixelFormat, w: usize, h: usize, seed: u32) -> (Vec<Vec<u8>>, Vec<usize>) {
+        let mut x = seed;
+        (0..format.n_planes())
+            .map(|p| {
+                let (rows, row_bytes) = format.plane_extent(p, w, h);
+                let stride = row_bytes + 5;
+                let data = (0..rows * stride)
+                    .map(|_| {
+                        x = x.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                        (x >> 16) as u8
+                    })
+                    .collect();
+                (data, stride)
+            })
+            .unzip()
+    }
+
+    fn frame_mut<'a>(
+        format: PixelFormat,
+        w: usize,
+        h: usize,
+        data: &'a mut [Vec<u8>],
+        strides: &[usize],
+    ) -> FrameMut<'a> {
+        FrameMut {
+            format,
+            width: w,
+            height: h,
+            planes: data.iter_mut().map(|p| &mut p[..]).collect(),
+            strides: strides.to_vec(),
+        }
+    }
+
+    #[test]
+    fn painted_areas_are_had_back_exactly_in_every_format() {
+        let (w, h) = (13, 9);
+        let (m, r) = (YuvMatrix::Bt709, YuvRange::Limited);
+        let a = |x0, y0, x1, y1| Area { x0, y0, x1, y1 };
+        // Odd edges (chroma shared with pixels outside), overlaps, one past the frame, one
+        // empty; then a second painting over the first.
+        let first = [
+            a(1, 1, 6, 4),
+            a(3, 2, 9, 7),
+            a(10, 6, 20, 12),
+            a(4, 4, 4, 8),
+        ];
+        let second = [a(0, 0, 13, 9)];
+        for format in PixelFormat::ALL {
+            let (mut data, strides) = planes(format, w, h, 7);
+            let original = data.clone();
+            let mut kept = Unpainted::default();
+            for areas in [&first[..], &second[..]] {
+                let mut f = frame_mut(format, w, h, &mut data, &strides);
+                kept.save(&f, areas).unwrap();
+                for &area in areas {
+                    paint_area(&mut f, area, &[[0, 255, 0]], 0.6, m, r, |_| Some(0)).unwrap();
+                    paint_box(&mut f, area, [255, 0, 0], m, r).unwrap();
+                }
+            }
+            assert_ne!(data, original, "{format:?} painted");
+            assert_eq!(
+                kept.bytes.len(),
+                Unpainted::len_of(&kept.areas, format, w, h),
+                "{format:?}"
+            );
+            kept.restore(&mut frame_mut(format, w, h, &mut data, &strides))
+                .unwrap();
+            assert_eq!(data, original, "{format:?} had back");
+        }
+    }
+
+    #[test]
+    fn kept_bytes_that_do_not_fit_the_frame_are_refused_and_touch_nothing() {
+        let format = PixelFormat::Nv12;
+        let (mut data, strides) = planes(format, 8, 6, 3);
+        let mut kept = Unpainted::default();
+        let area = Area {
+            x0: 2,
+            y0: 2,
+            x1: 6,
+            y1: 5,
+        };
+        kept.save(&frame_mut(format, 8, 6, &mut data, &strides), &[area])
+            .unwrap();
+        let before = data.clone();
+        // The same kept bytes for a frame of another size, and bytes cut short.
+        let (mut small, small_strides) = planes(format, 4, 4, 3);
+        let small_before = small.clone();
+        let err = kept
+            .restore(&mut frame_mut(format, 4, 4, &mut small, &small_strides))
+            .unwrap_err();
+        assert!(err.contains("bytes kept for 1 areas"), "{err}");
+        assert_eq!(small, small_before);
+        kept.bytes.pop();
+        assert!(
+            kept.restore(&mut frame_mut(format, 8, 6, &mut data, &strides))
+                .is_err()
+        );
+        assert_eq!(data, before);
     }
 }
