@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::events::{Frame, H, W, alarm, buffer, events, incident, quiet};
+use common::events::{Frame, H, W, alarm, buffer, events, events_with, incident, quiet};
 use gst::prelude::*;
 
 fn kinds(events: &[gst::Structure]) -> Vec<(String, String)> {
@@ -252,6 +252,65 @@ fn each_event_leaves_a_snapshot_of_its_peak_with_the_regions_outlined() {
         "one file an event, no temporary left: {files:?}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_snapshot_puts_back_what_changeoverlay_painted_over_when_it_fits() {
+    use gstnovelty::core::paint::{Area, Unpainted};
+    use gstnovelty::meta::UnpaintedMeta;
+    // The peak frame (35) as changeoverlay would leave it: its region (15, 10, 8×6) painted,
+    // the bytes under it (white, as the camera saw them) kept; or kept one byte short.
+    let area = Area {
+        x0: 15,
+        y0: 10,
+        x1: 23,
+        y1: 16,
+    };
+    let snapshot = |short: bool| {
+        let dir =
+            std::env::temp_dir().join(format!("novelty-unpaint-{short}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let ev = events_with(
+            &format!("camera=door snapshot-dir=\"{}\"", dir.display()),
+            &incident(),
+            |k, b| {
+                if k != 35 {
+                    return;
+                }
+                let mut bytes = vec![255u8; 8 * 6 * 3];
+                if short {
+                    bytes.pop();
+                }
+                UnpaintedMeta {
+                    width: W as u32,
+                    height: H as u32,
+                    format: "RGB".into(),
+                    unpainted: Unpainted {
+                        areas: vec![area],
+                        bytes,
+                    },
+                }
+                .attach(b)
+                .unwrap();
+            },
+        );
+        let path = ev.last().unwrap().get::<String>("snapshot").unwrap();
+        let image = image::open(&path).unwrap().to_rgb8();
+        std::fs::remove_dir_all(&dir).unwrap();
+        image
+    };
+    let clean = snapshot(false);
+    let inside = clean.get_pixel(19, 13).0;
+    assert!(inside.iter().all(|&v| v > 215), "put back: {inside:?}");
+    let outside = clean.get_pixel(40, 40).0;
+    assert!(
+        outside[2] > 170 && outside[0] < 70,
+        "the rest as it was: {outside:?}"
+    );
+    assert!(clean.get_pixel(15, 10).0[0] > 180, "outlined");
+    // Kept bytes that do not fit the frame: the snapshot is of the frame as it is.
+    let painted = snapshot(true).get_pixel(19, 13).0;
+    assert!(painted[2] > 170 && painted[0] < 70, "as it is: {painted:?}");
 }
 
 #[test]

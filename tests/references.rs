@@ -154,6 +154,77 @@ fn an_event_has_its_snapshot_and_the_memory_s_reference_beside_it() {
 }
 
 #[test]
+fn an_event_s_snapshot_is_the_frame_unpainted_with_its_regions_outlined() {
+    let d = dir("clean");
+    let model = d.join("m.gng");
+    learn(&model, "");
+    let (painted, end, _) = detect_events(&d, &model);
+    let peak = end["peak"]["timestamp"].as_u64().unwrap();
+    let at_peak = |buffers: &[gst::Buffer]| {
+        let b = buffers
+            .iter()
+            .find(|b| b.pts().map(|t| t.nseconds()) == Some(peak))
+            .expect("the peak frame");
+        let map = b.map_readable().unwrap();
+        image::RgbImage::from_raw(160, 120, map.to_vec()).unwrap()
+    };
+    let painted = at_peak(&painted);
+    let camera = at_peak(&run("ball", 30, "identity"));
+    let snapshot = image::open(end["snapshot"].as_str().unwrap())
+        .unwrap()
+        .to_rgb8();
+    // Inside the peak's regions, off their 2-pixel outlines: the camera's pixels (JPEG's
+    // loss aside), not changeoverlay's green.
+    let mut inside = Vec::new();
+    for r in end["peak_regions"].as_array().unwrap() {
+        let v = |k: &str| r[k].as_u64().unwrap() as u32;
+        let (x, y, w, h) = (v("x"), v("y"), v("width"), v("height"));
+        for py in y + 3..(y + h).saturating_sub(3) {
+            for px in x + 3..(x + w).saturating_sub(3) {
+                inside.push((px, py));
+            }
+        }
+    }
+    assert!(
+        inside.len() > 20,
+        "regions with an inside: {}",
+        end["peak_regions"]
+    );
+    let mean_diff = |a: &image::RgbImage, b: &image::RgbImage| {
+        let sum: u32 = inside
+            .iter()
+            .flat_map(|&(x, y)| {
+                let (p, q) = (a.get_pixel(x, y).0, b.get_pixel(x, y).0);
+                (0..3).map(move |c| u32::from(p[c].abs_diff(q[c])))
+            })
+            .sum();
+        f64::from(sum) / (3 * inside.len()) as f64
+    };
+    let (to_camera, to_painted) = (
+        mean_diff(&snapshot, &camera),
+        mean_diff(&snapshot, &painted),
+    );
+    assert!(
+        mean_diff(&painted, &camera) > 30.0,
+        "changeoverlay painted the regions"
+    );
+    assert!(
+        to_camera < 6.0 && to_painted > 30.0,
+        "inside the regions the snapshot is {to_camera:.1} from the camera's frame, \
+         {to_painted:.1} from the painted one"
+    );
+    // The outline is drawn: the regions' top-left corners are red.
+    for r in end["peak_regions"].as_array().unwrap() {
+        let p = snapshot.get_pixel(
+            r["x"].as_u64().unwrap() as u32,
+            r["y"].as_u64().unwrap() as u32,
+        );
+        assert!(p[0] > 180 && p[1] < 90 && p[2] < 90, "outline {p:?}");
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
 fn a_model_without_thumbnails_still_works_and_its_events_have_no_reference() {
     let d = dir("none");
     let model = d.join("m.gng");

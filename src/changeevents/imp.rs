@@ -27,7 +27,7 @@ use crate::core::pose::Pose;
 use crate::meta::{MetaError, PoseMeta, ReferenceMeta, ScoreMeta};
 use crate::video::RawVideo;
 
-static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
+pub(super) static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
     gst::DebugCategory::new(
         "changeevents",
         gst::DebugColorFlags::empty(),
@@ -198,7 +198,8 @@ impl ObjectImpl for ChangeEvents {
                     .nick("Snapshot directory")
                     .blurb(
                         "A directory (made if missing) for each event's snapshot, ID.jpg: the \
-                         frame at its peak with the regions outlined (none when unset)",
+                         frame at its peak, without changeoverlay's paint, the regions \
+                         outlined (none when unset)",
                     )
                     .mutable_ready()
                     .build(),
@@ -506,6 +507,15 @@ impl BaseTransformImpl for ChangeEvents {
             ));
         }
         state.video = video;
+        let snapshots = state.snapshots.is_some();
+        drop(guard);
+        // A changeoverlay upstream then keeps what it paints over, for clean snapshots.
+        if snapshots {
+            let _ = self
+                .obj()
+                .sink_pad()
+                .push_event(crate::meta::keep_unpainted_event());
+        }
         Ok(())
     }
 

@@ -17,7 +17,8 @@
  * during it (`GstVideoRegionOfInterestMeta`s of type `novelty-change`, from `changeoverlay`
  * upstream), and the units matched. With `location`, each message is also appended to a file
  * as a line of JSON. With `snapshot-dir`, each event leaves `ID.jpg`, the frame at its peak
- * with the regions outlined, written on a thread of its own.
+ * with the regions outlined, written on a thread of its own: unpainted, for it asks a
+ * `changeoverlay` upstream to keep what it paints over (`GstNoveltyUnpaintedMeta`).
  *
  * With `mqtt-broker` (`mqtt://HOST[:PORT]`), events are published as camera-system users
  * expect: `PREFIX/CAMERA/events` (JSON `{type, before, after}`), `PREFIX/CAMERA/snapshot` (the

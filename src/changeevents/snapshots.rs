@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MPL-2.0
-// changeevents' snapshot writer: a thread of its own converts, outlines, encodes and writes the
-// JPEGs, so that the streaming thread only copies the peak frame. Jobs queue up to a bound; a
+// changeevents' snapshot writer: a thread of its own unpaints (what changeoverlay painted over,
+// it kept on the frame), converts, outlines, encodes and writes the JPEGs, so that the
+// streaming thread only copies the peak frame. Jobs queue up to a bound; a
 // job that finds the queue full is dropped and counted, except an event's last (its `end`),
 // which waits for room: the file left for each event is its final peak.
 
@@ -15,6 +16,7 @@ use gst::glib;
 use super::mqtt::{Message, Sender};
 use crate::core::events::{Event, EventKind, Notice, NoticeKind, Rect, Times};
 use crate::core::snapshot::write_atomically;
+use crate::meta::UnpaintedMeta;
 use crate::video::RawVideo;
 
 /// Snapshots waiting to be written.
@@ -114,7 +116,9 @@ impl Drop for SnapshotWriter {
 }
 
 fn write(job: &Job, max_width: u32) -> Result<(), String> {
-    let mut image = job.video.rgb(job.buffer.as_ref(), max_width)?;
+    let unpainted = unpainted(job);
+    let buffer = unpainted.as_ref().unwrap_or(&job.buffer);
+    let mut image = job.video.rgb(buffer, max_width)?;
     image.outline(&job.regions, job.video.info.width());
     let jpeg = image.to_jpeg(crate::core::snapshot::JPEG_QUALITY)?;
     if let Some(path) = &job.path {
@@ -132,6 +136,28 @@ fn write(job: &Job, max_width: u32) -> Result<(), String> {
         });
     }
     Ok(())
+}
+
+/// The frame of `job` as it was before changeoverlay painted it, when changeoverlay kept what
+/// it painted over (`None`: the frame was not painted, or what was kept does not fit it, which
+/// is logged, and the snapshot is of the frame as it is).
+fn unpainted(job: &Job) -> Option<gst::Buffer> {
+    let meta = match UnpaintedMeta::read(&job.buffer) {
+        Ok(meta) => meta?,
+        Err(e) => {
+            gst::warning!(super::imp::CAT, "Snapshot of the painted frame: {e}");
+            return None;
+        }
+    };
+    let mut copy = job.buffer.copy();
+    let restored = job.video.unpaint(copy.make_mut(), &meta);
+    match restored {
+        Ok(()) => Some(copy),
+        Err(e) => {
+            gst::warning!(super::imp::CAT, "Snapshot of the painted frame: {e}");
+            None
+        }
+    }
 }
 
 /// The open event's peak frame, its regions, and the memory's picture of the place.

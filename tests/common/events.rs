@@ -98,13 +98,24 @@ pub fn buffer(k: u64, f: &Frame) -> gst::Buffer {
 /// Pushes `frames` through `changeevents props`, then end of stream; the `novelty-event`
 /// structures posted, in order.
 pub fn events(props: &str, frames: &[Frame]) -> Vec<gst::Structure> {
+    events_with(props, frames, |_, _| {})
+}
+
+/// As `events`, each buffer given to `edit` (with its frame's number) before it is pushed.
+pub fn events_with(
+    props: &str,
+    frames: &[Frame],
+    edit: impl Fn(u64, &mut gst::BufferRef),
+) -> Vec<gst::Structure> {
     super::init();
     let mut h = gst_check::Harness::new_parse(&format!("changeevents {props}"));
     let bus = gst::Bus::new();
     h.element().unwrap().set_bus(Some(&bus));
     h.set_src_caps_str("video/x-raw,format=RGB,width=64,height=48,framerate=10/1");
     for (k, f) in frames.iter().enumerate() {
-        let out = h.push_and_pull(buffer(k as u64, f)).unwrap();
+        let mut input = buffer(k as u64, f);
+        edit(k as u64, input.make_mut());
+        let out = h.push_and_pull(input).unwrap();
         assert_eq!(
             out.pts(),
             Some(gst::ClockTime::from_mseconds(k as u64 * FRAME_MS))
