@@ -20,8 +20,8 @@ use super::snapshots::{Job, Slot, SnapshotWriter, Snapshots};
 use crate::changeoverlay::ROI_TYPE;
 use crate::core::detector::Judgement;
 use crate::core::events::{
-    EventKind, EventSettings, EventTracker, Notice, NoticeKind, Observation, Rect,
-    TAMPER_CELL_FRACTION, TamperRule, TamperSettings, Times,
+    EventKind, EventSettings, Incidents, Notice, NoticeKind, Observation, Rect,
+    TAMPER_CELL_FRACTION, TamperSettings, Times,
 };
 use crate::core::pose::Pose;
 use crate::meta::{MetaError, PoseMeta, ReferenceMeta, ScoreMeta};
@@ -86,10 +86,8 @@ impl State {
 }
 
 struct State {
-    tracker: EventTracker,
-    /// Tamper events, and the rule that raises them.
-    tamper: EventTracker,
-    tamper_rule: TamperRule,
+    /// Change and tamper events.
+    incidents: Incidents,
     camera: String,
     journal: Option<(PathBuf, BufWriter<File>)>,
     video: Option<RawVideo>,
@@ -466,9 +464,7 @@ impl BaseTransformImpl for ChangeEvents {
             tamper: Slot::default(),
         });
         *self.state.lock().unwrap() = Some(State {
-            tracker: EventTracker::new(s.events),
-            tamper: EventTracker::of_kind(s.events, EventKind::Tamper),
-            tamper_rule: TamperRule::new(s.tamper),
+            incidents: Incidents::new(s.events, s.tamper),
             camera: s.camera,
             journal,
             video: None,
@@ -552,9 +548,7 @@ impl BaseTransformImpl for ChangeEvents {
         let times = self.times_of(buf);
         let mut guard = self.state.lock().unwrap();
         let state = guard.as_mut().ok_or(gst::FlowError::Flushing)?;
-        state.tracker.set_settings(events);
-        state.tamper.set_settings(events);
-        state.tamper_rule.set_settings(tamper);
+        state.incidents.set_settings(events, tamper);
         if let (Some(mqtt), Some(times)) = (state.mqtt.as_mut(), times.as_ref())
             && mqtt.clock.is_none()
         {
@@ -587,45 +581,28 @@ impl BaseTransformImpl for ChangeEvents {
                 return Ok(gst::FlowSuccess::Ok);
             }
         };
-        // A tampering: most of the view the memory knows changed at once, for a while. While
-        // it lasts, and while the view is not steady, no change event begins or goes on (the
-        // alarm then is the tampering's).
+        // A tampering is most of the view the memory knows changed at once: the share of the
+        // cells that rose, of a place explored.
         let share = if score.state == Judgement::Unexplored {
             0.0
         } else {
             score.share_above(TAMPER_CELL_FRACTION)
         };
-        let tampering = state.tamper_rule.observe(times.timestamp, share);
         let camera = &state.camera;
-        let tamper_notices = state.tamper.observe(
-            &Observation {
-                times,
-                alarm: tampering.tampered,
-                score: tampering.mean,
-                unit: score.unit,
-                pose,
-                regions: &[],
-                reference: false,
-            },
-            || self.new_id(camera),
-        );
         let observation = Observation {
             times,
-            alarm: score.alarm && !tampering.unsteady,
+            alarm: score.alarm,
             score: score.score,
             unit: score.unit,
             pose,
             regions: &regions,
             reference: reference.is_some(),
         };
-        let mut notices = if state.tamper.open().is_some() {
-            state.tracker.finish().into_iter().collect()
-        } else {
-            state.tracker.observe(&observation, || self.new_id(camera))
-        };
+        let notices = state
+            .incidents
+            .observe(&observation, share, || self.new_id(camera));
         // The ends first, with the peak of the event they end; then this frame, if it is the
         // peak of the event now open; then the new event's and the updates' snapshots.
-        notices.extend(tamper_notices);
         let (ends, rest): (Vec<&Notice>, Vec<&Notice>) =
             notices.iter().partition(|n| n.kind == NoticeKind::End);
         ends.iter().for_each(|n| snapshot(state, n));
@@ -663,10 +640,7 @@ fn keep_peak(
     regions: &[Rect],
     reference: &Option<std::sync::Arc<[u8]>>,
 ) {
-    let open = match kind {
-        EventKind::Change => state.tracker.open(),
-        EventKind::Tamper => state.tamper.open(),
-    };
+    let open = state.incidents.open(kind);
     if let (Some(snapshots), Some(open), true) =
         (state.snapshots.as_mut(), open, state.video.is_some())
     {
@@ -824,12 +798,7 @@ impl ChangeEvents {
         let Some(state) = guard.as_mut() else {
             return;
         };
-        let notices: Vec<Notice> = state
-            .tracker
-            .finish()
-            .into_iter()
-            .chain(state.tamper.finish())
-            .collect();
+        let notices = state.incidents.finish();
         if notices.is_empty() {
             return;
         }

@@ -381,6 +381,88 @@ impl EventTracker {
     }
 }
 
+/// Change events and tamper events of one camera, and the rule between them: a tampering
+/// (most of the view the memory knows changed at once, for a while) is an event of its own, and
+/// while it lasts, and while the view is not steady, no change event begins or goes on (the
+/// alarm then is the tampering's).
+#[derive(Debug, Default)]
+pub struct Incidents {
+    change: EventTracker,
+    tamper: EventTracker,
+    rule: TamperRule,
+}
+
+impl Incidents {
+    pub fn new(events: EventSettings, tamper: TamperSettings) -> Self {
+        Incidents {
+            change: EventTracker::of_kind(events, EventKind::Change),
+            tamper: EventTracker::of_kind(events, EventKind::Tamper),
+            rule: TamperRule::new(tamper),
+        }
+    }
+
+    pub fn set_settings(&mut self, events: EventSettings, tamper: TamperSettings) {
+        self.change.set_settings(events);
+        self.tamper.set_settings(events);
+        self.rule.set_settings(tamper);
+    }
+
+    /// The event of `kind` open, as it stands.
+    pub fn open(&self, kind: EventKind) -> Option<&Event> {
+        match kind {
+            EventKind::Change => self.change.open(),
+            EventKind::Tamper => self.tamper.open(),
+        }
+    }
+
+    /// Takes a frame, `changed_share` the share of its explored cells above
+    /// `TAMPER_CELL_FRACTION` of the threshold (0 for a frame of a place not explored);
+    /// `new_id` names the events that start at it. Returns the change event's notices, then
+    /// the tamper event's, each in order. A tamper event carries the mean share as its score,
+    /// and no regions or reference.
+    pub fn observe(
+        &mut self,
+        o: &Observation,
+        changed_share: f64,
+        mut new_id: impl FnMut() -> String,
+    ) -> Vec<Notice> {
+        let tampering = self.rule.observe(o.times.timestamp, changed_share);
+        let tamper_notices = self.tamper.observe(
+            &Observation {
+                alarm: tampering.tampered,
+                score: tampering.mean,
+                regions: &[],
+                reference: false,
+                ..*o
+            },
+            &mut new_id,
+        );
+        let mut notices: Vec<Notice> = if self.tamper.open().is_some() {
+            self.change.finish().into_iter().collect()
+        } else {
+            self.change.observe(
+                &Observation {
+                    alarm: o.alarm && !tampering.unsteady,
+                    ..*o
+                },
+                new_id,
+            )
+        };
+        notices.extend(tamper_notices);
+        notices
+    }
+
+    /// Ends what is open (end of stream, detection off): the change event's end, then the
+    /// tamper event's.
+    pub fn finish(&mut self) -> Vec<Notice> {
+        self.change
+            .finish()
+            .into_iter()
+            .chain(self.tamper.finish())
+            .collect()
+    }
+}
+
 impl Open {
     /// A frame in alarm joins the event.
     fn take(&mut self, o: &Observation) {
@@ -636,6 +718,82 @@ mod tests {
             e.peak_regions,
             vec![a],
             "the first frame's score is not beaten"
+        );
+    }
+
+    #[test]
+    fn a_tampering_is_its_own_event_and_holds_change_events_off() {
+        let mut incidents = Incidents::new(
+            EventSettings::default(),
+            TamperSettings {
+                share: 0.3,
+                window: 1000 * MS,
+            },
+        );
+        let region = [Rect {
+            x: 1,
+            y: 1,
+            width: 4,
+            height: 4,
+        }];
+        let mut ids = 0;
+        let mut notices = Vec::new();
+        // Ten frames a second, in alarm throughout: 3 s of an object (a tenth of the cells),
+        // then 5 s of a covered camera (every cell), then 5 s of the object again, then 1 s
+        // of nothing.
+        for k in 0..140u64 {
+            let share = if (30..80).contains(&k) { 1.0 } else { 0.1 };
+            let o = Observation {
+                times: at(k * 100),
+                alarm: k < 130,
+                score: 2.0,
+                unit: 0,
+                pose: None,
+                regions: &region,
+                reference: true,
+            };
+            for n in incidents.observe(&o, share, || {
+                ids += 1;
+                format!("e{ids}")
+            }) {
+                notices.push((n.kind, n.event.kind, n.event.id.clone(), k));
+                if n.event.kind == EventKind::Tamper {
+                    assert!(n.event.peak_regions.is_empty() && !n.event.peak_reference);
+                    assert!(n.event.peak_score > 0.3);
+                }
+            }
+            if incidents.open(EventKind::Tamper).is_some() {
+                assert!(incidents.open(EventKind::Change).is_none(), "frame {k}");
+            }
+        }
+        notices.extend(
+            incidents
+                .finish()
+                .into_iter()
+                .map(|n| (n.kind, n.event.kind, n.event.id, 140)),
+        );
+        let starts_and_ends: Vec<_> = notices
+            .iter()
+            .filter(|n| n.0 != NoticeKind::Update)
+            .map(|(n, kind, id, k)| (*n, *kind, id.as_str(), *k))
+            .collect();
+        use {EventKind::*, NoticeKind::*};
+        assert_eq!(
+            starts_and_ends,
+            [
+                (New, Change, "e1", 0),
+                // The covered camera's first frames are unsteady: the change event takes no
+                // more of them, and ends when the tampering's mean reaches the share (its
+                // third frame: (7 × 0.1 + 3 × 1) / 10 = 0.37).
+                (End, Change, "e1", 32),
+                (New, Tamper, "e2", 32),
+                // The mean falls under the share after frame 86, and the tamper event ends
+                // 2 s (end_after) later; until then the object's alarm is the tampering's,
+                // then it is a change event again.
+                (New, Change, "e3", 106),
+                (End, Tamper, "e2", 106),
+                (End, Change, "e3", 140),
+            ]
         );
     }
 }
