@@ -1096,6 +1096,20 @@ fn home_assistant() -> Option<std::path::PathBuf> {
 /// `mqtt_statestream` publishing every entity's state on `hastate/…`; killed when dropped.
 struct HomeAssistant(Child);
 
+/// What a user would set up in Home Assistant's UI to use the camera's switch and button: here
+/// run on a test's MQTT message, so that the test drives them through Home Assistant.
+const HA_AUTOMATIONS: &str = "automation:
+  - alias: detection off
+    trigger: {platform: mqtt, topic: test/detection, payload: 'off'}
+    action: {service: switch.turn_off, target: {entity_id: switch.door_detection}}
+  - alias: detection on
+    trigger: {platform: mqtt, topic: test/detection, payload: 'on'}
+    action: {service: switch.turn_on, target: {entity_id: switch.door_detection}}
+  - alias: take a snapshot
+    trigger: {platform: mqtt, topic: test/snapshot}
+    action: {service: button.press, target: {entity_id: button.door_take_snapshot}}
+";
+
 impl HomeAssistant {
     fn start(hass: &std::path::Path, dir: &std::path::Path, port: u16) -> HomeAssistant {
         std::fs::create_dir_all(dir.join(".storage")).unwrap();
@@ -1106,8 +1120,9 @@ impl HomeAssistant {
                 "homeassistant:\n  name: test\n  latitude: 0\n  longitude: 0\n  elevation: 0\n  \
                  unit_system: metric\n  time_zone: UTC\nhttp:\n  server_host: 127.0.0.1\n  \
                  server_port: {}\nmqtt_statestream:\n  base_topic: hastate\n  \
-                 publish_attributes: false\n",
-                free_port()
+                 publish_attributes: false\n{}",
+                free_port(),
+                HA_AUTOMATIONS
             ),
         )
         .unwrap();
@@ -1170,7 +1185,7 @@ fn a_real_home_assistant_finds_the_camera_and_sees_its_change() {
     // The camera, every default but discovery: its entities appear, each with a state.
     common::init();
     let mut h = gst_check::Harness::new_parse(&format!(
-        "changeevents camera=door mqtt-broker=mqtt://127.0.0.1:{port} discovery=true"
+        "changeevents name=events camera=door mqtt-broker=mqtt://127.0.0.1:{port} discovery=true"
     ));
     h.set_src_caps_str("video/x-raw,format=RGB,width=64,height=48,framerate=10/1");
     let state = |s: &Subscriber, entity: &str| -> Vec<String> {
@@ -1218,6 +1233,38 @@ fn a_real_home_assistant_finds_the_camera_and_sees_its_change() {
     sub.wait_for("the snapshot's image entity", |s| {
         !state(s, "image/door_snapshot").is_empty()
     });
+    // Home Assistant's switch turned off and on again: the element's detection follows, and
+    // Home Assistant sees the state it echoes.
+    let element = events_element(&h);
+    for (asked, on) in [("off", false), ("on", true)] {
+        publish_as_home_assistant(port, "test/detection", asked);
+        sub.wait_for(&format!("Home Assistant's switch {asked}"), |s| {
+            state(s, "switch/door_detection")
+                .last()
+                .is_some_and(|x| x == asked)
+                && s.on("novelty/door/detect/set")
+                    .last()
+                    .is_some_and(|r| r.payload.eq_ignore_ascii_case(asked.as_bytes()))
+        });
+        assert_eq!(element.property::<bool>("detect"), on);
+    }
+    // Its button pressed: the next frame's snapshot, and Home Assistant's image entity takes
+    // it.
+    let shots = sub.on("novelty/door/snapshot").len();
+    let images = state(&sub, "image/door_snapshot").len();
+    publish_as_home_assistant(port, "test/snapshot", "press");
+    sub.wait_for("the button pressed", |s| {
+        !s.on("novelty/door/snapshot/set").is_empty()
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    push(&mut h, 200, &[quiet()]);
+    sub.wait_for(
+        "the snapshot the button asked for, in the image entity",
+        |s| {
+            s.on("novelty/door/snapshot").len() > shots
+                && state(s, "image/door_snapshot").len() > images
+        },
+    );
     println!(
         "Home Assistant's states: change {:?}, peak score {:?}, snapshot {:?}, detection {:?}",
         state(&sub, "binary_sensor/door_change"),
