@@ -421,12 +421,22 @@ fn missing_location_and_files_are_resource_errors_naming_the_path() {
     assert!(err.matches(gst::ResourceError::NotFound), "{err:?}");
     assert!(message.contains(missing.to_str().unwrap()), "{message}");
 
-    // A directory cannot be read as a file.
+    // A directory cannot be read as a text file; found by `auto`, it is not a ROS 2 bag
+    // either without an .mcap file.
     let dir = pose_file("x.tum", "");
     let dir = dir.parent().unwrap();
-    let (err, message, _) = start_error(&[("location", dir.to_str().unwrap().to_value())]);
+    let (err, message, _) = start_error(&[
+        ("location", dir.to_str().unwrap().to_value()),
+        ("format", "tum".to_value()),
+    ]);
     assert!(err.matches(gst::ResourceError::OpenRead), "{err:?}");
     assert!(message.contains(dir.to_str().unwrap()), "{message}");
+    let (err, message, _) = start_error(&[("location", dir.to_str().unwrap().to_value())]);
+    assert!(err.matches(gst::ResourceError::NotFound), "{err:?}");
+    assert!(
+        message.contains(dir.to_str().unwrap()) && message.contains("without an .mcap file"),
+        "{message}"
+    );
 }
 
 #[test]
@@ -652,4 +662,263 @@ fn each_gap_is_warned_about_once() {
     );
     assert!(w[1].contains("5.000 s and 9.000 s"), "{}", w[1]);
     assert!(w[2].contains("outside the file's span"), "{}", w[2]);
+}
+
+// ROS 2 bags. tests/data/ros2/walk was written by rosbags, a ROS 2 bag library of its own
+// (tests/data/ros2/make_bag.py says how): a robot on a circle of 1 m at 0.5 rad/s, its camera
+// on /tf through map → odom → base_link → camera_optical (the last on /tf_static), and the same
+// poses on /camera/pose and /odom. The poses below are computed here as that script does.
+
+fn bag() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/ros2/walk")
+}
+
+type Rigid = ([f64; 3], [f64; 4]);
+
+fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    let ([x1, y1, z1, w1], [x2, y2, z2, w2]) = (a, b);
+    [
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+    ]
+}
+
+fn then(a: Rigid, b: Rigid) -> Rigid {
+    let v = qmul(
+        qmul(a.1, [b.0[0], b.0[1], b.0[2], 0.0]),
+        [-a.1[0], -a.1[1], -a.1[2], a.1[3]],
+    );
+    (
+        [a.0[0] + v[0], a.0[1] + v[1], a.0[2] + v[2]],
+        qmul(a.1, b.1),
+    )
+}
+
+fn yaw(deg: f64) -> [f64; 4] {
+    let h = deg.to_radians() / 2.0;
+    [0.0, 0.0, h.sin(), h.cos()]
+}
+
+const MAP_ODOM: Rigid = (
+    [2.0, 0.0, 0.0],
+    [0.0, 0.0, 0.258_819_045_102_520_74, 0.965_925_826_289_068_3],
+);
+const BASE_CAMERA: Rigid = ([0.2, 0.0, 0.4], [-0.5, 0.5, -0.5, 0.5]);
+
+fn odom_base(t: f64) -> Rigid {
+    let a = 0.5 * t;
+    ([a.cos(), a.sin(), 0.0], yaw(a.to_degrees() + 90.0))
+}
+
+/// Within 1 mm and 1e-3 of the quaternion (either sign): linear interpolation between 20 Hz
+/// samples on a 1 m circle is off by under 0.1 mm.
+fn assert_pose(h: &mut gst_check::Harness, t: f64, expected: Rigid) {
+    let p = pose_at(h, t).unwrap_or_else(|| panic!("a pose at {t} s"));
+    let got = ([p.x, p.y, p.z], [p.qx, p.qy, p.qz, p.qw]);
+    let position = (0..3).all(|k| (got.0[k] - expected.0[k]).abs() < 1e-3);
+    let dot: f64 = (0..4).map(|k| got.1[k] * expected.1[k]).sum();
+    assert!(
+        position && dot.abs() > 1.0 - 1e-6,
+        "at {t} s: {got:?}, expected {expected:?}"
+    );
+}
+
+#[test]
+fn a_ros2_bag_s_tf_chain_gives_the_camera_s_pose() {
+    let location = bag().to_str().unwrap().to_value();
+    // Three links: map → odom (2 Hz), odom → base_link (20 Hz), base_link → camera_optical
+    // (static); the stamps are epoch times, so the first becomes stream time 0.
+    let mut h = harness(&[
+        ("location", location.clone()),
+        ("frame", "camera_optical".to_value()),
+        ("parent", "map".to_value()),
+        ("time-base", "first-sample".to_value()),
+    ]);
+    for t in [0.0, 0.05, 1.234, 3.0, 4.71, 5.99] {
+        assert_pose(&mut h, t, then(then(MAP_ODOM, odom_base(t)), BASE_CAMERA));
+    }
+    // In the odometry's frame instead; and the robot's own frame, up to the root (map).
+    let mut h = harness(&[
+        ("location", location.clone()),
+        ("frame", "camera_optical".to_value()),
+        ("parent", "odom".to_value()),
+        ("time-base", "first-sample".to_value()),
+    ]);
+    assert_pose(&mut h, 2.5, then(odom_base(2.5), BASE_CAMERA));
+    let mut h = harness(&[
+        ("location", location),
+        ("format", "mcap".to_value()),
+        ("frame", "base_link".to_value()),
+        ("time-base", "first-sample".to_value()),
+    ]);
+    assert_pose(&mut h, 2.5, then(MAP_ODOM, odom_base(2.5)));
+}
+
+#[test]
+fn a_ros2_bag_s_pose_topics_are_read_at_their_headers_times() {
+    // The .mcap file itself, found by its magic.
+    let file = bag().join("walk.mcap");
+    let mut h = harness(&[
+        ("location", file.to_str().unwrap().to_value()),
+        ("topic", "/camera/pose".to_value()),
+        ("time-base", "first-sample".to_value()),
+    ]);
+    for t in [0.0, 0.7, 0.75, 5.0] {
+        assert_pose(&mut h, t, then(then(MAP_ODOM, odom_base(t)), BASE_CAMERA));
+    }
+    let mut h = harness(&[
+        ("location", file.to_str().unwrap().to_value()),
+        ("topic", "/odom".to_value()),
+        ("time-base", "first-sample".to_value()),
+    ]);
+    for t in [0.0, 2.02, 6.0] {
+        assert_pose(&mut h, t, odom_base(t));
+    }
+    assert!(pose_at(&mut h, 6.01).is_none(), "past the bag's last stamp");
+}
+
+/// A bag written by the mcap crate: `messages` (CDR bytes) on one channel of `schema`.
+fn mcap_bag(name: &str, topic: &str, schema: &str, messages: &[Vec<u8>]) -> PathBuf {
+    let path = pose_file(name, "");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(
+        std::fs::File::create(&path).unwrap(),
+    ))
+    .unwrap();
+    let schema_id = w.add_schema(schema, "ros2msg", b"").unwrap();
+    let channel = w
+        .add_channel(schema_id, topic, "cdr", &std::collections::BTreeMap::new())
+        .unwrap();
+    for (k, data) in messages.iter().enumerate() {
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: k as u32,
+            log_time: k as u64 * 100_000_000,
+            publish_time: k as u64 * 100_000_000,
+        };
+        w.write_to_known_channel(&header, data).unwrap();
+    }
+    w.finish().unwrap();
+    path
+}
+
+/// A geometry_msgs/msg/PoseStamped at `sec`, as ROS 2 encodes it: CDR, little-endian, frame
+/// "map", the position (x, 0, 0) and no rotation.
+fn pose_stamped(sec: i32, x: f64) -> Vec<u8> {
+    let mut m = vec![0, 1, 0, 0];
+    m.extend(sec.to_le_bytes());
+    m.extend(0u32.to_le_bytes());
+    m.extend(4u32.to_le_bytes());
+    m.extend(b"map\0");
+    // The doubles align to 8 counted from the end of the 4-byte encapsulation: the header's 16
+    // bytes leave them aligned.
+    for v in [x, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0] {
+        m.extend(f64::to_le_bytes(v));
+    }
+    m
+}
+
+#[test]
+fn bad_ros2_bags_are_refused_naming_the_topic_and_the_message() {
+    let location = bag().to_str().unwrap().to_value();
+    let refused = |props: &[(&str, glib::Value)]| {
+        let mut all = vec![("location", location.clone())];
+        all.extend(props.iter().cloned());
+        let (err, message, _) = start_error(&all);
+        assert!(err.matches(gst::StreamError::Format), "{err:?}: {message}");
+        message
+    };
+    let m = refused(&[]);
+    assert!(
+        m.contains("several pose topics") && m.contains("one of /camera/pose, /odom"),
+        "{m}"
+    );
+    let m = refused(&[("topic", "/nope".to_value())]);
+    assert!(
+        m.contains("no topic \"/nope\"") && m.contains("/camera/image (sensor_msgs/msg/Image)"),
+        "{m}"
+    );
+    let m = refused(&[("topic", "/camera/image".to_value())]);
+    assert!(
+        m.contains("sensor_msgs/msg/Image, not a type posesidecar reads"),
+        "{m}"
+    );
+    let m = refused(&[("topic", "/tf".to_value())]);
+    assert!(m.contains("set `frame`"), "{m}");
+    let m = refused(&[
+        ("frame", "camera_optical".to_value()),
+        ("parent", "earth".to_value()),
+    ]);
+    assert!(
+        m.contains("do not reach \"camera_optical\" from \"earth\"")
+            && m.contains("camera_optical → base_link → odom → map"),
+        "{m}"
+    );
+    let m = refused(&[("frame", "lens".to_value())]);
+    assert!(
+        m.contains("child frame \"lens\"") && m.contains("camera_optical"),
+        "{m}"
+    );
+
+    // A message cut short, and one that is not CDR: named by topic and number.
+    let mut cut = pose_stamped(3, 1.0);
+    cut.truncate(40);
+    let cut = mcap_bag(
+        "cut.mcap",
+        "/pose",
+        "geometry_msgs/msg/PoseStamped",
+        &[pose_stamped(1, 0.0), pose_stamped(2, 0.5), cut],
+    );
+    let (err, m, _) = start_error(&[("location", cut.to_str().unwrap().to_value())]);
+    assert!(err.matches(gst::StreamError::Format), "{err:?}");
+    assert!(
+        m.contains(cut.to_str().unwrap()) && m.contains("message 3 on /pose: it ends at byte 40"),
+        "{m}"
+    );
+    let mut xcdr2 = pose_stamped(1, 0.0);
+    xcdr2[1] = 7;
+    let other = mcap_bag(
+        "xcdr2.mcap",
+        "/pose",
+        "geometry_msgs/msg/PoseStamped",
+        &[xcdr2],
+    );
+    let (_, m, _) = start_error(&[("location", other.to_str().unwrap().to_value())]);
+    assert!(
+        m.contains("message 1 on /pose: its encapsulation is 0x0007"),
+        "{m}"
+    );
+    // The magic and nothing after it.
+    let broken = pose_file("broken.mcap", "");
+    std::fs::write(&broken, b"\x89MCAP0\r\n\x01\x02").unwrap();
+    let (_, m, _) = start_error(&[("location", broken.to_str().unwrap().to_value())]);
+    assert!(m.contains("not a readable MCAP file"), "{m}");
+    // A bag's properties on a text file.
+    let tum = pose_file("walk.tum", &walk_tum());
+    let (err, m, _) = start_error(&[
+        ("location", tum.to_str().unwrap().to_value()),
+        ("topic", "/odom".to_value()),
+    ]);
+    assert!(err.matches(gst::LibraryError::Settings), "{err:?}");
+    assert!(m.contains("`topic` is for ROS 2 bags"), "{m}");
+}
+
+#[test]
+fn a_bag_written_by_the_mcap_crate_is_read_as_ros_2_writes_it() {
+    // Encoded here as ROS 2 does, stamps 1 s apart: a track of three poses along x.
+    let bag = mcap_bag(
+        "three.mcap",
+        "/pose",
+        "geometry_msgs/msg/PoseStamped",
+        &[
+            pose_stamped(10, 0.0),
+            pose_stamped(11, 1.0),
+            pose_stamped(12, 4.0),
+        ],
+    );
+    let mut h = harness(&[("location", bag.to_str().unwrap().to_value())]);
+    let p = pose_at(&mut h, 11.5).unwrap();
+    assert!(close(p.x, 2.5) && close(p.qw, 1.0), "{p:?}");
+    assert!(pose_at(&mut h, 9.9).is_none());
 }

@@ -8,7 +8,8 @@ use gst_base::prelude::*;
 use gst_base::subclass::prelude::*;
 
 use super::{PoseSidecarFormat, PoseSidecarTimeBase};
-use crate::core::pose::{self, PoseAt, PoseError, PoseFormat, PoseTrack};
+use crate::core::pose::{self, PoseAt, PoseError, PoseFormat, PoseTrack, PoseWarning};
+use crate::core::ros2::{self, Selection};
 use crate::meta::PoseMeta;
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
@@ -34,6 +35,9 @@ struct Settings {
     time_offset: i64,
     time_base: PoseSidecarTimeBase,
     max_gap: u64,
+    topic: Option<String>,
+    frame: Option<String>,
+    parent: Option<String>,
 }
 
 impl Default for Settings {
@@ -45,6 +49,9 @@ impl Default for Settings {
             time_offset: DEFAULT_TIME_OFFSET,
             time_base: DEFAULT_TIME_BASE,
             max_gap: DEFAULT_MAX_GAP,
+            topic: None,
+            frame: None,
+            parent: None,
         }
     }
 }
@@ -69,9 +76,87 @@ impl PoseSidecar {
             return Err(gst::error_msg!(
                 gst::ResourceError::NotFound,
                 ("No pose file: set the `location` property to a TUM, CSV, EuRoC or KITTI \
-                     trajectory")
+                     trajectory, or a ROS 2 bag")
             ));
         };
+        let mut track = match bag_files(location, settings.format)? {
+            Some(files) => self.load_bag(location, &files, settings)?,
+            None => {
+                if let Some(p) = [
+                    ("topic", &settings.topic),
+                    ("frame", &settings.frame),
+                    ("parent", &settings.parent),
+                ]
+                .into_iter()
+                .find_map(|(name, v)| v.is_some().then_some(name))
+                {
+                    return Err(gst::error_msg!(
+                        gst::LibraryError::Settings,
+                        (
+                            "`{}` is for ROS 2 bags (format=mcap), and \"{}\" is not one: \
+                             unset it",
+                            p,
+                            location
+                        )
+                    ));
+                }
+                self.load_text(location, settings)?
+            }
+        };
+        if settings.time_base == PoseSidecarTimeBase::FirstSample {
+            track.rebase_to_first_sample();
+        }
+        gst::info!(
+            CAT,
+            imp = self,
+            "Loaded {} poses from {location}, {:.3} s to {:.3} s",
+            track.len(),
+            track.time(0),
+            track.time(track.len() - 1)
+        );
+        Ok(track)
+    }
+
+    /// The poses of a ROS 2 bag: its MCAP `files`.
+    fn load_bag(
+        &self,
+        location: &str,
+        files: &[std::path::PathBuf],
+        settings: &Settings,
+    ) -> Result<PoseTrack, gst::ErrorMessage> {
+        let readers = files
+            .iter()
+            .map(|f| {
+                std::fs::File::open(f)
+                    .map(std::io::BufReader::new)
+                    .map_err(|e| open_error(&f.to_string_lossy(), "ROS 2 bag", e))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let selection = Selection {
+            topic: settings.topic.clone(),
+            frame: settings.frame.clone(),
+            parent: settings.parent.clone(),
+        };
+        let (track, warnings) = ros2::parse_mcap(readers, &selection).map_err(|e| {
+            gst::error_msg!(
+                gst::StreamError::Format,
+                (
+                    "Cannot take poses from the ROS 2 bag \"{}\": {}",
+                    location,
+                    e.message
+                )
+            )
+        })?;
+        self.log_warnings(location, &warnings);
+        Ok(track)
+    }
+
+    /// The poses of a text file: TUM, CSV, EuRoC or KITTI.
+    fn load_text(
+        &self,
+        location: &str,
+        settings: &Settings,
+    ) -> Result<PoseTrack, gst::ErrorMessage> {
         let text = read_text(location, "Pose")?;
         let format = match settings.format {
             PoseSidecarFormat::Auto => PoseFormat::Auto,
@@ -79,6 +164,7 @@ impl PoseSidecar {
             PoseSidecarFormat::Csv => PoseFormat::Csv,
             PoseSidecarFormat::Euroc => PoseFormat::Euroc,
             PoseSidecarFormat::Kitti => PoseFormat::Kitti,
+            PoseSidecarFormat::Mcap => unreachable!("read as a bag"),
         };
         let malformed = |file: &str, what: &str, err: PoseError| {
             let place = match err.line {
@@ -110,9 +196,17 @@ impl PoseSidecar {
             }
             None => PoseTrack::parse(&text, format),
         };
-        let (mut track, warnings) = parsed.map_err(|e| malformed(location, "pose file", e))?;
+        let (track, warnings) = parsed.map_err(|e| malformed(location, "pose file", e))?;
+        self.log_warnings(location, &warnings);
+        Ok(track)
+    }
+
+    fn log_warnings(&self, location: &str, warnings: &[PoseWarning]) {
         for w in warnings.iter().take(MAX_LOGGED_WARNINGS) {
-            gst::warning!(CAT, imp = self, "{location}:{}: {}", w.line, w.message);
+            match w.line {
+                0 => gst::warning!(CAT, imp = self, "{location}: {}", w.message),
+                line => gst::warning!(CAT, imp = self, "{location}:{line}: {}", w.message),
+            }
         }
         if warnings.len() > MAX_LOGGED_WARNINGS {
             gst::warning!(
@@ -122,18 +216,64 @@ impl PoseSidecar {
                 warnings.len() - MAX_LOGGED_WARNINGS
             );
         }
-        if settings.time_base == PoseSidecarTimeBase::FirstSample {
-            track.rebase_to_first_sample();
+    }
+}
+
+/// The MCAP files of the ROS 2 bag at `location` (a rosbag2 directory, its `.mcap` files in
+/// name order, or an `.mcap` file), when it is one; `None` for a text file.
+fn bag_files(
+    location: &str,
+    format: PoseSidecarFormat,
+) -> Result<Option<Vec<std::path::PathBuf>>, gst::ErrorMessage> {
+    use std::io::Read;
+    let path = std::path::Path::new(location);
+    let bag_format = matches!(format, PoseSidecarFormat::Auto | PoseSidecarFormat::Mcap);
+    if path.is_dir() && bag_format {
+        let mut files: Vec<_> = std::fs::read_dir(path)
+            .map_err(|e| open_error(location, "ROS 2 bag", e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        files.sort();
+        if files.is_empty() {
+            return Err(gst::error_msg!(
+                gst::ResourceError::NotFound,
+                (
+                    "\"{}\" is a directory without an .mcap file: a ROS 2 bag recorded with \
+                     `ros2 bag record -s mcap` holds one",
+                    location
+                )
+            ));
         }
-        gst::info!(
-            CAT,
-            imp = self,
-            "Loaded {} poses from {location}, {:.3} s to {:.3} s",
-            track.len(),
-            track.time(0),
-            track.time(track.len() - 1)
-        );
-        Ok(track)
+        return Ok(Some(files));
+    }
+    if format == PoseSidecarFormat::Mcap {
+        return Ok(Some(vec![path.to_path_buf()]));
+    }
+    if format != PoseSidecarFormat::Auto {
+        return Ok(None);
+    }
+    // Auto: an MCAP file says so in its first bytes.
+    let mut magic = [0u8; 8];
+    let is_mcap = std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .is_ok_and(|()| magic == ros2::MCAP_MAGIC);
+    Ok(is_mcap.then(|| vec![path.to_path_buf()]))
+}
+
+/// An error opening `path` (`what`: "ROS 2 bag", …), naming it.
+fn open_error(path: &str, what: &str, err: std::io::Error) -> gst::ErrorMessage {
+    match err.kind() {
+        std::io::ErrorKind::NotFound => gst::error_msg!(
+            gst::ResourceError::NotFound,
+            ("{} \"{}\" does not exist", what, path),
+            ["{err}"]
+        ),
+        _ => gst::error_msg!(
+            gst::ResourceError::OpenRead,
+            ("Could not read {} \"{}\": {}", what, path, err),
+            ["{err:?}"]
+        ),
     }
 }
 
@@ -182,7 +322,29 @@ impl ObjectImpl for PoseSidecar {
                     .nick("Location")
                     .blurb(
                         "The pose file: a TUM RGB-D trajectory, a CSV with a header, EuRoC's \
-                         ground truth or KITTI's poses",
+                         ground truth, KITTI's poses, or a ROS 2 bag (an MCAP file or a rosbag2 \
+                         directory)",
+                    )
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecString::builder("topic")
+                    .nick("Topic")
+                    .blurb(
+                        "For a ROS 2 bag: the topic of the camera's pose (PoseStamped, \
+                         PoseWithCovarianceStamped, Odometry or /tf); unset, the bag's only one",
+                    )
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecString::builder("frame")
+                    .nick("Camera frame")
+                    .blurb("For /tf in a ROS 2 bag: the camera's frame id")
+                    .mutable_ready()
+                    .build(),
+                glib::ParamSpecString::builder("parent")
+                    .nick("Fixed frame")
+                    .blurb(
+                        "For /tf in a ROS 2 bag: the frame the camera's pose is given in (map, \
+                         odom); unset, the root of the camera's chain",
                     )
                     .mutable_ready()
                     .build(),
@@ -235,6 +397,24 @@ impl ObjectImpl for PoseSidecar {
             "time-offset" => settings.time_offset = value.get().expect("type checked upstream"),
             "time-base" => settings.time_base = value.get().expect("type checked upstream"),
             "max-gap" => settings.max_gap = value.get().expect("type checked upstream"),
+            "topic" => {
+                settings.topic = value
+                    .get::<Option<String>>()
+                    .expect("type checked upstream")
+                    .filter(|v| !v.is_empty())
+            }
+            "frame" => {
+                settings.frame = value
+                    .get::<Option<String>>()
+                    .expect("type checked upstream")
+                    .filter(|v| !v.is_empty())
+            }
+            "parent" => {
+                settings.parent = value
+                    .get::<Option<String>>()
+                    .expect("type checked upstream")
+                    .filter(|v| !v.is_empty())
+            }
             _ => unimplemented!(),
         }
         gst::info!(CAT, imp = self, "Set {} to {:?}", pspec.name(), value);
@@ -249,6 +429,9 @@ impl ObjectImpl for PoseSidecar {
             "time-offset" => settings.time_offset.to_value(),
             "time-base" => settings.time_base.to_value(),
             "max-gap" => settings.max_gap.to_value(),
+            "topic" => settings.topic.to_value(),
+            "frame" => settings.frame.to_value(),
+            "parent" => settings.parent.to_value(),
             _ => unimplemented!(),
         }
     }

@@ -6,7 +6,9 @@
  * file of timestamped poses: a SLAM system's trajectory (TUM RGB-D format, as ORB-SLAM
  * writes), a tracker's log or a robot's odometry (CSV), or a dataset's ground truth (EuRoC
  * MAV, times in nanoseconds: use `time-base=first-sample`; KITTI odometry, with its times file
- * in `times-location`). The pose at each buffer's stream time
+ * in `times-location`), or a ROS 2 bag (MCAP: `geometry_msgs/msg/PoseStamped`,
+ * `PoseWithCovarianceStamped`, `nav_msgs/msg/Odometry`, or `/tf` with the camera's `frame` and
+ * the fixed `parent`, its chain of transforms composed). The pose at each buffer's stream time
  * (plus `time-offset`) is interpolated linearly in position and by slerp in orientation
  * between the two samples around it; where those are further apart than `max-gap`, or the
  * buffer lies outside the file's span, no pose is attached.
@@ -53,6 +55,11 @@ pub enum PoseSidecarFormat {
         nick = "kitti"
     )]
     Kitti = 4,
+    #[enum_value(
+        name = "ROS 2 bag (MCAP): a pose topic, or /tf from parent to frame",
+        nick = "mcap"
+    )]
+    Mcap = 5,
 }
 
 /// How the file's timestamps map to the video's stream time.

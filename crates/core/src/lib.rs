@@ -15,6 +15,7 @@ pub mod memory;
 pub mod model;
 pub mod paint;
 pub mod pose;
+pub mod ros2;
 pub mod simd;
 pub mod snapshot;
 pub mod stream;

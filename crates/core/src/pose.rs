@@ -254,6 +254,30 @@ impl PoseTrack {
         Ok((builder.track, builder.warnings))
     }
 
+    /// A track of `samples` (time in seconds, pose), sorted by time: poses a bag's messages
+    /// gave, each already checked and of unit quaternion. Refused when there are none or a
+    /// time is beyond GStreamer's clock.
+    pub fn from_samples(mut samples: Vec<(f64, Pose)>) -> Result<PoseTrack, PoseError> {
+        if samples.is_empty() {
+            return Err(PoseError {
+                line: None,
+                message: "no poses".into(),
+            });
+        }
+        samples.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut builder = Builder::default();
+        for (k, (t, pose)) in samples.into_iter().enumerate() {
+            builder
+                .push(k + 1, t, pose.position, pose.orientation)
+                .map_err(|e| PoseError {
+                    line: None,
+                    message: e.message,
+                })?;
+        }
+        builder.track.finish();
+        Ok(builder.track)
+    }
+
     pub fn len(&self) -> usize {
         self.times.len()
     }
