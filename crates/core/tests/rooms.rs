@@ -472,11 +472,54 @@ fn as_kitti(tum: &str) -> (String, String) {
     (poses, times)
 }
 
+/// `tum`'s poses as a ROS 2 bag: geometry_msgs/msg/PoseStamped on /camera/pose, CDR as ROS 2
+/// encodes it (the header's stamp and a 4-byte frame id "map", then seven doubles), written
+/// by the mcap crate.
+fn as_mcap(tum: &str) -> Vec<u8> {
+    let mut out = std::io::Cursor::new(Vec::new());
+    let mut w = mcap::Writer::new(&mut out).unwrap();
+    let schema = w
+        .add_schema(novelty_core::ros2::POSE_STAMPED, "ros2msg", b"")
+        .unwrap();
+    let channel = w
+        .add_channel(schema, "/camera/pose", "cdr", &Default::default())
+        .unwrap();
+    for (k, line) in tum
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .enumerate()
+    {
+        let f: Vec<f64> = line
+            .split_whitespace()
+            .map(|v| v.parse().unwrap())
+            .collect();
+        let ns = (f[0] * 1e9).round() as u64;
+        let mut m = vec![0, 1, 0, 0];
+        m.extend(((ns / 1_000_000_000) as i32).to_le_bytes());
+        m.extend(((ns % 1_000_000_000) as u32).to_le_bytes());
+        m.extend(4u32.to_le_bytes());
+        m.extend(b"map\0");
+        for v in &f[1..8] {
+            m.extend(v.to_le_bytes());
+        }
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: k as u32,
+            log_time: ns,
+            publish_time: ns,
+        };
+        w.write_to_known_channel(&header, &m).unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    out.into_inner()
+}
+
 #[test]
-fn a_walk_posed_from_euroc_or_kitti_files_is_judged_as_from_its_tum_file() {
+fn a_walk_posed_from_euroc_kitti_or_ros2_files_is_judged_as_from_its_tum_file() {
     // One loop learnt, another calibrates, a third with the small panel detected: once with
-    // each pass's poses from its TUM sidecar, then from the same poses written as EuRoC and as
-    // KITTI.
+    // each pass's poses from its TUM sidecar, then from the same poses written as EuRoC, as
+    // KITTI and as a ROS 2 bag.
     let room = Room::new(42);
     let paths = [
         novelty_testkit::world::loop_path(FRAMES, 1.0, 0.7, 0.35, 0.1),
@@ -484,7 +527,7 @@ fn a_walk_posed_from_euroc_or_kitti_files_is_judged_as_from_its_tum_file() {
         novelty_testkit::world::loop_path(FRAMES, 0.8, 0.4, 0.3, 0.08),
     ];
     let mut outcomes = Vec::new();
-    for format in [PoseFormat::Tum, PoseFormat::Euroc, PoseFormat::Kitti] {
+    for format in ["tum", "euroc", "kitti", "mcap"] {
         let dir = scratch_dir();
         let memory = Trained {
             model: dir.join("model.gng"),
@@ -497,16 +540,23 @@ fn a_walk_posed_from_euroc_or_kitti_files_is_judged_as_from_its_tum_file() {
             // The sidecar the pass was posed from, written again in `format`.
             let tum = std::mem::take(&mut pass.tum);
             pass.poses = match format {
-                PoseFormat::Kitti => {
+                "kitti" => {
                     let (poses, times) = as_kitti(&tum);
                     let times = novelty_core::pose::parse_times(&times).unwrap();
                     PoseTrack::parse_kitti(&poses, &times).unwrap().0
                 }
+                "mcap" => {
+                    let bag = as_mcap(&tum);
+                    let selection = novelty_core::ros2::Selection::default();
+                    novelty_core::ros2::parse_mcap([&bag[..]], &selection)
+                        .unwrap()
+                        .0
+                }
                 _ => {
-                    let text = if format == PoseFormat::Euroc {
-                        as_euroc(&tum)
+                    let (text, format) = if format == "euroc" {
+                        (as_euroc(&tum), PoseFormat::Euroc)
                     } else {
-                        tum
+                        (tum, PoseFormat::Tum)
                     };
                     let track = PoseTrack::parse(&text, PoseFormat::Auto).unwrap().0;
                     assert_eq!(track, PoseTrack::parse(&text, format).unwrap().0);
@@ -528,7 +578,8 @@ fn a_walk_posed_from_euroc_or_kitti_files_is_judged_as_from_its_tum_file() {
                 a.assessment.as_ref().unwrap(),
                 b.assessment.as_ref().unwrap(),
             );
-            // KITTI's matrix, turned back into a quaternion, is the pose to rounding.
+            // KITTI's matrix, turned back into a quaternion, is the pose to rounding; so are
+            // a bag's stamps, split into seconds and nanoseconds.
             assert!(
                 (sa.score - sb.score).abs() <= 1e-6 * sa.score.abs().max(1.0),
                 "{format:?}, frame {i}: {} against {}",
