@@ -23,7 +23,12 @@ const TOPICS: [(&str, &str); 5] = [
 
 fn bag(data: &[u8]) -> Vec<u8> {
     let mut out = std::io::Cursor::new(Vec::new());
-    let mut w = mcap::Writer::new(&mut out).expect("a writer in memory");
+    // Uncompressed and unchunked: compressing each input would take most of the time.
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .use_chunks(false)
+        .create(&mut out)
+        .expect("a writer in memory");
     let channels: Vec<u16> = TOPICS
         .iter()
         .map(|(topic, schema)| {
@@ -85,7 +90,13 @@ fuzz_target!(|data: &[u8]| {
             frame: tf.then(|| "camera_optical".to_string()),
             parent: tf.then(|| "map".to_string()),
         };
-        check(ros2::parse_mcap([&bytes[..]], &selection));
+        check(ros2::parse_mcap(
+            [(&bytes[..], bytes.len() as u64)],
+            &selection,
+        ));
     }
-    check(ros2::parse_mcap([data], &Selection::default()));
+    check(ros2::parse_mcap(
+        [(data, data.len() as u64)],
+        &Selection::default(),
+    ));
 });

@@ -128,7 +128,8 @@ impl PoseSidecar {
             .iter()
             .map(|f| {
                 std::fs::File::open(f)
-                    .map(std::io::BufReader::new)
+                    .and_then(|file| Ok((file.metadata()?.len(), file)))
+                    .map(|(size, file)| (std::io::BufReader::new(file), size))
                     .map_err(|e| open_error(&f.to_string_lossy(), "ROS 2 bag", e))
             })
             .collect::<Result<Vec<_>, _>>()?;

@@ -372,19 +372,27 @@ struct Read {
     links: Vec<Link>,
 }
 
-/// Reads the camera's poses from a ROS 2 bag's MCAP files (a bag split in several is read file
-/// after file), streaming: a bag that also holds images is never in memory whole. Every topic
+/// The largest MCAP record read whatever a file's size: a record's length is the file's word,
+/// and a damaged one would otherwise be allocated before a byte of it is read. A chunk of
+/// messages compressed may hold more than its file; no ROS message comes near this.
+pub const MAX_RECORD: u64 = 256 << 20;
+
+/// Reads the camera's poses from a ROS 2 bag's MCAP files, each with its size in bytes (a bag
+/// split in several is read file after file), streaming: a bag that also holds images is never
+/// in memory whole. Every topic
 /// of a type that carries a pose is decoded as it passes, and the one asked for kept. Errors
 /// name the topic, the message (by its number on the topic, from 1) and what is wrong.
 pub fn parse_mcap<R: std::io::Read>(
-    files: impl IntoIterator<Item = R>,
+    files: impl IntoIterator<Item = (R, u64)>,
     selection: &Selection,
 ) -> Result<(PoseTrack, Vec<PoseWarning>), PoseError> {
     let mut topics: BTreeMap<String, String> = BTreeMap::new();
     let mut read: BTreeMap<String, Result<Read, PoseError>> = BTreeMap::new();
     let mut warnings = Vec::new();
-    for file in files {
-        for m in mcap::io::MessageReader::new(file) {
+    for (file, size) in files {
+        let limit = usize::try_from(size.max(MAX_RECORD)).unwrap_or(usize::MAX);
+        let options = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(limit);
+        for m in mcap::io::MessageReader::new_with_options(file, options) {
             let m = m.map_err(|e| error(format!("not a readable MCAP file: {e}")))?;
             let on = &m.channel.topic;
             let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
@@ -552,6 +560,19 @@ mod tests {
                 .zip(y)
                 .all(|(a, b)| (a - b).abs() < 1e-12)
         );
+    }
+
+    #[test]
+    fn a_record_longer_than_its_file_is_refused_before_it_is_allocated() {
+        // What the fuzzer found: a record saying it is 2⁴⁸ bytes long was allocated first.
+        let mut bag = MCAP_MAGIC.to_vec();
+        bag.push(0x03);
+        bag.extend((1u64 << 48).to_le_bytes());
+        bag.extend([0; 16]);
+        let e = parse_mcap([(&bag[..], bag.len() as u64)], &Selection::default())
+            .err()
+            .unwrap();
+        assert!(e.message.contains("not a readable MCAP file"), "{e}");
     }
 
     #[test]

@@ -548,7 +548,7 @@ fn a_walk_posed_from_euroc_kitti_or_ros2_files_is_judged_as_from_its_tum_file() 
                 "mcap" => {
                     let bag = as_mcap(&tum);
                     let selection = novelty_core::ros2::Selection::default();
-                    novelty_core::ros2::parse_mcap([&bag[..]], &selection)
+                    novelty_core::ros2::parse_mcap([(&bag[..], bag.len() as u64)], &selection)
                         .unwrap()
                         .0
                 }
