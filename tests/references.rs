@@ -204,6 +204,11 @@ fn an_event_s_snapshot_is_the_frame_unpainted_with_its_regions_outlined() {
         mean_diff(&snapshot, &camera),
         mean_diff(&snapshot, &painted),
     );
+    println!(
+        "inside the regions ({} pixels) the snapshot is {to_camera:.1} from the camera's frame, \
+         {to_painted:.1} from the painted one",
+        inside.len()
+    );
     assert!(
         mean_diff(&painted, &camera) > 30.0,
         "changeoverlay painted the regions"
