@@ -386,6 +386,20 @@ pub fn parse_mcap<R: std::io::Read>(
     files: impl IntoIterator<Item = (R, u64)>,
     selection: &Selection,
 ) -> Result<(PoseTrack, Vec<PoseWarning>), PoseError> {
+    // The mcap crate (0.26) can panic on a damaged file (an overflow in its reader, found by
+    // fuzzing): that is an error for the file, not a panic of ours.
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read_bag(files, selection)))
+        .unwrap_or_else(|_| {
+            Err(error(
+                "not a readable MCAP file: the MCAP reader failed on it (a damaged record)",
+            ))
+        })
+}
+
+fn read_bag<R: std::io::Read>(
+    files: impl IntoIterator<Item = (R, u64)>,
+    selection: &Selection,
+) -> Result<(PoseTrack, Vec<PoseWarning>), PoseError> {
     let mut topics: BTreeMap<String, String> = BTreeMap::new();
     let mut read: BTreeMap<String, Result<Read, PoseError>> = BTreeMap::new();
     let mut warnings = Vec::new();
@@ -569,6 +583,21 @@ mod tests {
         bag.push(0x03);
         bag.extend((1u64 << 48).to_le_bytes());
         bag.extend([0; 16]);
+        let e = parse_mcap([(&bag[..], bag.len() as u64)], &Selection::default())
+            .err()
+            .unwrap();
+        assert!(e.message.contains("not a readable MCAP file"), "{e}");
+    }
+
+    #[test]
+    fn a_file_the_mcap_reader_panics_on_is_an_error() {
+        // What the fuzzer found in the mcap crate: an overflow in its reader (a panic where
+        // overflow checks are on, as in this test's build).
+        let mut bag = vec![0u8; 105];
+        bag[..8].copy_from_slice(MCAP_MAGIC);
+        bag[17..21].copy_from_slice(&[6, 31, 31, 31]);
+        bag[58] = 1;
+        bag[96] = 44;
         let e = parse_mcap([(&bag[..], bag.len() as u64)], &Selection::default())
             .err()
             .unwrap();
