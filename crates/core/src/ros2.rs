@@ -593,7 +593,7 @@ mod tests {
     fn a_file_the_mcap_reader_panics_on_is_an_error() {
         // What the fuzzer found in the mcap crate: an overflow in its reader (a panic where
         // overflow checks are on, as in this test's build).
-        let mut bag = vec![0u8; 105];
+        let mut bag = [0u8; 105];
         bag[..8].copy_from_slice(MCAP_MAGIC);
         bag[17..21].copy_from_slice(&[6, 31, 31, 31]);
         bag[58] = 1;
