@@ -81,7 +81,26 @@ fn check(
     }
 }
 
+/// libFuzzer's panic hook aborts on any panic, caught or not; `parse_mcap` catches those of
+/// the mcap crate's reader (a known overflow in 0.26, plugin-docs/reliability.md), so those
+/// alone are let through to it, and every other still aborts.
+fn let_the_crate_s_panics_be_caught() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let fuzzer = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            let in_mcap = info
+                .location()
+                .is_some_and(|l| l.file().contains("/mcap-0."));
+            if !in_mcap {
+                fuzzer(info);
+            }
+        }));
+    });
+}
+
 fuzz_target!(|data: &[u8]| {
+    let_the_crate_s_panics_be_caught();
     let bytes = bag(data);
     for (topic, schema) in &TOPICS[..4] {
         let tf = *schema == ros2::TF_MESSAGE;

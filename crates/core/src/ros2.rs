@@ -386,27 +386,24 @@ pub fn parse_mcap<R: std::io::Read>(
     files: impl IntoIterator<Item = (R, u64)>,
     selection: &Selection,
 ) -> Result<(PoseTrack, Vec<PoseWarning>), PoseError> {
-    // The mcap crate (0.26) can panic on a damaged file (an overflow in its reader, found by
-    // fuzzing): that is an error for the file, not a panic of ours.
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read_bag(files, selection)))
-        .unwrap_or_else(|_| {
-            Err(error(
-                "not a readable MCAP file: the MCAP reader failed on it (a damaged record)",
-            ))
-        })
-}
-
-fn read_bag<R: std::io::Read>(
-    files: impl IntoIterator<Item = (R, u64)>,
-    selection: &Selection,
-) -> Result<(PoseTrack, Vec<PoseWarning>), PoseError> {
     let mut topics: BTreeMap<String, String> = BTreeMap::new();
     let mut read: BTreeMap<String, Result<Read, PoseError>> = BTreeMap::new();
     let mut warnings = Vec::new();
     for (file, size) in files {
         let limit = usize::try_from(size.max(MAX_RECORD)).unwrap_or(usize::MAX);
         let options = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(limit);
-        for m in mcap::io::MessageReader::new_with_options(file, options) {
+        let mut reader = mcap::io::MessageReader::new_with_options(file, options);
+        loop {
+            // The mcap crate (0.26) can panic on a damaged file (an overflow in its reader,
+            // found by fuzzing): an error for the file. Only its reader is guarded, so that a
+            // panic of ours is never hidden.
+            let next = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| reader.next()))
+                .map_err(|_| {
+                    error("not a readable MCAP file: the MCAP reader failed on a damaged record")
+                })?;
+            let Some(m) = next else {
+                break;
+            };
             let m = m.map_err(|e| error(format!("not a readable MCAP file: {e}")))?;
             let on = &m.channel.topic;
             let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
