@@ -273,10 +273,10 @@ impl BaseTransformImpl for ChangeOverlay {
             } else {
                 None
             };
-        let info = state.info.clone();
+        let frame = (state.info.width(), state.info.height(), state.info.format());
         drop(guard);
         if let Some(unpainted) = unpainted {
-            self.add_unpainted(buf, &info, unpainted);
+            self.add_unpainted(buf, frame, unpainted);
         }
 
         for reg in &changes.regions {
@@ -528,22 +528,46 @@ impl ChangeOverlay {
         Ok(unpainted)
     }
 
-    /// Puts `unpainted` on `buf`, after what an element upstream kept (undone last).
-    fn add_unpainted(&self, buf: &mut gst::BufferRef, info: &gst_video::VideoInfo, new: Unpainted) {
-        let mut unpainted = match UnpaintedMeta::read(buf) {
-            Ok(Some(before)) => before.unpainted,
-            Ok(None) => Unpainted::default(),
+    /// Puts `new` on `buf` (of `frame`: width, height, format), after what a changeoverlay
+    /// upstream kept of the same frame (undone last).
+    fn add_unpainted(
+        &self,
+        buf: &mut gst::BufferRef,
+        (width, height, format): (u32, u32, gst_video::VideoFormat),
+        new: Unpainted,
+    ) {
+        let format = format.to_str();
+        let unpainted = match UnpaintedMeta::read(buf) {
+            Ok(None) => new,
+            Ok(Some(mut before))
+                if (before.width, before.height, before.format.as_str())
+                    == (width, height, format.as_str()) =>
+            {
+                before.unpainted.areas.extend(new.areas);
+                before.unpainted.bytes.extend(new.bytes);
+                before.unpainted
+            }
+            Ok(Some(before)) => {
+                gst::warning!(
+                    CAT,
+                    imp = self,
+                    "Replacing the unpainted pixels of a {}×{} {} frame on a {width}×{height} \
+                     {format} one",
+                    before.width,
+                    before.height,
+                    before.format
+                );
+                new
+            }
             Err(e) => {
                 gst::warning!(CAT, imp = self, "Replacing a malformed meta: {e}");
-                Unpainted::default()
+                new
             }
         };
-        unpainted.areas.extend(new.areas);
-        unpainted.bytes.extend(new.bytes);
         let meta = UnpaintedMeta {
-            width: info.width(),
-            height: info.height(),
-            format: info.format().to_str().to_string(),
+            width,
+            height,
+            format: format.to_string(),
             unpainted,
         };
         if let Err(e) = meta.attach(buf) {

@@ -407,16 +407,18 @@ pub fn parse_mcap<R: std::io::Read>(
             let m = m.map_err(|e| error(format!("not a readable MCAP file: {e}")))?;
             let on = &m.channel.topic;
             let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
-            topics
-                .entry(on.clone())
-                .or_insert_with(|| schema.to_string());
+            // Keyed once a topic, not cloned per message: an image topic beside passes
+            // thousands.
+            if !topics.contains_key(on) {
+                topics.insert(on.clone(), schema.to_string());
+            }
             if !TYPES.contains(&schema) {
                 continue;
             }
-            let Ok(r) = read
-                .entry(on.clone())
-                .or_insert_with(|| Ok(Read::default()))
-            else {
+            if !read.contains_key(on) {
+                read.insert(on.clone(), Ok(Read::default()));
+            }
+            let Some(Ok(r)) = read.get_mut(on) else {
                 continue;
             };
             r.messages += 1;
