@@ -129,9 +129,18 @@ pub fn pool_threshold(scores: &mut [f32], stats: &UnitStats, rule: ThresholdRule
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Sample {
     /// A calibration walk's (`calibrate`).
-    Calibration,
+    Calibration = 0,
     /// The learning walk's own returns to places it had learnt (`learn`).
-    Revisits,
+    Revisits = 1,
+}
+
+/// Whether a sample's pools are all of it (`Memory::everything_of`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Everything {
+    /// No: each unit's neighbourhood is searched.
+    Not,
+    /// Yes, and this is every unit's threshold.
+    Threshold(Option<f64>),
 }
 
 impl Memory {
@@ -201,10 +210,8 @@ impl Memory {
         if !cached.is_nan() {
             return cached.is_finite().then_some(f64::from(cached));
         }
-        let (mut scores, stats) = self.pool(unit, Sample::Calibration);
-        let walk = pool_threshold(&mut scores, &stats, rule);
-        let (mut scores, stats) = self.pool(unit, Sample::Revisits);
-        let returns = pool_threshold(&mut scores, &stats, rule);
+        let walk = self.pooled_threshold(unit, Sample::Calibration, rule);
+        let returns = self.pooled_threshold(unit, Sample::Revisits, rule);
         let t = match (walk, returns) {
             (Some(w), Some(r)) if self.repeated_walk() => Some(w.max(r)),
             (Some(w), _) => Some(w),
@@ -231,10 +238,62 @@ impl Memory {
         r
     }
 
+    /// The threshold of `unit`'s pool of `sample` under `rule`.
+    fn pooled_threshold(
+        &mut self,
+        unit: usize,
+        sample: Sample,
+        rule: ThresholdRule,
+    ) -> Option<f64> {
+        let everything = match self.everything[sample as usize] {
+            Some(e) => e,
+            None => {
+                let e = self.everything_of(sample, rule);
+                self.everything[sample as usize] = Some(e);
+                e
+            }
+        };
+        match everything {
+            Everything::Threshold(t) => t,
+            Everything::Not => {
+                let (mut scores, stats) = self.pool(unit, sample);
+                pool_threshold(&mut scores, &stats, rule)
+            }
+        }
+    }
+
+    /// Whether every unit's pool of `sample` is all the memory holds of it, and then its
+    /// threshold: when the memory keeps fewer than `POOL_SCORES` of them, no neighbourhood
+    /// is enough, and the search for more (breadth first, then ever more units nearest in
+    /// pose) goes through every unit. At 100,000 units that took half a second for each
+    /// place met, the revisits of a model learnt without them being the usual case. Pooled
+    /// in the units' order: the false-alarm rate's quantile sorts the scores, so it is the
+    /// one of the search; the σ rule's sums may differ in their last bits.
+    fn everything_of(&self, sample: Sample, rule: ThresholdRule) -> Everything {
+        let pools = match sample {
+            Sample::Calibration => &self.calibration,
+            Sample::Revisits => &self.revisits,
+        };
+        let kept: usize = pools.iter().map(|c| c.scores.len()).sum();
+        let count: u64 = pools.iter().map(|c| c.stats.count).sum();
+        // The search stops at enough kept scores, or, keeping none, at enough counted.
+        if kept >= POOL_SCORES || (kept == 0 && count >= POOL_SCORES as u64) {
+            return Everything::Not;
+        }
+        let mut scores = Vec::with_capacity(kept);
+        let mut stats = UnitStats::default();
+        for c in pools {
+            scores.extend_from_slice(&c.scores);
+            stats.merge(&c.stats);
+        }
+        Everything::Threshold(pool_threshold(&mut scores, &stats, rule))
+    }
+
     /// Thresholds are pooled afresh when next asked for.
     pub(super) fn forget_thresholds(&mut self) {
         self.thresholds.fill(f32::NAN);
         self.repeated_walk = None;
+        self.everything = [None; 2];
     }
 
     fn sample(&self, unit: usize, sample: Sample) -> &UnitCalibration {

@@ -152,6 +152,9 @@ pub struct Memory {
     // Whether the calibration walk repeats the learning one (`threshold`), `None` until
     // asked for.
     repeated_walk: Option<bool>,
+    // Per sample (a calibration walk's, the revisits), the threshold when its pool is every
+    // score the memory holds (`calibration::Everything`), `None` until asked for.
+    everything: [Option<calibration::Everything>; 2],
     index: Option<PoseIndex>,
     // Units inserted since the index was built.
     unindexed: Vec<usize>,
@@ -213,6 +216,7 @@ impl Memory {
             touched,
             thresholds_rule: None,
             repeated_walk: None,
+            everything: [None; 2],
             index: None,
             unindexed: Vec::new(),
             stale_steps: 0,

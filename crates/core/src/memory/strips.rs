@@ -306,12 +306,16 @@ impl CachedUnit {
         let mut deltas = Vec::new();
         let mut sums = Vec::with_capacity(columns);
         starts.push(0u32);
+        // Each entry's mass, taken once: its exponential was a third of a unit's making.
+        let mut masses: Vec<(usize, f64)> = Vec::new();
         for strip in units.strips(unit) {
-            let total: f64 = strip.entries().map(|(_, f)| feature_mass(f)).sum();
+            masses.clear();
+            masses.extend(strip.entries().map(|(i, f)| (i, feature_mass(f))));
+            let total: f64 = masses.iter().map(|&(_, m)| m).sum();
             let mut sum = 0.0;
             if total > 0.0 {
-                for (i, f) in strip.entries() {
-                    let d = scale.delta(feature_mass(f) / total);
+                for &(i, mass) in &masses {
+                    let d = scale.delta(mass / total);
                     bins.push(i as u16);
                     deltas.push(d as f32);
                     sum += d;

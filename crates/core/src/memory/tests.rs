@@ -598,20 +598,18 @@ fn compact_units_score_as_dense_ones_within_the_quantisation() {
     );
 }
 
-#[test]
-fn thresholds_pool_the_neighbourhood_and_mean_the_rate_asked() {
-    // A chain of 200 units; the first 100 calibrated on scores 1 + Exp(0.1), the last 100 on
-    // 3 + Exp(0.3); ten scores a unit except the units 40–49 and 140–149, which have none.
+/// A chain of `n` units, a metre apart in x, uncalibrated.
+fn chain_memory(n: usize) -> Memory {
     let mut store = Units::new(1, 8);
-    for u in 0..200 {
+    for u in 0..n {
         let mut x = vec![0.0f32; 8 + POSE_DIMS];
         x[8] = u as f32;
         store.push(&x);
     }
-    let edges: Vec<crate::gng::Edge> = (0..199)
-        .map(|a| crate::gng::Edge {
-            a,
-            b: a + 1,
+    let edges: Vec<crate::gng::Edge> = (1..n as u32)
+        .map(|b| crate::gng::Edge {
+            a: b - 1,
+            b,
             age: 0,
         })
         .collect();
@@ -619,9 +617,9 @@ fn thresholds_pool_the_neighbourhood_and_mean_the_rate_asked() {
         store,
         GngParams::default(),
         UnitState {
-            errors: vec![0.0; 200],
-            habituation: vec![0.0; 200],
-            wins: vec![1; 200],
+            errors: vec![0.0; n],
+            habituation: vec![0.0; n],
+            wins: vec![1; n],
         },
         &edges,
         0,
@@ -631,7 +629,43 @@ fn thresholds_pool_the_neighbourhood_and_mean_the_rate_asked() {
         bins: 2,
         ..HistogramParams::default()
     };
-    let mut m = Memory::from_parts(hist, layout(), gng, Growth::Gng, Vec::new());
+    Memory::from_parts(hist, layout(), gng, Growth::Gng, Vec::new())
+}
+
+#[test]
+fn a_memory_of_fewer_scores_than_a_pool_pools_them_all_for_every_place() {
+    // 90 scores over the first 30 of 2,000 units, and no revisits: every place's pool is all
+    // 90, found without searching the memory for more.
+    let mut m = chain_memory(2000);
+    let mut rng = SplitMix(9);
+    let mut all = Vec::new();
+    for u in 0..30 {
+        for _ in 0..3 {
+            let s = 1.0 + (rng.next_u64() >> 40) as f64 / (1u64 << 24) as f64;
+            m.record(u, s);
+            all.push(s as f32);
+        }
+    }
+    let rule = ThresholdRule::FalseAlarmRate(0.05);
+    let want = tail_quantile(&mut all, 0.05).unwrap();
+    for unit in [0, 15, 29, 30, 1000, 1999] {
+        assert_eq!(m.threshold(unit, rule), Some(want), "unit {unit}");
+    }
+    // One score more still pools everything, and moves the threshold.
+    m.record(1500, 9.0);
+    all.push(9.0);
+    let want = tail_quantile(&mut all, 0.05).unwrap();
+    assert_eq!(m.threshold(3, rule), Some(want));
+    // Without any score, no threshold.
+    let mut empty = chain_memory(50);
+    assert_eq!(empty.threshold(7, rule), None);
+}
+
+#[test]
+fn thresholds_pool_the_neighbourhood_and_mean_the_rate_asked() {
+    // A chain of 200 units; the first 100 calibrated on scores 1 + Exp(0.1), the last 100 on
+    // 3 + Exp(0.3); ten scores a unit except the units 40–49 and 140–149, which have none.
+    let mut m = chain_memory(200);
     let mut rng = SplitMix(4);
     let mut exp = |scale: f64| {
         let u = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
