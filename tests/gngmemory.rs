@@ -483,6 +483,63 @@ fn a_model_learnt_with_other_bins_is_refused() {
 }
 
 #[test]
+fn changeoverlay_always_asks_gngmemory_for_every_frames_expected_counts() {
+    // Scored by cells, gngmemory makes the expected counts of changed frames only; a heat map
+    // of every frame gets them all, by asking upstream.
+    let dir = scratch_dir();
+    let (model, frames) = small_model(&dir);
+    let c = run_pass(
+        &frames,
+        None,
+        &format!("mode=calibrate model-location=\"{}\"", model.display()),
+    );
+    assert!(c.error.is_none(), "{:?}", c.error);
+    let painted = |overlay: &str| -> (usize, usize) {
+        let pipeline = common::launch(&format!(
+            "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
+             ! colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay {overlay} \
+             ! appsink name=sink sync=false",
+            model.display()
+        ));
+        let src = common::app_src(&pipeline, "src");
+        let sink = common::app_sink(&pipeline, "sink");
+        pipeline.set_state(gst::State::Playing).unwrap();
+        for (i, rgb) in frames.iter().enumerate() {
+            let mut buffer = gst::Buffer::from_slice(rgb.clone());
+            buffer
+                .get_mut()
+                .unwrap()
+                .set_pts(gst::ClockTime::from_nseconds((i as f64 / FPS * 1e9) as u64));
+            src.push_buffer(buffer).unwrap();
+        }
+        src.end_of_stream().unwrap();
+        let (mut changed, mut painted) = (0, 0);
+        let mut i = 0;
+        while let Ok(sample) = sink.pull_sample() {
+            let b = sample.buffer().unwrap();
+            let score = ScoreMeta::read(b).unwrap().unwrap();
+            changed += usize::from(score.changed);
+            painted += usize::from(*b.map_readable().unwrap() != frames[i][..]);
+            i += 1;
+        }
+        pipeline.set_state(gst::State::Null).unwrap();
+        assert_eq!(i, frames.len());
+        (changed, painted)
+    };
+    let (changed, painted_changed) = painted("mode=heatmap");
+    assert_eq!(
+        painted_changed, changed,
+        "only the changed frames are painted"
+    );
+    assert!(
+        changed < frames.len() / 4,
+        "{changed} of the calibration walk changed"
+    );
+    let (_, painted_always) = painted("mode=heatmap always=true");
+    assert_eq!(painted_always, frames.len(), "every frame is shaded");
+}
+
+#[test]
 fn detect_without_calibration_needs_a_threshold() {
     let dir = scratch_dir();
     let (model, frames) = small_model(&dir);
@@ -534,12 +591,28 @@ fn detect_without_calibration_needs_a_threshold() {
         );
     }
     // The defaults: twelve strips of five cells, scored by cells, each cell's match reported.
-    assert_eq!(s.expected.len(), 12 * 5 * 1000);
     assert_eq!(s.strips.len(), 12 * 5);
     assert_eq!(
         s.worst_strip().map(|k| f64::from(s.strips[k].score)),
         Some(s.score).map(|v| f64::from(v as f32))
     );
+    // The expected counts are made for the frames judged changed only, unless asked for.
+    for s in r.scores.iter().flatten() {
+        let want = if s.changed { 12 * 5 * 1000 } else { 0 };
+        assert_eq!(s.expected.len(), want, "changed: {}", s.changed);
+    }
+    assert!(!s.changed, "the calibration walk itself");
+    let r = run_pass(
+        &frames,
+        None,
+        &format!(
+            "mode=detect model-location=\"{}\" expected-always=true",
+            model.display()
+        ),
+    );
+    assert!(r.error.is_none(), "{:?}", r.error);
+    let s = r.scores[5].as_ref().unwrap();
+    assert_eq!(s.expected.len(), 12 * 5 * 1000);
     let total: f32 = s.expected.iter().sum();
     assert!(
         (total - (W * H) as f32).abs() < 1.0,

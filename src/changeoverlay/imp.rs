@@ -150,7 +150,7 @@ impl ObjectImpl for ChangeOverlay {
                     .build(),
                 glib::ParamSpecBoolean::builder("always")
                     .nick("Always")
-                    .blurb("Mark every frame, not only those gngmemory judged changed (for tuning)")
+                    .blurb("Mark every frame, not only those gngmemory judged changed (for tuning); asks gngmemory upstream for every frame's expected counts")
                     .default_value(DEFAULT_ALWAYS)
                     .mutable_playing()
                     .build(),
@@ -177,7 +177,16 @@ impl ObjectImpl for ChangeOverlay {
             "color" => s.color = value.get().expect("type checked upstream"),
             "alpha" => s.alpha = value.get().expect("type checked upstream"),
             "draw-boxes" => s.draw_boxes = value.get().expect("type checked upstream"),
-            "always" => s.always = value.get().expect("type checked upstream"),
+            "always" => {
+                let always = value.get().expect("type checked upstream");
+                if always != s.always {
+                    s.always = always;
+                    drop(s);
+                    self.ask_expected_counts(always);
+                    gst::info!(CAT, imp = self, "Set always to {always}");
+                    return;
+                }
+            }
             "persistence" => s.persistence = value.get().expect("type checked upstream"),
             _ => unimplemented!(),
         }
@@ -198,6 +207,17 @@ impl ObjectImpl for ChangeOverlay {
             "persistence" => s.persistence.to_value(),
             _ => unimplemented!(),
         }
+    }
+}
+
+impl ChangeOverlay {
+    /// Asks gngmemory upstream for the expected counts of every frame (`always`), or of the
+    /// changed ones only; before negotiation the caps ask again.
+    fn ask_expected_counts(&self, always: bool) {
+        let _ = self
+            .obj()
+            .sink_pad()
+            .push_event(crate::meta::expected_counts_event(always));
     }
 }
 
@@ -340,7 +360,8 @@ impl ChangeOverlay {
                 return None;
             }
         };
-        if !score.changed && !settings.always {
+        // Also a frame scored before gngmemory took the ask for every frame's counts.
+        if !score.changed && (!settings.always || score.expected.is_empty()) {
             return unchanged(state);
         }
         match HistogramMeta::read(buf) {
@@ -628,6 +649,11 @@ impl VideoFilterImpl for ChangeOverlay {
             warned_no_histogram: false,
             warned_strips: false,
         });
+        drop(guard);
+        // gngmemory makes the expected counts of changed frames only, unless asked.
+        if self.settings.lock().unwrap().always {
+            self.ask_expected_counts(true);
+        }
         Ok(())
     }
 }

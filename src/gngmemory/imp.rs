@@ -61,6 +61,8 @@ pub struct GngMemory {
     frames_learned: std::sync::atomic::AtomicU64,
     model_bytes: std::sync::atomic::AtomicU64,
     thumbnail_bytes: std::sync::atomic::AtomicU64,
+    // A changeoverlay downstream marks every frame (`novelty-expected-counts`).
+    expected_asked: std::sync::atomic::AtomicBool,
 }
 
 /// The element error of a model that cannot be opened: the core's message, in the domain a
@@ -538,6 +540,9 @@ impl BaseTransformImpl for GngMemory {
             _ => Ok(()),
         };
         *guard = None;
+        // A changeoverlay asks again when it is negotiated again.
+        self.expected_asked
+            .store(false, std::sync::atomic::Ordering::Relaxed);
         result
     }
 
@@ -564,8 +569,32 @@ impl BaseTransformImpl for GngMemory {
         self.parent_sink_event(event)
     }
 
+    fn src_event(&self, event: gst::Event) -> bool {
+        // Taken here: the counts are made here, and only one element makes them.
+        if let Some(always) = crate::meta::expected_counts_asked(&event) {
+            use std::sync::atomic::Ordering::Relaxed;
+            if self.expected_asked.swap(always, Relaxed) != always {
+                gst::debug!(
+                    CAT,
+                    imp = self,
+                    "Expected counts asked for {}",
+                    if always {
+                        "every frame"
+                    } else {
+                        "changed frames"
+                    }
+                );
+            }
+            return true;
+        }
+        self.parent_src_event(event)
+    }
+
     fn transform_ip(&self, buf: &mut gst::BufferRef) -> Result<gst::FlowSuccess, gst::FlowError> {
-        let s = FrameSettings::from(&*self.settings.lock().unwrap());
+        let mut s = FrameSettings::from(&*self.settings.lock().unwrap());
+        s.stream.expected_always |= self
+            .expected_asked
+            .load(std::sync::atomic::Ordering::Relaxed);
         let histogram = self.histogram_of(buf)?;
         let (pose_meta, pose_error) = match PoseMeta::read(buf) {
             Ok(p) => (p, None),

@@ -80,6 +80,7 @@ pub(super) struct Settings {
     pub(super) field_of_view: f64,
     pub(super) camera_axes: GngMemoryCameraAxes,
     pub(super) min_explored: f64,
+    pub(super) expected_always: bool,
 }
 
 impl Default for Settings {
@@ -108,6 +109,7 @@ impl Default for Settings {
             field_of_view: DEFAULT_FIELD_OF_VIEW,
             camera_axes: DEFAULT_CAMERA_AXES,
             min_explored: DEFAULT_MIN_EXPLORED,
+            expected_always: false,
         }
     }
 }
@@ -166,6 +168,7 @@ impl From<&Settings> for FrameSettings {
             checkpoint_interval: s.checkpoint_interval,
             seed: s.seed,
             thumbnails: s.thumbnails,
+            expected_always: s.expected_always,
         };
         FrameSettings {
             stream,
@@ -230,6 +233,7 @@ impl Settings {
             "field-of-view" => self.field_of_view = value.get().expect("type checked upstream"),
             "camera-axes" => self.camera_axes = value.get().expect("type checked upstream"),
             "min-explored" => self.min_explored = value.get().expect("type checked upstream"),
+            "expected-always" => self.expected_always = value.get().expect("type checked upstream"),
             _ => unimplemented!(),
         }
     }
@@ -268,6 +272,7 @@ impl Settings {
             "field-of-view" => self.field_of_view.to_value(),
             "camera-axes" => self.camera_axes.to_value(),
             "min-explored" => self.min_explored.to_value(),
+            "expected-always" => self.expected_always.to_value(),
             _ => return None,
         })
     }
@@ -494,6 +499,12 @@ pub(super) fn properties() -> &'static [glib::ParamSpec] {
             .blurb("Seed of a new model: the same frames and seed give the same model")
             .default_value(DEFAULT_SEED)
             .mutable_ready()
+            .build(),
+        glib::ParamSpecBoolean::builder("expected-always")
+            .nick("Expected counts always")
+            .blurb("Put the expected counts in the score meta of every frame scored, not only of those judged changed (changeoverlay always=true asks for them itself)")
+            .default_value(false)
+            .mutable_playing()
             .build(),
         glib::ParamSpecBoolean::builder("thumbnails")
             .nick("Thumbnails")

@@ -45,6 +45,31 @@ pub fn is_keep_unpainted_event(event: &gst::Event) -> bool {
     matches!(event.view(), gst::EventView::CustomUpstream(e)
         if e.structure().is_some_and(|s| s.name() == KEEP_UNPAINTED_EVENT_NAME))
 }
+/// The custom upstream event `changeoverlay` sends, with `always` (boolean), when its own
+/// `always` is set or unset: gngmemory then makes the expected counts of every frame it scores,
+/// not only of those judged changed.
+pub const EXPECTED_COUNTS_EVENT_NAME: &str = "novelty-expected-counts";
+
+/// The `novelty-expected-counts` event.
+pub fn expected_counts_event(always: bool) -> gst::Event {
+    gst::event::CustomUpstream::new(
+        gst::Structure::builder(EXPECTED_COUNTS_EVENT_NAME)
+            .field("always", always)
+            .build(),
+    )
+}
+
+/// What a `novelty-expected-counts` event asks (its `always`); `None` for another event.
+pub fn expected_counts_asked(event: &gst::Event) -> Option<bool> {
+    match event.view() {
+        gst::EventView::CustomUpstream(e) => e
+            .structure()
+            .filter(|s| s.name() == EXPECTED_COUNTS_EVENT_NAME)
+            .map(|s| s.get::<bool>("always").unwrap_or(false)),
+        _ => None,
+    }
+}
+
 /// The custom upstream event gngmemory sends to `colorhist normalize=memory`, with `gain`
 /// (double): the gain that brings the frames back to the light of the memory.
 pub const LIGHT_EVENT_NAME: &str = "novelty-light";

@@ -127,6 +127,7 @@ pub mod gngmemory {
             decision: DECISION,
             thumbnails: THUMBNAILS,
             checkpoint_interval: CHECKPOINT_INTERVAL,
+            expected_always: false,
         }
     }
 }

@@ -61,6 +61,10 @@ pub struct StreamSettings {
     pub thumbnails: bool,
     /// Save every this much stream time in the modes that write (ns; 0: never).
     pub checkpoint_interval: u64,
+    /// The expected counts are made for every frame scored, not only those judged changed
+    /// (which `changeoverlay` back-projects): for a heat map of every frame, or a reader of
+    /// the score meta's `expected`.
+    pub expected_always: bool,
 }
 
 /// What a frame did.
@@ -276,7 +280,7 @@ impl Stream {
             out.thumbnail_due = thumbnail_due;
             self.frames_learned += 1;
             self.dirty = true;
-        } else if let Some(a) = memory
+        } else if let Some(mut a) = memory
             .assess(input.counts, input.pixels, pose, s.scoring, light)
             .map_err(|error| StreamError::Frame {
                 action: "assess",
@@ -289,6 +293,10 @@ impl Stream {
                 .rule()
                 .and_then(|rule| memory.threshold(a.unit, rule));
             let d = self.detector.decide(mode, &a, calibrated, &s.decision);
+            // Before adapting moves the units they come from.
+            if d.changed || s.expected_always {
+                memory.fill_expected(input.counts, input.pixels, &mut a);
+            }
             if d.record {
                 memory.record(a.unit, a.score);
                 self.dirty = true;

@@ -288,9 +288,6 @@ impl Memory {
                 }
             }
         }
-        let mut expected = Vec::with_capacity(self.layout.hist_dims);
-        work.expectations(from, &strips, &frame, &mut expected);
-        debug_assert_eq!(expected.len(), self.layout.hist_dims);
         // What the nearby units saw of the frame; without a pose, nothing tells, and every
         // cell is judged.
         let mut coverage = Vec::with_capacity(cells);
@@ -318,13 +315,46 @@ impl Memory {
             .fold(0.0, f64::max);
         Ok(Assessment {
             unit: candidates[0],
-            expected,
+            // Made only where it is read (`fill_expected`): at 100 units and 60 cells, a
+            // third of a 64×48 frame's cost went to the 240 KB of them.
+            expected: Vec::new(),
             score,
             strips,
             light,
             explored: coverage::explored_share(&coverage),
             coverage,
         })
+    }
+
+    /// Fills `a.expected`, the counts the memory expected of the frame `counts` (of `pixels`)
+    /// that `a` assessed by strips, as the score meta carries them: each cell's best match,
+    /// relit as matched, holding the cell's pixels. The paper's scoring has them already.
+    /// To be called before the memory learns another frame, which may move the matched units.
+    pub fn fill_expected(&mut self, counts: &[u32], pixels: u64, a: &mut Assessment) {
+        if a.strips.is_empty() || !a.expected.is_empty() {
+            return;
+        }
+        let n = self.histogram.bins_per_strip();
+        let cells = counts.len() / n.max(1);
+        let scale = StripScale {
+            alpha: features::strip_smoothing(cells),
+            strip_pixels: pixels as f64 / cells as f64,
+            bins: n,
+        };
+        let from = RelitFrom {
+            units: self.gng.weights(),
+            scale: &scale,
+            bins_per_channel: self.histogram.bins as usize,
+        };
+        let each = counts
+            .chunks_exact(n)
+            .map(|cell| cell.iter().map(|&c| u64::from(c)).sum());
+        let mut expected = Vec::with_capacity(self.layout.hist_dims);
+        self.work
+            .matching
+            .expectations(from, &a.strips, each, &mut expected);
+        debug_assert_eq!(expected.len(), self.layout.hist_dims);
+        a.expected = expected;
     }
 
     /// Forgets the light of the frames assessed so far (after a seek, say).

@@ -124,10 +124,14 @@ fn strips_match_a_shifted_view_and_point_at_the_new_strip() {
     };
     // The camera turned by one strip: each strip finds its match one to the right.
     let turned = frame([1, 2, 3, 3]);
-    let a = m
+    let mut a = m
         .assess(&turned, 400, Some(&here), strips, LightMode::Off)
         .expect("a finite frame")
         .unwrap();
+    // The expected counts are made only when asked for.
+    assert!(a.expected.is_empty());
+    m.fill_expected(&turned, 400, &mut a);
+    assert_eq!(a.expected.len(), turned.len());
     let paper = m
         .assess(&turned, 400, Some(&here), Scoring::Paper, LightMode::Off)
         .expect("a finite frame")

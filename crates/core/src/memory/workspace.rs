@@ -144,16 +144,16 @@ impl MatchScratch {
     }
 
     /// Each strip's expectation into `expected`: its best match (relit when matched so),
-    /// holding the strip's pixels.
+    /// holding the strip's pixels (`pixels`, a strip's each).
     pub fn expectations(
         &mut self,
         from: RelitFrom<'_>,
         strips: &[StripMatch],
-        frame: &[FrameStrip],
+        pixels: impl IntoIterator<Item = u64>,
         expected: &mut Vec<f32>,
     ) {
         let (units, scale, bins) = (from.units, from.scale, from.bins_per_channel);
-        for (i, (m, f)) in strips.iter().zip(frame).enumerate() {
+        for (i, (m, f)) in strips.iter().zip(pixels).enumerate() {
             // The next cell's match comes into the caches while this one's is written.
             if let Some(next) = strips.get(i + 1) {
                 self.relit
@@ -169,7 +169,7 @@ impl MatchScratch {
             }
             self.relit
                 .get(units, m.unit, m.strip, step_of(m.light), bins, scale)
-                .push_expectation(f.pixels as f64, scale.bins, expected);
+                .push_expectation(f as f64, scale.bins, expected);
         }
     }
 
