@@ -174,6 +174,109 @@ impl Lanes {
         }
     }
 
+    /// `offer` of the divergences `SideBySide::kl` makes of `cross` and `sum` (each first
+    /// raised to 0 with `floor`): with AVX2 when the CPU has it, which compares the eight
+    /// lanes at once and offers only to those it betters, the same result.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn offer_cross(
+        &mut self,
+        side: &SideBySide,
+        at: usize,
+        cross: &[f32; SIDE_BY_SIDE],
+        sum: f64,
+        (unit, j, light): (u32, u32, f64),
+        only: bool,
+        floor: bool,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::level().avx2() {
+            // SAFETY: the level is AVX2 only when the CPU has it.
+            return unsafe {
+                self.offer_cross_avx2(side, at, cross, sum, (unit, j, light), only, floor)
+            };
+        }
+        let mut kl = side.kl(at, cross, sum);
+        if floor {
+            kl = kl.map(|kl| kl.max(0.0));
+        }
+        self.offer(at, kl, unit, j, light, only);
+    }
+
+    /// `offer_cross` with AVX2: the divergences made by the same operations in the same order
+    /// (convert, add, divide, subtract, never fused), compared with the lanes' scores at once;
+    /// the lanes they better, most often none, then take the match one by one.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    fn offer_cross_avx2(
+        &mut self,
+        side: &SideBySide,
+        at: usize,
+        cross: &[f32; SIDE_BY_SIDE],
+        sum: f64,
+        (unit, j, light): (u32, u32, f64),
+        only: bool,
+        floor: bool,
+    ) {
+        use std::arch::x86_64::*;
+        let (base, total) = (lanes(&side.base, at), lanes(&side.total, at));
+        let score = lanes(&self.score, at);
+        let added = _mm256_set1_pd(side.alpha * sum);
+        // SAFETY: each array holds SIDE_BY_SIDE = 8 values, read as two vectors of four f64
+        // or one of eight f32 (or u32).
+        let (kl, better) = unsafe {
+            let c = _mm256_loadu_ps(cross.as_ptr());
+            let halves = [
+                _mm256_cvtps_pd(_mm256_castps256_ps128(c)),
+                _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(c)),
+            ];
+            let mut kl = [0.0f64; SIDE_BY_SIDE];
+            let mut better = 0u32;
+            for (h, c) in halves.into_iter().enumerate() {
+                let o = 4 * h;
+                let mut k = _mm256_sub_pd(
+                    _mm256_loadu_pd(base.as_ptr().add(o)),
+                    _mm256_div_pd(
+                        _mm256_add_pd(c, added),
+                        _mm256_loadu_pd(total.as_ptr().add(o)),
+                    ),
+                );
+                if floor {
+                    // max(k, 0) as f64::max takes it, 0 for a NaN.
+                    k = _mm256_max_pd(k, _mm256_setzero_pd());
+                }
+                _mm256_storeu_pd(kl.as_mut_ptr().add(o), k);
+                let lt = _mm256_cmp_pd::<_CMP_LT_OQ>(k, _mm256_loadu_pd(score.as_ptr().add(o)));
+                better |= (_mm256_movemask_pd(lt) as u32) << o;
+            }
+            if only {
+                let units = _mm256_loadu_si256(lanes(&self.unit, at).as_ptr().cast());
+                let same = _mm256_cmpeq_epi32(units, _mm256_set1_epi32(unit as i32));
+                better &= _mm256_movemask_ps(_mm256_castsi256_ps(same)) as u32;
+            }
+            (kl, better)
+        };
+        let mut better = better & self.near_bits();
+        while better != 0 {
+            let i = better.trailing_zeros() as usize;
+            better &= better - 1;
+            self.score[at + i] = kl[i];
+            self.unit[at + i] = unit;
+            self.strip[at + i] = j;
+            self.light[at + i] = light;
+        }
+    }
+
+    /// `near` as a bit a lane.
+    #[inline(always)]
+    fn near_bits(&self) -> u32 {
+        self.near
+            .iter()
+            .enumerate()
+            .fold(0, |b, (i, &n)| b | (u32::from(n) << i))
+    }
+
     /// Back into `strips`.
     fn write(&self, side: &SideBySide, grid: &Grid, strips: &mut [StripMatch]) {
         for (k, m) in strips.iter_mut().enumerate() {
@@ -239,8 +342,8 @@ fn match_generic(
             let rows = grid.near_rows(row);
             let at = side.at(*rows.start(), c);
             cross_side_by_side(bins, deltas, side, at, rows, |at, cross| {
-                let kl = side.kl(at, cross, unit.sums[j]);
-                lanes.offer(at, kl, u as u32, j as u32, 1.0, false);
+                let found = (u as u32, j as u32, 1.0);
+                lanes.offer_cross(side, at, cross, unit.sums[j], found, false, false);
             });
         }
     }
@@ -290,8 +393,8 @@ pub(super) fn relit_side_by_side(
             let at = side.at(*rows.start(), c);
             let (bins, deltas) = (&strip.bins[..], &strip.deltas[..]);
             cross_side_by_side(bins, deltas, side, at, rows, |at, cross| {
-                let kl = side.kl(at, cross, strip.sum).map(|kl| kl.max(0.0));
-                lanes.offer(at, kl, unit as u32, j as u32, light, true);
+                let found = (unit as u32, j as u32, light);
+                lanes.offer_cross(side, at, cross, strip.sum, found, true, true);
             });
         }
     }
