@@ -269,6 +269,7 @@ impl Lanes {
     }
 
     /// `near` as a bit a lane.
+    #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     fn near_bits(&self) -> u32 {
         self.near
