@@ -229,6 +229,9 @@ pub struct Coverage {
     // cell, `SAMPLES`² a cell.
     tx: Vec<f32>,
     ty: Vec<f32>,
+    // Per sample, the columns and rows of a unit's grid where it counts as seen: those of its
+    // cell and the match's reach around it, [left, right) and [top, bottom), in the grid.
+    reach: Vec<[f32; 4]>,
     // The samples' columns and rows in the cell grid (continuous), per unit compared.
     seen: Vec<u8>,
 }
@@ -246,8 +249,21 @@ impl Coverage {
         let (th, tv) = geometry.half_tangents();
         self.tx.clear();
         self.ty.clear();
+        self.reach.clear();
+        let across = (grid.shift as f32 - UNMATCHED_STRIPS).max(0.0);
+        let down = (grid.vertical_shift as f32 - UNMATCHED_ROWS).max(0.0);
+        let (columns, rows) = (grid.columns as f32, grid.rows as f32);
         for r in 0..grid.rows {
             for c in 0..grid.columns {
+                let (cf, rf) = (c as f32, r as f32);
+                let reach = [
+                    (cf - across).max(0.0),
+                    (cf + 1.0 + across).min(columns),
+                    (rf - down).max(0.0),
+                    (rf + 1.0 + down).min(rows),
+                ];
+                self.reach
+                    .extend(std::iter::repeat_n(reach, SAMPLES * SAMPLES));
                 for j in 0..SAMPLES {
                     for i in 0..SAMPLES {
                         let x =
@@ -295,9 +311,6 @@ impl Coverage {
         let (cx, cy) = (grid.columns as f32 / 2.0, grid.rows as f32 / 2.0);
         let mut open = cells;
         self.seen.resize(per_cell * cells, 0);
-        let across = (grid.shift as f32 - UNMATCHED_STRIPS).max(0.0);
-        let down = (grid.vertical_shift as f32 - UNMATCHED_ROWS).max(0.0);
-        let (columns, rows) = (grid.columns as f32, grid.rows as f32);
         for features in units {
             let Some(unit) = View::of(features, layout) else {
                 continue;
@@ -316,24 +329,21 @@ impl Coverage {
             if m[2][2] < 2.0 * reach * reach - 1.0 {
                 continue;
             }
-            for (k, ((tx, ty), seen)) in self
+            for (((tx, ty), reach), seen) in self
                 .tx
                 .iter()
                 .zip(&self.ty)
+                .zip(&self.reach)
                 .zip(self.seen.iter_mut())
-                .enumerate()
             {
                 let z = m[2][0] * tx + m[2][1] * ty + m[2][2];
                 let x = m[0][0] * tx + m[0][1] * ty + m[0][2];
                 let y = m[1][0] * tx + m[1][1] * ty + m[1][2];
                 let (col, row) = (x / z * sx + cx, y / z * sy + cy);
-                let cell = k / per_cell;
-                let (c, r) = ((cell % grid.columns) as f32, (cell / grid.columns) as f32);
-                let within = z > 1e-6
-                    && col >= (c - across).max(0.0)
-                    && col < (c + 1.0 + across).min(columns)
-                    && row >= (r - down).max(0.0)
-                    && row < (r + 1.0 + down).min(rows);
+                let [left, right, top, bottom] = *reach;
+                // Without a branch, so that the samples go through in vectors.
+                let within =
+                    (z > 1e-6) & (col >= left) & (col < right) & (row >= top) & (row < bottom);
                 *seen = u8::from(within);
             }
             for (cell, share) in out.iter_mut().enumerate() {
