@@ -16,6 +16,7 @@
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use gst::prelude::*;
 use gstnovelty::core::backprojection::{BackProjector, Method, bin_excess, keep_changed_strips};
 use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use gstnovelty::core::frame::PixelFormat;
@@ -261,7 +262,31 @@ fn bench(c: &mut Criterion) {
     let out = keeping_h.push_and_pull(changed_buffer.clone()).unwrap();
     assert!(UnpaintedMeta::read(&out).unwrap().is_some());
 
+    // Every frame marked (`always=true`), the frame judged unchanged: the heat map greys every
+    // pixel, the overlay paints what its flagged bins make of the frame.
+    let always = |mode: &str| {
+        let h = harness();
+        let e = h.element().unwrap();
+        e.set_property_from_str("mode", mode);
+        e.set_property("always", true);
+        h
+    };
+    let (mut heat_h, mut overlay_always_h) = (always("heatmap"), always("overlay"));
+    let out = heat_h.push_and_pull(buffer.clone()).unwrap();
+    assert!(
+        *out.map_readable().unwrap() != unchanged.planes[0][..],
+        "the heat map shades an unchanged frame"
+    );
+
     let mut group = c.benchmark_group("changeoverlay-element");
+    group.bench_function(
+        "unchanged frame, mode=heatmap always=true (harness push and pull)",
+        |b| b.iter(|| heat_h.push_and_pull(buffer.clone()).unwrap()),
+    );
+    group.bench_function(
+        "unchanged frame, overlay always=true (harness push and pull)",
+        |b| b.iter(|| overlay_always_h.push_and_pull(buffer.clone()).unwrap()),
+    );
     group.bench_function("changed frame, overlay (harness push and pull)", |b| {
         b.iter(|| changed_h.push_and_pull(changed_buffer.clone()).unwrap())
     });

@@ -77,6 +77,8 @@ struct State {
     excess: Vec<f32>,
     // The heat map's level of each bin (reused from frame to frame).
     levels: Vec<u8>,
+    // The heat map's level of each pixel (reused from frame to frame).
+    greys: Vec<u16>,
     warned_no_score: bool,
     warned_no_histogram: bool,
     warned_strips: bool,
@@ -526,10 +528,10 @@ impl ChangeOverlay {
                 let level = &mut state.levels;
                 level.clear();
                 level.extend(state.excess.iter().map(|&e| heat_level(e)));
+                let greys = &mut state.greys;
+                projector.pixel_levels(level, w, h, greys);
                 paint(&mut target, &GREYS, 1.0, m, r, |i| {
-                    level
-                        .get(projector.global_bin(i, w, h))
-                        .map(|&g| usize::from(g))
+                    greys.get(i).map(|&g| usize::from(g))
                 })
             }
         };
@@ -645,6 +647,7 @@ impl VideoFilterImpl for ChangeOverlay {
             projector,
             excess: Vec::new(),
             levels: Vec::new(),
+            greys: Vec::new(),
             warned_no_score: false,
             warned_no_histogram: false,
             warned_strips: false,

@@ -243,6 +243,35 @@ impl BackProjector {
         cell * n + self.bins[i] as usize
     }
 
+    /// `levels[global_bin(i)]` for every pixel i of the last `bin_map` (of a frame `width`×
+    /// `height`), row after row, into `out`; `u16::MAX` where `levels` has no such bin. Made a
+    /// row at a time, each row's cells and each column's strip worked out once: by pixel,
+    /// `global_bin`'s divisions were most of what a heat map of every frame cost to paint.
+    pub fn pixel_levels(&self, levels: &[u8], width: usize, height: usize, out: &mut Vec<u16>) {
+        let n = self.params.bins_per_strip();
+        let columns = self.params.columns as usize;
+        out.clear();
+        if self.bins.len() < width * height {
+            out.resize(width * height, u16::MAX);
+            return;
+        }
+        out.reserve(width * height);
+        let strips: Vec<usize> = (0..width)
+            .map(|x| strip_of(x, width, self.params.columns) * n)
+            .collect();
+        for (y, row) in self.bins[..width * height]
+            .chunks_exact(width.max(1))
+            .enumerate()
+        {
+            let base = strip_of(y, height, self.params.rows) * columns * n;
+            out.extend(row.iter().zip(&strips).map(|(&bin, &strip)| {
+                levels
+                    .get(base + strip + usize::from(bin))
+                    .map_or(u16::MAX, |&g| u16::from(g))
+            }));
+        }
+    }
+
     /// Finds the changed regions of `frame`: pixels of bins whose excess is over `tau`, held
     /// for `persistence` consecutive frames, in 8-connected regions of at least `min_area`.
     /// Afterwards `is_changed(i)` tells whether pixel i belongs to a kept region.

@@ -169,6 +169,42 @@ fn regions_from_runs_are_those_of_a_flood_fill() {
 }
 
 #[test]
+fn pixel_levels_are_the_levels_of_each_pixels_global_bin() {
+    // Cells that do not divide the frame evenly, and a level table one bin short.
+    let params = HistogramParams {
+        columns: 7,
+        rows: 3,
+        ..params()
+    };
+    let mut bp = BackProjector::new(params).unwrap();
+    let rgb = scene(&[
+        ([5, 4, 15, 12], [250, 20, 20]),
+        ([22, 9, 37, 29], [20, 20, 250]),
+    ]);
+    let frame = Frame::new(
+        PixelFormat::Rgb,
+        W,
+        H,
+        &[&rgb],
+        &[W * 3],
+        YuvToRgb::default(),
+    )
+    .unwrap();
+    bp.bin_map(&frame);
+    let levels: Vec<u8> = (0..params.len() - 1).map(|b| (b * 7 % 256) as u8).collect();
+    let mut out = Vec::new();
+    bp.pixel_levels(&levels, W, H, &mut out);
+    assert_eq!(out.len(), W * H);
+    for (i, &g) in out.iter().enumerate() {
+        let want = levels
+            .get(bp.global_bin(i, W, H))
+            .map_or(u16::MAX, |&l| u16::from(l));
+        assert_eq!(g, want, "pixel {i}");
+    }
+    assert!(out.contains(&u16::MAX) || bp.global_bin(W * H - 1, W, H) < levels.len());
+}
+
+#[test]
 fn heat_levels_darken_with_the_excess() {
     assert_eq!(heat_level(-3.0), 255);
     assert_eq!(heat_level(0.0), 255);
