@@ -335,6 +335,16 @@ fn small_model(dir: &Path) -> (PathBuf, Vec<Vec<u8>>) {
     (model, frames)
 }
 
+/// Calibrates `model` on `frames`, at the defaults.
+fn calibrate(model: &Path, frames: &[Vec<u8>]) {
+    let c = run_pass(
+        frames,
+        None,
+        &format!("mode=calibrate model-location=\"{}\"", model.display()),
+    );
+    assert!(c.error.is_none(), "{:?}", c.error);
+}
+
 fn expect_error(r: &PassResult, domain: impl glib::error::ErrorDomain, needles: &[&str]) {
     let (err, message) = r.error.as_ref().expect("an error");
     assert!(err.matches(domain), "{err:?}: {message}");
@@ -488,42 +498,21 @@ fn changeoverlay_always_asks_gngmemory_for_every_frames_expected_counts() {
     // of every frame gets them all, by asking upstream.
     let dir = scratch_dir();
     let (model, frames) = small_model(&dir);
-    let c = run_pass(
-        &frames,
-        None,
-        &format!("mode=calibrate model-location=\"{}\"", model.display()),
-    );
-    assert!(c.error.is_none(), "{:?}", c.error);
+    calibrate(&model, &frames);
     let painted = |overlay: &str| -> (usize, usize) {
-        let pipeline = common::launch(&format!(
-            "appsrc name=src format=time caps=video/x-raw,format=RGB,width={W},height={H},framerate=10/1 \
-             ! colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay {overlay} \
-             ! appsink name=sink sync=false",
+        let elements = format!(
+            "colorhist ! gngmemory mode=detect model-location=\"{}\" ! changeoverlay {overlay}",
             model.display()
-        ));
-        let src = common::app_src(&pipeline, "src");
-        let sink = common::app_sink(&pipeline, "sink");
-        pipeline.set_state(gst::State::Playing).unwrap();
-        for (i, rgb) in frames.iter().enumerate() {
-            let mut buffer = gst::Buffer::from_slice(rgb.clone());
-            buffer
-                .get_mut()
-                .unwrap()
-                .set_pts(gst::ClockTime::from_nseconds((i as f64 / FPS * 1e9) as u64));
-            src.push_buffer(buffer).unwrap();
-        }
-        src.end_of_stream().unwrap();
-        let (mut changed, mut painted) = (0, 0);
-        let mut i = 0;
-        while let Ok(sample) = sink.pull_sample() {
-            let b = sample.buffer().unwrap();
-            let score = ScoreMeta::read(b).unwrap().unwrap();
-            changed += usize::from(score.changed);
-            painted += usize::from(*b.map_readable().unwrap() != frames[i][..]);
-            i += 1;
-        }
-        pipeline.set_state(gst::State::Null).unwrap();
-        assert_eq!(i, frames.len());
+        );
+        let out = common::run_frames_keeping(&frames, W, H, FPS, &elements, true);
+        assert_eq!(out.pixels.len(), frames.len());
+        let changed = out.changed().iter().filter(|&&c| c).count();
+        let painted = out
+            .pixels
+            .iter()
+            .zip(&frames)
+            .filter(|(o, f)| o != f)
+            .count();
         (changed, painted)
     };
     let (changed, painted_changed) = painted("mode=heatmap");
@@ -554,12 +543,7 @@ fn detect_without_calibration_needs_a_threshold() {
         &["no calibration", "mode=calibrate"],
     );
     // Calibrated, it starts with the automatic threshold.
-    let c = run_pass(
-        &frames,
-        None,
-        &format!("mode=calibrate model-location=\"{}\"", model.display()),
-    );
-    assert!(c.error.is_none(), "{:?}", c.error);
+    calibrate(&model, &frames);
     let r = run_pass(
         &frames,
         None,
@@ -726,12 +710,7 @@ fn a_calibration_without_scores_needs_calibrating_again_for_a_false_alarm_rate()
     // As a model of format 2 loads: per-unit statistics, no scores kept.
     let dir = scratch_dir();
     let (model, frames) = small_model(&dir);
-    let c = run_pass(
-        &frames,
-        None,
-        &format!("mode=calibrate model-location=\"{}\"", model.display()),
-    );
-    assert!(c.error.is_none(), "{:?}", c.error);
+    calibrate(&model, &frames);
     let m = gstnovelty::core::model::load(&model).unwrap();
     let stats_only = m
         .calibration()
