@@ -245,7 +245,7 @@ impl BackProjector {
 
     /// `levels[global_bin(i)]` for every pixel i of the last `bin_map` (of a frame `width`×
     /// `height`), row after row, into `out`; `u16::MAX` where `levels` has no such bin. Made a
-    /// row at a time, each row's cells and each column's strip worked out once: by pixel,
+    /// row at a time and a strip at a time, each row's cells worked out once: by pixel,
     /// `global_bin`'s divisions were most of what a heat map of every frame cost to paint.
     pub fn pixel_levels(&self, levels: &[u8], width: usize, height: usize, out: &mut Vec<u16>) {
         let n = self.params.bins_per_strip();
@@ -256,19 +256,20 @@ impl BackProjector {
             return;
         }
         out.reserve(width * height);
-        let strips: Vec<usize> = (0..width)
-            .map(|x| strip_of(x, width, self.params.columns) * n)
-            .collect();
         for (y, row) in self.bins[..width * height]
             .chunks_exact(width.max(1))
             .enumerate()
         {
-            let base = strip_of(y, height, self.params.rows) * columns * n;
-            out.extend(row.iter().zip(&strips).map(|(&bin, &strip)| {
-                levels
-                    .get(base + strip + usize::from(bin))
-                    .map_or(u16::MAX, |&g| u16::from(g))
-            }));
+            let base = strip_of(y, height, self.params.rows) * columns;
+            // The row strip by strip: the columns of strip k are those `strip_of` puts in it.
+            for k in 0..columns {
+                let cell = (base + k) * n;
+                out.extend(row[strip_columns(k, width, columns)].iter().map(|&bin| {
+                    levels
+                        .get(cell + usize::from(bin))
+                        .map_or(u16::MAX, |&g| u16::from(g))
+                }));
+            }
         }
     }
 

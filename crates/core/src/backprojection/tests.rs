@@ -191,7 +191,9 @@ fn pixel_levels_are_the_levels_of_each_pixels_global_bin() {
     )
     .unwrap();
     bp.bin_map(&frame);
-    let levels: Vec<u8> = (0..params.len() - 1).map(|b| (b * 7 % 256) as u8).collect();
+    // The table ends at the last pixel's bin, which then has no level.
+    let last = bp.global_bin(W * H - 1, W, H);
+    let levels: Vec<u8> = (0..last).map(|b| (b * 7 % 256) as u8).collect();
     let mut out = Vec::new();
     bp.pixel_levels(&levels, W, H, &mut out);
     assert_eq!(out.len(), W * H);
@@ -201,7 +203,8 @@ fn pixel_levels_are_the_levels_of_each_pixels_global_bin() {
             .map_or(u16::MAX, |&l| u16::from(l));
         assert_eq!(g, want, "pixel {i}");
     }
-    assert!(out.contains(&u16::MAX) || bp.global_bin(W * H - 1, W, H) < levels.len());
+    assert_eq!(out[W * H - 1], u16::MAX);
+    assert!(out.iter().filter(|&&g| g != u16::MAX).count() > W * H / 2);
 }
 
 #[test]

@@ -127,6 +127,9 @@ struct Lanes {
     /// Lanes from `at` on that are within the shift of the memory's strip (the first
     /// 2·shift + 1).
     near: [bool; SIDE_BY_SIDE],
+    /// `near` as a bit a lane, for the AVX2 offer.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    near_bits: u32,
 }
 
 impl Lanes {
@@ -137,7 +140,10 @@ impl Lanes {
             strip: vec![0; side.width],
             light: vec![1.0; side.width],
             near: std::array::from_fn(|i| i <= 2 * grid.shift),
+            near_bits: 0,
         };
+        lanes.near_bits =
+            (lanes.near.iter().enumerate()).fold(0, |b, (i, &n)| b | (u32::from(n) << i));
         for (k, m) in strips.iter().enumerate() {
             let at = side.lane(grid, k);
             lanes.score[at] = m.score;
@@ -257,7 +263,7 @@ impl Lanes {
             }
             (kl, better)
         };
-        let mut better = better & self.near_bits();
+        let mut better = better & self.near_bits;
         while better != 0 {
             let i = better.trailing_zeros() as usize;
             better &= better - 1;
@@ -266,16 +272,6 @@ impl Lanes {
             self.strip[at + i] = j;
             self.light[at + i] = light;
         }
-    }
-
-    /// `near` as a bit a lane.
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    fn near_bits(&self) -> u32 {
-        self.near
-            .iter()
-            .enumerate()
-            .fold(0, |b, (i, &n)| b | (u32::from(n) << i))
     }
 
     /// Back into `strips`.
