@@ -177,8 +177,7 @@ impl Memory {
         self.calibration
             .iter()
             .chain(&self.revisits)
-            .map(|c| c.stats.count)
-            .sum()
+            .fold(0u64, |n, c| n.saturating_add(c.stats.count))
     }
 
     /// Whether the calibration keeps scores (models of format 2 kept only their statistics,
@@ -275,7 +274,10 @@ impl Memory {
             Sample::Revisits => &self.revisits,
         };
         let kept: usize = pools.iter().map(|c| c.scores.len()).sum();
-        let count: u64 = pools.iter().map(|c| c.stats.count).sum();
+        // Counts saturate, as `UnitStats` does: a model file may hold any.
+        let count = pools
+            .iter()
+            .fold(0u64, |n, c| n.saturating_add(c.stats.count));
         // The search stops at enough kept scores, or, keeping none, at enough counted.
         if kept >= POOL_SCORES || (kept == 0 && count >= POOL_SCORES as u64) {
             return Everything::Not;

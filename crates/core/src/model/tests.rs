@@ -384,6 +384,13 @@ fn what_the_model_fuzzer_found_is_refused_or_saturates() {
         .expect("a finite frame");
     again.record(0, 0.5);
     assert_eq!(again.calibration()[0].stats.count, u64::MAX);
+    // Another unit's score on top: the counts summed over units saturate too (the fuzzer's
+    // second find), and the thresholds pool them.
+    again.record(1, 0.5);
+    assert_eq!(again.calibration_scores(), u64::MAX);
+    use crate::memory::calibration::ThresholdRule;
+    let _ = again.threshold(0, ThresholdRule::FalseAlarmRate(0.01));
+    let _ = again.threshold(1, ThresholdRule::Sigma(3.0));
 }
 
 #[test]
