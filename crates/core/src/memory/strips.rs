@@ -18,7 +18,7 @@ use std::collections::HashMap;
 
 use super::features::{Held, NonZero, feature_mass, normalise};
 use super::light::{light_of, relight_sparse};
-use super::units::Units;
+use super::units::{StripRef, Units};
 
 mod side;
 
@@ -93,6 +93,84 @@ pub fn strip_distribution(units: &Units, unit: usize, k: usize, out: &mut [f64])
     normalise(out, total);
 }
 
+/// What one strip's levels stand for, each worked out when first met in the strip: a strip's
+/// features are levels (0–255) of one step, which its entries share, so its masses take an
+/// exponential a level met rather than an entry, and its δ a logarithm. The values are those
+/// `feature_mass` and `StripScale::delta` give: only the repeats are saved. Making a unit's
+/// strips was most of the cost of a frame at a place not met for a while, and most of that
+/// was these two functions.
+#[derive(Clone, Debug, Default)]
+struct LevelMemo {
+    mass: Memo,
+    delta: Memo,
+    /// The strip being worked on; a level's value stands for it when stamped with it.
+    clock: u32,
+}
+
+impl LevelMemo {
+    /// A new strip (of a new step): the last strip's values are forgotten.
+    fn next_strip(&mut self) -> u32 {
+        self.clock = self.clock.wrapping_add(1);
+        if self.clock == 0 {
+            self.mass.at.fill(0);
+            self.delta.at.fill(0);
+            self.clock = 1;
+        }
+        self.clock
+    }
+
+    /// Works out the masses of `strip`'s levels, for a strip new to the memo; returns their
+    /// sum over its entries, in order. The values first, then the sum: a loop that may call
+    /// out to `exp_m1` keeps its sum in memory rather than in a register.
+    fn masses(&mut self, strip: &StripRef) -> f64 {
+        let clock = self.next_strip();
+        let step = strip.step();
+        for (_, l) in strip.levels() {
+            self.mass
+                .ensure(l, clock, || feature_mass(f32::from(l) * step));
+        }
+        let mass = &self.mass.value;
+        strip.levels().map(|(_, l)| mass[usize::from(l)]).sum()
+    }
+
+    /// After `masses` of the same strip, the δ of its levels for `scale`, their masses
+    /// shares of `total`.
+    fn deltas(&mut self, strip: &StripRef, total: f64, scale: &StripScale) -> &[f64; 256] {
+        for (_, l) in strip.levels() {
+            let m = self.mass.value[usize::from(l)];
+            self.delta.ensure(l, self.clock, || scale.delta(m / total));
+        }
+        &self.delta.value
+    }
+}
+
+/// One value by level, each stamped with the strip it was worked out for.
+#[derive(Clone, Debug)]
+struct Memo {
+    at: Box<[u32; 256]>,
+    value: Box<[f64; 256]>,
+}
+
+impl Default for Memo {
+    fn default() -> Self {
+        Memo {
+            at: Box::new([0; 256]),
+            value: Box::new([0.0; 256]),
+        }
+    }
+}
+
+impl Memo {
+    #[inline]
+    fn ensure(&mut self, level: u8, clock: u32, make: impl FnOnce() -> f64) {
+        let l = usize::from(level);
+        if self.at[l] != clock {
+            self.value[l] = make();
+            self.at[l] = clock;
+        }
+    }
+}
+
 /// Room to relight a strip sparse (`relight_sparse`): bins³ sums, zero between uses, the bins
 /// set in them, and the strip's distribution as (bin, share) pairs.
 #[derive(Clone, Debug, Default)]
@@ -100,6 +178,7 @@ pub struct RelightScratch {
     acc: Vec<f64>,
     touched: Vec<usize>,
     entries: Vec<(usize, f64)>,
+    memo: LevelMemo,
 }
 
 impl RelightScratch {
@@ -115,12 +194,11 @@ impl RelightScratch {
         n: usize,
     ) {
         self.entries.clear();
-        self.entries.extend(
-            units
-                .strip(unit, k)
-                .entries()
-                .map(|(i, f)| (i, feature_mass(f))),
-        );
+        let strip = units.strip(unit, k);
+        self.memo.masses(&strip);
+        let mass = &self.memo.mass.value;
+        self.entries
+            .extend(strip.levels().map(|(i, l)| (i, mass[usize::from(l)])));
         let total: f64 = self.entries.iter().map(|e| e.1).sum();
         if total > 0.0 {
             self.entries.iter_mut().for_each(|e| e.1 /= total);
@@ -299,27 +377,22 @@ struct CachedUnit {
 }
 
 impl CachedUnit {
-    fn new(units: &Units, unit: usize, scale: &StripScale) -> Self {
+    fn new(units: &Units, unit: usize, scale: &StripScale, memo: &mut LevelMemo) -> Self {
         let columns = units.columns();
         let mut starts = Vec::with_capacity(columns + 1);
         let mut bins = Vec::new();
         let mut deltas = Vec::new();
         let mut sums = Vec::with_capacity(columns);
         starts.push(0u32);
-        // Each entry's mass, taken once: its exponential was a third of a unit's making.
-        let mut masses: Vec<(usize, f64)> = Vec::new();
         for strip in units.strips(unit) {
-            masses.clear();
-            masses.extend(strip.entries().map(|(i, f)| (i, feature_mass(f))));
-            let total: f64 = masses.iter().map(|&(_, m)| m).sum();
+            let total = memo.masses(&strip);
             let mut sum = 0.0;
             if total > 0.0 {
-                for &(i, mass) in &masses {
-                    let d = scale.delta(mass / total);
-                    bins.push(i as u16);
-                    deltas.push(d as f32);
-                    sum += d;
-                }
+                let delta = memo.deltas(&strip, total, scale);
+                let of = |l: u8| delta[usize::from(l)];
+                bins.extend(strip.levels().map(|(i, _)| i as u16));
+                deltas.extend(strip.levels().map(|(_, l)| of(l) as f32));
+                sum = strip.levels().map(|(_, l)| of(l)).fold(0.0, |s, d| s + d);
             } else {
                 // An empty strip stands for the uniform distribution.
                 let d = scale.delta(1.0 / scale.bins as f64);
@@ -359,6 +432,7 @@ pub struct StripCache {
     units: Vec<Option<Box<CachedUnit>>>,
     filled: usize,
     clock: u64,
+    memo: LevelMemo,
 }
 
 /// Units whose strips the cache keeps at most (a few megabytes at 12 strips of 10³ bins).
@@ -380,7 +454,7 @@ impl StripCache {
             match &mut self.units[u] {
                 Some(c) => c.used = self.clock,
                 slot => {
-                    let mut c = CachedUnit::new(units, u, scale);
+                    let mut c = CachedUnit::new(units, u, scale, &mut self.memo);
                     c.used = self.clock;
                     *slot = Some(Box::new(c));
                     self.filled += 1;

@@ -80,6 +80,20 @@ impl<'a> StripRef<'a> {
         self.levels.is_empty()
     }
 
+    /// The strip's step: an entry's feature is its level times it.
+    pub fn step(&self) -> f32 {
+        self.step
+    }
+
+    /// The stored bins and their levels, in increasing bin order (`entries` with the levels
+    /// as stored).
+    pub fn levels(&self) -> impl Iterator<Item = (usize, u8)> + use<'a> {
+        self.bins
+            .chunks_exact(2)
+            .zip(self.levels)
+            .map(|(b, &l)| (usize::from(u16::from_le_bytes([b[0], b[1]])), l))
+    }
+
     /// The stored bins and their features, in increasing bin order.
     pub fn entries(&self) -> impl Iterator<Item = (usize, f32)> + 'a {
         let step = self.step;

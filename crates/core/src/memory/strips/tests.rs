@@ -244,3 +244,79 @@ fn a_strips_expectation_is_its_distribution_times_its_pixels_relit() {
         }
     }
 }
+
+#[test]
+fn a_units_strips_are_made_from_its_levels_as_from_its_features() {
+    // Three units of four strips of 27 bins: strips whose entries share levels, the same
+    // histogram at two scales (the same levels of different steps), and an empty strip. What
+    // the level memo gives must be, bit for bit, what `feature_mass` and `delta` give entry by
+    // entry, whichever strips and units came before.
+    let strip = |s: u32, n: u32| -> Vec<u32> {
+        (0..27)
+            .map(|i| if i % 2 == 0 { s * (1 + i % n) } else { 0 })
+            .collect()
+    };
+    let views = [
+        [strip(40, 3), strip(400, 3), strip(7, 5), vec![0; 27]],
+        [strip(400, 3), strip(40, 3), vec![0; 27], strip(9, 13)],
+        [strip(1, 27), strip(3, 2), strip(40, 3), strip(40, 3)],
+    ];
+    let mut units = Units::new(4, 27);
+    let mut x = vec![0.0f32; 4 * 27 + POSE_DIMS];
+    for view in &views {
+        for (k, s) in view.iter().enumerate() {
+            let pixels = s.iter().map(|&c| u64::from(c)).sum::<u64>().max(1);
+            histogram_features(s, pixels, &mut x[k * 27..(k + 1) * 27]);
+        }
+        units.push(&x);
+    }
+    let scale = StripScale {
+        alpha: 0.5,
+        strip_pixels: 300.0,
+        bins: 27,
+    };
+    let mut memo = LevelMemo::default();
+    for unit in [0, 1, 2, 0] {
+        let made = CachedUnit::new(&units, unit, &scale, &mut memo);
+        for k in 0..4 {
+            let masses: Vec<(usize, f64)> = units
+                .strip(unit, k)
+                .entries()
+                .map(|(i, f)| (i, feature_mass(f)))
+                .collect();
+            let total: f64 = masses.iter().map(|m| m.1).sum();
+            let (a, b) = (made.starts[k] as usize, made.starts[k + 1] as usize);
+            if total > 0.0 {
+                let want: Vec<f64> = masses.iter().map(|m| scale.delta(m.1 / total)).collect();
+                let bins: Vec<u16> = masses.iter().map(|m| m.0 as u16).collect();
+                assert_eq!(made.bins[a..b], bins[..], "unit {unit} strip {k}");
+                let got: Vec<u32> = made.deltas[a..b].iter().map(|d| d.to_bits()).collect();
+                let want_bits: Vec<u32> = want.iter().map(|&d| (d as f32).to_bits()).collect();
+                assert_eq!(got, want_bits, "unit {unit} strip {k}");
+                let sum = want.iter().fold(0.0, |s, d| s + d);
+                assert_eq!(
+                    made.sums[k].to_bits(),
+                    sum.to_bits(),
+                    "unit {unit} strip {k}"
+                );
+            } else {
+                assert_eq!(
+                    b - a,
+                    27,
+                    "an empty strip is uniform: unit {unit} strip {k}"
+                );
+            }
+        }
+    }
+    // Levels repeat within a strip: the memo saves something.
+    let strip = units.strip(0, 0);
+    let mut levels: Vec<u8> = strip.levels().map(|(_, l)| l).collect();
+    let entries = levels.len();
+    levels.sort_unstable();
+    levels.dedup();
+    assert!(
+        levels.len() < entries,
+        "{} levels of {entries}",
+        levels.len()
+    );
+}
