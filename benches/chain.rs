@@ -24,6 +24,10 @@
 //   the chain costs the decoder (the caches it takes), but on a shared host it is within noise
 //   of the chain's whole cost.
 //
+// A last table splits README's other paths at 1080p the same way: `changeoverlay
+// always=true`, `mode=heatmap always=true`, and the chain on RGB after `videoconvert` (timed
+// from the converter's output, so that the rest is decode + convert).
+//
 //     cargo bench --bench chain
 
 use std::path::{Path, PathBuf};
@@ -258,13 +262,13 @@ impl Split {
     }
 }
 
-/// Runs `description` (whose decoder is named `dec` and sink `sink`, with no queue between,
-/// so that demuxing, decoding and the chain run in one streaming thread) and times that
-/// thread's CPU at two points of every frame: when the decoder pushes it and when it reaches
-/// the sink. The chain's time is the sum of the spans between the two; the whole, the sum of
-/// the spans between frames reaching the sink. The first `skip` frames (the decoder's and the
-/// memory's start) are left out.
-fn split(description: &str, skip: u32) -> Split {
+/// Runs `description` (whose sink is named `sink`, with no queue from the decoder on, so that
+/// demuxing, decoding and the chain run in one streaming thread) and times that thread's CPU at
+/// two points of every frame: when element `from` (the decoder, or the converter after it)
+/// pushes it and when it reaches the sink. The chain's time is the sum of the spans between
+/// the two; the whole, the sum of the spans between frames reaching the sink. The first `skip`
+/// frames (the decoder's and the memory's start) are left out.
+fn split(description: &str, from: &str, skip: u32) -> Split {
     use std::sync::{Arc, Mutex};
     let pipeline = parse(description);
     // (the thread's time at the last push, the thread's and the process's at the last
@@ -278,7 +282,7 @@ fn split(description: &str, skip: u32) -> Split {
             .unwrap()
     };
     let pushed = state.clone();
-    pad("dec", "src").add_probe(gst::PadProbeType::BUFFER, move |_, _| {
+    pad(from, "src").add_probe(gst::PadProbeType::BUFFER, move |_, _| {
         pushed.lock().unwrap().0 = Some(cpu_clock(libc::CLOCK_THREAD_CPUTIME_ID));
         gst::PadProbeReturn::Ok
     });
@@ -328,6 +332,7 @@ fn bench(c: &mut Criterion) {
         }
     }
     let mut summary = Vec::new();
+    let mut paths_summary = Vec::new();
     let mut group = c.benchmark_group("chain");
     group.sample_size(10);
     group.measurement_time(Duration::from_secs(8));
@@ -380,7 +385,7 @@ fn bench(c: &mut Criterion) {
         let mut splits = [Split::default(); 2];
         for _ in 0..5 {
             for (total, description) in splits.iter_mut().zip([&alone, &chain]) {
-                let s = split(description, short as u32);
+                let s = split(description, "dec", short as u32);
                 total.whole += s.whole;
                 total.chain += s.chain;
                 total.process += s.process;
@@ -388,6 +393,60 @@ fn bench(c: &mut Criterion) {
             }
         }
         let [alone_split, chain_split] = splits;
+        // README's other paths, at 1080p: the chain marking every frame, and on RGB after
+        // `videoconvert` (timed from the converter's output, so that the rest is decode +
+        // convert). Five runs of each summed, as above.
+        if size.name == "1080p" {
+            let elements = format!(
+                "colorhist ! gngmemory mode=detect model-location=\"{}\"",
+                model.display()
+            );
+            let sink = "fakesink enable-last-sample=false name=sink";
+            let i420 = decode(&clip);
+            let rgb = format!(
+                "{} ! videoconvert name=conv ! video/x-raw,format=RGB",
+                decode(&clip)
+            );
+            let paths = [
+                ("I420, the defaults", &i420, "dec", ""),
+                (
+                    "I420, `changeoverlay always=true`",
+                    &i420,
+                    "dec",
+                    " always=true",
+                ),
+                (
+                    "I420, `changeoverlay mode=heatmap always=true`",
+                    &i420,
+                    "dec",
+                    " mode=heatmap always=true",
+                ),
+                ("RGB after `videoconvert`, the defaults", &rgb, "conv", ""),
+                (
+                    "RGB after `videoconvert`, `changeoverlay always=true`",
+                    &rgb,
+                    "conv",
+                    " always=true",
+                ),
+            ];
+            for (what, upstream, from, overlay) in paths {
+                let description =
+                    format!("{upstream} ! {elements} ! changeoverlay{overlay} ! {sink}");
+                let mut total = Split::default();
+                for _ in 0..5 {
+                    let s = split(&description, from, short as u32);
+                    total.whole += s.whole;
+                    total.chain += s.chain;
+                    total.frames += s.frames;
+                }
+                paths_summary.push(format!(
+                    "| {what} | {:.2} ms | {:.3} ms | {:.1} % |",
+                    total.decode_ms(),
+                    total.chain_ms(),
+                    100.0 * total.chain_ms() / total.decode_ms()
+                ));
+            }
+        }
         let bytes = std::fs::metadata(&clip).map_or(0, |m| m.len());
         summary.push(format!(
             "| {} | {:.2} Mbit/s | {:.2} ms | {:.2} ms | {:.3} ms | {:.1} % | {:.3} / {:.3} ms | {:.2} / {:.2} ms: {:.1} % | {:.2} / {:.2} ms: {:.1} % |",
@@ -422,6 +481,15 @@ fn bench(c: &mut Criterion) {
     );
     println!("|---|---|---|---|---|---|---|---|---|");
     for line in summary {
+        println!("{line}");
+    }
+    println!(
+        "\n1080p, the other paths, split within each run as above (the rest is decode, or \
+         decode + convert for RGB):"
+    );
+    println!("| path | decode (+ convert) | the chain | chain / rest |");
+    println!("|---|---|---|---|");
+    for line in paths_summary {
         println!("{line}");
     }
 }
