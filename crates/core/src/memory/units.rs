@@ -97,15 +97,7 @@ impl<'a> StripRef<'a> {
     /// The stored bins and their features, in increasing bin order.
     pub fn entries(&self) -> impl Iterator<Item = (usize, f32)> + 'a {
         let step = self.step;
-        self.bins
-            .chunks_exact(2)
-            .zip(self.levels)
-            .map(move |(b, &l)| {
-                (
-                    usize::from(u16::from_le_bytes([b[0], b[1]])),
-                    f32::from(l) * step,
-                )
-            })
+        self.levels().map(move |(i, l)| (i, f32::from(l) * step))
     }
 }
 
