@@ -310,6 +310,22 @@ fn split(description: &str, from: &str, skip: u32) -> Split {
     split
 }
 
+/// `split` of each (description, element the chain starts after), five interleaved rounds of
+/// them summed, so that the host's load falls on every pipeline alike.
+fn interleaved_splits(runs: &[(&str, &str)], skip: u32) -> Vec<Split> {
+    let mut totals = vec![Split::default(); runs.len()];
+    for _ in 0..5 {
+        for (total, &(description, from)) in totals.iter_mut().zip(runs) {
+            let s = split(description, from, skip);
+            total.whole += s.whole;
+            total.chain += s.chain;
+            total.process += s.process;
+            total.frames += s.frames;
+        }
+    }
+    totals
+}
+
 /// CPU time of `iters` runs of `description`.
 fn timed(description: &str, iters: u64) -> Duration {
     let start = cpu_clock(libc::CLOCK_PROCESS_CPUTIME_ID);
@@ -382,20 +398,11 @@ fn bench(c: &mut Criterion) {
         let ((decode_ms, chain_ms), (decode_median, chain_median)) = (at(0), at(ROUNDS / 2));
         // Within one run: the streaming thread's CPU time split at the decoder's output, five
         // interleaved runs of each pipeline summed.
-        let mut splits = [Split::default(); 2];
-        for _ in 0..5 {
-            for (total, description) in splits.iter_mut().zip([&alone, &chain]) {
-                let s = split(description, "dec", short as u32);
-                total.whole += s.whole;
-                total.chain += s.chain;
-                total.process += s.process;
-                total.frames += s.frames;
-            }
-        }
-        let [alone_split, chain_split] = splits;
+        let splits = interleaved_splits(&[(&alone, "dec"), (&chain, "dec")], short as u32);
+        let [alone_split, chain_split] = [splits[0], splits[1]];
         // README's other paths, at 1080p: the chain marking every frame, and on RGB after
         // `videoconvert` (timed from the converter's output, so that the rest is decode +
-        // convert). Five runs of each summed, as above.
+        // convert). Five interleaved runs of each summed, as above.
         if size.name == "1080p" {
             let elements = format!(
                 "colorhist ! gngmemory mode=detect model-location=\"{}\"",
@@ -407,38 +414,38 @@ fn bench(c: &mut Criterion) {
                 "{} ! videoconvert name=conv ! video/x-raw,format=RGB",
                 decode(&clip)
             );
+            let through = |upstream: &str, overlay: &str| {
+                format!("{upstream} ! {elements} ! changeoverlay{overlay} ! {sink}")
+            };
             let paths = [
-                ("I420, the defaults", &i420, "dec", ""),
+                ("I420, the defaults", through(&i420, ""), "dec"),
                 (
                     "I420, `changeoverlay always=true`",
-                    &i420,
+                    through(&i420, " always=true"),
                     "dec",
-                    " always=true",
                 ),
                 (
                     "I420, `changeoverlay mode=heatmap always=true`",
-                    &i420,
+                    through(&i420, " mode=heatmap always=true"),
                     "dec",
-                    " mode=heatmap always=true",
                 ),
-                ("RGB after `videoconvert`, the defaults", &rgb, "conv", ""),
+                (
+                    "RGB after `videoconvert`, the defaults",
+                    through(&rgb, ""),
+                    "conv",
+                ),
                 (
                     "RGB after `videoconvert`, `changeoverlay always=true`",
-                    &rgb,
+                    through(&rgb, " always=true"),
                     "conv",
-                    " always=true",
                 ),
             ];
-            for (what, upstream, from, overlay) in paths {
-                let description =
-                    format!("{upstream} ! {elements} ! changeoverlay{overlay} ! {sink}");
-                let mut total = Split::default();
-                for _ in 0..5 {
-                    let s = split(&description, from, short as u32);
-                    total.whole += s.whole;
-                    total.chain += s.chain;
-                    total.frames += s.frames;
-                }
+            let runs: Vec<(&str, &str)> = paths
+                .iter()
+                .map(|(_, description, from)| (description.as_str(), *from))
+                .collect();
+            let totals = interleaved_splits(&runs, short as u32);
+            for ((what, ..), total) in paths.iter().zip(totals) {
                 paths_summary.push(format!(
                     "| {what} | {:.2} ms | {:.3} ms | {:.1} % |",
                     total.decode_ms(),
