@@ -2,8 +2,12 @@
 # SPDX-License-Identifier: MPL-2.0
 # Called by meson: builds the plugin with cargo and copies it where meson expects it.
 # usage: cargo-build.sh SOURCE_DIR BUILD_DIR OUTPUT
+# Cargo's target folder is BUILD_DIR/target, or CARGO_TARGET_DIR where that is set (as cargo
+# itself would have it): scripts/test sets it to the checkout's, which has built the plugin
+# already, rather than building it from scratch a second time.
 set -eu
 src="$1"; build="$2"; out="$3"
-cargo build --release --manifest-path "$src/Cargo.toml" --target-dir "$build/target" \
+target="${CARGO_TARGET_DIR:-$build/target}"
+cargo build --release --manifest-path "$src/Cargo.toml" --target-dir "$target" \
     -p gst-plugin-novelty --lib
-cp "$build/target/release/libgstnovelty.so" "$out"
+cp "$target/release/libgstnovelty.so" "$out"
