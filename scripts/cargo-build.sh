@@ -8,6 +8,8 @@
 set -eu
 src="$1"; build="$2"; out="$3"
 target="${CARGO_TARGET_DIR:-$build/target}"
-cargo build --release --manifest-path "$src/Cargo.toml" --target-dir "$target" \
-    -p gst-plugin-novelty --lib
+# The libraries of the workspace's default members, as README's `cargo build --release`
+# builds them: `-p gst-plugin-novelty` alone would build the core and its dependencies again,
+# with other features (the test kit's image has PNG).
+cargo build --release --manifest-path "$src/Cargo.toml" --target-dir "$target" --lib
 cp "$target/release/libgstnovelty.so" "$out"
