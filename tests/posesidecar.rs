@@ -552,27 +552,38 @@ fn python_reads_the_pose_from_the_buffer() {
     // What users' own scripts do: PyGObject, Debian's python3-gst-1.0.
     common::init();
     let path = pose_file("walk.tum", &walk_tum());
-    let exe = std::env::current_exe().unwrap();
-    // target/<profile>/deps/<test> → target/<profile>, where cargo puts libgstnovelty.so.
-    let plugin_dir = exe.parent().unwrap().parent().unwrap();
-    if !plugin_dir.join("libgstnovelty.so").exists() {
-        // `cargo test` builds the library for the tests but not always the shared object
-        // that Python loads: build it, into the same target directory.
-        let target_dir = plugin_dir.parent().unwrap();
-        let status = std::process::Command::new(std::env::var("CARGO").unwrap_or("cargo".into()))
-            .args(["build", "--lib", "--manifest-path"])
-            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml"))
-            .arg("--target-dir")
-            .arg(target_dir)
-            .status()
-            .expect("running cargo build --lib");
-        assert!(status.success(), "cargo build --lib failed");
-    }
-    assert!(
-        plugin_dir.join("libgstnovelty.so").exists(),
-        "no libgstnovelty.so in {}",
-        plugin_dir.display()
-    );
+    // target/<profile>/deps/<test>: `cargo test` builds the library's every crate type there,
+    // the shared object Python loads among them, but links it up to target/<profile> only
+    // when the library is built for itself. A folder of its own holds a link to it, so that
+    // GStreamer scans that one file and not every shared object of deps (proc macros too).
+    let deps = std::env::current_exe()
+        .unwrap()
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let built = |dir: &Path| Some(dir.join("libgstnovelty.so")).filter(|p| p.exists());
+    let so = match built(&deps).or_else(|| built(deps.parent().unwrap())) {
+        Some(so) => so,
+        None => {
+            // Neither (a test binary run from elsewhere): build it, into the same target folder.
+            let target_dir = deps.parent().unwrap().parent().unwrap();
+            let status =
+                std::process::Command::new(std::env::var("CARGO").unwrap_or("cargo".into()))
+                    .args(["build", "--lib", "--manifest-path"])
+                    .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml"))
+                    .arg("--target-dir")
+                    .arg(target_dir)
+                    .status()
+                    .expect("running cargo build --lib");
+            assert!(status.success(), "cargo build --lib failed");
+            built(deps.parent().unwrap()).expect("cargo build --lib made no libgstnovelty.so")
+        }
+    };
+    let plugin_dir = std::env::temp_dir().join(format!("novelty-python-{}", std::process::id()));
+    std::fs::create_dir_all(&plugin_dir).unwrap();
+    let link = plugin_dir.join("libgstnovelty.so");
+    let _ = std::fs::remove_file(&link);
+    std::os::unix::fs::symlink(&so, &link).unwrap();
     let script = format!(
         r#"
 import gi
@@ -600,10 +611,11 @@ p.set_state(Gst.State.NULL)
     let out = std::process::Command::new("/usr/bin/python3")
         .arg("-c")
         .arg(&script)
-        .env("GST_PLUGIN_PATH", plugin_dir)
-        .env("GST_REGISTRY", plugin_dir.join("python-test-registry.bin"))
+        .env("GST_PLUGIN_PATH", &plugin_dir)
+        .env("GST_REGISTRY", plugin_dir.join("registry.bin"))
         .output()
         .expect("running /usr/bin/python3 (Debian's python3-gst-1.0)");
+    let _ = std::fs::remove_dir_all(&plugin_dir);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
