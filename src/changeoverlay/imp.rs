@@ -15,7 +15,7 @@ use crate::core::backprojection::{
 };
 use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use crate::core::frame::PixelFormat;
-use crate::core::paint::{Area, Unpainted, paint, paint_area, paint_box};
+use crate::core::paint::{Area, Unpainted, paint, paint_area, paint_box, paint_indexed};
 use crate::meta::{HistogramMeta, ScoreMeta, UnpaintedMeta};
 use crate::video::{colorimetry, core_frame, core_frame_mut, pixel_format};
 
@@ -449,18 +449,18 @@ impl ChangeOverlay {
         })?;
         let projector = state.projector.as_mut().expect("made for this frame");
         projector.set_method(settings.method.into());
-        let changes = projector.find(
-            &core,
-            &state.excess,
+        let (tau, min_area, persistence) = (
             settings.ratio_threshold as f32,
             settings.min_area,
             settings.persistence,
         );
-        // `find` bins only the strips with flagged bins; the heat map greys every pixel.
-        if settings.mode == ChangeOverlayMode::Heatmap {
-            projector.bin_map(&core);
-        }
-        Ok(changes)
+        // `find` bins only the strips with flagged bins; the heat map greys every pixel, and
+        // its mask reads the same map rather than binning those strips again.
+        Ok(if settings.mode == ChangeOverlayMode::Heatmap {
+            projector.find_and_map(&core, &state.excess, tau, min_area, persistence)
+        } else {
+            projector.find(&core, &state.excess, tau, min_area, persistence)
+        })
     }
 
     /// Paints `changes` on the frame as `settings.mode` says, and their boxes if asked; the
@@ -530,9 +530,7 @@ impl ChangeOverlay {
                 level.extend(state.excess.iter().map(|&e| heat_level(e)));
                 let greys = &mut state.greys;
                 projector.pixel_levels(level, w, h, greys);
-                paint(&mut target, &GREYS, 1.0, m, r, |i| {
-                    greys.get(i).map(|&g| usize::from(g))
-                })
+                paint_indexed(&mut target, &GREYS, m, r, greys)
             }
         };
         let result = result.and_then(|_| {

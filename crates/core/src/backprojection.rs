@@ -152,6 +152,8 @@ pub struct BackProjector {
     // Consecutive strips with flagged bins, each binned on its own (`run_bins`, reused).
     runs: Vec<Run>,
     run_bins: Vec<Vec<u16>>,
+    // Whether the last `find` read the whole frame's map (`bins`) rather than the runs' own.
+    whole_map: bool,
 }
 
 /// Strips `strips` of the frame, whose pixels are columns `x0..x1`, binned as columns
@@ -209,6 +211,7 @@ impl BackProjector {
             strip_run: Vec::new(),
             runs: Vec::new(),
             run_bins: Vec::new(),
+            whole_map: false,
         })
     }
 
@@ -227,7 +230,7 @@ impl BackProjector {
     }
 
     /// Each pixel's bin (within its strip), as `colorhist` bins it. `find` does not make
-    /// this map: it bins only the strips that can hold changed pixels.
+    /// this map: it bins only the strips that can hold changed pixels (`find_and_map` does).
     pub fn bin_map(&mut self, frame: &Frame) -> &[u16] {
         self.histogrammer.bin_map(frame, self.gain, &mut self.bins);
         &self.bins
@@ -284,9 +287,36 @@ impl BackProjector {
         min_area: u32,
         persistence: u32,
     ) -> Changes {
-        let (w, h) = (frame.width(), frame.height());
+        self.whole_map = false;
         self.flag_bins(excess, tau);
         self.map_runs(frame);
+        self.finish(frame, min_area, persistence)
+    }
+
+    /// As `find`, and makes the whole frame's `bin_map` on the way, which the mask then reads:
+    /// each pixel binned once where `find` and `bin_map` (a heat map) would bin the flagged
+    /// strips twice.
+    pub fn find_and_map(
+        &mut self,
+        frame: &Frame,
+        excess: &[f32],
+        tau: f32,
+        min_area: u32,
+        persistence: u32,
+    ) -> Changes {
+        self.whole_map = true;
+        self.flag_bins(excess, tau);
+        self.histogrammer.bin_map(frame, self.gain, &mut self.bins);
+        let w = frame.width();
+        for run in &mut self.runs {
+            run.first = 0;
+            run.width = w;
+        }
+        self.finish(frame, min_area, persistence)
+    }
+
+    fn finish(&mut self, frame: &Frame, min_area: u32, persistence: u32) -> Changes {
+        let (w, h) = (frame.width(), frame.height());
         self.mark(w, h, persistence);
         let regions = self.label_regions(w, h, min_area);
         Changes { regions }
@@ -403,7 +433,12 @@ impl BackProjector {
                 let at = y * width + x0 - first;
                 let cell = row * columns + k;
                 let flags = &self.flags[cell * span..(cell + 1) * span];
-                let pixels = self.run_bins[run][at..at + (x1 - x0)]
+                let bins = if self.whole_map {
+                    &self.bins
+                } else {
+                    &self.run_bins[run]
+                };
+                let pixels = bins[at..at + (x1 - x0)]
                     .iter()
                     .zip(&mut self.row_mask[x0..x1]);
                 for (&bin, m) in pixels {

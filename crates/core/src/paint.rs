@@ -58,6 +58,122 @@ pub fn paint(
     paint_area(frame, area, palette, alpha, matrix, range, choose)
 }
 
+/// Paints every pixel i opaque with `palette[index[i]]`, leaving pixels whose index is past
+/// the palette (or past `index`) as they are: what `paint` at alpha 1 does with that choice,
+/// to the byte, a row at a time. The heat map paints every pixel of every frame: by the
+/// pixel, through `paint`'s choice, painting was nearly half of its time at 1080p.
+pub fn paint_indexed(
+    frame: &mut FrameMut,
+    palette: &[[u8; 3]],
+    matrix: YuvMatrix,
+    range: YuvRange,
+    index: &[u16],
+) -> Result<(), String> {
+    frame.check()?;
+    let (w, h) = (frame.width, frame.height);
+    if index.len() < w * h || w == 0 {
+        return paint(frame, palette, 1.0, matrix, range, |i| {
+            index.get(i).map(|&k| usize::from(k))
+        });
+    }
+    let rows = index[..w * h].chunks_exact(w);
+    if let Some((bpp, channels)) = frame.format.packed_rgb() {
+        let stride = frame.strides[0];
+        let data = &mut *frame.planes[0];
+        match bpp {
+            3 => paint_packed::<3>(data, stride, rows, palette, channels),
+            _ => paint_packed::<4>(data, stride, rows, palette, channels),
+        }
+        return Ok(());
+    }
+    let layout = frame.format.yuv_layout().expect("not packed RGB, so YUV");
+    if layout.depth != SampleDepth::Eight || layout.chroma == ChromaPlacement::Packed {
+        return paint(frame, palette, 1.0, matrix, range, |i| {
+            index.get(i).map(|&k| usize::from(k))
+        });
+    }
+    let yuv: Vec<[u8; 3]> = palette
+        .iter()
+        .map(|&c| rgb_to_yuv(matrix, range, c))
+        .collect();
+    let s0 = frame.strides[0];
+    for (y, index) in rows.enumerate() {
+        let row = &mut frame.planes[0][y * s0..y * s0 + w];
+        for (v, &k) in row.iter_mut().zip(index) {
+            if let Some(c) = yuv.get(usize::from(k)) {
+                *v = c[0];
+            }
+        }
+    }
+    // Each chroma sample from the pixel at the top-left of its block.
+    let (sx, sy) = (layout.sx, layout.sy);
+    let (cw, ch) = (w.div_ceil(1 << sx), h.div_ceil(1 << sy));
+    let (s1, s2) = (frame.strides[1], frame.strides.get(2).copied().unwrap_or(0));
+    for cy in 0..ch {
+        let index = &index[(cy << sy) * w..(cy << sy) * w + w];
+        let ks = index.iter().step_by(1 << sx);
+        match layout.chroma {
+            ChromaPlacement::Pairs { u_first } => {
+                let pairs = &mut frame.planes[1][cy * s1..cy * s1 + 2 * cw];
+                let (first, second) = if u_first { (1, 2) } else { (2, 1) };
+                for (pair, &k) in pairs.chunks_exact_mut(2).zip(ks) {
+                    if let Some(c) = yuv.get(usize::from(k)) {
+                        pair[0] = c[first];
+                        pair[1] = c[second];
+                    }
+                }
+            }
+            _ => {
+                let (u_plane, rest) = frame.planes.split_at_mut(2);
+                let u = &mut u_plane[1][cy * s1..cy * s1 + cw];
+                let v = &mut rest[0][cy * s2..cy * s2 + cw];
+                for ((u, v), &k) in u.iter_mut().zip(v.iter_mut()).zip(ks) {
+                    if let Some(c) = yuv.get(usize::from(k)) {
+                        *u = c[1];
+                        *v = c[2];
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `paint_indexed` on packed RGB of `N` bytes a pixel, its colour bytes at `channels`: each
+/// palette colour made once as a pixel's bytes, the fourth byte (x or alpha) kept.
+fn paint_packed<const N: usize>(
+    data: &mut [u8],
+    stride: usize,
+    rows: std::slice::ChunksExact<u16>,
+    palette: &[[u8; 3]],
+    channels: [usize; 3],
+) {
+    let mut set = [0u8; N];
+    for &c in &channels {
+        set[c] = 0xff;
+    }
+    let colours: Vec<[u8; N]> = palette
+        .iter()
+        .map(|rgb| {
+            let mut px = [0u8; N];
+            for (&c, &v) in channels.iter().zip(rgb) {
+                px[c] = v;
+            }
+            px
+        })
+        .collect();
+    for (y, index) in rows.enumerate() {
+        let row = &mut data[y * stride..y * stride + index.len() * N];
+        for (px, &k) in row.as_chunks_mut::<N>().0.iter_mut().zip(index) {
+            if let Some(c) = colours.get(usize::from(k)) {
+                for ((p, &s), &c) in px.iter_mut().zip(&set).zip(c) {
+                    *p = (*p & !s) | c;
+                }
+            }
+        }
+    }
+}
+
 /// A rectangle of pixels, `x0..x1` × `y0..y1`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Area {
@@ -508,6 +624,59 @@ mod tests {
             kept.restore(&mut frame_mut(format, w, h, &mut data, &strides))
                 .unwrap();
             assert_eq!(data, original, "{format:?} had back");
+        }
+    }
+
+    #[test]
+    fn indexed_painting_is_painting_at_alpha_one_in_every_format() {
+        let (m, r) = (YuvMatrix::Bt709, YuvRange::Full);
+        let palette: Vec<[u8; 3]> = (0..7u8).map(|k| [k * 30, 255 - k * 20, k * 7]).collect();
+        // Odd sizes (chroma of a last half block), and a frame too small for an index.
+        for (w, h) in [(13, 9), (8, 6), (1, 1), (5, 2)] {
+            let mut x = 99u32;
+            // Indices in the palette, past it, and u16::MAX (a pixel left as it is).
+            let index: Vec<u16> = (0..w * h)
+                .map(|_| {
+                    x = x.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                    match (x >> 16) % 10 {
+                        8 => u16::MAX,
+                        9 => 7,
+                        k => k as u16 % 7,
+                    }
+                })
+                .collect();
+            for format in PixelFormat::ALL {
+                let (mut want, strides) = planes(format, w, h, 11);
+                let mut got = want.clone();
+                paint(
+                    &mut frame_mut(format, w, h, &mut want, &strides),
+                    &palette,
+                    1.0,
+                    m,
+                    r,
+                    |i| index.get(i).map(|&k| usize::from(k)),
+                )
+                .unwrap();
+                let mut f = frame_mut(format, w, h, &mut got, &strides);
+                paint_indexed(&mut f, &palette, m, r, &index).unwrap();
+                assert_eq!(got, want, "{format:?} {w}×{h}");
+                // An index shorter than the frame paints the pixels it has.
+                let (mut want, _) = planes(format, w, h, 5);
+                let mut got = want.clone();
+                let short = &index[..w * h / 2];
+                paint(
+                    &mut frame_mut(format, w, h, &mut want, &strides),
+                    &palette,
+                    1.0,
+                    m,
+                    r,
+                    |i| short.get(i).map(|&k| usize::from(k)),
+                )
+                .unwrap();
+                let mut f = frame_mut(format, w, h, &mut got, &strides);
+                paint_indexed(&mut f, &palette, m, r, short).unwrap();
+                assert_eq!(got, want, "{format:?} {w}×{h}, short index");
+            }
         }
     }
 

@@ -454,6 +454,14 @@ fn the_density_mask_is_the_mean_weight_of_each_neighbourhood() {
             for (i, &k) in kept.iter().enumerate() {
                 assert_eq!(bp.is_changed(i), k, "{what}: pixel {i}");
             }
+            // The same from the whole frame's map.
+            let mut whole = BackProjector::new(params).unwrap();
+            whole.set_method(Method::Density);
+            let from_whole = whole.find_and_map(&frame, &excess, tau, 1, 1);
+            assert_eq!(from_whole.regions, want, "{what}, whole map");
+            for (i, &k) in kept.iter().enumerate() {
+                assert_eq!(whole.is_changed(i), k, "{what}: pixel {i}, whole map");
+            }
             found += want.len();
         }
     }
@@ -532,6 +540,15 @@ fn binning_only_the_flagged_strips_finds_what_binning_the_whole_frame_finds() {
                         assert_eq!(bp.is_changed(i), k, "{what}: pixel {i}");
                     }
                     cases += usize::from(!want.is_empty());
+                    // Read from the whole frame's map, as the heat map has it made, the same
+                    // regions and pixels, and the map itself as `bin_map` makes it.
+                    let mut whole = BackProjector::new(params).unwrap();
+                    let found = whole.find_and_map(&frame, &excess, tau, 3, 1);
+                    assert_eq!(found, changes, "{what}, whole map");
+                    assert_eq!(whole.bins[..w * h], map[..], "{what}, whole map");
+                    for (i, &k) in kept.iter().enumerate() {
+                        assert_eq!(whole.is_changed(i), k, "{what}: pixel {i}, whole map");
+                    }
 
                     // Held for two frames: after B, A, B, the pixels in both A's and B's
                     // masks, although the strips A leaves unflagged are not binned in A.
