@@ -71,13 +71,21 @@ pub fn paint_indexed(
 ) -> Result<(), String> {
     frame.check()?;
     let (w, h) = (frame.width, frame.height);
-    if index.len() < w * h || w == 0 {
+    // Row by row where the index covers the frame, in packed RGB and 8-bit planar or paired
+    // YUV (the formats decoders and videoconvert hand on); pixel by pixel elsewhere.
+    let layout = frame.format.yuv_layout();
+    let by_rows = index.len() >= w * h
+        && w > 0
+        && layout
+            .is_none_or(|l| l.depth == SampleDepth::Eight && l.chroma != ChromaPlacement::Packed);
+    if !by_rows {
         return paint(frame, palette, 1.0, matrix, range, |i| {
             index.get(i).map(|&k| usize::from(k))
         });
     }
     let rows = index[..w * h].chunks_exact(w);
-    if let Some((bpp, channels)) = frame.format.packed_rgb() {
+    let Some(layout) = layout else {
+        let (bpp, channels) = frame.format.packed_rgb().expect("not YUV, so packed RGB");
         let stride = frame.strides[0];
         let data = &mut *frame.planes[0];
         match bpp {
@@ -85,13 +93,7 @@ pub fn paint_indexed(
             _ => paint_packed::<4>(data, stride, rows, palette, channels),
         }
         return Ok(());
-    }
-    let layout = frame.format.yuv_layout().expect("not packed RGB, so YUV");
-    if layout.depth != SampleDepth::Eight || layout.chroma == ChromaPlacement::Packed {
-        return paint(frame, palette, 1.0, matrix, range, |i| {
-            index.get(i).map(|&k| usize::from(k))
-        });
-    }
+    };
     let yuv: Vec<[u8; 3]> = palette
         .iter()
         .map(|&c| rgb_to_yuv(matrix, range, c))
@@ -631,7 +633,7 @@ mod tests {
     fn indexed_painting_is_painting_at_alpha_one_in_every_format() {
         let (m, r) = (YuvMatrix::Bt709, YuvRange::Full);
         let palette: Vec<[u8; 3]> = (0..7u8).map(|k| [k * 30, 255 - k * 20, k * 7]).collect();
-        // Odd sizes (chroma of a last half block), and a frame too small for an index.
+        // Odd sizes (chroma of a last half block) and a single pixel.
         for (w, h) in [(13, 9), (8, 6), (1, 1), (5, 2)] {
             let mut x = 99u32;
             // Indices in the palette, past it, and u16::MAX (a pixel left as it is).
@@ -646,36 +648,22 @@ mod tests {
                 })
                 .collect();
             for format in PixelFormat::ALL {
-                let (mut want, strides) = planes(format, w, h, 11);
-                let mut got = want.clone();
-                paint(
-                    &mut frame_mut(format, w, h, &mut want, &strides),
-                    &palette,
-                    1.0,
-                    m,
-                    r,
-                    |i| index.get(i).map(|&k| usize::from(k)),
-                )
-                .unwrap();
-                let mut f = frame_mut(format, w, h, &mut got, &strides);
-                paint_indexed(&mut f, &palette, m, r, &index).unwrap();
-                assert_eq!(got, want, "{format:?} {w}×{h}");
-                // An index shorter than the frame paints the pixels it has.
-                let (mut want, _) = planes(format, w, h, 5);
-                let mut got = want.clone();
-                let short = &index[..w * h / 2];
-                paint(
-                    &mut frame_mut(format, w, h, &mut want, &strides),
-                    &palette,
-                    1.0,
-                    m,
-                    r,
-                    |i| short.get(i).map(|&k| usize::from(k)),
-                )
-                .unwrap();
-                let mut f = frame_mut(format, w, h, &mut got, &strides);
-                paint_indexed(&mut f, &palette, m, r, short).unwrap();
-                assert_eq!(got, want, "{format:?} {w}×{h}, short index");
+                // The whole index, and one shorter than the frame (the pixels it has painted).
+                for (index, what) in [(&index[..], "whole"), (&index[..w * h / 2], "short")] {
+                    let (original, strides) = planes(format, w, h, 11);
+                    let (mut want, mut got) = (original.clone(), original.clone());
+                    let f = &mut frame_mut(format, w, h, &mut want, &strides);
+                    paint(f, &palette, 1.0, m, r, |i| {
+                        index.get(i).map(|&k| usize::from(k))
+                    })
+                    .unwrap();
+                    let f = &mut frame_mut(format, w, h, &mut got, &strides);
+                    paint_indexed(f, &palette, m, r, index).unwrap();
+                    assert_eq!(got, want, "{format:?} {w}×{h}, {what} index");
+                    if !index.is_empty() {
+                        assert_ne!(got, original, "{format:?} {w}×{h}, {what} index: painted");
+                    }
+                }
             }
         }
     }
