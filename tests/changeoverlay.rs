@@ -166,6 +166,7 @@ fn frame_with_metas(format: &str, patches: &[[u32; 4]], changed: bool, pts_ms: u
         pixels: u64::from(W * H),
         counts: actual.into(),
         gain: Gain::ONE,
+        zoom: 1.0,
     }
     .add(b)
     .unwrap();
@@ -641,6 +642,96 @@ fn unexplored_cells_are_not_painted() {
 }
 
 #[test]
+fn a_zoomed_frame_is_painted_where_the_cells_it_shows_lie() {
+    // A PTZ camera's frame at zoom 1.6 on a 4×4 grid: it shows columns and rows 1–2, the
+    // pixels 5..43 × 3..29 (`view_pixels`), binned as colorhist bins them. A patch inside
+    // them is found where it is; a red corner outside them, whose colour is the patch's, is
+    // in no cell the frame shows and stays unpainted, as does everything else outside.
+    use gstnovelty::core::histogram::{GridView, ZoomedHistogrammer, view_pixels};
+    let params = HistogramParams {
+        columns: 4,
+        rows: 4,
+        ..params()
+    };
+    let zoom = 1.6;
+    let view = GridView::at_zoom(&params, zoom);
+    let (xs, ys) = view_pixels(&params, &view, zoom, W as usize, H as usize);
+    assert_eq!((xs.clone(), ys.clone()), (5..43, 3..29));
+    let corner = [0, 29, 4, 32];
+    // Away from the window's edges, where a neighbourhood of the density mask is cut short.
+    let patch = [10, 8, 22, 18];
+    for format in ["RGB", "I420"] {
+        let zoomed = |buffer: &gst::Buffer| {
+            common::with_core_frame(buffer, &info(format), layout(format), yuv(), |core| {
+                ZoomedHistogrammer::default()
+                    .compute(core, params, zoom, Gain::ONE)
+                    .unwrap()
+                    .expect("zoomed")
+                    .0
+            })
+        };
+        let expected = zoomed(&scene(format, &[corner]));
+        for mode in ["mask", "overlay", "heatmap"] {
+            let mut buffer = scene(format, &[patch, corner]);
+            let actual = zoomed(&buffer);
+            let b = buffer.get_mut().unwrap();
+            HistogramMeta {
+                zoom,
+                ..HistogramMeta::from(actual)
+            }
+            .add(b)
+            .unwrap();
+            ScoreMeta {
+                score: 1.0,
+                threshold: 0.5,
+                changed: true,
+                expected: expected.counts.iter().map(|&c| c as f32).collect(),
+                threshold_rule: gstnovelty::core::detector::ThresholdSource::Fixed,
+                ..ScoreMeta::default()
+            }
+            .add(b)
+            .unwrap();
+            let mut h = harness(format, &format!("mode={mode}"));
+            let out = h.push_and_pull(buffer).unwrap();
+            let rois: Vec<(u32, u32, u32, u32)> = out
+                .iter_meta::<gst_video::VideoRegionOfInterestMeta>()
+                .map(|m| m.rect())
+                .collect();
+            assert_eq!(rois, vec![(10, 8, 12, 10)], "{format} {mode}");
+            let scene = scene(format, &[patch, corner]);
+            for y in (0..H).step_by(2) {
+                for x in (0..W).step_by(2) {
+                    let (px, was) = (rgb_at(&out, format, x, y), rgb_at(&scene, format, x, y));
+                    let in_window = xs.contains(&(x as usize)) && ys.contains(&(y as usize));
+                    match mode {
+                        "mask" => {
+                            let white = px.iter().all(|&c| c > 240);
+                            assert_eq!(white, in_patch(x, y, patch), "{format} ({x},{y}) {px:?}");
+                        }
+                        "overlay" => {
+                            assert_eq!(
+                                px != was,
+                                in_patch(x, y, patch),
+                                "{format} {mode} ({x},{y}) {px:?}"
+                            );
+                        }
+                        _ => {
+                            // Dark on the patch, white elsewhere in the window and outside it.
+                            let white = px.iter().all(|&c| c > 240);
+                            assert_eq!(
+                                !white,
+                                in_patch(x, y, patch),
+                                "{format} {mode} ({x},{y}) {px:?} in window {in_window}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
 fn forged_metas_that_do_not_fit_the_frame_never_panic() {
     // Metas written by an application, consistent in themselves but not with the frame: more
     // strips than the frame has columns, strip and unit indices far out of range, an expected
@@ -662,6 +753,7 @@ fn forged_metas_that_do_not_fit_the_frame_never_panic() {
                 pixels: u64::from(W * H),
                 counts: counts.into(),
                 gain: Gain::ONE,
+                zoom: 1.0,
             }
             .add(b)
             .unwrap();

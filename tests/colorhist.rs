@@ -637,6 +637,64 @@ fn a_second_colorhist_replaces_the_meta_instead_of_adding_one() {
 }
 
 #[test]
+fn a_zoomed_frame_is_binned_into_the_wide_grid_s_cells_it_shows() {
+    // A PTZ camera zoomed in twice shows the middle half of its wide view, each pixel of
+    // which it draws four times: the cells of a 4×4 grid it shows whole (columns and rows 1
+    // and 2) count what the wide frame's count there, the others nothing.
+    let (w, h) = (96usize, 72usize);
+    let colour = |x: usize, y: usize| [(x * 7 + y * 3) as u8, (y * 11) as u8, ((x ^ y) * 5) as u8];
+    let image = |zoom: bool| {
+        let mut rgb = vec![0u8; w * h * 3];
+        for y in 0..h {
+            for x in 0..w {
+                let (sx, sy) = if zoom {
+                    (w / 4 + x / 2, h / 4 + y / 2)
+                } else {
+                    (x, y)
+                };
+                rgb[(y * w + x) * 3..][..3].copy_from_slice(&colour(sx, sy));
+            }
+        }
+        gst::Buffer::from_mut_slice(rgb)
+    };
+    let props = [("columns", 4), ("rows", 4), ("blur", 0), ("subsample", 1)];
+    let mut harness = harness_with(&props);
+    harness.set_src_caps(caps_for("RGB", w as u32, h as u32, None));
+    let wide = harness.push_and_pull(image(false)).unwrap();
+    let wide = HistogramMeta::read(&wide).unwrap().unwrap();
+    assert_eq!(wide.zoom, 1.0);
+    let mut zoomed = image(true);
+    let pose = gstnovelty::meta::PoseMeta {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        qx: 0.0,
+        qy: 0.0,
+        qz: 0.0,
+        qw: 1.0,
+        interpolated: false,
+        zoom: 2.0,
+    };
+    pose.add(zoomed.get_mut().unwrap()).unwrap();
+    let out = harness.push_and_pull(zoomed).unwrap();
+    let got = HistogramMeta::read(&out).unwrap().unwrap();
+    assert_eq!(got.zoom, 2.0);
+    assert_eq!(got.params, wide.params);
+    let n = got.params.bins_per_strip();
+    for k in 0..16 {
+        let (r, c) = (k / 4, k % 4);
+        let cell = &got.counts[k * n..(k + 1) * n];
+        if (1..3).contains(&r) && (1..3).contains(&c) {
+            // Every other pixel of the zoomed frame: each wide pixel once.
+            assert_eq!(cell, &wide.counts[k * n..(k + 1) * n], "cell {k}");
+        } else {
+            assert!(cell.iter().all(|&v| v == 0), "cell {k} is out of view");
+        }
+    }
+    assert_eq!(got.pixels, 4 * 24 * 18);
+}
+
+#[test]
 fn unsupported_caps_are_refused_at_negotiation() {
     common::init();
     let colorhist = gst::ElementFactory::make("colorhist").build().unwrap();

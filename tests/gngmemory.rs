@@ -914,6 +914,7 @@ fn absurd_pose_metas_are_refused_with_a_warning_and_learning_goes_on() {
         qz: 0.0,
         qw: 1.0,
         interpolated: false,
+        zoom: 1.0,
     };
     let poses = [
         PoseMeta { x: 1e38, ..good },
@@ -1225,6 +1226,7 @@ fn push_posed(h: &mut gst_check::Harness, room: &Room, camera: CameraPose, i: u6
         qz,
         qw,
         interpolated: false,
+        zoom: 1.0,
     }
     .add(bm)
     .unwrap();

@@ -65,6 +65,7 @@ fn sample_histogram() -> HistogramMeta {
         pixels: counts.iter().map(|&c| u64::from(c)).sum(),
         counts: counts.into(),
         gain: Gain::nearest(1.25),
+        zoom: 1.0,
     }
 }
 
@@ -111,11 +112,30 @@ fn a_histogram_meta_of_cells_carries_its_rows() {
         pixels: counts.iter().map(|&c| u64::from(c)).sum(),
         counts: counts.into(),
         gain: Gain::ONE,
+        zoom: 1.0,
     };
     h.clone().add(buffer.get_mut().unwrap()).unwrap();
     let meta = CustomMeta::from_buffer(&buffer, HISTOGRAM_META_NAME).unwrap();
     assert_eq!(meta.structure().get::<u32>("rows").unwrap(), 2);
+    // At zoom 1 the structure holds no zoom; a PTZ camera's zoom goes through.
+    assert!(!meta.structure().has_field("zoom"));
     assert_eq!(HistogramMeta::read(&buffer).unwrap().unwrap(), h);
+    let zoomed = HistogramMeta {
+        zoom: 2.5,
+        ..h.clone()
+    };
+    let mut zbuffer = gst::Buffer::with_size(16).unwrap();
+    zoomed.clone().add(zbuffer.get_mut().unwrap()).unwrap();
+    assert_eq!(HistogramMeta::read(&zbuffer).unwrap().unwrap(), zoomed);
+    for bad in [0.0, -1.0, f64::NAN, 1e9] {
+        {
+            let b = zbuffer.get_mut().unwrap();
+            let mut meta = CustomMeta::from_mut_buffer(b, HISTOGRAM_META_NAME).unwrap();
+            meta.mut_structure().set("zoom", bad);
+        }
+        let err = HistogramMeta::read(&zbuffer).unwrap_err().to_string();
+        assert!(err.contains("`zoom` is"), "{bad}: {err}");
+    }
 
     // Rows the counts do not have, and rows out of range, are refused with what is wrong.
     for (rows, why) in [
@@ -324,6 +344,7 @@ fn pose_meta_as_a_plain_structure() {
         qz: std::f64::consts::FRAC_1_SQRT_2,
         qw: std::f64::consts::FRAC_1_SQRT_2,
         interpolated: true,
+        zoom: 1.0,
     };
     pose.add(buffer.get_mut().unwrap()).unwrap();
     let meta = CustomMeta::from_buffer(&buffer, POSE_META_NAME).unwrap();
@@ -332,7 +353,12 @@ fn pose_meta_as_a_plain_structure() {
     assert_eq!(s.get::<f64>("y").unwrap(), -2.0);
     assert_eq!(s.get::<f64>("qz").unwrap(), std::f64::consts::FRAC_1_SQRT_2);
     assert!(s.get::<bool>("interpolated").unwrap());
+    assert!(!s.has_field("zoom"), "no zoom at 1");
     assert_eq!(PoseMeta::read(&buffer).unwrap().unwrap(), pose);
+    // A PTZ camera's zoom.
+    let mut zbuffer = gst::Buffer::with_size(1).unwrap();
+    pose.with_zoom(3.5).add(zbuffer.get_mut().unwrap()).unwrap();
+    assert_eq!(PoseMeta::read(&zbuffer).unwrap().unwrap().zoom, 3.5);
 
     // Written by hand, with a NaN: refused.
     let mut buffer = gst::Buffer::with_size(1).unwrap();
@@ -368,6 +394,14 @@ fn pose_meta_as_a_plain_structure() {
                 ..pose
             },
             "quaternion is zero",
+        ),
+        (PoseMeta { zoom: 0.0, ..pose }, "`zoom` is 0"),
+        (
+            PoseMeta {
+                zoom: f64::NAN,
+                ..pose
+            },
+            "`zoom` is NaN",
         ),
     ];
     for (forged, needle) in absurd {
@@ -521,6 +555,7 @@ fn converters_keep_the_pose_and_drop_the_pixel_metas() {
             qz: 0.0,
             qw: 1.0,
             interpolated: false,
+            zoom: 1.0,
         }
         .add(b)
         .unwrap();

@@ -295,6 +295,81 @@ fn kitti_poses_are_read_at_the_times_of_their_times_file() {
 }
 
 #[test]
+fn a_ptz_camera_s_positions_give_its_pose_and_zoom() {
+    // A tour's log: pan 90° to the right, tilted 30° up, zooming from 1 to 3.
+    let path = pose_file("tour.csv", "time,pan,tilt,zoom\n0,0,0,1\n1,90,30,3\n");
+    for format in ["auto", "ptz"] {
+        let mut h = harness(&[
+            ("location", path.to_str().unwrap().to_value()),
+            ("format", format.to_value()),
+        ]);
+        let p = pose_at(&mut h, 1.0).unwrap();
+        assert!(
+            close(p.x, 0.0) && close(p.y, 0.0) && close(p.z, 0.0),
+            "{p:?}"
+        );
+        assert!(close(p.zoom, 3.0), "{format}: {p:?}");
+        // The optical z axis (forward) in the world: right is +x, up is −y.
+        let r = gstnovelty::core::pose::rotation_matrix([p.qx, p.qy, p.qz, p.qw]);
+        let forward = [r[0][2], r[1][2], r[2][2]];
+        let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+        assert!(
+            close(forward[0], c) && close(forward[1], -s) && close(forward[2], 0.0),
+            "{format}: {forward:?}"
+        );
+        let p = pose_at(&mut h, 0.5).unwrap();
+        assert!(close(p.zoom, 2.0) && p.interpolated, "{format}: {p:?}");
+        assert_eq!(pose_at(&mut h, 0.0).unwrap().zoom, 1.0);
+    }
+    // ONVIF's normalised positions on the camera's limits.
+    let onvif = pose_file("onvif.csv", "time,pan,tilt,zoom\n0,0,0,0\n1,0.5,1,1\n");
+    let mut h = harness(&[
+        ("location", onvif.to_str().unwrap().to_value()),
+        ("ptz-limits", "-180,180,-90,30,1,30".to_value()),
+    ]);
+    let p = pose_at(&mut h, 1.0).unwrap();
+    assert!(close(p.zoom, 30.0), "{p:?}");
+    let r = gstnovelty::core::pose::rotation_matrix([p.qx, p.qy, p.qz, p.qw]);
+    let forward = [r[0][2], r[1][2], r[2][2]];
+    // Pan 0.5 of -180..180 is 90°, tilt 1 of -90..30 is 30°.
+    assert!(close(forward[0], 30f64.to_radians().cos()), "{forward:?}");
+    assert!(
+        close(forward[1], -(30f64.to_radians().sin())),
+        "{forward:?}"
+    );
+    // Bad limits, limits for another format, and a position outside ONVIF's range.
+    let err = start_error(&[
+        ("location", onvif.to_str().unwrap().to_value()),
+        ("ptz-limits", "-180,180".to_value()),
+    ]);
+    assert!(err.0.matches(gst::LibraryError::Settings), "{err:?}");
+    assert!(
+        err.1
+            .contains("Invalid `ptz-limits` \"-180,180\": 2 values"),
+        "{err:?}"
+    );
+    let tum = pose_file("walk.tum", &walk_tum());
+    let err = start_error(&[
+        ("location", tum.to_str().unwrap().to_value()),
+        ("format", "tum".to_value()),
+        ("ptz-limits", "-180,180,-90,30,1,30".to_value()),
+    ]);
+    assert!(
+        err.1.contains("`ptz-limits` is for a PTZ camera"),
+        "{err:?}"
+    );
+    let err = start_error(&[
+        ("location", path.to_str().unwrap().to_value()),
+        ("ptz-limits", "-180,180,-90,30,1,30".to_value()),
+    ]);
+    assert!(
+        err.1
+            .contains("tour.csv:3: pan 90 is outside ONVIF's normalised range"),
+        "{err:?}"
+    );
+}
+
+#[test]
 fn forced_format_refuses_the_other_layout() {
     let path = pose_file("walk.tum", &walk_tum());
     let err = start_error(&[

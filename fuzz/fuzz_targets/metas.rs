@@ -74,6 +74,8 @@ fuzz_target!(|data: &[u8]| {
         r.add(b.get_mut().unwrap()).unwrap();
         assert_eq!(ReferenceMeta::read(&b).unwrap().unwrap(), r);
     }
+    let zoom = PoseMeta::read_zoom(&with_meta(POSE_META_NAME, &fields));
+    assert!((1e-3..=1e3).contains(&zoom), "zoom {zoom}");
     if let Ok(Some(p)) = PoseMeta::read(&with_meta(POSE_META_NAME, &fields)) {
         p.pose().check().expect("a pose meta read is within bounds");
         let mut b = gst::Buffer::with_size(1).unwrap();

@@ -14,7 +14,8 @@ use crate::core::backprojection::{
     BackProjector, Changes, Region, bin_excess, clear_strips, heat_level, keep_changed_strips,
 };
 use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
-use crate::core::frame::PixelFormat;
+use crate::core::frame::{Frame, PixelFormat};
+use crate::core::histogram::{GridView, HistogramParams, view_pixels};
 use crate::core::paint::{Area, Unpainted, paint, paint_area, paint_box, paint_indexed};
 use crate::meta::{HistogramMeta, ScoreMeta, UnpaintedMeta};
 use crate::video::{colorimetry, core_frame, core_frame_mut, pixel_format};
@@ -74,14 +75,95 @@ struct State {
     matrix: YuvMatrix,
     range: YuvRange,
     projector: Option<BackProjector>,
+    // A PTZ camera's frames zoomed in: the back-projection of the cells they show, over the
+    // pixels those cells cover (`Window`), kept apart so that wide frames keep theirs.
+    zoomed_projector: Option<BackProjector>,
+    window: Option<Window>,
     excess: Vec<f32>,
     // The heat map's level of each bin (reused from frame to frame).
     levels: Vec<u8>,
     // The heat map's level of each pixel (reused from frame to frame).
     greys: Vec<u16>,
+    // Those of a zoomed frame's window.
+    window_greys: Vec<u16>,
     warned_no_score: bool,
     warned_no_histogram: bool,
     warned_strips: bool,
+}
+
+/// Where a zoomed frame's cells in view lie: the pixels `x0..x0 + width` × `y0..y0 + height`
+/// (those colorhist binned them from), cut into `params`' grid of those cells alone, each of
+/// which is cell `cells[j]` of the whole grid.
+#[derive(Clone, Debug)]
+struct Window {
+    x0: usize,
+    y0: usize,
+    width: usize,
+    height: usize,
+    params: HistogramParams,
+    cells: Vec<usize>,
+}
+
+impl Window {
+    fn of(params: &HistogramParams, view: &GridView, zoom: f64, w: usize, h: usize) -> Window {
+        let (xs, ys) = view_pixels(params, view, zoom, w, h);
+        let columns = params.columns as usize;
+        let cells = (view.top..view.bottom)
+            .flat_map(|r| (view.left..view.right).map(move |c| r * columns + c))
+            .collect();
+        Window {
+            // Where `Frame::crop` starts them: on a chroma sample.
+            x0: xs.start,
+            y0: ys.start,
+            width: xs.len(),
+            height: ys.len(),
+            params: HistogramParams {
+                columns: (view.right - view.left) as u32,
+                rows: (view.bottom - view.top) as u32,
+                ..*params
+            },
+            cells,
+        }
+    }
+
+    /// The window of `frame`, as colorhist cut it; the window moves to where that crop starts.
+    fn crop<'a>(&mut self, frame: &Frame<'a>) -> Frame<'a> {
+        let (x0, columns) = frame.columns(self.x0, self.x0 + self.width);
+        let (y0, crop) = columns.rows(self.y0, self.y0 + self.height);
+        (self.x0, self.y0, self.width, self.height) = (x0, y0, crop.width(), crop.height());
+        crop
+    }
+
+    /// `excess` (of the whole grid, `n` bins a cell) left with the window's cells alone, in its
+    /// grid's order.
+    fn keep_cells(&self, excess: &mut Vec<f32>, n: usize) {
+        let kept: Vec<f32> = self
+            .cells
+            .iter()
+            .flat_map(|&k| excess[k * n..(k + 1) * n].iter().copied())
+            .collect();
+        *excess = kept;
+    }
+
+    /// Pixel `i` of a frame `w` wide as a pixel of the window, `None` outside it.
+    fn inside(&self, i: usize, w: usize) -> Option<usize> {
+        let (x, y) = (i % w, i / w);
+        let (dx, dy) = (x.checked_sub(self.x0)?, y.checked_sub(self.y0)?);
+        (dx < self.width && dy < self.height).then_some(dy * self.width + dx)
+    }
+
+    /// The window's values `inner` set in a `w`×`h` frame of `outside` into `out`.
+    fn place(&self, inner: &[u16], w: usize, h: usize, outside: u16, out: &mut Vec<u16>) {
+        out.clear();
+        out.resize(w * h, outside);
+        if inner.len() < self.width * self.height {
+            return;
+        }
+        for (dy, row) in inner.chunks_exact(self.width).take(self.height).enumerate() {
+            let start = (self.y0 + dy) * w + self.x0;
+            out[start..start + self.width].copy_from_slice(row);
+        }
+    }
 }
 
 #[derive(Default)]
@@ -279,15 +361,33 @@ impl BaseTransformImpl for ChangeOverlay {
         let Some((score, histogram)) = self.metas_to_paint(buf, state, &settings) else {
             return Ok(gst::FlowSuccess::Ok);
         };
-        let projector = match &mut state.projector {
-            Some(p) if *p.params() == histogram.params => p,
-            slot => slot.insert(BackProjector::new(histogram.params).map_err(|e| {
+        // A zoomed frame is back-projected over the pixels of the grid's cells it shows, as a
+        // grid of its own; one that shows none passes untouched.
+        let view = GridView::at_zoom(&histogram.params, histogram.zoom);
+        state.window = if view.is_whole(&histogram.params) {
+            None
+        } else if view.cells() == 0 {
+            return Ok(gst::FlowSuccess::Ok);
+        } else {
+            let (w, h) = (state.info.width() as usize, state.info.height() as usize);
+            Some(Window::of(&histogram.params, &view, histogram.zoom, w, h))
+        };
+        let (slot, params) = match &state.window {
+            None => (&mut state.projector, histogram.params),
+            Some(window) => (&mut state.zoomed_projector, window.params),
+        };
+        let projector = match slot {
+            Some(p) if *p.params() == params => p,
+            slot => slot.insert(BackProjector::new(params).map_err(|e| {
                 gst::element_imp_error!(self, gst::StreamError::Format, ("Bad histogram: {}", e));
                 gst::FlowError::Error
             })?),
         };
         projector.set_gain(histogram.gain);
         self.flag_bins(state, &score, &histogram, &settings);
+        if let Some(window) = &state.window {
+            window.keep_cells(&mut state.excess, histogram.params.bins_per_strip());
+        }
         let changes = self.find_changes(buf, state, &settings)?;
         let unpainted =
             if settings.mode != ChangeOverlayMode::Overlay || !changes.regions.is_empty() {
@@ -338,7 +438,10 @@ impl ChangeOverlay {
         settings: &Settings,
     ) -> Option<(ScoreMeta, HistogramMeta)> {
         let unchanged = |state: &mut State| {
-            if let Some(p) = state.projector.as_mut() {
+            for p in [&mut state.projector, &mut state.zoomed_projector]
+                .into_iter()
+                .flatten()
+            {
                 p.reset_runs();
             }
             None
@@ -447,7 +550,11 @@ impl ChangeOverlay {
             gst::element_imp_error!(self, gst::StreamError::Format, ("Bad frame: {}", e));
             gst::FlowError::Error
         })?;
-        let projector = state.projector.as_mut().expect("made for this frame");
+        let (core, projector) = match &mut state.window {
+            None => (core, state.projector.as_mut()),
+            Some(window) => (window.crop(&core), state.zoomed_projector.as_mut()),
+        };
+        let projector = projector.expect("made for this frame");
         projector.set_method(settings.method.into());
         let (tau, min_area, persistence) = (
             settings.ratio_threshold as f32,
@@ -456,11 +563,19 @@ impl ChangeOverlay {
         );
         // `find` bins only the strips with flagged bins; the heat map greys every pixel, and
         // its mask reads the same map rather than binning those strips again.
-        Ok(if settings.mode == ChangeOverlayMode::Heatmap {
+        let mut changes = if settings.mode == ChangeOverlayMode::Heatmap {
             projector.find_and_map(&core, &state.excess, tau, min_area, persistence)
         } else {
             projector.find(&core, &state.excess, tau, min_area, persistence)
-        })
+        };
+        // The regions of a zoomed frame's window, in the frame.
+        if let Some(window) = &state.window {
+            for r in &mut changes.regions {
+                r.x += window.x0 as u32;
+                r.y += window.y0 as u32;
+            }
+        }
+        Ok(changes)
     }
 
     /// Paints `changes` on the frame as `settings.mode` says, and their boxes if asked; the
@@ -511,17 +626,28 @@ impl ChangeOverlay {
         let rgb = [(c >> 16) as u8, (c >> 8) as u8, c as u8];
         let alpha = settings.alpha * f64::from(c >> 24) / 255.0;
         let (m, r) = (state.matrix, state.range);
-        let projector = state.projector.as_ref().expect("made for this frame");
+        let (projector, window) = match &state.window {
+            None => (state.projector.as_ref(), None),
+            Some(window) => (state.zoomed_projector.as_ref(), Some(window)),
+        };
+        let projector = projector.expect("made for this frame");
+        // Pixel i of the frame as a pixel of what was back-projected: itself, or for a zoomed
+        // frame its place in the window (`None` outside it).
+        let at = |i: usize| match window {
+            None => Some(i),
+            Some(window) => window.inside(i, w),
+        };
+        let changed = |i: usize| at(i).is_some_and(|j| projector.is_changed(j));
         let result = match settings.mode {
             // Only the regions' boxes can hold kept pixels.
             ChangeOverlayMode::Overlay => changes.regions.iter().try_for_each(|reg| {
                 paint_area(&mut target, reg.bounds(), &[rgb], alpha, m, r, |i| {
-                    projector.is_changed(i).then_some(0)
+                    changed(i).then_some(0)
                 })
             }),
             ChangeOverlayMode::Mask => {
                 paint(&mut target, &[[0, 0, 0], [255, 255, 255]], 1.0, m, r, |i| {
-                    Some(usize::from(projector.is_changed(i)))
+                    Some(usize::from(changed(i)))
                 })
             }
             ChangeOverlayMode::Heatmap => {
@@ -529,7 +655,15 @@ impl ChangeOverlay {
                 level.clear();
                 level.extend(state.excess.iter().map(|&e| heat_level(e)));
                 let greys = &mut state.greys;
-                projector.pixel_levels(level, w, h, greys);
+                match window {
+                    None => projector.pixel_levels(level, w, h, greys),
+                    // Outside the window, white: no excess there.
+                    Some(window) => {
+                        let inner = &mut state.window_greys;
+                        projector.pixel_levels(level, window.width, window.height, inner);
+                        window.place(inner, w, h, u16::from(u8::MAX), greys);
+                    }
+                }
                 paint_indexed(&mut target, &GREYS, m, r, greys)
             }
         };
@@ -643,9 +777,12 @@ impl VideoFilterImpl for ChangeOverlay {
             matrix,
             range,
             projector,
+            zoomed_projector: None,
+            window: None,
             excess: Vec::new(),
             levels: Vec::new(),
             greys: Vec::new(),
+            window_greys: Vec::new(),
             warned_no_score: false,
             warned_no_histogram: false,
             warned_strips: false,

@@ -11,8 +11,8 @@ use super::NoveltyNormalize;
 use crate::core::colour::YuvToRgb;
 use crate::core::defaults::colorhist as defaults;
 use crate::core::frame::PixelFormat;
-use crate::core::histogram::{self, Gain, HistogramParams, Histogrammer};
-use crate::meta::HistogramMeta;
+use crate::core::histogram::{self, Gain, HistogramParams, Histogrammer, ZoomedHistogrammer};
+use crate::meta::{HistogramMeta, PoseMeta};
 use crate::video::{core_frame, pixel_format, yuv_conversion};
 
 static CAT: LazyLock<gst::DebugCategory> = LazyLock::new(|| {
@@ -81,6 +81,8 @@ struct State {
     format: PixelFormat,
     yuv: YuvToRgb,
     histogrammer: Histogrammer,
+    // Frames a PTZ camera took zoomed in: the memory's grid over the cells they show.
+    zoomed: ZoomedHistogrammer,
 }
 
 pub struct ColorHist {
@@ -310,6 +312,7 @@ impl BaseTransformImpl for ColorHist {
             format,
             yuv,
             histogrammer,
+            zoomed: ZoomedHistogrammer::default(),
         });
         Ok(())
     }
@@ -338,10 +341,11 @@ impl BaseTransformImpl for ColorHist {
             })?;
         }
 
-        state.histogrammer.set_requested_gain(Gain::clamped_q16(
-            self.requested_gain.load(Ordering::Relaxed),
-        ));
-        let histogram = {
+        let requested = Gain::clamped_q16(self.requested_gain.load(Ordering::Relaxed));
+        state.histogrammer.set_requested_gain(requested);
+        // A PTZ camera's zoom, from posesidecar: a bad pose meta is gngmemory's to report.
+        let zoom = PoseMeta::read_zoom(buf);
+        let (histogram, zoom) = {
             let frame = gst_video::VideoFrameRef::from_buffer_ref_readable(&*buf, &state.info)
                 .map_err(|_| {
                     gst::element_imp_error!(
@@ -360,7 +364,18 @@ impl BaseTransformImpl for ColorHist {
                 );
                 gst::FlowError::Error
             })?;
-            state.histogrammer.compute(&core)
+            match state.zoomed.compute(&core, params, zoom, requested) {
+                Ok(Some((histogram, _))) => (histogram, zoom),
+                Ok(None) => (state.histogrammer.compute(&core), 1.0),
+                Err(e) => {
+                    gst::element_imp_error!(
+                        self,
+                        gst::LibraryError::Settings,
+                        ("Invalid settings for a frame at zoom {}: {}", zoom, e)
+                    );
+                    return Err(gst::FlowError::Error);
+                }
+            }
         };
         drop(state_guard);
 
@@ -373,7 +388,11 @@ impl BaseTransformImpl for ColorHist {
                 buf.pts().display()
             );
         }
-        HistogramMeta::from(histogram).add(buf).map_err(|e| {
+        let meta = HistogramMeta {
+            zoom,
+            ..HistogramMeta::from(histogram)
+        };
+        meta.add(buf).map_err(|e| {
             gst::element_imp_error!(
                 self,
                 gst::CoreError::Failed,

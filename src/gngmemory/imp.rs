@@ -609,6 +609,7 @@ impl BaseTransformImpl for GngMemory {
             pixels: histogram.pixels,
             gain: histogram.gain,
             pose: pose_meta.as_ref().map(PoseMeta::pose),
+            zoom: histogram.zoom,
             time: buf.pts().map(|t| t.nseconds()),
         };
         let judged = self.judge(buf, &input, &s, pose_error)?;

@@ -10,6 +10,7 @@ use super::{
     le_bytes, meta_error, optional, words,
 };
 use crate::core::histogram::{Gain, Histogram, HistogramParams, Normalize};
+use crate::core::pose::MAX_ZOOM;
 
 /// A histogram's counts: those a meta holds are borrowed from its bytes where they already
 /// are the machine's `u32`s (little-endian and aligned: always, for what colorhist wrote), as
@@ -104,7 +105,7 @@ impl fmt::Debug for Counts {
 }
 
 /// The colour histogram of a frame, as `colorhist` measured it.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct HistogramMeta {
     pub params: HistogramParams,
     /// Pixels counted, over all strips.
@@ -115,6 +116,10 @@ pub struct HistogramMeta {
     /// The gain the values were scaled by before binning (1 without normalisation); in the
     /// structure, `gain` as a double.
     pub gain: Gain,
+    /// The zoom of the frame (its pose meta's, a PTZ camera's): above 1 only the grid's
+    /// middle cells are in view (`GridView::at_zoom`), the others empty. In the structure only
+    /// when not 1.
+    pub zoom: f64,
 }
 
 impl From<Histogram> for HistogramMeta {
@@ -124,6 +129,7 @@ impl From<Histogram> for HistogramMeta {
             pixels: h.pixels,
             counts: h.counts.into(),
             gain: h.gain,
+            zoom: 1.0,
         }
     }
 }
@@ -145,6 +151,9 @@ impl HistogramMeta {
             s.set("normalize", self.params.normalize.nick());
             s.set("gain", self.gain.to_f64());
             s.set("pixels", self.pixels);
+            if self.zoom != 1.0 {
+                s.set("zoom", self.zoom);
+            }
             s.set("counts", self.counts.into_bytes());
         })
     }
@@ -195,6 +204,13 @@ impl HistogramMeta {
         if params.normalize == Normalize::None && gain != Gain::ONE {
             return Err(meta_error(m, "a gain other than 1 with `normalize` none"));
         }
+        let zoom = optional(m, s, "zoom", get_f64, 1.0)?;
+        if !(1.0 / MAX_ZOOM..=MAX_ZOOM).contains(&zoom) {
+            return Err(meta_error(
+                m,
+                format!("`zoom` is {zoom}, not a factor from 1/{MAX_ZOOM} to {MAX_ZOOM}"),
+            ));
+        }
         let pixels = get_u64(m, s, "pixels")?;
         let bytes = get_words(m, s, "counts")?;
         let words = words(&bytes);
@@ -224,6 +240,7 @@ impl HistogramMeta {
             pixels,
             counts,
             gain,
+            zoom,
         }))
     }
 }

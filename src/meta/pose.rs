@@ -3,8 +3,12 @@
 
 use gst::meta::CustomMeta;
 
-use super::{MetaError, POSE_META_NAME, add_structure, get_f64, meta_error};
-use crate::core::pose::Pose;
+use super::{MetaError, POSE_META_NAME, add_structure, get_f64, meta_error, optional};
+use crate::core::pose::{MAX_ZOOM, Pose};
+
+fn zoom_range() -> std::ops::RangeInclusive<f64> {
+    1.0 / MAX_ZOOM..=MAX_ZOOM
+}
 
 /// The camera's pose at a frame: position in metres and orientation as a unit quaternion.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -18,6 +22,9 @@ pub struct PoseMeta {
     pub qw: f64,
     /// True when the pose was interpolated between two samples rather than read as is.
     pub interpolated: bool,
+    /// A PTZ camera's zoom factor, 1 at the field of view gngmemory's `field-of-view` says
+    /// (in the structure only when not 1; absent reads as 1).
+    pub zoom: f64,
 }
 
 impl PoseMeta {
@@ -34,7 +41,13 @@ impl PoseMeta {
             qz,
             qw,
             interpolated,
+            zoom: 1.0,
         }
+    }
+
+    /// The meta with a PTZ camera's zoom factor.
+    pub fn with_zoom(self, zoom: f64) -> Self {
+        PoseMeta { zoom, ..self }
     }
 
     /// The pose the meta holds.
@@ -56,7 +69,20 @@ impl PoseMeta {
             s.set("qz", self.qz);
             s.set("qw", self.qw);
             s.set("interpolated", self.interpolated);
+            if self.zoom != 1.0 {
+                s.set("zoom", self.zoom);
+            }
         })
+    }
+
+    /// The zoom of the pose on `buffer`, without reading the rest: 1 when it has no pose
+    /// meta, or one without a valid `zoom` (gngmemory reports a malformed pose meta).
+    pub fn read_zoom(buffer: &gst::BufferRef) -> f64 {
+        CustomMeta::from_buffer(buffer, POSE_META_NAME)
+            .ok()
+            .and_then(|meta| meta.structure().get::<f64>("zoom").ok())
+            .filter(|z| zoom_range().contains(z))
+            .unwrap_or(1.0)
     }
 
     /// The pose on `buffer`: `Ok(None)` when it has none.
@@ -75,7 +101,17 @@ impl PoseMeta {
             qz: get_f64(m, s, "qz")?,
             qw: get_f64(m, s, "qw")?,
             interpolated: s.get::<bool>("interpolated").unwrap_or(false),
+            zoom: optional(m, s, "zoom", get_f64, 1.0)?,
         };
+        if !(zoom_range().contains(&pose.zoom)) {
+            return Err(meta_error(
+                m,
+                format!(
+                    "`zoom` is {}, not a factor from 1/{MAX_ZOOM} to {MAX_ZOOM}",
+                    pose.zoom
+                ),
+            ));
+        }
         let values = [pose.x, pose.y, pose.z, pose.qx, pose.qy, pose.qz, pose.qw];
         if values.iter().any(|v| !v.is_finite()) {
             return Err(meta_error(m, "a field is NaN or infinite"));

@@ -38,6 +38,7 @@ struct Settings {
     topic: Option<String>,
     frame: Option<String>,
     parent: Option<String>,
+    ptz_limits: Option<String>,
 }
 
 impl Default for Settings {
@@ -52,6 +53,7 @@ impl Default for Settings {
             topic: None,
             frame: None,
             parent: None,
+            ptz_limits: None,
         }
     }
 }
@@ -165,7 +167,29 @@ impl PoseSidecar {
             PoseSidecarFormat::Csv => PoseFormat::Csv,
             PoseSidecarFormat::Euroc => PoseFormat::Euroc,
             PoseSidecarFormat::Kitti => PoseFormat::Kitti,
+            PoseSidecarFormat::Ptz => PoseFormat::Ptz,
             PoseSidecarFormat::Mcap => unreachable!("read as a bag"),
+        };
+        let limits = match settings.ptz_limits.as_deref() {
+            None => None,
+            Some(text) => {
+                if !matches!(format, PoseFormat::Auto | PoseFormat::Ptz) {
+                    return Err(gst::error_msg!(
+                        gst::LibraryError::Settings,
+                        (
+                            "`ptz-limits` is for a PTZ camera's positions (format=ptz or auto), \
+                             not format={}: unset it",
+                            format!("{:?}", settings.format).to_lowercase()
+                        )
+                    ));
+                }
+                Some(pose::PtzLimits::parse(text).map_err(|e| {
+                    gst::error_msg!(
+                        gst::LibraryError::Settings,
+                        ("Invalid `ptz-limits` \"{}\": {}", text, e)
+                    )
+                })?)
+            }
         };
         let malformed = |file: &str, what: &str, err: PoseError| {
             let place = match err.line {
@@ -195,6 +219,8 @@ impl PoseSidecar {
                     .map_err(|e| malformed(times_location, "times file", e))?;
                 PoseTrack::parse_kitti(&text, &times)
             }
+            // ONVIF's normalised positions are a PTZ camera's whatever the header says.
+            None if limits.is_some() => PoseTrack::parse_ptz(&text, limits.as_ref()),
             None => PoseTrack::parse(&text, format),
         };
         let (track, warnings) = parsed.map_err(|e| malformed(location, "pose file", e))?;
@@ -349,6 +375,16 @@ impl ObjectImpl for PoseSidecar {
                     )
                     .mutable_ready()
                     .build(),
+                glib::ParamSpecString::builder("ptz-limits")
+                    .nick("PTZ limits")
+                    .blurb(
+                        "For format=ptz: the file holds ONVIF's normalised positions (pan and \
+                         tilt -1 to 1, zoom 0 to 1), mapped onto the camera's limits \
+                         pan-min,pan-max,tilt-min,tilt-max,zoom-min,zoom-max (degrees, zoom \
+                         factors), e.g. -170,170,-90,0,1,30; unset, degrees and factors",
+                    )
+                    .mutable_ready()
+                    .build(),
                 glib::ParamSpecString::builder("times-location")
                     .nick("Times location")
                     .blurb(
@@ -416,6 +452,12 @@ impl ObjectImpl for PoseSidecar {
                     .expect("type checked upstream")
                     .filter(|v| !v.is_empty())
             }
+            "ptz-limits" => {
+                settings.ptz_limits = value
+                    .get::<Option<String>>()
+                    .expect("type checked upstream")
+                    .filter(|v| !v.trim().is_empty())
+            }
             _ => unimplemented!(),
         }
         gst::info!(CAT, imp = self, "Set {} to {:?}", pspec.name(), value);
@@ -433,6 +475,7 @@ impl ObjectImpl for PoseSidecar {
             "topic" => settings.topic.to_value(),
             "frame" => settings.frame.to_value(),
             "parent" => settings.parent.to_value(),
+            "ptz-limits" => settings.ptz_limits.to_value(),
             _ => unimplemented!(),
         }
     }
@@ -513,9 +556,10 @@ impl BaseTransformImpl for PoseSidecar {
         match at {
             PoseAt::Pose { pose, interpolated } => {
                 state.warned = None;
+                let zoom = state.track.zoom_at(t, state.hint);
                 drop(state_guard);
                 gst::trace!(CAT, imp = self, "Pose at {t:.6} s: {pose:?}");
-                let meta = PoseMeta::from_pose(&pose, interpolated);
+                let meta = PoseMeta::from_pose(&pose, interpolated).with_zoom(zoom);
                 meta.add(buf).map_err(|e| {
                     gst::element_imp_error!(
                         self,

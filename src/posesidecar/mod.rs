@@ -60,6 +60,12 @@ pub enum PoseSidecarFormat {
         nick = "mcap"
     )]
     Mcap = 5,
+    #[enum_value(
+        name = "A PTZ camera at a fixed place: time,pan,tilt,zoom (degrees; ONVIF's normalised \
+                values with ptz-limits)",
+        nick = "ptz"
+    )]
+    Ptz = 6,
 }
 
 /// How the file's timestamps map to the video's stream time.

@@ -11,7 +11,9 @@ use std::path::Path;
 use novelty_core::colour::YuvToRgb;
 use novelty_core::detector::Mode;
 use novelty_core::frame::{Frame, PixelFormat};
-use novelty_core::histogram::{Gain, HistogramParams, Histogrammer, subsample_for};
+use novelty_core::histogram::{
+    Gain, HistogramParams, Histogrammer, ZoomedHistogrammer, subsample_for,
+};
 use novelty_core::model::{self, OpenError};
 use novelty_core::pose::{PoseAt, PoseTrack};
 use novelty_core::stream::{FrameInput, Outcome, Stream, StreamSettings};
@@ -117,17 +119,25 @@ pub fn frames_through(
     );
     // Without pixels to make them from, as gngmemory on caps other than raw video.
     stream_settings.thumbnails = false;
+    let mut zoomed = ZoomedHistogrammer::default();
     let mut requested = Gain::ONE;
     let mut hint = 0;
     let mut outcomes = Vec::with_capacity(frames.rgb.len());
     for (i, rgb) in frames.rgb.iter().enumerate() {
         let time = (i as f64 / frames.fps * 1e9) as u64;
-        let pose = frames.poses.and_then(|track| {
-            match track.at_near(time as f64 / 1e9, MAX_GAP_SECONDS, &mut hint) {
-                PoseAt::Pose { pose, .. } => pose.check().is_ok().then_some(pose),
-                _ => None,
-            }
-        });
+        let t = time as f64 / 1e9;
+        let pose =
+            frames
+                .poses
+                .and_then(|track| match track.at_near(t, MAX_GAP_SECONDS, &mut hint) {
+                    PoseAt::Pose { pose, .. } => pose.check().is_ok().then_some(pose),
+                    _ => None,
+                });
+        // A PTZ track's zoom, as posesidecar puts it in the pose meta.
+        let zoom = match (pose, frames.poses) {
+            (Some(_), Some(track)) => track.zoom_at(t, hint),
+            _ => 1.0,
+        };
         histogrammer.set_requested_gain(requested);
         let frame = Frame::new(
             PixelFormat::Rgb,
@@ -138,13 +148,20 @@ pub fn frames_through(
             YuvToRgb::default(),
         )
         .map_err(|e| ChainError::Frame(i, e.to_string()))?;
-        let histogram = histogrammer.compute(&frame);
+        let (histogram, zoom) = match zoomed
+            .compute(&frame, params, zoom, requested)
+            .map_err(|e| ChainError::Frame(i, e.to_string()))?
+        {
+            Some((histogram, _)) => (histogram, zoom),
+            None => (histogrammer.compute(&frame), 1.0),
+        };
         let input = FrameInput {
             histogram: histogram.params,
             counts: &histogram.counts,
             pixels: histogram.pixels,
             gain: histogram.gain,
             pose,
+            zoom,
             time: Some(time),
         };
         let outcome = stream

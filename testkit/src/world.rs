@@ -514,9 +514,6 @@ pub fn render_with(
     let mut rgb = vec![0u8; width * height * 3];
     let mut object_pixels = 0usize;
     let mut object_mask = vec![false; width * height];
-    let floor = [90u8, 80, 70];
-    let ceiling = [220u8, 220, 215];
-    let (tw, th) = (room.texture_w, room.texture_h);
     let mut rng = Rng::new(exposure.seed);
     // Roughly Gaussian: the sum of three uniforms, scaled to the asked deviation.
     let mut noise = || -> f64 {
@@ -534,41 +531,12 @@ pub fn render_with(
         let t = -b + (b * b - c).sqrt();
         let (hx, hy) = (pose.x + t * dx, pose.y + t * dy);
         let wall_angle = hy.atan2(hx).rem_euclid(std::f64::consts::TAU);
-        let tex_u = wall_angle / std::f64::consts::TAU * tw as f64;
-        let tex_x = tex_u as usize % tw;
         // Perpendicular distance for a flat image plane.
         let depth = t * (phi - pose.heading).cos();
         for v in 0..height {
             let e = (0.5 - (v as f64 + 0.5) / height as f64) * VFOV;
             let h = EYE_HEIGHT + depth * e.tan();
-            let mut px = if h < 0.0 {
-                floor
-            } else if h >= WALL_HEIGHT {
-                ceiling
-            } else if room.smooth {
-                room.texel_bilinear(tex_u, (1.0 - h / WALL_HEIGHT) * th as f64)
-            } else {
-                let tex_y = ((1.0 - h / WALL_HEIGHT) * th as f64) as usize;
-                room.texture[tex_y.min(th - 1) * tw + tex_x]
-            };
-            let mut on_object = false;
-            for o in objects {
-                let mut da = (wall_angle - o.angle).rem_euclid(std::f64::consts::TAU);
-                if da > std::f64::consts::PI {
-                    da -= std::f64::consts::TAU;
-                }
-                if da.abs() <= o.width / 2.0 && h >= o.bottom && h <= o.bottom + o.height {
-                    px = match &o.look {
-                        Look::Flat(rgb) => *rgb,
-                        // The wall angle grows to the left, seen from inside.
-                        Look::Picture(p) => p.at(
-                            (o.width / 2.0 - da) / o.width,
-                            (o.bottom + o.height - h) / o.height,
-                        ),
-                    };
-                    on_object = true;
-                }
-            }
+            let (px, on_object) = room.shade(wall_angle, h, objects);
             if on_object {
                 object_pixels += 1;
                 object_mask[v * width + u] = true;
@@ -582,6 +550,118 @@ pub fn render_with(
             }
         }
     }
+    Frame {
+        rgb,
+        object_share: object_pixels as f64 / (width * height) as f64,
+        object_mask,
+    }
+}
+
+impl Room {
+    /// What a ray that meets the wall at `wall_angle` (radians) and height `h` (metres; below
+    /// 0 the floor, above the wall the ceiling) sees, and whether it is one of `objects` (the
+    /// later ones in front).
+    fn shade(&self, wall_angle: f64, h: f64, objects: &[&WallObject]) -> ([u8; 3], bool) {
+        let (tw, th) = (self.texture_w, self.texture_h);
+        let tex_u = wall_angle / std::f64::consts::TAU * tw as f64;
+        let mut px = if h < 0.0 {
+            [90u8, 80, 70]
+        } else if h >= WALL_HEIGHT {
+            [220u8, 220, 215]
+        } else if self.smooth {
+            self.texel_bilinear(tex_u, (1.0 - h / WALL_HEIGHT) * th as f64)
+        } else {
+            let tex_x = tex_u as usize % tw;
+            let tex_y = ((1.0 - h / WALL_HEIGHT) * th as f64) as usize;
+            self.texture[tex_y.min(th - 1) * tw + tex_x]
+        };
+        let mut on_object = false;
+        for o in objects {
+            let mut da = (wall_angle - o.angle).rem_euclid(std::f64::consts::TAU);
+            if da > std::f64::consts::PI {
+                da -= std::f64::consts::TAU;
+            }
+            if da.abs() <= o.width / 2.0 && h >= o.bottom && h <= o.bottom + o.height {
+                px = match &o.look {
+                    Look::Flat(rgb) => *rgb,
+                    // The wall angle grows to the left, seen from inside.
+                    Look::Picture(p) => p.at(
+                        (o.width / 2.0 - da) / o.width,
+                        (o.bottom + o.height - h) / o.height,
+                    ),
+                };
+                on_object = true;
+            }
+        }
+        (px, on_object)
+    }
+}
+
+/// Where a PTZ camera at the room's centre looks, in degrees: panned `pan` to the right of the
+/// wall's angle 0, tilted `tilt` up (as posesidecar's `ptz` format has them), `hfov` across.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PtzView {
+    pub pan: f64,
+    pub tilt: f64,
+    pub hfov: f64,
+}
+
+/// Renders one frame of a PTZ camera at the room's centre, at eye height: a pinhole camera
+/// (its pixels square, the frame's x the tangent of the view's angle, as a lens has it)
+/// looking as `view` says.
+pub fn render_ptz(
+    room: &Room,
+    view: PtzView,
+    width: usize,
+    height: usize,
+    objects: &[&WallObject],
+    exposure: Exposure,
+) -> Frame {
+    let PtzView { pan, tilt, hfov } = view;
+    let mut rgb = vec![0u8; width * height * 3];
+    let mut object_mask = vec![false; width * height];
+    let mut rng = Rng::new(exposure.seed);
+    let mut noise = || -> f64 {
+        let u: f64 = (0..3)
+            .map(|_| rng.below(1 << 20) as f64 / f64::from(1u32 << 20) - 0.5)
+            .sum();
+        u * 2.0 * exposure.noise
+    };
+    // The camera's axes in the room (x, y on the floor, z up): panning right turns the
+    // heading clockwise seen from above, as the wall angle grows to the left.
+    let (heading, tilt) = ((-pan).to_radians(), tilt.to_radians());
+    let level = [heading.cos(), heading.sin(), 0.0];
+    let right = [heading.sin(), -heading.cos(), 0.0];
+    let forward = [tilt.cos() * level[0], tilt.cos() * level[1], tilt.sin()];
+    let down = [tilt.sin() * level[0], tilt.sin() * level[1], -tilt.cos()];
+    let tx = (hfov.to_radians() / 2.0).tan();
+    let ty = tx * height as f64 / width as f64;
+    for v in 0..height {
+        let b = (2.0 * (v as f64 + 0.5) / height as f64 - 1.0) * ty;
+        for u in 0..width {
+            let a = (2.0 * (u as f64 + 0.5) / width as f64 - 1.0) * tx;
+            let d: [f64; 3] = std::array::from_fn(|k| forward[k] + a * right[k] + b * down[k]);
+            let across = d[0].hypot(d[1]);
+            let h = if across > 1e-9 {
+                EYE_HEIGHT + ROOM_RADIUS / across * d[2]
+            } else if d[2] > 0.0 {
+                WALL_HEIGHT
+            } else {
+                -1.0
+            };
+            let wall_angle = d[1].atan2(d[0]).rem_euclid(std::f64::consts::TAU);
+            let (px, on_object) = room.shade(wall_angle, h, objects);
+            object_mask[v * width + u] = on_object;
+            let i = (v * width + u) * 3;
+            for k in 0..3 {
+                let n = if exposure.noise > 0.0 { noise() } else { 0.0 };
+                rgb[i + k] = (f64::from(px[k]) * exposure.light + n)
+                    .round()
+                    .clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+    let object_pixels = object_mask.iter().filter(|&&m| m).count();
     Frame {
         rgb,
         object_share: object_pixels as f64 / (width * height) as f64,

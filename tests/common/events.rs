@@ -88,6 +88,7 @@ pub fn buffer(k: u64, f: &Frame) -> gst::Buffer {
             qz: 0.0,
             qw: 1.0,
             interpolated: false,
+            zoom: 1.0,
         }
         .add(b)
         .unwrap();

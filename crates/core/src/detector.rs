@@ -355,6 +355,7 @@ mod tests {
             light: 1.0,
             coverage: Vec::new(),
             explored,
+            cells_in_view: 1,
         }
     }
 

@@ -356,6 +356,43 @@ impl<'a> Frame<'a> {
         (first, crop)
     }
 
+    /// Rows `y0..y1` (within the frame) as a frame of their own, the first row moved up to
+    /// where a chroma sample starts (an even y in 4:2:0); returns that row too.
+    pub fn rows(&self, y0: usize, y1: usize) -> (usize, Frame<'a>) {
+        let y1 = y1.clamp(1, self.height);
+        let align = self.format.yuv_layout().map_or(1, |l| 1 << l.sy);
+        let first = y0.min(y1 - 1) / align * align;
+        let mut planes = self.planes;
+        for (plane, data) in planes.iter_mut().enumerate().take(self.format.n_planes()) {
+            // `first` starts a chroma sample, so its rows of this plane are whole.
+            let rows = self.format.plane_extent(plane, self.width, first).0;
+            *data = &data[rows * self.strides[plane]..];
+        }
+        let crop = Frame {
+            height: y1 - first,
+            planes,
+            ..*self
+        };
+        debug_assert!(
+            Frame::new(
+                crop.format,
+                crop.width,
+                crop.height,
+                &crop.planes,
+                &crop.strides,
+                crop.yuv
+            )
+            .is_ok()
+        );
+        (first, crop)
+    }
+
+    /// The pixels `xs` × `ys` (within the frame, not empty) as a frame of their own, moved to
+    /// where chroma samples start as `columns` and `rows` do.
+    pub fn crop(&self, xs: std::ops::Range<usize>, ys: std::ops::Range<usize>) -> Frame<'a> {
+        self.columns(xs.start, xs.end).1.rows(ys.start, ys.end).1
+    }
+
     /// The RGB value of pixel (x, y), unblurred. Slow; for references and tests.
     pub fn rgb_at(&self, x: usize, y: usize) -> [u8; 3] {
         if let Some((bpp, [r, g, b])) = self.format.packed_rgb() {
@@ -394,6 +431,45 @@ impl<'a> Frame<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn crops_of_a_frame_read_its_samples() {
+        let (w, h) = (9, 7);
+        for format in PixelFormat::ALL {
+            let planes: Vec<Vec<u8>> = (0..format.n_planes())
+                .map(|p| {
+                    let (rows, bytes) = format.plane_extent(p, w, h);
+                    (0..rows * (bytes + 5))
+                        .map(|i| (i * 53 + p * 71) as u8)
+                        .collect()
+                })
+                .collect();
+            let strides: Vec<usize> = (0..format.n_planes())
+                .map(|p| format.plane_extent(p, w, h).1 + 5)
+                .collect();
+            let views: Vec<&[u8]> = planes.iter().map(Vec::as_slice).collect();
+            let frame = Frame::new(format, w, h, &views, &strides, YuvToRgb::default()).unwrap();
+            for y0 in 0..h {
+                for y1 in y0 + 1..=h {
+                    let (top, rows) = frame.rows(y0, y1);
+                    let align = format.yuv_layout().map_or(1, |l| 1 << l.sy);
+                    assert!(top <= y0 && y0 - top < align && top.is_multiple_of(align));
+                    assert_eq!(rows.height(), y1 - top);
+                    let (left, _) = frame.columns(2, 8);
+                    let crop = frame.crop(2..8, y0..y1);
+                    for y in 0..crop.height() {
+                        for x in 0..crop.width() {
+                            assert_eq!(
+                                crop.rgb_at(x, y),
+                                frame.rgb_at(left + x, top + y),
+                                "{format:?} rows {y0}..{y1}, pixel ({x}, {y})"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn columns_of_a_frame_read_its_samples() {

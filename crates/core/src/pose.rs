@@ -4,6 +4,10 @@
 
 use std::fmt;
 
+mod ptz;
+
+pub use ptz::{MAX_ZOOM, PtzLimits, ptz_orientation};
+
 /// A camera pose: position in metres, orientation as a unit quaternion (x, y, z, w).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pose {
@@ -69,6 +73,10 @@ pub enum PoseFormat {
     /// KITTI odometry poses: a 3×4 matrix `[R | t]` a line, row by row, twelve numbers; the
     /// times are in a file of their own (`PoseTrack::parse_kitti`, `parse_times`).
     Kitti,
+    /// A PTZ camera's positions: `time,pan,tilt,zoom` in seconds, degrees and a zoom factor
+    /// (`PoseTrack::parse_ptz`, which also reads ONVIF's normalised values); found by `Auto`
+    /// from a CSV header with `pan` and `tilt` columns.
+    Ptz,
 }
 
 /// Why a pose file was refused: its line (1-based) when one is to blame.
@@ -115,6 +123,8 @@ pub struct PoseTrack {
     coarse: Vec<f64>,
     positions: Vec<[f64; 3]>,
     orientations: Vec<[f32; 4]>,
+    // A PTZ camera's zoom factor at each sample; empty for every other track (zoom 1).
+    zooms: Vec<f32>,
 }
 
 /// What the track says about a moment.
@@ -162,9 +172,15 @@ impl PoseTrack {
         };
         let format = match format {
             PoseFormat::Auto if euroc => PoseFormat::Euroc,
-            PoseFormat::Auto => detect(first_no, first)?,
+            PoseFormat::Auto => match detect(first_no, first)? {
+                PoseFormat::Csv if ptz::is_ptz_header(first) => PoseFormat::Ptz,
+                f => f,
+            },
             f => f,
         };
+        if format == PoseFormat::Ptz {
+            return PoseTrack::parse_ptz(text, None);
+        }
         if format == PoseFormat::Kitti {
             return Err(error_at(
                 first_no,
@@ -296,6 +312,29 @@ impl PoseTrack {
         (self.times.capacity() + self.coarse.capacity()) * size_of::<f64>()
             + self.positions.capacity() * size_of::<[f64; 3]>()
             + self.orientations.capacity() * size_of::<[f32; 4]>()
+            + self.zooms.capacity() * size_of::<f32>()
+    }
+
+    /// Whether the track holds a zoom a sample (a PTZ camera's).
+    pub fn has_zoom(&self) -> bool {
+        !self.zooms.is_empty()
+    }
+
+    /// The zoom factor at time `t`, where `at_near` found a pose and left `hint`: linear
+    /// between the samples around `t`; 1 for a track without zooms.
+    pub fn zoom_at(&self, t: f64, hint: usize) -> f64 {
+        let n = self.zooms.len();
+        if n == 0 {
+            return 1.0;
+        }
+        let after = hint.min(n - 1);
+        let (z1, t1) = (f64::from(self.zooms[after]), self.times[after]);
+        if after == 0 || t >= t1 {
+            return z1;
+        }
+        let (z0, t0) = (f64::from(self.zooms[after - 1]), self.times[after - 1]);
+        let f = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
+        z0 + f * (z1 - z0)
     }
 
     /// Shifts every time so that the first sample is at 0.
@@ -382,6 +421,7 @@ impl PoseTrack {
         self.times.shrink_to_fit();
         self.positions.shrink_to_fit();
         self.orientations.shrink_to_fit();
+        self.zooms.shrink_to_fit();
         self.coarse = self.times.iter().step_by(COARSE).copied().collect();
     }
 }

@@ -12,7 +12,7 @@
 
 use crate::detector::{self, Decision, DecisionSettings, Detector, Judgement, Mode};
 use crate::gng::GngParams;
-use crate::histogram::{Gain, HistogramParams, Normalize};
+use crate::histogram::{Gain, GridView, HistogramParams, Normalize};
 use crate::memory::coverage::{ViewGeometry, views_within};
 use crate::memory::features::{FeatureLayout, POSE_DIMS, pose_features};
 use crate::memory::growth::Growth;
@@ -39,6 +39,10 @@ pub struct FrameInput<'a> {
     /// The gain colorhist scaled the values by.
     pub gain: Gain,
     pub pose: Option<Pose>,
+    /// A PTZ camera's zoom (1: the grid's own view). Zoomed in, the histogram holds the
+    /// grid's middle cells only (`GridView::at_zoom`): the frame is judged on them, and not
+    /// learnt, as a unit holds every cell.
+    pub zoom: f64,
     /// Stream time, ns.
     pub time: Option<u64>,
 }
@@ -245,7 +249,12 @@ impl Stream {
         let pose = input.pose.as_ref();
         let mut out = Outcome::default();
         let mut merged = 0;
-        if mode == Mode::Learn {
+        let view = GridView::at_zoom(&input.histogram, input.zoom);
+        let whole = view.is_whole(&input.histogram);
+        if mode == Mode::Learn && !whole {
+            // A unit holds every cell: a zoomed frame is judged against the memory, never
+            // learnt (its cells are those a wide frame there shows in more detail).
+        } else if mode == Mode::Learn {
             // Test, then train: the frame against the memory before it.
             let since = now.saturating_sub(REVISIT_GAP);
             let before = if pose.is_some() && now >= REVISIT_GAP {
@@ -281,7 +290,7 @@ impl Stream {
             self.frames_learned += 1;
             self.dirty = true;
         } else if let Some(mut a) = memory
-            .assess(input.counts, input.pixels, pose, s.scoring, light)
+            .assess_in_view(input.counts, input.pixels, pose, s.scoring, light, view)
             .map_err(|error| StreamError::Frame {
                 action: "assess",
                 error,
@@ -301,7 +310,7 @@ impl Stream {
                 memory.record(a.unit, a.score);
                 self.dirty = true;
             }
-            if d.learn {
+            if d.learn && whole {
                 let (m, thumbnail_due) = learn(memory, input, now, "adapt to")?;
                 merged += m;
                 out.thumbnail_due = thumbnail_due;

@@ -40,6 +40,7 @@ pub mod binning;
 pub mod gain;
 mod rows;
 pub mod simd;
+pub mod view;
 
 use std::fmt;
 
@@ -54,6 +55,7 @@ pub use gain::{
 };
 use rows::{RowCache, Sum, box_sum_row, vertical_sum};
 use simd::{Bin16, Kernels};
+pub use view::{GridView, ZoomedHistogrammer, view_pixels};
 
 use crate::frame::Frame;
 

@@ -10,6 +10,7 @@ use super::strips::{self, FrameStrip, Grid, StripScale, match_strips};
 use super::workspace::RelitFrom;
 use super::{Assessment, FrameError, Memory, POSE_NEIGHBOURS, Scoring};
 use crate::gng::Weights;
+use crate::histogram::GridView;
 use crate::pose::Pose;
 
 /// How a frame is scored by strips.
@@ -21,6 +22,8 @@ struct StripQuery {
     /// Units met since this stream time are left out; `recent` is how many they are.
     since: Option<u64>,
     recent: usize,
+    /// The cells the frame shows (all but a zoomed PTZ frame's).
+    view: GridView,
 }
 
 impl Memory {
@@ -34,7 +37,23 @@ impl Memory {
         scoring: Scoring,
         light: LightMode,
     ) -> Result<Option<Assessment>, FrameError> {
-        self.assess_among(counts, pixels, pose, scoring, light, None)
+        let view = GridView::whole(&self.histogram);
+        self.assess_among(counts, pixels, pose, scoring, light, None, view)
+    }
+
+    /// `assess` of a frame that shows only the cells of `view` (a PTZ camera's, zoomed in):
+    /// the others are not judged, and the frame's explored share is that of the cells in
+    /// view. The paper's scoring, of the whole frame, judges none of a frame not all in view.
+    pub fn assess_in_view(
+        &mut self,
+        counts: &[u32],
+        pixels: u64,
+        pose: Option<&Pose>,
+        scoring: Scoring,
+        light: LightMode,
+        view: GridView,
+    ) -> Result<Option<Assessment>, FrameError> {
+        self.assess_among(counts, pixels, pose, scoring, light, None, view)
     }
 
     /// `assess` against the memory as it was before the units met since stream time `since`
@@ -50,9 +69,14 @@ impl Memory {
         light: LightMode,
         since: u64,
     ) -> Result<Option<Assessment>, FrameError> {
-        self.assess_among(counts, pixels, pose, scoring, light, Some(since))
+        let view = GridView::whole(&self.histogram);
+        self.assess_among(counts, pixels, pose, scoring, light, Some(since), view)
     }
 
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "the three public ways in, in one place"
+    )]
     fn assess_among(
         &mut self,
         counts: &[u32],
@@ -61,6 +85,7 @@ impl Memory {
         scoring: Scoring,
         light: LightMode,
         since: Option<u64>,
+        view: GridView,
     ) -> Result<Option<Assessment>, FrameError> {
         let recent = since.map_or(0, |t| self.touched_since(t));
         if self.gng.len() <= recent {
@@ -78,7 +103,12 @@ impl Memory {
         }
         let assessment = match scoring {
             Scoring::Paper if since.is_some() => return Ok(None),
-            Scoring::Paper => self.assess_paper(counts, pixels, pose),
+            Scoring::Paper => self.assess_paper(counts, pixels, pose).map(|mut a| {
+                if !view.is_whole(&self.histogram) {
+                    a.explored = 0.0;
+                }
+                a
+            }),
             Scoring::Strips {
                 neighbors,
                 shift,
@@ -102,6 +132,7 @@ impl Memory {
                     light,
                     since,
                     recent,
+                    view,
                 };
                 self.assess_strips(counts, pixels, pose, &query)
             }
@@ -173,6 +204,7 @@ impl Memory {
             strips: Vec::new(),
             coverage: Vec::new(),
             explored: 1.0,
+            cells_in_view: self.histogram.cells(),
         })
     }
 
@@ -243,9 +275,11 @@ impl Memory {
         let cells = grid.cells();
         self.work.frame.held.fill(counts);
         let (candidates, frame_pose) = self.strip_candidates(pixels, pose, query)?;
+        let in_view = (!query.view.is_whole(&self.histogram))
+            .then(|| query.view.mask(grid.columns, grid.rows));
         let scale = StripScale {
             alpha: features::strip_smoothing(cells),
-            strip_pixels: pixels as f64 / cells as f64,
+            strip_pixels: pixels as f64 / query.view.cells().max(1) as f64,
             bins: n,
         };
         let units = self.gng.weights();
@@ -271,7 +305,7 @@ impl Memory {
             LightMode::Upstream { gain } => {
                 // The frame was scaled by `gain` upstream: the light it shows over the memory,
                 // over that gain, is the scene's; the gain to ask for next is its inverse.
-                let shown = work.probe_light(from, &frame, &mut strips, &grid);
+                let shown = work.probe_light(from, &frame, &mut strips, &grid, in_view.as_deref());
                 light = self
                     .light
                     .follow((shown / gain.to_f64()).clamp(1.0 - tolerance, 1.0 + tolerance));
@@ -306,6 +340,14 @@ impl Memory {
             }
             None => coverage.resize(cells, 1.0),
         }
+        // The cells a zoomed frame does not show are not judged.
+        if let Some(in_view) = &in_view {
+            for (c, &shown) in coverage.iter_mut().zip(in_view) {
+                if !shown {
+                    *c = 0.0;
+                }
+            }
+        }
         // The frame scores as its worst explored cell.
         let score = strips
             .iter()
@@ -321,8 +363,12 @@ impl Memory {
             score,
             strips,
             light,
-            explored: coverage::explored_share(&coverage),
+            explored: match &in_view {
+                None => coverage::explored_share(&coverage),
+                Some(in_view) => coverage::explored_share_in(&coverage, in_view),
+            },
             coverage,
+            cells_in_view: query.view.cells(),
         })
     }
 
@@ -336,9 +382,15 @@ impl Memory {
         }
         let n = self.histogram.bins_per_strip();
         let cells = counts.len() / n.max(1);
+        // As `assess_strips` had it: the pixels over the cells in view.
+        let in_view = if a.cells_in_view > 0 {
+            a.cells_in_view
+        } else {
+            cells
+        };
         let scale = StripScale {
             alpha: features::strip_smoothing(cells),
-            strip_pixels: pixels as f64 / cells as f64,
+            strip_pixels: pixels as f64 / in_view as f64,
             bins: n,
         };
         let from = RelitFrom {

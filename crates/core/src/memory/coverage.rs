@@ -372,7 +372,22 @@ pub fn explored(share: f32) -> bool {
     share >= EXPLORED_COVERAGE
 }
 
-/// The share of cells explored.
+/// The share of the cells in view (`in_view`, laid out as `coverage`) explored; 0 when none is
+/// in view.
+pub fn explored_share_in(coverage: &[f32], in_view: &[bool]) -> f64 {
+    let shown = in_view.iter().filter(|&&v| v).count();
+    if shown == 0 {
+        return 0.0;
+    }
+    let explored = coverage
+        .iter()
+        .zip(in_view)
+        .filter(|&(&s, &v)| v && explored(s))
+        .count();
+    explored as f64 / shown as f64
+}
+
+/// The share of the cells explored.
 pub fn explored_share(coverage: &[f32]) -> f64 {
     if coverage.is_empty() {
         return 1.0;

@@ -95,8 +95,11 @@ pub struct Assessment {
     /// match's reach (`coverage`), laid out as `strips`; every cell 1 without a pose. Empty for
     /// the paper's scoring.
     pub coverage: Vec<f32>,
-    /// The share of the cells explored (1 for the paper's scoring).
+    /// The share of the cells explored (1 for the paper's scoring); of a zoomed frame, the
+    /// share of the cells in view.
     pub explored: f64,
+    /// The cells the frame shows: all but a zoomed PTZ frame's (`GridView::at_zoom`).
+    pub cells_in_view: usize,
 }
 
 impl Assessment {

@@ -187,15 +187,24 @@ impl MatchScratch {
         frame: &[FrameStrip],
         strips: &mut [StripMatch],
         grid: &Grid,
+        in_view: Option<&[bool]>,
     ) -> f64 {
-        let kept = (strips.len() * 3).div_ceil(4);
+        // Only the cells a frame shows say what its light is (a zoomed frame's others are
+        // empty).
+        let shown = |k: usize| in_view.is_none_or(|v| v[k]);
+        let kept = ((0..strips.len()).filter(|&k| shown(k)).count() * 3).div_ceil(4);
         let total = |scores: &mut Vec<f64>| {
             scores.sort_by(f64::total_cmp);
             scores[..kept].iter().sum::<f64>()
         };
         let (units, scale, bins) = (from.units, from.scale, from.bins_per_channel);
         let mut sums = [0.0; 3];
-        let mut own: Vec<f64> = strips.iter().map(|m| m.score).collect();
+        let mut own: Vec<f64> = strips
+            .iter()
+            .enumerate()
+            .filter(|&(k, _)| shown(k))
+            .map(|(_, m)| m.score)
+            .collect();
         sums[1] = total(&mut own);
         for (side, step) in [(0, -PROBE_STEPS), (2, PROBE_STEPS)] {
             let mut probed: Vec<StripMatch> = strips
@@ -208,7 +217,9 @@ impl MatchScratch {
             self.match_relit(from, frame, &mut probed, grid, step);
             let mut scores: Vec<f64> = probed
                 .iter()
-                .map(|m| {
+                .enumerate()
+                .filter(|&(k, _)| shown(k))
+                .map(|(_, m)| {
                     m.score
                         - self
                             .relit
