@@ -1318,3 +1318,72 @@ fn a_view_the_memory_never_saw_is_unexplored_not_changed() {
     drop(h);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_ptz_camera_zoomed_in_is_judged_on_the_cells_it_shows() {
+    // posesidecar's `ptz` log through the chain: a wide sweep learnt, then the camera zoomed
+    // in twice where it swept. The zoomed frames show columns 3–8 of row 2 of the 12 × 5
+    // grid (colorhist's zoomed frames): judged there, all explored, unchanged; the cells
+    // out of view are unexplored in the meta's coverage.
+    common::init();
+    let dir = scratch_dir();
+    let model = dir.join("ptz.gng");
+    let room = Room::new(7);
+    let hfov = 60.0;
+    let run = |log: &str, frames: &[(f64, f64)], props: &str| -> Vec<ScoreMeta> {
+        let path = dir.join(format!("{}.csv", frames.len()));
+        std::fs::write(&path, log).unwrap();
+        let mut h = gst_check::Harness::new_parse(&format!(
+            "posesidecar location=\"{}\" ! colorhist ! gngmemory {props} model-location=\"{}\"",
+            path.display(),
+            model.display()
+        ));
+        h.set_src_caps_str(&format!(
+            "video/x-raw,format=RGB,width={W},height={H},framerate=10/1"
+        ));
+        let mut out = Vec::new();
+        for (i, &(pan, zoom)) in frames.iter().enumerate() {
+            let view = world::PtzView {
+                pan,
+                tilt: 0.0,
+                hfov: 2.0
+                    * ((hfov / 2.0f64).to_radians().tan() / zoom)
+                        .atan()
+                        .to_degrees(),
+            };
+            let exposure = world::Exposure::lit(1.0);
+            let rgb = world::render_ptz(&room, view, W, H, &[], exposure).rgb;
+            let mut b = gst::Buffer::from_slice(rgb);
+            b.get_mut()
+                .unwrap()
+                .set_pts(gst::ClockTime::from_mseconds(100 * i as u64));
+            let pulled = h.push_and_pull(b).unwrap();
+            if let Some(s) = ScoreMeta::read(&pulled).unwrap() {
+                out.push(s);
+            }
+        }
+        out
+    };
+    let log = |frames: &[(f64, f64)]| {
+        let mut text = String::from("time,pan,tilt,zoom\n");
+        for (i, (pan, zoom)) in frames.iter().enumerate() {
+            text.push_str(&format!("{:.1},{pan},0,{zoom}\n", i as f64 / 10.0));
+        }
+        text
+    };
+    let sweep: Vec<(f64, f64)> = (0..120).map(|i| (f64::from(i), 1.0)).collect();
+    run(&log(&sweep), &sweep, "mode=learn");
+    let zoomed: Vec<(f64, f64)> = (0..20).map(|i| (40.0 + f64::from(i), 2.0)).collect();
+    let judged = run(&log(&zoomed), &zoomed, "mode=detect threshold=2");
+    assert_eq!(judged.len(), 20);
+    for (i, s) in judged.iter().enumerate() {
+        assert_eq!(s.state.nick(), "unchanged", "frame {i}: {s:?}");
+        assert_eq!(s.explored, 1.0, "frame {i}");
+        assert_eq!(s.coverage.len(), 60, "frame {i}");
+        for (k, &c) in s.coverage.iter().enumerate() {
+            let in_view = k / 12 == 2 && (3..9).contains(&(k % 12));
+            assert_eq!(c == 1.0, in_view, "frame {i}, cell {k}: {c}");
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
