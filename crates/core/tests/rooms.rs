@@ -515,6 +515,126 @@ fn as_mcap(tum: &str) -> Vec<u8> {
     out.into_inner()
 }
 
+/// The track of `tum`'s poses written again in `format` (`tum`, `euroc`, `kitti` or `mcap`)
+/// and read back as posesidecar reads that format.
+fn track_as(format: &str, tum: &str) -> PoseTrack {
+    match format {
+        "kitti" => {
+            let (poses, times) = as_kitti(tum);
+            let times = novelty_core::pose::parse_times(&times).unwrap();
+            PoseTrack::parse_kitti(&poses, &times).unwrap().0
+        }
+        "mcap" => {
+            let bag = as_mcap(tum);
+            let selection = novelty_core::ros2::Selection::default();
+            novelty_core::ros2::parse_mcap([(&bag[..], bag.len() as u64)], &selection)
+                .unwrap()
+                .0
+        }
+        _ => {
+            let (text, format) = if format == "euroc" {
+                (as_euroc(tum), PoseFormat::Euroc)
+            } else {
+                (tum.to_string(), PoseFormat::Tum)
+            };
+            let track = PoseTrack::parse(&text, PoseFormat::Auto).unwrap().0;
+            assert_eq!(track, PoseTrack::parse(&text, format).unwrap().0);
+            track
+        }
+    }
+}
+
+/// Each format's outcomes against the TUM file's (the first): the same judgements, the scores
+/// within a millionth (KITTI's matrix, turned back into a quaternion, is the pose to rounding;
+/// so are a bag's stamps, split into seconds and nanoseconds).
+fn assert_formats_agree(outcomes: &[(&str, Vec<novelty_core::stream::Outcome>)]) {
+    let tum = &outcomes[0].1;
+    for (format, other) in &outcomes[1..] {
+        assert_eq!(tum.len(), other.len());
+        for (i, (a, b)) in tum.iter().zip(other).enumerate() {
+            let (sa, sb) = (
+                a.assessment.as_ref().unwrap(),
+                b.assessment.as_ref().unwrap(),
+            );
+            assert!(
+                (sa.score - sb.score).abs() <= 1e-6 * sa.score.abs().max(1.0),
+                "{format:?}, frame {i}: {} against {}",
+                sa.score,
+                sb.score
+            );
+            assert_eq!(a.decision, b.decision, "{format:?}, frame {i}");
+        }
+    }
+}
+
+#[test]
+fn the_photographic_room_s_walks_are_judged_alike_from_every_pose_format() {
+    // The room of photographs' walks (its three learning loops, calibration loop and test
+    // path, with their pose noise, light drift and sensor noise), at 160×120 and a third of
+    // the frames, the test walk with a new photograph: learnt, calibrated and detected with
+    // each walk's poses from its TUM sidecar, then written as EuRoC, as KITTI and as a ROS 2
+    // bag. Every default.
+    let recording = novelty_testkit::site::Recording {
+        width: 160,
+        height: 120,
+        loop_frames: 270,
+        walk_frames: 300,
+        fps: 10.0 / 3.0,
+        ..Default::default()
+    };
+    let site = match novelty_testkit::site::PhotoSite::new(recording) {
+        Ok(site) => site,
+        Err(e) => {
+            eprintln!("skipping: {e}");
+            return;
+        }
+    };
+    let object = site.room.new_objects().unwrap().swap_remove(1);
+    let passes = [
+        site.learn_walk(),
+        site.calibration_walk(),
+        site.test_walk(&[&object]),
+    ];
+    let mut outcomes = Vec::new();
+    for format in ["tum", "euroc", "kitti", "mcap"] {
+        let dir = scratch_dir();
+        let model = dir.join("model.gng");
+        let settings = ChainSettings::default();
+        let mut last = Vec::new();
+        for (pass, mode) in passes
+            .iter()
+            .zip([Mode::Learn, Mode::Calibrate, Mode::Detect])
+        {
+            let poses = track_as(format, &pass.sidecar);
+            let frames = novelty_testkit::chain::Frames {
+                rgb: &pass.frames,
+                width: pass.width,
+                height: pass.height,
+                fps: recording.fps,
+                poses: Some(&poses),
+            };
+            last = novelty_testkit::chain::run(&model, mode, &frames, &settings).unwrap();
+        }
+        outcomes.push((format, last));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    let showing = passes[2].showing(0.01);
+    let found = showing
+        .iter()
+        .filter(|&&i| changed(&outcomes[0].1[i]))
+        .count();
+    println!(
+        "the photographic room at 160×120, every pose format: the photograph flagged on {found} \
+         of the {} frames that show it",
+        showing.len()
+    );
+    assert!(
+        found * 2 > showing.len(),
+        "the photograph is found: {found}"
+    );
+    assert_formats_agree(&outcomes);
+}
+
 #[test]
 fn a_walk_posed_from_euroc_kitti_or_ros2_files_is_judged_as_from_its_tum_file() {
     // One loop learnt, another calibrates, a third with the small panel detected: once with
@@ -539,30 +659,7 @@ fn a_walk_posed_from_euroc_kitti_or_ros2_files_is_judged_as_from_its_tum_file() 
                 render_pass(&room, path, (k == 2).then_some(&SMALL), &lit(1.0), k as u64);
             // The sidecar the pass was posed from, written again in `format`.
             let tum = std::mem::take(&mut pass.tum);
-            pass.poses = match format {
-                "kitti" => {
-                    let (poses, times) = as_kitti(&tum);
-                    let times = novelty_core::pose::parse_times(&times).unwrap();
-                    PoseTrack::parse_kitti(&poses, &times).unwrap().0
-                }
-                "mcap" => {
-                    let bag = as_mcap(&tum);
-                    let selection = novelty_core::ros2::Selection::default();
-                    novelty_core::ros2::parse_mcap([(&bag[..], bag.len() as u64)], &selection)
-                        .unwrap()
-                        .0
-                }
-                _ => {
-                    let (text, format) = if format == "euroc" {
-                        (as_euroc(&tum), PoseFormat::Euroc)
-                    } else {
-                        (tum, PoseFormat::Tum)
-                    };
-                    let track = PoseTrack::parse(&text, PoseFormat::Auto).unwrap().0;
-                    assert_eq!(track, PoseTrack::parse(&text, format).unwrap().0);
-                    track
-                }
-            };
+            pass.poses = track_as(format, &tum);
             passes.push(pass);
         }
         memory.run(&passes[0], Mode::Learn);
@@ -570,23 +667,6 @@ fn a_walk_posed_from_euroc_kitti_or_ros2_files_is_judged_as_from_its_tum_file() 
         outcomes.push((format, memory.detect(&passes[2])));
         std::fs::remove_dir_all(&dir).unwrap();
     }
-    let tum = &outcomes[0].1;
-    assert!(tum.iter().any(changed), "the panel is found");
-    for (format, other) in &outcomes[1..] {
-        for (i, (a, b)) in tum.iter().zip(other).enumerate() {
-            let (sa, sb) = (
-                a.assessment.as_ref().unwrap(),
-                b.assessment.as_ref().unwrap(),
-            );
-            // KITTI's matrix, turned back into a quaternion, is the pose to rounding; so are
-            // a bag's stamps, split into seconds and nanoseconds.
-            assert!(
-                (sa.score - sb.score).abs() <= 1e-6 * sa.score.abs().max(1.0),
-                "{format:?}, frame {i}: {} against {}",
-                sa.score,
-                sb.score
-            );
-            assert_eq!(a.decision, b.decision, "{format:?}, frame {i}");
-        }
-    }
+    assert!(outcomes[0].1.iter().any(changed), "the panel is found");
+    assert_formats_agree(&outcomes);
 }
