@@ -349,8 +349,8 @@ impl ObjectImpl for PoseSidecar {
                     .nick("Location")
                     .blurb(
                         "The pose file: a TUM RGB-D trajectory, a CSV with a header, EuRoC's \
-                         ground truth, KITTI's poses, or a ROS 2 bag (an MCAP file or a rosbag2 \
-                         directory)",
+                         ground truth, KITTI's poses, a PTZ camera's positions, or a ROS 2 bag \
+                         (an MCAP file or a rosbag2 directory)",
                     )
                     .mutable_ready()
                     .build(),
