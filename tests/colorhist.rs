@@ -664,17 +664,11 @@ fn a_zoomed_frame_is_binned_into_the_wide_grid_s_cells_it_shows() {
     let wide = HistogramMeta::read(&wide).unwrap().unwrap();
     assert_eq!(wide.zoom, 1.0);
     let mut zoomed = image(true);
-    let pose = gstnovelty::meta::PoseMeta {
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-        qx: 0.0,
-        qy: 0.0,
-        qz: 0.0,
-        qw: 1.0,
-        interpolated: false,
-        zoom: 2.0,
+    let still = gstnovelty::core::pose::Pose {
+        position: [0.0; 3],
+        orientation: [0.0, 0.0, 0.0, 1.0],
     };
+    let pose = gstnovelty::meta::PoseMeta::from_pose(&still, false).with_zoom(2.0);
     pose.add(zoomed.get_mut().unwrap()).unwrap();
     let out = harness.push_and_pull(zoomed).unwrap();
     let got = HistogramMeta::read(&out).unwrap().unwrap();

@@ -488,6 +488,28 @@ impl Exposure {
     }
 }
 
+/// The sensor's noise of `exposure`, a draw at each call: roughly Gaussian, the sum of three
+/// uniforms scaled to the asked deviation.
+fn sensor_noise(exposure: Exposure) -> impl FnMut() -> f64 {
+    let mut rng = Rng::new(exposure.seed);
+    move || {
+        let u: f64 = (0..3)
+            .map(|_| rng.below(1 << 20) as f64 / f64::from(1u32 << 20) - 0.5)
+            .sum();
+        u * 2.0 * exposure.noise
+    }
+}
+
+/// `px` as the sensor records it under `exposure`, into `out` (three bytes).
+fn expose(px: [u8; 3], exposure: Exposure, noise: &mut impl FnMut() -> f64, out: &mut [u8]) {
+    for (o, &c) in out.iter_mut().zip(&px) {
+        let n = if exposure.noise > 0.0 { noise() } else { 0.0 };
+        *o = (f64::from(c) * exposure.light + n)
+            .round()
+            .clamp(0.0, 255.0) as u8;
+    }
+}
+
 /// Renders one frame, `width`×`height` RGB, with `light` multiplying every value.
 pub fn render(
     room: &Room,
@@ -514,14 +536,7 @@ pub fn render_with(
     let mut rgb = vec![0u8; width * height * 3];
     let mut object_pixels = 0usize;
     let mut object_mask = vec![false; width * height];
-    let mut rng = Rng::new(exposure.seed);
-    // Roughly Gaussian: the sum of three uniforms, scaled to the asked deviation.
-    let mut noise = || -> f64 {
-        let u: f64 = (0..3)
-            .map(|_| rng.below(1 << 20) as f64 / f64::from(1u32 << 20) - 0.5)
-            .sum();
-        u * 2.0 * exposure.noise
-    };
+    let mut noise = sensor_noise(exposure);
     for u in 0..width {
         let phi = pose.heading + (0.5 - (u as f64 + 0.5) / width as f64) * HFOV;
         let (dx, dy) = (phi.cos(), phi.sin());
@@ -542,12 +557,7 @@ pub fn render_with(
                 object_mask[v * width + u] = true;
             }
             let i = (v * width + u) * 3;
-            for k in 0..3 {
-                let n = if exposure.noise > 0.0 { noise() } else { 0.0 };
-                rgb[i + k] = (f64::from(px[k]) * exposure.light + n)
-                    .round()
-                    .clamp(0.0, 255.0) as u8;
-            }
+            expose(px, exposure, &mut noise, &mut rgb[i..i + 3]);
         }
     }
     Frame {
@@ -620,13 +630,7 @@ pub fn render_ptz(
     let PtzView { pan, tilt, hfov } = view;
     let mut rgb = vec![0u8; width * height * 3];
     let mut object_mask = vec![false; width * height];
-    let mut rng = Rng::new(exposure.seed);
-    let mut noise = || -> f64 {
-        let u: f64 = (0..3)
-            .map(|_| rng.below(1 << 20) as f64 / f64::from(1u32 << 20) - 0.5)
-            .sum();
-        u * 2.0 * exposure.noise
-    };
+    let mut noise = sensor_noise(exposure);
     // The camera's axes in the room (x, y on the floor, z up): panning right turns the
     // heading clockwise seen from above, as the wall angle grows to the left.
     let (heading, tilt) = ((-pan).to_radians(), tilt.to_radians());
@@ -653,12 +657,7 @@ pub fn render_ptz(
             let (px, on_object) = room.shade(wall_angle, h, objects);
             object_mask[v * width + u] = on_object;
             let i = (v * width + u) * 3;
-            for k in 0..3 {
-                let n = if exposure.noise > 0.0 { noise() } else { 0.0 };
-                rgb[i + k] = (f64::from(px[k]) * exposure.light + n)
-                    .round()
-                    .clamp(0.0, 255.0) as u8;
-            }
+            expose(px, exposure, &mut noise, &mut rgb[i..i + 3]);
         }
     }
     let object_pixels = object_mask.iter().filter(|&&m| m).count();

@@ -342,18 +342,23 @@ impl<'a> Frame<'a> {
             ..*self
         };
         // Each plane's rows end where the frame's end, or before: every row still fits.
+        (first, crop.checked())
+    }
+
+    /// A crop, checked as `new` checks a frame where debug assertions are on.
+    fn checked(self) -> Self {
         debug_assert!(
             Frame::new(
-                crop.format,
-                crop.width,
-                crop.height,
-                &crop.planes,
-                &crop.strides,
-                crop.yuv
+                self.format,
+                self.width,
+                self.height,
+                &self.planes,
+                &self.strides,
+                self.yuv
             )
             .is_ok()
         );
-        (first, crop)
+        self
     }
 
     /// Rows `y0..y1` (within the frame) as a frame of their own, the first row moved up to
@@ -373,18 +378,7 @@ impl<'a> Frame<'a> {
             planes,
             ..*self
         };
-        debug_assert!(
-            Frame::new(
-                crop.format,
-                crop.width,
-                crop.height,
-                &crop.planes,
-                &crop.strides,
-                crop.yuv
-            )
-            .is_ok()
-        );
-        (first, crop)
+        (first, crop.checked())
     }
 
     /// The pixels `xs` × `ys` (within the frame, not empty) as a frame of their own, moved to
@@ -432,21 +426,34 @@ impl<'a> Frame<'a> {
 mod tests {
     use super::*;
 
+    /// The planes and strides of a `w`×`h` frame of `format`, each row padded by `pad` bytes,
+    /// its bytes a pattern of `seed`.
+    fn planes_of(
+        format: PixelFormat,
+        w: usize,
+        h: usize,
+        pad: usize,
+        seed: usize,
+    ) -> (Vec<Vec<u8>>, Vec<usize>) {
+        let planes = (0..format.n_planes())
+            .map(|p| {
+                let (rows, bytes) = format.plane_extent(p, w, h);
+                (0..rows * (bytes + pad))
+                    .map(|i| (i * seed + p * 101) as u8)
+                    .collect()
+            })
+            .collect();
+        let strides = (0..format.n_planes())
+            .map(|p| format.plane_extent(p, w, h).1 + pad)
+            .collect();
+        (planes, strides)
+    }
+
     #[test]
     fn crops_of_a_frame_read_its_samples() {
         let (w, h) = (9, 7);
         for format in PixelFormat::ALL {
-            let planes: Vec<Vec<u8>> = (0..format.n_planes())
-                .map(|p| {
-                    let (rows, bytes) = format.plane_extent(p, w, h);
-                    (0..rows * (bytes + 5))
-                        .map(|i| (i * 53 + p * 71) as u8)
-                        .collect()
-                })
-                .collect();
-            let strides: Vec<usize> = (0..format.n_planes())
-                .map(|p| format.plane_extent(p, w, h).1 + 5)
-                .collect();
+            let (planes, strides) = planes_of(format, w, h, 5, 53);
             let views: Vec<&[u8]> = planes.iter().map(Vec::as_slice).collect();
             let frame = Frame::new(format, w, h, &views, &strides, YuvToRgb::default()).unwrap();
             for y0 in 0..h {
@@ -476,17 +483,7 @@ mod tests {
         // Odd sizes, so that chroma rounds up at the right edge, and padded strides.
         let (w, h) = (13, 5);
         for format in PixelFormat::ALL {
-            let planes: Vec<Vec<u8>> = (0..format.n_planes())
-                .map(|p| {
-                    let (rows, bytes) = format.plane_extent(p, w, h);
-                    (0..rows * (bytes + 3))
-                        .map(|i| (i * 37 + p * 101) as u8)
-                        .collect()
-                })
-                .collect();
-            let strides: Vec<usize> = (0..format.n_planes())
-                .map(|p| format.plane_extent(p, w, h).1 + 3)
-                .collect();
+            let (planes, strides) = planes_of(format, w, h, 3, 37);
             let views: Vec<&[u8]> = planes.iter().map(Vec::as_slice).collect();
             let frame = Frame::new(format, w, h, &views, &strides, YuvToRgb::default()).unwrap();
             for x0 in 0..w {

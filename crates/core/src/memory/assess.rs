@@ -37,8 +37,8 @@ impl Memory {
         scoring: Scoring,
         light: LightMode,
     ) -> Result<Option<Assessment>, FrameError> {
-        let view = GridView::whole(&self.histogram);
-        self.assess_among(counts, pixels, pose, scoring, light, None, view)
+        let whole = GridView::whole(&self.histogram);
+        self.assess_in_view(counts, pixels, pose, scoring, light, whole)
     }
 
     /// `assess` of a frame that shows only the cells of `view` (a PTZ camera's, zoomed in):
