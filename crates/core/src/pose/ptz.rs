@@ -174,6 +174,8 @@ impl PoseTrack {
         }
         let columns = PtzColumns::from_header(header_no, header)?;
         let mut builder = Builder::default();
+        // Whether every pan and tilt is within ±1: degrees, or ONVIF's values without limits.
+        let mut small = limits.is_none();
         for (no, line) in lines {
             let fields: Vec<&str> = line.split(',').collect();
             if fields.len() != columns.count {
@@ -201,14 +203,21 @@ impl PoseTrack {
                 ));
             }
             if !(1.0 / MAX_ZOOM..=MAX_ZOOM).contains(&zoom) {
+                // A zoom of 0 is ONVIF's widest: a log of normalised values read as degrees.
+                let hint = if limits.is_none() && (0.0..1.0).contains(&zoom) {
+                    "; ONVIF's normalised positions need `ptz-limits`"
+                } else {
+                    ""
+                };
                 return Err(error_at(
                     no,
                     format!(
                         "zoom {zoom} is not a factor from 1/{MAX_ZOOM} to {MAX_ZOOM} (1 is the \
-                         field of view gngmemory's `field-of-view` gives)"
+                         field of view gngmemory's `field-of-view` gives){hint}"
                     ),
                 ));
             }
+            small &= pan.abs() <= 1.0 && tilt.abs() <= 1.0;
             builder.push(no, t, [0.0; 3], ptz_orientation(pan, tilt))?;
             builder.track.zooms.push(zoom as f32);
         }
@@ -216,6 +225,14 @@ impl PoseTrack {
             return Err(PoseError {
                 line: None,
                 message: "the file has a header but no positions".into(),
+            });
+        }
+        if small && builder.track.len() > 1 {
+            builder.warnings.push(PoseWarning {
+                line: 0,
+                message: "every pan and tilt is within ±1°: if these are ONVIF's normalised \
+                          positions, set `ptz-limits` to the camera's"
+                    .into(),
             });
         }
         builder.track.finish();
@@ -276,6 +293,19 @@ mod tests {
     }
 
     #[test]
+    fn a_log_of_normalised_values_without_limits_is_warned_of() {
+        let text = "time,pan,tilt,zoom\n0,-0.5,0.2,1\n1,0.5,-0.1,1\n";
+        let (_, warnings) = PoseTrack::parse_ptz(text, None).unwrap();
+        assert_eq!(warnings.len(), 1);
+        assert!(
+            warnings[0].message.contains("set `ptz-limits`"),
+            "{warnings:?}"
+        );
+        let degrees = "time,pan,tilt,zoom\n0,-30,0.2,1\n1,40,-0.1,1\n";
+        assert!(PoseTrack::parse_ptz(degrees, None).unwrap().1.is_empty());
+    }
+
+    #[test]
     fn onvif_positions_map_onto_the_limits() {
         let limits = PtzLimits::parse("-170, 170, -90, 0, 1, 31").unwrap();
         let text = "time,pan,tilt,zoom\n0,-1,1,0\n1,0.5,-1,0.5\n";
@@ -318,7 +348,9 @@ mod tests {
             (
                 "time,pan,tilt,zoom\n0,1,2,0\n",
                 None,
-                "line 2: zoom 0 is not a factor",
+                "line 2: zoom 0 is not a factor from 1/1000 to 1000 (1 is the field of view \
+                 gngmemory's `field-of-view` gives); ONVIF's normalised positions need \
+                 `ptz-limits`",
             ),
             (
                 "time,pan,tilt,zoom\n0,1,2,5000\n",
