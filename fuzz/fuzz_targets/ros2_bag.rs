@@ -1,10 +1,10 @@
 // SPDX-License-Identifier: MPL-2.0
-// The ROS 2 bag reader on any messages: the input is a run of records (a byte choosing the
-// topic, two bytes of length, the message's bytes), written into an MCAP bag with the mcap
-// crate on topics of each type posesidecar reads (/pose, /pose_cov, /odom, /tf, /tf_static),
-// then read for each topic, /tf from "map" to "camera_optical": an error or a track, never a panic;
-// every pose a track gives is within the bounds a pose is checked against. The input is also
-// read as an MCAP file of its own.
+// The ROS 2 bag reader on any messages: the input, after a first byte choosing the reading
+// (below), is a run of records (a byte choosing the topic, two bytes of length, the message's
+// bytes), written into an MCAP bag with the mcap crate on topics of each type posesidecar
+// reads (/pose, /pose_cov, /odom, /tf, /tf_static), then read for a topic, /tf from "map" to
+// "camera_optical": an error or a track, never a panic; every pose a track gives is within the
+// bounds a pose is checked against. Or the input is read as an MCAP file of its own.
 #![no_main]
 
 use std::collections::BTreeMap;
@@ -99,23 +99,31 @@ fn let_the_crate_s_panics_be_caught() {
     });
 }
 
+// The first byte chooses one reading: a topic of the bag (`/tf` from "map" to
+// "camera_optical"), or the input as an MCAP file of its own. One reading an input rather than
+// all five: under the sanitizers a reading is most of an input's time, and libFuzzer mutates
+// that byte like any other.
 fuzz_target!(|data: &[u8]| {
     let_the_crate_s_panics_be_caught();
-    let bytes = bag(data);
-    for (topic, schema) in &TOPICS[..4] {
-        let tf = *schema == ros2::TF_MESSAGE;
-        let selection = Selection {
-            topic: Some(topic.to_string()),
-            frame: tf.then(|| "camera_optical".to_string()),
-            parent: tf.then(|| "map".to_string()),
-        };
+    let Some((&which, data)) = data.split_first() else {
+        return;
+    };
+    let Some((topic, schema)) = TOPICS[..4].get(usize::from(which) % 5) else {
         check(ros2::parse_mcap(
-            [(&bytes[..], bytes.len() as u64)],
-            &selection,
+            [(data, data.len() as u64)],
+            &Selection::default(),
         ));
-    }
+        return;
+    };
+    let bytes = bag(data);
+    let tf = *schema == ros2::TF_MESSAGE;
+    let selection = Selection {
+        topic: Some(topic.to_string()),
+        frame: tf.then(|| "camera_optical".to_string()),
+        parent: tf.then(|| "map".to_string()),
+    };
     check(ros2::parse_mcap(
-        [(data, data.len() as u64)],
-        &Selection::default(),
+        [(&bytes[..], bytes.len() as u64)],
+        &selection,
     ));
 });
