@@ -1330,11 +1330,12 @@ fn a_ptz_camera_zoomed_in_is_judged_on_the_cells_it_shows() {
     let model = dir.join("ptz.gng");
     let room = Room::new(7);
     let hfov = 60.0;
-    let run = |log: &str, frames: &[(f64, f64)], props: &str| -> Vec<ScoreMeta> {
+    let run = |log: &str, frames: &[(f64, f64)], props: &str| -> (Vec<ScoreMeta>, u32) {
         let path = dir.join(format!("{}.csv", frames.len()));
         std::fs::write(&path, log).unwrap();
         let mut h = gst_check::Harness::new_parse(&format!(
-            "posesidecar location=\"{}\" ! colorhist ! gngmemory {props} model-location=\"{}\"",
+            "posesidecar location=\"{}\" ! colorhist ! gngmemory name=memory {props} \
+             model-location=\"{}\"",
             path.display(),
             model.display()
         ));
@@ -1362,7 +1363,9 @@ fn a_ptz_camera_zoomed_in_is_judged_on_the_cells_it_shows() {
                 out.push(s);
             }
         }
-        out
+        let bin = h.element().unwrap().downcast::<gst::Bin>().unwrap();
+        let units = bin.by_name("memory").unwrap().property::<u32>("units");
+        (out, units)
     };
     let log = |frames: &[(f64, f64)]| {
         let mut text = String::from("time,pan,tilt,zoom\n");
@@ -1372,9 +1375,13 @@ fn a_ptz_camera_zoomed_in_is_judged_on_the_cells_it_shows() {
         text
     };
     let sweep: Vec<(f64, f64)> = (0..120).map(|i| (f64::from(i), 1.0)).collect();
-    run(&log(&sweep), &sweep, "mode=learn");
     let zoomed: Vec<(f64, f64)> = (0..20).map(|i| (40.0 + f64::from(i), 2.0)).collect();
-    let judged = run(&log(&zoomed), &zoomed, "mode=detect threshold=2");
+    // Zoomed frames alone teach a new memory nothing: a unit holds every cell.
+    let (_, units) = run(&log(&zoomed), &zoomed, "mode=learn");
+    assert_eq!(units, 0, "zoomed frames learnt");
+    let (_, units) = run(&log(&sweep), &sweep, "mode=learn");
+    assert!(units > 0);
+    let (judged, _) = run(&log(&zoomed), &zoomed, "mode=detect threshold=2");
     assert_eq!(judged.len(), 20);
     for (i, s) in judged.iter().enumerate() {
         assert_eq!(s.state.nick(), "unchanged", "frame {i}: {s:?}");

@@ -10,7 +10,8 @@ use gst_base::subclass::prelude::*;
 
 use super::settings::{self, FrameSettings, Settings, core_mode};
 use super::{GngMemoryMessage, GngMemoryMode};
-use crate::core::histogram::Gain;
+use crate::core::detector::Mode;
+use crate::core::histogram::{Gain, GridView};
 use crate::core::memory::thumbnails::{THUMBNAIL_QUALITY, THUMBNAIL_WIDTH};
 use crate::core::model::{self, ModelError, OpenError};
 use crate::core::stream::{FrameInput, Stream, StreamError};
@@ -31,6 +32,8 @@ struct State {
     stream: Stream,
     // A pose meta was refused (said once a stream; each such frame goes on without a pose).
     warned_pose: bool,
+    // A zoomed frame came in a mode that learns (said once a stream: it is not learnt).
+    warned_zoom: bool,
     // The writer's lock on the model, in the modes that write it; released at stop.
     _writer_lock: Option<model::WriterLock>,
     // Raw video as negotiated, for thumbnails; None for other caps (no thumbnails then).
@@ -93,6 +96,24 @@ fn open_error(err: OpenError) -> gst::ErrorMessage {
 }
 
 impl GngMemory {
+    /// A PTZ camera's zoomed frame, in a mode that learns: said once a stream, as such frames
+    /// are judged but never learnt (a unit holds every cell of the wide grid).
+    fn warn_zoom_not_learnt(&self, zoom: f64) {
+        let mut guard = self.state.lock().unwrap();
+        let Some(state) = guard.as_mut() else { return };
+        let learns = matches!(state.stream.mode(), Mode::Learn | Mode::Adapt);
+        if learns && !state.warned_zoom {
+            state.warned_zoom = true;
+            drop(guard);
+            gst::warning!(
+                CAT,
+                imp = self,
+                "A frame at zoom {zoom}: frames zoomed in are not learnt, only judged against \
+                 what the wide ones learnt; learn on the camera's widest zoom"
+            );
+        }
+    }
+
     fn save(&self, state: &mut State) -> Result<(), gst::ErrorMessage> {
         self.save_model(state).map_err(|err| {
             gst::error_msg!(
@@ -507,6 +528,7 @@ impl BaseTransformImpl for GngMemory {
             location,
             stream: Stream::new(mode, memory),
             warned_pose: false,
+            warned_zoom: false,
             _writer_lock: opened.lock,
             video: None,
             aspect: 0.75,
@@ -612,6 +634,9 @@ impl BaseTransformImpl for GngMemory {
             zoom: histogram.zoom,
             time: buf.pts().map(|t| t.nseconds()),
         };
+        if !GridView::at_zoom(&histogram.params, histogram.zoom).is_whole(&histogram.params) {
+            self.warn_zoom_not_learnt(histogram.zoom);
+        }
         let judged = self.judge(buf, &input, &s, pose_error)?;
         self.tell(&judged);
         if let Some(score) = judged.score {
