@@ -8,6 +8,7 @@
 #![no_main]
 
 use std::collections::BTreeMap;
+use std::sync::LazyLock;
 
 use gstnovelty::core::pose::PoseAt;
 use gstnovelty::core::ros2::{self, Selection};
@@ -22,11 +23,16 @@ const TOPICS: [(&str, &str); 5] = [
 ];
 
 fn bag(data: &[u8]) -> Vec<u8> {
+    // Uncompressed and unchunked: compressing each input would take most of the time. Made
+    // once: `WriteOptions::new` counts the host's cores from /proc, a tenth of an input's time.
+    static OPTIONS: LazyLock<mcap::WriteOptions> = LazyLock::new(|| {
+        mcap::WriteOptions::new()
+            .compression(None)
+            .use_chunks(false)
+    });
     let mut out = std::io::Cursor::new(Vec::new());
-    // Uncompressed and unchunked: compressing each input would take most of the time.
-    let mut w = mcap::WriteOptions::new()
-        .compression(None)
-        .use_chunks(false)
+    let mut w = OPTIONS
+        .clone()
         .create(&mut out)
         .expect("a writer in memory");
     let channels: Vec<u16> = TOPICS
