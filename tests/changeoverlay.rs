@@ -8,7 +8,9 @@ use gst::prelude::*;
 use gst_video::prelude::*;
 use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use gstnovelty::core::frame::PixelFormat;
-use gstnovelty::core::histogram::{Gain, Histogram, HistogramParams, Histogrammer, Normalize};
+use gstnovelty::core::histogram::{
+    Balance, Gain, Histogram, HistogramParams, Histogrammer, Normalize,
+};
 use gstnovelty::core::paint::{FrameMut, paint};
 use gstnovelty::meta::{HistogramMeta, ScoreMeta, StripScore, UnpaintedMeta};
 
@@ -78,11 +80,12 @@ fn info(format: &str) -> gst_video::VideoInfo {
 
 /// The scene: left half light grey, right half dark blue; then `patches` of RED on top.
 fn scene(format: &str, patches: &[[u32; 4]]) -> gst::Buffer {
-    scene_lit(format, patches, RED, 1.0)
+    scene_lit(format, patches, RED, [1.0; 3])
 }
 
 /// The scene with patches of `patch` colour, every colour multiplied by `light`.
-fn scene_lit(format: &str, patches: &[[u32; 4]], patch: [u8; 3], light: f64) -> gst::Buffer {
+/// `light` scales each channel (R, G, B): a brighter or darker light, or one of another colour.
+fn scene_lit(format: &str, patches: &[[u32; 4]], patch: [u8; 3], light: [f64; 3]) -> gst::Buffer {
     let info = info(format);
     let mut buffer = gst::Buffer::with_size(info.size()).unwrap();
     {
@@ -107,8 +110,9 @@ fn scene_lit(format: &str, patches: &[[u32; 4]], patch: [u8; 3], light: f64) -> 
                 .iter()
                 .any(|&[x0, y0, x1, y1]| (x0..x1).contains(&x) && (y0..y1).contains(&y))
         };
-        let palette = [[200, 200, 200], [30, 30, 150], patch]
-            .map(|c: [u8; 3]| c.map(|v| (f64::from(v) * light).round().min(255.0) as u8));
+        let palette = [[200, 200, 200], [30, 30, 150], patch].map(|c: [u8; 3]| {
+            std::array::from_fn(|k| (f64::from(c[k]) * light[k]).round().min(255.0) as u8)
+        });
         paint(
             &mut f,
             &palette,
@@ -142,9 +146,21 @@ fn histogram_with(
     params: HistogramParams,
     requested: Gain,
 ) -> Histogram {
+    histogram_balanced(buffer, format, params, requested, Balance::ONE)
+}
+
+/// `histogram_with`, each channel binned with `balance` on top of the gain.
+fn histogram_balanced(
+    buffer: &gst::Buffer,
+    format: &str,
+    params: HistogramParams,
+    requested: Gain,
+    balance: Balance,
+) -> Histogram {
     common::with_core_frame(buffer, &info(format), layout(format), yuv(), |core| {
         let mut h = Histogrammer::new(params).unwrap();
         h.set_requested_gain(requested);
+        h.set_requested_balance(balance);
         h.compute(core)
     })
 }
@@ -166,6 +182,7 @@ fn frame_with_metas(format: &str, patches: &[[u32; 4]], changed: bool, pts_ms: u
         pixels: u64::from(W * H),
         counts: actual.into(),
         gain: Gain::ONE,
+        balance: Balance::ONE,
         zoom: 1.0,
     }
     .add(b)
@@ -216,9 +233,9 @@ fn in_patch(x: u32, y: u32, p: [u32; 4]) -> bool {
 
 const PATCH: [u32; 4] = [6, 4, 18, 14];
 
-/// The pixels `mode=mask` marks when a frame under `light`, with a yellow patch, is compared
-/// with the memory of the scene under the normal light, both binned with `normalize`.
-fn mask_under_light(format: &str, normalize: Normalize, light: f64) -> Vec<bool> {
+/// The pixels `mode=mask` marks when a frame under `light` (R, G, B), with a yellow patch, is
+/// compared with the memory of the scene under the normal light, both binned with `normalize`.
+fn mask_under_light(format: &str, normalize: Normalize, light: [f64; 3]) -> Vec<bool> {
     let params = HistogramParams {
         normalize,
         ..params()
@@ -227,9 +244,12 @@ fn mask_under_light(format: &str, normalize: Normalize, light: f64) -> Vec<bool>
     let yellow = [250, 250, 100];
     let expected = histogram_with(&scene(format, &[]), format, params, Gain::ONE);
     let mut buffer = scene_lit(format, &[PATCH], yellow, light);
-    // With normalize=memory, the gain gngmemory would ask for: the light undone.
-    let undo = Gain::undoing(light);
-    let actual = histogram_with(&buffer, format, params, undo);
+    // With normalize=memory, the gain and the balance gngmemory would ask for: the light and
+    // its colour undone.
+    let brightness = light.iter().product::<f64>().cbrt();
+    let undo = Gain::undoing(brightness);
+    let balance = Balance::nearest(light.map(|l| 1.0 / l));
+    let actual = histogram_balanced(&buffer, format, params, undo, balance);
     let b = buffer.get_mut().unwrap();
     HistogramMeta::from(actual).add(b).unwrap();
     ScoreMeta {
@@ -258,25 +278,26 @@ fn the_mask_follows_the_histograms_gain_under_other_light() {
     for format in ["RGB", "BGRx"] {
         // 30 % darker: the grey and the blue fall into other bins as they are, but not after
         // the gain that brings the frame back to the memory's brightness.
-        let gain = mask_under_light(format, Normalize::Gain, 0.7);
+        let gain = mask_under_light(format, Normalize::Gain, [0.7; 3]);
         for (i, &marked) in gain.iter().enumerate() {
             let (x, y) = (i as u32 % W, i as u32 / W);
             assert_eq!(marked, in_patch(x, y, PATCH), "{format} gain ({x},{y})");
         }
-        // So does the gain gngmemory asks for (normalize=memory), darker or brighter.
-        for light in [0.7, 1.15] {
+        // So does the gain gngmemory asks for (normalize=memory), darker or brighter, and its
+        // balance under a light of another colour (warmer, cooler).
+        for light in [[0.7; 3], [1.15; 3], [1.1, 1.0, 0.85], [0.92, 1.0, 1.12]] {
             let memory = mask_under_light(format, Normalize::Memory, light);
             for (i, &marked) in memory.iter().enumerate() {
                 let (x, y) = (i as u32 % W, i as u32 / W);
                 assert_eq!(
                     marked,
                     in_patch(x, y, PATCH),
-                    "{format} memory, light {light} ({x},{y})"
+                    "{format} memory, light {light:?} ({x},{y})"
                 );
             }
         }
         // Without normalisation the whole darkened grey half is "changed".
-        let none = mask_under_light(format, Normalize::None, 0.7);
+        let none = mask_under_light(format, Normalize::None, [0.7; 3]);
         let marked = none.iter().filter(|&&m| m).count();
         assert!(
             marked >= (W * H / 2) as usize,
@@ -664,7 +685,7 @@ fn a_zoomed_frame_is_painted_where_the_cells_it_shows_lie() {
         let zoomed = |buffer: &gst::Buffer| {
             common::with_core_frame(buffer, &info(format), layout(format), yuv(), |core| {
                 ZoomedHistogrammer::default()
-                    .compute(core, params, zoom, Gain::ONE)
+                    .compute(core, params, zoom, Gain::ONE, Balance::ONE)
                     .unwrap()
                     .expect("zoomed")
                     .0
@@ -753,6 +774,7 @@ fn forged_metas_that_do_not_fit_the_frame_never_panic() {
                 pixels: u64::from(W * H),
                 counts: counts.into(),
                 gain: Gain::ONE,
+                balance: Balance::ONE,
                 zoom: 1.0,
             }
             .add(b)

@@ -4,11 +4,13 @@
 
 mod common;
 
-use common::reference::{Rng, reference_histogram, reference_histogram_with, scene_frame};
+use common::reference::{
+    Rng, reference_histogram, reference_histogram_balanced, reference_histogram_with, scene_frame,
+};
 use gst::prelude::*;
 use gstnovelty::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use gstnovelty::core::frame::{Frame, PixelFormat};
-use gstnovelty::core::histogram::{Gain, HistogramParams, Histogrammer, Normalize};
+use gstnovelty::core::histogram::{Balance, Gain, HistogramParams, Histogrammer, Normalize};
 use gstnovelty::meta::HistogramMeta;
 
 fn all_params() -> Vec<HistogramParams> {
@@ -832,6 +834,80 @@ fn light_event<T: ToSendValue + Send>(gain: T) -> gst::Event {
     let mut s = gst::Structure::new_empty(gstnovelty::meta::LIGHT_EVENT_NAME);
     s.set_value("gain", gain.to_send_value());
     gst::event::CustomUpstream::new(s)
+}
+
+#[test]
+fn normalize_memory_bins_each_channel_with_the_balance_asked_from_downstream() {
+    let caps = caps_for("I420", 40, 30, None);
+    let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
+    let mut h = harness_with(&[]);
+    h.set_src_caps(caps);
+    let params = HistogramParams {
+        normalize: Normalize::Memory,
+        columns: 12,
+        rows: 5,
+        ..HistogramParams::default()
+    };
+    let frame = || pattern_buffer(&info, 4);
+    let expected = |gain: Gain, balance: Balance| {
+        common::with_core_frame(
+            &frame(),
+            &info,
+            layout(info.format()),
+            YuvToRgb::default(),
+            |c| HistogramMeta::from(reference_histogram_balanced(c, params, gain, balance)),
+        )
+    };
+    // A warmer light undone: less red, more blue, on top of a gain.
+    let gain = Gain::nearest(1.05);
+    let balance = Balance::nearest([0.9, 1.0, 1.12]);
+    let mut s = gst::Structure::new_empty(gstnovelty::meta::LIGHT_EVENT_NAME);
+    s.set("gain", gain.to_f64());
+    s.set("balance", gst::Array::new(balance.to_f64()));
+    assert!(h.push_upstream_event(gst::event::CustomUpstream::new(s)));
+    let out = h.push_and_pull(frame()).unwrap();
+    let meta = HistogramMeta::read(&out).unwrap().unwrap();
+    assert_eq!((meta.gain, meta.balance), (gain, balance));
+    assert_eq!(meta, expected(gain, balance));
+    assert_ne!(meta.counts, expected(gain, Balance::ONE).counts);
+    // The meta's structure carries it, and reads back.
+    let raw =
+        gst::meta::CustomMeta::from_buffer(&out, gstnovelty::meta::HISTOGRAM_META_NAME).unwrap();
+    let factors: Vec<f64> = raw
+        .structure()
+        .get::<gst::Array>("balance")
+        .unwrap()
+        .iter()
+        .map(|v| v.get::<f64>().unwrap())
+        .collect();
+    assert_eq!(factors, balance.to_f64());
+    // A malformed balance leaves gain and balance as they were.
+    for bad in [
+        gst::Array::new([1.0, 1.0]),
+        gst::Array::new([0.5, 1.0, 2.0]),
+        gst::Array::new([1.0, 1.0, 1.1]),
+    ] {
+        let mut s = gst::Structure::new_empty(gstnovelty::meta::LIGHT_EVENT_NAME);
+        s.set("gain", 2.0);
+        s.set("balance", bad);
+        h.push_upstream_event(gst::event::CustomUpstream::new(s));
+        let out = h.push_and_pull(frame()).unwrap();
+        let meta = HistogramMeta::read(&out).unwrap().unwrap();
+        assert_eq!((meta.gain, meta.balance), (gain, balance));
+    }
+    // A request without a balance asks for none.
+    h.push_upstream_event(light_event(1.0));
+    let out = h.push_and_pull(frame()).unwrap();
+    let meta = HistogramMeta::read(&out).unwrap().unwrap();
+    assert_eq!((meta.gain, meta.balance), (Gain::ONE, Balance::ONE));
+    assert!(!raw_has_balance(&out));
+}
+
+fn raw_has_balance(buffer: &gst::BufferRef) -> bool {
+    gst::meta::CustomMeta::from_buffer(buffer, gstnovelty::meta::HISTOGRAM_META_NAME)
+        .unwrap()
+        .structure()
+        .has_field("balance")
 }
 
 #[test]

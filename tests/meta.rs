@@ -7,7 +7,7 @@ mod common;
 use gst::meta::CustomMeta;
 use gst::prelude::*;
 use gstnovelty::core::detector::ThresholdSource;
-use gstnovelty::core::histogram::{Gain, HistogramParams, Normalize};
+use gstnovelty::core::histogram::{Balance, Gain, HistogramParams, Normalize};
 use gstnovelty::core::paint::{Area, Unpainted};
 use gstnovelty::meta::{
     HISTOGRAM_META_NAME, HistogramMeta, POSE_META_NAME, PoseMeta, ReferenceMeta, SCORE_META_NAME,
@@ -65,6 +65,7 @@ fn sample_histogram() -> HistogramMeta {
         pixels: counts.iter().map(|&c| u64::from(c)).sum(),
         counts: counts.into(),
         gain: Gain::nearest(1.25),
+        balance: Balance::ONE,
         zoom: 1.0,
     }
 }
@@ -112,6 +113,7 @@ fn a_histogram_meta_of_cells_carries_its_rows() {
         pixels: counts.iter().map(|&c| u64::from(c)).sum(),
         counts: counts.into(),
         gain: Gain::ONE,
+        balance: Balance::ONE,
         zoom: 1.0,
     };
     h.clone().add(buffer.get_mut().unwrap()).unwrap();
@@ -136,6 +138,53 @@ fn a_histogram_meta_of_cells_carries_its_rows() {
         let err = HistogramMeta::read(&zbuffer).unwrap_err().to_string();
         assert!(err.contains("`zoom` is"), "{bad}: {err}");
     }
+
+    // A white balance (normalize=memory only) goes through; a bad one is refused.
+    let balanced = HistogramMeta {
+        params: HistogramParams {
+            normalize: Normalize::Memory,
+            ..h.params
+        },
+        balance: Balance::nearest([0.92, 1.0, 1.1]),
+        ..h.clone()
+    };
+    let mut bbuffer = gst::Buffer::with_size(16).unwrap();
+    balanced.clone().add(bbuffer.get_mut().unwrap()).unwrap();
+    assert_eq!(HistogramMeta::read(&bbuffer).unwrap().unwrap(), balanced);
+    let set_balance = |buffer: &mut gst::Buffer, value: gst::glib::SendValue| {
+        let b = buffer.get_mut().unwrap();
+        let mut meta = CustomMeta::from_mut_buffer(b, HISTOGRAM_META_NAME).unwrap();
+        meta.mut_structure().set_value("balance", value);
+    };
+    for (bad, why) in [
+        (
+            gst::Array::new([1.0, 1.0]).to_send_value(),
+            "`balance` is [1.0, 1.0]",
+        ),
+        (
+            gst::Array::new([0.5, 1.0, 2.0]).to_send_value(),
+            "whose product is 1",
+        ),
+        (
+            gst::Array::new([1.0, 1.0, 1.2]).to_send_value(),
+            "whose product is 1",
+        ),
+        (gst::Array::new(["red"]).to_send_value(), "not a double"),
+        (1.0.to_send_value(), "`balance`:"),
+    ] {
+        let mut b = bbuffer.copy();
+        set_balance(&mut b, bad);
+        let err = HistogramMeta::read(&b).unwrap_err().to_string();
+        assert!(err.contains(why), "{why}: {err}");
+    }
+    let mut unbalanced = gst::Buffer::with_size(16).unwrap();
+    h.clone().add(unbalanced.get_mut().unwrap()).unwrap();
+    set_balance(
+        &mut unbalanced,
+        gst::Array::new(Balance::nearest([0.92, 1.0, 1.1]).to_f64()).to_send_value(),
+    );
+    let err = HistogramMeta::read(&unbalanced).unwrap_err().to_string();
+    assert!(err.contains("a balance with `normalize` none"), "{err}");
 
     // Rows the counts do not have, and rows out of range, are refused with what is wrong.
     for (rows, why) in [

@@ -384,6 +384,7 @@ impl BaseTransformImpl for ChangeOverlay {
             })?),
         };
         projector.set_gain(histogram.gain);
+        projector.set_balance(histogram.balance);
         self.flag_bins(state, &score, &histogram, &settings);
         if let Some(window) = &state.window {
             window.keep_cells(&mut state.excess, histogram.params.bins_per_strip());

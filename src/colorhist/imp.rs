@@ -1,5 +1,4 @@
 // SPDX-License-Identifier: MPL-2.0
-use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{LazyLock, Mutex};
 
 use gst::glib;
@@ -11,7 +10,9 @@ use super::NoveltyNormalize;
 use crate::core::colour::YuvToRgb;
 use crate::core::defaults::colorhist as defaults;
 use crate::core::frame::PixelFormat;
-use crate::core::histogram::{self, Gain, HistogramParams, Histogrammer, ZoomedHistogrammer};
+use crate::core::histogram::{
+    self, Balance, Gain, HistogramParams, Histogrammer, ZoomedHistogrammer,
+};
 use crate::meta::{HistogramMeta, PoseMeta};
 use crate::video::{core_frame, pixel_format, yuv_conversion};
 
@@ -88,9 +89,9 @@ struct State {
 pub struct ColorHist {
     settings: Mutex<Settings>,
     state: Mutex<Option<State>>,
-    // The gain (1/65536ths) the last `novelty-light` event from downstream asked for: apart
+    // The gain and the balance the last `novelty-light` event from downstream asked for: apart
     // from the state, as the event may come from another thread while a frame is binned.
-    requested_gain: AtomicU32,
+    requested: Mutex<(Gain, Balance)>,
 }
 
 impl Default for ColorHist {
@@ -98,7 +99,7 @@ impl Default for ColorHist {
         ColorHist {
             settings: Mutex::default(),
             state: Mutex::default(),
-            requested_gain: AtomicU32::new(Gain::ONE.q16()),
+            requested: Mutex::new((Gain::ONE, Balance::ONE)),
         }
     }
 }
@@ -264,8 +265,7 @@ impl BaseTransformImpl for ColorHist {
 
     fn stop(&self) -> Result<(), gst::ErrorMessage> {
         *self.state.lock().unwrap() = None;
-        self.requested_gain
-            .store(Gain::ONE.q16(), Ordering::Relaxed);
+        *self.requested.lock().unwrap() = (Gain::ONE, Balance::ONE);
         gst::debug!(CAT, imp = self, "Stopped");
         Ok(())
     }
@@ -274,10 +274,15 @@ impl BaseTransformImpl for ColorHist {
         // gngmemory's measure of the light: taken here, not passed on.
         if let Some(asked) = crate::meta::light_event_gain(&event) {
             match asked {
-                Ok(gain) => {
-                    let before = self.requested_gain.swap(gain.q16(), Ordering::Relaxed);
-                    if before != gain.q16() {
-                        gst::debug!(CAT, imp = self, "Downstream asks for gain {gain}");
+                Ok((gain, balance)) => {
+                    let before =
+                        std::mem::replace(&mut *self.requested.lock().unwrap(), (gain, balance));
+                    if before != (gain, balance) {
+                        gst::debug!(
+                            CAT,
+                            imp = self,
+                            "Downstream asks for gain {gain}, balance {balance}"
+                        );
                     }
                 }
                 Err(e) => gst::warning!(CAT, imp = self, "Ignoring a malformed light event: {e}"),
@@ -341,8 +346,9 @@ impl BaseTransformImpl for ColorHist {
             })?;
         }
 
-        let requested = Gain::clamped_q16(self.requested_gain.load(Ordering::Relaxed));
-        state.histogrammer.set_requested_gain(requested);
+        let (gain, balance) = *self.requested.lock().unwrap();
+        state.histogrammer.set_requested_gain(gain);
+        state.histogrammer.set_requested_balance(balance);
         // A PTZ camera's zoom, from posesidecar: a bad pose meta is gngmemory's to report.
         let zoom = PoseMeta::read_zoom(buf);
         let (histogram, zoom) = {
@@ -364,7 +370,7 @@ impl BaseTransformImpl for ColorHist {
                 );
                 gst::FlowError::Error
             })?;
-            match state.zoomed.compute(&core, params, zoom, requested) {
+            match state.zoomed.compute(&core, params, zoom, gain, balance) {
                 Ok(Some((histogram, _))) => (histogram, zoom),
                 Ok(None) => (state.histogrammer.compute(&core), 1.0),
                 Err(e) => {

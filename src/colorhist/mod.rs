@@ -15,8 +15,9 @@
  * Against changes of light or exposure, `normalize` scales every frame's values by a gain
  * before binning: `memory` (the default) by the gain a `novelty-light` upstream event from
  * `gngmemory` asks for, the inverse of the light it measured against its memory (1 until one
- * comes); `gain` so that the frame's mean brightness is mid-grey; `none` not at all (the
- * paper). The gain travels in the meta, and `changeoverlay` bins the pixels with it.
+ * comes), and each channel by the event's white balance on top of it, when it has one;
+ * `gain` so that the frame's mean brightness is mid-grey; `none` not at all (the paper). The
+ * gain and the balance travel in the meta, and `changeoverlay` bins the pixels with them.
  *
  * ## Example pipeline
  * |[

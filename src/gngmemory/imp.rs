@@ -11,7 +11,7 @@ use gst_base::subclass::prelude::*;
 use super::settings::{self, FrameSettings, Settings, core_mode};
 use super::{GngMemoryMessage, GngMemoryMode};
 use crate::core::detector::Mode;
-use crate::core::histogram::{Gain, GridView};
+use crate::core::histogram::{Balance, Gain, GridView};
 use crate::core::memory::thumbnails::{THUMBNAIL_QUALITY, THUMBNAIL_WIDTH};
 use crate::core::model::{self, ModelError, OpenError};
 use crate::core::stream::{FrameInput, Stream, StreamError};
@@ -302,7 +302,10 @@ impl GngMemory {
         if let Some(gain) = judged.light_request {
             gst::trace!(CAT, imp = self, "Asking upstream for gain {gain}");
             // Sent without the state's lock. Nothing upstream need take it.
-            let _ = self.obj().sink_pad().push_event(light_event(gain));
+            let _ = self
+                .obj()
+                .sink_pad()
+                .push_event(light_event(gain, Balance::ONE));
         }
         if let Some((path, err)) = &judged.checkpoint_error {
             gst::element_imp_warning!(

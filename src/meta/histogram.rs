@@ -9,7 +9,7 @@ use super::{
     HISTOGRAM_META_NAME, MetaError, add_structure, get_f64, get_str, get_u32, get_u64, get_words,
     le_bytes, meta_error, optional, words,
 };
-use crate::core::histogram::{Gain, Histogram, HistogramParams, Normalize};
+use crate::core::histogram::{Balance, Gain, Histogram, HistogramParams, Normalize};
 use crate::core::pose::MAX_ZOOM;
 
 /// A histogram's counts: those a meta holds are borrowed from its bytes where they already
@@ -116,6 +116,10 @@ pub struct HistogramMeta {
     /// The gain the values were scaled by before binning (1 without normalisation); in the
     /// structure, `gain` as a double.
     pub gain: Gain,
+    /// With `normalize` memory, the white balance on top of the gain (channel c binned with
+    /// gain · factor c); in the structure, `balance`, an array of three doubles (R, G, B, their
+    /// product 1), only when not 1.
+    pub balance: Balance,
     /// The zoom of the frame (its pose meta's, a PTZ camera's): above 1 only the grid's
     /// middle cells are in view (`GridView::at_zoom`), the others empty. In the structure only
     /// when not 1.
@@ -129,6 +133,7 @@ impl From<Histogram> for HistogramMeta {
             pixels: h.pixels,
             counts: h.counts.into(),
             gain: h.gain,
+            balance: h.balance,
             zoom: 1.0,
         }
     }
@@ -150,6 +155,9 @@ impl HistogramMeta {
             s.set("rows", self.params.rows);
             s.set("normalize", self.params.normalize.nick());
             s.set("gain", self.gain.to_f64());
+            if self.balance != Balance::ONE {
+                s.set("balance", super::balance_array(self.balance));
+            }
             s.set("pixels", self.pixels);
             if self.zoom != 1.0 {
                 s.set("zoom", self.zoom);
@@ -204,6 +212,13 @@ impl HistogramMeta {
         if params.normalize == Normalize::None && gain != Gain::ONE {
             return Err(meta_error(m, "a gain other than 1 with `normalize` none"));
         }
+        let balance = super::balance_field(s).map_err(|e| meta_error(m, e))?;
+        if params.normalize != Normalize::Memory && balance != Balance::ONE {
+            return Err(meta_error(
+                m,
+                format!("a balance with `normalize` {}", params.normalize),
+            ));
+        }
         let zoom = optional(m, s, "zoom", get_f64, 1.0)?;
         if !(1.0 / MAX_ZOOM..=MAX_ZOOM).contains(&zoom) {
             return Err(meta_error(
@@ -240,6 +255,7 @@ impl HistogramMeta {
             pixels,
             counts,
             gain,
+            balance,
             zoom,
         }))
     }

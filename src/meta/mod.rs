@@ -12,7 +12,7 @@ use std::sync::Once;
 
 use gst::meta::CustomMeta;
 
-use crate::core::histogram::Gain;
+use crate::core::histogram::{Balance, Gain, MAX_BALANCE};
 
 mod histogram;
 mod pose;
@@ -71,30 +71,66 @@ pub fn expected_counts_asked(event: &gst::Event) -> Option<bool> {
 }
 
 /// The custom upstream event gngmemory sends to `colorhist normalize=memory`, with `gain`
-/// (double): the gain that brings the frames back to the light of the memory.
+/// (double): the gain that brings the frames back to the light of the memory, and optionally
+/// `balance` (an array of three doubles, R, G, B, their product 1): a white balance on top of
+/// it, each channel binned with gain · its factor. Without `balance` (as gngmemory sends it),
+/// none.
 pub const LIGHT_EVENT_NAME: &str = "novelty-light";
 
-/// The `novelty-light` event asking colorhist to bin the next frames with `gain`.
-pub fn light_event(gain: Gain) -> gst::Event {
-    gst::event::CustomUpstream::new(
-        gst::Structure::builder(LIGHT_EVENT_NAME)
-            .field("gain", gain.to_f64())
-            .build(),
-    )
+/// The `novelty-light` event asking colorhist to bin the next frames with `gain` and
+/// `balance`.
+pub fn light_event(gain: Gain, balance: Balance) -> gst::Event {
+    let mut s = gst::Structure::builder(LIGHT_EVENT_NAME).field("gain", gain.to_f64());
+    if balance != Balance::ONE {
+        s = s.field("balance", balance_array(balance));
+    }
+    gst::event::CustomUpstream::new(s.build())
 }
 
-/// The gain a `novelty-light` event asks for, held within the gain's limits; `None` for any
-/// other event, an error naming the field for a malformed one.
-pub fn light_event_gain(event: &gst::Event) -> Option<Result<Gain, String>> {
+/// A balance as a structure's field holds it: an array of three doubles.
+pub(crate) fn balance_array(balance: Balance) -> gst::Array {
+    gst::Array::new(balance.to_f64())
+}
+
+/// The balance of a structure's `balance` field (`Balance::ONE` without one), or what is
+/// wrong with it.
+pub(crate) fn balance_field(s: &gst::StructureRef) -> Result<Balance, String> {
+    if !s.has_field("balance") {
+        return Ok(Balance::ONE);
+    }
+    let array = s
+        .get::<gst::Array>("balance")
+        .map_err(|e| format!("`balance`: {e}"))?;
+    let factors: Vec<f64> = array
+        .iter()
+        .map(|v| v.get::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| "`balance` holds a value that is not a double".to_string())?;
+    let wrong = || {
+        format!(
+            "`balance` is {factors:?}, expected three factors (R, G, B) from {:.4} to {:.4} \
+             whose product is 1",
+            1.0 / MAX_BALANCE,
+            MAX_BALANCE
+        )
+    };
+    let three: [f64; 3] = factors.as_slice().try_into().map_err(|_| wrong())?;
+    Balance::from_f64(three).ok_or_else(wrong)
+}
+
+/// The gain and the balance a `novelty-light` event asks for, the gain held within its
+/// limits; `None` for any other event, an error naming the field for a malformed one.
+pub fn light_event_gain(event: &gst::Event) -> Option<Result<(Gain, Balance), String>> {
     let gst::EventView::CustomUpstream(e) = event.view() else {
         return None;
     };
     let s = e.structure().filter(|s| s.name() == LIGHT_EVENT_NAME)?;
-    Some(match s.get::<f64>("gain") {
+    let gain = match s.get::<f64>("gain") {
         Ok(g) if g.is_finite() && g > 0.0 => Ok(Gain::nearest(g)),
         Ok(g) => Err(format!("`gain` is {g}, expected a positive number")),
         Err(e) => Err(format!("`gain`: {e}")),
-    })
+    };
+    Some(gain.and_then(|g| Ok((g, balance_field(s)?))))
 }
 
 /// Registers the custom metas; safe to call any number of times.

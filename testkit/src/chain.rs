@@ -12,7 +12,7 @@ use novelty_core::colour::YuvToRgb;
 use novelty_core::detector::Mode;
 use novelty_core::frame::{Frame, PixelFormat};
 use novelty_core::histogram::{
-    Gain, HistogramParams, Histogrammer, ZoomedHistogrammer, subsample_for,
+    Balance, Gain, HistogramParams, Histogrammer, ZoomedHistogrammer, subsample_for,
 };
 use novelty_core::model::{self, OpenError};
 use novelty_core::pose::{PoseAt, PoseTrack};
@@ -149,7 +149,7 @@ pub fn frames_through(
         )
         .map_err(|e| ChainError::Frame(i, e.to_string()))?;
         let (histogram, zoom) = match zoomed
-            .compute(&frame, params, zoom, requested)
+            .compute(&frame, params, zoom, requested, Balance::ONE)
             .map_err(|e| ChainError::Frame(i, e.to_string()))?
         {
             Some((histogram, _)) => (histogram, zoom),

@@ -9,8 +9,8 @@
 use novelty_core::colour::YuvToRgb;
 use novelty_core::frame::{Frame, PixelFormat};
 use novelty_core::histogram::{
-    Gain, Histogram, HistogramParams, Normalize, bin_index, channel_bin_normalized, gain_for_sum,
-    gain_grid, strip_of,
+    Balance, Gain, Histogram, HistogramParams, Normalize, bin_index, channel_bin_normalized,
+    gain_for_sum, gain_grid, strip_of,
 };
 
 /// The gain of `frame`: 1, `requested` (normalize=memory), or the one that scales the mean
@@ -52,6 +52,22 @@ pub fn reference_histogram_with(
     params: HistogramParams,
     requested: Gain,
 ) -> Histogram {
+    reference_histogram_balanced(frame, params, requested, Balance::ONE)
+}
+
+/// As `reference_histogram_with`, each channel binned with `requested` times its factor of
+/// `balance` (`normalize=memory` only; the others bin without a balance).
+pub fn reference_histogram_balanced(
+    frame: &Frame,
+    params: HistogramParams,
+    requested: Gain,
+    balance: Balance,
+) -> Histogram {
+    let balance = if params.normalize == Normalize::Memory {
+        balance
+    } else {
+        Balance::ONE
+    };
     let step = params.subsample as usize;
     // The decimated frame: every `step`-th pixel of every `step`-th row.
     let (w, h) = (frame.width().div_ceil(step), frame.height().div_ceil(step));
@@ -59,6 +75,7 @@ pub fn reference_histogram_with(
     let window = params.window();
     let n = params.bins_per_strip();
     let gain = reference_gain(frame, params, requested);
+    let gains = balance.channel_gains(gain);
     let mut counts = vec![0u32; params.len()];
     let mut pixels = 0;
     for y in 0..h {
@@ -74,8 +91,9 @@ pub fn reference_histogram_with(
                     }
                 }
             }
-            let [br, bg, bb] =
-                sum.map(|s| channel_bin_normalized(s, window, params.bins, gain, params.normalize));
+            let [br, bg, bb] = std::array::from_fn(|c| {
+                channel_bin_normalized(sum[c], window, params.bins, gains[c], params.normalize)
+            });
             let cell = strip_of(y * step, frame.height(), params.rows) * params.columns as usize
                 + strip_of(x * step, frame.width(), params.columns);
             counts[cell * n + bin_index(br, bg, bb, params.bins)] += 1;
@@ -87,6 +105,7 @@ pub fn reference_histogram_with(
         pixels,
         counts,
         gain,
+        balance,
     }
 }
 

@@ -9,7 +9,8 @@ use std::ops::Range;
 
 use crate::frame::Frame;
 use crate::histogram::{
-    Gain, HistogramError, HistogramParams, Histogrammer, MAX_COLUMNS, strip_columns, strip_of,
+    Balance, Gain, HistogramError, HistogramParams, Histogrammer, MAX_COLUMNS, strip_columns,
+    strip_of,
 };
 use crate::paint::Area;
 
@@ -117,8 +118,9 @@ pub fn clear_strips(
 pub struct BackProjector {
     params: HistogramParams,
     histogrammer: Histogrammer,
-    // The gain of the histogram being back-projected (`colorhist normalize`).
+    // The gain and the balance of the histogram being back-projected (`colorhist normalize`).
     gain: Gain,
+    balance: Balance,
     bins: Vec<u16>,
     // One row of the change mask: 1 for the pixels in it, else 0.
     row_mask: Vec<u8>,
@@ -191,6 +193,7 @@ impl BackProjector {
             params,
             histogrammer: Histogrammer::new(full)?,
             gain: Gain::ONE,
+            balance: Balance::ONE,
             bins: Vec::new(),
             row_mask: Vec::new(),
             held: Vec::new(),
@@ -229,10 +232,17 @@ impl BackProjector {
         self.gain = gain;
     }
 
+    /// Bins the pixels with `balance` on top of the gain, the balance the histogram meta
+    /// records, until told otherwise.
+    pub fn set_balance(&mut self, balance: Balance) {
+        self.balance = balance;
+    }
+
     /// Each pixel's bin (within its strip), as `colorhist` bins it. `find` does not make
     /// this map: it bins only the strips that can hold changed pixels (`find_and_map` does).
     pub fn bin_map(&mut self, frame: &Frame) -> &[u16] {
-        self.histogrammer.bin_map(frame, self.gain, &mut self.bins);
+        self.histogrammer
+            .bin_map(frame, self.gain, self.balance, &mut self.bins);
         &self.bins
     }
 
@@ -306,7 +316,8 @@ impl BackProjector {
     ) -> Changes {
         self.whole_map = true;
         self.flag_bins(excess, tau);
-        self.histogrammer.bin_map(frame, self.gain, &mut self.bins);
+        self.histogrammer
+            .bin_map(frame, self.gain, self.balance, &mut self.bins);
         let w = frame.width();
         for run in &mut self.runs {
             run.first = 0;
@@ -384,7 +395,8 @@ impl BackProjector {
             let (first, crop) = frame.columns(x0.saturating_sub(r), (x1 + r).min(w));
             run.first = first;
             run.width = crop.width();
-            self.histogrammer.bin_map(&crop, self.gain, bins);
+            self.histogrammer
+                .bin_map(&crop, self.gain, self.balance, bins);
         }
     }
 

@@ -112,6 +112,21 @@ pub(crate) fn multiply16_bin(sum: u32, mul: u16, shift: u16, top: u16, saturated
 }
 
 impl Binner {
+    /// The bin of channel sum `sum`.
+    #[inline(always)]
+    pub(super) fn bin(&self, sum: u32) -> u32 {
+        match self {
+            &Binner::Multiply16 {
+                mul,
+                shift,
+                top,
+                saturated,
+            } => u32::from(multiply16_bin(sum, mul, shift, top, saturated)),
+            &Binner::Multiply { mul, shift, top } => ((sum * mul) >> shift).min(top),
+            Binner::Table(t) => u32::from(t[sum as usize]),
+        }
+    }
+
     /// The binner of `channel_bin_normalized`.
     pub(super) fn new(window: u32, bins: u32, gain: Gain, normalize: Normalize) -> Self {
         let max_sum = 255 * window;
@@ -169,16 +184,7 @@ mod tests {
     use crate::histogram::gain::{MAX_GAIN, MIN_GAIN};
 
     fn bin_with(binner: &Binner, sum: u32) -> u32 {
-        match binner {
-            &Binner::Multiply16 {
-                mul,
-                shift,
-                top,
-                saturated,
-            } => multiply16_bin(sum, mul, shift, top, saturated).into(),
-            &Binner::Multiply { mul, shift, top } => ((sum * mul) >> shift).min(top),
-            Binner::Table(t) => t[sum as usize].into(),
-        }
+        binner.bin(sum)
     }
 
     #[test]

@@ -84,6 +84,78 @@ impl fmt::Display for Gain {
     }
 }
 
+/// A channel's balance is held within `1 / MAX_BALANCE … MAX_BALANCE`: a lamp 1,000 K warmer
+/// than the learnt light (5,500 to 4,500 K, a blackbody's radiance at 610, 550 and 465 nm)
+/// needs about 0.88, 0.97 and 1.17.
+pub const MAX_BALANCE: f64 = 4.0 / 3.0;
+
+/// The white balance on top of the gain with `normalize=memory`: a factor for each of R, G
+/// and B, their product 1, that undoes a change of the light's colour since the memory was
+/// learnt (a lamp of another colour temperature, a camera's automatic white balance) as the
+/// gain undoes a change of its brightness. Channel c is binned with gain · factor c. Held as
+/// 1/65536ths, each within `1 / MAX_BALANCE … MAX_BALANCE`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Balance([u32; 3]);
+
+impl Default for Balance {
+    fn default() -> Self {
+        Balance::ONE
+    }
+}
+
+impl Balance {
+    /// No balance: every channel as the gain scales it.
+    pub const ONE: Balance = Balance([GAIN_ONE; 3]);
+
+    /// The balance nearest `factors` (R, G, B): scaled so that their product is 1, each held
+    /// within its limits; `ONE` for factors that are not finite and positive.
+    pub fn nearest(factors: [f64; 3]) -> Balance {
+        if !factors.iter().all(|f| f.is_finite() && *f > 0.0) {
+            return Balance::ONE;
+        }
+        let mean = factors.iter().map(|f| f.ln()).sum::<f64>() / 3.0;
+        Balance(factors.map(|f| {
+            let f = (f.ln() - mean).exp().clamp(1.0 / MAX_BALANCE, MAX_BALANCE);
+            (f * f64::from(GAIN_ONE)).round() as u32
+        }))
+    }
+
+    /// The balance of `factors` exactly, to the nearest 1/65536th, when each is within its
+    /// limits and their product is 1 within a thousandth (as a meta or an event carries them).
+    pub fn from_f64(factors: [f64; 3]) -> Option<Balance> {
+        let within =
+            |f: &f64| f.is_finite() && (1.0 / MAX_BALANCE - 1e-9..=MAX_BALANCE + 1e-9).contains(f);
+        let product: f64 = factors.iter().product();
+        (factors.iter().all(within) && (product - 1.0).abs() <= 1e-3)
+            .then(|| Balance(factors.map(|f| (f * f64::from(GAIN_ONE)).round() as u32)))
+    }
+
+    /// The factors, R, G, B.
+    pub fn to_f64(self) -> [f64; 3] {
+        self.0.map(|q| f64::from(q) / f64::from(GAIN_ONE))
+    }
+
+    /// What each channel is binned with under `gain`: gain · factor, held within the gain's
+    /// limits. `ONE` gives `gain` itself in each.
+    pub fn channel_gains(self, gain: Gain) -> [Gain; 3] {
+        if self == Balance::ONE {
+            return [gain; 3];
+        }
+        self.0.map(|q| {
+            Gain::clamped_q16(
+                ((u64::from(gain.q16()) * u64::from(q) + u64::from(GAIN_ONE / 2)) >> 16) as u32,
+            )
+        })
+    }
+}
+
+impl fmt::Display for Balance {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let [r, g, b] = self.to_f64();
+        write!(f, "{r:.4}, {g:.4}, {b:.4}")
+    }
+}
+
 /// The mean brightness is taken over at least this many pixels when the frame has them.
 pub const GAIN_SAMPLES: usize = 8000;
 
@@ -188,6 +260,33 @@ pub fn gain_for_sum(rgb_sum: u64, n: u64) -> Gain {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_balance_keeps_its_product_at_one_and_its_factors_within_limits() {
+        assert_eq!(Balance::nearest([1.0, 1.0, 1.0]), Balance::ONE);
+        assert_eq!(Balance::nearest([2.0, 2.0, 2.0]), Balance::ONE);
+        assert_eq!(Balance::nearest([f64::NAN, 1.0, 1.0]), Balance::ONE);
+        assert_eq!(Balance::nearest([0.0, 1.0, 1.0]), Balance::ONE);
+        let [r, g, b] = Balance::nearest([0.9, 1.0, 1.2]).to_f64();
+        assert!((r * g * b - 1.0).abs() < 1e-4, "{r} {g} {b}");
+        assert!(r < g && g < b);
+        let [r, _, b] = Balance::nearest([0.1, 1.0, 10.0]).to_f64();
+        assert!(
+            (r - 0.75).abs() < 1e-4 && (b - MAX_BALANCE).abs() < 1e-4,
+            "{r} {b}"
+        );
+        let balance = Balance::nearest([0.95, 1.0, 1.05]);
+        assert_eq!(Balance::from_f64(balance.to_f64()), Some(balance));
+        assert_eq!(Balance::from_f64([1.0, 1.0, 1.1]), None);
+        assert_eq!(Balance::from_f64([0.5, 1.0, 2.0]), None);
+        assert_eq!(Balance::from_f64([f64::INFINITY, 1.0, 0.0]), None);
+        // Each channel's gain: the gain times its factor.
+        let gains = balance.channel_gains(Gain::from_f64(1.1).unwrap());
+        for (g, f) in gains.iter().zip(balance.to_f64()) {
+            assert!((g.to_f64() - 1.1 * f).abs() < 1e-4);
+        }
+        assert_eq!(Balance::ONE.channel_gains(Gain::MAX), [Gain::MAX; 3]);
+    }
 
     #[test]
     fn a_gain_is_one_number_in_range_whichever_way_it_comes_in() {

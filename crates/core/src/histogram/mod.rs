@@ -49,10 +49,11 @@ pub use binning::{
     bin_index, channel_bin, channel_bin_gain, channel_bin_normalized, gain_multiplier,
     strip_columns, strip_of,
 };
-use gain::{GAIN_ONE, MAX_GAIN, MIN_GAIN};
 pub use gain::{
-    GAIN_SAMPLES, GAIN_TARGET, Gain, Normalize, gain_for_sum, gain_grid, interquartile,
+    Balance, GAIN_SAMPLES, GAIN_TARGET, Gain, MAX_BALANCE, Normalize, gain_for_sum, gain_grid,
+    interquartile,
 };
+use gain::{GAIN_ONE, MAX_GAIN, MIN_GAIN};
 use rows::{RowCache, Sum, box_sum_row, vertical_sum};
 use simd::{Bin16, Kernels};
 pub use view::{GridView, ZoomedHistogrammer, view_pixels};
@@ -239,6 +240,8 @@ pub struct Histogram {
     pub counts: Vec<u32>,
     /// The gain the values were scaled by before binning (1 with `Normalize::None`).
     pub gain: Gain,
+    /// With `Normalize::Memory`, the white balance on top of the gain (`Balance::ONE` else).
+    pub balance: Balance,
 }
 
 impl Histogram {
@@ -276,11 +279,12 @@ const ROW_BLOCK: usize = 16;
 /// Computes histograms, reusing its buffers from frame to frame.
 pub struct Histogrammer {
     params: HistogramParams,
-    binner: Binner,
-    // The gain `binner` bins with.
-    binner_gain: Gain,
-    // With `Normalize::Memory`: the gain asked for.
+    // R's, G's and B's, and the gains they bin with.
+    binners: [Binner; 3],
+    binner_gains: [Gain; 3],
+    // With `Normalize::Memory`: the gain and the balance asked for.
     requested_gain: Gain,
+    requested_balance: Balance,
     vsum: Vec<Sum>,
     hsum: Vec<Sum>,
     indices: Vec<u16>,
@@ -308,9 +312,12 @@ impl Histogrammer {
         params.validate()?;
         Ok(Histogrammer {
             params,
-            binner: Binner::new(params.window(), params.bins, Gain::ONE, params.normalize),
-            binner_gain: Gain::ONE,
+            binners: std::array::from_fn(|_| {
+                Binner::new(params.window(), params.bins, Gain::ONE, params.normalize)
+            }),
+            binner_gains: [Gain::ONE; 3],
             requested_gain: Gain::ONE,
+            requested_balance: Balance::ONE,
             vsum: Vec::new(),
             hsum: Vec::new(),
             indices: Vec::new(),
@@ -330,13 +337,27 @@ impl Histogrammer {
         self.requested_gain = gain;
     }
 
+    /// With `normalize = memory`: the white balance the next frames are binned with.
+    pub fn set_requested_balance(&mut self, balance: Balance) {
+        self.requested_balance = balance;
+    }
+
+    /// The white balance frames are binned with: the one asked for with `normalize = memory`,
+    /// else none.
+    pub fn frame_balance(&self) -> Balance {
+        match self.params.normalize {
+            Normalize::Memory => self.requested_balance,
+            Normalize::None | Normalize::Gain => Balance::ONE,
+        }
+    }
+
     /// The histogram of `frame`.
     pub fn compute(&mut self, frame: &Frame) -> Histogram {
-        let gain = self.frame_gain(frame);
+        let (gain, balance) = (self.frame_gain(frame), self.frame_balance());
         // Written in order, not added to zeros: the histogram is a new vector every frame (its
         // meta takes it), and zeroing 60,000 counts first cost as much as a fifth of counting.
         let mut counts = Vec::with_capacity(self.params.len());
-        self.use_gain(gain);
+        self.use_gains(balance.channel_gains(gain));
         let pixels = self.count(frame, Counts::Extend(&mut counts));
         debug_assert_eq!(counts.len(), self.params.len());
         Histogram {
@@ -344,6 +365,7 @@ impl Histogrammer {
             pixels,
             counts,
             gain,
+            balance,
         }
     }
 
@@ -377,15 +399,22 @@ impl Histogrammer {
         interquartile(&levels)
     }
 
-    fn use_gain(&mut self, gain: Gain) {
-        if gain != self.binner_gain {
-            self.binner = Binner::new(
-                self.params.window(),
-                self.params.bins,
-                gain,
-                self.params.normalize,
-            );
-            self.binner_gain = gain;
+    fn use_gains(&mut self, gains: [Gain; 3]) {
+        for ((binner, had), gain) in self
+            .binners
+            .iter_mut()
+            .zip(&mut self.binner_gains)
+            .zip(gains)
+        {
+            if gain != *had {
+                *binner = Binner::new(
+                    self.params.window(),
+                    self.params.bins,
+                    gain,
+                    self.params.normalize,
+                );
+                *had = gain;
+            }
         }
     }
 
@@ -396,7 +425,7 @@ impl Histogrammer {
     /// When `counts` has the wrong length.
     pub fn accumulate(&mut self, frame: &Frame, gain: Gain, counts: &mut [u32]) -> u64 {
         assert_eq!(counts.len(), self.params.len(), "histogram length");
-        self.use_gain(gain);
+        self.use_gains([gain; 3]);
         self.count(frame, Counts::Add(counts))
     }
 
@@ -504,9 +533,9 @@ impl Histogrammer {
 
     /// The bin index (within its strip) of every pixel of the (decimated) frame, row after row,
     /// into `out`: the same blur, bins, colorimetry and `gain` (the histogram's) as the
-    /// histogram, for back-projection.
-    pub fn bin_map(&mut self, frame: &Frame, gain: Gain, out: &mut Vec<u16>) {
-        self.use_gain(gain);
+    /// histogram, and its `balance`, for back-projection.
+    pub fn bin_map(&mut self, frame: &Frame, gain: Gain, balance: Balance, out: &mut Vec<u16>) {
+        self.use_gains(balance.channel_gains(gain));
         #[cfg(target_arch = "x86_64")]
         if self.kernels.avx2() {
             // SAFETY: the AVX2 kernels are chosen only when the CPU has AVX2.
@@ -573,37 +602,41 @@ impl Histogrammer {
         let bins = self.params.bins;
         let (gr, gg) = (bins * bins, bins);
         let px = indices.iter_mut().zip(h_r).zip(h_g).zip(h_b);
-        match &self.binner {
-            &Binner::Multiply16 {
-                mul,
-                shift,
+        if let [
+            Binner::Multiply16 {
+                mul: mr,
+                shift: sr,
                 top,
-                saturated,
-            } => {
-                let binner = Bin16 {
-                    mul,
-                    shift,
-                    top,
-                    saturated,
-                    gr: gr as u16,
-                    gg: gg as u16,
-                };
-                self.kernels.bin16(binner, [h_r, h_g, h_b], indices);
-            }
-            &Binner::Multiply { mul, shift, top } => {
-                for (((idx, &sr), &sg), &sb) in px {
-                    let br = ((u32::from(sr) * mul) >> shift).min(top);
-                    let bg = ((u32::from(sg) * mul) >> shift).min(top);
-                    let bb = ((u32::from(sb) * mul) >> shift).min(top);
-                    *idx = (br * gr + bg * gg + bb) as u16;
-                }
-            }
-            Binner::Table(t) => {
-                let bin = |s: Sum| u32::from(t[s as usize]);
-                for (((idx, &sr), &sg), &sb) in px {
-                    *idx = (bin(sr) * gr + bin(sg) * gg + bin(sb)) as u16;
-                }
-            }
+                saturated: tr,
+            },
+            Binner::Multiply16 {
+                mul: mg,
+                shift: sg,
+                saturated: tg,
+                ..
+            },
+            Binner::Multiply16 {
+                mul: mb,
+                shift: sb,
+                saturated: tb,
+                ..
+            },
+        ] = &self.binners
+        {
+            let binner = Bin16 {
+                mul: [*mr, *mg, *mb],
+                shift: [*sr, *sg, *sb],
+                saturated: [*tr, *tg, *tb],
+                top: *top,
+                gr: gr as u16,
+                gg: gg as u16,
+            };
+            self.kernels.bin16(binner, [h_r, h_g, h_b], indices);
+            return;
+        }
+        let [br, bg, bb] = &self.binners;
+        for (((idx, &sr), &sg), &sb) in px {
+            *idx = (br.bin(sr.into()) * gr + bg.bin(sg.into()) * gg + bb.bin(sb.into())) as u16;
         }
     }
 }

@@ -129,6 +129,7 @@ impl ZoomedHistogrammer {
         params: HistogramParams,
         zoom: f64,
         requested_gain: super::Gain,
+        requested_balance: super::Balance,
     ) -> Result<Option<(Histogram, GridView)>, HistogramError> {
         let view = GridView::at_zoom(&params, zoom);
         if view.is_whole(&params) && (zoom - 1.0).abs() <= UNZOOMED {
@@ -142,6 +143,7 @@ impl ZoomedHistogrammer {
                 pixels: 0,
                 counts,
                 gain: super::Gain::ONE,
+                balance: super::Balance::ONE,
             };
             return Ok(Some((
                 h,
@@ -169,6 +171,7 @@ impl ZoomedHistogrammer {
         }
         let inner = self.inner.as_mut().expect("made above");
         inner.set_requested_gain(requested_gain);
+        inner.set_requested_balance(requested_balance);
         let h = inner.compute(&crop);
         let n = params.bins_per_strip();
         let (columns, sub_columns) = (params.columns as usize, sub.columns as usize);
@@ -183,6 +186,7 @@ impl ZoomedHistogrammer {
                 pixels: h.pixels,
                 counts,
                 gain: h.gain,
+                balance: h.balance,
             },
             view,
         )))
@@ -194,7 +198,7 @@ mod tests {
     use super::*;
     use crate::colour::YuvToRgb;
     use crate::frame::PixelFormat;
-    use crate::histogram::{Gain, Normalize};
+    use crate::histogram::{Balance, Gain, Normalize};
 
     fn params(columns: u32, rows: u32) -> HistogramParams {
         HistogramParams {
@@ -255,7 +259,7 @@ mod tests {
         let full = Histogrammer::new(p).unwrap().compute(&frame(&wide, w, h));
         let mut z = ZoomedHistogrammer::default();
         let (zh, view) = z
-            .compute(&frame(&zoomed, w, h), p, 2.0, Gain::ONE)
+            .compute(&frame(&zoomed, w, h), p, 2.0, Gain::ONE, Balance::ONE)
             .unwrap()
             .expect("a zoomed histogram");
         assert_eq!((view.left, view.right, view.top, view.bottom), (2, 6, 1, 3));
@@ -282,7 +286,7 @@ mod tests {
         );
         // At zoom 1 the frame is binned as any other.
         assert!(
-            z.compute(&frame(&wide, w, h), p, 1.0, Gain::ONE)
+            z.compute(&frame(&wide, w, h), p, 1.0, Gain::ONE, Balance::ONE)
                 .unwrap()
                 .is_none()
         );

@@ -64,31 +64,32 @@ pub fn bin16(k: Bin16, [r, g, b]: [&[u16]; 3], out: &mut [u16]) -> usize {
         .min()
         .unwrap_or(0)
         / 8;
-    let mul = vdupq_n_u16(k.mul);
+    let mul = k.mul.map(|m| vdupq_n_u16(m));
     // A negative count shifts right.
-    let shift = vdupq_n_s16(-(k.shift as i16));
+    let shift = k.shift.map(|s| vdupq_n_s16(-(s as i16)));
     let top = vdupq_n_u16(k.top);
-    let saturated = vdupq_n_u16(k.saturated);
+    // A channel without the rule has NOT_SATURATED, which no sum equals.
+    let saturated = k.saturated.map(|s| vdupq_n_u16(s));
     let (gr, gg) = (vdupq_n_u16(k.gr), vdupq_n_u16(k.gg));
-    let bin = |s: &[u16]| {
+    let bin = |s: &[u16], c: usize| {
         // SAFETY: `s` holds 8 values.
         let v = unsafe { vld1q_u16(s.as_ptr()) };
         // The high halves of the 32-bit products.
-        let lo = vmull_u16(vget_low_u16(v), vget_low_u16(mul));
-        let hi = vmull_high_u16(v, mul);
+        let lo = vmull_u16(vget_low_u16(v), vget_low_u16(mul[c]));
+        let hi = vmull_high_u16(v, mul[c]);
         let p = vuzp2q_u16(vreinterpretq_u16_u32(lo), vreinterpretq_u16_u32(hi));
-        let b = vminq_u16(vshlq_u16(p, shift), top);
+        let b = vminq_u16(vshlq_u16(p, shift[c]), top);
         // All ones where the window is saturated: the top bin there.
-        vmaxq_u16(b, vandq_u16(vceqq_u16(v, saturated), top))
+        vmaxq_u16(b, vandq_u16(vceqq_u16(v, saturated[c]), top))
     };
     for blk in 0..blocks {
         let at = blk * 8..blk * 8 + 8;
         let idx = vaddq_u16(
             vaddq_u16(
-                vmulq_u16(bin(&r[at.clone()]), gr),
-                vmulq_u16(bin(&g[at.clone()]), gg),
+                vmulq_u16(bin(&r[at.clone()], 0), gr),
+                vmulq_u16(bin(&g[at.clone()], 1), gg),
             ),
-            bin(&b[at.clone()]),
+            bin(&b[at.clone()], 2),
         );
         // SAFETY: `out[at]` holds 8 values.
         unsafe { vst1q_u16(out[at].as_mut_ptr(), idx) };
@@ -276,10 +277,10 @@ mod tests {
         let sums = [100u16; 40];
         let mut bins = [0u16; 40];
         let k16 = Bin16 {
-            mul: 40_000,
-            shift: 3,
+            mul: [40_000; 3],
+            shift: [3; 3],
+            saturated: [2295; 3],
             top: 9,
-            saturated: 2295,
             gr: 100,
             gg: 10,
         };

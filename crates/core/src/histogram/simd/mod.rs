@@ -17,13 +17,14 @@ pub(crate) mod x86_64;
 use crate::colour::YuvToRgb;
 use crate::simd::Level;
 
-/// The constants of `Binner::Multiply16` and of the bin index.
+/// The constants of `Binner::Multiply16` for each of R, G and B (each channel has its own
+/// gain under a white balance), and of the bin index.
 #[derive(Clone, Copy)]
 pub struct Bin16 {
-    pub mul: u16,
-    pub shift: u16,
+    pub mul: [u16; 3],
+    pub shift: [u16; 3],
+    pub saturated: [u16; 3],
     pub top: u16,
-    pub saturated: u16,
     pub gr: u16,
     pub gg: u16,
 }
@@ -359,14 +360,22 @@ mod tests {
             // on what is left.
             for kernels in crate::simd::levels().map(Kernels::at) {
                 assert_eq!(planes(&kernels), want, "{kernels:?} width {width}");
-                for (mul, shift, saturated) in
-                    [(40_000u16, 3u16, 2295u16), (65_535, 0, NOT_SATURATED)]
-                {
+                // One constant for every channel, and a constant each (a white balance: one
+                // channel with the saturated rule, the others without).
+                for (mul, shift, saturated) in [
+                    ([40_000u16; 3], [3u16; 3], [2295u16; 3]),
+                    ([65_535; 3], [0; 3], [NOT_SATURATED; 3]),
+                    (
+                        [36_000, 40_000, 47_000],
+                        [3, 3, 4],
+                        [2295, NOT_SATURATED, NOT_SATURATED],
+                    ),
+                ] {
                     let k16 = Bin16 {
                         mul,
                         shift,
-                        top: 9,
                         saturated,
+                        top: 9,
                         gr: 100,
                         gg: 10,
                     };

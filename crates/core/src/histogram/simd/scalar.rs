@@ -57,9 +57,10 @@ pub fn bin16(k: Bin16, [r, g, b]: [&[u16]; 3], out: &mut [u16], from: usize) {
         .zip(&r[from..])
         .zip(&g[from..])
         .zip(&b[from..]);
-    let bin = |s: u16| multiply16_bin(s.into(), k.mul, k.shift, k.top, k.saturated);
+    let bin =
+        |s: u16, c: usize| multiply16_bin(s.into(), k.mul[c], k.shift[c], k.top, k.saturated[c]);
     for (((idx, &sr), &sg), &sb) in px {
-        *idx = bin(sr) * k.gr + bin(sg) * k.gg + bin(sb);
+        *idx = bin(sr, 0) * k.gr + bin(sg, 1) * k.gg + bin(sb, 2);
     }
 }
 

@@ -124,7 +124,7 @@ fn mulhi_epu16(a: __m256i, b: __m256i) -> __m256i {
 /// pixels it wrote.
 #[target_feature(enable = "avx2")]
 pub fn bin16(k: Bin16, channels: [&[u16]; 3], out: &mut [u16]) -> usize {
-    if k.saturated == NOT_SATURATED {
+    if k.saturated == [NOT_SATURATED; 3] {
         bin16_with::<false>(k, channels, out)
     } else {
         bin16_with::<true>(k, channels, out)
@@ -135,21 +135,22 @@ pub fn bin16(k: Bin16, channels: [&[u16]; 3], out: &mut [u16]) -> usize {
 #[target_feature(enable = "avx2")]
 fn bin16_with<const SATURATED: bool>(k: Bin16, [r, g, b]: [&[u16]; 3], out: &mut [u16]) -> usize {
     let blocks = r.len().min(g.len()).min(b.len()).min(out.len()) / 16;
-    let mul = _mm256_set1_epi16(k.mul as i16);
-    let shift = _mm_cvtsi32_si128(i32::from(k.shift));
+    let mul = k.mul.map(|m| _mm256_set1_epi16(m as i16));
+    let shift = k.shift.map(|s| _mm_cvtsi32_si128(i32::from(s)));
     let top = _mm256_set1_epi16(k.top as i16);
     let (gr, gg) = (
         _mm256_set1_epi16(k.gr as i16),
         _mm256_set1_epi16(k.gg as i16),
     );
-    let saturated = _mm256_set1_epi16(k.saturated as i16);
-    let bin = |s: &[u16]| {
+    // A channel without the rule has NOT_SATURATED, which no sum equals.
+    let saturated = k.saturated.map(|s| _mm256_set1_epi16(s as i16));
+    let bin = |s: &[u16], c: usize| {
         // SAFETY: `s` holds 16 values, read unaligned.
         let v = unsafe { _mm256_loadu_si256(s.as_ptr().cast()) };
-        let b = _mm256_min_epu16(_mm256_srl_epi16(mulhi_epu16(v, mul), shift), top);
+        let b = _mm256_min_epu16(_mm256_srl_epi16(mulhi_epu16(v, mul[c]), shift[c]), top);
         if SATURATED {
             // All ones where the window is saturated: the top bin there.
-            let at_top = _mm256_and_si256(_mm256_cmpeq_epi16(v, saturated), top);
+            let at_top = _mm256_and_si256(_mm256_cmpeq_epi16(v, saturated[c]), top);
             _mm256_max_epu16(b, at_top)
         } else {
             b
@@ -159,10 +160,10 @@ fn bin16_with<const SATURATED: bool>(k: Bin16, [r, g, b]: [&[u16]; 3], out: &mut
         let at = blk * 16..blk * 16 + 16;
         let idx = _mm256_add_epi16(
             _mm256_add_epi16(
-                _mm256_mullo_epi16(bin(&r[at.clone()]), gr),
-                _mm256_mullo_epi16(bin(&g[at.clone()]), gg),
+                _mm256_mullo_epi16(bin(&r[at.clone()], 0), gr),
+                _mm256_mullo_epi16(bin(&g[at.clone()], 1), gg),
             ),
-            bin(&b[at.clone()]),
+            bin(&b[at.clone()], 2),
         );
         // SAFETY: `out[at]` holds 16 values, written unaligned.
         unsafe { _mm256_storeu_si256(out[at].as_mut_ptr().cast(), idx) };
@@ -393,10 +394,10 @@ mod tests {
         let sums = [100u16; 40];
         let mut bins = [0u16; 40];
         let k16 = Bin16 {
-            mul: 40_000,
-            shift: 3,
+            mul: [40_000; 3],
+            shift: [3; 3],
+            saturated: [2295; 3],
             top: 9,
-            saturated: 2295,
             gr: 100,
             gg: 10,
         };
