@@ -836,9 +836,10 @@ fn light_event<T: ToSendValue + Send>(gain: T) -> gst::Event {
     gst::event::CustomUpstream::new(s)
 }
 
-#[test]
-fn normalize_memory_bins_each_channel_with_the_balance_asked_from_downstream() {
-    let caps = caps_for("I420", 40, 30, None);
+/// colorhist at its defaults on 40×30 frames of `format`, and the histogram parameters it
+/// bins them with (`normalize=memory`).
+fn memory_harness(format: &str) -> (gst_check::Harness, gst_video::VideoInfo, HistogramParams) {
+    let caps = caps_for(format, 40, 30, None);
     let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
     let mut h = harness_with(&[]);
     h.set_src_caps(caps);
@@ -848,6 +849,12 @@ fn normalize_memory_bins_each_channel_with_the_balance_asked_from_downstream() {
         rows: 5,
         ..HistogramParams::default()
     };
+    (h, info, params)
+}
+
+#[test]
+fn normalize_memory_bins_each_channel_with_the_balance_asked_from_downstream() {
+    let (mut h, info, params) = memory_harness("I420");
     let frame = || pattern_buffer(&info, 4);
     let expected = |gain: Gain, balance: Balance| {
         common::with_core_frame(
@@ -912,16 +919,7 @@ fn raw_has_balance(buffer: &gst::BufferRef) -> bool {
 
 #[test]
 fn normalize_memory_bins_with_the_gain_asked_from_downstream() {
-    let caps = caps_for("RGB", 40, 30, None);
-    let info = gst_video::VideoInfo::from_caps(&caps).unwrap();
-    let mut h = harness_with(&[]);
-    h.set_src_caps(caps);
-    let params = HistogramParams {
-        normalize: Normalize::Memory,
-        columns: 12,
-        rows: 5,
-        ..HistogramParams::default()
-    };
+    let (mut h, info, params) = memory_harness("RGB");
     // A frame 12 % brighter than `pattern_buffer`'s, with its highlights clipped.
     let brighter: Vec<u8> = pattern_buffer(&info, 4)
         .map_readable()
