@@ -60,16 +60,22 @@ fn fast_histogram_matches_reference_for_every_format_and_setting() {
                     continue;
                 }
                 // normalize=memory with gains asked for below and above 1 (a bright scene's
-                // saturated windows stay in the top bin below 1).
-                let requested = [
-                    Gain::nearest(7.0 / 8.0),
-                    Gain::ONE,
-                    Gain::nearest(9.0 / 8.0),
-                ][checked % 3];
+                // saturated windows stay in the top bin below 1), and with a white balance on
+                // top: each channel its own gain, G's exactly 1 in the last (at gain 1 some
+                // settings bin through 32-bit lanes or a table, so G's binner is then of
+                // another kind than R's and B's).
+                let (requested, balance) = [
+                    (Gain::nearest(7.0 / 8.0), Balance::ONE),
+                    (Gain::ONE, Balance::ONE),
+                    (Gain::nearest(9.0 / 8.0), Balance::ONE),
+                    (Gain::nearest(9.0 / 8.0), Balance::nearest([0.8, 1.0, 1.2])),
+                    (Gain::ONE, Balance::nearest([0.9, 1.0, 1.0 / 0.9])),
+                ][checked % 5];
                 let mut fast = Histogrammer::new(params).unwrap();
                 fast.set_requested_gain(requested);
+                fast.set_requested_balance(balance);
                 let fast = fast.compute(&frame);
-                let slow = reference_histogram_with(&frame, params, requested);
+                let slow = reference_histogram_balanced(&frame, params, requested, balance);
                 gains.insert(fast.gain);
                 assert_eq!(
                     fast, slow,

@@ -108,16 +108,30 @@ impl Balance {
     pub const ONE: Balance = Balance([GAIN_ONE; 3]);
 
     /// The balance nearest `factors` (R, G, B): scaled so that their product is 1, each held
-    /// within its limits; `ONE` for factors that are not finite and positive.
+    /// within its limits with the product still 1 (so `from_f64`, as a meta's reader, takes
+    /// it back); `ONE` for factors that are not finite and positive.
     pub fn nearest(factors: [f64; 3]) -> Balance {
         if !factors.iter().all(|f| f.is_finite() && *f > 0.0) {
             return Balance::ONE;
         }
-        let mean = factors.iter().map(|f| f.ln()).sum::<f64>() / 3.0;
-        Balance(factors.map(|f| {
-            let f = (f.ln() - mean).exp().clamp(1.0 / MAX_BALANCE, MAX_BALANCE);
-            (f * f64::from(GAIN_ONE)).round() as u32
-        }))
+        // In logarithms: the shift s for which the factors, each held within ±limit, sum to
+        // zero. The held sum falls as s grows, so halving the interval finds it.
+        let logs = factors.map(f64::ln);
+        let limit = MAX_BALANCE.ln();
+        let held = |s: f64| logs.map(|l| (l - s).clamp(-limit, limit));
+        let (mut lo, mut hi) = (
+            logs.iter().copied().fold(f64::INFINITY, f64::min) - limit,
+            logs.iter().copied().fold(f64::NEG_INFINITY, f64::max) + limit,
+        );
+        for _ in 0..100 {
+            let mid = 0.5 * (lo + hi);
+            if held(mid).iter().sum::<f64>() > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Balance(held(0.5 * (lo + hi)).map(|l| (l.exp() * f64::from(GAIN_ONE)).round() as u32))
     }
 
     /// The balance of `factors` exactly, to the nearest 1/65536th, when each is within its
@@ -275,6 +289,27 @@ mod tests {
             (r - 0.75).abs() < 1e-4 && (b - MAX_BALANCE).abs() < 1e-4,
             "{r} {b}"
         );
+        // Held at a limit, the others still make a product of 1: what a meta records of it
+        // reads back.
+        for factors in [
+            [0.1, 1.0, 1.0],
+            [1.0, 1.0, 50.0],
+            [0.5, 3.0, 1.0],
+            [1e-9, 1e9, 1.0],
+        ] {
+            let held = Balance::nearest(factors);
+            let f = held.to_f64();
+            assert!(
+                (f.iter().product::<f64>() - 1.0).abs() < 1e-4,
+                "{factors:?}: {f:?}"
+            );
+            assert!(
+                f.iter()
+                    .all(|&x| (0.75 - 1e-4..=MAX_BALANCE + 1e-4).contains(&x)),
+                "{factors:?}: {f:?}"
+            );
+            assert_eq!(Balance::from_f64(f), Some(held), "{factors:?}");
+        }
         let balance = Balance::nearest([0.95, 1.0, 1.05]);
         assert_eq!(Balance::from_f64(balance.to_f64()), Some(balance));
         assert_eq!(Balance::from_f64([1.0, 1.0, 1.1]), None);
