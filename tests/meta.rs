@@ -169,6 +169,13 @@ fn a_histogram_meta_of_cells_carries_its_rows() {
             gst::Array::new([1.0, 1.0, 1.2]).to_send_value(),
             "whose product is 1",
         ),
+        // Within a thousandth as written, not once each factor is rounded to what the meta
+        // keeps: accepted, it would be written back as a balance that is refused (the fuzz
+        // target's round trip found it).
+        (
+            gst::Array::new([1.0009997, 1.0, 1.0]).to_send_value(),
+            "whose product is 1",
+        ),
         (gst::Array::new(["red"]).to_send_value(), "not a double"),
         (1.0.to_send_value(), "`balance`:"),
     ] {

@@ -136,12 +136,20 @@ impl Balance {
 
     /// The balance of `factors` exactly, to the nearest 1/65536th, when each is within its
     /// limits and their product is 1 within a thousandth (as a meta or an event carries them).
+    /// The limits are checked on the rounded factors, so that what is accepted, written out
+    /// with `to_f64`, is accepted again: a product of 1.0009997 rounds to 1.0010071.
     pub fn from_f64(factors: [f64; 3]) -> Option<Balance> {
-        let within =
-            |f: &f64| f.is_finite() && (1.0 / MAX_BALANCE - 1e-9..=MAX_BALANCE + 1e-9).contains(f);
-        let product: f64 = factors.iter().product();
-        (factors.iter().all(within) && (product - 1.0).abs() <= 1e-3)
-            .then(|| Balance(factors.map(|f| (f * f64::from(GAIN_ONE)).round() as u32)))
+        if !factors
+            .iter()
+            .all(|f| f.is_finite() && (0.5..=2.0).contains(f))
+        {
+            return None;
+        }
+        let balance = Balance(factors.map(|f| (f * f64::from(GAIN_ONE)).round() as u32));
+        let rounded = balance.to_f64();
+        let within = |f: &f64| (1.0 / MAX_BALANCE - 1e-9..=MAX_BALANCE + 1e-9).contains(f);
+        let product: f64 = rounded.iter().product();
+        (rounded.iter().all(within) && (product - 1.0).abs() <= 1e-3).then_some(balance)
     }
 
     /// The factors, R, G, B.
@@ -315,6 +323,16 @@ mod tests {
         assert_eq!(Balance::from_f64([1.0, 1.0, 1.1]), None);
         assert_eq!(Balance::from_f64([0.5, 1.0, 2.0]), None);
         assert_eq!(Balance::from_f64([f64::INFINITY, 1.0, 0.0]), None);
+        // Accepted before rounding, refused after: what is accepted reads back.
+        assert_eq!(Balance::from_f64([1.0009997, 1.0, 1.0]), None);
+        for factors in [
+            [1.000991, 1.0, 1.0],
+            [0.999001, 1.0, 1.0],
+            [0.75, 1.0, 4.0 / 3.0],
+        ] {
+            let b = Balance::from_f64(factors).unwrap();
+            assert_eq!(Balance::from_f64(b.to_f64()), Some(b), "{factors:?}");
+        }
         // Each channel's gain: the gain times its factor.
         let gains = balance.channel_gains(Gain::from_f64(1.1).unwrap());
         for (g, f) in gains.iter().zip(balance.to_f64()) {
