@@ -19,6 +19,10 @@
 //! frame's median cell, the worst less it, the worst over its turning speed's median) against
 //! their own 99th percentile on each split's calibration walk. About 30 s.
 //!
+//! `--persistence` does the same with the worst cell held over 2 to 6 consecutive frames
+//! (a change stays where it is; what a fast turn smears does not), and says how many of the
+//! placard's frames any threshold could find. About two minutes.
+//!
 //! Reads `../shared/data/tum-fr1-rpy` (or `NOVELTY_TUM`), and `butterfly.jpg` from Debian's
 //! `opencv-doc`.
 
@@ -26,6 +30,7 @@ use std::path::Path;
 
 use clap::Parser;
 use novelty_core::detector::{Judgement, Mode};
+use novelty_core::memory::Assessment;
 use novelty_core::pose::{PoseFormat, PoseTrack};
 use novelty_core::stream::Outcome;
 use novelty_testkit::chain::{self, ChainSettings, Frames};
@@ -49,6 +54,10 @@ struct Args {
     /// Instead, frame statistics other than the worst cell against their own 99th percentile.
     #[arg(long)]
     statistics: bool,
+    /// Instead, the worst cell held over consecutive frames (the least of its score and its
+    /// neighbourhood's in the frames before) against its own 99th percentile.
+    #[arg(long)]
+    persistence: bool,
 }
 
 const W: usize = 640;
@@ -189,6 +198,10 @@ fn main() {
     }
     if args.statistics {
         statistics(&seq);
+        return;
+    }
+    if args.persistence {
+        persistence(&seq);
         return;
     }
     let n = seq.len();
@@ -656,18 +669,18 @@ fn statistics(seq: &Sequence) {
         b.pose.angle_to(&a.pose) / (b.time - a.time)
     };
     let judged = |o: &Outcome| o.decision.is_some_and(|d| d.judged());
-    let explored_scores = |a: &novelty_core::memory::Assessment| -> Vec<f64> {
+    let explored_scores = |a: &Assessment| -> Vec<f64> {
         (0..a.strips.len())
             .filter(|&k| a.is_explored(k))
             .map(|k| a.strips[k].score)
             .collect()
     };
-    let worst = |a: &novelty_core::memory::Assessment| {
+    let worst = |a: &Assessment| {
         explored_scores(a)
             .into_iter()
             .fold(f64::NEG_INFINITY, f64::max)
     };
-    let median = |a: &novelty_core::memory::Assessment| {
+    let median = |a: &Assessment| {
         let mut s = explored_scores(a);
         quantile(&mut s, 0.5)
     };
@@ -680,7 +693,7 @@ fn statistics(seq: &Sequence) {
         let _ = std::fs::remove_file(&model);
         pass(&model, Mode::Learn, seq, learn, &pick(learn), 0);
         // The calibration: (sequence frame, assessment).
-        let calibration: Vec<(usize, novelty_core::memory::Assessment)> =
+        let calibration: Vec<(usize, Assessment)> =
             pass(&model, Mode::Calibrate, seq, calibrate, &pick(calibrate), 0)
                 .into_iter()
                 .zip(calibrate)
@@ -707,7 +720,7 @@ fn statistics(seq: &Sequence) {
             *m = quantile(&mut w, 0.5);
         }
         eprintln!("{name}: speed quartiles {edges:.0?} °/s, median worst cell {class_median:.2?}");
-        type Stat<'a> = Box<dyn Fn(usize, &novelty_core::memory::Assessment) -> f64 + 'a>;
+        type Stat<'a> = Box<dyn Fn(usize, &Assessment) -> f64 + 'a>;
         let stats: Vec<(&str, Stat)> = vec![
             ("worst cell", Box::new(|_, a| worst(a))),
             (
@@ -748,6 +761,136 @@ fn statistics(seq: &Sequence) {
                 base.len(),
                 share(found, showing.len()),
                 showing.len()
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A cell's score held over `frames` consecutive frames: for each explored cell of frame t, the
+/// least of its score and, in each of the `frames` − 1 frames before, the highest explored
+/// score within d · `reach` cells of it (d frames back; the camera moves between them); the
+/// frame's worst of those. NaN for a frame not judged; 0 while frames before are missing.
+fn persistent(outcomes: &[Option<&Assessment>], frames: usize, reach: usize) -> Vec<f64> {
+    (0..outcomes.len())
+        .map(|t| {
+            let Some(a) = outcomes[t] else {
+                return f64::NAN;
+            };
+            let mut worst = 0.0f64;
+            for k in (0..a.strips.len()).filter(|&k| a.is_explored(k)) {
+                let (r, c) = (k / COLUMNS, k % COLUMNS);
+                let mut held = a.strips[k].score;
+                for d in 1..frames {
+                    let Some(p) = t.checked_sub(d).and_then(|u| outcomes[u]) else {
+                        held = 0.0;
+                        break;
+                    };
+                    let w = d * reach;
+                    let mut best = 0.0f64;
+                    for rr in r.saturating_sub(w)..=(r + w).min(ROWS - 1) {
+                        for cc in c.saturating_sub(w)..=(c + w).min(COLUMNS - 1) {
+                            let q = rr * COLUMNS + cc;
+                            if p.is_explored(q) {
+                                best = best.max(p.strips[q].score);
+                            }
+                        }
+                    }
+                    held = held.min(best);
+                }
+                worst = worst.max(held);
+            }
+            worst
+        })
+        .collect()
+}
+
+/// The assessments of `v`, borrowed.
+fn refs(v: &[Option<Assessment>]) -> Vec<Option<&Assessment>> {
+    v.iter().map(Option::as_ref).collect()
+}
+
+/// `--persistence`: per split, the worst cell held over consecutive frames (`persistent`)
+/// against its own 99th percentile on the split's calibration walk (the one-walk split has
+/// none: its calibration is the learning's revisits, of which a pass keeps only the frame's
+/// score), and against the highest the unchanged last third gives, a bound no threshold set
+/// beforehand can beat.
+fn persistence(seq: &Sequence) {
+    let Calibrating {
+        pictures,
+        last,
+        with_placard,
+        showing,
+        dir,
+        splits,
+    } = calibrating(seq, "persistence");
+    let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
+    let judged = |o: &Outcome| o.decision.is_some_and(|d| d.judged());
+    let assessed = |out: Vec<Outcome>| -> Vec<Option<Assessment>> {
+        out.into_iter()
+            .map(|o| if judged(&o) { o.assessment } else { None })
+            .collect()
+    };
+    let share = |k: usize, of: usize| 100.0 * k as f64 / of.max(1) as f64;
+    println!(
+        "| split | frames held, reach | calibration's 99 % | unchanged last third above it (highest) | the placard above it | the placard above the unchanged's highest (its median) | the placard not judged |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let two_thirds = 2 * seq.len() / 3;
+    let mut splits: Vec<(&str, Vec<usize>, Vec<usize>)> = splits.to_vec();
+    splits.push(("one walk", (0..two_thirds).collect(), Vec::new()));
+    for (name, learn, calibrate) in &splits {
+        let model = dir.join(format!("{name}.gng"));
+        let _ = std::fs::remove_file(&model);
+        pass(&model, Mode::Learn, seq, learn, &pick(learn), 0);
+        let calibration = if calibrate.is_empty() {
+            Vec::new()
+        } else {
+            assessed(pass(
+                &model,
+                Mode::Calibrate,
+                seq,
+                calibrate,
+                &pick(calibrate),
+                0,
+            ))
+        };
+        let unchanged = assessed(pass(&model, Mode::Detect, seq, &last, &pick(&last), 0));
+        let placard = assessed(pass(&model, Mode::Detect, seq, &last, &with_placard, 0));
+        for (frames, reach) in [(1, 0), (2, 1), (3, 1), (4, 1), (6, 1)] {
+            let mut cal: Vec<f64> = persistent(&refs(&calibration), frames, reach)
+                .into_iter()
+                .filter(|v| !v.is_nan())
+                .collect();
+            let t = quantile(&mut cal, 0.99);
+            let base: Vec<f64> = persistent(&refs(&unchanged), frames, reach)
+                .into_iter()
+                .filter(|v| !v.is_nan())
+                .collect();
+            let highest = base.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let p = persistent(&refs(&placard), frames, reach);
+            let above = |t: f64| showing.iter().filter(|&&j| p[j] > t).count();
+            let n = showing.len();
+            let with_calibration = if t.is_nan() {
+                format!("– | – ({highest:.2}) | –")
+            } else {
+                format!(
+                    "{t:.2} | {:.1} % of {} ({highest:.2}) | {:.1} %",
+                    share(base.iter().filter(|&&v| v > t).count(), base.len()),
+                    base.len(),
+                    share(above(t), n)
+                )
+            };
+            let mut held: Vec<f64> = showing
+                .iter()
+                .map(|&j| p[j])
+                .filter(|v| !v.is_nan())
+                .collect();
+            println!(
+                "| {name} | {frames}, {reach} | {with_calibration} | {:.1} % (median {:.2}) | {:.1} % of {n} |",
+                share(above(highest), n),
+                quantile(&mut held, 0.5),
+                share(showing.iter().filter(|&&j| p[j].is_nan()).count(), n),
             );
         }
     }
