@@ -48,6 +48,8 @@ struct Judged {
     reference: Option<ReferenceMeta>,
     // A refused pose meta, the first of the stream.
     pose_error: Option<MetaError>,
+    // The zoom of the stream's first zoomed frame in a mode that learns.
+    zoom_not_learnt: Option<f64>,
     // The budget was first filled: the units, and the budget in bytes.
     full: Option<(usize, usize)>,
     warn_uncalibrated: bool,
@@ -96,24 +98,6 @@ fn open_error(err: OpenError) -> gst::ErrorMessage {
 }
 
 impl GngMemory {
-    /// A PTZ camera's zoomed frame, in a mode that learns: said once a stream, as such frames
-    /// are judged but never learnt (a unit holds every cell of the wide grid).
-    fn warn_zoom_not_learnt(&self, zoom: f64) {
-        let mut guard = self.state.lock().unwrap();
-        let Some(state) = guard.as_mut() else { return };
-        let learns = matches!(state.stream.mode(), Mode::Learn | Mode::Adapt);
-        if learns && !state.warned_zoom {
-            state.warned_zoom = true;
-            drop(guard);
-            gst::warning!(
-                CAT,
-                imp = self,
-                "A frame at zoom {zoom}: frames zoomed in are not learnt, only judged against \
-                 what the wide ones learnt; learn on the camera's widest zoom"
-            );
-        }
-    }
-
     fn save(&self, state: &mut State) -> Result<(), gst::ErrorMessage> {
         self.save_model(state).map_err(|err| {
             gst::error_msg!(
@@ -211,6 +195,12 @@ impl GngMemory {
         let state = guard.as_mut().ok_or(gst::FlowError::Flushing)?;
         let mut settings = s.with_aspect(state.aspect).stream;
         settings.thumbnails &= state.video.is_some();
+        // A PTZ camera's zoomed frame is judged, never learnt (a unit holds every cell of the
+        // wide grid): said once a stream, in the modes that learn, under this one lock.
+        let zoomed = !GridView::at_zoom(&input.histogram, input.zoom).is_whole(&input.histogram);
+        let learns = matches!(state.stream.mode(), Mode::Learn | Mode::Adapt);
+        let zoom_not_learnt = (zoomed && learns && !state.warned_zoom).then_some(input.zoom);
+        state.warned_zoom |= zoom_not_learnt.is_some();
         let outcome = match state.stream.frame(input, &settings) {
             Ok(o) => o,
             Err(e) => {
@@ -257,6 +247,7 @@ impl GngMemory {
             score,
             reference,
             pose_error,
+            zoom_not_learnt,
             full: outcome.first_merge.then_some((units, settings.budget)),
             warn_uncalibrated: outcome.decision.is_some_and(|d| d.warn_uncalibrated),
             light_request: outcome.light_request,
@@ -277,6 +268,14 @@ impl GngMemory {
                     e
                 ),
                 ["{e:?}"]
+            );
+        }
+        if let Some(zoom) = judged.zoom_not_learnt {
+            gst::warning!(
+                CAT,
+                imp = self,
+                "A frame at zoom {zoom}: frames zoomed in are not learnt, only judged against \
+                 what the wide ones learnt; learn on the camera's widest zoom"
             );
         }
         if let Some((units, budget)) = judged.full {
@@ -637,9 +636,6 @@ impl BaseTransformImpl for GngMemory {
             zoom: histogram.zoom,
             time: buf.pts().map(|t| t.nseconds()),
         };
-        if !GridView::at_zoom(&histogram.params, histogram.zoom).is_whole(&histogram.params) {
-            self.warn_zoom_not_learnt(histogram.zoom);
-        }
         let judged = self.judge(buf, &input, &s, pose_error)?;
         self.tell(&judged);
         if let Some(score) = judged.score {
