@@ -138,13 +138,8 @@ impl Balance {
     /// limits and their product is 1 within a thousandth (as a meta or an event carries them).
     /// The limits are checked on the rounded factors, so that what is accepted, written out
     /// with `to_f64`, is accepted again: a product of 1.0009997 rounds to 1.0010071.
+    /// (A cast saturates: a factor far out, negative or NaN rounds to one the checks refuse.)
     pub fn from_f64(factors: [f64; 3]) -> Option<Balance> {
-        if !factors
-            .iter()
-            .all(|f| f.is_finite() && (0.5..=2.0).contains(f))
-        {
-            return None;
-        }
         let balance = Balance(factors.map(|f| (f * f64::from(GAIN_ONE)).round() as u32));
         let rounded = balance.to_f64();
         let within = |f: &f64| (1.0 / MAX_BALANCE - 1e-9..=MAX_BALANCE + 1e-9).contains(f);
@@ -323,6 +318,9 @@ mod tests {
         assert_eq!(Balance::from_f64([1.0, 1.0, 1.1]), None);
         assert_eq!(Balance::from_f64([0.5, 1.0, 2.0]), None);
         assert_eq!(Balance::from_f64([f64::INFINITY, 1.0, 0.0]), None);
+        assert_eq!(Balance::from_f64([f64::NAN, 1.0, 1.0]), None);
+        assert_eq!(Balance::from_f64([-1.0, -1.0, 1.0]), None);
+        assert_eq!(Balance::from_f64([1e30, 1e-30, 1.0]), None);
         // Accepted before rounding, refused after: what is accepted reads back.
         assert_eq!(Balance::from_f64([1.0009997, 1.0, 1.0]), None);
         for factors in [
