@@ -14,6 +14,10 @@ use crate::histogram::{
 };
 use crate::paint::Area;
 
+mod look_up;
+
+use look_up::{TABLE_PAD, look_up};
+
 /// How the mask is made from the bins flagged in the changed cells.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Method {
@@ -37,6 +41,10 @@ pub const DENSITY: f64 = 0.35;
 pub fn density_radius(w: usize, h: usize) -> usize {
     (w.min(h) / 48).clamp(1, 127)
 }
+
+/// Columns of the density mask's blocks, each left out whole where no window centred in it
+/// can reach its limit.
+const DENSE_BLOCK: usize = 32;
 
 /// A kept region: its bounding box and its number of pixels.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -144,10 +152,14 @@ pub struct BackProjector {
     // `column_sums` its columns' sums over the window's rows, `prefix` their prefix sums across
     // a row, `across` and `limit` what a window must sum to.
     weight: Vec<u8>,
-    column_sums: Vec<u32>,
+    column_sums: Vec<u16>,
     prefix: Vec<u32>,
     across: Vec<u32>,
     limit: Vec<u32>,
+    // Per block of `DENSE_BLOCK` columns, the prefix sums of the column sums and the least
+    // of its windows' limits across.
+    block_sums: Vec<u32>,
+    block_least: Vec<u32>,
     // Per strip, the run of `runs` it lies in: None for a strip with no flagged bin, whose
     // pixels cannot be in the mask and are not binned.
     strip_run: Vec<Option<usize>>,
@@ -211,6 +223,8 @@ impl BackProjector {
             prefix: Vec::new(),
             across: Vec::new(),
             limit: Vec::new(),
+            block_sums: Vec::new(),
+            block_least: Vec::new(),
             strip_run: Vec::new(),
             runs: Vec::new(),
             run_bins: Vec::new(),
@@ -338,10 +352,11 @@ impl BackProjector {
     fn flag_bins(&mut self, excess: &[f32], tau: f32) {
         let n = self.params.bins_per_strip();
         let columns = self.params.columns as usize;
-        // A power of two of flags per cell, so that masking a pixel's bin proves it in range.
+        // A power of two of flags per cell, so that masking a pixel's bin keeps it in its
+        // cell's; and the pad the lookup's gather reads past the last.
         let span = n.next_power_of_two();
         self.flags.clear();
-        self.flags.resize(self.params.cells() * span, 0);
+        self.flags.resize(self.params.cells() * span + TABLE_PAD, 0);
         let mut flagged = [false; MAX_COLUMNS as usize];
         for (k, flags) in self.flags.chunks_exact_mut(span).enumerate() {
             let cell = excess.get(k * n..).unwrap_or_default();
@@ -433,34 +448,45 @@ impl BackProjector {
             self.weight.resize((xb - xa) * h, 0);
         }
         let rows = self.params.rows;
+        let wide = xb - xa;
+        let level = crate::simd::level();
         for y in 0..h {
             let row = strip_of(y, h, rows);
+            // With density the flags go straight into the row's weights (columns xa..xb,
+            // which hold every strip of a run), else into the row of the mask.
+            let (out, x_out) = if density {
+                (&mut self.weight[y * wide..(y + 1) * wide], xa)
+            } else {
+                (&mut self.row_mask[..w], 0)
+            };
             for k in 0..columns {
                 let Range { start: x0, end: x1 } = strip_columns(k, w, columns);
                 let Some(run) = self.strip_run[k] else {
-                    self.row_mask[x0..x1].fill(0);
+                    let (a, b) = (
+                        x0.clamp(x_out, x_out + out.len()),
+                        x1.clamp(x_out, x_out + out.len()),
+                    );
+                    out[a - x_out..b - x_out].fill(0);
                     continue;
                 };
                 let Run { first, width, .. } = self.runs[run];
                 let at = y * width + x0 - first;
                 let cell = row * columns + k;
-                let flags = &self.flags[cell * span..(cell + 1) * span];
                 let bins = if self.whole_map {
                     &self.bins
                 } else {
                     &self.run_bins[run]
                 };
-                let pixels = bins[at..at + (x1 - x0)]
-                    .iter()
-                    .zip(&mut self.row_mask[x0..x1]);
-                for (&bin, m) in pixels {
-                    *m = flags[bin as usize & (span - 1)];
-                }
+                look_up(
+                    level,
+                    &self.flags,
+                    cell * span,
+                    (span - 1) as u16,
+                    &bins[at..at + (x1 - x0)],
+                    &mut out[x0 - x_out..x1 - x_out],
+                );
             }
-            if density {
-                let span = xb - xa;
-                self.weight[y * span..(y + 1) * span].copy_from_slice(&self.row_mask[xa..xb]);
-            } else {
+            if !density {
                 self.hold_row(y, w, hold, 0..w);
             }
         }
@@ -494,20 +520,16 @@ impl BackProjector {
         let r = density_radius(w, h);
         let span = xb - xa;
         // Each column's sum over the window's rows, kept running down the frame (vectors
-        // across the columns); then each row's window sums from the prefix sums of those,
-        // one addition a pixel in order instead of an addition and a subtraction behind a
-        // branch each.
+        // across the columns): at most 255 · (2r + 2) on the way, within 16 bits for r ≤ 127,
+        // so twice the lanes of 32-bit sums.
         let mut column = std::mem::take(&mut self.column_sums);
         column.clear();
         column.resize(span, 0);
         for weights in self.weight.chunks_exact(span).take(r) {
             for (c, &v) in column.iter_mut().zip(weights) {
-                *c += u32::from(v);
+                *c += u16::from(v);
             }
         }
-        let mut prefix = std::mem::take(&mut self.prefix);
-        prefix.clear();
-        prefix.resize(span + 1, 0);
         // What a pixel's window must sum to, for a window of one row: the threshold times the
         // window's pixels within the frame across; a row's limits are these times its rows.
         let threshold = (DENSITY * 255.0) as u32;
@@ -516,11 +538,28 @@ impl BackProjector {
         across.extend(
             (xa..xb).map(|x| threshold * ((x + r).min(w - 1) + 1 - x.saturating_sub(r)) as u32),
         );
+        // The columns in blocks: a block whose windows cannot reach their limits, the sum of
+        // the blocks its windows overlap being under the least of them, is left out of the
+        // mask without its windows summed. Most of a frame is (its flagged pixels are sparse
+        // or scattered), so the windows are summed only where the mask can be.
+        let blocks = span.div_ceil(DENSE_BLOCK);
+        let mut least = std::mem::take(&mut self.block_least);
+        least.clear();
+        least.extend(
+            across
+                .chunks(DENSE_BLOCK)
+                .map(|c| c.iter().copied().min().unwrap_or(0)),
+        );
+        // Per block, the blocks its windows overlap.
+        let reach = |j: usize| {
+            let lo = (j * DENSE_BLOCK).saturating_sub(r) / DENSE_BLOCK;
+            let hi = (((j + 1) * DENSE_BLOCK - 1 + r) / DENSE_BLOCK + 1).min(blocks);
+            (lo, hi)
+        };
+        let mut block_sums = std::mem::take(&mut self.block_sums);
+        let mut prefix = std::mem::take(&mut self.prefix);
         let mut limit = std::mem::take(&mut self.limit);
         let mut limit_rows = 0;
-        // Left, middle and right of the row: in the middle the window is within the columns.
-        let a = r.min(span);
-        let b = span.saturating_sub(r).max(a);
         self.row_mask.fill(0);
         for y in 0..h {
             let added = (y + r < h).then(|| &self.weight[(y + r) * span..(y + r + 1) * span]);
@@ -528,25 +567,20 @@ impl BackProjector {
             match (added, gone) {
                 (Some(added), Some(gone)) => {
                     for ((c, &v), &u) in column.iter_mut().zip(added).zip(gone) {
-                        *c = *c + u32::from(v) - u32::from(u);
+                        *c = *c + u16::from(v) - u16::from(u);
                     }
                 }
                 (Some(added), None) => {
                     for (c, &v) in column.iter_mut().zip(added) {
-                        *c += u32::from(v);
+                        *c += u16::from(v);
                     }
                 }
                 (None, Some(gone)) => {
                     for (c, &u) in column.iter_mut().zip(gone) {
-                        *c -= u32::from(u);
+                        *c -= u16::from(u);
                     }
                 }
                 (None, None) => {}
-            }
-            let mut sum = 0;
-            for (p, &c) in prefix[1..].iter_mut().zip(&column) {
-                sum += c;
-                *p = sum;
             }
             let tall = ((y + r).min(h - 1) + 1 - y.saturating_sub(r)) as u32;
             if tall != limit_rows {
@@ -554,19 +588,59 @@ impl BackProjector {
                 limit.extend(across.iter().map(|&l| l * tall));
                 limit_rows = tall;
             }
-            let mask = &mut self.row_mask[xa..xb];
-            let window = |x: usize| prefix[(x + r + 1).min(span)] - prefix[x.saturating_sub(r)];
-            for x in (0..a).chain(b..span) {
-                mask[x] = u8::from(window(x) >= limit[x]);
+            // The blocks' sums, as prefix sums over the blocks.
+            block_sums.clear();
+            block_sums.push(0u32);
+            let mut total = 0u32;
+            for c in column.chunks(DENSE_BLOCK) {
+                total += c.iter().map(|&v| u32::from(v)).sum::<u32>();
+                block_sums.push(total);
             }
-            if a < b {
-                let middle = mask[a..b]
-                    .iter_mut()
-                    .zip(&prefix[a + r + 1..])
-                    .zip(&prefix[a - r..])
-                    .zip(&limit[a..b]);
-                for (((m, &hi), &lo), &l) in middle {
-                    *m = u8::from(hi - lo >= l);
+            let mask = &mut self.row_mask[xa..xb];
+            let mut j = 0;
+            while j < blocks {
+                let live = |j: usize| {
+                    let (lo, hi) = reach(j);
+                    block_sums[hi] - block_sums[lo] >= least[j] * tall
+                };
+                if !live(j) {
+                    let x0 = j * DENSE_BLOCK;
+                    mask[x0..(x0 + DENSE_BLOCK).min(span)].fill(0);
+                    j += 1;
+                    continue;
+                }
+                // A run of live blocks, summed from the prefix sums of the columns its
+                // windows reach: window(x) = P[min(x + r + 1, span)] − P[max(x − r, 0)].
+                let first = j;
+                while j < blocks && live(j) {
+                    j += 1;
+                }
+                let (x0, x1) = (first * DENSE_BLOCK, (j * DENSE_BLOCK).min(span));
+                let (s, e) = (x0.saturating_sub(r), (x1 + r).min(span));
+                prefix.clear();
+                prefix.push(0);
+                let mut sum = 0;
+                prefix.extend(column[s..e].iter().map(|&c| {
+                    sum += u32::from(c);
+                    sum
+                }));
+                let window =
+                    |x: usize| prefix[(x + r + 1).min(span) - s] - prefix[x.saturating_sub(r) - s];
+                // Where the window lies within the columns, without the clipping.
+                let (a, b) = (x0.max(r), x1.min(span.saturating_sub(r)));
+                let (a, b) = if a < b { (a, b) } else { (x1, x1) };
+                for x in (x0..a).chain(b..x1) {
+                    mask[x] = u8::from(window(x) >= limit[x]);
+                }
+                if a < b {
+                    let middle = mask[a..b]
+                        .iter_mut()
+                        .zip(&prefix[a + r + 1 - s..])
+                        .zip(&prefix[a - r - s..])
+                        .zip(&limit[a..b]);
+                    for (((m, &hi), &lo), &l) in middle {
+                        *m = u8::from(hi - lo >= l);
+                    }
                 }
             }
             self.hold_row(y, w, hold, xa..xb);
@@ -575,6 +649,8 @@ impl BackProjector {
         self.prefix = prefix;
         self.across = across;
         self.limit = limit;
+        self.block_sums = block_sums;
+        self.block_least = least;
     }
 
     /// Holds row `y` of the mask (`row_mask`, 0 or 1 a pixel, 0 outside `set`) for `hold`

@@ -472,6 +472,129 @@ fn the_density_mask_is_the_mean_weight_of_each_neighbourhood() {
 }
 
 #[test]
+fn the_density_mask_leaves_out_only_the_blocks_that_cannot_reach_it() {
+    // The mask sums its windows only in blocks of columns whose windows can reach their
+    // limits. Frames whose radius is under, at and over the blocks' width, with a flagged
+    // colour in solid patches (at the frame's edges too), in speckles dense enough to pass
+    // and too sparse to, on a background of unflagged colours: the mask and its regions
+    // against the windows' means from a summed-area table of the weights.
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let flagged = [250u8, 20, 20];
+    for (w, h, strips) in [(700, 480, 3), (1540, 1536, 4), (1700, 1680, 7)] {
+        let r = density_radius(w, h);
+        let mut rgb: Vec<u8> = (0..w * h * 3)
+            .map(|i| [40u8, 90, 140, 200][(i / 3 / 7 + i % 3) % 4])
+            .collect();
+        let put = |x: usize, y: usize, rgb: &mut [u8]| {
+            rgb[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&flagged);
+        };
+        // Solid patches, one on each edge, one narrower than a block, one wide.
+        for [x0, y0, x1, y1] in [
+            [0, h / 3, 3 * r, h / 2],
+            [w - 2 * r, 0, w, 3 * r],
+            [w / 2, h / 2, w / 2 + r, h / 2 + 4 * r],
+            [w / 5, h - 3 * r, w / 5 + 12 * r, h],
+        ] {
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    put(x, y, &mut rgb);
+                }
+            }
+        }
+        // Speckles: half the pixels of one band, a twentieth of another.
+        for (y0, y1, one_in) in [
+            (h / 10, h / 10 + 5 * r, 2),
+            (h * 2 / 3, h * 2 / 3 + 5 * r, 20),
+        ] {
+            for y in y0..y1 {
+                for x in 0..w {
+                    if next() % one_in == 0 {
+                        put(x, y, &mut rgb);
+                    }
+                }
+            }
+        }
+        let frame = Frame::new(
+            PixelFormat::Rgb,
+            w,
+            h,
+            &[&rgb],
+            &[w * 3],
+            YuvToRgb::default(),
+        )
+        .unwrap();
+        // No blur, so that a speckle keeps its colour's bin.
+        let params = HistogramParams {
+            bins: 4,
+            blur: 0,
+            columns: strips,
+            rows: 2,
+            ..HistogramParams::default()
+        };
+        let n = params.bins_per_strip();
+        let mut bp = BackProjector::new(params).unwrap();
+        bp.set_method(Method::Density);
+        let map = bp.bin_map(&frame).to_vec();
+        // The flagged colour's bin (a pixel of the left patch's), in every cell.
+        let bin = usize::from(map[w * (h / 3 + 1) + 1]);
+        let mut excess = vec![0.1f32; params.cells() * n];
+        for cell in 0..params.cells() {
+            excess[cell * n + bin] = 3.0;
+        }
+        let tau = 0.75;
+        let changes = bp.find(&frame, &excess, tau, 1, 1);
+        let weight = |i: usize| {
+            let cell = strip_of(i / w, h, 2) * strips as usize + strip_of(i % w, w, strips);
+            let e = excess[cell * n + map[i] as usize];
+            if e > tau {
+                u64::from((255.0 * e / (1.0 + e)).round().max(1.0) as u8)
+            } else {
+                0
+            }
+        };
+        // sat[(y)(w + 1) + x]: the weights above and left of (x, y).
+        let mut sat = vec![0u64; (w + 1) * (h + 1)];
+        for y in 0..h {
+            let mut row = 0;
+            for x in 0..w {
+                row += weight(y * w + x);
+                sat[(y + 1) * (w + 1) + x + 1] = sat[y * (w + 1) + x + 1] + row;
+            }
+        }
+        let threshold = (DENSITY * 255.0).floor() as u64;
+        let mask: Vec<u8> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let (x0, x1) = (x.saturating_sub(r), (x + r + 1).min(w));
+                let (y0, y1) = (y.saturating_sub(r), (y + r + 1).min(h));
+                let at = |x: usize, y: usize| sat[y * (w + 1) + x];
+                let sum = at(x1, y1) + at(x0, y0) - at(x0, y1) - at(x1, y0);
+                u8::from(sum >= threshold * ((x1 - x0) * (y1 - y0)) as u64)
+            })
+            .collect();
+        let (want, kept) = flood_regions(&mask, w, h, 1);
+        let what = format!("{w}×{h}, radius {r}");
+        // The four patches and the dense band, and not the sparse band.
+        assert!(want.len() >= 5, "{what}: {} regions", want.len());
+        let sparse = (h * 2 / 3 + r..h * 2 / 3 + 4 * r).map(|y| y * w + w / 2);
+        assert!(
+            sparse.clone().all(|i| mask[i] == 0),
+            "{what}: the sparse band is left out"
+        );
+        assert_eq!(changes.regions, want, "{what}");
+        for (i, &k) in kept.iter().enumerate() {
+            assert_eq!(bp.is_changed(i), k, "{what}: pixel {i}");
+        }
+    }
+}
+
+#[test]
 fn binning_only_the_flagged_strips_finds_what_binning_the_whole_frame_finds() {
     let mut state = 0x2545_f491_4f6c_dd1du64;
     let mut next = move || {
