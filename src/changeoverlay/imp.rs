@@ -16,7 +16,9 @@ use crate::core::backprojection::{
 use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use crate::core::frame::{Frame, PixelFormat};
 use crate::core::histogram::{GridView, HistogramParams, view_pixels};
-use crate::core::paint::{Area, Unpainted, paint, paint_area, paint_box, paint_indexed};
+use crate::core::paint::{
+    Area, Unpainted, fill_grey_chroma, grey_luma, paint, paint_area, paint_box, paint_indexed,
+};
 use crate::meta::{HistogramMeta, ScoreMeta, UnpaintedMeta};
 use crate::video::{colorimetry, core_frame, core_frame_mut, pixel_format};
 
@@ -74,6 +76,8 @@ struct State {
     yuv: YuvToRgb,
     matrix: YuvMatrix,
     range: YuvRange,
+    // The luma of each grey, in `matrix` and `range`: the heat map's palette on YUV.
+    luma: [u8; 256],
     projector: Option<BackProjector>,
     // A PTZ camera's frames zoomed in: the back-projection of the cells they show, over the
     // pixels those cells cover (`Window`), kept apart so that wide frames keep theirs.
@@ -86,6 +90,8 @@ struct State {
     greys: Vec<u16>,
     // Those of a zoomed frame's window.
     window_greys: Vec<u16>,
+    // The heat map's shade of each cell's bins, on YUV (`BackProjector::shade_rows`).
+    shades: Vec<u8>,
     warned_no_score: bool,
     warned_no_histogram: bool,
     warned_strips: bool,
@@ -655,17 +661,54 @@ impl ChangeOverlay {
                 let level = &mut state.levels;
                 level.clear();
                 level.extend(state.excess.iter().map(|&e| heat_level(e)));
-                let greys = &mut state.greys;
-                match window {
-                    None => projector.pixel_levels(level, w, h, greys),
-                    // Outside the window, white: no excess there.
-                    Some(window) => {
-                        let inner = &mut state.window_greys;
-                        projector.pixel_levels(level, window.width, window.height, inner);
-                        window.place(inner, w, h, u16::from(u8::MAX), greys);
+                // On 8-bit YUV (the decoders' formats) each pixel's grey goes straight to
+                // the luma, and the chroma is a grey's: what `paint_indexed` gives, in one
+                // pass rather than a level and then a colour looked up for every pixel.
+                let grey_yuv = fill_grey_chroma(&mut target, m, r).map_err(|e| {
+                    gst::element_imp_error!(
+                        self,
+                        gst::StreamError::Format,
+                        ("Cannot paint: {}", e)
+                    );
+                    gst::FlowError::Error
+                })?;
+                let shaded = grey_yuv && {
+                    let (luma, s0, table) = (&state.luma, target.strides[0], &mut state.shades);
+                    let plane = &mut *target.planes[0];
+                    match window {
+                        None => projector.shade_rows(level, luma, (w, h), plane, s0, (0, 0), table),
+                        // Outside the window, white: no excess there.
+                        Some(window) => {
+                            for row in plane.chunks_mut(s0).take(h) {
+                                row[..w].fill(luma[usize::from(u8::MAX)]);
+                            }
+                            projector.shade_rows(
+                                level,
+                                luma,
+                                (window.width, window.height),
+                                plane,
+                                s0,
+                                (window.x0, window.y0),
+                                table,
+                            )
+                        }
                     }
+                };
+                if shaded {
+                    Ok(())
+                } else {
+                    let greys = &mut state.greys;
+                    match window {
+                        None => projector.pixel_levels(level, w, h, greys),
+                        // Outside the window, white: no excess there.
+                        Some(window) => {
+                            let inner = &mut state.window_greys;
+                            projector.pixel_levels(level, window.width, window.height, inner);
+                            window.place(inner, w, h, u16::from(u8::MAX), greys);
+                        }
+                    }
+                    paint_indexed(&mut target, &GREYS, m, r, greys)
                 }
-                paint_indexed(&mut target, &GREYS, m, r, greys)
             }
         };
         let result = result.and_then(|_| {
@@ -777,6 +820,7 @@ impl VideoFilterImpl for ChangeOverlay {
             yuv: YuvToRgb::new(matrix, range),
             matrix,
             range,
+            luma: grey_luma(matrix, range),
             projector,
             zoomed_projector: None,
             window: None,
@@ -784,6 +828,7 @@ impl VideoFilterImpl for ChangeOverlay {
             levels: Vec::new(),
             greys: Vec::new(),
             window_greys: Vec::new(),
+            shades: Vec::new(),
             warned_no_score: false,
             warned_no_histogram: false,
             warned_strips: false,

@@ -300,6 +300,61 @@ impl BackProjector {
         }
     }
 
+    /// `shade[levels[global_bin(i)]]` for every pixel i of the last `bin_map` (of a frame
+    /// `width`×`height`) into one byte a pixel of `plane`: row y at `(y0 + y) · stride + x0`.
+    /// What `pixel_levels` and painting those levels do for a frame's luma, in one pass, the
+    /// pixels looked up eight at a time where the CPU has AVX2 (by the pixel the two took
+    /// about a quarter each of a heat map's cost). False, with nothing written, where the
+    /// last map does not cover the frame, `levels` has not a level for every bin of every
+    /// cell, or `plane` is too small. `table` is room for the cells' shades, kept by the
+    /// caller from frame to frame.
+    #[allow(clippy::too_many_arguments)]
+    pub fn shade_rows(
+        &self,
+        levels: &[u8],
+        shade: &[u8; 256],
+        (width, height): (usize, usize),
+        plane: &mut [u8],
+        stride: usize,
+        (x0, y0): (usize, usize),
+        table: &mut Vec<u8>,
+    ) -> bool {
+        let n = self.params.bins_per_strip();
+        let (columns, rows) = (self.params.columns as usize, self.params.rows);
+        let fits = width == 0
+            || height == 0
+            || (stride >= x0 + width && plane.len() >= (y0 + height - 1) * stride + x0 + width);
+        if self.bins.len() < width * height || levels.len() < self.params.cells() * n || !fits {
+            return false;
+        }
+        // Each cell's shades over a power of two of bins, so that a bin masked to it stays
+        // in its cell's, and the pad the lookup reads past the last.
+        let span = n.next_power_of_two();
+        table.clear();
+        table.resize(self.params.cells() * span + TABLE_PAD, 0);
+        for (cell, out) in table.chunks_exact_mut(span).enumerate() {
+            for (o, &l) in out.iter_mut().zip(&levels[cell * n..(cell + 1) * n]) {
+                *o = shade[usize::from(l)];
+            }
+        }
+        let level = crate::simd::level();
+        for y in 0..height {
+            let base = strip_of(y, height, rows) * columns;
+            let at = (y0 + y) * stride + x0;
+            let (bins, out) = (
+                &self.bins[y * width..(y + 1) * width],
+                &mut plane[at..at + width],
+            );
+            for k in 0..columns {
+                let xs = strip_columns(k, width, columns);
+                let mask = (span - 1) as u16;
+                let (b, o) = (&bins[xs.clone()], &mut out[xs]);
+                look_up(level, table, (base + k) * span, mask, b, o);
+            }
+        }
+        true
+    }
+
     /// Finds the changed regions of `frame`: pixels of bins whose excess is over `tau`, held
     /// for `persistence` consecutive frames, in 8-connected regions of at least `min_area`.
     /// Afterwards `is_changed(i)` tells whether pixel i belongs to a kept region.

@@ -141,6 +141,53 @@ pub fn paint_indexed(
     Ok(())
 }
 
+/// The luma of each grey level in the stream's `matrix` and `range`: what `paint_indexed`
+/// writes to a YUV frame's luma for the palette of greys.
+pub fn grey_luma(matrix: YuvMatrix, range: YuvRange) -> [u8; 256] {
+    std::array::from_fn(|g| rgb_to_yuv(matrix, range, [g as u8; 3])[0])
+}
+
+/// Sets every chroma sample of a frame of 8-bit YUV with planar or paired chroma to a grey's
+/// (the same for every grey: `grey_luma`'s chroma), as `paint_indexed` with a palette of greys
+/// leaves it; false, with nothing written, for other formats. With `grey_luma` written to the
+/// luma, the heat map without `paint_indexed`'s lookup of each pixel's colour.
+pub fn fill_grey_chroma(
+    frame: &mut FrameMut,
+    matrix: YuvMatrix,
+    range: YuvRange,
+) -> Result<bool, String> {
+    frame.check()?;
+    let Some(layout) = frame.format.yuv_layout() else {
+        return Ok(false);
+    };
+    if layout.depth != SampleDepth::Eight || layout.chroma == ChromaPlacement::Packed {
+        return Ok(false);
+    }
+    let [_, u, v] = rgb_to_yuv(matrix, range, [0; 3]);
+    let (w, h) = (frame.width, frame.height);
+    let (cw, ch) = (w.div_ceil(1 << layout.sx), h.div_ceil(1 << layout.sy));
+    match layout.chroma {
+        ChromaPlacement::Pairs { u_first } => {
+            let (first, second) = if u_first { (u, v) } else { (v, u) };
+            let s1 = frame.strides[1];
+            for cy in 0..ch {
+                for pair in frame.planes[1][cy * s1..cy * s1 + 2 * cw].chunks_exact_mut(2) {
+                    pair.copy_from_slice(&[first, second]);
+                }
+            }
+        }
+        _ => {
+            for (p, value) in [(1, u), (2, v)] {
+                let s = frame.strides[p];
+                for cy in 0..ch {
+                    frame.planes[p][cy * s..cy * s + cw].fill(value);
+                }
+            }
+        }
+    }
+    Ok(true)
+}
+
 /// `paint_indexed` on packed RGB of `N` bytes a pixel, its colour bytes at `channels`: each
 /// palette colour made once as a pixel's bytes, the fourth byte (x or alpha) kept.
 fn paint_packed<const N: usize>(

@@ -700,3 +700,118 @@ fn binning_only_the_flagged_strips_finds_what_binning_the_whole_frame_finds() {
     // Most cases found regions: the comparison is not between empty masks.
     assert!(cases > PixelFormat::ALL.len() * 4 * 5 * 3, "{cases}");
 }
+
+#[test]
+fn shading_the_luma_is_what_painting_each_pixels_grey_gives() {
+    // The heat map on 8-bit YUV: each pixel's shade written to the luma and a grey's chroma
+    // everywhere, against each pixel's level (`pixel_levels`) painted from the palette of
+    // greys (`paint_indexed`), byte for byte, in planar and paired chroma, at odd sizes and
+    // both ranges; and into a window of a larger plane, where it leaves the rest alone.
+    use crate::colour::{YuvMatrix, YuvRange};
+    use crate::paint::{FrameMut, fill_grey_chroma, grey_luma, paint_indexed};
+    let mut state = 0x1234_5678_9abc_def1u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let greys: Vec<[u8; 3]> = (0..=255u8).map(|g| [g; 3]).collect();
+    for (format, (w, h)) in [
+        (PixelFormat::I420, (37, 21)),
+        (PixelFormat::Nv12, (64, 48)),
+        (PixelFormat::Nv21, (33, 17)),
+        (PixelFormat::Y444, (20, 9)),
+    ] {
+        for (matrix, range) in [
+            (YuvMatrix::Bt601, YuvRange::Limited),
+            (YuvMatrix::Bt709, YuvRange::Full),
+        ] {
+            let layout = format.yuv_layout().unwrap();
+            let planes: Vec<(usize, Vec<u8>)> = (0..format.n_planes())
+                .map(|p| {
+                    let (rows, row_bytes) = format.plane_extent(p, w, h);
+                    let stride = row_bytes + 3;
+                    (stride, (0..rows * stride).map(|_| next() as u8).collect())
+                })
+                .collect();
+            let views: Vec<&[u8]> = planes.iter().map(|(_, d)| &d[..]).collect();
+            let strides: Vec<usize> = planes.iter().map(|(s, _)| *s).collect();
+            let frame =
+                Frame::new(format, w, h, &views, &strides, YuvToRgb::new(matrix, range)).unwrap();
+            let params = HistogramParams {
+                bins: 4,
+                blur: 1,
+                columns: 3,
+                rows: 2,
+                ..HistogramParams::default()
+            };
+            let mut bp = BackProjector::new(params).unwrap();
+            bp.bin_map(&frame);
+            let levels: Vec<u8> = (0..params.cells() * params.bins_per_strip())
+                .map(|_| next() as u8)
+                .collect();
+            let mut painted: Vec<Vec<u8>> = planes.iter().map(|(_, d)| d.clone()).collect();
+            let mut index = Vec::new();
+            bp.pixel_levels(&levels, w, h, &mut index);
+            let mut target = FrameMut {
+                format,
+                width: w,
+                height: h,
+                planes: painted.iter_mut().map(|p| &mut p[..]).collect(),
+                strides: strides.clone(),
+            };
+            paint_indexed(&mut target, &greys, matrix, range, &index).unwrap();
+            let mut shaded: Vec<Vec<u8>> = planes.iter().map(|(_, d)| d.clone()).collect();
+            let mut target = FrameMut {
+                format,
+                width: w,
+                height: h,
+                planes: shaded.iter_mut().map(|p| &mut p[..]).collect(),
+                strides: strides.clone(),
+            };
+            assert!(fill_grey_chroma(&mut target, matrix, range).unwrap());
+            let luma = grey_luma(matrix, range);
+            let mut table = Vec::new();
+            let plane = &mut *target.planes[0];
+            assert!(bp.shade_rows(
+                &levels,
+                &luma,
+                (w, h),
+                plane,
+                strides[0],
+                (0, 0),
+                &mut table
+            ));
+            let what = format!("{format:?} {w}×{h} {matrix:?} {range:?} ({layout:?})");
+            assert_eq!(shaded, painted, "{what}");
+            // Into a window at (2, 1) of a plane 5 wider and 3 taller.
+            let stride = w + 5;
+            let mut big = vec![7u8; stride * (h + 3)];
+            assert!(bp.shade_rows(&levels, &luma, (w, h), &mut big, stride, (2, 1), &mut table));
+            for y in 0..h + 3 {
+                for x in 0..stride {
+                    let want = if (1..h + 1).contains(&y) && (2..w + 2).contains(&x) {
+                        shaded[0][(y - 1) * strides[0] + x - 2]
+                    } else {
+                        7
+                    };
+                    assert_eq!(big[y * stride + x], want, "{what}: window at ({x}, {y})");
+                }
+            }
+            // Levels short of a cell, or a plane too small: nothing written.
+            let before = big.clone();
+            assert!(!bp.shade_rows(
+                &levels[1..],
+                &luma,
+                (w, h),
+                &mut big,
+                stride,
+                (2, 1),
+                &mut table
+            ));
+            assert!(!bp.shade_rows(&levels, &luma, (w, h), &mut big, stride, (6, 4), &mut table));
+            assert_eq!(big, before, "{what}: refused, untouched");
+        }
+    }
+}
