@@ -11,11 +11,12 @@ use gst_video::subclass::prelude::*;
 
 use super::{ChangeOverlayMethod, ChangeOverlayMode};
 use crate::core::backprojection::{
-    BackProjector, Changes, Region, bin_excess, clear_strips, heat_level, keep_changed_strips,
+    BackProjector, Changes, Region, Window, bin_excess, clear_strips, heat_level,
+    keep_changed_strips,
 };
 use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
-use crate::core::frame::{Frame, PixelFormat};
-use crate::core::histogram::{GridView, HistogramParams, view_pixels};
+use crate::core::frame::PixelFormat;
+use crate::core::histogram::GridView;
 use crate::core::paint::{
     Area, Unpainted, fill_grey_chroma, grey_luma, paint, paint_area, paint_box, paint_indexed,
 };
@@ -95,81 +96,6 @@ struct State {
     warned_no_score: bool,
     warned_no_histogram: bool,
     warned_strips: bool,
-}
-
-/// Where a zoomed frame's cells in view lie: the pixels `x0..x0 + width` × `y0..y0 + height`
-/// (those colorhist binned them from), cut into `params`' grid of those cells alone, each of
-/// which is cell `cells[j]` of the whole grid.
-#[derive(Clone, Debug)]
-struct Window {
-    x0: usize,
-    y0: usize,
-    width: usize,
-    height: usize,
-    params: HistogramParams,
-    cells: Vec<usize>,
-}
-
-impl Window {
-    fn of(params: &HistogramParams, view: &GridView, zoom: f64, w: usize, h: usize) -> Window {
-        let (xs, ys) = view_pixels(params, view, zoom, w, h);
-        let columns = params.columns as usize;
-        let cells = (view.top..view.bottom)
-            .flat_map(|r| (view.left..view.right).map(move |c| r * columns + c))
-            .collect();
-        Window {
-            // Where `Frame::crop` starts them: on a chroma sample.
-            x0: xs.start,
-            y0: ys.start,
-            width: xs.len(),
-            height: ys.len(),
-            params: HistogramParams {
-                columns: (view.right - view.left) as u32,
-                rows: (view.bottom - view.top) as u32,
-                ..*params
-            },
-            cells,
-        }
-    }
-
-    /// The window of `frame`, as colorhist cut it; the window moves to where that crop starts.
-    fn crop<'a>(&mut self, frame: &Frame<'a>) -> Frame<'a> {
-        let (x0, columns) = frame.columns(self.x0, self.x0 + self.width);
-        let (y0, crop) = columns.rows(self.y0, self.y0 + self.height);
-        (self.x0, self.y0, self.width, self.height) = (x0, y0, crop.width(), crop.height());
-        crop
-    }
-
-    /// `excess` (of the whole grid, `n` bins a cell) left with the window's cells alone, in its
-    /// grid's order.
-    fn keep_cells(&self, excess: &mut Vec<f32>, n: usize) {
-        let kept: Vec<f32> = self
-            .cells
-            .iter()
-            .flat_map(|&k| excess[k * n..(k + 1) * n].iter().copied())
-            .collect();
-        *excess = kept;
-    }
-
-    /// Pixel `i` of a frame `w` wide as a pixel of the window, `None` outside it.
-    fn inside(&self, i: usize, w: usize) -> Option<usize> {
-        let (x, y) = (i % w, i / w);
-        let (dx, dy) = (x.checked_sub(self.x0)?, y.checked_sub(self.y0)?);
-        (dx < self.width && dy < self.height).then_some(dy * self.width + dx)
-    }
-
-    /// The window's values `inner` set in a `w`×`h` frame of `outside` into `out`.
-    fn place(&self, inner: &[u16], w: usize, h: usize, outside: u16, out: &mut Vec<u16>) {
-        out.clear();
-        out.resize(w * h, outside);
-        if inner.len() < self.width * self.height {
-            return;
-        }
-        for (dy, row) in inner.chunks_exact(self.width).take(self.height).enumerate() {
-            let start = (self.y0 + dy) * w + self.x0;
-            out[start..start + self.width].copy_from_slice(row);
-        }
-    }
 }
 
 #[derive(Default)]

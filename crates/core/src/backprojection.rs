@@ -15,8 +15,10 @@ use crate::histogram::{
 use crate::paint::Area;
 
 mod look_up;
+mod window;
 
 use look_up::{TABLE_PAD, look_up};
+pub use window::Window;
 
 /// How the mask is made from the bins flagged in the changed cells.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
