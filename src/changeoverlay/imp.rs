@@ -18,7 +18,8 @@ use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use crate::core::frame::PixelFormat;
 use crate::core::histogram::GridView;
 use crate::core::paint::{
-    Area, Unpainted, fill_grey_chroma, grey_luma, paint, paint_area, paint_box, paint_indexed,
+    Area, Unpainted, fill_grey_chroma, grey_luma, paint, paint_area, paint_box, paint_greys_packed,
+    paint_indexed,
 };
 use crate::meta::{HistogramMeta, ScoreMeta, UnpaintedMeta};
 use crate::video::{colorimetry, core_frame, core_frame_mut, pixel_format};
@@ -91,8 +92,10 @@ struct State {
     greys: Vec<u16>,
     // Those of a zoomed frame's window.
     window_greys: Vec<u16>,
-    // The heat map's shade of each cell's bins, on YUV (`BackProjector::shade_rows`).
+    // The heat map's shade of each cell's bins (`BackProjector::shade_rows`), and on packed
+    // RGB each pixel's grey.
     shades: Vec<u8>,
+    grey_plane: Vec<u8>,
     warned_no_score: bool,
     warned_no_histogram: bool,
     warned_strips: bool,
@@ -349,6 +352,17 @@ impl BaseTransformImpl for ChangeOverlay {
     }
 }
 
+/// Each level as itself: the heat map's greys, on a plane of their own.
+static IDENTITY: [u8; 256] = {
+    let mut levels = [0u8; 256];
+    let mut g = 0;
+    while g < 256 {
+        levels[g] = g as u8;
+        g += 1;
+    }
+    levels
+};
+
 /// The heat map's palette: level g painted as the grey g.
 static GREYS: [[u8; 3]; 256] = {
     let mut greys = [[0u8; 3]; 256];
@@ -588,29 +602,39 @@ impl ChangeOverlay {
                 level.clear();
                 level.extend(state.excess.iter().map(|&e| heat_level(e)));
                 // On 8-bit YUV (the decoders' formats) each pixel's grey goes straight to
-                // the luma, and the chroma is a grey's: what `paint_indexed` gives, in one
-                // pass rather than a level and then a colour looked up for every pixel.
-                let grey_yuv = fill_grey_chroma(&mut target, m, r).map_err(|e| {
+                // the luma, and the chroma is a grey's; on packed RGB each pixel's grey goes
+                // to a plane of its own, then to its three channels: what `paint_indexed`
+                // gives, without a level and then a colour looked up for every pixel.
+                let cannot_paint = |e: String| {
                     gst::element_imp_error!(
                         self,
                         gst::StreamError::Format,
                         ("Cannot paint: {}", e)
                     );
                     gst::FlowError::Error
-                })?;
-                let shaded = grey_yuv && {
-                    let (luma, s0, table) = (&state.luma, target.strides[0], &mut state.shades);
-                    let plane = &mut *target.planes[0];
+                };
+                let grey_yuv = fill_grey_chroma(&mut target, m, r).map_err(cannot_paint)?;
+                let packed = !grey_yuv && target.format.packed_rgb().is_some();
+                let shaded = (grey_yuv || packed) && {
+                    let (shade, s0, plane): (&[u8; 256], usize, &mut [u8]) = if grey_yuv {
+                        (&state.luma, target.strides[0], &mut *target.planes[0])
+                    } else {
+                        state.grey_plane.resize(w * h, 0);
+                        (&IDENTITY, w, &mut state.grey_plane[..])
+                    };
+                    let table = &mut state.shades;
                     match window {
-                        None => projector.shade_rows(level, luma, (w, h), plane, s0, (0, 0), table),
+                        None => {
+                            projector.shade_rows(level, shade, (w, h), plane, s0, (0, 0), table)
+                        }
                         // Outside the window, white: no excess there.
                         Some(window) => {
                             for row in plane.chunks_mut(s0).take(h) {
-                                row[..w].fill(luma[usize::from(u8::MAX)]);
+                                row[..w].fill(shade[usize::from(u8::MAX)]);
                             }
                             projector.shade_rows(
                                 level,
-                                luma,
+                                shade,
                                 (window.width, window.height),
                                 plane,
                                 s0,
@@ -620,6 +644,10 @@ impl ChangeOverlay {
                         }
                     }
                 };
+                let shaded = shaded
+                    && (grey_yuv
+                        || paint_greys_packed(&mut target, &state.grey_plane)
+                            .map_err(cannot_paint)?);
                 if shaded {
                     Ok(())
                 } else {
@@ -755,6 +783,7 @@ impl VideoFilterImpl for ChangeOverlay {
             greys: Vec::new(),
             window_greys: Vec::new(),
             shades: Vec::new(),
+            grey_plane: Vec::new(),
             warned_no_score: false,
             warned_no_histogram: false,
             warned_strips: false,

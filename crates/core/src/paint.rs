@@ -188,6 +188,38 @@ pub fn fill_grey_chroma(
     Ok(true)
 }
 
+/// Paints every pixel of a frame of packed RGB the grey `greys[i]` (one byte a pixel, row
+/// after row), keeping a fourth byte (x or alpha): what `paint_indexed` gives with the palette
+/// of greys and those levels; false, with nothing written, for other formats or where `greys`
+/// does not cover the frame.
+pub fn paint_greys_packed(frame: &mut FrameMut, greys: &[u8]) -> Result<bool, String> {
+    frame.check()?;
+    let (w, h) = (frame.width, frame.height);
+    let Some((bpp, channels)) = frame.format.packed_rgb() else {
+        return Ok(false);
+    };
+    if greys.len() < w * h || w == 0 {
+        return Ok(false);
+    }
+    let stride = frame.strides[0];
+    for (y, greys) in greys[..w * h].chunks_exact(w).enumerate() {
+        let row = &mut frame.planes[0][y * stride..y * stride + w * bpp];
+        if bpp == 3 {
+            // The three bytes are the three channels, in whichever order.
+            for (px, &g) in row.chunks_exact_mut(3).zip(greys) {
+                px.fill(g);
+            }
+        } else {
+            for (px, &g) in row.chunks_exact_mut(4).zip(greys) {
+                for &c in &channels {
+                    px[c] = g;
+                }
+            }
+        }
+    }
+    Ok(true)
+}
+
 /// `paint_indexed` on packed RGB of `N` bytes a pixel, its colour bytes at `channels`: each
 /// palette colour made once as a pixel's bytes, the fourth byte (x or alpha) kept.
 fn paint_packed<const N: usize>(

@@ -815,3 +815,96 @@ fn shading_the_luma_is_what_painting_each_pixels_grey_gives() {
         }
     }
 }
+
+#[test]
+fn greys_on_packed_rgb_are_what_painting_each_pixels_grey_gives() {
+    // The heat map on packed RGB: each pixel's level on a plane of its own, set as its three
+    // channels (the fourth byte kept), against `pixel_levels` painted by `paint_indexed`.
+    use crate::colour::{YuvMatrix, YuvRange};
+    use crate::paint::{FrameMut, paint_greys_packed, paint_indexed};
+    let mut state = 0x0bad_5eed_1234_5678u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let greys: Vec<[u8; 3]> = (0..=255u8).map(|g| [g; 3]).collect();
+    let identity: [u8; 256] = std::array::from_fn(|g| g as u8);
+    for (format, (w, h)) in [
+        (PixelFormat::Rgb, (37, 21)),
+        (PixelFormat::Bgr, (16, 9)),
+        (PixelFormat::Bgrx, (33, 17)),
+        (PixelFormat::Argb, (20, 11)),
+        (PixelFormat::Xbgr, (9, 5)),
+    ] {
+        let (bpp, _) = format.packed_rgb().unwrap();
+        let stride = w * bpp + 5;
+        let data: Vec<u8> = (0..stride * h).map(|_| next() as u8).collect();
+        let frame = Frame::new(format, w, h, &[&data], &[stride], YuvToRgb::default()).unwrap();
+        let params = HistogramParams {
+            bins: 4,
+            blur: 1,
+            columns: 3,
+            rows: 2,
+            ..HistogramParams::default()
+        };
+        let mut bp = BackProjector::new(params).unwrap();
+        bp.bin_map(&frame);
+        let levels: Vec<u8> = (0..params.cells() * params.bins_per_strip())
+            .map(|_| next() as u8)
+            .collect();
+        let mut index = Vec::new();
+        bp.pixel_levels(&levels, w, h, &mut index);
+        let (mut painted, mut shaded) = (data.clone(), data.clone());
+        fn frame_mut(
+            format: PixelFormat,
+            (w, h): (usize, usize),
+            stride: usize,
+            data: &mut [u8],
+        ) -> FrameMut<'_> {
+            FrameMut {
+                format,
+                width: w,
+                height: h,
+                planes: vec![data],
+                strides: vec![stride],
+            }
+        }
+        let (m, r) = (YuvMatrix::Bt601, YuvRange::Limited);
+        paint_indexed(
+            &mut frame_mut(format, (w, h), stride, &mut painted),
+            &greys,
+            m,
+            r,
+            &index,
+        )
+        .unwrap();
+        let mut plane = vec![0u8; w * h];
+        let mut table = Vec::new();
+        assert!(bp.shade_rows(
+            &levels,
+            &identity,
+            (w, h),
+            &mut plane,
+            w,
+            (0, 0),
+            &mut table
+        ));
+        assert!(
+            paint_greys_packed(&mut frame_mut(format, (w, h), stride, &mut shaded), &plane)
+                .unwrap()
+        );
+        assert_eq!(shaded, painted, "{format:?} {w}×{h}");
+        // Greys short of the frame: nothing painted.
+        let before = shaded.clone();
+        assert!(
+            !paint_greys_packed(
+                &mut frame_mut(format, (w, h), stride, &mut shaded),
+                &plane[1..]
+            )
+            .unwrap()
+        );
+        assert_eq!(shaded, before, "{format:?}: refused, untouched");
+    }
+}
