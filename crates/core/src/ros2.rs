@@ -589,6 +589,22 @@ mod tests {
     }
 
     #[test]
+    fn a_record_within_the_limit_but_past_its_file_s_end_is_refused() {
+        // What the ten-million fuzzing run kept as slow: a 21-byte file whose header record
+        // says it is 160 MiB long, within `MAX_RECORD`. The crate sizes its buffer to it
+        // before it finds the end; the file is then refused, not read as a bag.
+        let mut bag = MCAP_MAGIC.to_vec();
+        bag.push(0x01);
+        bag.extend(0x0a00_0004u64.to_le_bytes());
+        bag.extend([0; 4]);
+        assert!(0x0a00_0004 < MAX_RECORD && bag.len() == 21);
+        let e = parse_mcap([(&bag[..], bag.len() as u64)], &Selection::default())
+            .err()
+            .unwrap();
+        assert!(e.message.contains("not a readable MCAP file"), "{e}");
+    }
+
+    #[test]
     fn a_file_the_mcap_reader_panics_on_is_an_error() {
         // What the fuzzer found in the mcap crate: an overflow in its reader (a panic where
         // overflow checks are on, as in this test's build).
