@@ -272,7 +272,7 @@ impl BaseTransformImpl for ColorHist {
 
     fn src_event(&self, event: gst::Event) -> bool {
         // gngmemory's measure of the light: taken here, not passed on.
-        if let Some(asked) = crate::meta::light_event_gain(&event) {
+        if let Some(asked) = crate::meta::read_light_event(&event) {
             match asked {
                 Ok((gain, balance)) => {
                     let before =

@@ -120,7 +120,7 @@ pub(crate) fn balance_field(s: &gst::StructureRef) -> Result<Balance, String> {
 
 /// The gain and the balance a `novelty-light` event asks for, the gain held within its
 /// limits; `None` for any other event, an error naming the field for a malformed one.
-pub fn light_event_gain(event: &gst::Event) -> Option<Result<(Gain, Balance), String>> {
+pub fn read_light_event(event: &gst::Event) -> Option<Result<(Gain, Balance), String>> {
     let gst::EventView::CustomUpstream(e) = event.view() else {
         return None;
     };
