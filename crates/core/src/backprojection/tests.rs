@@ -10,6 +10,16 @@ use crate::histogram::Normalize;
 const W: usize = 40;
 const H: usize = 30;
 
+/// Test data from `seed`: xorshift64, the same numbers on every run.
+fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    }
+}
+
 fn params() -> HistogramParams {
     HistogramParams {
         bins: 4,
@@ -116,13 +126,7 @@ fn flood_regions(mask: &[u8], w: usize, h: usize, min_area: u32) -> (Vec<Region>
 
 #[test]
 fn regions_from_runs_are_those_of_a_flood_fill() {
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut next = || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut next = xorshift(0x9e37_79b9_7f4a_7c15u64);
     let mut bp = BackProjector::new(params()).unwrap();
     let mut cases = 0;
     for &(w, h) in &[(1, 1), (1, 9), (9, 1), (7, 5), (17, 13), (64, 40), (33, 70)] {
@@ -381,13 +385,7 @@ fn the_density_mask_is_the_mean_weight_of_each_neighbourhood() {
     // Random blocks against random excesses, strips and cells, at sizes of radius 1, 2 and
     // 3 (the smallest with strips narrower than a window): the mask against the mean of the
     // weights over each clipped window, written out.
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut next = xorshift(0x9e37_79b9_7f4a_7c15u64);
     let tau = 0.75;
     let mut found = 0;
     for (w, h) in [(53, 19), (101, 97), (150, 150), (5, 3)] {
@@ -478,13 +476,7 @@ fn the_density_mask_leaves_out_only_the_blocks_that_cannot_reach_it() {
     // colour in solid patches (at the frame's edges too), in speckles dense enough to pass
     // and too sparse to, on a background of unflagged colours: the mask and its regions
     // against the windows' means from a summed-area table of the weights.
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut next = xorshift(0x2545_f491_4f6c_dd1du64);
     let flagged = [250u8, 20, 20];
     for (w, h, strips) in [(700, 480, 3), (1540, 1536, 4), (1700, 1680, 7)] {
         let r = density_radius(w, h);
@@ -514,7 +506,7 @@ fn the_density_mask_leaves_out_only_the_blocks_that_cannot_reach_it() {
         ] {
             for y in y0..y1 {
                 for x in 0..w {
-                    if next() % one_in == 0 {
+                    if next().is_multiple_of(one_in) {
                         put(x, y, &mut rgb);
                     }
                 }
@@ -596,13 +588,7 @@ fn the_density_mask_leaves_out_only_the_blocks_that_cannot_reach_it() {
 
 #[test]
 fn binning_only_the_flagged_strips_finds_what_binning_the_whole_frame_finds() {
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut next = xorshift(0x2545_f491_4f6c_dd1du64);
     // Odd sizes: strips of unequal widths, and chroma rounding up at the right edge.
     let (w, h) = (53, 19);
     let tau = 0.75;
@@ -647,7 +633,11 @@ fn binning_only_the_flagged_strips_finds_what_binning_the_whole_frame_finds() {
                     let excess: Vec<f32> = (0..params.cells() * n)
                         .map(|i| {
                             let flagged = pattern >> (i / n) & 1 == 1;
-                            if flagged && next() % 3 != 0 { 2.0 } else { 0.1 }
+                            if flagged && !next().is_multiple_of(3) {
+                                2.0
+                            } else {
+                                0.1
+                            }
                         })
                         .collect();
                     let changes = bp.find(&frame, &excess, tau, 3, 1);
@@ -709,13 +699,7 @@ fn shading_the_luma_is_what_painting_each_pixels_grey_gives() {
     // both ranges; and into a window of a larger plane, where it leaves the rest alone.
     use crate::colour::{YuvMatrix, YuvRange};
     use crate::paint::{FrameMut, fill_grey_chroma, grey_luma, paint_indexed};
-    let mut state = 0x1234_5678_9abc_def1u64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut next = xorshift(0x1234_5678_9abc_def1u64);
     let greys: Vec<[u8; 3]> = (0..=255u8).map(|g| [g; 3]).collect();
     for (format, (w, h)) in [
         (PixelFormat::I420, (37, 21)),
@@ -822,13 +806,7 @@ fn greys_on_packed_rgb_are_what_painting_each_pixels_grey_gives() {
     // channels (the fourth byte kept), against `pixel_levels` painted by `paint_indexed`.
     use crate::colour::{YuvMatrix, YuvRange};
     use crate::paint::{FrameMut, paint_greys_packed, paint_indexed};
-    let mut state = 0x0bad_5eed_1234_5678u64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut next = xorshift(0x0bad_5eed_1234_5678u64);
     let greys: Vec<[u8; 3]> = (0..=255u8).map(|g| [g; 3]).collect();
     let identity: [u8; 256] = std::array::from_fn(|g| g as u8);
     for (format, (w, h)) in [
