@@ -11,16 +11,12 @@ use gst_video::subclass::prelude::*;
 
 use super::{ChangeOverlayMethod, ChangeOverlayMode};
 use crate::core::backprojection::{
-    BackProjector, Changes, Region, Window, bin_excess, clear_strips, heat_level,
-    keep_changed_strips,
+    BackProjector, Changes, HeatMap, Region, Window, bin_excess, clear_strips, keep_changed_strips,
 };
 use crate::core::colour::{YuvMatrix, YuvRange, YuvToRgb};
 use crate::core::frame::PixelFormat;
 use crate::core::histogram::GridView;
-use crate::core::paint::{
-    Area, Unpainted, fill_grey_chroma, grey_luma, paint, paint_area, paint_box, paint_greys_packed,
-    paint_indexed,
-};
+use crate::core::paint::{Area, Unpainted, paint, paint_area, paint_box};
 use crate::meta::{HistogramMeta, ScoreMeta, UnpaintedMeta};
 use crate::video::{colorimetry, core_frame, core_frame_mut, pixel_format};
 
@@ -78,24 +74,14 @@ struct State {
     yuv: YuvToRgb,
     matrix: YuvMatrix,
     range: YuvRange,
-    // The luma of each grey, in `matrix` and `range`: the heat map's palette on YUV.
-    luma: [u8; 256],
     projector: Option<BackProjector>,
     // A PTZ camera's frames zoomed in: the back-projection of the cells they show, over the
     // pixels those cells cover (`Window`), kept apart so that wide frames keep theirs.
     zoomed_projector: Option<BackProjector>,
     window: Option<Window>,
     excess: Vec<f32>,
-    // The heat map's level of each bin (reused from frame to frame).
-    levels: Vec<u8>,
-    // The heat map's level of each pixel (reused from frame to frame).
-    greys: Vec<u16>,
-    // Those of a zoomed frame's window.
-    window_greys: Vec<u16>,
-    // The heat map's shade of each cell's bins (`BackProjector::shade_rows`), and on packed
-    // RGB each pixel's grey.
-    shades: Vec<u8>,
-    grey_plane: Vec<u8>,
+    // The heat map's painter and its buffers, kept from frame to frame.
+    heat_map: HeatMap,
     warned_no_score: bool,
     warned_no_histogram: bool,
     warned_strips: bool,
@@ -352,28 +338,6 @@ impl BaseTransformImpl for ChangeOverlay {
     }
 }
 
-/// Each level as itself: the heat map's greys, on a plane of their own.
-static IDENTITY: [u8; 256] = {
-    let mut levels = [0u8; 256];
-    let mut g = 0;
-    while g < 256 {
-        levels[g] = g as u8;
-        g += 1;
-    }
-    levels
-};
-
-/// The heat map's palette: level g painted as the grey g.
-static GREYS: [[u8; 3]; 256] = {
-    let mut greys = [[0u8; 3]; 256];
-    let mut g = 0;
-    while g < 256 {
-        greys[g] = [g as u8; 3];
-        g += 1;
-    }
-    greys
-};
-
 impl ChangeOverlay {
     /// The frame's score and histogram when something is to be painted on it; `None` (the
     /// frame passing untouched) for an unchanged frame unless `always`, and, said once, for a
@@ -598,71 +562,9 @@ impl ChangeOverlay {
                 })
             }
             ChangeOverlayMode::Heatmap => {
-                let level = &mut state.levels;
-                level.clear();
-                level.extend(state.excess.iter().map(|&e| heat_level(e)));
-                // On 8-bit YUV (the decoders' formats) each pixel's grey goes straight to
-                // the luma, and the chroma is a grey's; on packed RGB each pixel's grey goes
-                // to a plane of its own, then to its three channels: what `paint_indexed`
-                // gives, without a level and then a colour looked up for every pixel.
-                let cannot_paint = |e: String| {
-                    gst::element_imp_error!(
-                        self,
-                        gst::StreamError::Format,
-                        ("Cannot paint: {}", e)
-                    );
-                    gst::FlowError::Error
-                };
-                let grey_yuv = fill_grey_chroma(&mut target, m, r).map_err(cannot_paint)?;
-                let packed = !grey_yuv && target.format.packed_rgb().is_some();
-                let shaded = (grey_yuv || packed) && {
-                    let (shade, s0, plane): (&[u8; 256], usize, &mut [u8]) = if grey_yuv {
-                        (&state.luma, target.strides[0], &mut *target.planes[0])
-                    } else {
-                        state.grey_plane.resize(w * h, 0);
-                        (&IDENTITY, w, &mut state.grey_plane[..])
-                    };
-                    let table = &mut state.shades;
-                    match window {
-                        None => {
-                            projector.shade_rows(level, shade, (w, h), plane, s0, (0, 0), table)
-                        }
-                        // Outside the window, white: no excess there.
-                        Some(window) => {
-                            for row in plane.chunks_mut(s0).take(h) {
-                                row[..w].fill(shade[usize::from(u8::MAX)]);
-                            }
-                            projector.shade_rows(
-                                level,
-                                shade,
-                                (window.width, window.height),
-                                plane,
-                                s0,
-                                (window.x0, window.y0),
-                                table,
-                            )
-                        }
-                    }
-                };
-                let shaded = shaded
-                    && (grey_yuv
-                        || paint_greys_packed(&mut target, &state.grey_plane)
-                            .map_err(cannot_paint)?);
-                if shaded {
-                    Ok(())
-                } else {
-                    let greys = &mut state.greys;
-                    match window {
-                        None => projector.pixel_levels(level, w, h, greys),
-                        // Outside the window, white: no excess there.
-                        Some(window) => {
-                            let inner = &mut state.window_greys;
-                            projector.pixel_levels(level, window.width, window.height, inner);
-                            window.place(inner, w, h, u16::from(u8::MAX), greys);
-                        }
-                    }
-                    paint_indexed(&mut target, &GREYS, m, r, greys)
-                }
+                state
+                    .heat_map
+                    .paint(&mut target, projector, &state.excess, window, (m, r))
             }
         };
         let result = result.and_then(|_| {
@@ -774,16 +676,11 @@ impl VideoFilterImpl for ChangeOverlay {
             yuv: YuvToRgb::new(matrix, range),
             matrix,
             range,
-            luma: grey_luma(matrix, range),
             projector,
             zoomed_projector: None,
             window: None,
             excess: Vec::new(),
-            levels: Vec::new(),
-            greys: Vec::new(),
-            window_greys: Vec::new(),
-            shades: Vec::new(),
-            grey_plane: Vec::new(),
+            heat_map: HeatMap::default(),
             warned_no_score: false,
             warned_no_histogram: false,
             warned_strips: false,

@@ -14,9 +14,11 @@ use crate::histogram::{
 };
 use crate::paint::Area;
 
+mod heat_map;
 mod look_up;
 mod window;
 
+pub use heat_map::HeatMap;
 use look_up::{TABLE_PAD, look_up};
 pub use window::Window;
 

@@ -692,197 +692,190 @@ fn binning_only_the_flagged_strips_finds_what_binning_the_whole_frame_finds() {
 }
 
 #[test]
-fn shading_the_luma_is_what_painting_each_pixels_grey_gives() {
-    // The heat map on 8-bit YUV: each pixel's shade written to the luma and a grey's chroma
-    // everywhere, against each pixel's level (`pixel_levels`) painted from the palette of
-    // greys (`paint_indexed`), byte for byte, in planar and paired chroma, at odd sizes and
-    // both ranges; and into a window of a larger plane, where it leaves the rest alone.
+fn the_heat_map_is_each_pixels_level_painted_from_the_greys() {
+    // `HeatMap::paint` sets each pixel's grey once (on 8-bit YUV into the luma, the chroma a
+    // grey's; on packed RGB through a plane of greys): against each pixel's level
+    // (`pixel_levels`, set in the frame by the window for a zoomed frame, white outside it)
+    // painted from the palette of greys (`paint_indexed`), byte for byte, in every format,
+    // at odd sizes and strides and both ranges, whole and through a window.
     use crate::colour::{YuvMatrix, YuvRange};
-    use crate::paint::{FrameMut, fill_grey_chroma, grey_luma, paint_indexed};
+    use crate::paint::{FrameMut, paint_indexed};
     let mut next = xorshift(0x1234_5678_9abc_def1u64);
     let greys: Vec<[u8; 3]> = (0..=255u8).map(|g| [g; 3]).collect();
-    for (format, (w, h)) in [
-        (PixelFormat::I420, (37, 21)),
-        (PixelFormat::Nv12, (64, 48)),
-        (PixelFormat::Nv21, (33, 17)),
-        (PixelFormat::Y444, (20, 9)),
-    ] {
-        for (matrix, range) in [
-            (YuvMatrix::Bt601, YuvRange::Limited),
-            (YuvMatrix::Bt709, YuvRange::Full),
+    let params = HistogramParams {
+        bins: 4,
+        blur: 1,
+        columns: 3,
+        rows: 2,
+        ..HistogramParams::default()
+    };
+    let n = params.bins_per_strip();
+    let mut painted_some = 0;
+    for format in PixelFormat::ALL {
+        for (w, h, matrix, range) in [
+            (38, 22, YuvMatrix::Bt601, YuvRange::Limited),
+            (33, 17, YuvMatrix::Bt709, YuvRange::Full),
         ] {
-            let layout = format.yuv_layout().unwrap();
             let planes: Vec<(usize, Vec<u8>)> = (0..format.n_planes())
                 .map(|p| {
                     let (rows, row_bytes) = format.plane_extent(p, w, h);
-                    let stride = row_bytes + 3;
+                    let stride = row_bytes + 6;
                     (stride, (0..rows * stride).map(|_| next() as u8).collect())
                 })
                 .collect();
             let views: Vec<&[u8]> = planes.iter().map(|(_, d)| &d[..]).collect();
             let strides: Vec<usize> = planes.iter().map(|(s, _)| *s).collect();
-            let frame =
-                Frame::new(format, w, h, &views, &strides, YuvToRgb::new(matrix, range)).unwrap();
-            let params = HistogramParams {
-                bins: 4,
-                blur: 1,
-                columns: 3,
-                rows: 2,
-                ..HistogramParams::default()
+            let yuv = YuvToRgb::new(matrix, range);
+            let frame = Frame::new(format, w, h, &views, &strides, yuv).unwrap();
+            // Whole, and a zoomed frame's window of two cells at (4, 2) of the frame (its
+            // projector maps pixels of the same size from the frame's corner: what they hold
+            // does not matter to how their levels are painted).
+            let window = Window {
+                x0: 4,
+                y0: 2,
+                width: w - 10,
+                height: h - 6,
+                params: HistogramParams {
+                    columns: 2,
+                    rows: 1,
+                    ..params
+                },
+                cells: vec![3, 4],
             };
-            let mut bp = BackProjector::new(params).unwrap();
-            bp.bin_map(&frame);
-            let levels: Vec<u8> = (0..params.cells() * params.bins_per_strip())
-                .map(|_| next() as u8)
-                .collect();
-            let mut painted: Vec<Vec<u8>> = planes.iter().map(|(_, d)| d.clone()).collect();
-            let mut index = Vec::new();
-            bp.pixel_levels(&levels, w, h, &mut index);
-            let mut target = FrameMut {
-                format,
-                width: w,
-                height: h,
-                planes: painted.iter_mut().map(|p| &mut p[..]).collect(),
-                strides: strides.clone(),
-            };
-            paint_indexed(&mut target, &greys, matrix, range, &index).unwrap();
-            let mut shaded: Vec<Vec<u8>> = planes.iter().map(|(_, d)| d.clone()).collect();
-            let mut target = FrameMut {
-                format,
-                width: w,
-                height: h,
-                planes: shaded.iter_mut().map(|p| &mut p[..]).collect(),
-                strides: strides.clone(),
-            };
-            assert!(fill_grey_chroma(&mut target, matrix, range).unwrap());
-            let luma = grey_luma(matrix, range);
-            let mut table = Vec::new();
-            let plane = &mut *target.planes[0];
-            assert!(bp.shade_rows(
-                &levels,
-                &luma,
-                (w, h),
-                plane,
-                strides[0],
-                (0, 0),
-                &mut table
-            ));
-            let what = format!("{format:?} {w}×{h} {matrix:?} {range:?} ({layout:?})");
-            assert_eq!(shaded, painted, "{what}");
-            // Into a window at (2, 1) of a plane 5 wider and 3 taller.
-            let stride = w + 5;
-            let mut big = vec![7u8; stride * (h + 3)];
-            assert!(bp.shade_rows(&levels, &luma, (w, h), &mut big, stride, (2, 1), &mut table));
-            for y in 0..h + 3 {
-                for x in 0..stride {
-                    let want = if (1..h + 1).contains(&y) && (2..w + 2).contains(&x) {
-                        shaded[0][(y - 1) * strides[0] + x - 2]
-                    } else {
-                        7
-                    };
-                    assert_eq!(big[y * stride + x], want, "{what}: window at ({x}, {y})");
+            for window in [None, Some(&window)] {
+                let (p, (fw, fh)) = match window {
+                    None => (params, (w, h)),
+                    Some(win) => (win.params, (win.width, win.height)),
+                };
+                let mut bp = BackProjector::new(p).unwrap();
+                bp.bin_map(&frame.rows(0, fh).1.columns(0, fw).1);
+                let excess: Vec<f32> = (0..p.cells() * n)
+                    .map(|_| [0.0, 0.4, 1.5, 9.0][(next() % 4) as usize])
+                    .collect();
+                let mut want: Vec<Vec<u8>> = planes.iter().map(|(_, d)| d.clone()).collect();
+                let levels: Vec<u8> = excess.iter().map(|&e| heat_level(e)).collect();
+                let (mut index, mut inner) = (Vec::new(), Vec::new());
+                match window {
+                    None => bp.pixel_levels(&levels, w, h, &mut index),
+                    Some(win) => {
+                        bp.pixel_levels(&levels, win.width, win.height, &mut inner);
+                        win.place(&inner, w, h, u16::from(u8::MAX), &mut index);
+                    }
                 }
+                let mut reference = FrameMut {
+                    format,
+                    width: w,
+                    height: h,
+                    planes: want.iter_mut().map(|p| &mut p[..]).collect(),
+                    strides: strides.clone(),
+                };
+                paint_indexed(&mut reference, &greys, matrix, range, &index).unwrap();
+                let mut got: Vec<Vec<u8>> = planes.iter().map(|(_, d)| d.clone()).collect();
+                let mut painted = FrameMut {
+                    format,
+                    width: w,
+                    height: h,
+                    planes: got.iter_mut().map(|p| &mut p[..]).collect(),
+                    strides: strides.clone(),
+                };
+                // Twice, as a stream paints its frames: the buffers kept are not stale.
+                let mut heat_map = HeatMap::default();
+                for _ in 0..2 {
+                    heat_map
+                        .paint(&mut painted, &bp, &excess, window, (matrix, range))
+                        .unwrap();
+                }
+                let what = format!(
+                    "{format:?} {w}×{h} {matrix:?} {range:?}, window {}",
+                    window.is_some()
+                );
+                assert_eq!(got, want, "{what}");
+                painted_some += usize::from(got.iter().zip(&planes).any(|(g, (_, d))| g != d));
             }
-            // Levels short of a cell, or a plane too small: nothing written.
-            let before = big.clone();
-            assert!(!bp.shade_rows(
-                &levels[1..],
-                &luma,
-                (w, h),
-                &mut big,
-                stride,
-                (2, 1),
-                &mut table
-            ));
-            assert!(!bp.shade_rows(&levels, &luma, (w, h), &mut big, stride, (6, 4), &mut table));
-            assert_eq!(big, before, "{what}: refused, untouched");
         }
     }
+    assert!(
+        painted_some >= PixelFormat::ALL.len() * 3,
+        "{painted_some} frames changed"
+    );
 }
 
 #[test]
-fn greys_on_packed_rgb_are_what_painting_each_pixels_grey_gives() {
-    // The heat map on packed RGB: each pixel's level on a plane of its own, set as its three
-    // channels (the fourth byte kept), against `pixel_levels` painted by `paint_indexed`.
-    use crate::colour::{YuvMatrix, YuvRange};
-    use crate::paint::{FrameMut, paint_greys_packed, paint_indexed};
-    let mut next = xorshift(0x0bad_5eed_1234_5678u64);
-    let greys: Vec<[u8; 3]> = (0..=255u8).map(|g| [g; 3]).collect();
-    let identity: [u8; 256] = std::array::from_fn(|g| g as u8);
-    for (format, (w, h)) in [
-        (PixelFormat::Rgb, (37, 21)),
-        (PixelFormat::Bgr, (16, 9)),
-        (PixelFormat::Bgrx, (33, 17)),
-        (PixelFormat::Argb, (20, 11)),
-        (PixelFormat::Xbgr, (9, 5)),
-    ] {
-        let (bpp, _) = format.packed_rgb().unwrap();
-        let stride = w * bpp + 5;
-        let data: Vec<u8> = (0..stride * h).map(|_| next() as u8).collect();
-        let frame = Frame::new(format, w, h, &[&data], &[stride], YuvToRgb::default()).unwrap();
-        let params = HistogramParams {
-            bins: 4,
-            blur: 1,
-            columns: 3,
-            rows: 2,
-            ..HistogramParams::default()
-        };
-        let mut bp = BackProjector::new(params).unwrap();
-        bp.bin_map(&frame);
-        let levels: Vec<u8> = (0..params.cells() * params.bins_per_strip())
-            .map(|_| next() as u8)
-            .collect();
-        let mut index = Vec::new();
-        bp.pixel_levels(&levels, w, h, &mut index);
-        let (mut painted, mut shaded) = (data.clone(), data.clone());
-        fn frame_mut(
-            format: PixelFormat,
-            (w, h): (usize, usize),
-            stride: usize,
-            data: &mut [u8],
-        ) -> FrameMut<'_> {
-            FrameMut {
-                format,
-                width: w,
-                height: h,
-                planes: vec![data],
-                strides: vec![stride],
-            }
-        }
-        let (m, r) = (YuvMatrix::Bt601, YuvRange::Limited);
-        paint_indexed(
-            &mut frame_mut(format, (w, h), stride, &mut painted),
-            &greys,
-            m,
-            r,
-            &index,
-        )
-        .unwrap();
-        let mut plane = vec![0u8; w * h];
-        let mut table = Vec::new();
-        assert!(bp.shade_rows(
-            &levels,
-            &identity,
-            (w, h),
-            &mut plane,
-            w,
-            (0, 0),
-            &mut table
-        ));
-        assert!(
-            paint_greys_packed(&mut frame_mut(format, (w, h), stride, &mut shaded), &plane)
-                .unwrap()
-        );
-        assert_eq!(shaded, painted, "{format:?} {w}×{h}");
-        // Greys short of the frame: nothing painted.
-        let before = shaded.clone();
-        assert!(
-            !paint_greys_packed(
-                &mut frame_mut(format, (w, h), stride, &mut shaded),
-                &plane[1..]
-            )
-            .unwrap()
-        );
-        assert_eq!(shaded, before, "{format:?}: refused, untouched");
+fn shading_rows_into_a_window_leaves_the_rest_and_refuses_what_does_not_fit() {
+    let params = HistogramParams {
+        bins: 4,
+        columns: 3,
+        rows: 2,
+        ..HistogramParams::default()
+    };
+    let (w, h) = (20, 9);
+    let rgb: Vec<u8> = (0..w * h * 3).map(|i| (i * 37 % 251) as u8).collect();
+    let frame = Frame::new(
+        PixelFormat::Rgb,
+        w,
+        h,
+        &[&rgb],
+        &[w * 3],
+        YuvToRgb::default(),
+    )
+    .unwrap();
+    let mut bp = BackProjector::new(params).unwrap();
+    bp.bin_map(&frame);
+    let levels: Vec<u8> = (0..params.cells() * params.bins_per_strip())
+        .map(|i| (i * 13 % 256) as u8)
+        .collect();
+    let shade: [u8; 256] = std::array::from_fn(|g| 255 - g as u8);
+    let mut table = Vec::new();
+    let mut whole = vec![0u8; w * h];
+    assert!(bp.shade_rows(&levels, &shade, (w, h), &mut whole, w, (0, 0), &mut table));
+    let map = bp.bin_map(&frame).to_vec();
+    for (i, &v) in whole.iter().enumerate() {
+        let cell = strip_of(i / w, h, 2) * 3 + strip_of(i % w, w, 3);
+        let want = shade[usize::from(levels[cell * params.bins_per_strip() + usize::from(map[i])])];
+        assert_eq!(v, want, "pixel {i}");
     }
+    // Into a window at (2, 1) of a plane 5 wider and 3 taller: the rest left as it was.
+    let stride = w + 5;
+    let mut big = vec![7u8; stride * (h + 3)];
+    assert!(bp.shade_rows(
+        &levels,
+        &shade,
+        (w, h),
+        &mut big,
+        stride,
+        (2, 1),
+        &mut table
+    ));
+    for y in 0..h + 3 {
+        for x in 0..stride {
+            let inside = (1..h + 1).contains(&y) && (2..w + 2).contains(&x);
+            let want = if inside {
+                whole[(y - 1) * w + x - 2]
+            } else {
+                7
+            };
+            assert_eq!(big[y * stride + x], want, "({x}, {y})");
+        }
+    }
+    // Levels short of a cell, or a plane too small: nothing written.
+    let before = big.clone();
+    assert!(!bp.shade_rows(
+        &levels[1..],
+        &shade,
+        (w, h),
+        &mut big,
+        stride,
+        (2, 1),
+        &mut table
+    ));
+    assert!(!bp.shade_rows(
+        &levels,
+        &shade,
+        (w, h),
+        &mut big,
+        stride,
+        (6, 4),
+        &mut table
+    ));
+    assert_eq!(big, before, "refused, untouched");
 }
