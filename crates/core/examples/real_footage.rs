@@ -339,6 +339,13 @@ struct Calibrating {
     splits: [(&'static str, Vec<usize>, Vec<usize>); 2],
 }
 
+impl Calibrating {
+    /// The pictures of frames `ix`, for a pass.
+    fn pick(&self, ix: &[usize]) -> Vec<Vec<u8>> {
+        ix.iter().map(|&i| self.pictures[i].clone()).collect()
+    }
+}
+
 fn calibrating(seq: &Sequence, name: &str) -> Calibrating {
     let n = seq.len();
     let pictures = pictures_of(seq);
@@ -375,27 +382,28 @@ fn calibrating(seq: &Sequence, name: &str) -> Calibrating {
 /// percentile of the same: the unchanged last third's judged frames above it, and the
 /// placard's frames judged and above it.
 fn cell_scale(seq: &Sequence) {
+    let set_up = calibrating(seq, "cell-scale");
+    let pick = |ix: &[usize]| set_up.pick(ix);
     let Calibrating {
-        pictures,
         last,
         with_placard,
         showing,
         dir,
         splits,
-    } = calibrating(seq, "cell-scale");
-    let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
+        ..
+    } = &set_up;
     println!(
         "| split | frame score | calibration's 99 % | unchanged last third: judged frames above | the placard: frames judged / above |"
     );
     println!("|---|---|---|---|---|");
     let judged = |o: &Outcome| o.decision.is_some_and(|d| d.judged());
-    for (name, learn, calibrate) in &splits {
+    for (name, learn, calibrate) in splits {
         let model = dir.join(format!("{name}.gng"));
         let _ = std::fs::remove_file(&model);
         pass(&model, Mode::Learn, seq, learn, &pick(learn), 0);
         let walk = pass(&model, Mode::Calibrate, seq, calibrate, &pick(calibrate), 0);
-        let unchanged = pass(&model, Mode::Detect, seq, &last, &pick(&last), 0);
-        let placard = pass(&model, Mode::Detect, seq, &last, &with_placard, 0);
+        let unchanged = pass(&model, Mode::Detect, seq, last, &pick(last), 0);
+        let placard = pass(&model, Mode::Detect, seq, last, with_placard, 0);
         let cells = COLUMNS * ROWS;
         let (mut sum, mut count) = (vec![0.0; cells], vec![0usize; cells]);
         for a in walk
@@ -456,7 +464,7 @@ fn cell_scale(seq: &Sequence) {
             );
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// The one-walk model's unchanged frames' scores by the camera's turn, and the placard's cell
@@ -655,15 +663,16 @@ fn photographs(pre_blurs: &[usize]) {
 /// assessment of the one walk's revisits): the unchanged last third's judged frames above, the
 /// placard's above.
 fn statistics(seq: &Sequence) {
+    let set_up = calibrating(seq, "statistics");
+    let pick = |ix: &[usize]| set_up.pick(ix);
     let Calibrating {
-        pictures,
         last,
         with_placard,
         showing,
         dir,
         splits,
-    } = calibrating(seq, "statistics");
-    let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
+        ..
+    } = &set_up;
     let speed = |i: usize| {
         let (a, b) = (&seq.frames[i.max(1) - 1], &seq.frames[i.max(1)]);
         b.pose.angle_to(&a.pose) / (b.time - a.time)
@@ -688,7 +697,7 @@ fn statistics(seq: &Sequence) {
         "| split | statistic | calibration frames | its 99 % | unchanged last third above | the placard above |"
     );
     println!("|---|---|---|---|---|---|");
-    for (name, learn, calibrate) in &splits {
+    for (name, learn, calibrate) in splits {
         let model = dir.join(format!("{name}.gng"));
         let _ = std::fs::remove_file(&model);
         pass(&model, Mode::Learn, seq, learn, &pick(learn), 0);
@@ -700,8 +709,8 @@ fn statistics(seq: &Sequence) {
                 .filter(|(o, _)| judged(o))
                 .filter_map(|(o, &i)| o.assessment.map(|a| (i, a)))
                 .collect();
-        let unchanged = pass(&model, Mode::Detect, seq, &last, &pick(&last), 0);
-        let placard = pass(&model, Mode::Detect, seq, &last, &with_placard, 0);
+        let unchanged = pass(&model, Mode::Detect, seq, last, &pick(last), 0);
+        let placard = pass(&model, Mode::Detect, seq, last, with_placard, 0);
         // Speed classes by the calibration's speeds (quartiles), and each class's median worst
         // cell: the blur model.
         let mut speeds: Vec<f64> = calibration.iter().map(|(i, _)| speed(*i)).collect();
@@ -764,7 +773,7 @@ fn statistics(seq: &Sequence) {
             );
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// A cell's score held over `frames` consecutive frames: for each explored cell of frame t, the
@@ -816,15 +825,16 @@ fn refs(v: &[Option<Assessment>]) -> Vec<Option<&Assessment>> {
 /// score), and against the highest the unchanged last third gives, a bound no threshold set
 /// beforehand can beat.
 fn persistence(seq: &Sequence) {
+    let set_up = calibrating(seq, "persistence");
+    let pick = |ix: &[usize]| set_up.pick(ix);
     let Calibrating {
-        pictures,
         last,
         with_placard,
         showing,
         dir,
         splits,
-    } = calibrating(seq, "persistence");
-    let pick = |ix: &[usize]| ix.iter().map(|&i| pictures[i].clone()).collect::<Vec<_>>();
+        ..
+    } = &set_up;
     let judged = |o: &Outcome| o.decision.is_some_and(|d| d.judged());
     let assessed = |out: Vec<Outcome>| -> Vec<Option<Assessment>> {
         out.into_iter()
@@ -855,8 +865,8 @@ fn persistence(seq: &Sequence) {
                 0,
             ))
         };
-        let unchanged = assessed(pass(&model, Mode::Detect, seq, &last, &pick(&last), 0));
-        let placard = assessed(pass(&model, Mode::Detect, seq, &last, &with_placard, 0));
+        let unchanged = assessed(pass(&model, Mode::Detect, seq, last, &pick(last), 0));
+        let placard = assessed(pass(&model, Mode::Detect, seq, last, with_placard, 0));
         for (frames, reach) in [(1, 0), (2, 1), (3, 1), (4, 1), (6, 1)] {
             let mut cal: Vec<f64> = persistent(&refs(&calibration), frames, reach)
                 .into_iter()
@@ -894,5 +904,5 @@ fn persistence(seq: &Sequence) {
             );
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
