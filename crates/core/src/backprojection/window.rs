@@ -53,6 +53,20 @@ impl Window {
     /// `excess` (of the whole grid, `n` bins a cell) left with the window's cells alone, in its
     /// grid's order.
     pub fn keep_cells(&self, excess: &mut Vec<f32>, n: usize) {
+        // The cells in view come in the whole grid's order, so each moves to the same place
+        // or an earlier one: in place, without a new vector every zoomed frame.
+        if self.cells.windows(2).all(|p| p[0] < p[1])
+            && self
+                .cells
+                .last()
+                .is_none_or(|&k| (k + 1) * n <= excess.len())
+        {
+            for (j, &k) in self.cells.iter().enumerate() {
+                excess.copy_within(k * n..(k + 1) * n, j * n);
+            }
+            excess.truncate(self.cells.len() * n);
+            return;
+        }
         let kept: Vec<f32> = self
             .cells
             .iter()
@@ -133,6 +147,14 @@ mod tests {
             .collect();
         w.keep_cells(&mut excess, 2);
         assert_eq!(excess, [50.0, 51.0, 10.0, 11.0]);
+        // Cells in the grid's order, as a view gives them, are kept in place.
+        let ordered = Window {
+            cells: vec![1, 2, 6],
+            ..w.clone()
+        };
+        let mut excess: Vec<f32> = (0..16).map(|i| i as f32).collect();
+        ordered.keep_cells(&mut excess, 2);
+        assert_eq!(excess, [2.0, 3.0, 4.0, 5.0, 12.0, 13.0]);
         // Pixels of a 6 × 4 frame: inside the window, its own index; outside, none.
         assert_eq!(w.inside(6 + 2, 6), Some(0));
         assert_eq!(w.inside(2 * 6 + 4, 6), Some(5));
