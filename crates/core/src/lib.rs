@@ -11,6 +11,7 @@ pub mod events;
 pub mod frame;
 pub mod gng;
 pub mod histogram;
+pub mod math;
 pub mod memory;
 pub mod model;
 pub mod paint;

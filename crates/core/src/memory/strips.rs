@@ -16,9 +16,10 @@
 
 use std::collections::HashMap;
 
-use super::features::{Held, NonZero, feature_mass, normalise};
+use super::features::{Held, LOG_EPSILON, NonZero, feature_mass, normalise};
 use super::light::{light_of, relight_sparse};
 use super::units::{StripRef, Units};
+use crate::math;
 
 mod side;
 
@@ -93,82 +94,108 @@ pub fn strip_distribution(units: &Units, unit: usize, k: usize, out: &mut [f64])
     normalise(out, total);
 }
 
-/// What one strip's levels stand for, each worked out when first met in the strip: a strip's
-/// features are levels (0–255) of one step, which its entries share, so its masses take an
-/// exponential a level met rather than an entry, and its δ a logarithm. The values are those
-/// `feature_mass` and `StripScale::delta` give: only the repeats are saved. Making a unit's
-/// strips was most of the cost of a frame at a place not met for a while, and most of that
-/// was these two functions.
-#[derive(Clone, Debug, Default)]
+/// What one strip's levels stand for, each worked out once a strip: a strip's features are
+/// levels (0–255) of one step, which its entries share, so its masses take an exponential a
+/// level met rather than an entry, and its δ a logarithm, and those of a strip are taken
+/// together (`math`), within a few ulp of what `feature_mass` and `StripScale::delta` give.
+/// Making a unit's strips was most of the cost of a frame at a place not met for a while, and
+/// most of that was these two functions, one value at a time.
+#[derive(Clone, Debug)]
 struct LevelMemo {
-    mass: Memo,
-    delta: Memo,
-    /// The strip being worked on; a level's value stands for it when stamped with it.
-    clock: u32,
+    /// 1 for each level of the strip being worked on, 0 between strips.
+    seen: Box<[u8; 256]>,
+    mass: Box<[f64; 256]>,
+    delta: Box<[f64; 256]>,
+    /// The levels of the strip being worked on, each once, in increasing order.
+    distinct: Vec<u8>,
+    /// Room for the values of `distinct`, worked out together.
+    values: Vec<f64>,
+}
+
+impl Default for LevelMemo {
+    fn default() -> Self {
+        LevelMemo {
+            seen: Box::new([0; 256]),
+            mass: Box::new([0.0; 256]),
+            delta: Box::new([0.0; 256]),
+            distinct: Vec::with_capacity(256),
+            values: Vec::with_capacity(256),
+        }
+    }
 }
 
 impl LevelMemo {
-    /// A new strip (of a new step): the last strip's values are forgotten.
-    fn next_strip(&mut self) -> u32 {
-        self.clock = self.clock.wrapping_add(1);
-        if self.clock == 0 {
-            self.mass.at.fill(0);
-            self.delta.at.fill(0);
-            self.clock = 1;
-        }
-        self.clock
-    }
-
-    /// Works out the masses of `strip`'s levels, for a strip new to the memo; returns their
-    /// sum over its entries, in order. The values first, then the sum: a loop that may call
-    /// out to `exp_m1` keeps its sum in memory rather than in a register.
+    /// Works out the masses of `strip`'s levels (`feature_mass`, the exponentials together);
+    /// returns their sum over its entries.
     fn masses(&mut self, strip: &StripRef) -> f64 {
-        let clock = self.next_strip();
+        // Which levels the strip holds: a byte a level set at each entry (stores only: a table
+        // read and written at each entry made each entry wait on the last), then read eight
+        // at a time, their low bits gathered by a multiplication, and cleared for the next.
+        let seen = &mut *self.seen;
+        for &l in strip.raw_levels() {
+            seen[usize::from(l)] = 1;
+        }
+        self.distinct.clear();
+        for (c, eight) in seen.chunks_exact_mut(8).enumerate() {
+            let x = u64::from_le_bytes(eight.try_into().expect("eight bytes"));
+            if x == 0 {
+                continue;
+            }
+            eight.fill(0);
+            let mut bits = (x.wrapping_mul(0x0102_0408_1020_4080) >> 56) as u8;
+            while bits != 0 {
+                self.distinct
+                    .push((8 * c) as u8 + bits.trailing_zeros() as u8);
+                bits &= bits - 1;
+            }
+        }
         let step = strip.step();
-        for (_, l) in strip.levels() {
-            self.mass
-                .ensure(l, clock, || feature_mass(f32::from(l) * step));
+        self.values.clear();
+        self.values.extend(
+            self.distinct
+                .iter()
+                .map(|&l| f64::from((f32::from(l) * step).max(0.0))),
+        );
+        math::exp_m1s(&mut self.values);
+        for (&l, &v) in self.distinct.iter().zip(&self.values) {
+            self.mass[usize::from(l)] = v * f64::from(LOG_EPSILON);
         }
-        let mass = &self.mass.value;
-        strip.levels().map(|(_, l)| mass[usize::from(l)]).sum()
+        sum_of_levels(strip.raw_levels(), &self.mass)
     }
 
-    /// After `masses` of the same strip, the δ of its levels for `scale`, their masses
-    /// shares of `total`.
-    fn deltas(&mut self, strip: &StripRef, total: f64, scale: &StripScale) -> &[f64; 256] {
-        for (_, l) in strip.levels() {
-            let m = self.mass.value[usize::from(l)];
-            self.delta.ensure(l, self.clock, || scale.delta(m / total));
+    /// After `masses` of the same strip, the δ of its levels for `scale` (`StripScale::delta`,
+    /// the logarithms together), their masses shares of `total`.
+    fn deltas(&mut self, total: f64, scale: &StripScale) -> &[f64; 256] {
+        // e·N/α for each mass's share e of `total`, by one factor rather than a division
+        // each.
+        let factor = scale.strip_pixels / (scale.alpha * total);
+        self.values.clear();
+        self.values.extend(
+            self.distinct
+                .iter()
+                .map(|&l| self.mass[usize::from(l)] * factor),
+        );
+        math::ln_1ps(&mut self.values);
+        for (&l, &v) in self.distinct.iter().zip(&self.values) {
+            self.delta[usize::from(l)] = v;
         }
-        &self.delta.value
-    }
-}
-
-/// One value by level, each stamped with the strip it was worked out for.
-#[derive(Clone, Debug)]
-struct Memo {
-    at: Box<[u32; 256]>,
-    value: Box<[f64; 256]>,
-}
-
-impl Default for Memo {
-    fn default() -> Self {
-        Memo {
-            at: Box::new([0; 256]),
-            value: Box::new([0.0; 256]),
-        }
+        &self.delta
     }
 }
 
-impl Memo {
-    #[inline]
-    fn ensure(&mut self, level: u8, clock: u32, make: impl FnOnce() -> f64) {
-        let l = usize::from(level);
-        if self.at[l] != clock {
-            self.value[l] = make();
-            self.at[l] = clock;
+/// Σ `value[l]` over `levels`, in four sums: one would wait on each addition before the next.
+fn sum_of_levels(levels: &[u8], value: &[f64; 256]) -> f64 {
+    let mut sums = [0.0; 4];
+    let mut chunks = levels.chunks_exact(4);
+    for c in &mut chunks {
+        for (s, &l) in sums.iter_mut().zip(c) {
+            *s += value[usize::from(l)];
         }
     }
+    for (s, &l) in sums.iter_mut().zip(chunks.remainder()) {
+        *s += value[usize::from(l)];
+    }
+    (sums[0] + sums[1]) + (sums[2] + sums[3])
 }
 
 /// Room to relight a strip sparse (`relight_sparse`): bins³ sums, zero between uses, the bins
@@ -196,7 +223,7 @@ impl RelightScratch {
         self.entries.clear();
         let strip = units.strip(unit, k);
         self.memo.masses(&strip);
-        let mass = &self.memo.mass.value;
+        let mass = &self.memo.mass;
         self.entries
             .extend(strip.levels().map(|(i, l)| (i, mass[usize::from(l)])));
         let total: f64 = self.entries.iter().map(|e| e.1).sum();
@@ -367,32 +394,60 @@ impl<'a> FrameStrip<'a> {
 }
 
 /// A unit's strips as the comparison needs them: per strip, its bins, their δ and Σ δ.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 struct CachedUnit {
-    starts: Box<[u32]>,
-    bins: Box<[u16]>,
-    deltas: Box<[f32]>,
-    sums: Box<[f64]>,
+    starts: Vec<u32>,
+    bins: Vec<u16>,
+    deltas: Vec<f32>,
+    sums: Vec<f64>,
     used: u64,
 }
 
 impl CachedUnit {
+    #[cfg(test)]
     fn new(units: &Units, unit: usize, scale: &StripScale, memo: &mut LevelMemo) -> Self {
-        let columns = units.columns();
-        let mut starts = Vec::with_capacity(columns + 1);
-        let mut bins = Vec::new();
-        let mut deltas = Vec::new();
-        let mut sums = Vec::with_capacity(columns);
+        let mut c = CachedUnit::default();
+        c.make(units, unit, scale, memo);
+        c
+    }
+
+    /// Makes the strips of `unit` in place of what this held (a unit evicted from the cache
+    /// lends its vectors: their allocations and frees were a tenth of a frame at a place not
+    /// met for a while).
+    fn make(&mut self, units: &Units, unit: usize, scale: &StripScale, memo: &mut LevelMemo) {
+        let CachedUnit {
+            starts,
+            bins,
+            deltas,
+            sums,
+            ..
+        } = self;
+        starts.clear();
+        bins.clear();
+        deltas.clear();
+        sums.clear();
+        let entries = units.entries(unit);
+        bins.reserve(entries);
+        deltas.reserve(entries);
         starts.push(0u32);
         for strip in units.strips(unit) {
             let total = memo.masses(&strip);
             let mut sum = 0.0;
             if total > 0.0 {
-                let delta = memo.deltas(&strip, total, scale);
-                let of = |l: u8| delta[usize::from(l)];
-                bins.extend(strip.levels().map(|(i, _)| i as u16));
-                deltas.extend(strip.levels().map(|(_, l)| of(l) as f32));
-                sum = strip.levels().map(|(_, l)| of(l)).fold(0.0, |s, d| s + d);
+                let delta = memo.deltas(total, scale);
+                bins.extend(
+                    strip
+                        .raw_bins()
+                        .chunks_exact(2)
+                        .map(|b| u16::from_le_bytes([b[0], b[1]])),
+                );
+                deltas.extend(
+                    strip
+                        .raw_levels()
+                        .iter()
+                        .map(|&l| delta[usize::from(l)] as f32),
+                );
+                sum = sum_of_levels(strip.raw_levels(), delta);
             } else {
                 // An empty strip stands for the uniform distribution.
                 let d = scale.delta(1.0 / scale.bins as f64);
@@ -405,13 +460,7 @@ impl CachedUnit {
             sums.push(sum);
             starts.push(bins.len() as u32);
         }
-        CachedUnit {
-            starts: starts.into(),
-            bins: bins.into(),
-            deltas: deltas.into(),
-            sums: sums.into(),
-            used: 0,
-        }
+        self.used = 0;
     }
 
     fn kl(&self, frame: &FrameStrip, k: usize) -> f64 {
@@ -420,7 +469,11 @@ impl CachedUnit {
     }
 
     fn heap_bytes(&self) -> usize {
-        self.starts.len() * 4 + self.bins.len() * 6 + self.sums.len() * 8 + 96
+        self.starts.capacity() * 4
+            + self.bins.capacity() * 2
+            + self.deltas.capacity() * 4
+            + self.sums.capacity() * 8
+            + 104
     }
 }
 
@@ -433,6 +486,10 @@ pub struct StripCache {
     filled: usize,
     clock: u64,
     memo: LevelMemo,
+    /// Units evicted, whose vectors the next units met take. Boxed as in `units`, so that a
+    /// unit moves between the two without an allocation.
+    #[allow(clippy::vec_box)]
+    spare: Vec<Box<CachedUnit>>,
 }
 
 /// Units whose strips the cache keeps at most (a few megabytes at 12 strips of 10³ bins).
@@ -454,9 +511,10 @@ impl StripCache {
             match &mut self.units[u] {
                 Some(c) => c.used = self.clock,
                 slot => {
-                    let mut c = CachedUnit::new(units, u, scale, &mut self.memo);
+                    let mut c = self.spare.pop().unwrap_or_default();
+                    c.make(units, u, scale, &mut self.memo);
                     c.used = self.clock;
-                    *slot = Some(Box::new(c));
+                    *slot = Some(c);
                     self.filled += 1;
                 }
             }
@@ -474,7 +532,7 @@ impl StripCache {
         let cut = cut.min(self.clock - 1);
         for slot in &mut self.units {
             if slot.as_ref().is_some_and(|c| c.used <= cut) {
-                *slot = None;
+                self.spare.extend(slot.take());
                 self.filled -= 1;
             }
         }
@@ -512,15 +570,18 @@ impl StripCache {
 
     pub fn clear(&mut self) {
         self.units.clear();
+        self.spare.clear();
         self.filled = 0;
     }
 
     pub fn heap_bytes(&self) -> usize {
         self.units.len() * 8
+            + self.spare.capacity() * 8
             + self
                 .units
                 .iter()
                 .flatten()
+                .chain(&self.spare)
                 .map(|c| c.heap_bytes())
                 .sum::<usize>()
     }

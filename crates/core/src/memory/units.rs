@@ -85,6 +85,16 @@ impl<'a> StripRef<'a> {
         self.step
     }
 
+    /// The stored levels, in the bins' order.
+    pub fn raw_levels(&self) -> &'a [u8] {
+        self.levels
+    }
+
+    /// The stored bins, in increasing order, as they are stored (little-endian u16).
+    pub fn raw_bins(&self) -> &'a [u8] {
+        self.bins
+    }
+
     /// The stored bins and their levels, in increasing bin order (`entries` with the levels
     /// as stored).
     pub fn levels(&self) -> impl Iterator<Item = (usize, u8)> + use<'a> {
@@ -153,6 +163,12 @@ impl Units {
     /// Σ f² of the unit's histogram features.
     pub fn hist_norm2(&self, unit: usize) -> f32 {
         self.norms[unit]
+    }
+
+    /// The entries `unit` stores, over all its strips.
+    pub fn entries(&self, unit: usize) -> usize {
+        let b = &self.hist[unit];
+        (0..self.columns).map(|j| read_u16(b, j)).sum()
     }
 
     /// Strip `k` of `unit`.

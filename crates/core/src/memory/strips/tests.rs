@@ -290,14 +290,17 @@ fn a_units_strips_are_made_from_its_levels_as_from_its_features() {
                 let want: Vec<f64> = masses.iter().map(|m| scale.delta(m.1 / total)).collect();
                 let bins: Vec<u16> = masses.iter().map(|m| m.0 as u16).collect();
                 assert_eq!(made.bins[a..b], bins[..], "unit {unit} strip {k}");
-                let got: Vec<u32> = made.deltas[a..b].iter().map(|d| d.to_bits()).collect();
-                let want_bits: Vec<u32> = want.iter().map(|&d| (d as f32).to_bits()).collect();
-                assert_eq!(got, want_bits, "unit {unit} strip {k}");
+                // The δ as an f32 within an ulp of the library's (the logarithms are taken
+                // together, within a few f64 ulp of it), their sum within 10⁻¹⁴.
+                for (&got, &want) in made.deltas[a..b].iter().zip(&want) {
+                    let ulps = got.to_bits().abs_diff((want as f32).to_bits());
+                    assert!(ulps <= 1, "unit {unit} strip {k}: {got} for {want}");
+                }
                 let sum = want.iter().fold(0.0, |s, d| s + d);
-                assert_eq!(
-                    made.sums[k].to_bits(),
-                    sum.to_bits(),
-                    "unit {unit} strip {k}"
+                assert!(
+                    (made.sums[k] - sum).abs() <= 1e-14 * sum.abs(),
+                    "unit {unit} strip {k}: {} for {sum}",
+                    made.sums[k]
                 );
             } else {
                 assert_eq!(
