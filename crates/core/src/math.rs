@@ -8,8 +8,6 @@
 // Plain multiplications and additions, no fused ones: the scalar code and its AVX2 copy give
 // the same bits.
 
-use crate::simd;
-
 /// 2^52: an integer below it added to it lands in the low bits of its mantissa.
 const TWO_52: f64 = 4_503_599_627_370_496.0;
 /// 1.5 · 2^52: `x + SHIFTER − SHIFTER` rounds x to the nearest integer (|x| < 2^51).
@@ -37,7 +35,7 @@ pub const MAX_EXP_ARGUMENT: f64 = 700.0;
 /// within 2 ulp of `f64::exp_m1` there.
 pub fn exp_m1s(xs: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
-    if simd::level().avx2() {
+    if crate::simd::level().avx2() {
         // SAFETY: the CPU runs AVX2 (the dispatch checked it).
         unsafe { exp_m1s_avx2(xs) };
         return;
@@ -49,7 +47,7 @@ pub fn exp_m1s(xs: &mut [f64]) {
 /// 2 ulp of `f64::ln_1p` there.
 pub fn ln_1ps(xs: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
-    if simd::level().avx2() {
+    if crate::simd::level().avx2() {
         // SAFETY: the CPU runs AVX2 (the dispatch checked it).
         unsafe { ln_1ps_avx2(xs) };
         return;
@@ -153,6 +151,7 @@ fn ln(u: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::simd;
 
     fn ulps(a: f64, b: f64) -> u64 {
         a.to_bits().abs_diff(b.to_bits())
