@@ -4,7 +4,10 @@
 // strip's 1000 bins hold colour), over a walk whose camera pans a strip a step:
 // - a `detect` frame (the strip match and the frame's threshold from its place's calibration)
 //   at 500 and at 100,000 units, against the plain reference of finding the units nearest in
-//   pose by scanning every unit, in the same run; with the light followed upstream too;
+//   pose by scanning every unit, in the same run; with the light followed upstream too; at a
+//   place not met for a while at every frame (the camera far from the last frame's place),
+//   and, at 100,000 units, walking on through places not met for a while (a patrol's return:
+//   each frame meets the few units the last did not);
 // - a `detect` frame at 500 units with the strips cut into 1 to 5 rows of cells (colorhist
 //   `rows`), each cell holding as many bins as a whole strip does (more than a real cell of a
 //   fraction of the pixels would: a bound on the cost), and at 5 rows with each cell holding
@@ -25,7 +28,7 @@ use std::hint::black_box;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
-use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 use gstnovelty::core::gng::{Edge, Gng, GngParams, SplitMix, UnitState};
 use gstnovelty::core::histogram::{Gain, HistogramParams};
 use gstnovelty::core::memory::calibration::{ThresholdRule, UnitCalibration};
@@ -35,6 +38,7 @@ use gstnovelty::core::memory::features::{
 };
 use gstnovelty::core::memory::growth::Growth;
 use gstnovelty::core::memory::light::LightMode;
+use gstnovelty::core::memory::strips::MAX_CACHED_UNITS;
 use gstnovelty::core::memory::units::Units;
 use gstnovelty::core::memory::{Memory, Scoring};
 use gstnovelty::core::pose::Pose;
@@ -315,6 +319,36 @@ fn bench_detect(c: &mut Criterion) {
                 })
             },
         );
+        // A patrol walking back through places it has not met for a while: frame after frame
+        // along the memory's walk, a unit's step a frame, from a place far from every frame
+        // above, so that each frame meets the few units the last did not and none met before.
+        // Only at 100,000 units: at 500 the walk would be back among cached units within
+        // a lap.
+        if units > 10 * MAX_CACHED_UNITS {
+            let side = (units as f64).sqrt() * 0.1;
+            let mut at = 2 * units / 3;
+            let mut walk = SplitMix(11);
+            group.bench_with_input(
+                BenchmarkId::new(
+                    "detect frame walking through places not met for a while",
+                    units,
+                ),
+                &units,
+                |b, _| {
+                    b.iter_batched(
+                        || {
+                            at = (at + 1) % (units - STRIPS);
+                            let (h, total) = view(at, STRIP, Some(&mut walk));
+                            let mut p = walk_pose(at, units, side);
+                            p.position[0] += 0.03;
+                            (h, total, p)
+                        },
+                        |f| detect(&mut m, &f, LightMode::Upstream { gain: Gain::ONE }),
+                        BatchSize::SmallInput,
+                    )
+                },
+            );
+        }
         // The plain reference: the nearest unit in pose by scanning every unit.
         group.bench_with_input(
             BenchmarkId::new("plain reference: pose scan of every unit", units),

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: MPL-2.0
-// e^x − 1 and ln(1 + x) over slices, four at a time. Making a unit's strips for the strip match
+// e^x − 1, ln(1 + x) and ln x over slices, four at a time. Making a unit's strips for the strip match
 // takes an exponential and a logarithm for each level met in each strip (of the 48 units of a
 // place not met for a while, at each frame there), and the C library's, called one value at a
 // time, were two fifths of such a frame. These are branch-free, so the compiler vectorises them,
@@ -53,6 +53,29 @@ pub fn ln_1ps(xs: &mut [f64]) {
         return;
     }
     ln_1ps_scalar(xs);
+}
+
+/// ln x for each x in place, for finite x > 0 that are not subnormal (ratios of smoothed
+/// shares); within 2 ulp of `f64::ln` there.
+pub fn lns(xs: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::level().avx2() {
+        // SAFETY: the CPU runs AVX2 (the dispatch checked it).
+        unsafe { lns_avx2(xs) };
+        return;
+    }
+    lns_scalar(xs);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn lns_avx2(xs: &mut [f64]) {
+    lns_scalar(xs);
+}
+
+#[inline(always)]
+fn lns_scalar(xs: &mut [f64]) {
+    xs.iter_mut().for_each(|x| *x = ln(*x));
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -126,7 +149,7 @@ fn ln_1p(x: f64) -> f64 {
     ln(u) + c
 }
 
-/// ln u for u ≥ 1, finite: u = 2^k·(1 + f) with √2/2 ≤ 1 + f < √2.
+/// ln u for u > 0, finite and normal: u = 2^k·(1 + f) with √2/2 ≤ 1 + f < √2.
 #[inline(always)]
 fn ln(u: f64) -> f64 {
     // Moving the mantissa's range from [1, 2) to [√2/2, √2) by an offset on the bits (musl's).
@@ -226,16 +249,50 @@ mod tests {
     }
 
     #[test]
+    fn lns_are_within_2_ulp_of_the_library_s() {
+        let mut xs = arguments(1e300);
+        xs.retain(|&x| x >= f64::MIN_POSITIVE);
+        // Below 1 too: ratios of shares go both ways.
+        let below: Vec<f64> = xs
+            .iter()
+            .map(|&x| 1.0 / x)
+            .filter(|x| x.is_normal())
+            .collect();
+        xs.extend(below);
+        for level in simd::levels() {
+            let mut got = xs.clone();
+            match level {
+                #[cfg(target_arch = "x86_64")]
+                simd::Level::Avx2 => unsafe { lns_avx2(&mut got) },
+                _ => lns_scalar(&mut got),
+            }
+            let mut worst = (0, 0.0);
+            for (&x, &y) in xs.iter().zip(&got) {
+                let u = ulps(y, x.ln());
+                if u > worst.0 {
+                    worst = (u, x);
+                }
+            }
+            assert!(worst.0 <= 2, "{level:?}: {} ulp at {}", worst.0, worst.1);
+        }
+    }
+
+    #[test]
     fn the_vector_code_gives_the_scalar_code_s_bits() {
         let xs = arguments(600.0);
-        let (mut e, mut l) = (xs.clone(), xs.clone());
+        let (mut e, mut l, mut n) = (xs.clone(), xs.clone(), xs.clone());
         exp_m1s(&mut e);
         ln_1ps(&mut l);
+        n.retain(|&x| x >= f64::MIN_POSITIVE);
+        let mut n0 = n.clone();
+        lns(&mut n);
         let (mut e0, mut l0) = (xs.clone(), xs);
         exp_m1s_scalar(&mut e0);
         ln_1ps_scalar(&mut l0);
+        lns_scalar(&mut n0);
         assert!(e.iter().zip(&e0).all(|(a, b)| a.to_bits() == b.to_bits()));
         assert!(l.iter().zip(&l0).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(n.iter().zip(&n0).all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 
     #[test]

@@ -206,6 +206,12 @@ pub struct RelightScratch {
     touched: Vec<usize>,
     entries: Vec<(usize, f64)>,
     memo: LevelMemo,
+    /// A relit strip's δ's arguments, then their logarithms.
+    logs: Vec<f64>,
+    /// The relighting's spread's terms: each bin's smoothed share as learnt and its ratio to
+    /// the relit one.
+    spread: Vec<(f64, f64)>,
+    ratios: Vec<f64>,
 }
 
 impl RelightScratch {
@@ -242,9 +248,18 @@ impl RelightScratch {
             &mut self.acc,
             &mut self.touched,
         );
-        // As learnt, the bins come in the strip's order, which is increasing.
+        // As learnt, the bins come in the strip's order, which is increasing. Relit, the bins
+        // set are those holding something, found in order by a pass over the bins³: sorting
+        // the list of them was a tenth of a frame walking through places not met for a while.
         if light != 1.0 {
-            self.touched.sort_unstable();
+            self.touched.clear();
+            self.touched.extend(
+                self.acc
+                    .iter()
+                    .enumerate()
+                    .filter(|&(_, &a)| a > 0.0)
+                    .map(|(i, _)| i),
+            );
         }
         debug_assert!(self.touched.is_sorted());
     }
@@ -609,7 +624,7 @@ impl RelitStrip {
         scratch: &mut RelightScratch,
     ) -> Self {
         scratch.relight(units, (unit, k), bins_per_channel, light, scale.bins);
-        let denominator = scale.strip_pixels + scale.bins as f64 * scale.alpha;
+        let inverse_total = 1.0 / (scale.strip_pixels + scale.bins as f64 * scale.alpha);
         let (mut bins, mut shares, mut deltas) = (Vec::new(), Vec::new(), Vec::new());
         let (mut sum, mut spread) = (0.0, 0.0);
         // The bins held as learnt or relit, in increasing order: both lists are.
@@ -636,18 +651,32 @@ impl RelitStrip {
                 0.0
             };
             if q > 0.0 {
-                let d = scale.delta(q);
                 bins.push(i as u16);
                 shares.push(q);
-                deltas.push(d as f32);
-                sum += d;
+                // δ's argument (`StripScale::delta`); the logarithms are taken together.
+                scratch.logs.push(q * scale.strip_pixels / scale.alpha);
             }
             if light != 1.0 && (p > 0.0 || q > 0.0) {
-                let ps = (p * scale.strip_pixels + scale.alpha) / denominator;
-                let qs = (q * scale.strip_pixels + scale.alpha) / denominator;
-                spread += ps * (ps / qs).ln();
+                // The smoothed shares' common denominator cancels in their ratio: one division
+                // a bin where there were three.
+                let pn = p * scale.strip_pixels + scale.alpha;
+                let qn = q * scale.strip_pixels + scale.alpha;
+                scratch.spread.push((pn * inverse_total, pn / qn));
             }
         }
+        math::ln_1ps(&mut scratch.logs);
+        for &d in &scratch.logs {
+            deltas.push(d as f32);
+            sum += d;
+        }
+        scratch.ratios.clear();
+        scratch.ratios.extend(scratch.spread.iter().map(|s| s.1));
+        math::lns(&mut scratch.ratios);
+        for (&(ps, _), &l) in scratch.spread.iter().zip(&scratch.ratios) {
+            spread += ps * l;
+        }
+        scratch.logs.clear();
+        scratch.spread.clear();
         scratch.clear();
         RelitStrip {
             bins: bins.into(),
@@ -706,10 +735,19 @@ type RelitHash = foldhash::fast::FixedState;
 #[derive(Clone, Debug, Default)]
 pub struct RelitCache {
     scale: Option<StripScale>,
-    units: HashMap<RelitKey, Vec<Option<RelitStrip>>, RelitHash>,
+    units: HashMap<RelitKey, RelitUnit, RelitHash>,
     // The strips made, for the bound.
     held: usize,
+    // Counts the reads, for the units' `used`.
+    clock: u64,
     scratch: RelightScratch,
+}
+
+/// A unit's strips relit to one light step, and when they were last read.
+#[derive(Clone, Debug)]
+struct RelitUnit {
+    used: u64,
+    strips: Vec<Option<RelitStrip>>,
 }
 
 /// Units whose relit strips are kept, at most: light drifts slowly, so the strips of the units
@@ -743,17 +781,24 @@ impl RelitCache {
         bins_per_channel: usize,
         scale: &'b StripScale,
     ) -> RelitStrips<'a, 'b> {
-        if self.scale.as_ref() != Some(scale) || self.held > MAX_RELIT_UNITS * units.columns() {
+        if self.scale.as_ref() != Some(scale) {
             self.units.clear();
             self.held = 0;
             self.scale = Some(*scale);
+        } else if self.held > MAX_RELIT_UNITS * units.columns() {
+            self.evict();
         }
-        let strips = self
+        self.clock += 1;
+        let relit = self
             .units
             .entry((unit as u32, step))
-            .or_insert_with(|| vec![None; units.columns()]);
+            .or_insert_with(|| RelitUnit {
+                used: 0,
+                strips: vec![None; units.columns()],
+            });
+        relit.used = self.clock;
         RelitStrips {
-            strips,
+            strips: &mut relit.strips,
             held: &mut self.held,
             scratch: &mut self.scratch,
             units,
@@ -764,14 +809,31 @@ impl RelitCache {
         }
     }
 
+    /// Drops the units read longest ago, half of them: the strips of the units in view stay.
+    /// Dropping them all, as this did, made a patrol walking through places not met for a
+    /// while relight the 48 units of its frame again each time the bound was reached.
+    fn evict(&mut self) {
+        let mut stamps: Vec<u64> = self.units.values().map(|r| r.used).collect();
+        let mid = stamps.len() / 2;
+        let (_, &mut cut, _) = stamps.select_nth_unstable(mid);
+        let held = &mut self.held;
+        self.units.retain(|_, relit| {
+            let keep = relit.used >= cut;
+            if !keep {
+                *held -= relit.strips.iter().flatten().count();
+            }
+            keep
+        });
+    }
+
     /// Forgets the strips of `units` (they learnt).
     pub fn invalidate(&mut self, units: &[usize]) {
         if !units.is_empty() && !self.units.is_empty() {
             let held = &mut self.held;
-            self.units.retain(|k, strips| {
+            self.units.retain(|k, relit| {
                 let keep = !units.contains(&(k.0 as usize));
                 if !keep {
-                    *held -= strips.iter().flatten().count();
+                    *held -= relit.strips.iter().flatten().count();
                 }
                 keep
             });

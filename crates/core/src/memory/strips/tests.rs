@@ -323,3 +323,46 @@ fn a_units_strips_are_made_from_its_levels_as_from_its_features() {
         levels.len()
     );
 }
+
+#[test]
+fn the_relit_strips_past_the_bound_drop_the_units_read_longest_ago() {
+    // Units of two strips, each read relit in turn, far past the bound; the units read last
+    // keep their strips (made once, not again), those read first lose them.
+    let view: Vec<u32> = (0..54)
+        .map(|i| if i % 4 == 0 { 30 + i } else { 0 })
+        .collect();
+    let mut x = vec![0.0f32; 54 + POSE_DIMS];
+    histogram_features(&view, 1000, &mut x[..54]);
+    let mut units = Units::new(2, 27);
+    let n = 3 * MAX_RELIT_UNITS;
+    for _ in 0..n {
+        units.push(&x);
+    }
+    let scale = StripScale {
+        alpha: 0.5,
+        strip_pixels: 250.0,
+        bins: 27,
+    };
+    let mut cache = RelitCache::default();
+    for u in 0..n {
+        let mut strips = cache.strips(&units, u, 5, 3, &scale);
+        strips.strip(0);
+        strips.strip(1);
+        assert!(
+            cache.held <= (MAX_RELIT_UNITS + 1) * 2,
+            "{} strips held after unit {u}",
+            cache.held
+        );
+    }
+    let made =
+        |cache: &mut RelitCache, u: usize| cache.strips(&units, u, 5, 3, &scale).made(0).is_some();
+    assert!(
+        made(&mut cache, n - 1),
+        "the unit read last keeps its strips"
+    );
+    assert!(
+        made(&mut cache, n - 100),
+        "a unit read 100 units ago keeps them"
+    );
+    assert!(!made(&mut cache, 0), "the unit read first has lost them");
+}
