@@ -206,46 +206,59 @@ mod tests {
         xs
     }
 
-    #[test]
-    fn exp_m1s_are_within_2_ulp_of_the_library_s() {
-        let xs = arguments(MAX_EXP_ARGUMENT);
-        for level in simd::levels() {
-            let mut got = xs.clone();
-            match level {
-                #[cfg(target_arch = "x86_64")]
-                simd::Level::Avx2 => unsafe { exp_m1s_avx2(&mut got) },
-                _ => exp_m1s_scalar(&mut got),
-            }
-            let mut worst = (0, 0.0);
-            for (&x, &y) in xs.iter().zip(&got) {
-                let u = ulps(y, x.exp_m1());
-                if u > worst.0 {
-                    worst = (u, x);
+    /// The most ulp `ours` (the scalar code, or its AVX2 copy at that level) is from `library`
+    /// over `xs`, at every level the CPU has, and where.
+    fn worst_at_each_level(
+        xs: &[f64],
+        scalar: fn(&mut [f64]),
+        #[cfg(target_arch = "x86_64")] avx2: unsafe fn(&mut [f64]),
+        library: fn(f64) -> f64,
+    ) -> Vec<(simd::Level, u64, f64)> {
+        simd::levels()
+            .map(|level| {
+                let mut got = xs.to_vec();
+                match level {
+                    // SAFETY: the level is one the CPU runs.
+                    #[cfg(target_arch = "x86_64")]
+                    simd::Level::Avx2 => unsafe { avx2(&mut got) },
+                    _ => scalar(&mut got),
                 }
-            }
-            assert!(worst.0 <= 2, "{level:?}: {} ulp at {}", worst.0, worst.1);
+                let (u, x) = xs
+                    .iter()
+                    .zip(&got)
+                    .map(|(&x, &y)| (ulps(y, library(x)), x))
+                    .fold((0, 0.0), |w, e| if e.0 > w.0 { e } else { w });
+                (level, u, x)
+            })
+            .collect()
+    }
+
+    fn assert_within_2_ulp(worst: &[(simd::Level, u64, f64)]) {
+        for &(level, u, x) in worst {
+            assert!(u <= 2, "{level:?}: {u} ulp at {x}");
         }
     }
 
     #[test]
+    fn exp_m1s_are_within_2_ulp_of_the_library_s() {
+        assert_within_2_ulp(&worst_at_each_level(
+            &arguments(MAX_EXP_ARGUMENT),
+            exp_m1s_scalar,
+            #[cfg(target_arch = "x86_64")]
+            exp_m1s_avx2,
+            f64::exp_m1,
+        ));
+    }
+
+    #[test]
     fn ln_1ps_are_within_2_ulp_of_the_library_s() {
-        let xs = arguments(1e15);
-        for level in simd::levels() {
-            let mut got = xs.clone();
-            match level {
-                #[cfg(target_arch = "x86_64")]
-                simd::Level::Avx2 => unsafe { ln_1ps_avx2(&mut got) },
-                _ => ln_1ps_scalar(&mut got),
-            }
-            let mut worst = (0, 0.0);
-            for (&x, &y) in xs.iter().zip(&got) {
-                let u = ulps(y, x.ln_1p());
-                if u > worst.0 {
-                    worst = (u, x);
-                }
-            }
-            assert!(worst.0 <= 2, "{level:?}: {} ulp at {}", worst.0, worst.1);
-        }
+        assert_within_2_ulp(&worst_at_each_level(
+            &arguments(1e15),
+            ln_1ps_scalar,
+            #[cfg(target_arch = "x86_64")]
+            ln_1ps_avx2,
+            f64::ln_1p,
+        ));
     }
 
     #[test]
@@ -259,22 +272,13 @@ mod tests {
             .filter(|x| x.is_normal())
             .collect();
         xs.extend(below);
-        for level in simd::levels() {
-            let mut got = xs.clone();
-            match level {
-                #[cfg(target_arch = "x86_64")]
-                simd::Level::Avx2 => unsafe { lns_avx2(&mut got) },
-                _ => lns_scalar(&mut got),
-            }
-            let mut worst = (0, 0.0);
-            for (&x, &y) in xs.iter().zip(&got) {
-                let u = ulps(y, x.ln());
-                if u > worst.0 {
-                    worst = (u, x);
-                }
-            }
-            assert!(worst.0 <= 2, "{level:?}: {} ulp at {}", worst.0, worst.1);
-        }
+        assert_within_2_ulp(&worst_at_each_level(
+            &xs,
+            lns_scalar,
+            #[cfg(target_arch = "x86_64")]
+            lns_avx2,
+            f64::ln,
+        ));
     }
 
     #[test]
