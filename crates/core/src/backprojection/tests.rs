@@ -53,26 +53,23 @@ fn scene(patches: &[([usize; 4], [u8; 3])]) -> Vec<u8> {
     rgb
 }
 
-fn run(bp: &mut BackProjector, rgb: &[u8], min_area: u32, persistence: u32) -> Changes {
-    let frame = Frame::new(
+/// A frame of packed RGB `rgb`, `w` × `h`.
+fn rgb_frame(rgb: &[u8], w: usize, h: usize) -> Frame<'_> {
+    Frame::new(
         PixelFormat::Rgb,
-        W,
-        H,
+        w,
+        h,
         &[rgb],
-        &[W * 3],
+        &[w * 3],
         YuvToRgb::default(),
     )
-    .unwrap();
+    .unwrap()
+}
+
+fn run(bp: &mut BackProjector, rgb: &[u8], min_area: u32, persistence: u32) -> Changes {
+    let frame = rgb_frame(rgb, W, H);
     let expected_scene = scene(&[]);
-    let ef = Frame::new(
-        PixelFormat::Rgb,
-        W,
-        H,
-        &[&expected_scene],
-        &[W * 3],
-        YuvToRgb::default(),
-    )
-    .unwrap();
+    let ef = rgb_frame(&expected_scene, W, H);
     let mut hg = Histogrammer::new(params()).unwrap();
     let expected: Vec<f32> = hg.compute(&ef).counts.iter().map(|&c| c as f32).collect();
     let actual = hg.compute(&frame).counts;
@@ -185,15 +182,7 @@ fn pixel_levels_are_the_levels_of_each_pixels_global_bin() {
         ([5, 4, 15, 12], [250, 20, 20]),
         ([22, 9, 37, 29], [20, 20, 250]),
     ]);
-    let frame = Frame::new(
-        PixelFormat::Rgb,
-        W,
-        H,
-        &[&rgb],
-        &[W * 3],
-        YuvToRgb::default(),
-    )
-    .unwrap();
+    let frame = rgb_frame(&rgb, W, H);
     bp.bin_map(&frame);
     // The table ends at the last pixel's bin, which then has no level.
     let last = bp.global_bin(W * H - 1, W, H);
@@ -268,15 +257,7 @@ fn a_frame_of_another_shape_with_as_many_pixels_keeps_no_old_label() {
     assert_eq!(run(&mut bp, &changed, 20, 1).regions.len(), 1);
     // The same pixels turned on their side, nothing changed in them.
     let tall = vec![100u8; W * H * 3];
-    let frame = Frame::new(
-        PixelFormat::Rgb,
-        H,
-        W,
-        &[&tall],
-        &[H * 3],
-        YuvToRgb::default(),
-    )
-    .unwrap();
+    let frame = rgb_frame(&tall, H, W);
     let excess = vec![0.0f32; params().len()];
     assert!(bp.find(&frame, &excess, 0.75, 1, 1).regions.is_empty());
     assert!((0..W * H).all(|i| !bp.is_changed(i)));
@@ -395,15 +376,7 @@ fn the_density_mask_is_the_mean_weight_of_each_neighbourhood() {
                 ((x / 5 * 7 + y / 4 * 13 + c * 5) as u8).wrapping_mul(41)
             })
             .collect();
-        let frame = Frame::new(
-            PixelFormat::Rgb,
-            w,
-            h,
-            &[&rgb],
-            &[w * 3],
-            YuvToRgb::default(),
-        )
-        .unwrap();
+        let frame = rgb_frame(&rgb, w, h);
         for (columns, rows) in [(1, 1), (4, 1), (4, 3), (12, 2)] {
             let params = HistogramParams {
                 bins: 4,
@@ -512,15 +485,7 @@ fn the_density_mask_leaves_out_only_the_blocks_that_cannot_reach_it() {
                 }
             }
         }
-        let frame = Frame::new(
-            PixelFormat::Rgb,
-            w,
-            h,
-            &[&rgb],
-            &[w * 3],
-            YuvToRgb::default(),
-        )
-        .unwrap();
+        let frame = rgb_frame(&rgb, w, h);
         // No blur, so that a speckle keeps its colour's bin.
         let params = HistogramParams {
             bins: 4,
@@ -810,15 +775,7 @@ fn shading_rows_into_a_window_leaves_the_rest_and_refuses_what_does_not_fit() {
     };
     let (w, h) = (20, 9);
     let rgb: Vec<u8> = (0..w * h * 3).map(|i| (i * 37 % 251) as u8).collect();
-    let frame = Frame::new(
-        PixelFormat::Rgb,
-        w,
-        h,
-        &[&rgb],
-        &[w * 3],
-        YuvToRgb::default(),
-    )
-    .unwrap();
+    let frame = rgb_frame(&rgb, w, h);
     let mut bp = BackProjector::new(params).unwrap();
     bp.bin_map(&frame);
     let levels: Vec<u8> = (0..params.cells() * params.bins_per_strip())

@@ -206,21 +206,30 @@ fn the_worst_strip_is_the_highest_score() {
     assert_eq!(worst_strip(std::iter::empty::<f64>()), None);
 }
 
+/// `copies` units of one view of two strips of 27 bins (`counts`, 1,000 pixels), and a scale
+/// of 250 pixels a strip for them.
+fn two_strip_units(counts: &[u32], copies: usize) -> (Units, StripScale) {
+    let mut x = vec![0.0f32; 54 + POSE_DIMS];
+    histogram_features(counts, 1000, &mut x[..54]);
+    let mut units = Units::new(2, 27);
+    for _ in 0..copies {
+        units.push(&x);
+    }
+    let scale = StripScale {
+        alpha: 0.5,
+        strip_pixels: 250.0,
+        bins: 27,
+    };
+    (units, scale)
+}
+
 #[test]
 fn a_strips_expectation_is_its_distribution_times_its_pixels_relit() {
     // Strip 0 of a unit holds a third of the bins, strip 1 none (the uniform distribution).
     let learnt: Vec<u32> = (0..54)
         .map(|i| if i < 27 && i % 3 == 0 { 40 + i * 5 } else { 0 })
         .collect();
-    let mut x = vec![0.0f32; 54 + POSE_DIMS];
-    histogram_features(&learnt, 1000, &mut x[..54]);
-    let mut units = Units::new(2, 27);
-    units.push(&x);
-    let scale = StripScale {
-        alpha: 0.5,
-        strip_pixels: 250.0,
-        bins: 27,
-    };
+    let (units, scale) = two_strip_units(&learnt, 1);
     let mut cache = RelitCache::default();
     for (k, step) in [(0, 0), (0, 5), (1, 0), (1, -5), (0, 0)] {
         let light = light_of(step);
@@ -331,18 +340,8 @@ fn the_relit_strips_past_the_bound_drop_the_units_read_longest_ago() {
     let view: Vec<u32> = (0..54)
         .map(|i| if i % 4 == 0 { 30 + i } else { 0 })
         .collect();
-    let mut x = vec![0.0f32; 54 + POSE_DIMS];
-    histogram_features(&view, 1000, &mut x[..54]);
-    let mut units = Units::new(2, 27);
     let n = 3 * MAX_RELIT_UNITS;
-    for _ in 0..n {
-        units.push(&x);
-    }
-    let scale = StripScale {
-        alpha: 0.5,
-        strip_pixels: 250.0,
-        bins: 27,
-    };
+    let (units, scale) = two_strip_units(&view, n);
     let mut cache = RelitCache::default();
     for u in 0..n {
         let mut strips = cache.strips(&units, u, 5, 3, &scale);
