@@ -34,37 +34,51 @@ pub const MAX_EXP_ARGUMENT: f64 = 700.0;
 /// e^x − 1 for each x in place, for 0 ≤ x ≤ `MAX_EXP_ARGUMENT` (what a strip's features are);
 /// within 2 ulp of `f64::exp_m1` there.
 pub fn exp_m1s(xs: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if crate::simd::level().avx2() {
-        // SAFETY: the CPU runs AVX2 (the dispatch checked it).
-        unsafe { exp_m1s_avx2(xs) };
-        return;
-    }
-    exp_m1s_scalar(xs);
+    dispatch(
+        xs,
+        exp_m1s_scalar,
+        #[cfg(target_arch = "x86_64")]
+        exp_m1s_avx2,
+    );
 }
 
 /// ln(1 + x) for each x in place, for finite x ≥ 0 (what a strip's δ are taken of); within
 /// 2 ulp of `f64::ln_1p` there.
 pub fn ln_1ps(xs: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if crate::simd::level().avx2() {
-        // SAFETY: the CPU runs AVX2 (the dispatch checked it).
-        unsafe { ln_1ps_avx2(xs) };
-        return;
-    }
-    ln_1ps_scalar(xs);
+    dispatch(
+        xs,
+        ln_1ps_scalar,
+        #[cfg(target_arch = "x86_64")]
+        ln_1ps_avx2,
+    );
 }
 
 /// ln x for each x in place, for finite x > 0 that are not subnormal (ratios of smoothed
 /// shares); within 2 ulp of `f64::ln` there.
 pub fn lns(xs: &mut [f64]) {
+    dispatch(
+        xs,
+        lns_scalar,
+        #[cfg(target_arch = "x86_64")]
+        lns_avx2,
+    );
+}
+
+/// `xs` through the AVX2 copy of a function where the CPU runs it, else through its scalar
+/// code.
+#[inline(always)]
+fn dispatch(
+    xs: &mut [f64],
+    scalar: fn(&mut [f64]),
+    #[cfg(target_arch = "x86_64")] avx2: unsafe fn(&mut [f64]),
+) {
     #[cfg(target_arch = "x86_64")]
     if crate::simd::level().avx2() {
         // SAFETY: the CPU runs AVX2 (the dispatch checked it).
-        unsafe { lns_avx2(xs) };
+        unsafe { avx2(xs) };
         return;
     }
-    lns_scalar(xs);
+    scalar(xs);
 }
 
 #[cfg(target_arch = "x86_64")]

@@ -206,12 +206,11 @@ pub struct RelightScratch {
     touched: Vec<usize>,
     entries: Vec<(usize, f64)>,
     memo: LevelMemo,
-    /// A relit strip's δ's arguments, then their logarithms.
+    /// A relit strip's δ's arguments, then their logarithms (then its spread's).
     logs: Vec<f64>,
     /// The relighting's spread's terms: each bin's smoothed share as learnt and its ratio to
     /// the relit one.
     spread: Vec<(f64, f64)>,
-    ratios: Vec<f64>,
 }
 
 impl RelightScratch {
@@ -669,10 +668,11 @@ impl RelitStrip {
             deltas.push(d as f32);
             sum += d;
         }
-        scratch.ratios.clear();
-        scratch.ratios.extend(scratch.spread.iter().map(|s| s.1));
-        math::lns(&mut scratch.ratios);
-        for (&(ps, _), &l) in scratch.spread.iter().zip(&scratch.ratios) {
+        // Then the spread's ratios' logarithms, in the same room.
+        scratch.logs.clear();
+        scratch.logs.extend(scratch.spread.iter().map(|s| s.1));
+        math::lns(&mut scratch.logs);
+        for (&(ps, _), &l) in scratch.spread.iter().zip(&scratch.logs) {
             spread += ps * l;
         }
         scratch.logs.clear();

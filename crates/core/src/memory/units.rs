@@ -177,7 +177,7 @@ impl Units {
         let c = self.columns;
         let start: usize = (0..k).map(|j| read_u16(b, j)).sum();
         let n = read_u16(b, k);
-        let total: usize = (0..c).map(|j| read_u16(b, j)).sum();
+        let total = self.entries(unit);
         let bins_at = 2 * c + 4 * c;
         let levels_at = bins_at + 2 * total;
         StripRef {
@@ -193,7 +193,7 @@ impl Units {
     pub fn strips(&self, unit: usize) -> impl Iterator<Item = StripRef<'_>> {
         let b = &self.hist[unit];
         let c = self.columns;
-        let total: usize = (0..c).map(|j| read_u16(b, j)).sum();
+        let total = self.entries(unit);
         let bins_at = 2 * c + 4 * c;
         let levels_at = bins_at + 2 * total;
         let mut start = 0;
